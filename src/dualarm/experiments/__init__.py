@@ -1,0 +1,1 @@
+"""The paper's experiments: scenario definitions and the one-command reproduction."""
