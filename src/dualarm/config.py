@@ -1,0 +1,281 @@
+"""Scenario files: a pydantic model of a task-space scenario, loaded from TOML.
+
+Unknown keys are rejected with a suggestion; every value is checked (finite numbers,
+positive gains, ``k >= 0``, barrier ``alpha0`` in ``(0, 1)``, vector lengths matching the
+plant, ``duration > 0``). Every failure is a :class:`dualarm.errors.ScenarioError` naming
+the field and the valid range. Slightly non-unit quaternions are normalised; a zero one is
+rejected.
+
+Example (``examples/pose_asymmetric.toml``)::
+
+    plant = "frames"
+    duration = 10.0
+    [initial]
+    p1 = [1.0, 0.0, -0.2]
+    p2 = [0.0, 0.2, 0.25]
+    q1 = [0.9, 0.261, 0.0, 0.348]
+    q2 = [0.9, -0.195, -0.389, 0.0]
+    [target]
+    p = [0.0, 0.0, 0.0]
+    q = [0.921, 0.275, 0.0, 0.275]
+    [law.translation]
+    kind = "asymmetric"
+    [law.rotation]
+    kind = "asymmetric"
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import sys
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from dualarm.errors import ScenarioError
+from dualarm.laws import CooperationLaw
+from dualarm.relative import PeriodicRelative, RelativeFeedback
+from dualarm.sim import TaskSpaceProblem
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+Vector = list[float]
+
+
+def _check_quat(name: str, q: Vector | None) -> Vector | None:
+    if q is None:
+        return None
+    if len(q) != 4:
+        raise ValueError(f"{name} must have 4 components (w, x, y, z), got {len(q)}")
+    n = math.sqrt(sum(c * c for c in q))
+    if n < 1e-9:
+        raise ValueError(f"{name} must be a non-zero quaternion (w, x, y, z), got {q}")
+    return [c / n for c in q]
+
+
+class LawConfig(BaseModel):
+    """One channel's cooperation law (paper laws 1-4 or a fixed split)."""
+
+    model_config = _STRICT
+    kind: Literal["symmetric", "constant", "compensated", "asymmetric", "barrier"] = "symmetric"
+    gamma: float = Field(100.0, gt=0, description="adaptation gain (1/s), > 0")
+    k: float = Field(0.25, ge=0, description="damping, >= 0")
+    alpha0: float = Field(0.5, description="initial or fixed alpha")
+
+    @model_validator(mode="after")
+    def _alpha0(self) -> LawConfig:
+        if self.kind == "barrier" and not 0.0 < self.alpha0 < 1.0:
+            raise ValueError(f"alpha0 of a barrier law must be in (0, 1), got {self.alpha0}")
+        if self.kind == "symmetric" and self.alpha0 != 0.5:
+            raise ValueError(f"the symmetric law has alpha0 = 0.5, got {self.alpha0}")
+        return self
+
+    def build(self, use_abs: bool) -> CooperationLaw:
+        """The :class:`CooperationLaw` (``use_abs``: translation laws use ``k + |c|``)."""
+        return CooperationLaw(self.kind, self.alpha0, self.gamma, self.k, use_abs)
+
+
+class LawsConfig(BaseModel):
+    """Laws per channel."""
+
+    model_config = _STRICT
+    translation: LawConfig = LawConfig()
+    rotation: LawConfig = LawConfig()
+
+
+class InitialConfig(BaseModel):
+    """Initial end-effector state."""
+
+    model_config = _STRICT
+    p1: Vector
+    p2: Vector
+    q1: Vector | None = None
+    q2: Vector | None = None
+
+    @model_validator(mode="after")
+    def _quats(self) -> InitialConfig:
+        object.__setattr__(self, "q1", _check_quat("q1", self.q1))
+        object.__setattr__(self, "q2", _check_quat("q2", self.q2))
+        return self
+
+
+class TargetConfig(BaseModel):
+    """Desired absolute pose."""
+
+    model_config = _STRICT
+    p: Vector
+    q: Vector | None = None
+
+    @model_validator(mode="after")
+    def _quat(self) -> TargetConfig:
+        object.__setattr__(self, "q", _check_quat("q", self.q))
+        return self
+
+
+class GainsConfig(BaseModel):
+    """Absolute feedback gains (1/s): scalars or diagonals."""
+
+    model_config = _STRICT
+    kp: float | Vector = 1.0
+    kw: float | Vector = 1.0
+
+    @model_validator(mode="after")
+    def _positive(self) -> GainsConfig:
+        for name in ("kp", "kw"):
+            v = getattr(self, name)
+            vals = v if isinstance(v, list) else [v]
+            if not vals or any(x <= 0 for x in vals):
+                raise ValueError(f"{name} must be > 0 (scalar or one per axis), got {v}")
+        return self
+
+
+class RelativeConfig(BaseModel):
+    """The relative task: the paper's feedback or a periodic motion."""
+
+    model_config = _STRICT
+    kind: Literal["feedback", "periodic"] = "feedback"
+    kr: float = Field(1.0, gt=0, description="relative feedback gain (1/s), > 0")
+    offset: Vector | None = None
+    q_rd: Vector | None = None
+    amplitude: Vector | None = None
+    frequency: float = Field(0.5, gt=0, description="periodic frequency (Hz), > 0")
+    phase: float = 0.0
+
+    @model_validator(mode="after")
+    def _periodic(self) -> RelativeConfig:
+        if self.kind == "periodic" and self.amplitude is None:
+            raise ValueError("a periodic relative task needs 'amplitude' (one per component)")
+        object.__setattr__(self, "q_rd", _check_quat("q_rd", self.q_rd))
+        return self
+
+
+class IntegratorConfig(BaseModel):
+    """How to integrate: compiled RK4, adaptive DOP853, or a discrete controller."""
+
+    model_config = _STRICT
+    kind: Literal["rk4", "adaptive", "discrete"] = "rk4"
+    dt: float = Field(5e-4, gt=0, description="RK4 step (s), > 0")
+    output_dt: float = Field(1e-3, gt=0, description="sampling of the output (s), > 0")
+    rtol: float = Field(1e-10, gt=0)
+    atol: float = Field(1e-12, gt=0)
+    rate_hz: float = Field(1000.0, gt=0, description="control rate (Hz), > 0")
+
+
+class Scenario(BaseModel):
+    """A complete task-space scenario."""
+
+    model_config = _STRICT
+    name: str = "scenario"
+    plant: Literal["points", "frames"]
+    duration: float = Field(10.0, gt=0, description="horizon T (s), > 0")
+    initial: InitialConfig
+    target: TargetConfig
+    gains: GainsConfig = GainsConfig()
+    law: LawsConfig = LawsConfig()
+    relative: RelativeConfig = RelativeConfig()
+    integrator: IntegratorConfig = IntegratorConfig()
+
+    @model_validator(mode="after")
+    def _dims(self) -> Scenario:
+        n = 3 if self.plant == "frames" else len(self.initial.p1)
+        if n == 0:
+            raise ValueError("initial.p1 must have at least one component")
+        checks = {"initial.p1": self.initial.p1, "initial.p2": self.initial.p2,
+                  "target.p": self.target.p}
+        if self.relative.offset is not None:
+            checks["relative.offset"] = self.relative.offset
+        if isinstance(self.gains.kp, list):
+            checks["gains.kp"] = self.gains.kp
+        for name, v in checks.items():
+            if len(v) != n:
+                raise ValueError(f"{name} must have {n} components for plant "
+                                 f"'{self.plant}', got {len(v)}")
+        if self.relative.amplitude is not None:
+            m = 6 if self.plant == "frames" else n
+            if len(self.relative.amplitude) != m:
+                raise ValueError(f"relative.amplitude must have {m} components, got "
+                                 f"{len(self.relative.amplitude)}")
+        if self.plant == "points" and self.law.rotation.kind != "symmetric":
+            raise ValueError("law.rotation applies to plant 'frames' only")
+        return self
+
+    def problem(self) -> TaskSpaceProblem:
+        """The :class:`TaskSpaceProblem` this scenario describes."""
+        r = self.relative
+        rel: RelativeFeedback | PeriodicRelative
+        if r.kind == "feedback":
+            rel = RelativeFeedback(r.kr, None if r.offset is None else tuple(r.offset),
+                                   tuple(r.q_rd) if r.q_rd else (1.0, 0.0, 0.0, 0.0))  # type: ignore[arg-type]
+        else:
+            rel = PeriodicRelative(tuple(r.amplitude or ()), r.frequency, r.phase)
+        frames = self.plant == "frames"
+        return TaskSpaceProblem(
+            self.plant, self.initial.p1, self.initial.p2, self.target.p,
+            law_p=self.law.translation.build(True), law_w=self.law.rotation.build(False),
+            relative=rel, kp=self.gains.kp, kw=self.gains.kw,
+            q1=self.initial.q1 if frames else None, q2=self.initial.q2 if frames else None,
+            q_d=self.target.q if frames else None, duration=self.duration)
+
+    def integrator_options(self) -> dict[str, float]:
+        """Keyword options for :func:`dualarm.sim.simulate`."""
+        i = self.integrator
+        if i.kind == "rk4":
+            return {"dt": i.dt, "output_dt": i.output_dt}
+        if i.kind == "adaptive":
+            return {"rtol": i.rtol, "atol": i.atol, "output_dt": i.output_dt}
+        return {"rate_hz": i.rate_hz}
+
+
+def _fields_of(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
+    """Valid keys at ``loc`` (for suggestions)."""
+    cur: Any = model
+    for part in loc[:-1]:
+        f = cur.model_fields.get(part) if isinstance(part, str) else None
+        if f is None or not isinstance(f.annotation, type):
+            return []
+        cur = f.annotation
+    return list(cur.model_fields) if hasattr(cur, "model_fields") else []
+
+
+def _describe(err: ValidationError, model: type[BaseModel]) -> str:
+    e = err.errors()[0]
+    loc = tuple(e["loc"])
+    where = ".".join(str(p) for p in loc) or "scenario"
+    if e["type"] == "extra_forbidden":
+        valid = _fields_of(model, loc)
+        close = difflib.get_close_matches(str(loc[-1]), valid, n=1)
+        hint = f"; did you mean '{close[0]}'?" if close else ""
+        return f"unknown key '{where}'{hint} (valid keys here: {', '.join(valid)})"
+    msg = e["msg"]
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, "):]
+    got = e.get("input")
+    tail = "" if isinstance(got, dict) else f" (got {got!r})"
+    return f"invalid '{where}': {msg}{tail}"
+
+
+def parse_scenario(data: dict[str, Any]) -> Scenario:
+    """Validate a scenario mapping; raise :class:`ScenarioError` with one clear line."""
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as err:
+        raise ScenarioError(_describe(err, Scenario)) from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario TOML file."""
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(f"scenario file not found: {p}")
+    try:
+        data = tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{p}: not valid TOML: {err}") from None
+    return parse_scenario(data)
