@@ -1,0 +1,120 @@
+"""The ``dualarm`` command line.
+
+Bad input (any :class:`dualarm.errors.DualArmError`, a bad option or argument) prints one
+line on stderr and exits with code 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Annotated, Any
+
+import click
+import typer
+
+try:  # recent typer releases vendor click; older ones raise the click package's errors
+    from typer._click import exceptions as _vendored  # type: ignore[import-not-found]
+
+    _USAGE: tuple[type[Exception], ...] = (_vendored.UsageError, click.UsageError)
+except ImportError:  # pragma: no cover
+    _USAGE = (click.UsageError,)
+_EXIT: tuple[type[BaseException], ...] = (typer.Exit, click.exceptions.Exit)
+_ABORT: tuple[type[BaseException], ...] = (typer.Abort, click.exceptions.Abort)
+from rich.console import Console
+from rich.table import Table
+
+from dualarm.errors import DualArmError
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+    help="Cooperative dual-arm control with online-adapted cooperation (asymmetric ECTS).",
+)
+console = Console()
+
+OutOption = Annotated[Path, typer.Option("--out", "-o", help="output directory")]
+
+
+def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
+    t = Table(title=title)
+    for h in header:
+        t.add_column(h)
+    for r in rows:
+        t.add_row(*r)
+    console.print(t)
+
+
+@app.command()
+def paper(
+    out: OutOption = Path("out/paper"),
+    no_figures: Annotated[bool, typer.Option("--no-figures", help="metrics only")] = False,
+) -> None:
+    """Regenerate the paper's five figures, its metrics table and metrics.json."""
+    from dualarm.experiments.paper import run_paper, table_rows
+
+    t0 = time.perf_counter()
+    metrics = run_paper(out, figures=not no_figures)
+    _table("Absolute-task metrics (settling at 2 % of the initial error)",
+           ["experiment", "law", "settling (s)", "IAE", "final error", "alpha range"],
+           table_rows(metrics))
+    console.print(f"wrote {out}/metrics.json and figures in {time.perf_counter() - t0:.2f} s")
+
+
+@app.command()
+def simulate(
+    scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
+    out: OutOption = Path("out/simulate"),
+) -> None:
+    """Simulate one task-space scenario: trajectory.npz, metrics.json and a figure."""
+    from dualarm import plots
+    from dualarm.config import load_scenario
+    from dualarm.io import write_json, write_npz
+    from dualarm.sim import simulate as run
+
+    sc = load_scenario(scenario)
+    tr = run(sc.problem(), sc.integrator.kind, **sc.integrator_options())
+    out.mkdir(parents=True, exist_ok=True)
+    write_npz(out / "trajectory.npz", tr.arrays())
+    write_json(out / "metrics.json", tr.metrics)
+    panels = plots.PANELS_POSE if sc.plant == "frames" else plots.PANELS_POINTS
+    plots.save(plots.figure({sc.name: tr}, panels, f"{sc.name} ({sc.integrator.kind})"),
+               out / "figure", formats=("png",))
+    console.print_json(data=_finite(tr.metrics))
+    console.print(f"wrote {out}/trajectory.npz, metrics.json, figure.png")
+
+
+def _finite(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    return x
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point: run the app, turning user errors into one line and exit code 2."""
+    command = typer.main.get_command(app)
+    try:
+        command.main(args=argv, prog_name="dualarm", standalone_mode=False)
+    except _EXIT as e:
+        sys.exit(getattr(e, "exit_code", 0))
+    except _USAGE as e:
+        if type(e).__name__ == "NoArgsIsHelpError":  # bare `dualarm`: show the help
+            print(e.format_message())  # type: ignore[attr-defined]
+            sys.exit(0)
+        msg = " ".join(e.format_message().split())  # type: ignore[attr-defined]
+        print(f"dualarm: error: {msg}", file=sys.stderr)
+        sys.exit(2)
+    except _ABORT:
+        print("dualarm: aborted", file=sys.stderr)
+        sys.exit(130)
+    except DualArmError as e:
+        msg = " ".join(str(e).split())
+        print(f"dualarm: error: {msg}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
