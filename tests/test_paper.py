@@ -1,0 +1,121 @@
+"""The paper's claims, each a test that could fail, on the regenerated experiments."""
+
+import json
+
+import numpy as np
+import pytest
+
+from dualarm.experiments import paper
+from dualarm.experiments import scenarios as S
+from dualarm.metrics import relative_difference
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return paper.run_all()
+
+
+@pytest.fixture(scope="module")
+def m(runs):
+    return paper.metrics_of(runs)
+
+
+def test_metrics_json_has_exactly_the_issues_form(tmp_path):
+    metrics = paper.run_paper(tmp_path, figures=False)
+    data = json.loads((tmp_path / "metrics.json").read_text())
+    assert data == json.loads(json.dumps(metrics))
+    mkeys = {"settling_time", "iae", "final_error", "alpha_p_min", "alpha_p_max",
+             "alpha_p_final"}
+    ch = {"settling_time", "iae", "final_error"}
+    pkeys = {"position", "orientation", "alpha_p_min", "alpha_p_max", "alpha_p_final",
+             "alpha_w_min", "alpha_w_max", "alpha_w_final"}
+    assert set(data) == {"one_d", "damping", "planar", "pose"}
+    assert set(data["one_d"]) == {"symmetric", "asymmetric", "barrier"}
+    assert set(data["damping"]) == {"asymmetric", "barrier"}
+    for law in data["damping"].values():
+        assert set(law) == {"0.0", "0.1", "0.25", "1.0", "5.0"}
+        assert all(set(v) == mkeys for v in law.values())
+    assert set(data["planar"]) == {"symmetric", "constant", "asymmetric", "barrier"}
+    assert all(set(v) == mkeys for v in data["one_d"].values())
+    assert all(set(v) == mkeys for v in data["planar"].values())
+    assert set(data["pose"]) == {"symmetric", "constant", "asymmetric", "barrier"}
+    for v in data["pose"].values():
+        assert set(v) == pkeys and set(v["position"]) == ch and set(v["orientation"]) == ch
+    # a never-settling error is null
+    assert data["pose"]["constant"]["orientation"]["settling_time"] is None
+
+
+def test_adaptive_laws_lower_the_absolute_iae(m):
+    for group in ("one_d", "planar"):
+        sym = m[group]["symmetric"]["iae"]
+        assert m[group]["asymmetric"]["iae"] < sym
+        assert m[group]["barrier"]["iae"] < sym
+    sym = m["pose"]["symmetric"]
+    for law in ("asymmetric", "barrier"):
+        assert m["pose"][law]["position"]["iae"] < sym["position"]["iae"]
+        assert m["pose"][law]["orientation"]["iae"] < sym["orientation"]["iae"]
+
+
+def test_master_slave_settles_later(m):
+    assert m["planar"]["constant"]["settling_time"] > m["planar"]["symmetric"]["settling_time"]
+    pose = m["pose"]
+    assert pose["constant"]["position"]["iae"] > pose["symmetric"]["position"]["iae"]
+    assert pose["constant"]["orientation"]["settling_time"] is None  # not settled by T = 10 s
+    assert pose["symmetric"]["orientation"]["settling_time"] is not None
+
+
+def test_barrier_keeps_alpha_inside_where_law_1_leaves(m, runs):
+    assert m["one_d"]["asymmetric"]["alpha_p_min"] < 0.0
+    assert m["pose"]["asymmetric"]["alpha_w_max"] > 1.0
+    for tr in (runs["one_d"]["barrier"], runs["planar"]["barrier"], runs["pose"]["barrier"],
+               *runs["damping"]["barrier"].values()):
+        assert np.all(tr.alpha_p > 0.0) and np.all(tr.alpha_p < 1.0)
+    a_w = runs["pose"]["barrier"].alpha_w
+    assert np.all(a_w > 0.0) and np.all(a_w < 1.0)
+    # the numerics note: law 2 drives alpha below 1e-16 in the 1-D case and comes back
+    assert m["one_d"]["barrier"]["alpha_p_min"] < 1e-16
+    assert abs(m["one_d"]["barrier"]["alpha_p_final"] - 0.5) < 1e-3
+
+
+def test_k_zero_does_not_return_to_half_and_larger_k_stays_closer(m):
+    for law in ("asymmetric", "barrier"):
+        d = m["damping"][law]
+        assert abs(d["0.0"]["alpha_p_final"] - 0.5) > 0.2
+        assert abs(d["0.25"]["alpha_p_final"] - 0.5) < 1e-3
+        excursion = [0.5 - d[k]["alpha_p_min"] for k in ("0.0", "0.1", "0.25", "1.0", "5.0")]
+        assert all(a >= b for a, b in zip(excursion, excursion[1:]))
+        assert excursion[0] > excursion[-1] + 0.1
+
+
+def test_planar_asymmetry_changes_only_the_component_along_p_rd(runs):
+    along_s, across_s = paper.planar_components(runs["planar"]["symmetric"])
+    for law in ("asymmetric", "barrier", "constant"):
+        along, across = paper.planar_components(runs["planar"][law])
+        np.testing.assert_allclose(across, across_s, atol=1e-9)
+        assert np.max(np.abs(along - along_s)) > 1e-2
+
+
+def test_metrics_are_converged_in_the_step(m):
+    half = paper.metrics_of(paper.run_all(dt=paper.DT / 2))
+
+    def leaves(a, b, path=()):
+        if isinstance(a, dict):
+            for k in a:
+                yield from leaves(a[k], b[k], path + (k,))
+        else:
+            yield path, a, b
+
+    worst = max(relative_difference(a, b) for _, a, b in leaves(m, half)
+                if not _is_tiny(a, b))
+    assert worst < 1e-3
+
+
+def _is_tiny(a, b):
+    """Final errors ~1e-9 and alpha values at 1e-25 are compared absolutely."""
+    return a is not None and b is not None and max(abs(a), abs(b)) < 1e-6 and abs(a - b) < 1e-9
+
+
+def test_pose_scenario_uses_the_papers_normalised_quaternions():
+    pb = S.pose("symmetric")
+    np.testing.assert_allclose(np.linalg.norm(pb.q1), 1.0)
+    np.testing.assert_allclose(pb.q1, np.array(S.POSE_Q1) / np.linalg.norm(S.POSE_Q1))
