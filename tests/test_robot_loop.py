@@ -260,10 +260,14 @@ def test_soft_relative_never_fails_where_hard_does(dm):
 def test_dynamic_loop_converges_within_limits(dm):
     ctrl = _controller(dm, dm.q_home, pair="law2+law4")
     rec = run_dynamic(dm, ctrl, rate_hz=250.0, duration=4.0)
+    kin = run_kinematic(dm, ctrl, rate_hz=250.0, duration=4.0)
     assert rec.fallbacks == 0
-    assert rec.e_p[-1] < 0.1 * rec.e_p[0]
-    assert rec.angle[-1] < 0.1 * rec.angle[0]
-    assert rec.rel_pos[-1] < 0.1 * rec.rel_pos[0]
+    # the orientation error decays at Kw/2 (eps_e = sin(angle/2)): ~exp(-2) in 4 s
+    for name in ("e_p", "angle", "rel_pos", "rel_rot"):
+        d, k = getattr(rec, name), getattr(kin, name)
+        assert d[-1] < 0.2 * d[0], name
+        # velocity servos (kv 10-40, joint damping) lag the kinematic loop a little
+        assert d[-1] < 1.5 * k[-1] + 1e-6, name
     assert np.all(rec.q >= dm.q_min - 1e-3) and np.all(rec.q <= dm.q_max + 1e-3)
 
 

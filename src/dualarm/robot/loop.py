@@ -342,8 +342,9 @@ def control_kernel(
         J[10, j] = jac1[4, col] + m10 * d0 + m11 * d1 + m12 * d2
         J[11, j] = jac1[5, col] + m20 * d0 + m21 * d1 + m22 * d2
     # absolute frame: p_a = (p1 + p2)/2, Q_a = Exp(psi/2) (x) Q1
-    ht = 0.5 * t
-    ks = 0.5 - t2 / 48.0 if t < _SMALL else math.sin(ht) / t
+    # Exp(psi/2) as a quaternion: (cos(t/4), sin(t/4) psi / t)
+    ht = 0.25 * t
+    ks = 0.25 - t2 / 384.0 if t < _SMALL else math.sin(ht) / t
     qa0, qa1, qa2, qa3 = _qmul(math.cos(ht), ks * px, ks * py, ks * pz, q10, q11, q12, q13)
     info[28], info[29], info[30], info[31] = qa0, qa1, qa2, qa3
     for i in range(3):
