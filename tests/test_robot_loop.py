@@ -19,13 +19,13 @@ from dualarm.robot.loop import (
     Controller,
     ControlTick,
     LoopState,
+    _law_scalar,
     law_alpha,
     law_lyapunov,
     law_step,
     run_dynamic,
     run_kinematic,
     save_npz,
-    _law_scalar,
 )
 from dualarm.robot.model import load_default
 from dualarm.rotations import quat_conj, quat_from_rotvec, quat_mul, quat_rotate
@@ -173,8 +173,10 @@ def test_joint_loop_reproduces_task_space_model(dm, pair):
     scale = np.array([1.0, 1.0, ref[0, 2], ref[0, 3]])
     # O(dt) discretisation difference: the joint loop moves the tools along the arms'
     # nonlinear kinematics during a tick (second-order terms ~ |qdot|^2 dt^2 per tick),
-    # the reference along constant twists; plus the soft-task/damping residual (~1e-6).
-    assert np.all(err / scale < 2e-3), (pair, err / scale)
+    # the reference along constant twists; plus the soft-task/damping residual (~1e-7).
+    # Measured worst (1 kHz): alphas 5e-7 absolute, errors 1.8e-5 relative (500 Hz: about
+    # twice that, i.e. first order in dt); tolerances ~10x / ~5x above.
+    assert np.all(err / scale < [5e-6, 5e-6, 1e-4, 1e-4]), (pair, err / scale)
     if pair in ("law1+law3", "law2+law4"):
         assert np.ptp(ref[:, 0]) > 1e-3 and np.ptp(ref[:, 1]) > 1e-3  # alphas really move
 
