@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from dualarm import _kernels
 from dualarm.control import orientation_angle, orientation_error
@@ -280,6 +279,8 @@ def simulate_adaptive(
     pb: TaskSpaceProblem, rtol: float = 1e-10, atol: float = 1e-12, output_dt: float = 1e-3
 ) -> Trajectory:
     """Integrate with DOP853 (tolerance-controlled), sampled every ``output_dt`` seconds."""
+    from scipy.integrate import solve_ivp  # imported here: it costs 0.7 s at start-up
+
     t_eval = _grid(pb.duration, output_dt)
     sol = solve_ivp(lambda t, x: rhs(pb, t, x), (0.0, float(t_eval[-1])), initial_state(pb),
                     method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval)

@@ -54,30 +54,58 @@ def planar_components(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     return np.sum(e * u, -1), np.sum(e * perp, -1)
 
 
-def make_figures(runs: dict[str, Any], out: Path) -> list[Path]:
-    """The paper's five figures as PNG and SVG under ``out``."""
-    from dualarm import plots
+_FIGURE_RUNS: dict[str, Any] = {}  # set before forking the figure workers
 
-    files: list[Path] = []
-    files += plots.save(plots.figure(runs["one_d"], plots.PANELS_POINTS,
-                                     "1-D point pair (p1=0, p2=1, p_d=3, k=0.25)"),
-                        out / "fig_one_d")
+
+def _figure_jobs(runs: dict[str, Any]) -> list[tuple[str, str, Any, Any]]:
+    """``(file stem, title, labelled runs, extra panels)`` for the five figures."""
+    jobs: list[tuple[str, str, Any, Any]] = [
+        ("fig_one_d", "1-D point pair (p1=0, p2=1, p_d=3, k=0.25)", runs["one_d"], None)]
     for law, title in (("asymmetric", "law 1 (asymmetric)"), ("barrier", "law 2 (barrier)")):
         labelled = {f"k = {k}": tr for k, tr in runs["damping"][law].items()}
-        files += plots.save(plots.figure(labelled, plots.PANELS_POINTS,
-                                         f"Damping k of {title}, 1-D case"),
-                            out / f"fig_damping_{law}")
+        jobs.append((f"fig_damping_{law}", f"Damping k of {title}, 1-D case", labelled, None))
     comps = {n: planar_components(tr) for n, tr in runs["planar"].items()}
     extra = {
         "along": (r"$\tilde{p}_a$ along $p_2 - p_1$ (m)", {n: c[0] for n, c in comps.items()}),
-        "across": (r"$\tilde{p}_a$ across $p_2 - p_1$ (m)", {n: c[1] for n, c in comps.items()}),
+        "across": (r"$\tilde{p}_a$ across $p_2 - p_1$ (m)",
+                   {n: c[1] for n, c in comps.items()}),
     }
-    files += plots.save(plots.figure(runs["planar"], plots.PANELS_POINTS,
-                                     "Planar point pair (p_d = [-0.1, 0.1])", extra),
-                        out / "fig_planar")
-    files += plots.save(plots.figure(runs["pose"], plots.PANELS_POSE,
-                                     "Dual-arm pose (two rigid frames)"), out / "fig_pose")
-    return files
+    jobs.append(("fig_planar", "Planar point pair (p_d = [-0.1, 0.1])", runs["planar"], extra))
+    jobs.append(("fig_pose", "Dual-arm pose (two rigid frames)", runs["pose"], None))
+    return jobs
+
+
+def _render(args: tuple[int, str]) -> list[str]:
+    from dualarm import plots
+
+    index, out = args
+    stem, title, labelled, extra = _figure_jobs(_FIGURE_RUNS)[index]
+    panels = plots.PANELS_POSE if stem == "fig_pose" else plots.PANELS_POINTS
+    fig = plots.figure(labelled, panels, title, extra)
+    return [str(p) for p in plots.save(fig, Path(out) / stem)]
+
+
+def make_figures(runs: dict[str, Any], out: Path, workers: int | None = None) -> list[Path]:
+    """The paper's five figures as PNG and SVG under ``out``.
+
+    Rendering dominates ``dualarm paper``; with more than one core the figures are drawn in
+    forked worker processes (which inherit the trajectories, nothing is pickled).
+    """
+    import multiprocessing as mp
+    import os
+
+    from dualarm import plots  # noqa: F401  (import matplotlib once, before forking)
+
+    _FIGURE_RUNS.clear()
+    _FIGURE_RUNS.update(runs)
+    jobs = [(i, str(out)) for i in range(5)]
+    n = min(5, workers if workers is not None else (os.cpu_count() or 1))
+    if n > 1 and "fork" in mp.get_all_start_methods():
+        with mp.get_context("fork").Pool(n) as pool:
+            done = pool.map(_render, jobs)
+    else:
+        done = [_render(j) for j in jobs]
+    return [Path(p) for files in done for p in files]
 
 
 def _fmt(x: float | None, digits: int = 3) -> str:
