@@ -36,8 +36,10 @@ SAMPLE = paper.DT  # sample the reference as finely as our step, for alpha min/m
 def qmul(a, b):
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                     w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                     w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
 
 
 def conj(q):
@@ -214,8 +216,9 @@ def main():
                       "reference_s": round(ref_t, 4), "speedup": round(speedup, 2),
                       "metrics_agree": not bad, "worst_relative_difference": worst_rel,
                       "disagreements": len(bad),
-                      "direct_alpha_barrier_stays_in_0_1": direct_ok, "machine": platform.processor() or
-                      platform.machine(), "python": platform.python_version()}))
+                      "direct_alpha_barrier_stays_in_0_1": direct_ok,
+                      "machine": platform.processor() or platform.machine(),
+                      "python": platform.python_version()}))
 
 
 if __name__ == "__main__":

@@ -12,10 +12,11 @@ from dualarm.sim import TaskSpaceProblem, simulate
 # 1. the paper's dual-arm pose case, compiled RK4
 adaptive = simulate(scenarios.pose("asymmetric"))
 symmetric = simulate(scenarios.pose("symmetric"))
-print("position IAE  symmetric %.3f  adaptive %.3f" % (
-    symmetric.metrics["position"]["iae"], adaptive.metrics["position"]["iae"]))
-print("alpha_w range %.3f .. %.3f (law 3 may leave [0, 1])" % (
-    adaptive.metrics["alpha_w_min"], adaptive.metrics["alpha_w_max"]))
+sym_iae = symmetric.metrics["position"]["iae"]
+ada_iae = adaptive.metrics["position"]["iae"]
+print(f"position IAE  symmetric {sym_iae:.3f}  adaptive {ada_iae:.3f}")
+a_lo, a_hi = adaptive.metrics["alpha_w_min"], adaptive.metrics["alpha_w_max"]
+print(f"alpha_w range {a_lo:.3f} .. {a_hi:.3f} (law 3 may leave [0, 1])")
 
 # 2. your own scenario: shears opening/closing while the pair moves, barrier laws, 500 Hz
 problem = TaskSpaceProblem(
@@ -27,6 +28,6 @@ problem = TaskSpaceProblem(
     duration=10.0,
 )
 run = simulate(problem, "discrete", rate_hz=500.0)
-print("shears: final |e_p| %.2e m, alpha_p in [%.3f, %.3f], V %.3g -> %.3g" % (
-    run.error_p[-1], run.alpha_p.min(), run.alpha_p.max(), run.V[0], run.V[-1]))
+print(f"shears: final |e_p| {run.error_p[-1]:.2e} m, alpha_p in "
+      f"[{run.alpha_p.min():.3f}, {run.alpha_p.max():.3f}], V {run.V[0]:.3g} -> {run.V[-1]:.3g}")
 assert 0.0 < run.alpha_p.min() and run.alpha_p.max() < 1.0

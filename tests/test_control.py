@@ -13,7 +13,7 @@ def test_erratum1_orientation_error_propagation(rng):
         w = rng.normal(size=3)
         h = 1e-6
 
-        def qe(t):
+        def qe(t, qd=qd, qa=qa, w=w):
             return R.quat_mul(qd, R.quat_conj(R.quat_mul(R.quat_from_rotvec(t * w), qa)))
 
         fd = (qe(h) - qe(-h)) / (2 * h)

@@ -83,7 +83,7 @@ def test_k_zero_does_not_return_to_half_and_larger_k_stays_closer(m):
         assert abs(d["0.0"]["alpha_p_final"] - 0.5) > 0.2
         assert abs(d["0.25"]["alpha_p_final"] - 0.5) < 1e-3
         excursion = [0.5 - d[k]["alpha_p_min"] for k in ("0.0", "0.1", "0.25", "1.0", "5.0")]
-        assert all(a >= b for a, b in zip(excursion, excursion[1:]))
+        assert all(a >= b for a, b in zip(excursion, excursion[1:], strict=False))
         assert excursion[0] > excursion[-1] + 0.1
 
 

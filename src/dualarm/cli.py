@@ -13,6 +13,10 @@ from typing import Annotated, Any
 
 import click
 import typer
+from rich.console import Console
+from rich.table import Table
+
+from dualarm.errors import DualArmError
 
 try:  # recent typer releases vendor click; older ones raise the click package's errors
     from typer._click import exceptions as _vendored  # type: ignore[import-not-found]
@@ -22,10 +26,6 @@ except ImportError:  # pragma: no cover
     _USAGE = (click.UsageError,)
 _EXIT: tuple[type[BaseException], ...] = (typer.Exit, click.exceptions.Exit)
 _ABORT: tuple[type[BaseException], ...] = (typer.Abort, click.exceptions.Abort)
-from rich.console import Console
-from rich.table import Table
-
-from dualarm.errors import DualArmError
 
 app = typer.Typer(
     add_completion=False,

@@ -12,7 +12,7 @@ from typing import IO, Any
 import numpy as np
 
 
-def atomic_write(path: str | Path, write: Callable[[IO[bytes]], None]) -> Path:
+def atomic_write(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path:
     """Write through ``write(file)`` into a temporary file beside ``path``, then rename."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)

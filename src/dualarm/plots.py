@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import io
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import IO
 
 import matplotlib
 
@@ -46,7 +47,7 @@ def figure(
     ncol = 2 if len(items) > 2 else len(items)
     nrow = int(np.ceil(len(items) / ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 2.9 * nrow), squeeze=False)
-    for ax, (key, label, log) in zip(axes.flat, items):
+    for ax, (key, label, log) in zip(axes.flat, items, strict=False):
         for name, tr in runs.items():
             if extra and key in extra:
                 y = extra[key][1].get(name)
@@ -71,13 +72,16 @@ def figure(
     return fig
 
 
+def _writer(data: bytes) -> Callable[[IO[bytes]], object]:
+    return lambda f: f.write(data)
+
+
 def save(fig: plt.Figure, stem: str | Path, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
     """Save ``fig`` atomically as ``stem.png`` / ``stem.svg`` and close it."""
     out = []
     for fmt in formats:
         buf = io.BytesIO()
         fig.savefig(buf, format=fmt, dpi=120)
-        data = buf.getvalue()
-        out.append(atomic_write(Path(f"{stem}.{fmt}"), lambda f, d=data: f.write(d)))
+        out.append(atomic_write(Path(f"{stem}.{fmt}"), _writer(buf.getvalue())))
     plt.close(fig)
     return out

@@ -1,5 +1,6 @@
-"""Task-space closed loops of the paper: two points or two rigid frames, an absolute
-feedback, a relative task and one cooperation law per channel.
+"""Task-space closed loops of the paper: two points or two frames under one law per channel.
+
+Each loop has an absolute feedback, a relative task and one cooperation law per channel.
 
 The closed loop (world frame) at each instant:
 
@@ -66,20 +67,21 @@ class TaskSpaceProblem:
         law_p, law_w: cooperation laws of the translation and rotation channels.
         relative: the relative task ``f(t, PairState) -> v_rd``.
         duration: horizon ``T`` (s).
+
     """
 
     plant: Literal["points", "frames"]
-    p1: Array
-    p2: Array
-    p_d: Array
+    p1: Any
+    p2: Any
+    p_d: Any
     law_p: CooperationLaw = field(default_factory=symmetric)
     law_w: CooperationLaw = field(default_factory=symmetric)
     relative: RelativeTask = field(default_factory=RelativeFeedback)
-    kp: Array | float = 1.0
-    kw: Array | float = 1.0
-    q1: Array | None = None
-    q2: Array | None = None
-    q_d: Array | None = None
+    kp: Any = 1.0
+    kw: Any = 1.0
+    q1: Any = None
+    q2: Any = None
+    q_d: Any = None
     duration: float = 10.0
 
     def __post_init__(self) -> None:
@@ -215,7 +217,7 @@ def _unpack(pb: TaskSpaceProblem, x: Array) -> tuple[Array, Array, Any, Any, flo
 
 def initial_state(pb: TaskSpaceProblem) -> Array:
     """The closed-loop state vector ``[p1, p2, (q1, q2,) z_p, (z_w)]`` at ``t = 0``."""
-    parts = [pb.p1, pb.p2]
+    parts: list[Any] = [pb.p1, pb.p2]
     if pb.plant == "frames":
         parts += [np.asarray(pb.q1), np.asarray(pb.q2), [pb.law_p.initial_state()],
                   [pb.law_w.initial_state()]]

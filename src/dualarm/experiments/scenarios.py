@@ -7,6 +7,8 @@ sweeps ``T = 20 s``).
 
 from __future__ import annotations
 
+from typing import Any
+
 from dualarm.laws import CooperationLaw, constant, law1, law2, law3, law4, symmetric
 from dualarm.relative import RelativeFeedback
 from dualarm.sim import TaskSpaceProblem
@@ -55,7 +57,7 @@ def pose(name: str) -> TaskSpaceProblem:
                             q1=POSE_Q1, q2=POSE_Q2, q_d=POSE_QD, duration=10.0)
 
 
-def all_problems() -> dict[str, dict[str, TaskSpaceProblem] | dict[str, dict[str, TaskSpaceProblem]]]:
+def all_problems() -> dict[str, dict[str, Any]]:
     """Every experiment of the paper, keyed as in ``metrics.json``."""
     return {
         "one_d": {n: one_d(n) for n in ("symmetric", "asymmetric", "barrier")},
