@@ -289,3 +289,17 @@ def test_yumi_specifics() -> None:
     assert d.joint_names[0] == tuple(f"yumi_joint_{i}_l" for i in (1, 2, 7, 3, 4, 5, 6))
     np.testing.assert_allclose(d.v_max[:4], np.pi)
     np.testing.assert_allclose(d.v_max[4:7], np.deg2rad(400.0))
+
+
+def test_velocity_actuators_track_commands(dm: rm.DualArmModel) -> None:
+    """The dynamic loop's actuators: a constant commanded joint velocity is followed."""
+    m = dm.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = dm.qpos_home
+    assert dm.actuator_ids is not None
+    v = 0.2 * dm.v_max * np.where(np.arange(dm.n_joints) % 2 == 0, 1.0, -1.0)
+    d.ctrl[dm.actuator_ids] = v
+    for _ in range(int(0.3 / m.opt.timestep)):
+        mujoco.mj_step(m, d)
+    assert np.all(np.isfinite(d.qpos))
+    np.testing.assert_allclose(d.qvel[dm.dof_idx], v, atol=0.05)

@@ -30,7 +30,7 @@
       <joint damping="0.5" armature="0.1" limited="true"/>
       <geom type="capsule" contype="0" conaffinity="0" density="800" material="white" group="1"/>
       <site group="3" rgba="1 0.3 0.3 1" size="0.008"/>
-      <velocity kv="40" ctrlrange="-2.175 2.175" forcerange="-87 87"/>
+      <velocity kv="200" ctrlrange="-2.175 2.175" forcerange="-87 87"/>
       <default class="j1"><joint axis="0 0 1" range="-2.8973 2.8973"/></default>
       <default class="j2"><joint axis="0 0 1" range="-1.7628 1.7628"/></default>
       <default class="j3"><joint axis="0 0 1" range="-2.8973 2.8973"/></default>
@@ -39,7 +39,7 @@
       <default class="j6"><joint axis="0 0 1" range="-0.0175 3.7525"/></default>
       <default class="j7"><joint axis="0 0 1" range="-2.8973 2.8973"/></default>
       <default class="wrist">
-        <velocity kv="10" ctrlrange="-2.61 2.61" forcerange="-12 12"/>
+        <velocity kv="50" ctrlrange="-2.61 2.61" forcerange="-12 12"/>
       </default>
     </default>
   </default>

@@ -555,7 +555,7 @@ def load_panda_pair() -> DualArmModel:
         frame = root.add_frame(pos=[0.0, y, 0.0])
         frame.attach_body(child.body("panda_link0"), f"{side}_", "")
     joints = {side: [f"{side}_panda_joint{i}" for i in range(1, 8)] for side in ("left", "right")}
-    kv = (40.0,) * 4 + (10.0,) * 3
+    kv = (200.0,) * 4 + (50.0,) * 3
     _add_velocity_actuators(parent, joints["left"] + joints["right"], PANDA_V_MAX * 2, kv * 2)
     _no_contacts(parent)
     parent.add_key(name="home", qpos=list(PANDA_HOME_LEFT + PANDA_HOME_RIGHT))
@@ -616,7 +616,7 @@ def load_yumi() -> DualArmModel:
         spec.body(f"{side}_hand").add_site(name=f"{side}_tcp", pos=[0.0, 0.0, YUMI_TCP],
                                            size=[0.008, 0, 0])
     joints = {s: [f"yumi_joint_{i}_{s}" for i in YUMI_CHAIN] for s in ("l", "r")}
-    _add_velocity_actuators(spec, joints["l"] + joints["r"], YUMI_V_MAX * 2, (10.0,) * 14)
+    _add_velocity_actuators(spec, joints["l"] + joints["r"], YUMI_V_MAX * 2, (100.0,) * 14)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.visual.quality.shadowsize = 0
     spec.visual.quality.offsamples = 0
