@@ -73,6 +73,7 @@ def absolute_command(
         alpha: the channel's cooperation parameter.
         v_rd: the channel's desired relative velocity (needed if ``compensate``).
         compensate: add the paper's ``trivial`` cancellation term.
+
     """
     e = np.asarray(error, dtype=np.float64)
     k = np.asarray(gain, dtype=np.float64)

@@ -76,6 +76,7 @@ class CooperationLaw:
         k: damping ``k >= 0``; ``k = 0`` drops the guarantee ``alpha -> 1/2``.
         use_abs: ``True`` for the translation laws (``d = k + |c|``), ``False`` for the
             rotation laws (``d = k``).
+
     """
 
     kind: LawKind = "symmetric"

@@ -44,6 +44,7 @@ class RelativeFeedback:
         kr: positive gain (1/s), scalar or one per component.
         offset: desired ``p2 - p1`` expressed in frame 1 (frames) or world (points), m.
         q_rd: desired relative orientation ``Q1^-1 (x) Q2`` (frames only).
+
     """
 
     kr: float | tuple[float, ...] = 1.0

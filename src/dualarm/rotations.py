@@ -102,7 +102,7 @@ def quat_to_rotvec(q: ArrayLike) -> Array:
     n = np.linalg.norm(e, axis=-1)
     small = n < _SMALL
     ns = np.where(small, 1.0, n)
-    ws = np.where(small, np.where(w == 0.0, 1.0, w), w)
+    ws = np.where(w == 0.0, 1.0, w)
     # 2 atan2(n, w) / n, with 2/w (1 - n^2/(3 w^2)) near n = 0
     k = np.where(small, 2.0 / ws * (1.0 - n * n / (3.0 * ws * ws)), 2.0 * np.arctan2(n, w) / ns)
     return k[..., None] * e
