@@ -34,7 +34,7 @@ app = typer.Typer(
     rich_markup_mode=None,
     help="Cooperative dual-arm control with online-adapted cooperation (asymmetric ECTS).",
 )
-console = Console()
+console = Console(width=None if sys.stdout.isatty() else 110)
 
 OutOption = Annotated[Path, typer.Option("--out", "-o", help="output directory")]
 
@@ -54,14 +54,14 @@ def paper(
     no_figures: Annotated[bool, typer.Option("--no-figures", help="metrics only")] = False,
 ) -> None:
     """Regenerate the paper's five figures, its metrics table and metrics.json."""
-    from dualarm.experiments.paper import run_paper, table_rows
+    from dualarm.experiments.paper import TABLE_HEADER, run_paper, table_rows
 
     t0 = time.perf_counter()
     metrics = run_paper(out, figures=not no_figures)
-    _table("Absolute-task metrics (settling at 2 % of the initial error)",
-           ["experiment", "law", "settling (s)", "IAE", "final error", "alpha range"],
+    _table("Absolute-task metrics (settling at 2 % of the initial error)", TABLE_HEADER,
            table_rows(metrics))
-    console.print(f"wrote {out}/metrics.json and figures in {time.perf_counter() - t0:.2f} s")
+    what = "metrics.json and table.md" if no_figures else "metrics.json, table.md, 5 figures"
+    console.print(f"wrote {what} to {out} in {time.perf_counter() - t0:.2f} s")
 
 
 @app.command()

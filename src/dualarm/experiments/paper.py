@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from dualarm.experiments import scenarios as S
-from dualarm.io import write_json
+from dualarm.io import write_json, write_text
 from dualarm.sim import Trajectory, simulate_rk4
 
 DT = 5e-4
@@ -134,13 +134,24 @@ def table_rows(metrics: dict[str, Any]) -> list[list[str]]:
     return rows
 
 
+TABLE_HEADER = ["experiment", "law", "settling (s)", "IAE", "final error", "alpha range"]
+
+
+def markdown_table(metrics: dict[str, Any]) -> str:
+    """The metrics table as GitHub markdown."""
+    lines = ["| " + " | ".join(TABLE_HEADER) + " |", "|" + "---|" * len(TABLE_HEADER)]
+    lines += ["| " + " | ".join(r) + " |" for r in table_rows(metrics)]
+    return "\n".join(lines) + "\n"
+
+
 def run_paper(out: str | Path, figures: bool = True) -> dict[str, Any]:
-    """Run everything, write ``metrics.json`` (and figures) under ``out``; return metrics."""
+    """Run everything; write ``metrics.json``, ``table.md`` (and figures); return metrics."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     runs = run_all()
     metrics = metrics_of(runs)
     write_json(out / "metrics.json", metrics)
+    write_text(out / "table.md", markdown_table(metrics))
     if figures:
         make_figures(runs, out)
     return metrics
