@@ -21,10 +21,12 @@ from dualarm.robot.model import (
     load_panda_pair,
     load_yumi,
 )
+from dualarm.robot.render import FrameRenderer, gl_backend, render_video
 
 __all__ = [
     "CooperativeState",
     "DualArmModel",
+    "FrameRenderer",
     "KinState",
     "Kinematics",
     "absolute_jacobian",
@@ -34,10 +36,12 @@ __all__ = [
     "extended_absolute_jacobian",
     "from_file",
     "from_mjmodel",
+    "gl_backend",
     "load_default",
     "load_model",
     "load_panda_pair",
     "load_yumi",
     "relative_jacobian",
+    "render_video",
     "twist_matrices_fast",
 ]
