@@ -89,3 +89,22 @@ def test_fixed_laws():
 def test_bad_law_parameters(kwargs, match):
     with pytest.raises(DualArmError, match=match):
         L.CooperationLaw(**kwargs)
+
+
+@pytest.mark.parametrize("law", [L.symmetric(), L.constant(1.0), L.compensated(0.3), L.law1(),
+                                 L.law2(), L.law3(), L.law4(), L.law2(gamma=1e4, k=0.0),
+                                 L.law1(k=0.0)])
+def test_scalar_fast_path_matches_the_vectorised_step(law):
+    rng = np.random.default_rng(7)
+    z = law.initial_state()
+    for _ in range(300):
+        c = float(rng.normal(scale=rng.choice([1e-3, 0.3, 5.0])))
+        dt = float(rng.choice([1e-3, 2e-3, 1e-2]))
+        ref = float(law.step(np.array([z, z]), np.array([c, c]), dt)[0])
+        got = law.step_scalar(z, c, dt)
+        assert got == pytest.approx(ref, rel=1e-12, abs=1e-12)
+        assert law.alpha_scalar(got) == pytest.approx(float(law.alpha(ref)), rel=1e-12,
+                                                      abs=1e-15)
+        assert law.lyapunov_scalar(got) == pytest.approx(float(law.lyapunov(ref)), rel=1e-9,
+                                                         abs=1e-14)
+        z = ref

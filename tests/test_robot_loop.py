@@ -19,10 +19,6 @@ from dualarm.robot.loop import (
     Controller,
     ControlTick,
     LoopState,
-    _law_scalar,
-    law_alpha,
-    law_lyapunov,
-    law_step,
     run_dynamic,
     run_kinematic,
     save_npz,
@@ -100,25 +96,6 @@ def test_kernel_matches_reference_functions(dm, seed):
     np.testing.assert_allclose(b[6:], disturbance(v_rd, v_ad, z_p, z_w), atol=1e-10)
     # compensated: v_a* = v_ad + (a - 1/2) v_rd = K e exactly
     np.testing.assert_allclose(b[6:], np.r_[e_p, q_e[1:]], atol=1e-10)
-
-
-@pytest.mark.parametrize("law", [laws.symmetric(), laws.constant(1.0), laws.compensated(0.3),
-                                 laws.law1(), laws.law2(), laws.law3(), laws.law4(),
-                                 laws.law2(gamma=1e4, k=0.0), laws.law1(k=0.0)])
-def test_scalar_law_matches_law_step(law):
-    rng = np.random.default_rng(7)
-    s = _law_scalar(law)
-    z = law.initial_state()
-    for _ in range(300):
-        c = float(rng.normal(scale=rng.choice([1e-3, 0.3, 5.0])))
-        dt = float(rng.choice([1e-3, 2e-3, 1e-2]))
-        ref = float(law.step(z, c, dt))
-        got = law_step(s, z, c, dt)
-        assert got == pytest.approx(ref, rel=1e-12, abs=1e-12)
-        assert law_alpha(s, got) == pytest.approx(float(law.alpha(ref)), rel=1e-12, abs=1e-15)
-        assert law_lyapunov(s, got) == pytest.approx(float(law.lyapunov(ref)), rel=1e-9,
-                                                      abs=1e-14)
-        z = ref
 
 
 # ------------------------------------------------------------------ (a) task-space equivalence

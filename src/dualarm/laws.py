@@ -39,6 +39,7 @@ from dualarm.rotations import Array
 
 LawKind = Literal["symmetric", "constant", "compensated", "asymmetric", "barrier"]
 LAW_KINDS: tuple[str, ...] = ("symmetric", "constant", "compensated", "asymmetric", "barrier")
+_LN2 = math.log(2.0)
 
 
 def _check_pos(name: str, value: float, allow_zero: bool = False) -> float:
@@ -167,9 +168,57 @@ class CooperationLaw:
             return np.zeros(np.broadcast(np.asarray(z), np.asarray(c)).shape)
         return -self.damping(c) * (self.alpha(z) - 0.5) ** 2
 
+    # -- scalar fast paths (pure ``math``, about a microsecond: used by the control tick) --
+    def alpha_scalar(self, z: float) -> float:
+        """:meth:`alpha` for one float."""
+        if self.kind != "barrier":
+            return z
+        if z >= 0.0:
+            return 1.0 / (1.0 + math.exp(-z))
+        e = math.exp(z)
+        return e / (1.0 + e)
+
+    def lyapunov_scalar(self, z: float) -> float:
+        """:meth:`lyapunov` for one float."""
+        if self.kind == "asymmetric":
+            return 0.5 * (z - 0.5) ** 2 / self.gamma
+        if self.kind == "barrier":
+            az = abs(z)  # 1/2 (softplus(z) + softplus(-z)) - log 2, overflow-free
+            return (0.5 * (az + 2.0 * math.log1p(math.exp(-az))) - _LN2) / self.gamma
+        return 0.0
+
+    def step_scalar(self, z: float, c: float, dt: float) -> float:
+        """:meth:`step` for floats: the same zero-order-hold formulas in pure ``math``."""
+        kind = self.kind
+        if kind != "asymmetric" and kind != "barrier":
+            return z
+        d = self.k + abs(c) if self.use_abs else self.k
+        g = self.gamma
+        if kind == "asymmetric":
+            gd = g * d * dt
+            gain = -math.expm1(-gd) / d if gd > 1e-12 else g * dt
+            return 0.5 + (z - 0.5) * math.exp(-gd) + c * gain
+        h = g * dt
+        lo = z + h * (c - 0.5 * d)
+        hi = z + h * (c + 0.5 * d)
+        y = min(max(z + h * (c - (self.alpha_scalar(z) - 0.5) * d), lo), hi)
+        for _ in range(60):
+            a = self.alpha_scalar(y)
+            gy = y - z - h * (c - (a - 0.5) * d)
+            y_new = min(max(y - gy / (1.0 + h * d * a * (1.0 - a)), lo), hi)
+            if abs(y_new - y) <= 1e-13 * (1.0 + abs(y)):
+                return y_new
+            y = y_new
+        return y
+
     # -- discrete time ----------------------------------------------------------------
     def step(self, z: ArrayLike, c: ArrayLike, dt: float) -> Array:
-        """Advance ``z`` by ``dt`` seconds holding ``c`` constant (zero-order hold)."""
+        """Advance ``z`` by ``dt`` seconds holding ``c`` constant (zero-order hold).
+
+        Scalars take :meth:`step_scalar`; arrays the vectorised form of the same formulas.
+        """
+        if np.ndim(z) == 0 and np.ndim(c) == 0:
+            return np.asarray(self.step_scalar(float(z), float(c), float(dt)))  # type: ignore[arg-type]
         z = np.asarray(z, dtype=np.float64)
         c = np.asarray(c, dtype=np.float64)
         if not self.adaptive:

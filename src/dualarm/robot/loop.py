@@ -59,7 +59,6 @@ from dualarm.robot.ik import (
 from dualarm.rotations import Array
 
 _SMALL = 1e-4  # rad; below it, series replace closed forms (as in robot.kinematics)
-_LN2 = math.log(2.0)
 
 
 # ----------------------------------------------------------------------------- config/state
@@ -157,65 +156,6 @@ class TickInfo(NamedTuple):
     c_w: float
     status: int
     n_at_bound: int
-
-
-# ----------------------------------------------------------------------------- scalar laws
-class _LawScalar(NamedTuple):
-    kind: str
-    gamma: float
-    k: float
-    use_abs: bool
-
-
-def _law_scalar(law: CooperationLaw) -> _LawScalar:
-    return _LawScalar(law.kind, float(law.gamma), float(law.k), bool(law.use_abs))
-
-
-def _sigmoid(z: float) -> float:
-    if z >= 0.0:
-        return 1.0 / (1.0 + math.exp(-z))
-    e = math.exp(z)
-    return e / (1.0 + e)
-
-
-def law_alpha(law: _LawScalar, z: float) -> float:
-    """Scalar :meth:`CooperationLaw.alpha`."""
-    return _sigmoid(z) if law.kind == "barrier" else z
-
-
-def law_lyapunov(law: _LawScalar, z: float) -> float:
-    """Scalar :meth:`CooperationLaw.lyapunov` (already divided by gamma)."""
-    if law.kind == "asymmetric":
-        return 0.5 * (z - 0.5) ** 2 / law.gamma
-    if law.kind == "barrier":
-        az = abs(z)  # 1/2 (softplus(z) + softplus(-z)) - log 2
-        return (0.5 * (az + 2.0 * math.log1p(math.exp(-az))) - _LN2) / law.gamma
-    return 0.0
-
-
-def law_step(law: _LawScalar, z: float, c: float, dt: float) -> float:
-    """Scalar :meth:`CooperationLaw.step` (same zero-order-hold formulas, pure ``math``)."""
-    kind = law.kind
-    if kind != "asymmetric" and kind != "barrier":
-        return z
-    d = law.k + abs(c) if law.use_abs else law.k
-    g = law.gamma
-    if kind == "asymmetric":
-        gd = g * d * dt
-        gain = -math.expm1(-gd) / d if gd > 1e-12 else g * dt
-        return 0.5 + (z - 0.5) * math.exp(-gd) + c * gain
-    h = g * dt
-    lo = z + h * (c - 0.5 * d)
-    hi = z + h * (c + 0.5 * d)
-    y = min(max(z + h * (c - (_sigmoid(z) - 0.5) * d), lo), hi)
-    for _ in range(60):
-        a = _sigmoid(y)
-        gy = y - z - h * (c - (a - 0.5) * d)
-        y_new = min(max(y - gy / (1.0 + h * d * a * (1.0 - a)), lo), hi)
-        if abs(y_new - y) <= 1e-13 * (1.0 + abs(y)):
-            return y_new
-        y = y_new
-    return y
 
 
 # ----------------------------------------------------------------------------- kernel
@@ -462,8 +402,8 @@ class ControlTick:
         self._vrd = np.zeros(6)
         cfg = controller.ik
         self._hard = cfg.hard_relative
-        self._lp = _law_scalar(controller.law_p)
-        self._lw = _law_scalar(controller.law_w)
+        self._lp = controller.law_p
+        self._lw = controller.law_w
         rel = controller.relative
         self._feedback = isinstance(rel, RelativeFeedback)
         prm = np.zeros(_P_LEN)
@@ -529,8 +469,8 @@ class ControlTick:
         q = state.q
         self._kinematics(q)
         prm = self._prm
-        a_p = law_alpha(self._lp, state.z_p)
-        a_w = law_alpha(self._lw, state.z_w)
+        a_p = self._lp.alpha_scalar(state.z_p)
+        a_w = self._lw.alpha_scalar(state.z_w)
         prm[36] = a_p
         prm[37] = a_w
         if not self._feedback:
@@ -581,10 +521,10 @@ class ControlTick:
         eta = float(info[6])
         ep = math.sqrt(info[0] ** 2 + info[1] ** 2 + info[2] ** 2)
         en = math.sqrt(info[3] ** 2 + info[4] ** 2 + info[5] ** 2)
-        v = (0.5 * ep * ep + 2.0 * (1.0 - eta) + law_lyapunov(lp, state.z_p)
-             + law_lyapunov(lw, state.z_w))
+        v = (0.5 * ep * ep + 2.0 * (1.0 - eta) + lp.lyapunov_scalar(state.z_p)
+             + lw.lyapunov_scalar(state.z_w))
         return TickInfo(
-            qdot, law_step(lp, state.z_p, c_p, dt), law_step(lw, state.z_w, c_w, dt),
+            qdot, lp.step_scalar(state.z_p, c_p, dt), lw.step_scalar(state.z_w, c_w, dt),
             a_p, a_w, ep, en, 2.0 * math.atan2(en, eta), float(info[9]), float(info[10]), v,
             c_p, c_w, status, nb,
         )
