@@ -12,6 +12,7 @@ import matplotlib
 matplotlib.use("Agg")
 matplotlib.rcParams["svg.fonttype"] = "none"  # text stays text: smaller, faster SVG
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib import ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 from dualarm.io import atomic_write  # noqa: E402
@@ -22,17 +23,19 @@ Panel = tuple[str, str, bool]
 
 MAX_POINTS = 800  # per plotted line; the runs are sampled every millisecond
 
+# Plain-text labels (Unicode): mathtext parsing costs about a third of the render time.
 PANELS_POINTS: tuple[Panel, ...] = (
-    ("error_p", r"$\|\tilde{p}_a\|$ (m)", False),
-    ("alpha_p", r"$\alpha_p$ (-)", False),
+    ("error_p", "‖p_d − p_a‖ (m)", False),
+    ("error_p", "‖p_d − p_a‖ (m, log scale)", True),
+    ("alpha_p", "α_p (-)", False),
 )
 PANELS_POSE: tuple[Panel, ...] = (
-    ("error_p", r"$\|\tilde{p}_a\|$ (m)", False),
-    ("error_w", r"$\|\tilde{\epsilon}_a\|$ (-)", False),
-    ("angle", r"$\tilde{\vartheta}_a$ (rad)", False),
-    ("alpha_p", r"$\alpha_p$ (-)", False),
-    ("alpha_w", r"$\alpha_\omega$ (-)", False),
-    ("V", r"$V$ (-)", True),
+    ("error_p", "‖p_d − p_a‖ (m)", False),
+    ("error_w", "‖ε_e‖ of Q_d Q_a⁻¹ (-)", False),
+    ("angle", "orientation error angle (rad)", False),
+    ("alpha_p", "α_p (-)", False),
+    ("alpha_w", "α_ω (-)", False),
+    ("V", "Lyapunov function V (log scale)", True),
 )
 
 
@@ -44,9 +47,10 @@ def figure(
 ) -> plt.Figure:
     """One subplot per panel (time on x, s), one line per run, a shared legend."""
     items = list(panels) + [(k, v[0], False) for k, v in (extra or {}).items()]
-    ncol = 2 if len(items) > 2 else len(items)
+    ncol = min(3, len(items))
     nrow = int(np.ceil(len(items) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 2.9 * nrow), squeeze=False)
+    width, height = 4.6 * ncol, 2.7 * nrow + 0.7
+    fig, axes = plt.subplots(nrow, ncol, figsize=(width, height), squeeze=False)
     for ax, (key, label, log) in zip(axes.flat, items, strict=False):
         for name, tr in runs.items():
             if extra and key in extra:
@@ -59,6 +63,8 @@ def figure(
             ax.plot(tr.t[::step], np.asarray(y)[::step], label=name, lw=1.4)
         if log:
             ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(ticker.LogFormatter())  # plain "1e-05" labels
+            ax.yaxis.set_minor_formatter(ticker.NullFormatter())
         ax.set_xlabel("time (s)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -67,8 +73,8 @@ def figure(
     axes.flat[0].legend(fontsize=8)
     fig.suptitle(title)
     # fixed margins: tight_layout costs about as much as drawing the figure
-    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.3 / nrow + 0.02, top=1 - 0.35 / nrow,
-                        wspace=0.28, hspace=0.55)
+    fig.subplots_adjust(left=0.75 / width, right=1 - 0.15 / width, bottom=0.55 / height,
+                        top=1 - 0.55 / height, wspace=0.33, hspace=0.5)
     return fig
 
 

@@ -66,9 +66,8 @@ def _figure_jobs(runs: dict[str, Any]) -> list[tuple[str, str, Any, Any]]:
         jobs.append((f"fig_damping_{law}", f"Damping k of {title}, 1-D case", labelled, None))
     comps = {n: planar_components(tr) for n, tr in runs["planar"].items()}
     extra = {
-        "along": (r"$\tilde{p}_a$ along $p_2 - p_1$ (m)", {n: c[0] for n, c in comps.items()}),
-        "across": (r"$\tilde{p}_a$ across $p_2 - p_1$ (m)",
-                   {n: c[1] for n, c in comps.items()}),
+        "along": ("p_d − p_a along p_2 − p_1 (m)", {n: c[0] for n, c in comps.items()}),
+        "across": ("p_d − p_a across p_2 − p_1 (m)", {n: c[1] for n, c in comps.items()}),
     }
     jobs.append(("fig_planar", "Planar point pair (p_d = [-0.1, 0.1])", runs["planar"], extra))
     jobs.append(("fig_pose", "Dual-arm pose (two rigid frames)", runs["pose"], None))
