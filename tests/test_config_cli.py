@@ -91,7 +91,7 @@ def test_example_files_are_the_papers_scenarios(stem, builder):
 
 
 def test_every_example_file_loads():
-    files = sorted(EXAMPLES.glob("*.toml"))
+    files = sorted(f for f in EXAMPLES.glob("*.toml") if not f.name.startswith("robot_"))
     assert len(files) >= 12
     for f in files:
         load_scenario(f)

@@ -12,8 +12,8 @@ import matplotlib
 matplotlib.use("Agg")
 matplotlib.rcParams["svg.fonttype"] = "none"  # text stays text: smaller, faster SVG
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib import ticker  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import ticker  # noqa: E402
 
 from dualarm.io import atomic_write  # noqa: E402
 from dualarm.sim import Trajectory  # noqa: E402
