@@ -87,6 +87,67 @@ def simulate(
     console.print(f"wrote {out}/trajectory.npz, metrics.json, figure.png")
 
 
+@app.command()
+def robot(
+    config: Annotated[
+        Path | None, typer.Argument(help="experiment TOML (default: the built-in demo)")
+    ] = None,
+    out: OutOption = Path("out/robot"),
+    model: Annotated[
+        str | None, typer.Option("--model", help="model: default, panda_pair or yumi")
+    ] = None,
+    video: Annotated[
+        Path | None, typer.Option("--video", help="render one variant to this MP4 file")
+    ] = None,
+    video_variant: Annotated[
+        str, typer.Option("--video-variant", help="variant shown in the video")
+    ] = "asymmetric",
+    dynamic: Annotated[
+        bool, typer.Option("--dynamic", help="MuJoCo dynamics (velocity servos)")
+    ] = False,
+    fresh: Annotated[bool, typer.Option("--fresh", help="re-run up-to-date variants")] = False,
+    no_figure: Annotated[bool, typer.Option("--no-figure", help="metrics only")] = False,
+) -> None:
+    """Two hands mate two parts while the pair moves to a goal: four cooperation laws."""
+    from dualarm.errors import InvalidInputError
+    from dualarm.experiments import robot as rx
+
+    t0 = time.perf_counter()
+    if config is None:
+        cfg = rx.builtin_experiment(model or "default")
+    else:
+        cfg = rx.load_experiment(config)
+        if model is not None:
+            cfg = rx.parse_experiment({**cfg.model_dump(), "model": {"name": model}})
+    if dynamic:
+        cfg = rx.parse_experiment({**cfg.model_dump(), "mode": "dynamic",
+                                   "rate_hz": min(cfg.rate_hz, 250.0)})
+    if video is not None:
+        if video_variant not in cfg.variants:
+            raise InvalidInputError(f"--video-variant {video_variant!r} is not run; choose "
+                                    f"one of {', '.join(cfg.variants)}")
+        if video.suffix.lower() != ".mp4":
+            raise InvalidInputError(f"--video must name an .mp4 file, got {str(video)!r}")
+    res = rx.run_experiment(cfg, out, fresh=fresh, figure=not no_figure,
+                            progress=lambda line: console.print(f"  {line}"))
+    m = res.metrics
+    _table(f"{cfg.name}: model {m['model']}, {cfg.mode}, {cfg.duration:g} s at "
+           f"{cfg.rate_hz:g} Hz", rx.TABLE_HEADER, rx.table_rows(m))
+    console.print(rx.TABLE_UNITS)
+    for ch, changes in m["comparison"].items():
+        parts = [f"{v} {100 * c:+.1f} %" for v, c in changes.items() if v != "symmetric"]
+        console.print(f"{ch.replace('_', ' ')} vs symmetric: {', '.join(parts)}")
+    console.print(f"wrote {out}/metrics.json, {len(cfg.variants)} npz"
+                  f"{'' if no_figure else ', robot.png/svg'} in {res.timings['total']:.2f} s "
+                  f"(ran {len(res.ran)}, resumed {len(res.skipped)})")
+    if video is not None:
+        t1 = time.perf_counter()
+        n = rx.render_run_video(res.setup, res.records[video_variant], video)
+        console.print(f"wrote {video} ({n} frames, {video_variant}) in "
+                      f"{time.perf_counter() - t1:.2f} s")
+    console.print(f"total {time.perf_counter() - t0:.2f} s")
+
+
 def _finite(x: Any) -> Any:
     if isinstance(x, dict):
         return {k: _finite(v) for k, v in x.items()}

@@ -49,6 +49,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from dualarm import laws
@@ -76,13 +77,13 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+VariantName = Literal["symmetric", "constant", "asymmetric", "barrier"]
 #: The four cooperation variants, in display order.
-VARIANTS: tuple[str, ...] = ("symmetric", "constant", "asymmetric", "barrier")
+VARIANTS: tuple[VariantName, ...] = ("symmetric", "constant", "asymmetric", "barrier")
 #: Bump when the meaning of a stored run changes (part of every config hash).
 _HASH_VERSION = "robot-experiment-1"
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 Vector = list[float]
-VariantName = Literal["symmetric", "constant", "asymmetric", "barrier"]
 
 
 # ----------------------------------------------------------------------------- configuration
@@ -763,10 +764,13 @@ def _fmt(x: float | None, digits: int = 3) -> str:
 
 
 TABLE_HEADER = [
-    "variant", "IAE p (m s)", "t_s p (s)", "IAE θ (rad s)", "t_s θ (s)", "final p (m)",
-    "rel p (m)", "rel θ (rad)", "α_p range", "α_w range", "bound ticks", "closest (rad)",
-    "V mono", "fallbacks",
+    "law", "IAE p", "ts p", "IAE θ", "ts θ", "rel p", "rel θ", "α_p", "α_w", "bound",
+    "margin", "V↓", "fb",
 ]
+#: Units of :data:`TABLE_HEADER` (for a caption).
+TABLE_UNITS = ("IAE p in m s, IAE θ in rad s, settling ts in s (2 %), final relative errors "
+               "rel p in m and rel θ in rad, bound: ticks with an active QP bound, margin: "
+               "closest approach to a joint limit (rad), V↓: V non-increasing, fb: QP fallbacks")
 
 
 def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
@@ -776,34 +780,51 @@ def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
         a = m["alpha"]
         lim = m["limits"]
         rows.append([
-            v, _fmt(m["position"]["iae"], 4), _fmt(m["position"]["settling_time"]),
-            _fmt(m["orientation"]["iae"], 4), _fmt(m["orientation"]["settling_time"]),
-            _fmt(m["position"]["final_error"], 2),
+            v, _fmt(m["position"]["iae"]), _fmt(m["position"]["settling_time"]),
+            _fmt(m["orientation"]["iae"]), _fmt(m["orientation"]["settling_time"]),
             _fmt(m["relative"]["position_final"], 2), _fmt(m["relative"]["rotation_final"], 2),
-            f"[{a['alpha_p_min']:.2f}, {a['alpha_p_max']:.2f}]",
-            f"[{a['alpha_w_min']:.2f}, {a['alpha_w_max']:.2f}]",
-            f"{100 * lim['active_fraction']:.1f} %", _fmt(lim["closest_rad"], 3),
-            "yes" if m["lyapunov"]["monotone"] else f"+{m['lyapunov']['max_increase']:.1e}",
+            f"{a['alpha_p_min']:.2f}-{a['alpha_p_max']:.2f}",
+            f"{a['alpha_w_min']:.2f}-{a['alpha_w_max']:.2f}",
+            f"{100 * lim['active_fraction']:.0f}%", _fmt(lim["closest_rad"], 2),
+            "yes" if m["lyapunov"]["monotone"] else f"+{m['lyapunov']['max_increase']:.0e}",
             str(m["fallbacks"]),
         ])
     return rows
 
 
 # ----------------------------------------------------------------------------- video
-def video_frames(setup: Setup, rec: Record, indices: Sequence[int]) -> Array:
+def video_indices(rec: Record, fps: float = 30.0) -> NDArray[np.intp]:
+    """Ticks shown in a video at ``fps``: frame ``i`` is tick ``round(i rate / fps)``.
+
+    Index ``len(rec.t)`` stands for the final configuration ``rec.q_final`` (at ``t = T``),
+    so a run of ``T`` s gives ``floor(T fps) + 1`` frames, both ends included.
+    """
+    if not (math.isfinite(fps) and fps > 0):
+        raise InvalidInputError(f"fps must be > 0, got {fps!r}")
+    n = len(rec.t)
+    count = int(math.floor(n * fps / rec.rate_hz + 1e-9)) + 1
+    return np.minimum(np.rint(np.arange(count) * rec.rate_hz / fps), n).astype(np.intp)
+
+
+def _video_q(rec: Record) -> Array:
+    return np.vstack([rec.q, rec.q_final[None, :]])
+
+
+def video_frames(setup: Setup, rec: Record, indices: Sequence[int] | NDArray[np.intp]) -> Array:
     """Frames drawn in the video, ``(T, 4, 7)`` rows ``[p (m), Q (w, x, y, z)]``.
 
-    Per video frame: the CTS absolute frame, the absolute goal ``(p_d, Q_d)``, the relative
-    frame (tool 2, whose pose relative to tool 1 the mating task controls) and the mating
-    target ``(p1 + R1 o, Q1 Q_rd)``.
+    Per video frame (``indices`` as in :func:`video_indices`): the CTS absolute frame, the
+    absolute goal ``(p_d, Q_d)``, the relative frame (tool 2, whose pose relative to tool 1
+    the mating task controls) and the mating target ``(p1 + R1 o, Q1 Q_rd)``.
     """
     kin = Kinematics(setup.dm)
+    qs = _video_q(rec)
     off = np.asarray(setup.relative.offset or (0.0, 0.0, 0.0))
     q_rd = np.asarray(setup.relative.q_rd)
     goal = np.concatenate([setup.p_d, setup.q_d])
     out = np.empty((len(indices), 4, 7))
     for i, k in enumerate(indices):
-        ks = kin.update(rec.q[k])
+        ks = kin.update(qs[k])
         p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
         out[i, 0] = np.concatenate([p_a, q_a])
         out[i, 1] = goal
@@ -816,10 +837,10 @@ def render_run_video(
     setup: Setup, rec: Record, path: str | Path, fps: float = 30.0, width: int = 640,
     height: int = 480,
 ) -> int:
-    """Render ``rec`` to an MP4 at ``fps`` with the frames of :func:`video_frames`.
+    """Render ``rec`` to an MP4 at ``fps`` (real time) with the frames of :func:`video_frames`.
 
-    The run is sampled every ``1/fps`` s (frame ``i`` shows tick ``round(i rate / fps)``),
-    plus its final configuration. Returns the number of video frames.
+    Returns:
+        The number of video frames, ``len(video_indices(rec, fps))``.
 
     Raises:
         RenderError: no offscreen OpenGL backend (see :mod:`dualarm.robot.render`).
@@ -827,28 +848,16 @@ def render_run_video(
     """
     from dualarm.robot.render import render_video
 
-    if not (math.isfinite(fps) and fps > 0):
-        raise InvalidInputError(f"fps must be > 0, got {fps!r}")
-    n = len(rec.t)
-    step = rec.rate_hz / fps
-    idx = sorted({min(n - 1, int(round(i * step))) for i in range(int(n / step) + 1)})
-    qs = rec.q[idx]
-    frames = video_frames(setup, rec, idx)
+    idx = video_indices(rec, fps)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    return render_video(setup.dm, qs, path, fps=fps, width=width, height=height,
-                        frames_to_draw=frames, axis_length=0.08)
-
-
-def expected_video_frames(rec: Record, fps: float = 30.0) -> int:
-    """Number of frames :func:`render_run_video` writes for ``rec``."""
-    n = len(rec.t)
-    step = rec.rate_hz / fps
-    return len({min(n - 1, int(round(i * step))) for i in range(int(n / step) + 1)})
+    return render_video(setup.dm, _video_q(rec)[idx], path, fps=fps, width=width,
+                        height=height, frames_to_draw=video_frames(setup, rec, idx),
+                        axis_length=0.08)
 
 
 __all__ = [
     "VARIANTS", "ExperimentResult", "RobotExperiment", "Setup",
     "build", "builtin_experiment", "config_hash", "far_goal_experiment", "load_experiment",
     "load_run", "make_figure", "parse_experiment", "render_run_video", "run_experiment",
-    "run_variant", "table_rows", "variant_metrics",
+    "run_variant", "table_rows", "variant_metrics", "video_indices",
 ]

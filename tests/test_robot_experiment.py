@@ -1,0 +1,232 @@
+"""The robot experiment (dualarm.experiments.robot) and the `dualarm robot` command."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualarm.cli import main
+from dualarm.errors import DualArmError, ScenarioError
+from dualarm.experiments import robot as rx
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+VARIANT_KEYS = {"position", "orientation", "relative", "alpha", "lyapunov", "limits",
+                "fallbacks", "coupling0"}
+CHANNEL_KEYS = {"settling_time", "iae", "final_error", "initial_error"}
+LIMIT_KEYS = {"active_fraction", "max_joints_at_bound", "position_bound_fraction",
+              "velocity_bound_fraction", "closest_rad", "closest_joint", "max_violation_rad"}
+
+
+def _short(cfg: rx.RobotExperiment, **changes: object) -> rx.RobotExperiment:
+    return rx.parse_experiment({**cfg.model_dump(), **changes})
+
+
+@pytest.fixture(scope="module")
+def nominal(tmp_path_factory: pytest.TempPathFactory) -> rx.ExperimentResult:
+    """The full built-in demo (6 s, 500 Hz, four variants, figure)."""
+    return rx.run_experiment(rx.builtin_experiment(), tmp_path_factory.mktemp("nominal"))
+
+
+@pytest.fixture(scope="module")
+def far(tmp_path_factory: pytest.TempPathFactory) -> rx.ExperimentResult:
+    return rx.run_experiment(rx.far_goal_experiment(), tmp_path_factory.mktemp("far"),
+                             figure=False)
+
+
+def test_demo_writes_documented_outputs(nominal: rx.ExperimentResult) -> None:
+    out = nominal.files[0].parent
+    names = {p.name for p in out.iterdir()}
+    assert {"metrics.json", "robot.png", "robot.svg"} <= names
+    assert {f"{v}.npz" for v in rx.VARIANTS} <= names
+    assert not [n for n in names if n.endswith(".tmp")]
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["variants"]) == set(rx.VARIANTS)
+    for v in rx.VARIANTS:
+        mv = m["variants"][v]
+        assert set(mv) == VARIANT_KEYS
+        assert set(mv["position"]) == CHANNEL_KEYS and set(mv["orientation"]) == CHANNEL_KEYS
+        assert set(mv["limits"]) == LIMIT_KEYS
+        assert mv["fallbacks"] == 0
+    assert set(m["comparison"]) == {"position_iae_change", "orientation_iae_change"}
+    # the design: both couplings start far from zero and negative
+    c0 = m["variants"]["symmetric"]["coupling0"]
+    assert c0["c_p"] < -0.05 and c0["c_w"] < -0.05
+    assert nominal.timings["total"] < 20.0
+
+
+def test_adaptive_laws_beat_symmetric_in_nominal_scenario(nominal: rx.ExperimentResult) -> None:
+    v = nominal.metrics["variants"]
+    sym_p, sym_w = v["symmetric"]["position"], v["symmetric"]["orientation"]
+    # measured: asymmetric -41 % (position) / -31 % (orientation), barrier -31 % / -28 %
+    assert v["asymmetric"]["position"]["iae"] < 0.75 * sym_p["iae"]
+    assert v["barrier"]["position"]["iae"] < 0.85 * sym_p["iae"]
+    for law in ("asymmetric", "barrier"):
+        assert v[law]["orientation"]["iae"] < 0.8 * sym_w["iae"]
+        assert v[law]["position"]["settling_time"] < sym_p["settling_time"]
+        assert v[law]["lyapunov"]["monotone"]
+        assert v[law]["relative"]["position_final"] < 1e-3
+        assert v[law]["relative"]["rotation_final"] < 1e-3
+        assert v[law]["limits"]["active_fraction"] == 0.0  # no limit binds in the nominal run
+    assert v["symmetric"]["lyapunov"]["monotone"]
+    # alpha moves toward 0 (arm 1 does the mating) and returns to 1/2
+    a = v["asymmetric"]["alpha"]
+    assert a["alpha_p_min"] < 0.2 and a["alpha_w_min"] < 0.2
+    assert abs(a["alpha_p_final"] - 0.5) < 1e-3 and abs(a["alpha_w_final"] - 0.5) < 1e-3
+
+
+def test_master_slave_is_worse_than_symmetric(nominal: rx.ExperimentResult) -> None:
+    v = nominal.metrics["variants"]
+    # measured: +90 % (position), +100 % (orientation); V is not monotone
+    assert v["constant"]["position"]["iae"] > 1.5 * v["symmetric"]["position"]["iae"]
+    assert v["constant"]["orientation"]["iae"] > 1.5 * v["symmetric"]["orientation"]["iae"]
+    assert not v["constant"]["lyapunov"]["monotone"]
+
+
+def test_joint_limits_never_exceeded(nominal: rx.ExperimentResult,
+                                     far: rx.ExperimentResult) -> None:
+    for res in (nominal, far):
+        dm = res.setup.dm
+        for v, rec in res.records.items():
+            q = np.vstack([rec.q, rec.q_final])
+            assert np.all(q >= dm.q_min - 1e-6) and np.all(q <= dm.q_max + 1e-6), v
+            assert np.all(np.abs(rec.qdot) <= dm.v_max + 1e-9), v
+            assert res.metrics["variants"][v]["limits"]["max_violation_rad"] <= 1e-6
+
+
+def test_far_goal_limits_take_over(far: rx.ExperimentResult) -> None:
+    v = far.metrics["variants"]
+    for law in rx.VARIANTS:
+        lim = v[law]["limits"]
+        assert lim["position_bound_fraction"] > 0.5  # measured 0.67-0.73
+        assert lim["closest_rad"] < 1e-3
+        assert v[law]["position"]["settling_time"] is None  # the goal is out of reach
+        assert v[law]["position"]["final_error"] > 0.02  # measured 0.030 m for all four
+    change = far.metrics["comparison"]["position_iae_change"]
+    # measured -3.5 % / -2.9 % (vs -41 % / -31 % in the nominal run): the gain nearly vanishes
+    assert -0.10 < change["asymmetric"] < 0.0 and -0.10 < change["barrier"] < 0.0
+    finals = [v[law]["position"]["final_error"] for law in rx.VARIANTS]
+    assert max(finals) - min(finals) < 2e-3
+
+
+def test_resumable_and_config_sensitive(tmp_path: Path) -> None:
+    cfg = _short(rx.builtin_experiment(), duration=1.0, variants=["symmetric", "asymmetric"])
+    first = rx.run_experiment(cfg, tmp_path, figure=False)
+    assert first.ran == ["symmetric", "asymmetric"] and first.skipped == []
+    before = (tmp_path / "metrics.json").read_text()
+    second = rx.run_experiment(cfg, tmp_path, figure=False)
+    assert second.ran == [] and second.skipped == ["symmetric", "asymmetric"]
+    assert (tmp_path / "metrics.json").read_text() == before
+    np.testing.assert_array_equal(second.records["asymmetric"].q, first.records["asymmetric"].q)
+    # a renamed experiment is the same run; a changed gain is not
+    renamed = _short(cfg, name="other")
+    assert rx.run_experiment(renamed, tmp_path, figure=False).ran == []
+    changed = _short(cfg, gains={"kp": 1.5, "kw": 2.0})
+    third = rx.run_experiment(changed, tmp_path, figure=False)
+    assert third.ran == ["symmetric", "asymmetric"]
+    assert rx.run_experiment(changed, tmp_path, figure=False, fresh=True).ran == third.ran
+    (tmp_path / "symmetric.npz").write_bytes(b"not an npz")  # a damaged file is re-run
+    assert rx.run_experiment(changed, tmp_path, figure=False).ran == ["symmetric"]
+
+
+def test_examples_match_builtins() -> None:
+    pairs = [("robot_mating.toml", rx.builtin_experiment()),
+             ("robot_yumi.toml", rx.builtin_experiment("yumi")),
+             ("robot_far_goal.toml", rx.far_goal_experiment())]
+    for name, cfg in pairs:
+        loaded = rx.load_experiment(EXAMPLES / name)
+        assert all(rx.config_hash(loaded, v) == rx.config_hash(cfg, v) for v in rx.VARIANTS)
+
+
+def test_bad_config_key_suggests(tmp_path: Path) -> None:
+    with pytest.raises(ScenarioError, match=r"unknown key 'mating.krr'; did you mean 'kr'"):
+        rx.parse_experiment({"mating": {"krr": 3.0}})
+    with pytest.raises(ScenarioError, match=r"did you mean 'duration'"):
+        rx.parse_experiment({"duraton": 3.0})
+    with pytest.raises(ScenarioError, match=r"invalid 'gains.kp'"):
+        rx.parse_experiment({"gains": {"kp": -1.0}})
+    with pytest.raises(ScenarioError, match=r"unknown model 'nope'"):
+        rx.parse_experiment({"model": {"name": "nope"}})
+    with pytest.raises(ScenarioError, match=r"left_joint7 = 3.4"):
+        rx.build(rx.parse_experiment({"start": {"wrist_twist": 3.0}}))
+    with pytest.raises(ScenarioError, match=r"14 controlled joints"):
+        rx.build(rx.parse_experiment({"start": {"offset": [0.0] * 3}}))
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[goal]\npositon = [0.0, 0.0, 0.0]\n")
+    with pytest.raises(DualArmError, match=r"did you mean 'position'"):
+        rx.load_experiment(bad)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["robot", "BAD", "--out", "OUT"], "did you mean 'duration'"),
+    (["robot", "--out", "OUT", "--model", "nope"], "no built-in experiment for model 'nope'"),
+    (["robot", "--out", "OUT", "--video", "v.mp4", "--video-variant", "x"], "--video-variant"),
+    (["robot", "missing.toml", "--out", "OUT"], "experiment file not found"),
+])
+def test_cli_bad_input_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                       args: list[str], needle: str) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text("duraton = 2.0\n")
+    argv = [str(bad) if a == "BAD" else str(tmp_path / "o") if a == "OUT" else a for a in args]
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("dualarm: error:") and needle in err
+    assert not (tmp_path / "o" / "metrics.json").exists()
+
+
+def test_yumi_smoke(tmp_path: Path) -> None:
+    if importlib.util.find_spec("robosuite_models") is None:
+        pytest.skip("robosuite-models is not installed (pip install robosuite-models)")
+    cfg = _short(rx.builtin_experiment("yumi"), duration=3.0,
+                 variants=["symmetric", "asymmetric"])
+    res = rx.run_experiment(cfg, tmp_path, figure=False)
+    v = res.metrics["variants"]
+    assert res.metrics["model"] == "yumi"
+    assert v["asymmetric"]["position"]["iae"] < 0.5 * v["symmetric"]["position"]["iae"]
+    for rec in res.records.values():
+        assert np.all(np.isfinite(rec.q)) and rec.fallbacks == 0
+        assert np.all(rec.q >= res.setup.dm.q_min - 1e-6)
+        assert np.all(rec.q <= res.setup.dm.q_max + 1e-6)
+
+
+def test_dynamic_mode_smoke(tmp_path: Path) -> None:
+    cfg = _short(rx.builtin_experiment(), duration=2.0, mode="dynamic", rate_hz=250.0,
+                 variants=["symmetric", "asymmetric"])
+    res = rx.run_experiment(cfg, tmp_path, figure=False)
+    v = res.metrics["variants"]
+    assert res.records["asymmetric"].mode == "dynamic"
+    assert v["asymmetric"]["position"]["iae"] < 0.8 * v["symmetric"]["position"]["iae"]
+
+
+def test_cli_video_decodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from dualarm.errors import RenderError
+    from dualarm.robot import render as rr
+
+    try:
+        rr.gl_backend()
+    except RenderError as exc:
+        pytest.skip(f"no offscreen OpenGL backend (try MUJOCO_GL=egl): {exc}")
+    import imageio.v2 as imageio
+
+    toml = tmp_path / "short.toml"
+    toml.write_text('duration = 1.0\nvariants = ["symmetric", "asymmetric"]\n')
+    video = tmp_path / "v" / "run.mp4"
+    try:
+        main(["robot", str(toml), "--out", str(tmp_path / "o"), "--video", str(video),
+              "--no-figure"])
+    except SystemExit as exc:  # pragma: no cover - only on failure
+        assert exc.code in (0, None)
+    stored = rx.load_run(tmp_path / "o" / "asymmetric.npz")
+    assert stored is not None
+    expected = len(rx.video_indices(stored[0]))
+    assert expected == 31  # 1 s at 30 fps, both ends included
+    reader = imageio.get_reader(video)
+    frames = [f for f in reader]
+    reader.close()
+    assert len(frames) == expected and frames[0].shape == (480, 640, 3)
+    assert f"{expected} frames" in capsys.readouterr().out
