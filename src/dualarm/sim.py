@@ -38,8 +38,9 @@ from dualarm.errors import InvalidInputError
 from dualarm.frames import absolute_frame, resolve
 from dualarm.laws import CooperationLaw, symmetric
 from dualarm.metrics import alpha_metrics, channel_metrics
+from dualarm.plants import FramePair, PointPair
 from dualarm.relative import PairState, PeriodicRelative, RelativeFeedback, RelativeTask
-from dualarm.rotations import Array, quat_from_rotvec, quat_mul, quat_normalize
+from dualarm.rotations import Array, quat_normalize
 
 Integrator = Literal["rk4", "adaptive", "discrete"]
 INTEGRATORS: tuple[str, ...] = ("rk4", "adaptive", "discrete")
@@ -202,8 +203,8 @@ def commands(
                     cp, cw, vr, e, qe)
 
 
-def _quat_dot(q: Array, w: Array) -> Array:
-    return 0.5 * quat_mul(np.concatenate([[0.0], w]), q)
+_POINTS = PointPair()
+_FRAMES = FramePair()
 
 
 def _unpack(pb: TaskSpaceProblem, x: Array) -> tuple[Array, Array, Any, Any, float, float]:
@@ -231,9 +232,9 @@ def rhs(pb: TaskSpaceProblem, t: float, x: Array) -> Array:
     p1, p2, q1, q2, zp, zw = _unpack(pb, x)
     cmd = commands(pb, t, p1, p2, q1, q2, zp, zw)
     if pb.plant == "points":
-        return np.concatenate([cmd.v1, cmd.v2, [cmd.zp_dot]])
-    return np.concatenate([cmd.v1[:3], cmd.v2[:3], _quat_dot(q1, cmd.v1[3:]),
-                           _quat_dot(q2, cmd.v2[3:]), [cmd.zp_dot, cmd.zw_dot]])
+        return np.concatenate([*_POINTS.derivative(cmd.v1, cmd.v2), [cmd.zp_dot]])
+    return np.concatenate([*_FRAMES.derivative(q1, q2, cmd.v1, cmd.v2),
+                           [cmd.zp_dot, cmd.zw_dot]])
 
 
 def _record(pb: TaskSpaceProblem, t: Array, xs: Array) -> Trajectory:
@@ -304,16 +305,13 @@ def simulate_discrete(pb: TaskSpaceProblem, rate_hz: float = 1000.0) -> Trajecto
     for i in range(t.size - 1):
         p1, p2, q1, q2, zp, zw = _unpack(pb, x)
         cmd = commands(pb, float(t[i]), p1, p2, q1, q2, zp, zw)
+        zp_next = pb.law_p.step_scalar(zp, cmd.c_p, dt)
         if pb.plant == "points":
-            x = np.concatenate([p1 + dt * cmd.v1, p2 + dt * cmd.v2,
-                                [float(pb.law_p.step(zp, cmd.c_p, dt))]])
+            x = np.concatenate([*_POINTS.step(p1, p2, cmd.v1, cmd.v2, dt), [zp_next]])
         else:
-            x = np.concatenate([
-                p1 + dt * cmd.v1[:3], p2 + dt * cmd.v2[:3],
-                quat_mul(quat_from_rotvec(dt * cmd.v1[3:]), q1),
-                quat_mul(quat_from_rotvec(dt * cmd.v2[3:]), q2),
-                [float(pb.law_p.step(zp, cmd.c_p, dt)), float(pb.law_w.step(zw, cmd.c_w, dt))],
-            ])
+            p1n, q1n, p2n, q2n = _FRAMES.step(p1, q1, p2, q2, cmd.v1, cmd.v2, dt)
+            x = np.concatenate([p1n, p2n, q1n, q2n,
+                                [zp_next, pb.law_w.step_scalar(zw, cmd.c_w, dt)]])
         xs[i + 1] = x
     tr = _record(pb, t, xs)
     return _with_metrics(tr, trajectory_metrics(tr))
