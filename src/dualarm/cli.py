@@ -11,21 +11,31 @@ import time
 from pathlib import Path
 from typing import Annotated, Any
 
-import click
 import typer
 from rich.console import Console
 from rich.table import Table
 
 from dualarm.errors import DualArmError
 
-try:  # recent typer releases vendor click; older ones raise the click package's errors
+# Usage errors: recent typer releases vendor click (typer._click), older ones raise the
+# click package's exceptions; click itself is not a dependency of recent typer.
+_USAGE: list[type[Exception]] = []
+_EXIT: list[type[BaseException]] = [typer.Exit]
+_ABORT: list[type[BaseException]] = [typer.Abort]
+try:
     from typer._click import exceptions as _vendored  # type: ignore[import-not-found]
 
-    _USAGE: tuple[type[Exception], ...] = (_vendored.UsageError, click.UsageError)
+    _USAGE.append(_vendored.UsageError)
 except ImportError:  # pragma: no cover
-    _USAGE = (click.UsageError,)
-_EXIT: tuple[type[BaseException], ...] = (typer.Exit, click.exceptions.Exit)
-_ABORT: tuple[type[BaseException], ...] = (typer.Abort, click.exceptions.Abort)
+    pass
+try:
+    import click
+
+    _USAGE.append(click.UsageError)
+    _EXIT.append(click.exceptions.Exit)
+    _ABORT.append(click.exceptions.Abort)
+except ImportError:  # pragma: no cover
+    pass
 
 app = typer.Typer(
     add_completion=False,
@@ -159,16 +169,16 @@ def main(argv: list[str] | None = None) -> None:
     command = typer.main.get_command(app)
     try:
         command.main(args=argv, prog_name="dualarm", standalone_mode=False)
-    except _EXIT as e:
+    except tuple(_EXIT) as e:
         sys.exit(getattr(e, "exit_code", 0))
-    except _USAGE as e:
+    except tuple(_USAGE) as e:
         if type(e).__name__ == "NoArgsIsHelpError":  # bare `dualarm`: show the help
             print(e.format_message())  # type: ignore[attr-defined]
             sys.exit(0)
         msg = " ".join(e.format_message().split())  # type: ignore[attr-defined]
         print(f"dualarm: error: {msg}", file=sys.stderr)
         sys.exit(2)
-    except _ABORT:
+    except tuple(_ABORT):
         print("dualarm: aborted", file=sys.stderr)
         sys.exit(130)
     except DualArmError as e:
