@@ -113,7 +113,7 @@ def robot(
         str, typer.Option("--video-variant", help="variant shown in the video")
     ] = "asymmetric",
     dynamic: Annotated[
-        bool, typer.Option("--dynamic", help="MuJoCo dynamics (velocity servos)")
+        bool, typer.Option("--dynamic", help="MuJoCo dynamics, velocity servos, <= 250 Hz")
     ] = False,
     fresh: Annotated[bool, typer.Option("--fresh", help="re-run up-to-date variants")] = False,
     no_figure: Annotated[bool, typer.Option("--no-figure", help="metrics only")] = False,

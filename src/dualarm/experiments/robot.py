@@ -708,13 +708,13 @@ def make_figure(setup: Setup, records: Mapping[str, Record], stem: str | Path) -
     fig, axes = plt.subplots(3, 3, figsize=(15.0, 9.6))
     ax = axes.ravel()
     panels = (
-        ("e_p", r"$\|\tilde p_a\|$ (m)", False),
-        ("angle", r"$\tilde\vartheta_a$ (rad)", False),
-        ("rel_pos", r"relative position error (m)", True),
-        ("rel_rot", r"relative rotation error (rad)", True),
-        ("a_p", r"$\alpha_p$ (-)", False),
-        ("a_w", r"$\alpha_\omega$ (-)", False),
-        ("V", r"$V$ (-)", True),
+        ("e_p", "absolute position error |e_p| (m)", False),
+        ("angle", "absolute orientation error angle (rad)", False),
+        ("rel_pos", "relative position error (m)", True),
+        ("rel_rot", "relative rotation error (rad)", True),
+        ("a_p", "α_p (-)", False),
+        ("a_w", "α_ω (-)", False),
+        ("V", "Lyapunov function V (-)", True),
     )
     for k, (key, label, log) in enumerate(panels):
         for v, rec in records.items():
@@ -764,13 +764,21 @@ def _fmt(x: float | None, digits: int = 3) -> str:
 
 
 TABLE_HEADER = [
-    "law", "IAE p", "ts p", "IAE θ", "ts θ", "rel p", "rel θ", "α_p", "α_w", "bound",
+    "law", "IAE p", "ts p", "IAE θ", "ts θ", "rel p", "rel θ", "α_p ext", "α_w ext", "bound",
     "margin", "V↓", "fb",
 ]
 #: Units of :data:`TABLE_HEADER` (for a caption).
-TABLE_UNITS = ("IAE p in m s, IAE θ in rad s, settling ts in s (2 %), final relative errors "
-               "rel p in m and rel θ in rad, bound: ticks with an active QP bound, margin: "
-               "closest approach to a joint limit (rad), V↓: V non-increasing, fb: QP fallbacks")
+TABLE_UNITS = (
+    "IAE p in m s, IAE θ in rad s, settling ts in s (2 %), final relative errors rel p in m "
+    "and rel θ in rad, α ext: the alpha farthest from 1/2, bound: ticks with an active QP "
+    "bound, margin: closest approach to a joint limit (rad), V↓: V non-increasing, "
+    "fb: QP fallbacks"
+)
+
+
+def _extreme(a: Mapping[str, float], name: str) -> float:
+    lo, hi = a[f"{name}_min"], a[f"{name}_max"]
+    return lo if abs(lo - 0.5) > abs(hi - 0.5) else hi
 
 
 def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
@@ -782,9 +790,8 @@ def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
         rows.append([
             v, _fmt(m["position"]["iae"]), _fmt(m["position"]["settling_time"]),
             _fmt(m["orientation"]["iae"]), _fmt(m["orientation"]["settling_time"]),
-            _fmt(m["relative"]["position_final"], 2), _fmt(m["relative"]["rotation_final"], 2),
-            f"{a['alpha_p_min']:.2f}-{a['alpha_p_max']:.2f}",
-            f"{a['alpha_w_min']:.2f}-{a['alpha_w_max']:.2f}",
+            f"{m['relative']['position_final']:.0e}", f"{m['relative']['rotation_final']:.0e}",
+            f"{_extreme(a, 'alpha_p'):.2f}", f"{_extreme(a, 'alpha_w'):.2f}",
             f"{100 * lim['active_fraction']:.0f}%", _fmt(lim["closest_rad"], 2),
             "yes" if m["lyapunov"]["monotone"] else f"+{m['lyapunov']['max_increase']:.0e}",
             str(m["fallbacks"]),
