@@ -26,3 +26,4 @@ def test_point_step():
     a, b = PointPair().step([0.0, 1.0], [2.0, 3.0], [1.0, 0.0], [0.0, -1.0], 0.5)
     np.testing.assert_allclose(a, [0.5, 1.0])
     np.testing.assert_allclose(b, [2.0, 2.5])
+
