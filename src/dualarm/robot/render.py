@@ -23,7 +23,6 @@ import importlib
 import os
 import subprocess
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
@@ -35,6 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from dualarm.errors import InvalidInputError, ModelError, RenderError
 from dualarm.frames import absolute_frame
+from dualarm.io import atomic_path
 from dualarm.robot.model import DualArmModel
 from dualarm.rotations import quat_to_matrix
 
@@ -362,12 +362,11 @@ def render_video(
     directory = target.parent if str(target.parent) else Path(".")
     if not directory.is_dir():
         raise RenderError(f"output directory {str(directory)!r} does not exist")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.stem}-", suffix=".mp4", dir=directory)
-    os.close(fd)
     written = 0
     try:
-        with FrameRenderer(dm, width, height, camera) as fr:
-            writer = imageio.get_writer(tmp_name, format="FFMPEG", mode="I", fps=fps,
+        with atomic_path(target, suffix=".mp4") as tmp, FrameRenderer(dm, width, height,
+                                                                      camera) as fr:
+            writer = imageio.get_writer(str(tmp), format="FFMPEG", mode="I", fps=fps,
                                         codec="libx264", macro_block_size=16, quality=7)
             try:
                 buf = np.empty((fr.height, fr.width, 3), dtype=np.uint8)
@@ -377,18 +376,8 @@ def render_video(
                     written += 1
             finally:
                 writer.close()
-        os.replace(tmp_name, target)
     except (RenderError, InvalidInputError, ModelError):
-        _remove(tmp_name)
         raise
     except Exception as exc:
-        _remove(tmp_name)
         raise RenderError(f"could not write video {str(target)!r}: {exc}") from exc
     return written
-
-
-def _remove(name: str) -> None:
-    try:
-        os.remove(name)
-    except OSError:
-        pass
