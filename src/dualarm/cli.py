@@ -44,15 +44,15 @@ app = typer.Typer(
     rich_markup_mode=None,
     help="Cooperative dual-arm control with online-adapted cooperation (asymmetric ECTS).",
 )
-console = Console(width=None if sys.stdout.isatty() else 110)
+console = Console(width=None if sys.stdout.isatty() else 130)
 
 OutOption = Annotated[Path, typer.Option("--out", "-o", help="output directory")]
 
 
 def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
     t = Table(title=title)
-    for h in header:
-        t.add_column(h)
+    for i, h in enumerate(header):
+        t.add_column(h, no_wrap=i < 2)  # names stay whole; numbers may wrap
     for r in rows:
         t.add_row(*r)
     console.print(t)
