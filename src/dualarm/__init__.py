@@ -5,7 +5,9 @@ here; the robot layer (MuJoCo models, QP differential IK, closed loops, video) l
 :mod:`dualarm.robot` and its modules.
 """
 
-from dualarm.config import Scenario, load_scenario, parse_scenario
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
+
 from dualarm.errors import (
     DualArmError,
     InvalidInputError,
@@ -14,27 +16,57 @@ from dualarm.errors import (
     ScenarioError,
     SolverError,
 )
-from dualarm.frames import (
-    absolute_frame,
-    cooperation_matrix,
-    disturbance,
-    extended_absolute_frame,
-    extended_absolute_twist,
-    relative_frame,
-    resolve,
-)
-from dualarm.laws import (
-    CooperationLaw,
-    compensated,
-    constant,
-    law1,
-    law2,
-    law3,
-    law4,
-    symmetric,
-)
-from dualarm.relative import PairState, PeriodicRelative, RelativeFeedback
-from dualarm.sim import TaskSpaceProblem, Trajectory, simulate
+
+# The rest is imported on first use (PEP 562): `import dualarm` stays cheap, and a command
+# that needs neither pydantic nor numba does not pay for them.
+_LAZY = {
+    "Scenario": "dualarm.config", "load_scenario": "dualarm.config",
+    "parse_scenario": "dualarm.config",
+    "absolute_frame": "dualarm.frames", "cooperation_matrix": "dualarm.frames",
+    "disturbance": "dualarm.frames", "extended_absolute_frame": "dualarm.frames",
+    "extended_absolute_twist": "dualarm.frames", "relative_frame": "dualarm.frames",
+    "resolve": "dualarm.frames",
+    "CooperationLaw": "dualarm.laws", "compensated": "dualarm.laws",
+    "constant": "dualarm.laws", "law1": "dualarm.laws", "law2": "dualarm.laws",
+    "law3": "dualarm.laws", "law4": "dualarm.laws", "symmetric": "dualarm.laws",
+    "PairState": "dualarm.relative", "PeriodicRelative": "dualarm.relative",
+    "RelativeFeedback": "dualarm.relative",
+    "TaskSpaceProblem": "dualarm.sim", "Trajectory": "dualarm.sim", "simulate": "dualarm.sim",
+}
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dualarm.config import Scenario, load_scenario, parse_scenario
+    from dualarm.frames import (
+        absolute_frame,
+        cooperation_matrix,
+        disturbance,
+        extended_absolute_frame,
+        extended_absolute_twist,
+        relative_frame,
+        resolve,
+    )
+    from dualarm.laws import (
+        CooperationLaw,
+        compensated,
+        constant,
+        law1,
+        law2,
+        law3,
+        law4,
+        symmetric,
+    )
+    from dualarm.relative import PairState, PeriodicRelative, RelativeFeedback
+    from dualarm.sim import TaskSpaceProblem, Trajectory, simulate
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'dualarm' has no attribute {name!r}")
+    value = getattr(import_module(module), name)
+    globals()[name] = value
+    return value
+
 
 __version__ = "0.1.0"
 

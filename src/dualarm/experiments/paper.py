@@ -54,56 +54,76 @@ def planar_components(tr: Trajectory) -> tuple[np.ndarray, np.ndarray]:
     return np.sum(e * u, -1), np.sum(e * perp, -1)
 
 
-_FIGURE_RUNS: dict[str, Any] = {}  # set before forking the figure workers
+FIGURE_POINTS = 1000  # samples per plotted line (the runs hold 10,001 or 20,001)
 
 
-def _figure_jobs(runs: dict[str, Any]) -> list[tuple[str, str, Any, Any]]:
-    """``(file stem, title, labelled runs, extra panels)`` for the five figures."""
-    jobs: list[tuple[str, str, Any, Any]] = [
-        ("fig_one_d", "1-D point pair (p1=0, p2=1, p_d=3, k=0.25)", runs["one_d"], None)]
+def decimated(tr: Trajectory, max_points: int = FIGURE_POINTS) -> Trajectory:
+    """Every k-th sample of ``tr`` (at most about ``max_points``), for plotting."""
+    step = max(1, len(tr.t) // max_points)
+    fields: dict[str, Any] = {k: v[::step] if isinstance(v, np.ndarray) else v
+                              for k, v in tr.__dict__.items()}
+    return Trajectory(**fields)
+
+
+FigureJob = tuple[str, str, dict[str, Trajectory], Any]
+
+
+def figure_jobs(runs: dict[str, Any]) -> list[FigureJob]:
+    """``(file stem, title, labelled runs, extra panels)`` of the five figures, decimated."""
+    d: dict[str, Any] = {
+        g: {n: (decimated(v) if isinstance(v, Trajectory) else
+                {k: decimated(t) for k, t in v.items()}) for n, v in runs[g].items()}
+        for g in runs}
+    jobs: list[FigureJob] = [
+        ("fig_one_d", "1-D point pair (p1=0, p2=1, p_d=3, k=0.25)", d["one_d"], None)]
     for law, title in (("asymmetric", "law 1 (asymmetric)"), ("barrier", "law 2 (barrier)")):
-        labelled = {f"k = {k}": tr for k, tr in runs["damping"][law].items()}
+        labelled = {f"k = {k}": tr for k, tr in d["damping"][law].items()}
         jobs.append((f"fig_damping_{law}", f"Damping k of {title}, 1-D case", labelled, None))
-    comps = {n: planar_components(tr) for n, tr in runs["planar"].items()}
+    comps = {n: planar_components(tr) for n, tr in d["planar"].items()}
     extra = {
         "along": ("p_d − p_a along p_2 − p_1 (m)", {n: c[0] for n, c in comps.items()}),
         "across": ("p_d − p_a across p_2 − p_1 (m)", {n: c[1] for n, c in comps.items()}),
     }
-    jobs.append(("fig_planar", "Planar point pair (p_d = [-0.1, 0.1])", runs["planar"], extra))
-    jobs.append(("fig_pose", "Dual-arm pose (two rigid frames)", runs["pose"], None))
-    return jobs
+    jobs.append(("fig_planar", "Planar point pair (p_d = [-0.1, 0.1])", d["planar"], extra))
+    jobs.append(("fig_pose", "Dual-arm pose (two rigid frames)", d["pose"], None))
+    # the most expensive first, so that two workers finish together
+    return jobs[::-1]
 
 
-def _render(args: tuple[int, str]) -> list[str]:
+def _import_plots() -> None:
+    from dualarm import plots  # noqa: F401  (matplotlib, imported while the parent computes)
+
+
+def _render(job: FigureJob, out: str) -> list[str]:
     from dualarm import plots
 
-    index, out = args
-    stem, title, labelled, extra = _figure_jobs(_FIGURE_RUNS)[index]
+    stem, title, labelled, extra = job
     panels = plots.PANELS_POSE if stem == "fig_pose" else plots.PANELS_POINTS
     fig = plots.figure(labelled, panels, title, extra)
     return [str(p) for p in plots.save(fig, Path(out) / stem)]
 
 
-def make_figures(runs: dict[str, Any], out: Path, workers: int | None = None) -> list[Path]:
-    """The paper's five figures as PNG and SVG under ``out``.
+def figure_pool(workers: int | None = None) -> Any:
+    """A pool of forked workers that import matplotlib right away (``None`` on one core).
 
-    Rendering dominates ``dualarm paper``; with more than one core the figures are drawn in
-    forked worker processes (which inherit the trajectories, nothing is pickled).
+    Start it before computing: the workers load matplotlib while the parent integrates.
     """
     import multiprocessing as mp
     import os
 
-    from dualarm import plots  # noqa: F401  (import matplotlib once, before forking)
-
-    _FIGURE_RUNS.clear()
-    _FIGURE_RUNS.update(runs)
-    jobs = [(i, str(out)) for i in range(5)]
     n = min(5, workers if workers is not None else (os.cpu_count() or 1))
-    if n > 1 and "fork" in mp.get_all_start_methods():
-        with mp.get_context("fork").Pool(n) as pool:
-            done = pool.map(_render, jobs)
+    if n < 2 or "fork" not in mp.get_all_start_methods():
+        return None
+    return mp.get_context("fork").Pool(n, initializer=_import_plots)
+
+
+def make_figures(runs: dict[str, Any], out: Path, pool: Any = None) -> list[Path]:
+    """The paper's five figures as PNG and SVG under ``out`` (in ``pool`` if given)."""
+    jobs = figure_jobs(runs)
+    if pool is None:
+        done = [_render(j, str(out)) for j in jobs]
     else:
-        done = [_render(j) for j in jobs]
+        done = pool.starmap(_render, [(j, str(out)) for j in jobs], chunksize=1)
     return [Path(p) for files in done for p in files]
 
 
@@ -147,10 +167,16 @@ def run_paper(out: str | Path, figures: bool = True) -> dict[str, Any]:
     """Run everything; write ``metrics.json``, ``table.md`` (and figures); return metrics."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    runs = run_all()
-    metrics = metrics_of(runs)
-    write_json(out / "metrics.json", metrics)
-    write_text(out / "table.md", markdown_table(metrics))
-    if figures:
-        make_figures(runs, out)
+    pool = figure_pool() if figures else None
+    try:
+        runs = run_all()
+        metrics = metrics_of(runs)
+        write_json(out / "metrics.json", metrics)
+        write_text(out / "table.md", markdown_table(metrics))
+        if figures:
+            make_figures(runs, out, pool)
+    finally:
+        if pool is not None:
+            pool.close()
+            pool.join()
     return metrics
