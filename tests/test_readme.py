@@ -1,0 +1,15 @@
+"""The README's Python example runs as printed (the README cannot rot)."""
+
+import re
+from pathlib import Path
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def test_readme_python_blocks_run():
+    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+    assert blocks
+    for code in blocks:
+        namespace: dict = {}
+        exec(compile(code, str(README), "exec"), namespace)
+    assert namespace["run"].alpha_p.min() > 0.0  # the barrier example stays inside (0, 1)
