@@ -56,6 +56,7 @@ from dualarm.robot.ik import (
     assemble_qp,
     unconstrained_solution,
 )
+from dualarm.robot.kinematics import _ects_block
 from dualarm.rotations import Array
 
 _SMALL = 1e-4  # rad; below it, series replace closed forms (as in robot.kinematics)
@@ -232,42 +233,14 @@ def control_kernel(
         info[18 + i] = xpos2[i]
     q10, q11, q12, q13 = info[14], info[15], info[16], info[17]
     q20, q21, q22, q23 = info[21], info[22], info[23], info[24]
-    # psi = Log(Q2 (x) Q1^-1), shortest path, world frame
-    w, x, y, z = _qmul(q20, q21, q22, q23, q10, -q11, -q12, -q13)
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    nv = math.sqrt(x * x + y * y + z * z)
-    if nv < _SMALL:
-        ws = w if w != 0.0 else 1.0
-        kk = 2.0 / ws * (1.0 - nv * nv / (3.0 * ws * ws))
-    else:
-        kk = 2.0 * math.atan2(nv, w) / nv
-    px, py, pz = kk * x, kk * y, kk * z
+    # psi = Log(Q2 (x) Q1^-1) (world frame) and M = 1/2 J_l(psi/2) J_l(psi)^-1, exact CTS
+    mm = np.empty((3, 3))
+    px, py, pz = _ects_block(info[14:18], info[21:25], 0.5, mm)
     t2 = px * px + py * py + pz * pz
     t = math.sqrt(t2)
-    # M = b J_l(b psi) J_l(psi)^-1 = b((1 - k2 t^2) I + k1 S(psi) + k2 psi psi^T), b = 1/2
-    bm = 0.5
-    bt = bm * t
-    if bt < _SMALL:
-        bb = 0.5 - bt * bt / 24.0
-        cc = 1.0 / 6.0 - bt * bt / 120.0
-    else:
-        bb = (1.0 - math.cos(bt)) / (bt * bt)
-        cc = (bt - math.sin(bt)) / (bt * bt * bt)
-    c1 = bm * bb
-    c2 = bm * bm * cc
-    if t < _SMALL:
-        dd = 1.0 / 12.0 + t2 / 720.0
-    else:
-        dd = 1.0 / t2 - 1.0 / (2.0 * t * math.tan(0.5 * t))
-    k1 = c1 - 0.5 - t2 * (c1 * dd - 0.5 * c2)
-    k2 = c2 + dd - 0.5 * c1 - t2 * c2 * dd
-    md = bm * (1.0 - k2 * t2)
-    b1 = bm * k1
-    b2 = bm * k2
-    m00, m01, m02 = md + b2 * px * px, -b1 * pz + b2 * px * py, b1 * py + b2 * px * pz
-    m10, m11, m12 = b1 * pz + b2 * py * px, md + b2 * py * py, -b1 * px + b2 * py * pz
-    m20, m21, m22 = -b1 * py + b2 * pz * px, b1 * px + b2 * pz * py, md + b2 * pz * pz
+    m00, m01, m02 = mm[0, 0], mm[0, 1], mm[0, 2]
+    m10, m11, m12 = mm[1, 0], mm[1, 1], mm[1, 2]
+    m20, m21, m22 = mm[2, 0], mm[2, 1], mm[2, 2]
     # Jacobians: J_r = J2 - J1; J_a = [ (J1v + J2v)/2 ; J1w + M (J2w - J1w) ]
     for j in range(n):
         col = dof[j]
