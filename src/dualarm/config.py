@@ -29,8 +29,9 @@ from __future__ import annotations
 import difflib
 import math
 import sys
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -47,6 +48,7 @@ else:  # pragma: no cover
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
 Vector = list[float]
+M = TypeVar("M", bound=BaseModel)
 
 
 def _check_quat(name: str, q: Vector | None) -> Vector | None:
@@ -261,21 +263,32 @@ def _describe(err: ValidationError, model: type[BaseModel]) -> str:
     return f"invalid '{where}': {msg}{tail}"
 
 
-def parse_scenario(data: dict[str, Any]) -> Scenario:
-    """Validate a scenario mapping; raise :class:`ScenarioError` with one clear line."""
+def validate(model: type[M], data: Mapping[str, Any]) -> M:
+    """Validate ``data`` against a pydantic ``model``; one-line :class:`ScenarioError`."""
     try:
-        return Scenario.model_validate(data)
+        return model.model_validate(dict(data))
     except ValidationError as err:
-        raise ScenarioError(_describe(err, Scenario)) from None
+        raise ScenarioError(_describe(err, model)) from None
+
+
+def read_toml(path: str | Path, what: str = "scenario") -> dict[str, Any]:
+    """Parse a TOML file; a missing, binary or malformed file is a :class:`ScenarioError`."""
+    p = Path(path)
+    if not p.is_file():
+        raise ScenarioError(f"{what} file not found: {p}")
+    try:
+        return tomllib.loads(p.read_text())
+    except tomllib.TOMLDecodeError as err:
+        raise ScenarioError(f"{p}: not valid TOML: {err}") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{p}: not a text (TOML) file") from None
+
+
+def parse_scenario(data: Mapping[str, Any]) -> Scenario:
+    """Validate a scenario mapping; raise :class:`ScenarioError` with one clear line."""
+    return validate(Scenario, data)
 
 
 def load_scenario(path: str | Path) -> Scenario:
     """Load and validate a scenario TOML file."""
-    p = Path(path)
-    if not p.is_file():
-        raise ScenarioError(f"scenario file not found: {p}")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{p}: not valid TOML: {err}") from None
-    return parse_scenario(data)
+    return parse_scenario(read_toml(path, "scenario"))

@@ -40,7 +40,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -50,10 +49,10 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dualarm import laws
-from dualarm.config import _describe
+from dualarm.config import read_toml, validate
 from dualarm.errors import InvalidInputError, ScenarioError
 from dualarm.frames import absolute_frame
 from dualarm.io import write_json
@@ -71,11 +70,6 @@ from dualarm.rotations import (
     quat_positive,
     quat_rotate,
 )
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 VariantName = Literal["symmetric", "constant", "asymmetric", "barrier"]
 #: The four cooperation variants, in display order.
@@ -234,24 +228,12 @@ class RobotExperiment(BaseModel):
 
 def parse_experiment(data: Mapping[str, Any]) -> RobotExperiment:
     """Validate an experiment mapping; raise :class:`ScenarioError` with one clear line."""
-    try:
-        return RobotExperiment.model_validate(dict(data))
-    except ValidationError as err:
-        raise ScenarioError(_describe(err, RobotExperiment)) from None
+    return validate(RobotExperiment, data)
 
 
 def load_experiment(path: str | Path) -> RobotExperiment:
     """Load and validate an experiment TOML file (see ``examples/robot_mating.toml``)."""
-    p = Path(path)
-    if not p.is_file():
-        raise ScenarioError(f"experiment file not found: {p}")
-    try:
-        data = tomllib.loads(p.read_text())
-    except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{p}: not valid TOML: {err}") from None
-    except UnicodeDecodeError:
-        raise ScenarioError(f"{p}: not a text (TOML) file") from None
-    return parse_experiment(data)
+    return parse_experiment(read_toml(path, "experiment"))
 
 
 def _with(cfg: RobotExperiment, **changes: Any) -> RobotExperiment:
