@@ -8,8 +8,12 @@ README = Path(__file__).resolve().parents[1] / "README.md"
 
 def test_readme_python_blocks_run():
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-    assert blocks
+    assert len(blocks) >= 2
+    spaces = []
     for code in blocks:
         namespace: dict = {}
         exec(compile(code, str(README), "exec"), namespace)
-    assert namespace["run"].alpha_p.min() > 0.0  # the barrier example stays inside (0, 1)
+        spaces.append(namespace)
+    assert spaces[0]["run"].alpha_p.min() > 0.0  # the barrier example stays inside (0, 1)
+    rec = spaces[1]["rec"]  # the robot example converges without a QP fallback
+    assert rec.e_p[-1] < 0.1 * rec.e_p[0] and rec.fallbacks == 0
