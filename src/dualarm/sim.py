@@ -185,7 +185,8 @@ def commands(
             vad = vad - (ap - 0.5) * vr
         v1, v2 = resolve(vad, vr, ap)
         return Commands(v1, v2, float(pb.law_p.z_rate(zp, cp)), 0.0, cp, 0.0, vr, e, None)
-    assert q1 is not None and q2 is not None and pb.q_d is not None  # frames: set in init
+    if q1 is None or q2 is None:
+        raise InvalidInputError("a frames plant needs both orientations q1 and q2")
     aw = float(pb.law_w.alpha(zw))
     pa, qa = absolute_frame(p1, q1, p2, q2)
     e = pb.p_d - pa
@@ -359,7 +360,6 @@ def simulate_rk4(pb: TaskSpaceProblem, dt: float = 1e-4, output_dt: float = 1e-3
                                    "final_error": float(m[2]), "alpha_p_min": float(m[3]),
                                    "alpha_p_max": float(m[4]), "alpha_p_final": float(m[5])}
         return _with_metrics(tr, metrics)
-    assert pb.q_d is not None
     traj, m = _kernels.simulate_frames(x0, pb.p_d, np.asarray(pb.q_d), np.asarray(pb.kp),
                                        np.asarray(pb.kw), _law_vec(pb.law_p),
                                        _law_vec(pb.law_w), rel, relp, pb.duration, dt, every)
