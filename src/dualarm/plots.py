@@ -61,10 +61,15 @@ def figure(
                 continue
             step = max(1, len(tr.t) // MAX_POINTS)
             ax.plot(tr.t[::step], np.asarray(y)[::step], label=name, lw=1.4)
+        # few ticks and no minor ones: creating tick artists dominates the drawing time
+        ax.xaxis.set_major_locator(ticker.MaxNLocator(6))
         if log:
             ax.set_yscale("log")
+            ax.yaxis.set_major_locator(ticker.LogLocator(numticks=6))
             ax.yaxis.set_major_formatter(ticker.LogFormatter())  # plain "1e-05" labels
-            ax.yaxis.set_minor_formatter(ticker.NullFormatter())
+            ax.yaxis.set_minor_locator(ticker.NullLocator())
+        else:
+            ax.yaxis.set_major_locator(ticker.MaxNLocator(5))
         ax.set_xlabel("time (s)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
