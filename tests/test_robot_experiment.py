@@ -230,3 +230,11 @@ def test_cli_video_decodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     reader.close()
     assert len(frames) == expected and frames[0].shape == (480, 640, 3)
     assert f"{expected} frames" in capsys.readouterr().out
+
+
+def test_config_hash_follows_the_model_content(monkeypatch) -> None:
+    cfg = rx.builtin_experiment()
+    h = rx.config_hash(cfg, "symmetric")
+    assert rx._model_digest(cfg.model) is not None  # the shipped file is hashed
+    monkeypatch.setattr(rx, "_model_digest", lambda spec: "edited model file")
+    assert rx.config_hash(cfg, "symmetric") != h
