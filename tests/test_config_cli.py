@@ -112,7 +112,7 @@ def test_cli_bad_input_is_one_line_and_exit_code_2(tmp_path):
     bad.write_text('plant = "points"\nduration = -1\n[initial]\np1=[0]\np2=[1]\n'
                    '[target]\np=[3]\n')
     for args in (["simulate", str(bad)], ["simulate", str(tmp_path / "missing.toml")],
-                 ["simulate", "--bogus"], ["paper", "--out"]):
+                 ["simulate", "--bogus"], ["paper", "--out"], ["paper", "--out", str(bad)]):
         r = subprocess.run([sys.executable, "-m", "dualarm.cli", *args], capture_output=True,
                            text=True)
         assert r.returncode == 2, (args, r.stderr)

@@ -15,7 +15,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from dualarm.errors import DualArmError
+from dualarm.errors import DualArmError, InvalidInputError
 
 # Usage errors: recent typer releases vendor click (typer._click), older ones raise the
 # click package's exceptions; click itself is not a dependency of recent typer.
@@ -46,7 +46,16 @@ app = typer.Typer(
 )
 console = Console(width=None if sys.stdout.isatty() else 130)
 
-OutOption = Annotated[Path, typer.Option("--out", "-o", help="output directory")]
+def _out_dir(value: Path) -> Path:
+    """``--out`` must be a directory or not exist yet (it is created)."""
+    if value.exists() and not value.is_dir():
+        raise InvalidInputError(f"--out {str(value)!r} exists and is not a directory; give a "
+                                "directory (it is created if missing)")
+    return value
+
+
+OutOption = Annotated[Path, typer.Option("--out", "-o", help="output directory (created)",
+                                         callback=_out_dir)]
 
 
 def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
@@ -185,6 +194,9 @@ def main(argv: list[str] | None = None) -> None:
         msg = " ".join(str(e).split())
         print(f"dualarm: error: {msg}", file=sys.stderr)
         sys.exit(2)
+    except OSError as e:  # e.g. an unwritable output directory or a full disk
+        print(f"dualarm: error: {e}", file=sys.stderr)
+        sys.exit(1)
 
 
 if __name__ == "__main__":  # pragma: no cover
