@@ -10,7 +10,7 @@ import pytest
 
 from dualarm import laws
 from dualarm.control import absolute_command, orientation_error
-from dualarm.errors import SolverError
+from dualarm.errors import InvalidInputError, SolverError
 from dualarm.frames import absolute_frame, absolute_twist_matrices, disturbance
 from dualarm.relative import PairState, RelativeFeedback
 from dualarm.robot.ik import IKConfig, IKProblem, make_limits
@@ -258,3 +258,12 @@ def test_save_npz_atomic_roundtrip(dm, tmp_path):
         np.testing.assert_array_equal(f["q"], rec.q)
         assert int(f["fallbacks"]) == rec.fallbacks
         np.testing.assert_array_equal(f["V"], rec.V)
+
+
+def test_dynamic_loop_rejects_a_control_period_that_is_not_whole_physics_steps():
+    dm = load_default()
+    ctrl = Controller(p_d=(0.5, 0.0, 0.4))
+    with pytest.raises(InvalidInputError, match="whole number"):
+        run_dynamic(dm, ctrl, rate_hz=400.0, duration=0.1, physics_dt=0.0024)
+    rec = run_dynamic(dm, ctrl, rate_hz=250.0, duration=0.2, physics_dt=1e-3)
+    assert rec.t.size == 50 and rec.rate_hz == pytest.approx(250.0)

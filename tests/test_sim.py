@@ -132,3 +132,52 @@ def test_bad_problem_inputs():
         TaskSpaceProblem("frames", [0, 0, 0], [1, 0, 0], [0, 0, 0], q1=(0, 0, 0, 0))
     with pytest.raises(DualArmError, match="integrator"):
         simulate(S.one_d("symmetric"), "euler")
+
+
+def test_rk4_rejects_an_unstable_step_and_a_diverged_run():
+    stiff = TaskSpaceProblem("points", [0], [1], [3], law_p=L.law1(gamma=1e4))
+    with pytest.raises(DualArmError, match="too large for RK4"):
+        simulate(stiff, "rk4")
+    simulate(stiff, "rk4", dt=5e-5, output_dt=1e-3)  # the suggested step works
+    wild = TaskSpaceProblem("points", [0], [1], [3], law_p=L.constant(1e9))
+    for integrator in ("rk4", "discrete"):
+        with pytest.raises(DualArmError, match="diverged"):
+            simulate(wild, integrator)
+
+
+def test_run_size_is_bounded():
+    with pytest.raises(DualArmError, match="too long"):
+        simulate(TaskSpaceProblem("points", [0], [1], [3], duration=1e7), "rk4")
+    with pytest.raises(DualArmError, match="too long"):
+        simulate(S.one_d("symmetric"), "rk4", dt=1e-300, output_dt=1e-3)
+
+
+def test_per_component_relative_gain_and_its_validation():
+    from dualarm.relative import RelativeFeedback
+
+    pb = TaskSpaceProblem("points", [0, 0], [1, 0.5], [-0.1, 0.1], law_p=L.law1(),
+                          relative=RelativeFeedback((1.0, 2.0)), duration=3.0)
+    a, b = simulate(pb, "rk4", dt=2.5e-4), simulate(pb, "adaptive")
+    np.testing.assert_allclose(a.error_p, b.error_p, atol=1e-7)
+    bad = TaskSpaceProblem("points", [0, 0], [1, 0], [0, 0],
+                           relative=RelativeFeedback((1.0, 2.0, 3.0)))
+    with pytest.raises(DualArmError, match="kr must be a scalar or 2"):
+        simulate(bad, "rk4")
+    with pytest.raises(DualArmError, match="kw must be a scalar or 3"):
+        TaskSpaceProblem("frames", [0, 0, 0], [1, 0, 0], [0, 0, 0], kw=[1.0, 2.0])
+
+
+def test_zero_initial_error_settles_at_zero_in_every_integrator():
+    pb = TaskSpaceProblem("frames", [0, 0, 0], [0.2, 0, 0], [0.1, 0, 0], q1=(1, 0, 0, 0),
+                          q2=(1, 0, 0, 0), q_d=(1, 0, 0, 0), duration=1.0)
+    for integrator in ("rk4", "discrete", "adaptive"):
+        m = simulate(pb, integrator).metrics
+        assert m["orientation"]["settling_time"] == 0.0, integrator
+        assert m["position"]["settling_time"] == 0.0, integrator
+
+
+def test_problem_does_not_alias_the_callers_arrays():
+    p1 = np.array([0.0, 0.0])
+    pb = TaskSpaceProblem("points", p1, [1.0, 0.0], [0.0, 0.0])
+    p1[0] = 5.0
+    assert pb.p1[0] == 0.0

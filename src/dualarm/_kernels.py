@@ -54,7 +54,8 @@ def _lyap(code: int, gamma: float, z: float) -> float:
 
 @njit(cache=True)
 def _points_rhs(t, x, n, pd, kp, law, rel, relp, out):  # noqa: D103
-    # x = [p1 (n), p2 (n), z]; law = (code, gamma, k, use_abs); relp: kr, offset or amp,f,ph
+    # x = [p1 (n), p2 (n), z]; law = (code, gamma, k, use_abs); relp: kr (n), offset (n)
+    # for feedback, amplitude (n), frequency, phase for periodic
     code = int(law[0])
     z = x[2 * n]
     a = _alpha(code, z)
@@ -66,7 +67,7 @@ def _points_rhs(t, x, n, pd, kp, law, rel, relp, out):  # noqa: D103
         pa = 0.5 * (x[i] + x[n + i])
         e = pd[i] - pa
         if rel == FEEDBACK:
-            vr = relp[0] * (x[i] + relp[1 + i] - x[n + i])
+            vr = relp[i] * (x[i] + relp[n + i] - x[n + i])
         else:
             vr = relp[i] * cs
         c += e * vr
@@ -140,7 +141,7 @@ def simulate_points(x0, pd, kp, law, rel, relp, duration, dt, out_every):
             x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         e_new, a, v = _points_diag(x, n, pd, law)
         iae += 0.5 * dt * (err + e_new)
-        if e_new >= thr:
+        if thr > 0.0 and e_new >= thr:
             settle = -1.0
         elif settle < 0.0:
             settle = t + dt * (err - thr) / (err - e_new)
@@ -324,11 +325,11 @@ def simulate_frames(x0, pd, qd, kp, kw, lawp, laww, rel, relp, duration, dt, out
         ep_n, ew_n, ang, ap, aw, v = _frames_diag(x, pd, qd, lawp, laww)
         iae_p += 0.5 * dt * (ep + ep_n)
         iae_w += 0.5 * dt * (ew + ew_n)
-        if ep_n >= thr_p:
+        if thr_p > 0.0 and ep_n >= thr_p:
             st_p = -1.0
         elif st_p < 0.0:
             st_p = t + dt * (ep - thr_p) / (ep - ep_n)
-        if ew_n >= thr_w:
+        if thr_w > 0.0 and ew_n >= thr_w:
             st_w = -1.0
         elif st_w < 0.0:
             st_w = t + dt * (ew - thr_w) / (ew - ew_n)

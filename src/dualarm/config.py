@@ -195,6 +195,8 @@ class Scenario(BaseModel):
             checks["relative.offset"] = self.relative.offset
         if isinstance(self.gains.kp, list):
             checks["gains.kp"] = self.gains.kp
+        if isinstance(self.gains.kw, list) and len(self.gains.kw) != 3:
+            raise ValueError(f"gains.kw must be a scalar or 3 numbers, got {len(self.gains.kw)}")
         for name, v in checks.items():
             if len(v) != n:
                 raise ValueError(f"{name} must have {n} components for plant "

@@ -63,6 +63,11 @@ class RelativeFeedback:
         p1 = np.asarray(state.p1, dtype=np.float64)
         p2 = np.asarray(state.p2, dtype=np.float64)
         off = np.zeros_like(p1) if self.offset is None else np.asarray(self.offset, float)
+        m = p1.size if state.q1 is None or state.q2 is None else 6
+        if self._gain.size not in (1, m) or off.shape != p1.shape:
+            raise InvalidInputError(
+                f"relative gain kr must be a scalar or {m} numbers and offset {p1.size} "
+                f"numbers, got kr={self.kr!r}, offset={self.offset!r}")
         if state.q1 is None or state.q2 is None:
             return self._gain * (p1 + off - p2)
         target = p1 + quat_rotate(state.q1, off)

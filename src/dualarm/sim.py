@@ -48,11 +48,22 @@ _LAW_CODES = {"symmetric": 0, "constant": 0, "compensated": 1, "asymmetric": 2, 
 
 
 def _vec(x: Any, name: str, n: int | None = None) -> Array:
-    a = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    try:
+        a = np.atleast_1d(np.array(x, dtype=np.float64))  # a copy: the problem is frozen
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be numbers, got {x!r}") from None
     if a.ndim != 1 or (n is not None and a.size != n) or not np.all(np.isfinite(a)):
         want = f"{n} finite numbers" if n is not None else "finite numbers"
         raise InvalidInputError(f"{name} must be {want}, got {x!r}")
     return a
+
+
+def _diagonal(x: Any, name: str, n: int) -> Array:
+    """A gain given as a scalar or ``n`` numbers, as ``n`` numbers."""
+    g = _vec(x, name)
+    if g.size not in (1, n):
+        raise InvalidInputError(f"{name} must be a scalar or {n} numbers, got {x!r}")
+    return np.broadcast_to(g, (n,)).copy()
 
 
 @dataclass(frozen=True)
@@ -94,8 +105,8 @@ class TaskSpaceProblem:
         object.__setattr__(self, "p1", p1)
         object.__setattr__(self, "p2", _vec(self.p2, "p2", n))
         object.__setattr__(self, "p_d", _vec(self.p_d, "p_d", n))
-        kp = np.broadcast_to(_vec(self.kp, "kp"), (n,)).copy()
-        kw = np.broadcast_to(_vec(self.kw, "kw"), (3,)).copy()
+        kp = _diagonal(self.kp, "kp", n)
+        kw = _diagonal(self.kw, "kw", 3)
         if np.any(kp <= 0) or np.any(kw <= 0):
             raise InvalidInputError(f"gains kp, kw must be > 0, got kp={self.kp}, kw={self.kw}")
         object.__setattr__(self, "kp", kp)
@@ -285,12 +296,13 @@ def simulate_adaptive(
     """Integrate with DOP853 (tolerance-controlled), sampled every ``output_dt`` seconds."""
     from scipy.integrate import solve_ivp  # imported here: it costs 0.7 s at start-up
 
+    _check_sizes(pb, output_dt, output_dt)
     t_eval = _grid(pb.duration, output_dt)
     sol = solve_ivp(lambda t, x: rhs(pb, t, x), (0.0, float(t_eval[-1])), initial_state(pb),
                     method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval)
     if not sol.success:
         raise InvalidInputError(f"adaptive integration failed: {sol.message}")
-    tr = _record(pb, sol.t, sol.y.T)
+    tr = _check_finite(_record(pb, sol.t, sol.y.T), "adaptive")
     return _with_metrics(tr, trajectory_metrics(tr))
 
 
@@ -299,6 +311,7 @@ def simulate_discrete(pb: TaskSpaceProblem, rate_hz: float = 1000.0) -> Trajecto
     if not (math.isfinite(rate_hz) and rate_hz > 0):
         raise InvalidInputError(f"control rate must be > 0 Hz, got {rate_hz!r}")
     dt = 1.0 / rate_hz
+    _check_sizes(pb, dt, dt)
     t = _grid(pb.duration, dt)
     x = initial_state(pb)
     xs = np.empty((t.size, x.size))
@@ -314,12 +327,19 @@ def simulate_discrete(pb: TaskSpaceProblem, rate_hz: float = 1000.0) -> Trajecto
             x = np.concatenate([p1n, p2n, q1n, q2n,
                                 [zp_next, pb.law_w.step_scalar(zw, cmd.c_w, dt)]])
         xs[i + 1] = x
-    tr = _record(pb, t, xs)
+    tr = _check_finite(_record(pb, t, xs), "discrete")
     return _with_metrics(tr, trajectory_metrics(tr))
 
 
 def _law_vec(law: CooperationLaw) -> Array:
     return np.array([_LAW_CODES[law.kind], law.gamma, law.k, 1.0 if law.use_abs else 0.0])
+
+
+def _gain(kr: Any, m: int) -> Array:
+    g = np.atleast_1d(np.asarray(kr, dtype=np.float64))
+    if g.ndim != 1 or g.size not in (1, m):
+        raise InvalidInputError(f"relative gain kr must be a scalar or {m} numbers, got {kr!r}")
+    return np.broadcast_to(g, (m,)).copy()
 
 
 def _relative_params(pb: TaskSpaceProblem) -> tuple[int, Array]:
@@ -328,10 +348,9 @@ def _relative_params(pb: TaskSpaceProblem) -> tuple[int, Array]:
     if isinstance(rel, RelativeFeedback):
         off = np.zeros(n) if rel.offset is None else _vec(rel.offset, "offset", n)
         if pb.plant == "points":
-            g = np.broadcast_to(np.asarray(rel.kr, dtype=np.float64), (1,))
-            return _kernels.FEEDBACK, np.concatenate([g, off])
-        g6 = np.broadcast_to(np.asarray(rel.kr, dtype=np.float64), (6,))
-        return _kernels.FEEDBACK, np.concatenate([g6, off, quat_normalize(rel.q_rd, "q_rd")])
+            return _kernels.FEEDBACK, np.concatenate([_gain(rel.kr, n), off])
+        return _kernels.FEEDBACK, np.concatenate([_gain(rel.kr, 6), off,
+                                                  quat_normalize(rel.q_rd, "q_rd")])
     if isinstance(rel, PeriodicRelative):
         m = n if pb.plant == "points" else 6
         amp = _vec(rel.amplitude, "amplitude", m)
@@ -342,12 +361,62 @@ def _relative_params(pb: TaskSpaceProblem) -> tuple[int, Array]:
     )
 
 
-def simulate_rk4(pb: TaskSpaceProblem, dt: float = 1e-4, output_dt: float = 1e-3) -> Trajectory:
-    """Compiled fixed-step RK4 with metrics at full resolution (see :mod:`dualarm._kernels`)."""
-    if not (dt > 0 and output_dt >= dt):
+MAX_STEPS = 200_000_000  # integration steps of one run
+MAX_SAMPLES = 5_000_000  # recorded samples of one run (about 0.8 GB for frames)
+RK4_STIFFNESS = 2.5  # RK4 is stable for gamma d dt < 2.78 on the law's linear part
+
+
+def _check_sizes(pb: TaskSpaceProblem, dt: float, output_dt: float) -> None:
+    if not (math.isfinite(dt) and dt > 0 and math.isfinite(output_dt) and output_dt >= dt):
         raise InvalidInputError(f"need 0 < dt <= output_dt, got dt={dt}, output_dt={output_dt}")
-    every = max(1, int(round(output_dt / dt)))
+    if pb.duration / dt > MAX_STEPS or pb.duration / output_dt > MAX_SAMPLES:
+        raise InvalidInputError(
+            f"duration {pb.duration} s is too long for dt = {dt} s and output_dt = "
+            f"{output_dt} s: at most {MAX_STEPS:.0e} steps and {MAX_SAMPLES:.0e} samples")
+
+
+def _check_rk4_step(pb: TaskSpaceProblem, dt: float) -> None:
+    """Reject a step at which RK4 is unstable on the law's dynamics at the start."""
+    p1, p2, q1, q2, zp, zw = _unpack(pb, initial_state(pb))
+    cmd = commands(pb, 0.0, p1, p2, q1, q2, zp, zw)
+    for law, c, name in ((pb.law_p, cmd.c_p, "translation"), (pb.law_w, cmd.c_w, "rotation")):
+        if not law.adaptive:
+            continue
+        stiff = law.gamma * float(law.damping(c)) * dt
+        if stiff > RK4_STIFFNESS:
+            limit = RK4_STIFFNESS / (law.gamma * float(law.damping(c)))
+            raise InvalidInputError(
+                f"dt = {dt} s is too large for RK4 with the {name} law: gamma (k + |c|) dt = "
+                f"{stiff:.3g} > {RK4_STIFFNESS}; use dt <= {limit:.2g} s or integrator "
+                "'adaptive' or 'discrete'")
+
+
+def _check_finite(tr: Trajectory, integrator: str) -> Trajectory:
+    """A diverged run is an error, not a result."""
+    for name, v in tr.arrays().items():
+        if not np.all(np.isfinite(v)):
+            raise InvalidInputError(
+                f"the {integrator} integration diverged ({name} is not finite); use a smaller "
+                "step, or integrator 'adaptive'")
+    bound = 1e6 * max(1.0, float(tr.error_p[0]))
+    if np.max(tr.error_p) > bound or np.max(np.abs(tr.alpha_p)) > 1e6:
+        raise InvalidInputError(
+            f"the {integrator} integration diverged (|e_p| up to {np.max(tr.error_p):.3g} m, "
+            f"|alpha_p| up to {np.max(np.abs(tr.alpha_p)):.3g}); use a smaller step, or "
+            "integrator 'adaptive'")
+    return tr
+
+
+def simulate_rk4(pb: TaskSpaceProblem, dt: float = 5e-4, output_dt: float = 1e-3) -> Trajectory:
+    """Compiled fixed-step RK4 with metrics at full resolution (see :mod:`dualarm._kernels`).
+
+    The default step (0.5 ms) is the one of ``dualarm paper``; steps at which RK4 would be
+    unstable on the cooperation law are rejected, and a diverged run raises.
+    """
+    _check_sizes(pb, dt, output_dt)
     rel, relp = _relative_params(pb)
+    _check_rk4_step(pb, dt)
+    every = max(1, int(round(output_dt / dt)))
     x0 = initial_state(pb)
     if pb.plant == "points":
         traj, m = _kernels.simulate_points(x0, pb.p_d, np.asarray(pb.kp), _law_vec(pb.law_p),
@@ -359,7 +428,7 @@ def simulate_rk4(pb: TaskSpaceProblem, dt: float = 1e-4, output_dt: float = 1e-3
         metrics: dict[str, Any] = {"settling_time": st, "iae": float(m[1]),
                                    "final_error": float(m[2]), "alpha_p_min": float(m[3]),
                                    "alpha_p_max": float(m[4]), "alpha_p_final": float(m[5])}
-        return _with_metrics(tr, metrics)
+        return _check_finite(_with_metrics(tr, metrics), "rk4")
     traj, m = _kernels.simulate_frames(x0, pb.p_d, np.asarray(pb.q_d), np.asarray(pb.kp),
                                        np.asarray(pb.kw), _law_vec(pb.law_p),
                                        _law_vec(pb.law_w), rel, relp, pb.duration, dt, every)
@@ -375,7 +444,7 @@ def simulate_rk4(pb: TaskSpaceProblem, dt: float = 1e-4, output_dt: float = 1e-3
                "alpha_p_max": float(m[7]), "alpha_p_final": float(m[8]),
                "alpha_w_min": float(m[9]), "alpha_w_max": float(m[10]),
                "alpha_w_final": float(m[11])}
-    return _with_metrics(tr, metrics)
+    return _check_finite(_with_metrics(tr, metrics), "rk4")
 
 
 def simulate(pb: TaskSpaceProblem, integrator: str = "rk4", **options: Any) -> Trajectory:

@@ -223,6 +223,10 @@ class RobotExperiment(BaseModel):
             raise ValueError("variants must not repeat")
         if self.mode == "dynamic" and self.physics_dt > 1.0 / self.rate_hz:
             raise ValueError(f"physics_dt must be <= 1/rate_hz = {1.0 / self.rate_hz:g} s")
+        ratio = 1.0 / (self.rate_hz * self.physics_dt)
+        if self.mode == "dynamic" and abs(ratio - round(ratio)) > 1e-6 * ratio:
+            raise ValueError(f"1/rate_hz = {1.0 / self.rate_hz:g} s must be a whole number of "
+                             f"physics steps of {self.physics_dt:g} s")
         return self
 
 
@@ -541,7 +545,9 @@ def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95) -> 
     """Metrics of one run (errors in m and rad, IAE in m s and rad s, times in s).
 
     Keys: ``position`` and ``orientation`` (``settling_time`` at 2 % of the initial error or
-    ``None``, ``iae``, ``final_error``, ``initial_error``; orientation is the error angle
+    ``None``, ``iae``, ``final_error``, ``initial_error``; the record holds the pre-step
+    values of each tick, so the IAE covers ``[0, T - 1/rate]`` and ``final_error`` is the
+    error at the last tick, ``T - 1/rate``; orientation is the error angle
     ``2 atan2(|eps_e|, eta_e)``), ``relative`` (``position_final``, ``position_iae``,
     ``rotation_final``, ``rotation_iae``, ``position_initial``, ``rotation_initial``),
     ``alpha`` (min/max/final of ``alpha_p`` and ``alpha_w``), ``lyapunov`` (``V0``,

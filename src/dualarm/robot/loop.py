@@ -688,10 +688,17 @@ def run_dynamic(
             neither velocity nor position servos.
 
     """
-    n_ticks = _n_ticks(rate_hz, duration)
+    _n_ticks(rate_hz, duration)  # validates both
     if not (math.isfinite(physics_dt) and 0 < physics_dt <= 1.0 / rate_hz):
         raise InvalidInputError(
             f"physics_dt must be in (0, 1/rate_hz = {1.0 / rate_hz}] s, got {physics_dt!r}"
+        )
+    ratio = 1.0 / (rate_hz * physics_dt)
+    if abs(ratio - round(ratio)) > 1e-6 * ratio:
+        raise InvalidInputError(
+            f"the control period 1/rate_hz = {1.0 / rate_hz:g} s must be a whole number of "
+            f"physics steps of {physics_dt:g} s (e.g. rate_hz = "
+            f"{1.0 / (max(1, round(ratio)) * physics_dt):g})"
         )
     act = getattr(dm, "actuator_ids", None)
     kind = getattr(dm, "actuator_kind", None)
@@ -700,8 +707,9 @@ def run_dynamic(
             f"run_dynamic needs one velocity or position actuator per controlled joint; "
             f"model {getattr(dm, 'name', '?')!r} has actuator kind {kind!r}"
         )
-    substeps = max(1, int(round(1.0 / (rate_hz * physics_dt))))
+    substeps = max(1, int(round(ratio)))
     dt = substeps * physics_dt
+    n_ticks = _n_ticks(1.0 / dt, duration)  # the real control period
     tick = ControlTick(dm, controller, dt, limits)
     state = tick.initial_state(q0)
     model = _copy_model(dm.model)
