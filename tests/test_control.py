@@ -26,12 +26,20 @@ def test_erratum1_orientation_error_propagation(rng):
 
 
 def test_vw_derivative_is_minus_eps_dot_omega(rng):
-    """V_w = 2 (1 - eta_e), so V_w' = -eps_e . omega_a: the proofs' key step."""
-    qd, qa = random_quat(rng), random_quat(rng)
-    w = rng.normal(size=3)
-    q0 = R.quat_mul(qd, R.quat_conj(qa))
-    rate = C.orientation_error_rate(q0, w)
-    np.testing.assert_allclose(-2 * rate[0], -(q0[1:] @ w), atol=1e-14)
+    """V_w = 2 (1 - eta_e), so V_w' = -eps_e . omega_a: the proofs' key step (by FD)."""
+    for _ in range(10):
+        qd, qa = random_quat(rng), random_quat(rng)
+        w = rng.normal(size=3)
+        h = 1e-6
+
+        def v_w(t, qd=qd, qa=qa, w=w):
+            qe = C.orientation_error(qd, R.quat_mul(R.quat_from_rotvec(t * w), qa))
+            # the paper's form: (eta_d - eta_a)^2 + |eps_d - eps_a|^2 with the sign of Q_a
+            # chosen so that eta_e >= 0, which equals 2 (1 - eta_e)
+            return 2.0 * (1.0 - qe[0])
+
+        q0 = C.orientation_error(qd, qa)
+        np.testing.assert_allclose((v_w(h) - v_w(-h)) / (2 * h), -(q0[1:] @ w), atol=1e-7)
 
 
 def test_shortest_path_error_and_angle():

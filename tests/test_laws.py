@@ -33,7 +33,11 @@ def test_barrier_step_keeps_alpha_inside_and_moves_toward_equilibrium(dt, c):
     for _ in range(20):
         z_new = float(law.step(z, c, dt))
         a = float(law.alpha(z_new))
-        assert 0.0 <= a <= 1.0 and np.isfinite(z_new)
+        # the logit stays finite (the step never jumps to +-inf), so alpha is inside (0, 1)
+        # wherever a double can tell it from 0 and 1
+        assert np.isfinite(z_new)
+        if abs(z_new) < 36.0:
+            assert 0.0 < a < 1.0
         # backward Euler on a decreasing scalar field never overshoots the equilibrium
         assert np.sign(law.drive(law.alpha(z_new), c)) in (0, np.sign(law.drive(law.alpha(z), c)))
         z = z_new

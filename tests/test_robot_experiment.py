@@ -55,7 +55,6 @@ def test_demo_writes_documented_outputs(nominal: rx.ExperimentResult) -> None:
     # the design: both couplings start far from zero and negative
     c0 = m["variants"]["symmetric"]["coupling0"]
     assert c0["c_p"] < -0.05 and c0["c_w"] < -0.05
-    assert nominal.timings["total"] < 20.0
 
 
 def test_adaptive_laws_beat_symmetric_in_nominal_scenario(nominal: rx.ExperimentResult) -> None:

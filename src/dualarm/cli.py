@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import typer
 from rich.console import Console
@@ -91,7 +91,7 @@ def simulate(
     """Simulate one task-space scenario: trajectory.npz, metrics.json and a figure."""
     from dualarm import plots
     from dualarm.config import load_scenario
-    from dualarm.io import write_json, write_npz
+    from dualarm.io import json_safe, write_json, write_npz
     from dualarm.sim import simulate as run
 
     sc = load_scenario(scenario)
@@ -102,7 +102,7 @@ def simulate(
     panels = plots.PANELS_POSE if sc.plant == "frames" else plots.PANELS_POINTS
     plots.save(plots.figure({sc.name: tr}, panels, f"{sc.name} ({sc.integrator.kind})"),
                out / "figure", formats=("png",))
-    console.print_json(data=_finite(tr.metrics))
+    console.print_json(data=json_safe(tr.metrics))
     console.print(f"wrote {out}/trajectory.npz, metrics.json, figure.png")
 
 
@@ -165,12 +165,6 @@ def robot(
         console.print(f"wrote {video} ({n} frames, {video_variant}) in "
                       f"{time.perf_counter() - t1:.2f} s")
     console.print(f"total {time.perf_counter() - t0:.2f} s")
-
-
-def _finite(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    return x
 
 
 def main(argv: list[str] | None = None) -> None:

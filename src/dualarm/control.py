@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from dualarm.errors import InvalidInputError
 from dualarm.rotations import Array, quat_conj, quat_mul, quat_positive
 
 
@@ -69,7 +70,7 @@ def absolute_command(
 
     Args:
         error: ``e_p`` (m) or ``eps_e`` (dimensionless), shape ``(..., n)``.
-        gain: scalar or ``(n, n)`` positive-definite gain (1/s).
+        gain: scalar, diagonal ``(n,)`` or ``(n, n)`` positive-definite gain (1/s).
         alpha: the channel's cooperation parameter.
         v_rd: the channel's desired relative velocity (needed if ``compensate``).
         compensate: add the paper's ``trivial`` cancellation term.
@@ -77,7 +78,9 @@ def absolute_command(
     """
     e = np.asarray(error, dtype=np.float64)
     k = np.asarray(gain, dtype=np.float64)
-    out = k * e if k.ndim == 0 else np.einsum("ij,...j->...i", k, e)
-    if compensate and v_rd is not None:
+    out = k * e if k.ndim <= 1 else np.einsum("ij,...j->...i", k, e)
+    if compensate:
+        if v_rd is None:
+            raise InvalidInputError("the compensated command needs v_rd")
         out = out - (np.asarray(alpha)[..., None] - 0.5) * np.asarray(v_rd)
     return out

@@ -45,21 +45,22 @@ def atomic_write(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path
     return Path(path)
 
 
+def json_safe(x: Any) -> Any:
+    """``x`` with numpy scalars as Python numbers and non-finite floats as ``None``."""
+    if isinstance(x, dict):
+        return {str(k): json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_safe(v) for v in x]
+    if isinstance(x, (float, np.floating)):
+        return float(x) if np.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
 def write_json(path: str | Path, data: Any) -> Path:
     """Atomically write ``data`` as indented JSON (non-finite floats become ``null``)."""
-
-    def clean(x: Any) -> Any:
-        if isinstance(x, dict):
-            return {str(k): clean(v) for k, v in x.items()}
-        if isinstance(x, (list, tuple)):
-            return [clean(v) for v in x]
-        if isinstance(x, (float, np.floating)):
-            return float(x) if np.isfinite(x) else None
-        if isinstance(x, np.integer):
-            return int(x)
-        return x
-
-    text = json.dumps(clean(data), indent=2) + "\n"
+    text = json.dumps(json_safe(data), indent=2) + "\n"
     return atomic_write(path, lambda f: f.write(text.encode()))
 
 

@@ -54,6 +54,11 @@ def alpha_metrics(alpha: ArrayLike, name: str) -> dict[str, float]:
             f"{name}_final": float(a[-1])}
 
 
+def format_value(x: float | None, digits: int = 3) -> str:
+    """``x`` to ``digits`` significant digits for tables; ``None`` (never settled) as never."""
+    return "never" if x is None else f"{x:.{digits}g}"
+
+
 def relative_difference(a: float | None, b: float | None) -> float:
     """``|a - b| / max(|a|, |b|)`` (0 if both are 0 or both ``None``; inf if one is ``None``)."""
     if a is None or b is None:

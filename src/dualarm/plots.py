@@ -89,6 +89,13 @@ def _writer(data: bytes) -> Callable[[IO[bytes]], object]:
 
 def save(fig: plt.Figure, stem: str | Path, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
     """Save ``fig`` atomically as ``stem.png`` / ``stem.svg`` and close it."""
+    try:
+        return _save_all(fig, stem, formats)
+    finally:
+        plt.close(fig)
+
+
+def _save_all(fig: plt.Figure, stem: str | Path, formats: Sequence[str]) -> list[Path]:
     out = []
     for fmt in formats:
         buf = io.BytesIO()
@@ -96,5 +103,4 @@ def save(fig: plt.Figure, stem: str | Path, formats: Sequence[str] = ("png", "sv
         extra: dict[str, Any] = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
         fig.savefig(buf, format=fmt, dpi=110, **extra)
         out.append(atomic_write(Path(f"{stem}.{fmt}"), _writer(buf.getvalue())))
-    plt.close(fig)
     return out

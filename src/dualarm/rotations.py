@@ -225,9 +225,3 @@ def left_jacobian_inv(phi: ArrayLike) -> Array:
 def right_jacobian_inv(phi: ArrayLike) -> Array:
     """Inverse of :func:`right_jacobian`; equals ``left_jacobian_inv(-phi)``."""
     return left_jacobian_inv(-np.asarray(phi, dtype=np.float64))
-
-
-def quat_angle(q: ArrayLike) -> Array:
-    """Shortest rotation angle (rad, in ``[0, pi]``) of unit quaternions."""
-    q = _as(q, 4, "q")
-    return 2.0 * np.arctan2(np.linalg.norm(q[..., 1:], axis=-1), np.abs(q[..., 0]))

@@ -33,7 +33,7 @@ from typing import Any, Literal
 import numpy as np
 
 from dualarm import _kernels
-from dualarm.control import orientation_angle, orientation_error
+from dualarm.control import absolute_command, orientation_angle, orientation_error
 from dualarm.errors import InvalidInputError
 from dualarm.frames import absolute_frame, resolve
 from dualarm.laws import CooperationLaw, symmetric
@@ -191,9 +191,7 @@ def commands(
         e = pb.p_d - 0.5 * (p1 + p2)
         vr = np.asarray(pb.relative(t, PairState(p1, p2)), dtype=np.float64)
         cp = float(e @ vr)
-        vad = pb.kp * e
-        if pb.law_p.compensates:
-            vad = vad - (ap - 0.5) * vr
+        vad = absolute_command(e, pb.kp, ap, vr, pb.law_p.compensates)
         v1, v2 = resolve(vad, vr, ap)
         return Commands(v1, v2, float(pb.law_p.z_rate(zp, cp)), 0.0, cp, 0.0, vr, e, None)
     if q1 is None or q2 is None:
@@ -205,11 +203,8 @@ def commands(
     vr = np.asarray(pb.relative(t, PairState(p1, p2, q1, q2)), dtype=np.float64)
     cp = float(e @ vr[:3])
     cw = float(qe[1:] @ vr[3:])
-    vad = np.concatenate([pb.kp * e, np.asarray(pb.kw) * qe[1:]])
-    if pb.law_p.compensates:
-        vad[:3] -= (ap - 0.5) * vr[:3]
-    if pb.law_w.compensates:
-        vad[3:] -= (aw - 0.5) * vr[3:]
+    vad = np.concatenate([absolute_command(e, pb.kp, ap, vr[:3], pb.law_p.compensates),
+                          absolute_command(qe[1:], pb.kw, aw, vr[3:], pb.law_w.compensates)])
     v1, v2 = resolve(vad, vr, ap, aw)
     return Commands(v1, v2, float(pb.law_p.z_rate(zp, cp)), float(pb.law_w.z_rate(zw, cw)),
                     cp, cw, vr, e, qe)

@@ -15,6 +15,7 @@ import numpy as np
 
 from dualarm.experiments import scenarios as S
 from dualarm.io import write_json, write_text
+from dualarm.metrics import format_value
 from dualarm.sim import Trajectory, simulate_rk4
 
 DT = 5e-4
@@ -127,28 +128,24 @@ def make_figures(runs: dict[str, Any], out: Path, pool: Any = None) -> list[Path
     return [Path(p) for files in done for p in files]
 
 
-def _fmt(x: float | None, digits: int = 3) -> str:
-    return "never" if x is None else f"{x:.{digits}g}"
-
-
 def table_rows(metrics: dict[str, Any]) -> list[list[str]]:
     """Rows ``[experiment, law, settling (s), IAE, final, alpha range]`` for printing."""
     rows = []
     for group in ("one_d", "planar"):
         for name, m in metrics[group].items():
-            rows.append([group, name, _fmt(m["settling_time"]), _fmt(m["iae"], 4),
-                         _fmt(m["final_error"]),
+            rows.append([group, name, format_value(m["settling_time"]), format_value(m["iae"], 4),
+                         format_value(m["final_error"]),
                          f"[{m['alpha_p_min']:.3g}, {m['alpha_p_max']:.3g}]"])
     for law, ks in metrics["damping"].items():
         for k, m in ks.items():
-            rows.append([f"damping {law}", f"k={k}", _fmt(m["settling_time"]),
-                         _fmt(m["iae"], 4), _fmt(m["final_error"]),
+            rows.append([f"damping {law}", f"k={k}", format_value(m["settling_time"]),
+                         format_value(m["iae"], 4), format_value(m["final_error"]),
                          f"[{m['alpha_p_min']:.3g}, {m['alpha_p_max']:.3g}]"])
     for name, m in metrics["pose"].items():
         for ch, key in (("position", "alpha_p"), ("orientation", "alpha_w")):
             c = m[ch]
-            rows.append([f"pose {ch}", name, _fmt(c["settling_time"]), _fmt(c["iae"], 4),
-                         _fmt(c["final_error"]),
+            rows.append([f"pose {ch}", name, format_value(c["settling_time"]),
+                         format_value(c["iae"], 4), format_value(c["final_error"]),
                          f"[{m[key + '_min']:.3g}, {m[key + '_max']:.3g}]"])
     return rows
 

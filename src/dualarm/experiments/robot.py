@@ -37,6 +37,7 @@ and ``robot.svg``, all written atomically. A variant whose npz exists with the s
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -56,7 +57,7 @@ from dualarm.config import read_toml, validate
 from dualarm.errors import InvalidInputError, ScenarioError
 from dualarm.frames import absolute_frame
 from dualarm.io import write_json
-from dualarm.metrics import alpha_metrics, channel_metrics, iae
+from dualarm.metrics import alpha_metrics, channel_metrics, format_value, iae
 from dualarm.relative import RelativeFeedback
 from dualarm.robot.ik import IKConfig
 from dualarm.robot.kinematics import Kinematics
@@ -439,18 +440,30 @@ def _model_digest(spec: ModelSpec) -> str | None:
         return None
 
 
+@functools.lru_cache(maxsize=1)
+def _code_digest() -> str:
+    """Hash of dualarm's own source files and MuJoCo's version: a code change re-runs."""
+    import mujoco
+
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256(mujoco.__version__.encode())
+    for f in sorted(root.rglob("*.py")):
+        h.update(f.relative_to(root).as_posix().encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def config_hash(cfg: RobotExperiment, variant: str) -> str:
     """SHA-256 of everything that determines the run of ``variant`` (not ``name``).
 
     Covers the whole experiment except ``name`` and ``variants``, the variant, the model's
-    content (the hash of its file, or the version of the package that ships it), the
-    dualarm version and a format version.
+    content (the hash of its file, or the version of the package that ships it), dualarm's
+    source code, MuJoCo's version and a format version. For a model given by path only the
+    top-level file is hashed: edit an included file or mesh and pass ``--fresh``.
     """
-    from dualarm import __version__
-
     payload = {
         "version": _HASH_VERSION,
-        "dualarm": __version__,
+        "code": _code_digest(),
         "experiment": cfg.model_dump(mode="json", exclude={"name", "variants"}),
         "variant": variant,
         "model_file": _model_digest(cfg.model),
@@ -770,10 +783,6 @@ def make_figure(setup: Setup, records: Mapping[str, Record], stem: str | Path) -
 
 
 # ----------------------------------------------------------------------------- table
-def _fmt(x: float | None, digits: int = 3) -> str:
-    return "never" if x is None else f"{x:.{digits}g}"
-
-
 TABLE_HEADER = [
     "law", "IAE p", "ts p", "IAE θ", "ts θ", "rel p", "rel θ", "α_p ext", "α_w ext", "bound",
     "margin", "V↓", "fb",
@@ -799,11 +808,11 @@ def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
         a = m["alpha"]
         lim = m["limits"]
         rows.append([
-            v, _fmt(m["position"]["iae"]), _fmt(m["position"]["settling_time"]),
-            _fmt(m["orientation"]["iae"]), _fmt(m["orientation"]["settling_time"]),
+            v, format_value(m["position"]["iae"]), format_value(m["position"]["settling_time"]),
+            format_value(m["orientation"]["iae"]), format_value(m["orientation"]["settling_time"]),
             f"{m['relative']['position_final']:.0e}", f"{m['relative']['rotation_final']:.0e}",
             f"{_extreme(a, 'alpha_p'):.2f}", f"{_extreme(a, 'alpha_w'):.2f}",
-            f"{100 * lim['active_fraction']:.0f}%", _fmt(lim["closest_rad"], 2),
+            f"{100 * lim['active_fraction']:.0f}%", format_value(lim["closest_rad"], 2),
             "yes" if m["lyapunov"]["monotone"] else f"+{m['lyapunov']['max_increase']:.0e}",
             str(m["fallbacks"]),
         ])
