@@ -42,6 +42,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
+from dualarm._kernels import _qmul
 from dualarm.errors import InvalidInputError, ModelError, SolverError
 from dualarm.laws import CooperationLaw, symmetric
 from dualarm.relative import PairState, RelativeFeedback, RelativeTask
@@ -56,7 +57,7 @@ from dualarm.robot.ik import (
     assemble_qp,
     unconstrained_solution,
 )
-from dualarm.robot.kinematics import _ects_block
+from dualarm.robot.kinematics import _ects_block, _mat2quat
 from dualarm.rotations import Array
 
 _SMALL = 1e-4  # rad; below it, series replace closed forms (as in robot.kinematics)
@@ -170,36 +171,6 @@ _P_LEN = 39
 _I_LEN = 32
 
 
-@njit(cache=True, inline="always")
-def _mat2quat(m: Array, out: Array, o: int) -> None:  # pragma: no cover - compiled
-    """Unit quaternion (w >= 0 not enforced) of a row-major 3x3 rotation ``m`` (9,)."""
-    tr = m[0] + m[4] + m[8]
-    if tr > 0.0:
-        s = math.sqrt(tr + 1.0) * 2.0
-        w, x, y, z = 0.25 * s, (m[7] - m[5]) / s, (m[2] - m[6]) / s, (m[3] - m[1]) / s
-    elif m[0] > m[4] and m[0] > m[8]:
-        s = math.sqrt(1.0 + m[0] - m[4] - m[8]) * 2.0
-        w, x, y, z = (m[7] - m[5]) / s, 0.25 * s, (m[1] + m[3]) / s, (m[2] + m[6]) / s
-    elif m[4] > m[8]:
-        s = math.sqrt(1.0 + m[4] - m[0] - m[8]) * 2.0
-        w, x, y, z = (m[2] - m[6]) / s, (m[1] + m[3]) / s, 0.25 * s, (m[5] + m[7]) / s
-    else:
-        s = math.sqrt(1.0 + m[8] - m[0] - m[4]) * 2.0
-        w, x, y, z = (m[3] - m[1]) / s, (m[2] + m[6]) / s, (m[5] + m[7]) / s, 0.25 * s
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    out[o], out[o + 1], out[o + 2], out[o + 3] = w / n, x / n, y / n, z / n
-
-
-@njit(cache=True, inline="always")
-def _qmul(a0, a1, a2, a3, b0, b1, b2, b3):  # type: ignore[no-untyped-def]  # noqa: D103
-    return (
-        a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
-        a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-        a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
-        a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
-    )
-
-
 @njit(cache=True, nogil=True)
 def control_kernel(
     jac: Array, dof: Any, site_xpos: Array, site_xmat: Array, prm: Array, v_rd_in: Array,
@@ -226,8 +197,8 @@ def control_kernel(
     feedback = prm[35] != 0.0
     a_p = prm[36]
     a_w = prm[37]
-    _mat2quat(xmat1, info, 14)
-    _mat2quat(xmat2, info, 21)
+    _mat2quat(xmat1, info[14:18])
+    _mat2quat(xmat2, info[21:25])
     for i in range(3):
         info[11 + i] = xpos1[i]
         info[18 + i] = xpos2[i]
