@@ -145,8 +145,12 @@ def robot(
         if video_variant not in cfg.variants:
             raise InvalidInputError(f"--video-variant {video_variant!r} is not run; choose "
                                     f"one of {', '.join(cfg.variants)}")
-        if video.suffix.lower() != ".mp4":
+        if video.suffix.lower() != ".mp4" or video.is_dir():
             raise InvalidInputError(f"--video must name an .mp4 file, got {str(video)!r}")
+        from dualarm.robot.render import gl_backend
+
+        gl_backend()  # no GL: fail now, not after the runs
+        video.parent.mkdir(parents=True, exist_ok=True)
     res = rx.run_experiment(cfg, out, fresh=fresh, figure=not no_figure,
                             progress=lambda line: console.print(f"  {line}"))
     m = res.metrics
