@@ -51,7 +51,8 @@ Vector = list[float]
 M = TypeVar("M", bound=BaseModel)
 
 
-def _check_quat(name: str, q: Vector | None) -> Vector | None:
+def check_quaternion(name: str, q: Vector | None) -> Vector | None:
+    """``q`` normalised; ``ValueError`` for a wrong length or a zero quaternion."""
     if q is None:
         return None
     if len(q) != 4:
@@ -103,8 +104,8 @@ class InitialConfig(BaseModel):
 
     @model_validator(mode="after")
     def _quats(self) -> InitialConfig:
-        object.__setattr__(self, "q1", _check_quat("q1", self.q1))
-        object.__setattr__(self, "q2", _check_quat("q2", self.q2))
+        object.__setattr__(self, "q1", check_quaternion("q1", self.q1))
+        object.__setattr__(self, "q2", check_quaternion("q2", self.q2))
         return self
 
 
@@ -117,7 +118,7 @@ class TargetConfig(BaseModel):
 
     @model_validator(mode="after")
     def _quat(self) -> TargetConfig:
-        object.__setattr__(self, "q", _check_quat("q", self.q))
+        object.__setattr__(self, "q", check_quaternion("q", self.q))
         return self
 
 
@@ -154,7 +155,7 @@ class RelativeConfig(BaseModel):
     def _periodic(self) -> RelativeConfig:
         if self.kind == "periodic" and self.amplitude is None:
             raise ValueError("a periodic relative task needs 'amplitude' (one per component)")
-        object.__setattr__(self, "q_rd", _check_quat("q_rd", self.q_rd))
+        object.__setattr__(self, "q_rd", check_quaternion("q_rd", self.q_rd))
         return self
 
 

@@ -53,7 +53,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dualarm import laws
-from dualarm.config import read_toml, validate
+from dualarm.config import check_quaternion, read_toml, validate
 from dualarm.errors import InvalidInputError, ScenarioError
 from dualarm.frames import absolute_frame
 from dualarm.io import write_json
@@ -134,8 +134,7 @@ class GoalSpec(BaseModel):
         if self.quaternion is not None:
             if self.kind != "absolute":
                 raise ValueError("'quaternion' applies to kind = 'absolute' only")
-            if len(self.quaternion) != 4 or math.sqrt(sum(c * c for c in self.quaternion)) < 1e-9:
-                raise ValueError("quaternion must be 4 components (w, x, y, z), not all zero")
+            check_quaternion("quaternion", self.quaternion)
         return self
 
 
@@ -154,9 +153,7 @@ class MatingSpec(BaseModel):
     def _check(self) -> MatingSpec:
         if self.offset is not None and len(self.offset) != 3:
             raise ValueError("offset must have 3 components")
-        if self.q_rd is not None and (
-                len(self.q_rd) != 4 or math.sqrt(sum(c * c for c in self.q_rd)) < 1e-9):
-            raise ValueError("q_rd must be 4 components (w, x, y, z), not all zero")
+        check_quaternion("q_rd", self.q_rd)
         return self
 
 
