@@ -77,7 +77,8 @@ def test_k_zero_has_no_restoring_term():
 
 def test_fixed_laws():
     assert float(L.constant(1.0).step(1.0, 5.0, 0.1)) == 1.0
-    assert L.compensated(0.8).compensates and not L.constant(0.8).compensates
+    assert not L.constant(0.8).adaptive and L.law2().adaptive
+    assert isinstance(L.law1(), L.Asymmetric) and isinstance(L.law4(), L.Barrier)
     assert float(L.symmetric().lyapunov(0.5)) == 0.0
 
 
@@ -92,10 +93,10 @@ def test_fixed_laws():
 ])
 def test_bad_law_parameters(kwargs, match):
     with pytest.raises(DualArmError, match=match):
-        L.CooperationLaw(**kwargs)
+        L.make_law(**kwargs)
 
 
-@pytest.mark.parametrize("law", [L.symmetric(), L.constant(1.0), L.compensated(0.3), L.law1(),
+@pytest.mark.parametrize("law", [L.symmetric(), L.constant(1.0), L.constant(0.3), L.law1(),
                                  L.law2(), L.law3(), L.law4(), L.law2(gamma=1e4, k=0.0),
                                  L.law1(k=0.0)])
 def test_scalar_fast_path_matches_the_vectorised_step(law):

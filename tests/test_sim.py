@@ -7,7 +7,7 @@ from dualarm import laws as L
 from dualarm.errors import DualArmError
 from dualarm.experiments import scenarios as S
 from dualarm.relative import PairState, PeriodicRelative
-from dualarm.sim import TaskSpaceProblem, commands, simulate
+from dualarm.sim import TaskSpaceProblem, commands, simulate, state_vector
 
 PROVEN = ("symmetric", "asymmetric", "barrier")  # laws with a Lyapunov proof
 
@@ -53,15 +53,19 @@ def test_vdot_matches_the_proof(key):
     for i in range(5, tr.t.size - 5, 97):
         if pb.plant == "points":
             zp = float(L.logit(tr.alpha_p[i])) if pb.law_p.kind == "barrier" else tr.alpha_p[i]
-            cmd = commands(pb, tr.t[i], tr.p1[i], tr.p2[i], None, None, zp, 0.5)
-            expected = L.expected_vdot_translation(cmd.error_p, 1.0, pb.law_p, zp, cmd.c_p)
+            x = state_vector(pb, tr.p1[i], None, tr.p2[i], None, zp)
+            cmd = commands(pb, tr.t[i], x)
+            expected = L.expected_vdot_translation(cmd["e_p"][:pb.dim], 1.0, pb.law_p, zp,
+                                                   cmd["c_p"])
         else:
             def z(law, a):
                 return float(L.logit(a)) if law.kind == "barrier" else float(a)
             zp, zw = z(pb.law_p, tr.alpha_p[i]), z(pb.law_w, tr.alpha_w[i])
-            cmd = commands(pb, tr.t[i], tr.p1[i], tr.p2[i], tr.q1[i], tr.q2[i], zp, zw)
-            expected = (L.expected_vdot_translation(cmd.error_p, 1.0, pb.law_p, zp, cmd.c_p)
-                        + L.expected_vdot_rotation(cmd.q_e[1:], 1.0, pb.law_w, zw, cmd.c_w))
+            x = state_vector(pb, tr.p1[i], tr.q1[i], tr.p2[i], tr.q2[i], zp, zw)
+            cmd = commands(pb, tr.t[i], x)
+            expected = (L.expected_vdot_translation(cmd["e_p"], 1.0, pb.law_p, zp, cmd["c_p"])
+                        + L.expected_vdot_rotation(cmd["q_e"][1:], 1.0, pb.law_w, zw,
+                                                   cmd["c_w"]))
         scale = max(1e-3, abs(float(expected)))
         assert abs(vdot_fd[i] - expected) <= 2e-3 * scale, (i, vdot_fd[i], expected)
 
@@ -82,14 +86,15 @@ def test_compiled_rk4_matches_adaptive_reference(key):
 
 def test_compensated_law_equals_cts():
     base = S.planar("symmetric")
-    comp = TaskSpaceProblem("points", base.p1, base.p2, base.p_d, law_p=L.compensated(0.9),
-                            relative=base.relative, duration=base.duration)
+    comp = TaskSpaceProblem("points", base.p1, base.p2, base.p_d, law_p=L.constant(0.9),
+                            relative=base.relative, duration=base.duration, compensate_p=True)
     a, b = simulate(base, "rk4"), simulate(comp, "rk4")
     np.testing.assert_allclose(a.p1, b.p1, atol=1e-12)
     np.testing.assert_allclose(a.p2, b.p2, atol=1e-12)
     pose_c = TaskSpaceProblem("frames", [1, 0, -.2], [0, .2, .25], [0, 0, 0],
-                              law_p=L.compensated(0.9), law_w=L.compensated(0.1),
-                              q1=S.POSE_Q1, q2=S.POSE_Q2, q_d=S.POSE_QD)
+                              law_p=L.constant(0.9), law_w=L.constant(0.1),
+                              q1=S.POSE_Q1, q2=S.POSE_Q2, q_d=S.POSE_QD, compensate_p=True,
+                              compensate_w=True)
     c, d = simulate(S.pose("symmetric"), "rk4"), simulate(pose_c, "rk4")
     np.testing.assert_allclose(c.q1, d.q1, atol=1e-12)
     np.testing.assert_allclose(c.error_w, d.error_w, atol=1e-12)
@@ -119,8 +124,10 @@ def test_user_callable_relative_task():
     b = simulate(pb, "discrete", rate_hz=2000.0)
     np.testing.assert_allclose(a.error_p[::100], b.error_p[::200][: a.error_p[::100].size],
                                atol=2e-3)
-    with pytest.raises(DualArmError, match="adaptive"):
-        simulate(pb, "rk4")
+    # a Python callable runs through RK4 too (Python steps over the compiled functions)
+    c = simulate(pb, "rk4", dt=1e-3)
+    np.testing.assert_allclose(c.error_p, a.error_p, atol=1e-7)
+    np.testing.assert_allclose(c.alpha_p, a.alpha_p, atol=1e-7)
 
 
 def test_bad_problem_inputs():

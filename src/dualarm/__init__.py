@@ -9,6 +9,7 @@ from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
 from dualarm.errors import (
+    DivergenceError,
     DualArmError,
     InvalidInputError,
     ModelError,
@@ -26,12 +27,15 @@ _LAZY = {
     "disturbance": "dualarm.frames", "extended_absolute_frame": "dualarm.frames",
     "extended_absolute_twist": "dualarm.frames", "relative_frame": "dualarm.frames",
     "resolve": "dualarm.frames",
-    "CooperationLaw": "dualarm.laws", "compensated": "dualarm.laws",
+    "CooperationLaw": "dualarm.laws", "Symmetric": "dualarm.laws",
+    "Constant": "dualarm.laws", "Asymmetric": "dualarm.laws", "Barrier": "dualarm.laws",
+    "make_law": "dualarm.laws", "Controller": "dualarm.controller",
     "constant": "dualarm.laws", "law1": "dualarm.laws", "law2": "dualarm.laws",
     "law3": "dualarm.laws", "law4": "dualarm.laws", "symmetric": "dualarm.laws",
     "PairState": "dualarm.relative", "PeriodicRelative": "dualarm.relative",
     "RelativeFeedback": "dualarm.relative",
-    "TaskSpaceProblem": "dualarm.sim", "Trajectory": "dualarm.sim", "simulate": "dualarm.sim",
+    "TaskSpaceProblem": "dualarm.problem", "Trajectory": "dualarm.sim",
+    "simulate": "dualarm.sim", "simulate_batch": "dualarm.sim", "RunResult": "dualarm.sim",
 }
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -45,18 +49,24 @@ if TYPE_CHECKING:  # pragma: no cover
         relative_frame,
         resolve,
     )
+    from dualarm.controller import Controller
     from dualarm.laws import (
+        Asymmetric,
+        Barrier,
+        Constant,
         CooperationLaw,
-        compensated,
+        Symmetric,
         constant,
         law1,
         law2,
         law3,
         law4,
+        make_law,
         symmetric,
     )
     from dualarm.relative import PairState, PeriodicRelative, RelativeFeedback
-    from dualarm.sim import TaskSpaceProblem, Trajectory, simulate
+    from dualarm.problem import TaskSpaceProblem
+    from dualarm.sim import RunResult, Trajectory, simulate, simulate_batch
 
 
 def __getattr__(name: str) -> Any:
@@ -71,7 +81,12 @@ def __getattr__(name: str) -> Any:
 __version__ = "0.1.0"
 
 __all__ = [
+    "Asymmetric",
+    "Barrier",
+    "Constant",
+    "Controller",
     "CooperationLaw",
+    "DivergenceError",
     "DualArmError",
     "InvalidInputError",
     "ModelError",
@@ -79,14 +94,15 @@ __all__ = [
     "PeriodicRelative",
     "RelativeFeedback",
     "RenderError",
+    "RunResult",
     "Scenario",
     "ScenarioError",
     "SolverError",
+    "Symmetric",
     "TaskSpaceProblem",
     "Trajectory",
     "__version__",
     "absolute_frame",
-    "compensated",
     "constant",
     "cooperation_matrix",
     "disturbance",
@@ -96,10 +112,12 @@ __all__ = [
     "law2",
     "law3",
     "law4",
+    "make_law",
     "load_scenario",
     "parse_scenario",
     "relative_frame",
     "resolve",
     "simulate",
+    "simulate_batch",
     "symmetric",
 ]

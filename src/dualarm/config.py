@@ -36,9 +36,9 @@ from typing import Any, Literal, TypeVar
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from dualarm.errors import ScenarioError
-from dualarm.laws import CooperationLaw
+from dualarm.laws import CooperationLaw, make_law
 from dualarm.relative import PeriodicRelative, RelativeFeedback
-from dualarm.sim import TaskSpaceProblem
+from dualarm.problem import TaskSpaceProblem
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -81,8 +81,18 @@ class LawConfig(BaseModel):
         return self
 
     def build(self, use_abs: bool) -> CooperationLaw:
-        """The :class:`CooperationLaw` (``use_abs``: translation laws use ``k + |c|``)."""
-        return CooperationLaw(self.kind, self.alpha0, self.gamma, self.k, use_abs)
+        """The :class:`CooperationLaw` (``use_abs``: translation laws use ``k + |c|``).
+
+        ``compensated`` is a constant law whose absolute command compensates the split
+        (:attr:`compensates`).
+        """
+        kind = "constant" if self.kind == "compensated" else self.kind
+        return make_law(kind, self.alpha0, self.gamma, self.k, use_abs)
+
+    @property
+    def compensates(self) -> bool:
+        """Whether the channel's absolute command cancels the split (paper ``trivial``)."""
+        return self.kind == "compensated"
 
 
 class LawsConfig(BaseModel):
@@ -226,7 +236,9 @@ class Scenario(BaseModel):
             law_p=self.law.translation.build(True), law_w=self.law.rotation.build(False),
             relative=rel, kp=self.gains.kp, kw=self.gains.kw,
             q1=self.initial.q1 if frames else None, q2=self.initial.q2 if frames else None,
-            q_d=self.target.q if frames else None, duration=self.duration)
+            q_d=self.target.q if frames else None, duration=self.duration,
+            compensate_p=self.law.translation.compensates,
+            compensate_w=self.law.rotation.compensates)
 
     def integrator_options(self) -> dict[str, float]:
         """Keyword options for :func:`dualarm.sim.simulate`."""

@@ -18,6 +18,10 @@ class InvalidInputError(DualArmError):
     """An argument has the wrong shape, a non-finite value or is outside its valid range."""
 
 
+class DivergenceError(InvalidInputError):
+    """A closed-loop run diverged (non-finite or unbounded state): the step was too large."""
+
+
 class ScenarioError(DualArmError):
     """A scenario file or scenario field is invalid (unknown key, bad value, bad law)."""
 

@@ -1,49 +1,52 @@
-"""Cooperation laws: how the cooperation parameter ``alpha`` evolves.
+"""Cooperation laws: how the cooperation parameter ``alpha`` of one channel evolves.
 
-Each law is a frozen configuration object; ``alpha`` itself is **state** that the caller
-carries explicitly, in the law's own internal coordinate ``z``:
+One small frozen type per kind; ``alpha`` itself is **state** that the caller carries
+explicitly, in the law's own coordinate ``z`` (:meth:`CooperationLaw.initial_state`,
+:meth:`~CooperationLaw.step`):
 
-* fixed, compensated and asymmetric laws use ``z = alpha``;
-* barrier laws use ``z = logit(alpha)``, so ``alpha = sigmoid(z)`` is in ``(0, 1)`` for any
-  step size. The factor ``alpha (1 - alpha)`` of laws 2 and 4 cancels exactly:
-  ``z_dot = gamma s(alpha, c)``.
+* :class:`Symmetric` (alpha = 1/2) and :class:`Constant` (any fixed alpha; 1 or 0 is
+  master-slave): ``z = alpha``, never changes;
+* :class:`Asymmetric` (paper laws 1 and 3): ``alpha_dot = gamma s``,
+  ``s = c - (alpha - 1/2) d``, ``z = alpha``; Lyapunov term ``(alpha - 1/2)^2 / (2 gamma)``;
+* :class:`Barrier` (laws 2 and 4): ``alpha_dot = gamma alpha (1 - alpha) s``, integrated in
+  ``z = logit(alpha)`` where it is exactly ``z_dot = gamma s``, so ``alpha = sigmoid(z)`` is in
+  ``(0, 1)`` for any step; term ``-log(4 alpha (1 - alpha)) / (2 gamma)``.
 
-With the coupling ``c`` (``c = e_p . p_rd`` for translation, ``c = eps_e . omega_rd`` for
-rotation) and damping ``d = k + |c|`` (laws 1, 2: ``use_abs=True``) or ``d = k`` (laws 3, 4):
+With the coupling ``c`` (``e_p . p_rd`` for translation, ``eps_e . omega_rd`` for rotation),
+``d = k + |c|`` for the translation laws (``use_abs=True``) and ``d = k`` for the rotation
+laws. Along the closed loop with ``v_ad = K e`` the terms in ``c`` cancel and
+``V_dot = -e^T K e - d (alpha - 1/2)^2`` (:func:`expected_vdot_translation`).
 
-* asymmetric (laws 1, 3): ``alpha_dot = gamma s``, ``s = c - (alpha - 1/2) d``;
-  Lyapunov term ``V_asym / gamma = (alpha - 1/2)^2 / (2 gamma)``;
-* barrier (laws 2, 4): ``alpha_dot = gamma alpha (1 - alpha) s``; Lyapunov term
-  ``V_barrier / gamma = -log(4 alpha (1 - alpha)) / (2 gamma)``.
+The paper's "compensated" controller (``trivial``) is not a law: it is a constant law with
+the absolute command's compensation switched on (``Controller(compensate_p=True)``).
 
-Along the closed loop with ``p_ad = Kp e_p`` the terms in ``c`` cancel and
-``V_dot = -e_p^T Kp e_p - d (alpha - 1/2)^2`` (see :func:`expected_vdot_translation`).
-
-Discrete steps (:meth:`CooperationLaw.step`) hold ``c`` constant over ``dt``: the asymmetric
-laws use the exact exponential solution of the then-linear ODE, the barrier laws one
-backward-Euler step in ``z`` (monotone and unconditionally stable). Explicit Euler is not
-used: it diverges once ``gamma d dt > 2``.
+Every method evaluates the compiled core (:mod:`dualarm.core.laws`); the array methods are
+the same functions broadcast as numpy ufuncs.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
+from dualarm._ufuncs import lazy_ufunc
+from dualarm.core import laws as _core
 from dualarm.errors import InvalidInputError
-from dualarm.rotations import Array
 
-LawKind = Literal["symmetric", "constant", "compensated", "asymmetric", "barrier"]
-LAW_KINDS: tuple[str, ...] = ("symmetric", "constant", "compensated", "asymmetric", "barrier")
-_LN2 = math.log(2.0)
+Array = np.ndarray[Any, np.dtype[np.float64]]
+
+LAW_KINDS: tuple[str, ...] = ("symmetric", "constant", "asymmetric", "barrier")
 
 
-def _check_pos(name: str, value: float, allow_zero: bool = False) -> float:
-    v = float(value)
+def _check(name: str, value: Any, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
     ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
     if not ok:
         rng = ">= 0" if allow_zero else "> 0"
@@ -51,78 +54,117 @@ def _check_pos(name: str, value: float, allow_zero: bool = False) -> float:
     return v
 
 
+# numpy faces of the core functions (built on first use)
+@lazy_ufunc(["f8(i8, f8)"])
+def _alpha_u(kind, z):  # type: ignore[no-untyped-def]
+    return _core.alpha_of(kind, z)
+
+
+@lazy_ufunc(["f8(i8, f8, f8, b1, f8, f8)"])
+def _zrate_u(kind, gamma, k, use_abs, z, c):  # type: ignore[no-untyped-def]
+    return _core.z_rate(kind, gamma, k, use_abs, z, c)
+
+
+@lazy_ufunc(["f8(i8, f8, f8, b1, f8, f8)"])
+def _alpha_rate_u(kind, gamma, k, use_abs, z, c):  # type: ignore[no-untyped-def]
+    return _core.alpha_rate(kind, gamma, k, use_abs, z, c)
+
+
+@lazy_ufunc(["f8(i8, f8, f8)"])
+def _lyap_u(kind, gamma, z):  # type: ignore[no-untyped-def]
+    return _core.lyapunov(kind, gamma, z)
+
+
+@lazy_ufunc(["f8(i8, f8, b1, f8, f8)"])
+def _vdot_u(kind, k, use_abs, z, c):  # type: ignore[no-untyped-def]
+    return _core.lyapunov_rate_expected(kind, k, use_abs, z, c)
+
+
+@lazy_ufunc(["f8(i8, f8, f8, b1, f8, f8, f8)"])
+def _step_u(kind, gamma, k, use_abs, z, c, dt):  # type: ignore[no-untyped-def]
+    return _core.step(kind, gamma, k, use_abs, z, c, dt)
+
+
+@lazy_ufunc(["f8(f8)"])
+def _sigmoid_u(z):  # type: ignore[no-untyped-def]
+    return _core.sigmoid(z)
+
+
+@lazy_ufunc(["f8(f8)"])
+def _logit_u(a):  # type: ignore[no-untyped-def]
+    return _core.logit(a)
+
+
 def sigmoid(z: ArrayLike) -> Array:
     """Logistic function ``1 / (1 + exp(-z))``, overflow-free."""
-    z = np.asarray(z, dtype=np.float64)
-    e = np.exp(-np.abs(z))
-    return np.where(z >= 0.0, 1.0 / (1.0 + e), e / (1.0 + e))
+    return np.asarray(_sigmoid_u(np.asarray(z, dtype=np.float64)), dtype=np.float64)
 
 
 def logit(alpha: ArrayLike) -> Array:
     """``log(alpha / (1 - alpha))`` for ``alpha`` in ``(0, 1)``."""
-    a = np.asarray(alpha, dtype=np.float64)
-    return np.log(a) - np.log1p(-a)
+    return np.asarray(_logit_u(np.asarray(alpha, dtype=np.float64)), dtype=np.float64)
 
 
 @dataclass(frozen=True)
 class CooperationLaw:
-    """A cooperation law for one channel (translation or rotation).
+    """Base of the cooperation laws of one channel (translation or rotation).
 
     Attributes:
-        kind: ``symmetric`` (alpha = 1/2), ``constant`` (fixed alpha), ``compensated``
-            (fixed alpha, absolute command cancels its effect: paper ``trivial``),
-            ``asymmetric`` (laws 1/3) or ``barrier`` (laws 2/4).
-        alpha0: initial (or fixed) cooperation parameter; in ``(0, 1)`` for the barrier.
-        gamma: adaptation gain ``gamma > 0`` (1/s), adaptive kinds only.
+        alpha0: initial (or fixed) cooperation parameter.
+        gamma: adaptation gain ``gamma > 0`` (1/s); adaptive kinds only.
         k: damping ``k >= 0``; ``k = 0`` drops the guarantee ``alpha -> 1/2``.
         use_abs: ``True`` for the translation laws (``d = k + |c|``), ``False`` for the
             rotation laws (``d = k``).
 
     """
 
-    kind: LawKind = "symmetric"
     alpha0: float = 0.5
     gamma: float = 100.0
     k: float = 0.25
     use_abs: bool = True
 
+    kind: ClassVar[str] = ""
+    code: ClassVar[int] = _core.FIXED
+
     def __post_init__(self) -> None:
-        if self.kind not in LAW_KINDS:
-            raise InvalidInputError(f"law kind must be one of {LAW_KINDS}, got {self.kind!r}")
-        a0 = float(self.alpha0)
+        try:
+            a0 = float(self.alpha0)
+        except (TypeError, ValueError):
+            a0 = math.nan
         if not math.isfinite(a0):
-            raise InvalidInputError(f"alpha0 must be finite, got {self.alpha0!r}")
-        if self.kind == "symmetric" and a0 != 0.5:
-            raise InvalidInputError(f"the symmetric law has alpha0 = 0.5, got {self.alpha0!r}")
-        if self.kind == "barrier" and not 0.0 < a0 < 1.0:
-            raise InvalidInputError(
-                f"a barrier law needs alpha0 strictly inside (0, 1), got {self.alpha0!r}"
-            )
+            raise InvalidInputError(f"alpha0 must be a finite number, got {self.alpha0!r}")
+        object.__setattr__(self, "alpha0", a0)
         if self.adaptive:
-            _check_pos("gamma", self.gamma)
-            _check_pos("k", self.k, allow_zero=True)
+            object.__setattr__(self, "gamma", _check("gamma", self.gamma))
+            object.__setattr__(self, "k", _check("k", self.k, allow_zero=True))
+        object.__setattr__(self, "use_abs", bool(self.use_abs))
 
     # -- classification ---------------------------------------------------------------
     @property
     def adaptive(self) -> bool:
         """Whether alpha changes over time."""
-        return self.kind in ("asymmetric", "barrier")
+        return self.code != _core.FIXED
 
-    @property
-    def compensates(self) -> bool:
-        """Whether the absolute command adds ``-(alpha - 1/2) v_rd`` (paper ``trivial``)."""
-        return self.kind == "compensated"
+    def record(self) -> np.void:
+        """This law as a :data:`dualarm.core.types.LAW` record (what the kernels read)."""
+        from dualarm.core.types import LAW
+
+        r = np.zeros((), LAW)
+        r["kind"] = self.code
+        r["alpha0"] = self.alpha0
+        r["gamma"] = self.gamma
+        r["k"] = self.k
+        r["use_abs"] = self.use_abs
+        return r[()]
 
     # -- coordinates ------------------------------------------------------------------
     def initial_state(self) -> float:
-        """Internal coordinate ``z`` at ``t0``."""
-        if self.kind == "barrier":
-            return float(logit(self.alpha0))
-        return float(self.alpha0)
+        """Law state ``z`` at ``t0`` (``logit(alpha0)`` for a barrier law)."""
+        return float(_core.state_of(self.code, self.alpha0))
 
     def alpha(self, z: ArrayLike) -> Array:
-        """Cooperation parameter from the internal coordinate."""
-        return sigmoid(z) if self.kind == "barrier" else np.asarray(z, dtype=np.float64)
+        """Cooperation parameter from the law state."""
+        return np.asarray(_alpha_u(self.code, np.asarray(z, dtype=np.float64)))
 
     def damping(self, c: ArrayLike) -> Array:
         """``d = k + |c|`` (translation laws) or ``d = k`` (rotation laws)."""
@@ -135,153 +177,136 @@ class CooperationLaw:
 
     # -- continuous time --------------------------------------------------------------
     def z_rate(self, z: ArrayLike, c: ArrayLike) -> Array:
-        """Time derivative of the internal coordinate (1/s)."""
-        if not self.adaptive:
-            return np.zeros(np.broadcast(np.asarray(z), np.asarray(c)).shape)
-        return self.gamma * self.drive(self.alpha(z), c)
+        """Time derivative of the law state (1/s)."""
+        return np.asarray(_zrate_u(self.code, self.gamma, self.k, self.use_abs,
+                                   np.asarray(z, dtype=np.float64),
+                                   np.asarray(c, dtype=np.float64)))
 
     def alpha_rate(self, z: ArrayLike, c: ArrayLike) -> Array:
         """``alpha_dot`` of the paper's law (1/s)."""
-        rate = self.z_rate(z, c)
-        if self.kind == "barrier":
-            a = self.alpha(z)
-            return a * (1.0 - a) * rate
-        return rate
+        return np.asarray(_alpha_rate_u(self.code, self.gamma, self.k, self.use_abs,
+                                        np.asarray(z, dtype=np.float64),
+                                        np.asarray(c, dtype=np.float64)))
 
     def lyapunov(self, z: ArrayLike) -> Array:
-        """The law's Lyapunov term, already divided by gamma (0 for fixed laws).
-
-        Barrier: ``-log(4 a (1 - a)) / (2 gamma)`` evaluated from ``z`` with ``logaddexp``
-        (accurate where ``alpha`` is within 1e-16 of the boundary).
-        """
-        z = np.asarray(z, dtype=np.float64)
-        if self.kind == "asymmetric":
-            return 0.5 * (z - 0.5) ** 2 / self.gamma
-        if self.kind == "barrier":
-            v = 0.5 * (np.logaddexp(0.0, z) + np.logaddexp(0.0, -z)) - math.log(2.0)
-            return v / self.gamma
-        return np.zeros_like(z)
+        """The law's Lyapunov term, already divided by gamma (0 for fixed laws)."""
+        return np.asarray(_lyap_u(self.code, self.gamma, np.asarray(z, dtype=np.float64)))
 
     def lyapunov_rate_expected(self, z: ArrayLike, c: ArrayLike) -> Array:
         """The law's part of ``V_dot`` in the proofs: ``-d (alpha - 1/2)^2`` (0 if fixed)."""
-        if not self.adaptive:
-            return np.zeros(np.broadcast(np.asarray(z), np.asarray(c)).shape)
-        return -self.damping(c) * (self.alpha(z) - 0.5) ** 2
-
-    # -- scalar fast paths (pure ``math``, about a microsecond: used by the control tick) --
-    def alpha_scalar(self, z: float) -> float:
-        """:meth:`alpha` for one float."""
-        if self.kind != "barrier":
-            return z
-        if z >= 0.0:
-            return 1.0 / (1.0 + math.exp(-z))
-        e = math.exp(z)
-        return e / (1.0 + e)
-
-    def lyapunov_scalar(self, z: float) -> float:
-        """:meth:`lyapunov` for one float."""
-        if self.kind == "asymmetric":
-            return 0.5 * (z - 0.5) ** 2 / self.gamma
-        if self.kind == "barrier":
-            az = abs(z)  # 1/2 (softplus(z) + softplus(-z)) - log 2, overflow-free
-            return (0.5 * (az + 2.0 * math.log1p(math.exp(-az))) - _LN2) / self.gamma
-        return 0.0
-
-    def step_scalar(self, z: float, c: float, dt: float) -> float:
-        """:meth:`step` for floats: the same zero-order-hold formulas in pure ``math``."""
-        kind = self.kind
-        if kind != "asymmetric" and kind != "barrier":
-            return z
-        d = self.k + abs(c) if self.use_abs else self.k
-        g = self.gamma
-        if kind == "asymmetric":
-            gd = g * d * dt
-            gain = -math.expm1(-gd) / d if gd > 1e-12 else g * dt
-            return 0.5 + (z - 0.5) * math.exp(-gd) + c * gain
-        h = g * dt
-        lo = z + h * (c - 0.5 * d)
-        hi = z + h * (c + 0.5 * d)
-        y = min(max(z + h * (c - (self.alpha_scalar(z) - 0.5) * d), lo), hi)
-        for _ in range(60):
-            a = self.alpha_scalar(y)
-            gy = y - z - h * (c - (a - 0.5) * d)
-            y_new = min(max(y - gy / (1.0 + h * d * a * (1.0 - a)), lo), hi)
-            if abs(y_new - y) <= 1e-13 * (1.0 + abs(y)):
-                return y_new
-            y = y_new
-        return y
+        return np.asarray(_vdot_u(self.code, self.k, self.use_abs,
+                                  np.asarray(z, dtype=np.float64),
+                                  np.asarray(c, dtype=np.float64)))
 
     # -- discrete time ----------------------------------------------------------------
     def step(self, z: ArrayLike, c: ArrayLike, dt: float) -> Array:
-        """Advance ``z`` by ``dt`` seconds holding ``c`` constant (zero-order hold).
+        """Advance ``z`` by ``dt`` seconds holding ``c`` constant (zero-order hold)."""
+        return np.asarray(_step_u(self.code, self.gamma, self.k, self.use_abs,
+                                  np.asarray(z, dtype=np.float64),
+                                  np.asarray(c, dtype=np.float64), float(dt)))
 
-        Scalars take :meth:`step_scalar`; arrays the vectorised form of the same formulas.
-        """
-        if np.ndim(z) == 0 and np.ndim(c) == 0:
-            return np.asarray(self.step_scalar(float(z), float(c), float(dt)))  # type: ignore[arg-type]
-        z = np.asarray(z, dtype=np.float64)
-        c = np.asarray(c, dtype=np.float64)
-        if not self.adaptive:
-            return np.broadcast_to(z, np.broadcast(z, c).shape).copy()
-        d = self.damping(c)
-        if self.kind == "asymmetric":
-            # exact solution of alpha' = gamma (c - (alpha - 1/2) d) for frozen c
-            gd = self.gamma * d * dt
-            with np.errstate(divide="ignore", invalid="ignore"):
-                decay = np.exp(-gd)
-                # (1 - exp(-g d dt)) / d -> g dt as d -> 0
-                gain = np.where(gd > 1e-12, -np.expm1(-gd) / np.where(d > 0, d, 1.0),
-                                self.gamma * dt)
-            return 0.5 + (z - 0.5) * decay + c * gain
-        # barrier: backward Euler y = z + dt gamma (c - (sigmoid(y) - 1/2) d), Newton in y
-        h = self.gamma * dt
-        lo = z + h * (c - 0.5 * d)
-        hi = z + h * (c + 0.5 * d)
-        y = np.clip(z + h * self.drive(sigmoid(z), c), lo, hi)
-        for _ in range(60):
-            a = sigmoid(y)
-            g = y - z - h * (c - (a - 0.5) * d)
-            dg = 1.0 + h * d * a * (1.0 - a)
-            y_new = np.clip(y - g / dg, lo, hi)
-            if np.all(np.abs(y_new - y) <= 1e-13 * (1.0 + np.abs(y))):
-                return y_new
-            y = y_new
-        return y
+    # -- scalar paths (one float, no array allocation: the robot tick's per-tick calls) --
+    def alpha_scalar(self, z: float) -> float:
+        """:meth:`alpha` for one float."""
+        return float(_core.alpha_of(self.code, float(z)))
+
+    def lyapunov_scalar(self, z: float) -> float:
+        """:meth:`lyapunov` for one float."""
+        return float(_core.lyapunov(self.code, self.gamma, float(z)))
+
+    def step_scalar(self, z: float, c: float, dt: float) -> float:
+        """:meth:`step` for floats."""
+        return float(_core.step(self.code, self.gamma, self.k, self.use_abs, float(z),
+                                float(c), float(dt)))
+
+
+@dataclass(frozen=True)
+class Symmetric(CooperationLaw):
+    """The classic CTS split, ``alpha = 1/2`` fixed."""
+
+    kind: ClassVar[str] = "symmetric"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.alpha0 != 0.5:
+            raise InvalidInputError(f"the symmetric law has alpha0 = 0.5, got {self.alpha0!r}")
+
+
+@dataclass(frozen=True)
+class Constant(CooperationLaw):
+    """A fixed split ``alpha = alpha0`` (1 or 0: master-slave)."""
+
+    kind: ClassVar[str] = "constant"
+
+
+@dataclass(frozen=True)
+class Asymmetric(CooperationLaw):
+    """Laws 1 (translation, ``use_abs``) and 3 (rotation): ``alpha_dot = gamma s``."""
+
+    kind: ClassVar[str] = "asymmetric"
+    code: ClassVar[int] = _core.ASYMMETRIC
+
+
+@dataclass(frozen=True)
+class Barrier(CooperationLaw):
+    """Laws 2 and 4: ``alpha_dot = gamma alpha (1 - alpha) s``, ``alpha`` in ``(0, 1)``."""
+
+    kind: ClassVar[str] = "barrier"
+    code: ClassVar[int] = _core.BARRIER
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0.0 < self.alpha0 < 1.0:
+            raise InvalidInputError(
+                f"a barrier law needs alpha0 strictly inside (0, 1), got {self.alpha0!r}")
+
+
+_TYPES: dict[str, type[CooperationLaw]] = {
+    "symmetric": Symmetric, "constant": Constant, "asymmetric": Asymmetric, "barrier": Barrier,
+}
+
+
+def make_law(kind: str, alpha0: float = 0.5, gamma: float = 100.0, k: float = 0.25,
+             use_abs: bool = True) -> CooperationLaw:
+    """The law of the named kind (``symmetric``, ``constant``, ``asymmetric``, ``barrier``)."""
+    cls = _TYPES.get(kind)
+    if cls is None:
+        import difflib
+
+        near = difflib.get_close_matches(str(kind), LAW_KINDS, n=1)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        raise InvalidInputError(f"law kind must be one of {LAW_KINDS}, got {kind!r}{hint}")
+    return cls(alpha0, gamma, k, use_abs)
 
 
 def symmetric() -> CooperationLaw:
     """The classic CTS split, alpha = 1/2 fixed."""
-    return CooperationLaw("symmetric")
+    return Symmetric()
 
 
 def constant(alpha: float = 1.0) -> CooperationLaw:
     """A fixed split (alpha = 1 or 0: master-slave)."""
-    return CooperationLaw("constant", alpha0=alpha)
-
-
-def compensated(alpha: float) -> CooperationLaw:
-    """A fixed split whose absolute command cancels its effect (paper ``trivial``)."""
-    return CooperationLaw("compensated", alpha0=alpha)
+    return Constant(alpha0=alpha)
 
 
 def law1(gamma: float = 100.0, k: float = 0.25, alpha0: float = 0.5) -> CooperationLaw:
     """Translation, asymmetric: ``a_p' = g (c - (a_p - 1/2)(k + |c|))``."""
-    return CooperationLaw("asymmetric", alpha0, gamma, k, use_abs=True)
+    return Asymmetric(alpha0, gamma, k, use_abs=True)
 
 
 def law2(gamma: float = 100.0, k: float = 0.25, alpha0: float = 0.5) -> CooperationLaw:
     """Translation, barrier: ``a_p' = g a_p (1 - a_p)(c - (a_p - 1/2)(k + |c|))``."""
-    return CooperationLaw("barrier", alpha0, gamma, k, use_abs=True)
+    return Barrier(alpha0, gamma, k, use_abs=True)
 
 
 def law3(gamma: float = 100.0, k: float = 0.25, alpha0: float = 0.5) -> CooperationLaw:
     """Rotation, asymmetric: ``a_w' = g (c - k (a_w - 1/2))``."""
-    return CooperationLaw("asymmetric", alpha0, gamma, k, use_abs=False)
+    return Asymmetric(alpha0, gamma, k, use_abs=False)
 
 
 def law4(gamma: float = 100.0, k: float = 0.25, alpha0: float = 0.5) -> CooperationLaw:
     """Rotation, barrier: ``a_w' = g a_w (1 - a_w)(c - k (a_w - 1/2))``."""
-    return CooperationLaw("barrier", alpha0, gamma, k, use_abs=False)
+    return Barrier(alpha0, gamma, k, use_abs=False)
 
 
 def expected_vdot_translation(
@@ -290,7 +315,7 @@ def expected_vdot_translation(
     """``V_dot = -e_p^T Kp e_p - d (a_p - 1/2)^2`` (theorem 1, lemma 1); ``kp`` scalar or matrix."""
     e = np.asarray(e_p, dtype=np.float64)
     k = np.asarray(kp, dtype=np.float64)
-    ke = k * e if k.ndim == 0 else np.einsum("ij,...j->...i", k, e)
+    ke = k * e if k.ndim <= 1 else np.einsum("ij,...j->...i", k, e)
     return -np.sum(e * ke, -1) + law.lyapunov_rate_expected(z, c)
 
 

@@ -5,46 +5,89 @@
   above the band at the final time (it never settles within the horizon);
 * IAE: ``integral_0^T |e(t)| dt`` by the trapezoidal rule;
 * final error: ``|e(T)|``.
+
+These are the compiled streaming accumulators of :mod:`dualarm.core.metrics` (the ones the
+integrators run at every step) applied to recorded samples.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-SETTLING_FRACTION = 0.02
+from dualarm.core import metrics as _core
+from dualarm.core.types import CHANNEL, METRICS
+from dualarm.errors import InvalidInputError
+
+SETTLING_FRACTION = _core.SETTLING_FRACTION
+
+
+def _channel(t: ArrayLike, err: ArrayLike, frac: float = SETTLING_FRACTION) -> np.void:
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    e = np.ascontiguousarray(err, dtype=np.float64)
+    if t.ndim != 1 or e.shape != t.shape or t.size == 0:
+        raise InvalidInputError(
+            f"t and err must be 1-D arrays of the same non-zero length, got {t.shape}, {e.shape}")
+    ch = np.zeros(1, CHANNEL)
+    _core.channel_of_samples(t, e, float(frac), ch[0])
+    return ch[0]
 
 
 def settling_time(t: ArrayLike, err: ArrayLike, frac: float = SETTLING_FRACTION) -> float | None:
     """First time after which ``err`` stays below ``frac * err[0]`` (``None`` if never)."""
-    t = np.asarray(t, dtype=np.float64)
-    e = np.asarray(err, dtype=np.float64)
-    thr = frac * e[0]
-    above = np.nonzero(e >= thr)[0]
-    if e[0] == 0.0:
-        return 0.0
-    last = int(above[-1])
-    if last == e.size - 1:
-        return None
-    # crossing between samples last (>= thr) and last + 1 (< thr)
-    e0, e1 = e[last], e[last + 1]
-    s = (e0 - thr) / (e0 - e1) if e0 != e1 else 0.0
-    return float(t[last] + s * (t[last + 1] - t[last]))
+    st = float(_channel(t, err, frac)["settling_time"])
+    return None if st < 0 else st
 
 
 def iae(t: ArrayLike, err: ArrayLike) -> float:
     """Integral of the absolute error by the trapezoidal rule."""
-    t = np.asarray(t, dtype=np.float64)
-    e = np.abs(np.asarray(err, dtype=np.float64))
-    return float(np.sum(0.5 * (e[1:] + e[:-1]) * np.diff(t)))
+    return float(_channel(t, err)["iae"])
 
 
 def channel_metrics(t: ArrayLike, err: ArrayLike) -> dict[str, float | None]:
     """``{"settling_time", "iae", "final_error"}`` of one error channel."""
-    e = np.asarray(err, dtype=np.float64)
-    return {"settling_time": settling_time(t, e), "iae": iae(t, e), "final_error": float(e[-1])}
+    return channel_dict(_channel(t, err))
+
+
+def channel_dict(ch: Any) -> dict[str, float | None]:
+    """A :data:`dualarm.core.types.CHANNEL` record as the metrics dictionary."""
+    st = float(ch["settling_time"])
+    return {"settling_time": None if st < 0 else st, "iae": float(ch["iae"]),
+            "final_error": float(ch["final_error"])}
+
+
+def metrics_dict(met: Any, frames: bool) -> dict[str, Any]:
+    """A :data:`dualarm.core.types.METRICS` record as the metrics dictionary of a run.
+
+    Points: ``{settling_time, iae, final_error, alpha_p_min/max/final}``; frames:
+    ``{position: {...}, orientation: {...}, alpha_p_*, alpha_w_*}``.
+    """
+    names = ("min", "max", "final")
+    ap = {f"alpha_p_{n}": float(met[f"alpha_p_{n}"]) for n in names}
+    if not frames:
+        return {**channel_dict(met["position"]), **ap}
+    aw = {f"alpha_w_{n}": float(met[f"alpha_w_{n}"]) for n in names}
+    return {"position": channel_dict(met["position"]),
+            "orientation": channel_dict(met["orientation"]), **ap, **aw}
+
+
+def metrics_of_samples(t: ArrayLike, error_p: ArrayLike, alpha_p: ArrayLike,
+                       error_w: ArrayLike | None = None,
+                       alpha_w: ArrayLike | None = None) -> dict[str, Any]:
+    """The metrics dictionary of a recorded run (``error_w is None`` for points)."""
+    met = np.zeros((), METRICS)
+    met["position"] = _channel(t, error_p)
+    a = np.asarray(alpha_p, dtype=np.float64)
+    met["alpha_p_min"], met["alpha_p_max"], met["alpha_p_final"] = a.min(), a.max(), a[-1]
+    if error_w is None or alpha_w is None:
+        return metrics_dict(met, False)
+    met["orientation"] = _channel(t, error_w)
+    a = np.asarray(alpha_w, dtype=np.float64)
+    met["alpha_w_min"], met["alpha_w_max"], met["alpha_w_final"] = a.min(), a.max(), a[-1]
+    return metrics_dict(met, True)
 
 
 def alpha_metrics(alpha: ArrayLike, name: str) -> dict[str, float]:

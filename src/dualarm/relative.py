@@ -3,32 +3,57 @@
 A relative task maps time ``t`` (s) and the pair's state to the desired relative velocity
 ``v_rd = v2 - v1`` in the **world** frame: an ``n``-vector for point pairs, a twist
 ``[p_dot; omega]`` (m/s, rad/s) for frame pairs. Any callable ``f(t, state) -> v_rd`` is a
-relative task; this module ships the paper's feedback law and a periodic (shears-like) one.
+relative task; this module ships the paper's feedback law and a periodic (shears-like) one,
+both evaluated by the compiled core (:mod:`dualarm.core.relative`), which is also what the
+integrators and the robot tick run.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from dualarm.core import relative as _core
+from dualarm.core.types import FEEDBACK, PERIODIC
 from dualarm.errors import InvalidInputError
-from dualarm.rotations import Array, quat_conj, quat_mul, quat_positive, quat_rotate
+from dualarm.rotations import Array
+
+_IDENTITY = (1.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
 class PairState:
-    """Positions (and, for frames, orientations ``(w, x, y, z)``) of the two end effectors."""
+    """The two end effectors, in the pose order of the whole package ``(p1, q1, p2, q2)``.
+
+    Positions in m (world frame); orientations unit quaternions ``(w, x, y, z)``, ``None``
+    for point pairs.
+    """
 
     p1: Array
+    q1: Array | None
     p2: Array
-    q1: Array | None = None
     q2: Array | None = None
 
 
 RelativeTask = Callable[[float, PairState], Array]
+
+
+def _floats(x: Any, name: str) -> tuple[float, ...]:
+    try:
+        a = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be numbers, got {x!r}") from None
+    if a.ndim != 1 or not np.all(np.isfinite(a)):
+        raise InvalidInputError(f"{name} must be a finite number or vector, got {x!r}")
+    return tuple(float(v) for v in a)
+
+
+def _pad(v: tuple[float, ...], n: int, fill: float = 0.0) -> tuple[float, ...]:
+    return v + (fill,) * (n - len(v))
 
 
 @dataclass(frozen=True)
@@ -41,39 +66,82 @@ class RelativeFeedback:
     exactly the paper's ``v_r = Kr [p1 - p2; eps_r]``, ``Q_r = Q1 (x) Q2^-1``.
 
     Attributes:
-        kr: positive gain (1/s), scalar or one per component.
+        kr: positive gain (1/s), a scalar or one per component (``n`` for points, 6 for
+            frames).
         offset: desired ``p2 - p1`` expressed in frame 1 (frames) or world (points), m.
-        q_rd: desired relative orientation ``Q1^-1 (x) Q2`` (frames only).
+        q_rd: desired relative orientation ``Q1^-1 (x) Q2`` (frames only); normalised here,
+            once, so every path (integrators, robot tick, this call) uses the same unit
+            quaternion. A zero or non-finite one is an error.
 
     """
 
     kr: float | tuple[float, ...] = 1.0
     offset: tuple[float, ...] | None = None
-    q_rd: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
-    _gain: Array = field(init=False, repr=False, compare=False)
+    q_rd: tuple[float, float, float, float] = _IDENTITY
 
     def __post_init__(self) -> None:
-        g = np.atleast_1d(np.asarray(self.kr, dtype=np.float64))
-        if not np.all(np.isfinite(g)) or np.any(g <= 0):
-            raise InvalidInputError(f"relative gain kr must be finite and > 0, got {self.kr!r}")
-        object.__setattr__(self, "_gain", g)
+        g = _floats(self.kr, "relative gain kr")
+        if len(g) not in (1, 2, 3, 6) or any(v <= 0 for v in g):
+            raise InvalidInputError(
+                f"relative gain kr must be > 0, a scalar or one per component (n for points, "
+                f"6 for frames), got {self.kr!r}")
+        object.__setattr__(self, "kr", g[0] if len(g) == 1 else g)
+        if self.offset is not None:
+            off = _floats(self.offset, "offset")
+            if len(off) > 3:
+                raise InvalidInputError(f"offset must have at most 3 numbers, got {self.offset!r}")
+            object.__setattr__(self, "offset", off)
+        q = _floats(self.q_rd, "q_rd")
+        n = math.sqrt(sum(c * c for c in q))
+        if len(q) != 4 or n < 1e-12:
+            raise InvalidInputError(
+                f"q_rd must be a non-zero quaternion (w, x, y, z), got {self.q_rd!r}")
+        object.__setattr__(self, "q_rd", tuple(c / n for c in q))
+
+    def gains(self, m: int) -> tuple[float, ...]:
+        """``kr`` as ``m`` numbers (``m = n`` for points, 6 for frames)."""
+        g = (self.kr,) if isinstance(self.kr, float) else tuple(self.kr)  # type: ignore[arg-type]
+        if len(g) == 1:
+            return g * m
+        if len(g) != m:
+            raise InvalidInputError(
+                f"relative gain kr must be a scalar or {m} numbers, got {self.kr!r}")
+        return g
+
+    def offset_for(self, n: int) -> tuple[float, ...]:
+        """The offset as ``n`` numbers (zeros if not given)."""
+        if self.offset is None:
+            return (0.0,) * n
+        if len(self.offset) != n:
+            raise InvalidInputError(f"offset must have {n} numbers, got {self.offset!r}")
+        return tuple(self.offset)
+
+    def fill(self, rec: Any, frames: bool, n: int) -> None:
+        """Write this task into a :data:`dualarm.core.types.SCENARIO` record."""
+        rec["relative"] = FEEDBACK
+        g = self.gains(6 if frames else n)
+        rec["kr"] = _pad(g, 6, 1.0)
+        rec["offset"] = _pad(self.offset_for(3 if frames else n), 3)
+        rec["q_rd"] = self.q_rd
 
     def __call__(self, t: float, state: PairState) -> Array:
         """Desired relative velocity at ``state``."""
         p1 = np.asarray(state.p1, dtype=np.float64)
         p2 = np.asarray(state.p2, dtype=np.float64)
-        off = np.zeros_like(p1) if self.offset is None else np.asarray(self.offset, float)
-        m = p1.size if state.q1 is None or state.q2 is None else 6
-        if self._gain.size not in (1, m) or off.shape != p1.shape:
-            raise InvalidInputError(
-                f"relative gain kr must be a scalar or {m} numbers and offset {p1.size} "
-                f"numbers, got kr={self.kr!r}, offset={self.offset!r}")
         if state.q1 is None or state.q2 is None:
-            return self._gain * (p1 + off - p2)
-        target = p1 + quat_rotate(state.q1, off)
-        qe = quat_positive(quat_mul(quat_mul(state.q1, np.asarray(self.q_rd)),
-                                    quat_conj(state.q2)))
-        return self._gain * np.concatenate([target - p2, qe[1:]])
+            n = p1.size
+            if n > 3:
+                raise InvalidInputError(f"point pairs have at most 3 dimensions, got {n}")
+            v, _ = _core.feedback_points(tuple(_pad(tuple(p1), 3)), tuple(_pad(tuple(p2), 3)),
+                                         _pad(self.gains(n), 3, 1.0),
+                                         _pad(self.offset_for(n), 3))
+            return np.asarray(v[:n])
+        q1 = tuple(float(c) for c in state.q1)
+        q2 = tuple(float(c) for c in state.q2)
+        lin, ang, _, _ = _core.feedback_frames(
+            tuple(float(c) for c in p1), q1, tuple(float(c) for c in p2), q2,
+            self.gains(6), self.offset_for(3), self.q_rd)
+        return np.asarray(lin + ang)
 
 
 @dataclass(frozen=True)
@@ -89,12 +157,26 @@ class PeriodicRelative:
     phase: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.frequency) and self.frequency > 0):
+        if not (isinstance(self.frequency, (int, float)) and math.isfinite(self.frequency)
+                and self.frequency > 0):
             raise InvalidInputError(f"frequency must be > 0 Hz, got {self.frequency!r}")
-        if not np.all(np.isfinite(self.amplitude)):
-            raise InvalidInputError(f"amplitude must be finite, got {self.amplitude!r}")
+        if not (isinstance(self.phase, (int, float)) and math.isfinite(self.phase)):
+            raise InvalidInputError(f"phase must be a finite number (rad), got {self.phase!r}")
+        object.__setattr__(self, "amplitude", _floats(self.amplitude, "amplitude"))
+
+    def fill(self, rec: Any, frames: bool, n: int) -> None:
+        """Write this task into a :data:`dualarm.core.types.SCENARIO` record."""
+        m = 6 if frames else n
+        if len(self.amplitude) != m:
+            raise InvalidInputError(
+                f"amplitude must have {m} numbers for this plant, got {self.amplitude!r}")
+        rec["relative"] = PERIODIC
+        amp = self.amplitude if frames else _pad(self.amplitude, 3) + (0.0,) * 3
+        rec["amplitude"] = amp
+        rec["frequency"] = float(self.frequency)
+        rec["phase"] = float(self.phase)
 
     def __call__(self, t: float, state: PairState) -> Array:
         """Desired relative velocity at time ``t``."""
-        w = 2.0 * math.pi * self.frequency
-        return np.asarray(self.amplitude, dtype=np.float64) * (w * math.cos(w * t + self.phase))
+        f = _core.periodic_factor(float(t), float(self.frequency), float(self.phase))
+        return np.asarray(self.amplitude, dtype=np.float64) * f

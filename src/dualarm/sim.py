@@ -1,128 +1,49 @@
-"""Task-space closed loops of the paper: two points or two frames under one law per channel.
+"""Task-space closed loops: one scenario or many, through the same compiled kernel.
 
-Each loop has an absolute feedback, a relative task and one cooperation law per channel.
-
-The closed loop (world frame) at each instant:
-
-1. ``p_a, Q_a`` from the plant (:func:`dualarm.frames.absolute_frame`);
-2. errors ``e_p = p_d - p_a``, ``Q_e = Q_d (x) Q_a^-1`` (``eta_e >= 0``);
-3. ``v_rd = relative(t, state)``; couplings ``c_p = e_p . p_rd``, ``c_w = eps_e . w_rd``;
-4. ``v_ad = [Kp e_p; Kw eps_e]`` (compensated laws add ``-(a - 1/2) v_rd``);
-5. resolution ``v1 = v_ad - (I - Lambda) v_rd``, ``v2 = v_ad + Lambda v_rd``;
-6. the plant moves with ``v1, v2``; the law states move with ``z_dot``.
-
-``V = 1/2 |e_p|^2 + 2 (1 - eta_e) + V_p(z_p) + V_w(z_w)`` (points: no orientation term).
+The closed loop at each instant is :func:`dualarm.core.loop.controls` (CTS frame, errors,
+relative task, couplings, absolute command, resolution, law rates); see
+:mod:`dualarm.core.loop`. ``V = 1/2 |e_p|^2 + 2 (1 - eta_e) + V_p(z_p) + V_w(z_w)`` (points:
+no orientation terms).
 
 Integrators:
 
-* ``"rk4"``: compiled fixed-step RK4 (:mod:`dualarm._kernels`), default ``dt = 1e-4`` s;
-  for the shipped relative tasks (feedback, periodic). Used by ``dualarm paper``.
-* ``"adaptive"``: ``scipy.integrate.solve_ivp`` DOP853 on the numpy right-hand side below,
-  any relative task (including user callables); slow but tolerance-controlled.
-* ``"discrete"``: a controller at a control rate (``dt = 1/rate``): commands held over each
-  tick (zero-order hold), plant advanced exactly for constant twists, laws advanced with
-  :meth:`dualarm.laws.CooperationLaw.step`.
+* ``"rk4"``: compiled fixed-step RK4, default ``dt = 5e-4`` s, metrics at every step. Used
+  by ``dualarm paper``.
+* ``"discrete"``: a digital controller at ``rate_hz``: commands held over each tick
+  (zero-order hold), plant advanced exactly (``Q+ = Exp(omega dt) (x) Q``), laws by their
+  discrete step.
+* ``"adaptive"``: ``scipy.integrate.solve_ivp`` DOP853 on the compiled right-hand side;
+  tolerance-controlled, slow; metrics from the samples every ``output_dt``.
+
+A relative task that is a user callable runs in every integrator: the kernels then take its
+``v_rd`` from Python at each evaluation (``"rk4"`` and ``"discrete"`` step in Python, with
+the same compiled functions). :func:`simulate` is :func:`simulate_batch` of one problem.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
-from dualarm import _kernels
-from dualarm.control import absolute_command, orientation_angle, orientation_error
-from dualarm.errors import InvalidInputError
-from dualarm.frames import absolute_frame, resolve
-from dualarm.laws import CooperationLaw, symmetric
-from dualarm.metrics import alpha_metrics, channel_metrics
-from dualarm.plants import FramePair, PointPair
-from dualarm.relative import PairState, PeriodicRelative, RelativeFeedback, RelativeTask
-from dualarm.rotations import Array, quat_normalize
+from dualarm.core import loop as _loop
+from dualarm.core.types import CONTROL, METRICS, RK4, SAMPLE, SCENARIO, STATE_SIZE, ZOH
+from dualarm.errors import DivergenceError, InvalidInputError
+from dualarm.metrics import metrics_dict, metrics_of_samples
+from dualarm.problem import TaskSpaceProblem
+from dualarm.rotations import Array
 
-Integrator = Literal["rk4", "adaptive", "discrete"]
 INTEGRATORS: tuple[str, ...] = ("rk4", "adaptive", "discrete")
-_LAW_CODES = {"symmetric": 0, "constant": 0, "compensated": 1, "asymmetric": 2, "barrier": 3}
+MAX_STEPS = 200_000_000  # integration steps of one run
+MAX_SAMPLES = 5_000_000  # recorded samples of one run (about 0.8 GB for frames)
+RK4_STIFFNESS = 2.5  # RK4 is stable for gamma d dt < 2.78 on the law's linear part
 
-
-def _vec(x: Any, name: str, n: int | None = None) -> Array:
-    try:
-        a = np.atleast_1d(np.array(x, dtype=np.float64))  # a copy: the problem is frozen
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be numbers, got {x!r}") from None
-    if a.ndim != 1 or (n is not None and a.size != n) or not np.all(np.isfinite(a)):
-        want = f"{n} finite numbers" if n is not None else "finite numbers"
-        raise InvalidInputError(f"{name} must be {want}, got {x!r}")
-    return a
-
-
-def _diagonal(x: Any, name: str, n: int) -> Array:
-    """A gain given as a scalar or ``n`` numbers, as ``n`` numbers."""
-    g = _vec(x, name)
-    if g.size not in (1, n):
-        raise InvalidInputError(f"{name} must be a scalar or {n} numbers, got {x!r}")
-    return np.broadcast_to(g, (n,)).copy()
-
-
-@dataclass(frozen=True)
-class TaskSpaceProblem:
-    """A closed-loop task-space scenario (immutable).
-
-    Attributes:
-        plant: ``"points"`` (n-D point pair) or ``"frames"`` (two rigid frames, n = 3).
-        p1, p2: initial positions (m). q1, q2: initial orientations ``(w, x, y, z)``
-            (frames only; normalised here).
-        p_d: desired absolute position (m); q_d: desired absolute orientation.
-        kp, kw: diagonal absolute gains (1/s), one per component.
-        law_p, law_w: cooperation laws of the translation and rotation channels.
-        relative: the relative task ``f(t, PairState) -> v_rd``.
-        duration: horizon ``T`` (s).
-
-    """
-
-    plant: Literal["points", "frames"]
-    p1: Any
-    p2: Any
-    p_d: Any
-    law_p: CooperationLaw = field(default_factory=symmetric)
-    law_w: CooperationLaw = field(default_factory=symmetric)
-    relative: RelativeTask = field(default_factory=RelativeFeedback)
-    kp: Any = 1.0
-    kw: Any = 1.0
-    q1: Any = None
-    q2: Any = None
-    q_d: Any = None
-    duration: float = 10.0
-
-    def __post_init__(self) -> None:
-        if self.plant not in ("points", "frames"):
-            raise InvalidInputError(f"plant must be 'points' or 'frames', got {self.plant!r}")
-        n = 3 if self.plant == "frames" else None
-        p1 = _vec(self.p1, "p1", n)
-        n = p1.size
-        object.__setattr__(self, "p1", p1)
-        object.__setattr__(self, "p2", _vec(self.p2, "p2", n))
-        object.__setattr__(self, "p_d", _vec(self.p_d, "p_d", n))
-        kp = _diagonal(self.kp, "kp", n)
-        kw = _diagonal(self.kw, "kw", 3)
-        if np.any(kp <= 0) or np.any(kw <= 0):
-            raise InvalidInputError(f"gains kp, kw must be > 0, got kp={self.kp}, kw={self.kw}")
-        object.__setattr__(self, "kp", kp)
-        object.__setattr__(self, "kw", kw)
-        if not (math.isfinite(self.duration) and self.duration > 0):
-            raise InvalidInputError(f"duration must be > 0 s, got {self.duration!r}")
-        if self.plant == "frames":
-            for name in ("q1", "q2", "q_d"):
-                q = getattr(self, name)
-                q = np.array([1.0, 0, 0, 0]) if q is None else quat_normalize(q, name)
-                object.__setattr__(self, name, q)
-
-    @property
-    def dim(self) -> int:
-        """Spatial dimension ``n`` of the positions."""
-        return int(np.asarray(self.p1).size)
+__all__ = ["INTEGRATORS", "RunResult", "TaskSpaceProblem", "Trajectory", "commands",
+           "run_records", "simulate", "simulate_adaptive", "simulate_batch", "simulate_discrete",
+           "simulate_rk4", "state_vector"]
 
 
 @dataclass(frozen=True)
@@ -130,7 +51,8 @@ class Trajectory:
     """A recorded closed loop. Arrays are sampled at times ``t`` (s).
 
     ``error_p = |e_p|`` (m), ``error_w = |eps_e|`` and ``angle`` (rad) of ``Q_e``, ``V``
-    the total Lyapunov function; ``q1, q2, error_w, angle`` are ``None`` for points.
+    the total Lyapunov function; ``q1, q2, alpha_w, error_w, angle`` are ``None`` for points.
+    The same names are used by the robot loops' records.
     """
 
     t: Array
@@ -149,7 +71,7 @@ class Trajectory:
     def arrays(self) -> dict[str, Array]:
         """All recorded arrays by name (for ``npz`` output)."""
         out = {}
-        for k in ("t", "p1", "p2", "q1", "q2", "alpha_p", "alpha_w", "error_p", "error_w",
+        for k in ("t", "p1", "q1", "p2", "q2", "alpha_p", "alpha_w", "error_p", "error_w",
                   "angle", "V"):
             v = getattr(self, k)
             if v is not None:
@@ -157,224 +79,54 @@ class Trajectory:
         return out
 
 
-# ---------------------------------------------------------------------------- numpy loop
-
-
 @dataclass(frozen=True)
-class Commands:
-    """Everything the controller computes at one instant."""
+class RunResult:
+    """One scenario of a batch: its metrics (as :attr:`Trajectory.metrics`) and, if asked
+    for, its trajectory.
 
-    v1: Array
-    v2: Array
-    zp_dot: float
-    zw_dot: float
-    c_p: float
-    c_w: float
-    v_rd: Array
-    error_p: Array
-    q_e: Array | None
+    Attributes:
+        metrics: the run's metrics dictionary.
+        trajectory: the recorded :class:`Trajectory`, or ``None``.
+        V_max_increase: the largest step-to-step increase of ``V`` (<= round-off when the
+            Lyapunov function never increases).
+        diverged: the run stopped early because its state became unbounded.
 
+    """
 
-def commands(
-    pb: TaskSpaceProblem,
-    t: float,
-    p1: Array,
-    p2: Array,
-    q1: Array | None,
-    q2: Array | None,
-    zp: float,
-    zw: float,
-) -> Commands:
-    """The controller of the module docstring, steps 1-5, at one instant."""
-    ap = float(pb.law_p.alpha(zp))
-    if pb.plant == "points":
-        e = pb.p_d - 0.5 * (p1 + p2)
-        vr = np.asarray(pb.relative(t, PairState(p1, p2)), dtype=np.float64)
-        cp = float(e @ vr)
-        vad = absolute_command(e, pb.kp, ap, vr, pb.law_p.compensates)
-        v1, v2 = resolve(vad, vr, ap)
-        return Commands(v1, v2, float(pb.law_p.z_rate(zp, cp)), 0.0, cp, 0.0, vr, e, None)
-    if q1 is None or q2 is None:
-        raise InvalidInputError("a frames plant needs both orientations q1 and q2")
-    aw = float(pb.law_w.alpha(zw))
-    pa, qa = absolute_frame(p1, q1, p2, q2)
-    e = pb.p_d - pa
-    qe = orientation_error(pb.q_d, qa)
-    vr = np.asarray(pb.relative(t, PairState(p1, p2, q1, q2)), dtype=np.float64)
-    cp = float(e @ vr[:3])
-    cw = float(qe[1:] @ vr[3:])
-    vad = np.concatenate([absolute_command(e, pb.kp, ap, vr[:3], pb.law_p.compensates),
-                          absolute_command(qe[1:], pb.kw, aw, vr[3:], pb.law_w.compensates)])
-    v1, v2 = resolve(vad, vr, ap, aw)
-    return Commands(v1, v2, float(pb.law_p.z_rate(zp, cp)), float(pb.law_w.z_rate(zw, cw)),
-                    cp, cw, vr, e, qe)
+    metrics: dict[str, Any]
+    trajectory: Trajectory | None = None
+    V_max_increase: float = 0.0
+    diverged: bool = False
 
 
-_POINTS = PointPair()
-_FRAMES = FramePair()
-
-
-def _unpack(pb: TaskSpaceProblem, x: Array) -> tuple[Array, Array, Any, Any, float, float]:
-    n = pb.dim
-    if pb.plant == "points":
-        return x[:n], x[n:2 * n], None, None, float(x[2 * n]), pb.law_w.initial_state()
-    q1 = x[6:10] / np.linalg.norm(x[6:10])
-    q2 = x[10:14] / np.linalg.norm(x[10:14])
-    return x[:3], x[3:6], q1, q2, float(x[14]), float(x[15])
-
-
-def initial_state(pb: TaskSpaceProblem) -> Array:
-    """The closed-loop state vector ``[p1, p2, (q1, q2,) z_p, (z_w)]`` at ``t = 0``."""
-    parts: list[Any] = [pb.p1, pb.p2]
-    if pb.plant == "frames":
-        parts += [np.asarray(pb.q1), np.asarray(pb.q2), [pb.law_p.initial_state()],
-                  [pb.law_w.initial_state()]]
-    else:
-        parts += [[pb.law_p.initial_state()]]
-    return np.concatenate(parts).astype(np.float64)
-
-
-def rhs(pb: TaskSpaceProblem, t: float, x: Array) -> Array:
-    """Closed-loop state derivative (numpy reference of the compiled kernels)."""
-    p1, p2, q1, q2, zp, zw = _unpack(pb, x)
-    cmd = commands(pb, t, p1, p2, q1, q2, zp, zw)
-    if pb.plant == "points":
-        return np.concatenate([*_POINTS.derivative(cmd.v1, cmd.v2), [cmd.zp_dot]])
-    return np.concatenate([*_FRAMES.derivative(q1, q2, cmd.v1, cmd.v2),
-                           [cmd.zp_dot, cmd.zw_dot]])
-
-
-def _record(pb: TaskSpaceProblem, t: Array, xs: Array) -> Trajectory:
-    """Diagnostics (alphas, errors, V) of sampled states ``xs`` (rows)."""
-    n = pb.dim
-    if pb.plant == "points":
-        p1, p2, zp = xs[:, :n], xs[:, n:2 * n], xs[:, 2 * n]
-        e = np.linalg.norm(pb.p_d - 0.5 * (p1 + p2), axis=-1)
-        v = 0.5 * e**2 + pb.law_p.lyapunov(zp)
-        return Trajectory(t, p1, p2, pb.law_p.alpha(zp), e, v)
-    p1, p2 = xs[:, :3], xs[:, 3:6]
-    q1 = xs[:, 6:10] / np.linalg.norm(xs[:, 6:10], axis=-1, keepdims=True)
-    q2 = xs[:, 10:14] / np.linalg.norm(xs[:, 10:14], axis=-1, keepdims=True)
-    zp, zw = xs[:, 14], xs[:, 15]
-    pa, qa = absolute_frame(p1, q1, p2, q2)
-    qe = orientation_error(pb.q_d, qa)
-    ep = np.linalg.norm(pb.p_d - pa, axis=-1)
-    v = 0.5 * ep**2 + 2.0 * (1.0 - qe[:, 0]) + pb.law_p.lyapunov(zp) + pb.law_w.lyapunov(zw)
-    return Trajectory(t, p1, p2, pb.law_p.alpha(zp), ep, v, q1, q2, pb.law_w.alpha(zw),
-                      np.linalg.norm(qe[:, 1:], axis=-1), orientation_angle(qe))
-
-
-def trajectory_metrics(tr: Trajectory) -> dict[str, Any]:
-    """The issue's metric record (``M`` for points, ``P`` for frames) from samples."""
-    if tr.error_w is None or tr.alpha_w is None:
-        return {**channel_metrics(tr.t, tr.error_p), **alpha_metrics(tr.alpha_p, "alpha_p")}
-    return {
-        "position": channel_metrics(tr.t, tr.error_p),
-        "orientation": channel_metrics(tr.t, tr.error_w),
-        **alpha_metrics(tr.alpha_p, "alpha_p"),
-        **alpha_metrics(tr.alpha_w, "alpha_w"),
-    }
-
-
-def _with_metrics(tr: Trajectory, metrics: dict[str, Any]) -> Trajectory:
-    return Trajectory(**{**tr.__dict__, "metrics": metrics})
-
-
-def _grid(duration: float, dt: float) -> Array:
-    steps = int(round(duration / dt))
-    return np.linspace(0.0, steps * dt, steps + 1)
-
-
-def simulate_adaptive(
-    pb: TaskSpaceProblem, rtol: float = 1e-10, atol: float = 1e-12, output_dt: float = 1e-3
-) -> Trajectory:
-    """Integrate with DOP853 (tolerance-controlled), sampled every ``output_dt`` seconds."""
-    from scipy.integrate import solve_ivp  # imported here: it costs 0.7 s at start-up
-
-    _check_sizes(pb, output_dt, output_dt)
-    t_eval = _grid(pb.duration, output_dt)
-    sol = solve_ivp(lambda t, x: rhs(pb, t, x), (0.0, float(t_eval[-1])), initial_state(pb),
-                    method="DOP853", rtol=rtol, atol=atol, t_eval=t_eval)
-    if not sol.success:
-        raise InvalidInputError(f"adaptive integration failed: {sol.message}")
-    tr = _check_finite(_record(pb, sol.t, sol.y.T), "adaptive")
-    return _with_metrics(tr, trajectory_metrics(tr))
-
-
-def simulate_discrete(pb: TaskSpaceProblem, rate_hz: float = 1000.0) -> Trajectory:
-    """A digital controller at ``rate_hz``: ZOH commands, exact plant and law steps."""
-    if not (math.isfinite(rate_hz) and rate_hz > 0):
-        raise InvalidInputError(f"control rate must be > 0 Hz, got {rate_hz!r}")
-    dt = 1.0 / rate_hz
-    _check_sizes(pb, dt, dt)
-    t = _grid(pb.duration, dt)
-    x = initial_state(pb)
-    xs = np.empty((t.size, x.size))
-    xs[0] = x
-    for i in range(t.size - 1):
-        p1, p2, q1, q2, zp, zw = _unpack(pb, x)
-        cmd = commands(pb, float(t[i]), p1, p2, q1, q2, zp, zw)
-        zp_next = pb.law_p.step_scalar(zp, cmd.c_p, dt)
-        if pb.plant == "points":
-            x = np.concatenate([*_POINTS.step(p1, p2, cmd.v1, cmd.v2, dt), [zp_next]])
-        else:
-            p1n, q1n, p2n, q2n = _FRAMES.step(p1, q1, p2, q2, cmd.v1, cmd.v2, dt)
-            x = np.concatenate([p1n, p2n, q1n, q2n,
-                                [zp_next, pb.law_w.step_scalar(zw, cmd.c_w, dt)]])
-        xs[i + 1] = x
-    tr = _check_finite(_record(pb, t, xs), "discrete")
-    return _with_metrics(tr, trajectory_metrics(tr))
-
-
-def _law_vec(law: CooperationLaw) -> Array:
-    return np.array([_LAW_CODES[law.kind], law.gamma, law.k, 1.0 if law.use_abs else 0.0])
-
-
-def _gain(kr: Any, m: int) -> Array:
-    g = np.atleast_1d(np.asarray(kr, dtype=np.float64))
-    if g.ndim != 1 or g.size not in (1, m):
-        raise InvalidInputError(f"relative gain kr must be a scalar or {m} numbers, got {kr!r}")
-    return np.broadcast_to(g, (m,)).copy()
-
-
-def _relative_params(pb: TaskSpaceProblem) -> tuple[int, Array]:
-    rel = pb.relative
-    n = pb.dim
-    if isinstance(rel, RelativeFeedback):
-        off = np.zeros(n) if rel.offset is None else _vec(rel.offset, "offset", n)
-        if pb.plant == "points":
-            return _kernels.FEEDBACK, np.concatenate([_gain(rel.kr, n), off])
-        return _kernels.FEEDBACK, np.concatenate([_gain(rel.kr, 6), off,
-                                                  quat_normalize(rel.q_rd, "q_rd")])
-    if isinstance(rel, PeriodicRelative):
-        m = n if pb.plant == "points" else 6
-        amp = _vec(rel.amplitude, "amplitude", m)
-        return _kernels.PERIODIC, np.concatenate([amp, [rel.frequency, rel.phase]])
-    raise InvalidInputError(
-        "integrator 'rk4' supports the shipped relative tasks (RelativeFeedback, "
-        "PeriodicRelative); use integrator 'adaptive' or 'discrete' for a user callable"
-    )
-
-
-MAX_STEPS = 200_000_000  # integration steps of one run
-MAX_SAMPLES = 5_000_000  # recorded samples of one run (about 0.8 GB for frames)
-RK4_STIFFNESS = 2.5  # RK4 is stable for gamma d dt < 2.78 on the law's linear part
+# ---------------------------------------------------------------------------- helpers
+def _grid_steps(duration: float, dt: float) -> int:
+    return int(round(duration / dt))
 
 
 def _check_sizes(pb: TaskSpaceProblem, dt: float, output_dt: float) -> None:
     if not (math.isfinite(dt) and dt > 0 and math.isfinite(output_dt) and output_dt >= dt):
         raise InvalidInputError(f"need 0 < dt <= output_dt, got dt={dt}, output_dt={output_dt}")
+    if dt > pb.duration:
+        raise InvalidInputError(f"the step dt = {dt} s must not exceed the duration "
+                                f"{pb.duration} s")
     if pb.duration / dt > MAX_STEPS or pb.duration / output_dt > MAX_SAMPLES:
         raise InvalidInputError(
             f"duration {pb.duration} s is too long for dt = {dt} s and output_dt = "
             f"{output_dt} s: at most {MAX_STEPS:.0e} steps and {MAX_SAMPLES:.0e} samples")
 
 
-def _check_rk4_step(pb: TaskSpaceProblem, dt: float) -> None:
+def _couplings(pb: TaskSpaceProblem, rec: np.void, x: Array, t: float = 0.0) -> tuple[float,
+                                                                                    float]:
+    ctl = np.zeros(1, CONTROL)
+    _loop.controls_at(rec, t, x, _given(pb, t, x), ctl)
+    return float(ctl[0]["c_p"]), float(ctl[0]["c_w"])
+
+
+def _check_rk4_step(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float) -> None:
     """Reject a step at which RK4 is unstable on the law's dynamics at the start."""
-    p1, p2, q1, q2, zp, zw = _unpack(pb, initial_state(pb))
-    cmd = commands(pb, 0.0, p1, p2, q1, q2, zp, zw)
-    for law, c, name in ((pb.law_p, cmd.c_p, "translation"), (pb.law_w, cmd.c_w, "rotation")):
+    c_p, c_w = _couplings(pb, rec, x0)
+    for law, c, name in ((pb.law_p, c_p, "translation"), (pb.law_w, c_w, "rotation")):
         if not law.adaptive:
             continue
         stiff = law.gamma * float(law.damping(c)) * dt
@@ -386,60 +138,358 @@ def _check_rk4_step(pb: TaskSpaceProblem, dt: float) -> None:
                 "'adaptive' or 'discrete'")
 
 
-def _check_finite(tr: Trajectory, integrator: str) -> Trajectory:
-    """A diverged run is an error, not a result."""
-    for name, v in tr.arrays().items():
-        if not np.all(np.isfinite(v)):
-            raise InvalidInputError(
-                f"the {integrator} integration diverged ({name} is not finite); use a smaller "
-                "step, or integrator 'adaptive'")
-    bound = 1e6 * max(1.0, float(tr.error_p[0]))
-    if np.max(tr.error_p) > bound or np.max(np.abs(tr.alpha_p)) > 1e6:
+_NO_VRD = np.zeros(6)
+
+
+def _given(pb: TaskSpaceProblem, t: float, x: Array) -> Array:
+    """``v_rd`` of a user callable relative task at ``(t, x)`` as 6 numbers (else zeros)."""
+    if pb.controller.compiled_relative:
+        return _NO_VRD
+    x = x.copy()
+    if pb.plant == "frames":
+        x[3:7] /= np.linalg.norm(x[3:7])
+        x[10:14] /= np.linalg.norm(x[10:14])
+    v = np.asarray(pb.relative(float(t), pb.pair_state(x)), dtype=np.float64).ravel()
+    m = 6 if pb.plant == "frames" else pb.dim
+    if v.shape != (m,) or not np.all(np.isfinite(v)):
         raise InvalidInputError(
-            f"the {integrator} integration diverged (|e_p| up to {np.max(tr.error_p):.3g} m, "
-            f"|alpha_p| up to {np.max(np.abs(tr.alpha_p)):.3g}); use a smaller step, or "
-            "integrator 'adaptive'")
-    return tr
+            f"the relative task must return {m} finite numbers, got {v.tolist()!r}")
+    out = np.zeros(6)
+    out[:m] = v
+    return out
+
+
+def _trajectory(pb: TaskSpaceProblem, s: np.ndarray, metrics: dict[str, Any]) -> Trajectory:
+    n = pb.dim
+    t = s["t"].copy()
+    if pb.plant == "points":
+        return Trajectory(t, s["p1"][:, :n].copy(), s["p2"][:, :n].copy(), s["alpha_p"].copy(),
+                          s["error_p"].copy(), s["V"].copy(), metrics=metrics)
+    return Trajectory(t, s["p1"].copy(), s["p2"].copy(), s["alpha_p"].copy(),
+                      s["error_p"].copy(), s["V"].copy(), s["q1"].copy(), s["q2"].copy(),
+                      s["alpha_w"].copy(), s["error_w"].copy(), s["angle"].copy(), metrics)
+
+
+def _diverged(integrator: str, index: int | None = None) -> DivergenceError:
+    where = "" if index is None else f" (scenario {index})"
+    return DivergenceError(
+        f"the {integrator} integration diverged{where}: the state became unbounded; use a "
+        "smaller step, or integrator 'adaptive'")
+
+
+def _check_threads(threads: int) -> int:
+    import numba
+
+    if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
+        raise InvalidInputError(f"threads must be a whole number >= 1, got {threads!r}")
+    return min(threads, int(numba.config.NUMBA_NUM_THREADS))
+
+
+# ---------------------------------------------------------------------------- batches
+def run_records(
+    scenarios: np.ndarray,
+    x0: np.ndarray,
+    dt: Any,
+    steps: Any,
+    method: int = RK4,
+    every: Any = 1,
+    samples: int = 0,
+    threads: int = 1,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Run arrays of :data:`~dualarm.core.types.SCENARIO` records: the batch engine itself.
+
+    Args:
+        scenarios: ``(N,)`` records (e.g. from :meth:`TaskSpaceProblem.record`).
+        x0: ``(N, 16)`` initial states ``[p1, q1, p2, q2, z_p, z_w]``.
+        dt: step (s), scalar or ``(N,)``.
+        steps: number of steps, scalar or ``(N,)``.
+        method: :data:`~dualarm.core.types.RK4` or :data:`~dualarm.core.types.ZOH`.
+        every: store every ``every``-th step (if ``samples > 0``), scalar or ``(N,)``.
+        samples: samples to store per run (0: metrics only, memory flat in N).
+        threads: 1 runs on the calling thread; more uses numba's thread pool.
+
+    Returns:
+        ``(metrics, trajectories)``: ``(N,)`` :data:`~dualarm.core.types.METRICS` records and
+        ``(N, samples)`` :data:`~dualarm.core.types.SAMPLE` records.
+
+    """
+    scenarios = np.ascontiguousarray(scenarios)
+    if scenarios.dtype != SCENARIO or scenarios.ndim != 1:
+        raise InvalidInputError("scenarios must be a 1-D array of dualarm.core.types.SCENARIO")
+    n = scenarios.shape[0]
+    x0 = np.ascontiguousarray(x0, dtype=np.float64)
+    if x0.shape != (n, STATE_SIZE):
+        raise InvalidInputError(f"x0 must have shape ({n}, {STATE_SIZE}), got {x0.shape}")
+    dts = np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,)).copy()
+    nst = np.broadcast_to(np.asarray(steps, dtype=np.int64), (n,)).copy()
+    ev = np.broadcast_to(np.asarray(every, dtype=np.int64), (n,)).copy()
+    if method not in (RK4, ZOH):
+        raise InvalidInputError(f"method must be RK4 ({RK4}) or ZOH ({ZOH}), got {method!r}")
+    mets = np.zeros(n, METRICS)
+    trajs = np.zeros((n, max(0, int(samples))), SAMPLE)
+    nt = _check_threads(threads)
+    if nt > 1 and n > 1:
+        import numba
+
+        old = numba.get_num_threads()
+        numba.set_num_threads(nt)
+        try:
+            _loop.run_batch_parallel(scenarios, x0, dts, nst, ev, method, trajs, mets)
+        finally:
+            numba.set_num_threads(old)
+    else:
+        _loop.run_batch(scenarios, x0, dts, nst, ev, method, trajs, mets)
+    return mets, trajs
+
+
+def simulate_batch(
+    problems: Sequence[TaskSpaceProblem],
+    integrator: str = "rk4",
+    *,
+    dt: float | None = None,
+    output_dt: float = 1e-3,
+    rate_hz: float = 1000.0,
+    trajectories: bool = False,
+    threads: int = 1,
+    errors: str = "raise",
+) -> list[RunResult]:
+    """Advance many scenarios together; one :class:`RunResult` per problem, in input order.
+
+    Any mix of plants, laws and shipped relative tasks runs in one compiled call
+    (:func:`run_records`); metrics stream at every step, so without ``trajectories`` memory
+    stays flat in N. Problems with a user-callable relative task are run one by one.
+
+    Args:
+        problems: the scenarios.
+        integrator: ``"rk4"`` (fixed step ``dt``, default 5e-4 s) or ``"discrete"`` (a
+            digital controller at ``rate_hz``). ``"adaptive"`` runs the problems one at a
+            time through :func:`simulate_adaptive`.
+        dt: RK4 step (s).
+        output_dt: sampling of the trajectories (s), if recorded.
+        rate_hz: control rate of ``"discrete"`` (Hz).
+        trajectories: also record each run's samples.
+        threads: threads for the compiled batch (1: the calling thread only).
+        errors: ``"raise"`` (a diverged run raises :class:`DivergenceError` naming it) or
+            ``"flag"`` (its result has ``diverged=True`` and the metrics up to divergence).
+
+    """
+    if integrator not in INTEGRATORS:
+        raise InvalidInputError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+    if errors not in ("raise", "flag"):
+        raise InvalidInputError(f"errors must be 'raise' or 'flag', got {errors!r}")
+    problems = list(problems)
+    for i, pb in enumerate(problems):
+        if not isinstance(pb, TaskSpaceProblem):
+            raise InvalidInputError(f"problems[{i}] must be a TaskSpaceProblem, got {pb!r}")
+    if integrator == "adaptive":
+        return [RunResult(tr.metrics, tr if trajectories else None)
+                for tr in (simulate_adaptive(pb, output_dt=output_dt) for pb in problems)]
+    if integrator == "rk4":
+        step = 5e-4 if dt is None else float(dt)
+        method = RK4
+    else:
+        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise InvalidInputError(f"control rate must be > 0 Hz, got {rate_hz!r}")
+        step = 1.0 / rate_hz
+        output_dt = step
+        method = ZOH
+    n = len(problems)
+    recs = np.zeros(n, SCENARIO)
+    x0 = np.zeros((n, STATE_SIZE))
+    nsteps = np.zeros(n, np.int64)
+    every = max(1, int(round(output_dt / step)))
+    python: list[int] = []
+    for i, pb in enumerate(problems):
+        _check_sizes(pb, step, max(output_dt, step))
+        recs[i] = pb.record()
+        x0[i] = pb.initial_vector()
+        nsteps[i] = _grid_steps(pb.duration, step)
+        if method == RK4:
+            _check_rk4_step(pb, recs[i], x0[i], step)
+        if not pb.controller.compiled_relative:
+            python.append(i)
+    samples = int(nsteps.max()) // every + 1 if (trajectories and n) else 0
+    compiled = np.setdiff1d(np.arange(n), python)
+    mets = np.zeros(n, METRICS)
+    trajs = np.zeros((n, samples), SAMPLE)
+    if compiled.size:
+        m, tr = run_records(recs[compiled], x0[compiled], step, nsteps[compiled], method,
+                            every, samples, threads)
+        mets[compiled] = m
+        trajs[compiled] = tr
+    for i in python:
+        m1, tr1 = _run_python(problems[i], recs[i], x0[i], step, int(nsteps[i]), method,
+                              every, samples)
+        mets[i] = m1
+        trajs[i] = tr1
+    out = []
+    for i, pb in enumerate(problems):
+        met = mets[i]
+        if bool(met["diverged"]) and errors == "raise":
+            raise _diverged(integrator, i if n > 1 else None)
+        metrics = metrics_dict(met, pb.plant == "frames")
+        tr = None
+        if trajectories:
+            k = int(nsteps[i]) // every + 1 if not met["diverged"] else \
+                int(met["steps"]) // every + 1
+            tr = _trajectory(pb, trajs[i, :k], metrics)
+        out.append(RunResult(metrics, tr, float(met["V_max_increase"]), bool(met["diverged"])))
+    return out
+
+
+def _run_python(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float, steps: int,
+                method: int, every: int, samples: int) -> tuple[np.void, np.ndarray]:
+    """A run whose relative task is a Python callable: Python steps, compiled functions."""
+    xs = np.empty((steps + 1, STATE_SIZE))
+    xs[0] = x0
+    x = x0.copy()
+    k = np.empty((4, STATE_SIZE))
+    for s in range(steps):
+        t = s * dt
+        if method == ZOH:
+            nxt = np.empty(STATE_SIZE)
+            _loop.zoh_step_at(rec, t, x, _given(pb, t, x), dt, nxt)
+            x = nxt
+        else:
+            h = 0.5 * dt
+            _loop.derivative_at(rec, t, x, _given(pb, t, x), k[0])
+            xt = x + h * k[0]
+            _loop.derivative_at(rec, t + h, xt, _given(pb, t + h, xt), k[1])
+            xt = x + h * k[1]
+            _loop.derivative_at(rec, t + h, xt, _given(pb, t + h, xt), k[2])
+            xt = x + dt * k[2]
+            _loop.derivative_at(rec, t + dt, xt, _given(pb, t + dt, xt), k[3])
+            x = x + dt / 6.0 * (k[0] + 2.0 * (k[1] + k[2]) + k[3])
+            if pb.plant == "frames":
+                x[3:7] /= np.linalg.norm(x[3:7])
+                x[10:14] /= np.linalg.norm(x[10:14])
+        xs[s + 1] = x
+    ts = np.arange(steps + 1) * dt
+    smp = np.zeros(steps + 1, SAMPLE)
+    _loop.evaluate_samples(rec, ts, xs, smp)
+    met = _metrics_from_samples(pb, smp)
+    tr = np.zeros(samples, SAMPLE)
+    if samples:
+        sel = smp[::every]
+        tr[:sel.size] = sel
+    return met, tr
+
+
+def _metrics_from_samples(pb: TaskSpaceProblem, smp: np.ndarray) -> np.void:
+    """A METRICS record from samples (the same accumulators the kernels run)."""
+    from dualarm.core import metrics as _cm
+    from dualarm.core.types import CHANNEL
+
+    met = np.zeros(1, METRICS)
+    m = met[0]
+    ok = np.all(np.isfinite(smp["V"])) and np.all(np.isfinite(smp["error_p"]))
+    bound = _loop.DIVERGENCE_FACTOR * max(1.0, float(smp["error_p"][0]))
+    if not ok or np.max(smp["error_p"]) > bound or np.max(np.abs(smp["alpha_p"])) > 1e6:
+        m["diverged"] = True
+        return m
+    t = np.ascontiguousarray(smp["t"])
+    for name, key in (("position", "error_p"), ("orientation", "error_w")):
+        ch = np.zeros(1, CHANNEL)
+        _cm.channel_of_samples(t, np.ascontiguousarray(smp[key]), _cm.SETTLING_FRACTION, ch[0])
+        m[name] = ch[0]
+    for a in ("alpha_p", "alpha_w"):
+        v = smp[a]
+        m[f"{a}_min"], m[f"{a}_max"], m[f"{a}_final"] = v.min(), v.max(), v[-1]
+    dv = np.diff(smp["V"])
+    m["V_max_increase"] = float(dv.max()) if dv.size else 0.0
+    m["V_initial"], m["V_final"] = smp["V"][0], smp["V"][-1]
+    m["steps"] = smp.size - 1
+    return m
+
+
+def state_vector(pb: TaskSpaceProblem, p1: Any, q1: Any, p2: Any, q2: Any, z_p: float,
+                 z_w: float = 0.5) -> Array:
+    """The closed-loop state ``[p1, q1, p2, q2, z_p, z_w]`` (16) of ``pb``'s plant."""
+    x = np.zeros(STATE_SIZE)
+    n = pb.dim
+    x[0:n] = np.asarray(p1, dtype=np.float64)
+    x[7:7 + n] = np.asarray(p2, dtype=np.float64)
+    x[3] = x[10] = 1.0
+    if pb.plant == "frames":
+        x[3:7] = np.asarray(q1, dtype=np.float64)
+        x[10:14] = np.asarray(q2, dtype=np.float64)
+    x[14] = z_p
+    x[15] = z_w
+    return x
+
+
+def commands(pb: TaskSpaceProblem, t: float, x: Array) -> np.void:
+    """What the controller computes at state ``x`` (:func:`state_vector`) and time ``t``.
+
+    A :data:`dualarm.core.types.CONTROL` record: ``v1``, ``v2``, ``v_rd`` (6 each), ``e_p``,
+    ``q_e``, ``c_p``, ``c_w``, ``alpha_p``, ``alpha_w``, ... (points use the first ``n``
+    components).
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    if x.shape != (STATE_SIZE,):
+        raise InvalidInputError(f"x must be a state vector of {STATE_SIZE}, got {x.shape}")
+    out = np.zeros(1, CONTROL)
+    _loop.controls_at(pb.record(), float(t), x, _given(pb, t, x), out)
+    return out[0]
+
+
+# ---------------------------------------------------------------------------- one scenario
+def _single(pb: TaskSpaceProblem, integrator: str, **kw: Any) -> Trajectory:
+    if not isinstance(pb, TaskSpaceProblem):
+        raise InvalidInputError(f"expected a TaskSpaceProblem, got {pb!r}")
+    res = simulate_batch([pb], integrator, trajectories=True, **kw)[0]
+    if res.trajectory is None:  # pragma: no cover - trajectories=True always records
+        raise InvalidInputError("internal error: no trajectory recorded")
+    return res.trajectory
 
 
 def simulate_rk4(pb: TaskSpaceProblem, dt: float = 5e-4, output_dt: float = 1e-3) -> Trajectory:
-    """Compiled fixed-step RK4 with metrics at full resolution (see :mod:`dualarm._kernels`).
+    """Compiled fixed-step RK4 with metrics at full resolution (a batch of one).
 
     The default step (0.5 ms) is the one of ``dualarm paper``; steps at which RK4 would be
     unstable on the cooperation law are rejected, and a diverged run raises.
     """
-    _check_sizes(pb, dt, output_dt)
-    rel, relp = _relative_params(pb)
-    _check_rk4_step(pb, dt)
-    every = max(1, int(round(output_dt / dt)))
-    x0 = initial_state(pb)
-    if pb.plant == "points":
-        traj, m = _kernels.simulate_points(x0, pb.p_d, np.asarray(pb.kp), _law_vec(pb.law_p),
-                                           rel, relp, pb.duration, dt, every)
-        n = pb.dim
-        tr = Trajectory(traj[:, 0], traj[:, 1:1 + n], traj[:, 1 + n:1 + 2 * n],
-                        traj[:, 1 + 2 * n], traj[:, 2 + 2 * n], traj[:, 3 + 2 * n])
-        st = None if m[0] < 0 else float(m[0])
-        metrics: dict[str, Any] = {"settling_time": st, "iae": float(m[1]),
-                                   "final_error": float(m[2]), "alpha_p_min": float(m[3]),
-                                   "alpha_p_max": float(m[4]), "alpha_p_final": float(m[5])}
-        return _check_finite(_with_metrics(tr, metrics), "rk4")
-    traj, m = _kernels.simulate_frames(x0, pb.p_d, np.asarray(pb.q_d), np.asarray(pb.kp),
-                                       np.asarray(pb.kw), _law_vec(pb.law_p),
-                                       _law_vec(pb.law_w), rel, relp, pb.duration, dt, every)
-    tr = Trajectory(traj[:, 0], traj[:, 1:4], traj[:, 4:7], traj[:, 15], traj[:, 17],
-                    traj[:, 20], traj[:, 7:11], traj[:, 11:15], traj[:, 16], traj[:, 18],
-                    traj[:, 19])
+    return _single(pb, "rk4", dt=dt, output_dt=output_dt)
 
-    def ch(i: int) -> dict[str, float | None]:
-        return {"settling_time": None if m[i] < 0 else float(m[i]), "iae": float(m[i + 1]),
-                "final_error": float(m[i + 2])}
 
-    metrics = {"position": ch(0), "orientation": ch(3), "alpha_p_min": float(m[6]),
-               "alpha_p_max": float(m[7]), "alpha_p_final": float(m[8]),
-               "alpha_w_min": float(m[9]), "alpha_w_max": float(m[10]),
-               "alpha_w_final": float(m[11])}
-    return _check_finite(_with_metrics(tr, metrics), "rk4")
+def simulate_discrete(pb: TaskSpaceProblem, rate_hz: float = 1000.0) -> Trajectory:
+    """A digital controller at ``rate_hz``: ZOH commands, exact plant and law steps."""
+    return _single(pb, "discrete", rate_hz=rate_hz)
+
+
+def simulate_adaptive(
+    pb: TaskSpaceProblem, rtol: float = 1e-10, atol: float = 1e-12, output_dt: float = 1e-3
+) -> Trajectory:
+    """Integrate with DOP853 (tolerance-controlled) on the compiled right-hand side."""
+    from scipy.integrate import solve_ivp  # imported here: it costs 0.7 s at start-up
+
+    if not isinstance(pb, TaskSpaceProblem):
+        raise InvalidInputError(f"expected a TaskSpaceProblem, got {pb!r}")
+    _check_sizes(pb, output_dt, output_dt)
+    rec = pb.record()
+    steps = _grid_steps(pb.duration, output_dt)
+    t_eval = np.linspace(0.0, steps * output_dt, steps + 1)
+
+    def rhs(t: float, x: Array) -> Array:
+        out = np.empty(STATE_SIZE)
+        _loop.derivative_at(rec, t, x, _given(pb, t, x), out)
+        return out
+
+    sol = solve_ivp(rhs, (0.0, float(t_eval[-1])), pb.initial_vector(), method="DOP853",
+                    rtol=rtol, atol=atol, t_eval=t_eval)
+    if not sol.success:
+        raise InvalidInputError(f"adaptive integration failed: {sol.message}")
+    xs = np.ascontiguousarray(sol.y.T)
+    smp = np.zeros(xs.shape[0], SAMPLE)
+    _loop.evaluate_samples(rec, np.ascontiguousarray(sol.t), xs, smp)
+    met = _metrics_from_samples(pb, smp)
+    if met["diverged"]:
+        raise _diverged("adaptive")
+    frames = pb.plant == "frames"
+    metrics = metrics_of_samples(smp["t"], smp["error_p"], smp["alpha_p"],
+                                 smp["error_w"] if frames else None,
+                                 smp["alpha_w"] if frames else None)
+    return _trajectory(pb, smp, metrics)
 
 
 def simulate(pb: TaskSpaceProblem, integrator: str = "rk4", **options: Any) -> Trajectory:

@@ -1,0 +1,143 @@
+"""The cooperative controller's configuration: one frozen type for task space and robots.
+
+The controller (world frame, twists ``[p_dot; omega]``, quaternions ``(w, x, y, z)``):
+
+* absolute feedback ``v_ad = [Kp e_p; Kw eps_e]`` with ``e_p = p_d - p_a`` and
+  ``Q_e = Q_d (x) Q_a^-1`` (``eta_e >= 0``); with ``compensate_p`` / ``compensate_w`` the
+  channel's command adds ``-(alpha - 1/2) v_rd`` (the paper's ``trivial`` law: it cancels
+  the effect of a constant asymmetric split, giving the CTS result);
+* relative task ``v_rd = relative(t, PairState)``;
+* one cooperation law per channel (``law_p``: translation, ``law_w``: rotation).
+
+A :class:`dualarm.problem.TaskSpaceProblem` is a controller plus an initial state and a
+plant; the robot loops take a controller and a model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dualarm.core.types import FRAMES, GIVEN, SCENARIO
+from dualarm.errors import InvalidInputError
+from dualarm.laws import CooperationLaw, symmetric
+from dualarm.relative import PeriodicRelative, RelativeFeedback, RelativeTask
+
+
+def floats(x: Any, name: str, n: int | None = None, positive: bool = False,
+           scalar_ok: bool = False) -> tuple[float, ...]:
+    """``x`` as a tuple of finite floats (``n`` of them; a scalar is repeated if allowed)."""
+    try:
+        a = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"{name} must be numbers, got {x!r}") from None
+    if scalar_ok and a.size == 1 and n is not None:
+        a = np.full(n, a[0])
+    want = f"{n} " if n is not None else ""
+    kind = "positive" if positive else "finite"
+    if a.ndim != 1 or (n is not None and a.size != n) or a.size == 0:
+        if scalar_ok:
+            raise InvalidInputError(f"{name} must be a scalar or {want}{kind} numbers, "
+                                    f"got {x!r}")
+        raise InvalidInputError(f"{name} must be {want}{kind} numbers, got {x!r}")
+    if not np.all(np.isfinite(a)) or (positive and np.any(a <= 0)):
+        raise InvalidInputError(f"{name} must be {want}{kind} numbers, got {x!r}")
+    return tuple(float(v) for v in a)
+
+
+def unit_quaternion(q: Any, name: str) -> tuple[float, float, float, float]:
+    """``q / |q|``; a wrong length, zero or non-finite quaternion is an error."""
+    v = floats(q, name)
+    n = math.sqrt(sum(c * c for c in v))
+    if len(v) != 4 or n < 1e-12:
+        raise InvalidInputError(f"{name} must be a finite, non-zero quaternion (w, x, y, z); "
+                                f"got {q!r}")
+    return (v[0] / n, v[1] / n, v[2] / n, v[3] / n)
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Frozen configuration of the cooperative controller (no state).
+
+    Attributes:
+        p_d: desired absolute position (m, world frame): 3 numbers, or ``n <= 3`` for a
+            point pair.
+        q_d: desired absolute orientation, unit quaternion (normalised here).
+        law_p: translation cooperation law (``alpha_p``).
+        law_w: rotation cooperation law (``alpha_w``).
+        kp: absolute position gain ``Kp`` (1/s), scalar or one per component.
+        kw: absolute orientation gain ``Kw`` (1/s), scalar or 3 values.
+        relative: relative task ``(t, PairState) -> v_rd`` (world-frame ``v2 - v1``).
+        compensate_p: the translation command cancels the split (paper ``trivial``).
+        compensate_w: the same for rotation.
+
+    """
+
+    p_d: tuple[float, ...]
+    q_d: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
+    law_p: CooperationLaw = field(default_factory=symmetric)
+    law_w: CooperationLaw = field(default_factory=symmetric)
+    kp: float | tuple[float, ...] = 1.0
+    kw: float | tuple[float, ...] = 1.0
+    relative: RelativeTask = field(default_factory=RelativeFeedback)
+    compensate_p: bool = False
+    compensate_w: bool = False
+
+    def __post_init__(self) -> None:
+        p = floats(self.p_d, "p_d")
+        if len(p) > 3:
+            raise InvalidInputError(f"p_d must have 1 to 3 numbers, got {self.p_d!r}")
+        object.__setattr__(self, "p_d", p)
+        object.__setattr__(self, "q_d", unit_quaternion(self.q_d, "q_d"))
+        object.__setattr__(self, "kp", floats(self.kp, "kp", len(p), True, True))
+        object.__setattr__(self, "kw", floats(self.kw, "kw", 3, True, True))
+        for name in ("law_p", "law_w"):
+            if not isinstance(getattr(self, name), CooperationLaw):
+                raise InvalidInputError(
+                    f"{name} must be a cooperation law (symmetric(), constant(a), law1() ... "
+                    f"law4()), got {getattr(self, name)!r}")
+        if not callable(self.relative):
+            raise InvalidInputError("relative must be a callable (t, PairState) -> v_rd")
+        object.__setattr__(self, "compensate_p", bool(self.compensate_p))
+        object.__setattr__(self, "compensate_w", bool(self.compensate_w))
+
+    @property
+    def dim(self) -> int:
+        """Spatial dimension of ``p_d``."""
+        return len(self.p_d)
+
+    @property
+    def compiled_relative(self) -> bool:
+        """Whether the relative task runs inside the compiled kernels (a shipped task)."""
+        return isinstance(self.relative, (RelativeFeedback, PeriodicRelative))
+
+    def record(self, frames: bool = True) -> np.void:
+        """This controller as a :data:`dualarm.core.types.SCENARIO` record.
+
+        A user callable relative task is stored as ``GIVEN`` (the caller supplies ``v_rd``).
+        """
+        n = self.dim
+        if frames and n != 3:
+            raise InvalidInputError(f"a frames plant needs a 3-D p_d, got {self.p_d!r}")
+        r = np.zeros((), SCENARIO)
+        r["plant"] = FRAMES if frames else 0
+        r["dim"] = n
+        r["p_d"] = self.p_d + (0.0,) * (3 - n)
+        r["q_d"] = self.q_d
+        r["kp"] = tuple(self.kp) + (1.0,) * (3 - n)  # type: ignore[arg-type]
+        r["kw"] = self.kw
+        r["law_p"] = self.law_p.record()
+        r["law_w"] = self.law_w.record()
+        r["compensate_p"] = self.compensate_p
+        r["compensate_w"] = self.compensate_w
+        r["kr"] = 1.0
+        r["q_rd"] = (1.0, 0.0, 0.0, 0.0)
+        rel = self.relative
+        if isinstance(rel, (RelativeFeedback, PeriodicRelative)):
+            rel.fill(r, frames, n)
+        else:
+            r["relative"] = GIVEN
+        return r[()]

@@ -1,0 +1,128 @@
+"""Compiled cooperation-law primitives: rate, Lyapunov term and discrete step of each kind.
+
+A law is given by its kind and parameters as plain scalars (the same numbers that
+:class:`dualarm.core.types.LAW` records and :mod:`dualarm.laws` objects hold):
+
+* ``FIXED``: ``alpha`` constant (symmetric 1/2, master-slave 1 or 0, any constant); state
+  ``z = alpha``;
+* ``ASYMMETRIC`` (laws 1, 3): ``alpha_dot = gamma s``, ``s = c - (alpha - 1/2) d``; ``z = alpha``;
+  Lyapunov term ``(alpha - 1/2)^2 / (2 gamma)``;
+* ``BARRIER`` (laws 2, 4): ``alpha_dot = gamma alpha (1 - alpha) s`` integrated in
+  ``z = logit(alpha)``, where it is exactly ``z_dot = gamma s`` and ``alpha = sigmoid(z)`` is in
+  ``(0, 1)`` for any step; term ``-log(4 alpha (1 - alpha)) / (2 gamma)``, evaluated from ``z``
+  overflow-free.
+
+``d = k + |c|`` for the translation laws (``use_abs``), ``d = k`` for the rotation laws;
+``c = e_p . p_rd`` or ``eps_e . omega_rd``.
+
+Discrete step (zero-order hold, ``c`` frozen over ``dt``): the exact exponential solution for
+the asymmetric kind, one backward-Euler step in ``z`` (Newton, bracketed, unconditionally
+stable and monotone) for the barrier kind. Explicit Euler is never used: it diverges once
+``gamma d dt > 2``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from dualarm.core._jit import jit
+
+FIXED, ASYMMETRIC, BARRIER = 0, 1, 2
+_LN2 = math.log(2.0)
+
+
+@jit
+def sigmoid(z):  # type: ignore[no-untyped-def]
+    """``1 / (1 + exp(-z))`` without overflow."""
+    if z >= 0.0:
+        return 1.0 / (1.0 + math.exp(-z))
+    e = math.exp(z)
+    return e / (1.0 + e)
+
+
+@jit
+def logit(a):  # type: ignore[no-untyped-def]
+    """``log(a / (1 - a))`` for ``a`` in ``(0, 1)``."""
+    return math.log(a) - math.log1p(-a)
+
+
+@jit
+def alpha_of(kind, z):  # type: ignore[no-untyped-def]
+    """Cooperation parameter from the law state ``z``."""
+    return sigmoid(z) if kind == BARRIER else z
+
+
+@jit
+def state_of(kind, alpha):  # type: ignore[no-untyped-def]
+    """Law state ``z`` of a cooperation parameter (``logit`` for the barrier kind)."""
+    return logit(alpha) if kind == BARRIER else alpha
+
+
+@jit
+def damping(k, use_abs, c):  # type: ignore[no-untyped-def]
+    """``d = k + |c|`` (translation laws) or ``k`` (rotation laws)."""
+    return k + abs(c) if use_abs else k
+
+
+@jit
+def z_rate(kind, gamma, k, use_abs, z, c):  # type: ignore[no-untyped-def]
+    """``z_dot`` (1/s): ``gamma (c - (alpha - 1/2) d)`` for adaptive kinds, else 0."""
+    if kind == FIXED:
+        return 0.0
+    return gamma * (c - (alpha_of(kind, z) - 0.5) * damping(k, use_abs, c))
+
+
+@jit
+def alpha_rate(kind, gamma, k, use_abs, z, c):  # type: ignore[no-untyped-def]
+    """``alpha_dot`` of the paper's law (1/s)."""
+    r = z_rate(kind, gamma, k, use_abs, z, c)
+    if kind == BARRIER:
+        a = sigmoid(z)
+        return a * (1.0 - a) * r
+    return r
+
+
+@jit
+def lyapunov(kind, gamma, z):  # type: ignore[no-untyped-def]
+    """The law's Lyapunov term, divided by gamma (0 for fixed laws)."""
+    if kind == ASYMMETRIC:
+        return 0.5 * (z - 0.5) ** 2 / gamma
+    if kind == BARRIER:  # 1/2 (softplus(z) + softplus(-z)) - log 2
+        az = abs(z)
+        return (0.5 * (az + 2.0 * math.log1p(math.exp(-az))) - _LN2) / gamma
+    return 0.0
+
+
+@jit
+def lyapunov_rate_expected(kind, k, use_abs, z, c):  # type: ignore[no-untyped-def]
+    """The law's part of ``V_dot`` in the proofs: ``-d (alpha - 1/2)^2`` (0 if fixed)."""
+    if kind == FIXED:
+        return 0.0
+    a = alpha_of(kind, z)
+    return -damping(k, use_abs, c) * (a - 0.5) ** 2
+
+
+@jit
+def step(kind, gamma, k, use_abs, z, c, dt):  # type: ignore[no-untyped-def]
+    """Advance ``z`` by ``dt`` (s) holding ``c`` (zero-order hold)."""
+    if kind == FIXED:
+        return z
+    d = damping(k, use_abs, c)
+    if kind == ASYMMETRIC:
+        # exact solution of alpha' = gamma (c - (alpha - 1/2) d) for frozen c
+        gd = gamma * d * dt
+        gain = -math.expm1(-gd) / d if gd > 1e-12 else gamma * dt
+        return 0.5 + (z - 0.5) * math.exp(-gd) + c * gain
+    # barrier: y = z + h (c - (sigmoid(y) - 1/2) d), h = gamma dt; the root lies in [lo, hi]
+    h = gamma * dt
+    lo = z + h * (c - 0.5 * d)
+    hi = z + h * (c + 0.5 * d)
+    y = min(max(z + h * (c - (sigmoid(z) - 0.5) * d), lo), hi)
+    for _ in range(60):
+        a = sigmoid(y)
+        g = y - z - h * (c - (a - 0.5) * d)
+        y_new = min(max(y - g / (1.0 + h * d * a * (1.0 - a)), lo), hi)
+        if abs(y_new - y) <= 1e-13 * (1.0 + abs(y)):
+            return y_new
+        y = y_new
+    return y

@@ -1,0 +1,370 @@
+"""Compiled task-space closed loop: one controller evaluation, RK4 and ZOH steps, batches.
+
+The controller at one instant (world frame; :data:`dualarm.core.types.SCENARIO` ``sc``):
+
+1. ``p_a = (p1 + p2)/2``, ``Q_a = Q1 (x) sqrt(Q1^-1 (x) Q2)`` (CTS);
+2. ``e_p = p_d - p_a``, ``Q_e = Q_d (x) Q_a^-1`` with ``eta_e >= 0``;
+3. ``v_rd`` from the relative task; couplings ``c_p = e_p . p_rd``, ``c_w = eps_e . w_rd``;
+4. ``v_ad = [Kp e_p; Kw eps_e]`` (``- (alpha - 1/2) v_rd`` per compensated channel);
+5. ``v1 = v_ad - (I - Lambda) v_rd``, ``v2 = v_ad + Lambda v_rd``; ``z_dot`` of each law.
+
+``V = 1/2 |e_p|^2 + 2 (1 - eta_e) + V_p(z_p) + V_w(z_w)`` (points: no orientation terms).
+
+Integrators: ``RK4`` (classical, fixed step, quaternions projected to unit norm after each
+step) and ``ZOH`` (a digital controller: commands held over the step, the plant advanced
+exactly, ``Q+ = Exp(omega dt) (x) Q``, the laws by their discrete step). Metrics accumulate
+at every step (:mod:`dualarm.core.metrics`); samples are stored every ``every`` steps only
+if a trajectory buffer is given. :func:`run_batch` runs many records, in input order, on one
+thread or (:func:`run_batch_parallel`) on numba's thread pool.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import prange
+
+from dualarm.core import laws as L
+from dualarm.core._jit import jit
+from dualarm.core.control import command_channel, dot3, orientation_error, position_error
+from dualarm.core.frames import cts_orientation, resolve_channel
+from dualarm.core.metrics import SETTLING_FRACTION, alpha_start, alpha_update, channel_start, channel_update
+from dualarm.core.quat import qexp, qmul, qnormalize
+from dualarm.core.relative import feedback_frames, feedback_points, periodic_factor
+from dualarm.core.types import CONTROL, FEEDBACK, FRAMES, PERIODIC, RK4, STATE_SIZE
+
+DIVERGENCE_FACTOR = 1e6  # |e_p| beyond this many times max(1, |e_p(0)|), or |alpha| > 1e6
+
+
+@jit
+def controls(sc, f, x, v_rd_given, out):  # type: ignore[no-untyped-def]
+    """Steps 1-5 at state ``x`` into the :data:`CONTROL` record ``out``.
+
+    ``f`` is the periodic task's factor ``2 pi f cos(2 pi f t + phase)`` at the current time
+    (:func:`dualarm.core.relative.periodic_factor`; unused by the other tasks);
+    ``v_rd_given`` (6) is used when ``sc.relative == GIVEN``.
+    """
+    frames = sc.plant == FRAMES
+    p1 = (x[0], x[1], x[2])
+    p2 = (x[7], x[8], x[9])
+    q1 = (1.0, 0.0, 0.0, 0.0)
+    q2 = (1.0, 0.0, 0.0, 0.0)
+    if frames:
+        q1 = qnormalize((x[3], x[4], x[5], x[6]))
+        q2 = qnormalize((x[10], x[11], x[12], x[13]))
+    a_p = L.alpha_of(sc.law_p.kind, x[14])
+    a_w = L.alpha_of(sc.law_w.kind, x[15])
+    p_a = (0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1]), 0.5 * (p1[2] + p2[2]))
+    e_p = position_error(sc.p_d, p_a)
+    ang = (0.0, 0.0, 0.0)
+    out.rel_pos = math.nan
+    out.rel_rot = math.nan
+    if sc.relative == FEEDBACK:
+        if frames:
+            lin, ang, rp, rr = feedback_frames(p1, q1, p2, q2, sc.kr, sc.offset, sc.q_rd)
+            out.rel_rot = rr
+        else:
+            lin, rp = feedback_points(p1, p2, sc.kr, sc.offset)
+        out.rel_pos = rp
+    elif sc.relative == PERIODIC:
+        a = sc.amplitude
+        lin = (a[0] * f, a[1] * f, a[2] * f)
+        ang = (a[3] * f, a[4] * f, a[5] * f)
+    else:
+        lin = (v_rd_given[0], v_rd_given[1], v_rd_given[2])
+        ang = (v_rd_given[3], v_rd_given[4], v_rd_given[5])
+    v1l, v2l = resolve_channel(command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p), lin, a_p)
+    q_e = (1.0, 0.0, 0.0, 0.0)
+    c_w = 0.0
+    v1w = (0.0, 0.0, 0.0)
+    v2w = (0.0, 0.0, 0.0)
+    if frames:
+        q_e = orientation_error(sc.q_d, cts_orientation(q1, q2))
+        eps = (q_e[1], q_e[2], q_e[3])
+        c_w = dot3(eps, ang)
+        v1w, v2w = resolve_channel(command_channel(eps, sc.kw, a_w, ang, sc.compensate_w),
+                                   ang, a_w)
+    for i in range(3):
+        out.v1[i] = v1l[i]
+        out.v1[3 + i] = v1w[i]
+        out.v2[i] = v2l[i]
+        out.v2[3 + i] = v2w[i]
+        out.v_rd[i] = lin[i]
+        out.v_rd[3 + i] = ang[i]
+        out.e_p[i] = e_p[i]
+    for i in range(4):
+        out.q_e[i] = q_e[i]
+        out.q1[i] = q1[i]
+        out.q2[i] = q2[i]
+    out.c_p = dot3(e_p, lin)
+    out.c_w = c_w
+    out.alpha_p = a_p
+    out.alpha_w = a_w
+
+
+@jit
+def lyapunov(sc, ctl, z_p, z_w):  # type: ignore[no-untyped-def]
+    """``V = 1/2 |e_p|^2 (+ 2 (1 - eta_e)) + V_p(z_p) (+ V_w(z_w))`` from :func:`controls`."""
+    e = ctl.e_p
+    v = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) \
+        + L.lyapunov(sc.law_p.kind, sc.law_p.gamma, z_p)
+    if sc.plant == FRAMES:
+        v += 2.0 * (1.0 - ctl.q_e[0]) + L.lyapunov(sc.law_w.kind, sc.law_w.gamma, z_w)
+    return v
+
+
+@jit
+def _quat_rate(w, q, out, i):  # type: ignore[no-untyped-def]
+    """``out[i:i+4] = 1/2 [0, w] (x) q`` (``w`` = ``v[3:6]``)."""
+    d = qmul((0.0, w[3], w[4], w[5]), (q[0], q[1], q[2], q[3]))
+    out[i] = 0.5 * d[0]
+    out[i + 1] = 0.5 * d[1]
+    out[i + 2] = 0.5 * d[2]
+    out[i + 3] = 0.5 * d[3]
+
+
+@jit
+def rates_from(sc, ctl, x, out):  # type: ignore[no-untyped-def]
+    """Write ``x_dot`` into ``out`` from the :func:`controls` record ``ctl`` at ``x``."""
+    for i in range(3):
+        out[i] = ctl.v1[i]
+        out[7 + i] = ctl.v2[i]
+    if sc.plant == FRAMES:
+        _quat_rate(ctl.v1, ctl.q1, out, 3)
+        _quat_rate(ctl.v2, ctl.q2, out, 10)
+        lw = sc.law_w
+        out[15] = L.z_rate(lw.kind, lw.gamma, lw.k, lw.use_abs, x[15], ctl.c_w)
+    else:
+        for i in range(4):
+            out[3 + i] = 0.0
+            out[10 + i] = 0.0
+        out[15] = 0.0
+    lp = sc.law_p
+    out[14] = L.z_rate(lp.kind, lp.gamma, lp.k, lp.use_abs, x[14], ctl.c_p)
+
+
+@jit
+def derivative(sc, t, x, v_rd_given, ctl, out):  # type: ignore[no-untyped-def]
+    """Closed-loop ``x_dot`` at ``(t, x)`` into ``out`` (``ctl``: a :data:`CONTROL` workspace)."""
+    f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
+    controls(sc, f, x, v_rd_given, ctl)
+    rates_from(sc, ctl, x, out)
+
+
+@jit
+def zoh_step(sc, ctl, x, dt, out):  # type: ignore[no-untyped-def]
+    """One digital-controller step from ``x`` with the commands ``ctl`` held for ``dt``."""
+    for i in range(3):
+        out[i] = x[i] + dt * ctl.v1[i]
+        out[7 + i] = x[7 + i] + dt * ctl.v2[i]
+    if sc.plant == FRAMES:
+        w1 = ctl.v1
+        w2 = ctl.v2
+        q1 = ctl.q1
+        q2 = ctl.q2
+        a = qnormalize(qmul(qexp((dt * w1[3], dt * w1[4], dt * w1[5])),
+                            (q1[0], q1[1], q1[2], q1[3])))
+        b = qnormalize(qmul(qexp((dt * w2[3], dt * w2[4], dt * w2[5])),
+                            (q2[0], q2[1], q2[2], q2[3])))
+        for i in range(4):
+            out[3 + i] = a[i]
+            out[10 + i] = b[i]
+        lw = sc.law_w
+        out[15] = L.step(lw.kind, lw.gamma, lw.k, lw.use_abs, x[15], ctl.c_w, dt)
+    else:
+        for i in range(4):
+            out[3 + i] = x[3 + i]
+            out[10 + i] = x[10 + i]
+        out[15] = x[15]
+    lp = sc.law_p
+    out[14] = L.step(lp.kind, lp.gamma, lp.k, lp.use_abs, x[14], ctl.c_p, dt)
+
+
+@jit
+def _normalize_quats(x):  # type: ignore[no-untyped-def]
+    for b in (3, 10):
+        r = 1.0 / math.sqrt(x[b] ** 2 + x[b + 1] ** 2 + x[b + 2] ** 2 + x[b + 3] ** 2)
+        for i in range(4):
+            x[b + i] *= r
+
+
+@jit
+def _store(sample, t, x, a_p, a_w, err_p, err_w, angle, v):  # type: ignore[no-untyped-def]
+    sample.t = t
+    for i in range(3):
+        sample.p1[i] = x[i]
+        sample.p2[i] = x[7 + i]
+    for i in range(4):
+        sample.q1[i] = x[3 + i]
+        sample.q2[i] = x[10 + i]
+    sample.alpha_p = a_p
+    sample.alpha_w = a_w
+    sample.error_p = err_p
+    sample.error_w = err_w
+    sample.angle = angle
+    sample.V = v
+
+
+@jit
+def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped-def]
+    """Integrate one scenario for ``steps`` steps of ``dt`` s from ``x0``.
+
+    Metrics go into the :data:`METRICS` record ``met``; if ``traj`` (a :data:`SAMPLE` array)
+    is not empty, every ``every``-th state is stored in it. A non-finite state, ``|e_p|``
+    beyond :data:`DIVERGENCE_FACTOR` times ``max(1, |e_p(0)|)`` or ``|alpha| > 1e6`` stops the
+    run with ``met.diverged`` set. The periodic task's ``cos(w t + phase)`` is advanced by
+    exact rotations of ``(cos, sin)`` by ``w dt / 2`` (re-seeded from ``math.cos`` every
+    1000 steps), so the stages need no trigonometry.
+    """
+    x = x0.copy()
+    xt = np.empty(STATE_SIZE)
+    k1 = np.empty(STATE_SIZE)
+    k2 = np.empty(STATE_SIZE)
+    k3 = np.empty(STATE_SIZE)
+    k4 = np.empty(STATE_SIZE)
+    work = np.zeros(1, CONTROL)
+    ctl = work[0]
+    nothing = np.zeros(6)
+    record = traj.shape[0] > 0
+    frames = sc.plant == FRAMES
+    periodic = sc.relative == PERIODIC
+    w = 2.0 * math.pi * sc.frequency
+    ch = math.cos(0.5 * w * dt)  # rotation by w dt / 2
+    sh = math.sin(0.5 * w * dt)
+    cs = 0.0  # cos and sin of w t + phase
+    sn = 0.0
+    j = 0
+    v_prev = 0.0
+    bound = 0.0
+    met.diverged = False
+    met.V_max_increase = -math.inf
+    for s in range(steps + 1):
+        t = s * dt
+        if periodic and s % 1000 == 0:
+            cs = math.cos(w * t + sc.phase)
+            sn = math.sin(w * t + sc.phase)
+        controls(sc, w * cs, x, nothing, ctl)
+        a_p = ctl.alpha_p
+        a_w = ctl.alpha_w
+        e = ctl.e_p
+        q_e = ctl.q_e
+        err_p = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        err_w = math.sqrt(q_e[1] * q_e[1] + q_e[2] * q_e[2] + q_e[3] * q_e[3])
+        v = lyapunov(sc, ctl, x[14], x[15])
+        if s == 0:
+            channel_start(met.position, err_p, SETTLING_FRACTION)
+            channel_start(met.orientation, err_w, SETTLING_FRACTION)
+            alpha_start(met, a_p, a_w)
+            met.V_initial = v
+            bound = DIVERGENCE_FACTOR * max(1.0, err_p)
+        else:
+            channel_update(met.position, t, dt, err_p)
+            channel_update(met.orientation, t, dt, err_w)
+            alpha_update(met, a_p, a_w)
+            met.V_max_increase = max(met.V_max_increase, v - v_prev)
+        v_prev = v
+        met.V_final = v
+        met.steps = s
+        if not (math.isfinite(v) and err_p <= bound and abs(a_p) <= 1e6 and abs(a_w) <= 1e6):
+            met.diverged = True
+            break
+        if record and s % every == 0:
+            _store(traj[j], t, x, a_p, a_w, err_p, err_w,
+                   2.0 * math.atan2(err_w, abs(q_e[0])), v)
+            j += 1
+        if s == steps:
+            break
+        if method == RK4:
+            rates_from(sc, ctl, x, k1)
+            h = 0.5 * dt
+            # cos and sin at t + dt/2, then at t + dt
+            cm = cs * ch - sn * sh
+            sm = sn * ch + cs * sh
+            for i in range(STATE_SIZE):
+                xt[i] = x[i] + h * k1[i]
+            controls(sc, w * cm, xt, nothing, ctl)
+            rates_from(sc, ctl, xt, k2)
+            for i in range(STATE_SIZE):
+                xt[i] = x[i] + h * k2[i]
+            controls(sc, w * cm, xt, nothing, ctl)
+            rates_from(sc, ctl, xt, k3)
+            cs = cm * ch - sm * sh
+            sn = sm * ch + cm * sh
+            for i in range(STATE_SIZE):
+                xt[i] = x[i] + dt * k3[i]
+            controls(sc, w * cs, xt, nothing, ctl)
+            rates_from(sc, ctl, xt, k4)
+            for i in range(STATE_SIZE):
+                x[i] += dt / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+            if frames:
+                _normalize_quats(x)
+        else:
+            zoh_step(sc, ctl, x, dt, xt)
+            for i in range(STATE_SIZE):
+                x[i] = xt[i]
+            c0 = cs
+            cs = c0 * (ch * ch - sh * sh) - sn * (2.0 * sh * ch)
+            sn = sn * (ch * ch - sh * sh) + c0 * (2.0 * sh * ch)
+    if not frames:
+        met.orientation.iae = 0.0
+    return j
+
+
+@jit
+def run_batch(scs, x0s, dt, steps, every, method, trajs, mets):  # type: ignore[no-untyped-def]
+    """:func:`run` for each record, in order, on the calling thread (per-record dt, steps)."""
+    for i in range(scs.shape[0]):
+        run(scs[i], x0s[i], dt[i], steps[i], every[i], method, trajs[i], mets[i])
+
+
+@jit(parallel=True)
+def run_batch_parallel(scs, x0s, dt, steps, every, method, trajs, mets):  # type: ignore[no-untyped-def]
+    """:func:`run_batch` over numba's thread pool (``numba.set_num_threads``); same results."""
+    for i in prange(scs.shape[0]):
+        run(scs[i], x0s[i], dt[i], steps[i], every[i], method, trajs[i], mets[i])
+
+
+@jit
+def evaluate_samples(sc, ts, xs, samples):  # type: ignore[no-untyped-def]
+    """Diagnostics (alphas, errors, V) of given states ``xs`` at times ``ts`` into ``samples``."""
+    nothing = np.zeros(6)
+    work = np.zeros(1, CONTROL)
+    ctl = work[0]
+    for j in range(xs.shape[0]):
+        x = xs[j].copy()
+        if sc.plant == FRAMES:
+            _normalize_quats(x)
+        controls(sc, 0.0, x, nothing, ctl)
+        e = ctl.e_p
+        q_e = ctl.q_e
+        err_w = math.sqrt(q_e[1] * q_e[1] + q_e[2] * q_e[2] + q_e[3] * q_e[3])
+        _store(samples[j], ts[j], x, ctl.alpha_p, ctl.alpha_w,
+               math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), err_w,
+               2.0 * math.atan2(err_w, abs(q_e[0])), lyapunov(sc, ctl, x[14], x[15]))
+
+
+# ------------------------------------------------------------ entry points for Python callers
+@jit
+def derivative_at(sc, t, x, v_rd_given, out):  # type: ignore[no-untyped-def]
+    """:func:`derivative` with its own workspace (the adaptive integrator's right-hand side)."""
+    work = np.zeros(1, CONTROL)
+    derivative(sc, t, x, v_rd_given, work[0], out)
+
+
+@jit
+def zoh_step_at(sc, t, x, v_rd_given, dt, out):  # type: ignore[no-untyped-def]
+    """One digital-controller step at ``(t, x)`` into ``out``; returns ``(c_p, c_w)``."""
+    work = np.zeros(1, CONTROL)
+    ctl = work[0]
+    f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
+    controls(sc, f, x, v_rd_given, ctl)
+    zoh_step(sc, ctl, x, dt, out)
+    return ctl.c_p, ctl.c_w
+
+
+@jit
+def controls_at(sc, t, x, v_rd_given, out):  # type: ignore[no-untyped-def]
+    """:func:`controls` at time ``t`` into the :data:`CONTROL` array ``out`` (length 1)."""
+    f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
+    controls(sc, f, x, v_rd_given, out[0])

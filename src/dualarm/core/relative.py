@@ -1,0 +1,48 @@
+"""Compiled relative tasks ``v_rd = f(t, state)`` (world-frame ``v2 - v1``).
+
+* feedback (paper ``relative_control`` and its pose version): points
+  ``v_rd = Kr (p1 + offset - p2)``; frames ``v_rd = Kr [p1 + R1 offset - p2; eps_r]`` with
+  ``eps_r`` the vector part of ``Q1 (x) Q_rd (x) Q2^-1`` (shortest path) and ``Q_rd`` the
+  desired ``Q1^-1 (x) Q2`` (unit: normalised once, where the task is built);
+* periodic (shears): ``v_rd = A 2 pi f cos(2 pi f t + phase)`` per component.
+"""
+
+from __future__ import annotations
+
+import math
+
+from dualarm.core._jit import jit
+from dualarm.core.quat import qconj, qmul, qpositive, qrotate
+
+
+@jit
+def feedback_points(p1, p2, kr, offset):  # type: ignore[no-untyped-def]
+    """``Kr (p1 + offset - p2)`` (offset in the world frame); returns ``(v_rd, |error|)``."""
+    e0 = p1[0] + offset[0] - p2[0]
+    e1 = p1[1] + offset[1] - p2[1]
+    e2 = p1[2] + offset[2] - p2[2]
+    return (kr[0] * e0, kr[1] * e1, kr[2] * e2), math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+
+
+@jit
+def feedback_frames(p1, q1, p2, q2, kr, offset, q_rd):  # type: ignore[no-untyped-def]
+    """``Kr [p1 + R1 offset - p2; eps_r]``.
+
+    Returns ``(v_rd linear, v_rd angular, |position error| (m), error angle (rad))``.
+    """
+    o = qrotate(q1, offset)
+    e0 = p1[0] + o[0] - p2[0]
+    e1 = p1[1] + o[1] - p2[1]
+    e2 = p1[2] + o[2] - p2[2]
+    f = qpositive(qmul(qmul(q1, q_rd), qconj(q2)))
+    lin = (kr[0] * e0, kr[1] * e1, kr[2] * e2)
+    ang = (kr[3] * f[1], kr[4] * f[2], kr[5] * f[3])
+    nf = math.sqrt(f[1] * f[1] + f[2] * f[2] + f[3] * f[3])
+    return lin, ang, math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), 2.0 * math.atan2(nf, f[0])
+
+
+@jit
+def periodic_factor(t, frequency, phase):  # type: ignore[no-untyped-def]
+    """``2 pi f cos(2 pi f t + phase)``: ``v_rd = amplitude * factor``."""
+    w = 2.0 * math.pi * frequency
+    return w * math.cos(w * t + phase)
