@@ -1,0 +1,125 @@
+"""Batch throughput: N random two-frame pose loops, barrier laws, periodic relative task.
+
+N = 10,000 scenarios (``--n``), fixed step 1 ms, 10 s each (1e8 scenario-steps), RK4.
+Side by side in the same run:
+
+* ``simulate_batch`` on one thread and on two;
+* the same work one scenario at a time with ``scipy.integrate.solve_ivp`` (DOP853,
+  rtol 1e-10, atol 1e-12, through ``simulate(pb, "adaptive")``, whose right-hand side is the
+  compiled one: a conservative peer) on a sample of scenarios, extrapolated to N;
+* the metrics of the sample agree between the two (largest relative difference printed);
+* peak memory (resident set size of the whole process, MB).
+
+The last line is one JSON object. Run: ``python benchmarks/bench_batch.py [--n N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import platform
+import resource
+import time
+
+import numpy as np
+
+from dualarm import PeriodicRelative, TaskSpaceProblem, law2, law4, simulate, simulate_batch
+from dualarm.metrics import relative_difference
+
+
+def random_rotation(rng: np.random.Generator, max_angle: float) -> tuple[float, ...]:
+    """A unit quaternion uniformly random in axis, angle uniform in [0, max_angle] (rad)."""
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    a = rng.uniform(0.0, max_angle)
+    return (math.cos(a / 2), *(math.sin(a / 2) * axis))
+
+
+def problems(n: int, seed: int = 2026, duration: float = 10.0) -> list[TaskSpaceProblem]:
+    """``n`` random pose scenarios: hands 0.2-0.6 m apart, goal within 0.3 m and 60 deg."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        p1 = rng.uniform(-0.3, 0.3, 3)
+        p2 = p1 + rng.uniform(0.2, 0.6) * rng.choice([-1, 1]) * np.eye(3)[rng.integers(3)]
+        pd = 0.5 * (p1 + p2) + rng.uniform(-0.3, 0.3, 3)
+        amp = np.concatenate([rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.3, 0.3, 3)])
+        out.append(TaskSpaceProblem(
+            "frames", p1, p2, pd, law_p=law2(), law_w=law4(),
+            relative=PeriodicRelative(tuple(amp), float(rng.uniform(0.2, 1.0)),
+                                      float(rng.uniform(0, 2 * math.pi))),
+            kp=rng.uniform(0.5, 2.0, 3), kw=rng.uniform(0.5, 2.0, 3),
+            q1=random_rotation(rng, math.pi / 3), q2=random_rotation(rng, math.pi / 3),
+            q_d=random_rotation(rng, math.pi / 3), duration=duration))
+    return out
+
+
+def flat(m: dict) -> dict[str, float | None]:
+    """Metric dict of a frames run flattened to ``name -> value``."""
+    out: dict[str, float | None] = {}
+    for k, v in m.items():
+        if isinstance(v, dict):
+            out.update({f"{k}.{kk}": vv for kk, vv in v.items()})
+        else:
+            out[k] = v
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=10_000)
+    ap.add_argument("--sample", type=int, default=20)
+    args = ap.parse_args()
+    dt = 1e-3
+    pbs = problems(args.n)
+    steps = args.n * int(round(10.0 / dt))
+    simulate_batch(pbs[:4], dt=dt, threads=1)  # compile / load the kernels
+    simulate_batch(pbs[:4], dt=dt, threads=2)
+
+    t0 = time.perf_counter()
+    one = simulate_batch(pbs, dt=dt, threads=1)
+    t1 = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    two = simulate_batch(pbs, dt=dt, threads=2)
+    t2 = time.perf_counter() - t0
+    same = all(a.metrics == b.metrics for a, b in zip(one, two, strict=True))
+
+    idx = np.linspace(0, args.n - 1, args.sample).astype(int)
+    t0 = time.perf_counter()
+    ref = [simulate(pbs[i], "adaptive", rtol=1e-10, atol=1e-12, output_dt=dt).metrics
+           for i in idx]
+    t_ref = (time.perf_counter() - t0) / len(idx)
+    worst = 0.0
+    worst_key = ""
+    for i, r in zip(idx, ref, strict=True):
+        a, b = flat(one[i].metrics), flat(r)
+        for k in a:
+            d = relative_difference(a[k], b[k])
+            if d > worst:
+                worst, worst_key = d, k
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    s1, s2 = steps / t1, steps / t2
+    print(f"machine: {platform.processor() or platform.machine()}, python "
+          f"{platform.python_version()}")
+    print(f"N = {args.n} scenarios x {int(round(10 / dt))} RK4 steps of {dt * 1e3:g} ms "
+          f"= {steps:.2e} scenario-steps")
+    print(f"simulate_batch, 1 thread : {t1:8.2f} s  {s1:.3g} scenario-steps/s")
+    print(f"simulate_batch, 2 threads: {t2:8.2f} s  {s2:.3g} scenario-steps/s  "
+          f"(identical metrics: {same})")
+    print(f"solve_ivp DOP853 one at a time: {t_ref:.3f} s per scenario on {len(idx)}, "
+          f"extrapolated to N: {t_ref * args.n:.0f} s -> {t_ref * args.n / t1:.0f}x slower "
+          f"than 1 thread, {t_ref * args.n / t2:.0f}x than 2")
+    print(f"largest relative metric difference batch vs solve_ivp: {worst:.2e} ({worst_key})")
+    print(f"peak resident memory of the process: {peak_mb:.0f} MB")
+    print(json.dumps({
+        "n": args.n, "scenario_steps": steps,
+        "scenario_steps_per_s_1core": s1, "scenario_steps_per_s_2cores": s2,
+        "speedup_vs_scipy": t_ref * args.n / t1, "speedup_vs_scipy_2cores": t_ref * args.n / t2,
+        "scipy_s_per_scenario": t_ref, "peak_mem_mb": peak_mb,
+        "max_metric_rel_diff": worst, "threads_identical": same,
+    }))
+
+
+if __name__ == "__main__":
+    main()
