@@ -11,6 +11,11 @@ Erratum 1: for constant ``Q_d`` and world-frame ``omega_a`` the error propagates
 ``Q_e_dot = -1/2 Q_e (x) [0, omega_a]``, i.e. ``eta_e_dot = +1/2 eps_e . omega_a`` and
 ``eps_e_dot = -1/2 (eta_e I + S(eps_e)) omega_a`` (:func:`orientation_error_rate`); the
 paper prints the opposite sign (:func:`orientation_error_rate_printed`).
+
+Every formula is the compiled core (:mod:`dualarm.core.control`, :mod:`dualarm.core.quat`)
+broadcast over leading axes by ``numba.vectorize``/``guvectorize``. Two definitions stay
+numpy: ``e_p = p_d - p_a`` (any dimension, points included) and, for a full-matrix gain, the
+product ``K e`` that the core's per-component command then takes with a unit gain.
 """
 
 from __future__ import annotations
@@ -18,10 +23,40 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from dualarm._ufuncs import lazy_gufunc, lazy_ufunc
+from dualarm.core import control as _cc
+from dualarm.core.quat import qangle
 from dualarm.errors import InvalidInputError
-from dualarm.rotations import Array, quat_conj, quat_mul, quat_positive
+from dualarm.rotations import Array, _as, _put4, _v3, _v4
 
 
+# ------------------------------------------------------------------------- kernels
+@lazy_gufunc(["void(float64[:], float64[:], float64[:])"], "(n),(n)->(n)")
+def _orientation_error(q_d, q_a, out):  # type: ignore[no-untyped-def]
+    _put4(out, _cc.orientation_error(_v4(q_d), _v4(q_a)))
+
+
+@lazy_gufunc(["void(float64[:], float64[:], float64[:])"], "(n),(m)->(n)")
+def _error_rate(q_e, omega_a, out):  # type: ignore[no-untyped-def]
+    _put4(out, _cc.orientation_error_rate(_v4(q_e), _v3(omega_a)))
+
+
+@lazy_gufunc(["void(float64[:], float64[:], float64[:])"], "(n),(m)->(n)")
+def _error_rate_printed(q_e, omega_a, out):  # type: ignore[no-untyped-def]
+    _put4(out, _cc.orientation_error_rate_printed(_v4(q_e), _v3(omega_a)))
+
+
+@lazy_gufunc(["void(float64[:], float64[:])"], "(n)->()")
+def _angle(q, out):  # type: ignore[no-untyped-def]
+    out[0] = qangle(_v4(q))
+
+
+@lazy_ufunc(["float64(float64, float64, float64, float64, boolean)"])
+def _command(error, gain, alpha, v_rd, compensate):  # type: ignore[no-untyped-def]
+    return _cc.command_component(error, gain, alpha, v_rd, compensate)
+
+
+# -------------------------------------------------------------------- public faces
 def position_error(p_d: ArrayLike, p_a: ArrayLike) -> Array:
     """``e_p = p_d - p_a`` (m)."""
     return np.asarray(p_d, dtype=np.float64) - np.asarray(p_a, dtype=np.float64)
@@ -29,14 +64,12 @@ def position_error(p_d: ArrayLike, p_a: ArrayLike) -> Array:
 
 def orientation_error(q_d: ArrayLike, q_a: ArrayLike) -> Array:
     """``Q_e = Q_d (x) Q_a^-1`` with ``eta_e >= 0``."""
-    return quat_positive(quat_mul(q_d, quat_conj(q_a)))
+    return _orientation_error(_as(q_d, 4, "q_d"), _as(q_a, 4, "q_a"))
 
 
 def orientation_error_rate(q_e: ArrayLike, omega_a: ArrayLike) -> Array:
     """Corrected propagation of ``Q_e`` (erratum 1): ``-1/2 Q_e (x) [0, omega_a]``."""
-    w = np.asarray(omega_a, dtype=np.float64)
-    zero = np.zeros(w.shape[:-1] + (1,))
-    return -0.5 * quat_mul(q_e, np.concatenate([zero, w], -1))
+    return _error_rate(_as(q_e, 4, "q_e"), _as(omega_a, 3, "omega_a"))
 
 
 def orientation_error_rate_printed(q_e: ArrayLike, omega_a: ArrayLike) -> Array:
@@ -44,19 +77,12 @@ def orientation_error_rate_printed(q_e: ArrayLike, omega_a: ArrayLike) -> Array:
 
     ``eta_dot = -1/2 eps^T omega``, ``eps_dot = 1/2 (eta I - S(eps)) omega``.
     """
-    q = np.asarray(q_e, dtype=np.float64)
-    w = np.asarray(omega_a, dtype=np.float64)
-    eta = q[..., :1]
-    eps = q[..., 1:]
-    eta_dot = -0.5 * np.sum(eps * w, -1, keepdims=True)
-    eps_dot = 0.5 * (eta * w - np.cross(eps, w))
-    return np.concatenate([eta_dot, eps_dot], -1)
+    return _error_rate_printed(_as(q_e, 4, "q_e"), _as(omega_a, 3, "omega_a"))
 
 
 def orientation_angle(q_e: ArrayLike) -> Array:
     """Angle (rad) of the error rotation: ``2 atan2(|eps_e|, |eta_e|)``."""
-    q = np.asarray(q_e, dtype=np.float64)
-    return 2.0 * np.arctan2(np.linalg.norm(q[..., 1:], axis=-1), np.abs(q[..., 0]))
+    return _angle(_as(q_e, 4, "q_e"))
 
 
 def absolute_command(
@@ -78,9 +104,12 @@ def absolute_command(
     """
     e = np.asarray(error, dtype=np.float64)
     k = np.asarray(gain, dtype=np.float64)
-    out = k * e if k.ndim <= 1 else np.einsum("ij,...j->...i", k, e)
-    if compensate:
-        if v_rd is None:
-            raise InvalidInputError("the compensated command needs v_rd")
-        out = out - (np.asarray(alpha)[..., None] - 0.5) * np.asarray(v_rd)
-    return out
+    if k.ndim > 1:  # full gain: the product K e, then the core's term with a unit gain
+        e = np.einsum("ij,...j->...i", k, e)
+        k = np.ones(())
+    if not compensate:
+        return _command(e, k, 0.5, 0.0, False)
+    if v_rd is None:
+        raise InvalidInputError("the compensated command needs v_rd")
+    a = np.asarray(alpha, dtype=np.float64)[..., None]
+    return _command(e, k, a, np.asarray(v_rd, dtype=np.float64), True)

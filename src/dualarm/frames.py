@@ -15,8 +15,14 @@ quaternions ``(w, x, y, z)``. Functions broadcast over leading axes.
 The CTS average ``omega_a = (omega1 + omega2)/2`` is exact only when the relative rotation
 axis is constant (erratum 2 in ``MATH.md``). The exact angular velocity of ``R_aE`` is
 ``omega_aE = omega1 + R1 J_l(b phi) (b phi_dot + b_dot phi)`` with ``b = 1 - a_w`` and
-``phi_dot = J_r(phi)^-1 R2^T (omega2 - omega1)``; :func:`extended_absolute_twist_matrices`
-returns it as two 6x6 blocks, the basis of the exact robot Jacobians.
+``phi_dot = J_r(phi)^-1 R2^T (omega2 - omega1)``; for fixed alphas it is
+``(I - M) omega1 + M omega2`` with ``M = b J_l(b psi) J_l(psi)^-1``, ``psi = R1 phi``
+(:func:`dualarm.core.frames.ects_block`); :func:`extended_absolute_twist_matrices` returns it
+as two 6x6 blocks, the basis of the exact robot Jacobians.
+
+Every formula is the compiled core (:mod:`dualarm.core.frames`) broadcast over leading axes
+by ``numba.vectorize``/``guvectorize``; this module validates shapes, builds the diagonal of
+``Lambda`` and stacks blocks.
 """
 
 from __future__ import annotations
@@ -24,32 +30,99 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dualarm.rotations import (
-    Array,
-    left_jacobian,
-    quat_conj,
-    quat_from_rotvec,
-    quat_mul,
-    quat_to_matrix,
-    quat_to_rotvec,
-    right_jacobian_inv,
+from dualarm._ufuncs import lazy_gufunc, lazy_ufunc
+from dualarm.core import frames as _cf
+from dualarm.core.quat import qlog
+from dualarm.rotations import _D3, _D66, Array, _as, _put3, _put4, _v3, _v4
+
+_F3 = ["float64(float64, float64, float64)"]
+
+
+# ------------------------------------------------------------------------- kernels
+@lazy_ufunc(_F3)
+def _blend(x1, x2, a):  # type: ignore[no-untyped-def]
+    return _cf.blend(x1, x2, a)
+
+
+@lazy_ufunc(_F3)
+def _absolute_target(v_ad, v_rd, a):  # type: ignore[no-untyped-def]
+    return _cf.absolute_target_component(v_ad, v_rd, a)
+
+
+@lazy_gufunc(["void(float64, float64, float64, float64[:], float64[:])"], "(),(),()->(),()")
+def _resolve(v_a, v_r, a, v1, v2):  # type: ignore[no-untyped-def]
+    v1[0], v2[0] = _cf.resolve_component(v_a, v_r, a)
+
+
+@lazy_gufunc(["void(float64[:], float64[:], float64[:])"], "(n),(n)->(n)")
+def _relative_quat(q1, q2, out):  # type: ignore[no-untyped-def]
+    _put4(out, _cf.relative_quat(_v4(q1), _v4(q2)))
+
+
+@lazy_gufunc(["void(float64[:], float64[:], float64[:], float64[:])"], "(n),(n),(m)->(m)")
+def _relative_rotvec(q1, q2, shape3, out):  # type: ignore[no-untyped-def]
+    _put3(out, qlog(_cf.relative_quat(_v4(q1), _v4(q2))))
+
+
+@lazy_gufunc(["void(float64[:], float64[:], float64[:], float64[:])"], "(n),(n),(m)->(m)")
+def _relative_rotvec_world(q1, q2, shape3, out):  # type: ignore[no-untyped-def]
+    _put3(out, _cf.relative_rotvec_world(_v4(q1), _v4(q2)))
+
+
+@lazy_gufunc(["void(float64[:], float64[:], float64, float64[:])"], "(n),(n),()->(n)")
+def _ects_orientation(q1, q2, a_w, out):  # type: ignore[no-untyped-def]
+    _put4(out, _cf.ects_orientation(_v4(q1), _v4(q2), a_w))
+
+
+@lazy_gufunc(
+    ["void(float64[:], float64[:], float64, float64, float64[:, :], float64[:, :], "
+     "float64[:, :])"],
+    "(n),(n),(),(),(k,k)->(k,k),(k,k)",
 )
+def _ects_matrices(q1, q2, a_p, a_w, shape66, a1, a2):  # type: ignore[no-untyped-def]
+    m, _ = _cf.ects_block(_v4(q1), _v4(q2), a_w)
+    a1[:, :] = 0.0
+    a2[:, :] = 0.0
+    for i in range(3):
+        a1[i, i] = a_p  # Lambda and I - Lambda, linear part
+        a2[i, i] = 1.0 - a_p
+        for j in range(3):
+            a1[3 + i, 3 + j] = -m[3 * i + j]  # I - M, M
+            a2[3 + i, 3 + j] = m[3 * i + j]
+        a1[3 + i, 3 + i] += 1.0
 
 
+@lazy_gufunc(
+    ["void(float64[:], float64[:], float64[:], float64[:], float64[:], float64[:], "
+     "float64, float64, float64, float64, float64[:])"],
+    "(n),(m),(n),(m),(k),(k),(),(),(),()->(k)",
+)
+def _ects_twist(  # type: ignore[no-untyped-def]
+    p1, q1, p2, q2, v1, v2, a_p, a_w, a_p_dot, a_w_dot, out
+):
+    lin, ang = _cf.ects_twist(
+        _v3(p1), _v4(q1), _v3(p2), _v4(q2), (v1[0], v1[1], v1[2]), (v1[3], v1[4], v1[5]),
+        (v2[0], v2[1], v2[2]), (v2[3], v2[4], v2[5]), a_p, a_w, a_p_dot, a_w_dot,
+    )
+    out[0], out[1], out[2] = lin
+    out[3], out[4], out[5] = ang
+
+
+# -------------------------------------------------------------------- public faces
 def _f(x: ArrayLike) -> Array:
     return np.asarray(x, dtype=np.float64)
 
 
 def relative_rotvec(q1: ArrayLike, q2: ArrayLike) -> Array:
     """``phi = Log(R1^T R2)``: the shortest relative rotation vector, in frame 1 (rad)."""
-    return quat_to_rotvec(quat_mul(quat_conj(q1), q2))
+    return _relative_rotvec(_as(q1, 4, "q1"), _as(q2, 4, "q2"), _D3)
 
 
 def relative_frame(
     p1: ArrayLike, q1: ArrayLike, p2: ArrayLike, q2: ArrayLike
 ) -> tuple[Array, Array]:
     """Relative frame ``(p_r, Q_r) = (p2 - p1, Q1^-1 (x) Q2)`` (paper ``relative_frame``)."""
-    return _f(p2) - _f(p1), quat_mul(quat_conj(q1), q2)
+    return _f(p2) - _f(p1), _relative_quat(_as(q1, 4, "q1"), _as(q2, 4, "q2"))
 
 
 def extended_absolute_frame(
@@ -67,9 +140,8 @@ def extended_absolute_frame(
     """
     a_p = _f(alpha_p)
     a_w = a_p if alpha_w is None else _f(alpha_w)
-    p = a_p[..., None] * _f(p1) + (1.0 - a_p[..., None]) * _f(p2)
-    phi = relative_rotvec(q1, q2)
-    q = quat_mul(q1, quat_from_rotvec((1.0 - a_w)[..., None] * phi))
+    p = _blend(_f(p1), _f(p2), a_p[..., None])
+    q = _ects_orientation(_as(q1, 4, "q1"), _as(q2, 4, "q2"), a_w)
     return p, q
 
 
@@ -110,14 +182,13 @@ def resolve(
     v_ad = _f(v_ad)
     v_rd = _f(v_rd)
     lam = _lambda_vec(alpha_p, alpha_p if alpha_w is None else alpha_w, v_rd.shape[-1])
-    return v_ad - (1.0 - lam) * v_rd, v_ad + lam * v_rd
+    v1, v2 = _resolve(v_ad, v_rd, lam)
+    return v1, v2
 
 
 def cts_twists(v1: ArrayLike, v2: ArrayLike) -> tuple[Array, Array]:
     """CTS twist map (paper ``cts_relationship``): ``v_a = (v1 + v2)/2``, ``v_r = v2 - v1``."""
-    v1 = _f(v1)
-    v2 = _f(v2)
-    return 0.5 * (v1 + v2), v2 - v1
+    return ects_twists(v1, v2, 0.5, 0.5)
 
 
 def cts_inverse(v_a: ArrayLike, v_r: ArrayLike) -> tuple[Array, Array]:
@@ -132,7 +203,7 @@ def ects_twists(
     v1 = _f(v1)
     v2 = _f(v2)
     lam = _lambda_vec(alpha_p, alpha_p if alpha_w is None else alpha_w, v1.shape[-1])
-    return lam * v1 + (1.0 - lam) * v2, v2 - v1
+    return _blend(v1, v2, lam), v2 - v1
 
 
 def disturbance(
@@ -144,7 +215,7 @@ def disturbance(
     """
     v_r = _f(v_r)
     lam = _lambda_vec(alpha_p, alpha_p if alpha_w is None else alpha_w, v_r.shape[-1])
-    return (lam - 0.5) * v_r + _f(v_ae)
+    return _absolute_target(_f(v_ae), v_r, lam)
 
 
 def extended_absolute_twist_matrices(
@@ -153,27 +224,13 @@ def extended_absolute_twist_matrices(
     """Exact ECTS twist map as blocks ``(A1, A2)``: ``v_aE = A1 v1 + A2 v2`` for fixed alphas.
 
     Linear part: ``a_p I3`` and ``(1 - a_p) I3``. Angular part, with ``b = 1 - a_w``,
-    ``phi = Log(R1^T R2)`` and ``M = b R1 J_l(b phi) J_r(phi)^-1 R2^T``:
-    ``omega_aE = (I - M) omega1 + M omega2``. Shapes ``(..., 6, 6)``.
+    ``phi = Log(R1^T R2)`` and ``M = b R1 J_l(b phi) J_r(phi)^-1 R2^T`` (equal to
+    ``b J_l(b psi) J_l(psi)^-1``, ``psi = R1 phi``): ``omega_aE = (I - M) omega1 + M omega2``.
+    Shapes ``(..., 6, 6)``.
     """
     a_p = _f(alpha_p)
     a_w = a_p if alpha_w is None else _f(alpha_w)
-    b = 1.0 - a_w
-    phi = relative_rotvec(q1, q2)
-    r1 = quat_to_matrix(q1)
-    r2 = quat_to_matrix(q2)
-    m = b[..., None, None] * (
-        r1 @ left_jacobian(b[..., None] * phi) @ right_jacobian_inv(phi)
-        @ np.swapaxes(r2, -1, -2)
-    )
-    shape = m.shape[:-2]
-    a1 = np.zeros(shape + (6, 6))
-    a2 = np.zeros(shape + (6, 6))
-    eye = np.eye(3)
-    a1[..., :3, :3] = a_p[..., None, None] * eye
-    a2[..., :3, :3] = (1.0 - a_p)[..., None, None] * eye
-    a1[..., 3:, 3:] = eye - m
-    a2[..., 3:, 3:] = m
+    a1, a2 = _ects_matrices(_as(q1, 4, "q1"), _as(q2, 4, "q2"), a_p, a_w, _D66)
     return a1, a2
 
 
@@ -188,10 +245,11 @@ def extended_absolute_alpha_rates(
     """Partial rates of the ECTS frame with respect to the cooperation parameters.
 
     Returns ``(d p_aE / d a_p, omega per unit a_w_dot) = (p1 - p2, -R1 phi)``: the full ECTS
-    twist is ``A1 v1 + A2 v2 + [ (p1 - p2) a_p_dot ; -R1 phi a_w_dot ]``.
+    twist is ``A1 v1 + A2 v2 + [ (p1 - p2) a_p_dot ; -R1 phi a_w_dot ]``. ``R1 phi = psi =
+    Log(Q2 (x) Q1^-1)``, the relative rotation vector in the world frame.
     """
-    phi = relative_rotvec(q1, q2)
-    return _f(p1) - _f(p2), -np.einsum("...ij,...j->...i", quat_to_matrix(q1), phi)
+    psi = _relative_rotvec_world(_as(q1, 4, "q1"), _as(q2, 4, "q2"), _D3)
+    return _f(p1) - _f(p2), -psi
 
 
 def extended_absolute_twist(
@@ -207,11 +265,11 @@ def extended_absolute_twist(
     alpha_w_dot: ArrayLike = 0.0,
 ) -> Array:
     """Exact twist ``[p_aE_dot; omega_aE]`` of the ECTS frame, including the alpha-rate terms."""
-    a1, a2 = extended_absolute_twist_matrices(q1, q2, alpha_p, alpha_w)
-    dp, dw = extended_absolute_alpha_rates(p1, q1, p2, q2)
-    v = np.einsum("...ij,...j->...i", a1, _f(v1)) + np.einsum("...ij,...j->...i", a2, _f(v2))
-    return v + np.concatenate(
-        [dp * _f(alpha_p_dot)[..., None], dw * _f(alpha_w_dot)[..., None]], -1
+    a_p = _f(alpha_p)
+    a_w = a_p if alpha_w is None else _f(alpha_w)
+    return _ects_twist(
+        _as(p1, 3, "p1"), _as(q1, 4, "q1"), _as(p2, 3, "p2"), _as(q2, 4, "q2"),
+        _as(v1, 6, "v1"), _as(v2, 6, "v2"), a_p, a_w, _f(alpha_p_dot), _f(alpha_w_dot),
     )
 
 

@@ -12,6 +12,13 @@ Conventions (used throughout dualarm):
 ``Log`` always returns the shortest rotation (angle in ``[0, pi]``): the quaternion is first
 flipped so that ``w >= 0`` (``Q`` and ``-Q`` are the same rotation). At exactly ``w = 0`` the
 flip keeps ``Q`` as given, so the returned angle is ``pi``.
+
+Every function here is the compiled core (:mod:`dualarm.core.quat`) broadcast over leading
+axes by ``numba.guvectorize`` (built on first call, cached on disk); this module only
+validates shapes and values. The small ``_v3``/``_v4``/``_m9``/``_put*`` helpers move
+tuples in and out of the gufunc arrays (also used by :mod:`dualarm.frames` and
+:mod:`dualarm.control`); the constant ``_D*`` arrays only give gufunc outputs their core
+shape (numba needs every output dimension to appear among the inputs).
 """
 
 from __future__ import annotations
@@ -19,11 +26,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from dualarm._ufuncs import lazy_gufunc
+from dualarm.core import quat as _q
+from dualarm.core._jit import jit
 from dualarm.errors import InvalidInputError
 
 Array = NDArray[np.float64]
-
-_SMALL = 1e-4  # angle below which Taylor series replace the closed forms
 
 
 def _as(x: ArrayLike, last: int, name: str) -> Array:
@@ -33,159 +41,211 @@ def _as(x: ArrayLike, last: int, name: str) -> Array:
     return a
 
 
+def _dummy(*shape: int) -> Array:
+    d = np.zeros(shape)
+    d.setflags(write=False)
+    return d
+
+
+_D3, _D4, _D33, _D66 = _dummy(3), _dummy(4), _dummy(3, 3), _dummy(6, 6)
+
+
+# ------------------------------------------------------------ tuple <-> array (kernels)
+@jit
+def _v3(a):  # type: ignore[no-untyped-def]
+    return (a[0], a[1], a[2])
+
+
+@jit
+def _v4(a):  # type: ignore[no-untyped-def]
+    return (a[0], a[1], a[2], a[3])
+
+
+@jit
+def _m9(r):  # type: ignore[no-untyped-def]
+    return (r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2])
+
+
+@jit
+def _put3(out, v):  # type: ignore[no-untyped-def]
+    out[0], out[1], out[2] = v
+
+
+@jit
+def _put4(out, q):  # type: ignore[no-untyped-def]
+    out[0], out[1], out[2], out[3] = q
+
+
+@jit
+def _put9(out, m):  # type: ignore[no-untyped-def]
+    out[0, 0], out[0, 1], out[0, 2] = m[0], m[1], m[2]
+    out[1, 0], out[1, 1], out[1, 2] = m[3], m[4], m[5]
+    out[2, 0], out[2, 1], out[2, 2] = m[6], m[7], m[8]
+
+
+_V_M = ["void(float64[:], float64[:, :])"]
+_V_V = ["void(float64[:], float64[:])"]
+_VV_V = ["void(float64[:], float64[:], float64[:])"]
+
+
+# ------------------------------------------------------------------------- kernels
+@lazy_gufunc(_V_M, "(n)->(n,n)")
+def _skew(v, out):  # type: ignore[no-untyped-def]
+    _put9(out, _q.skew(_v3(v)))
+
+
+@lazy_gufunc(_VV_V, "(n),(n)->(n)")
+def _mul(a, b, out):  # type: ignore[no-untyped-def]
+    _put4(out, _q.qmul(_v4(a), _v4(b)))
+
+
+@lazy_gufunc(_V_V, "(n)->(n)")
+def _conj(q, out):  # type: ignore[no-untyped-def]
+    _put4(out, _q.qconj(_v4(q)))
+
+
+@lazy_gufunc(_VV_V, "(n)->(n),()")
+def _normalize(q, out, norm):  # type: ignore[no-untyped-def]
+    t = _v4(q)
+    norm[0] = _q.qnorm(t)
+    _put4(out, _q.qnormalize(t))
+
+
+@lazy_gufunc(_V_V, "(n)->(n)")
+def _positive(q, out):  # type: ignore[no-untyped-def]
+    _put4(out, _q.qpositive(_v4(q)))
+
+
+@lazy_gufunc(_VV_V, "(m),(n)->(n)")
+def _exp(phi, shape4, out):  # type: ignore[no-untyped-def]
+    _put4(out, _q.qexp(_v3(phi)))
+
+
+@lazy_gufunc(_VV_V, "(n),(m)->(m)")
+def _log(q, shape3, out):  # type: ignore[no-untyped-def]
+    _put3(out, _q.qlog(_v4(q)))
+
+
+@lazy_gufunc(["void(float64[:], float64, float64[:])"], "(n),()->(n)")
+def _pow(q, s, out):  # type: ignore[no-untyped-def]
+    _put4(out, _q.qpow(_v4(q), s))
+
+
+@lazy_gufunc(_VV_V, "(n),(m)->(m)")
+def _rotate(q, v, out):  # type: ignore[no-untyped-def]
+    _put3(out, _q.qrotate(_v4(q), _v3(v)))
+
+
+@lazy_gufunc(["void(float64[:], float64[:, :], float64[:, :])"], "(n),(m,m)->(m,m)")
+def _to_matrix(q, shape33, out):  # type: ignore[no-untyped-def]
+    _put9(out, _q.to_matrix(_v4(q)))
+
+
+@lazy_gufunc(["void(float64[:, :], float64[:], float64[:])"], "(n,n),(m)->(m)")
+def _from_matrix(r, shape4, out):  # type: ignore[no-untyped-def]
+    _put4(out, _q.qpositive(_q.from_matrix(_m9(r))))
+
+
+@lazy_gufunc(_V_M, "(n)->(n,n)")
+def _so3_exp(phi, out):  # type: ignore[no-untyped-def]
+    _put9(out, _q.to_matrix(_q.qexp(_v3(phi))))
+
+
+@lazy_gufunc(["void(float64[:, :], float64[:])"], "(n,n)->(n)")
+def _so3_log(r, out):  # type: ignore[no-untyped-def]
+    _put3(out, _q.qlog(_q.qpositive(_q.from_matrix(_m9(r)))))
+
+
+@lazy_gufunc(_V_M, "(n)->(n,n)")
+def _left_jacobian(phi, out):  # type: ignore[no-untyped-def]
+    _put9(out, _q.left_jacobian(_v3(phi)))
+
+
+@lazy_gufunc(_V_M, "(n)->(n,n)")
+def _left_jacobian_inv(phi, out):  # type: ignore[no-untyped-def]
+    _put9(out, _q.left_jacobian_inv(_v3(phi)))
+
+
+# -------------------------------------------------------------------- public faces
 def skew(v: ArrayLike) -> Array:
     """Skew-symmetric matrix ``S(v)`` with ``S(v) w = v x w``; shape ``(..., 3, 3)``."""
-    v = _as(v, 3, "v")
-    z = np.zeros(v.shape[:-1])
-    x, y, w = v[..., 0], v[..., 1], v[..., 2]
-    return np.stack(
-        [np.stack([z, -w, y], -1), np.stack([w, z, -x], -1), np.stack([-y, x, z], -1)], -2
-    )
+    return _skew(_as(v, 3, "v"))
 
 
 def quat_mul(a: ArrayLike, b: ArrayLike) -> Array:
     """Hamilton product ``a (x) b`` of quaternions ``(w, x, y, z)``."""
-    a = _as(a, 4, "a")
-    b = _as(b, 4, "b")
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        -1,
-    )
+    return _mul(_as(a, 4, "a"), _as(b, 4, "b"))
 
 
 def quat_conj(q: ArrayLike) -> Array:
     """Conjugate ``{eta, -eps}``; the inverse of a unit quaternion."""
-    q = _as(q, 4, "q")
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
+    return _conj(_as(q, 4, "q"))
 
 
 def quat_normalize(q: ArrayLike, name: str = "quaternion") -> Array:
     """Return ``q / |q|``; raise :class:`InvalidInputError` for a zero or non-finite ``q``."""
     q = _as(q, 4, name)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    if not np.all(np.isfinite(q)) or np.any(n < 1e-12):
-        raise InvalidInputError(
-            f"{name} must be a finite, non-zero quaternion (w, x, y, z); got {q.tolist()}"
-        )
-    return q / n
+    if np.all(np.isfinite(q)):
+        with np.errstate(divide="ignore", invalid="ignore"):  # a zero q raises below
+            out, n = _normalize(q)
+        if not np.any(n < 1e-12):
+            return out
+    raise InvalidInputError(
+        f"{name} must be a finite, non-zero quaternion (w, x, y, z); got {q.tolist()}"
+    )
 
 
 def quat_positive(q: ArrayLike) -> Array:
     """Flip ``q`` to ``-q`` where ``w < 0`` (same rotation, shortest-path representative)."""
-    q = _as(q, 4, "q")
-    return np.where(q[..., :1] < 0.0, -q, q)
+    return _positive(_as(q, 4, "q"))
 
 
 def quat_from_rotvec(phi: ArrayLike) -> Array:
     """``Exp``: rotation vector (rad) to unit quaternion ``{cos(t/2), sin(t/2) axis}``."""
-    phi = _as(phi, 3, "phi")
-    t = np.linalg.norm(phi, axis=-1)
-    small = t < _SMALL
-    ts = np.where(small, 1.0, t)
-    # sin(t/2)/t with its Taylor series near 0
-    k = np.where(small, 0.5 - t * t / 48.0, np.sin(0.5 * ts) / ts)
-    return np.concatenate([np.cos(0.5 * t)[..., None], k[..., None] * phi], -1)
+    return _exp(_as(phi, 3, "phi"), _D4)
 
 
 def quat_to_rotvec(q: ArrayLike) -> Array:
     """``Log``: unit quaternion to the shortest rotation vector (angle in ``[0, pi]``)."""
-    q = quat_positive(q)
-    w = q[..., 0]
-    e = q[..., 1:]
-    n = np.linalg.norm(e, axis=-1)
-    small = n < _SMALL
-    ns = np.where(small, 1.0, n)
-    ws = np.where(w == 0.0, 1.0, w)
-    # 2 atan2(n, w) / n, with 2/w (1 - n^2/(3 w^2)) near n = 0
-    k = np.where(small, 2.0 / ws * (1.0 - n * n / (3.0 * ws * ws)), 2.0 * np.arctan2(n, w) / ns)
-    return k[..., None] * e
+    return _log(_as(q, 4, "q"), _D3)
 
 
 def quat_pow(q: ArrayLike, t: ArrayLike) -> Array:
     """Shortest-path power ``q^t = Exp(t Log(q))`` for scalar or broadcastable ``t``."""
-    t = np.asarray(t, dtype=np.float64)
-    return quat_from_rotvec(t[..., None] * quat_to_rotvec(q))
+    q = _as(q, 4, "q")
+    return _pow(q, np.asarray(t, dtype=np.float64))
 
 
 def quat_rotate(q: ArrayLike, v: ArrayLike) -> Array:
     """Rotate vectors ``v`` by unit quaternions ``q``: ``R(q) v``."""
-    q = _as(q, 4, "q")
-    v = _as(v, 3, "v")
-    w = q[..., :1]
-    e = q[..., 1:]
-    t = 2.0 * np.cross(e, v)
-    return v + w * t + np.cross(e, t)
+    return _rotate(_as(q, 4, "q"), _as(v, 3, "v"))
 
 
 def quat_to_matrix(q: ArrayLike) -> Array:
     """Rotation matrix of unit quaternion ``q``; shape ``(..., 3, 3)``."""
-    q = _as(q, 4, "q")
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        -2,
-    )
+    return _to_matrix(_as(q, 4, "q"), _D33)
+
+
+def _as_matrix(r: ArrayLike) -> Array:
+    a = np.asarray(r, dtype=np.float64)
+    if a.shape[-2:] != (3, 3):
+        raise InvalidInputError(f"rotation matrices must have shape (..., 3, 3), got {a.shape}")
+    return a
 
 
 def matrix_to_quat(r: ArrayLike) -> Array:
     """Unit quaternion (``w >= 0``) of rotation matrices ``r`` (Shepperd's method)."""
-    r = np.asarray(r, dtype=np.float64)
-    if r.shape[-2:] != (3, 3):
-        raise InvalidInputError(f"rotation matrices must have shape (..., 3, 3), got {r.shape}")
-    flat = r.reshape(-1, 3, 3)
-    out = np.empty((flat.shape[0], 4))
-    for i, m in enumerate(flat):
-        tr = m[0, 0] + m[1, 1] + m[2, 2]
-        if tr > 0:
-            s = 2.0 * np.sqrt(tr + 1.0)
-            out[i] = [0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s,
-                      (m[1, 0] - m[0, 1]) / s]
-        elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-            s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
-            out[i] = [(m[2, 1] - m[1, 2]) / s, 0.25 * s, (m[0, 1] + m[1, 0]) / s,
-                      (m[0, 2] + m[2, 0]) / s]
-        elif m[1, 1] > m[2, 2]:
-            s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
-            out[i] = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, 0.25 * s,
-                      (m[1, 2] + m[2, 1]) / s]
-        else:
-            s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
-            out[i] = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s,
-                      (m[1, 2] + m[2, 1]) / s, 0.25 * s]
-    out = quat_positive(out / np.linalg.norm(out, axis=-1, keepdims=True))
-    return out.reshape(r.shape[:-2] + (4,))
+    return _from_matrix(_as_matrix(r), _D4)
 
 
 def so3_exp(phi: ArrayLike) -> Array:
     """Rotation matrix ``Exp(phi)`` of a rotation vector (Rodrigues)."""
-    return quat_to_matrix(quat_from_rotvec(phi))
+    return _so3_exp(_as(phi, 3, "phi"))
 
 
 def so3_log(r: ArrayLike) -> Array:
     """Shortest rotation vector ``Log(R)``."""
-    return quat_to_rotvec(matrix_to_quat(r))
-
-
-def _jacobian_coefficients(phi: Array) -> tuple[Array, Array, Array]:
-    """Return ``theta``, ``(1 - cos t)/t^2`` and ``(t - sin t)/t^3`` with series near 0."""
-    t = np.linalg.norm(phi, axis=-1)
-    small = t < _SMALL
-    ts = np.where(small, 1.0, t)
-    t2 = t * t
-    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(ts)) / (ts * ts))
-    c = np.where(small, 1.0 / 6.0 - t2 / 120.0, (ts - np.sin(ts)) / (ts**3))
-    return t, b, c
+    return _so3_log(_as_matrix(r))
 
 
 def left_jacobian(phi: ArrayLike) -> Array:
@@ -193,10 +253,7 @@ def left_jacobian(phi: ArrayLike) -> Array:
 
     ``J_l = I + (1 - cos t)/t^2 S + (t - sin t)/t^3 S^2`` with ``t = |phi|``.
     """
-    phi = _as(phi, 3, "phi")
-    _, b, c = _jacobian_coefficients(phi)
-    s = skew(phi)
-    return np.eye(3) + b[..., None, None] * s + c[..., None, None] * (s @ s)
+    return _left_jacobian(_as(phi, 3, "phi"))
 
 
 def right_jacobian(phi: ArrayLike) -> Array:
@@ -209,17 +266,7 @@ def left_jacobian_inv(phi: ArrayLike) -> Array:
 
     Valid for ``|phi| < 2 pi``; shortest rotation vectors have ``|phi| <= pi``.
     """
-    phi = _as(phi, 3, "phi")
-    t = np.linalg.norm(phi, axis=-1)
-    small = t < _SMALL
-    ts = np.where(small, 1.0, t)
-    d = np.where(
-        small,
-        1.0 / 12.0 + t * t / 720.0,
-        1.0 / (ts * ts) - (1.0 + np.cos(ts)) / (2.0 * ts * np.sin(ts)),
-    )
-    s = skew(phi)
-    return np.eye(3) - 0.5 * s + d[..., None, None] * (s @ s)
+    return _left_jacobian_inv(_as(phi, 3, "phi"))
 
 
 def right_jacobian_inv(phi: ArrayLike) -> Array:

@@ -81,8 +81,7 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class RunResult:
-    """One scenario of a batch: its metrics (as :attr:`Trajectory.metrics`) and, if asked
-    for, its trajectory.
+    """One scenario of a batch: its metrics and, if asked for, its trajectory.
 
     Attributes:
         metrics: the run's metrics dictionary.

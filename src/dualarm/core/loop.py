@@ -29,7 +29,13 @@ from dualarm.core import laws as L
 from dualarm.core._jit import jit
 from dualarm.core.control import command_channel, dot3, orientation_error, position_error
 from dualarm.core.frames import cts_orientation, resolve_channel
-from dualarm.core.metrics import SETTLING_FRACTION, alpha_start, alpha_update, channel_start, channel_update
+from dualarm.core.metrics import (
+    SETTLING_FRACTION,
+    alpha_start,
+    alpha_update,
+    channel_start,
+    channel_update,
+)
 from dualarm.core.quat import qexp, qmul, qnormalize
 from dualarm.core.relative import feedback_frames, feedback_points, periodic_factor
 from dualarm.core.types import CONTROL, FEEDBACK, FRAMES, PERIODIC, RK4, STATE_SIZE
