@@ -31,9 +31,9 @@ def problems(cfg: rx.RobotExperiment, every: int = 25) -> list:
     law_p, law_w = setup.law_pair("asymmetric")
     out = []
     for k in range(0, len(rec.t), every):
-        zp = float(np.log(rec.a_p[k] / (1 - rec.a_p[k]))) if law_p.kind == "barrier" else \
-            float(rec.a_p[k])
-        zw = float(rec.a_w[k])
+        zp = float(np.log(rec.alpha_p[k] / (1 - rec.alpha_p[k]))) if law_p.kind == "barrier" \
+            else float(rec.alpha_p[k])
+        zw = float(rec.alpha_w[k])
         out.append(tick.problem(LoopState(float(rec.t[k]), rec.q[k], zp, zw)))
     return out
 

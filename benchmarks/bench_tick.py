@@ -50,8 +50,8 @@ def _stats(ts: np.ndarray) -> tuple[float, float]:
 def make_controller(dm):  # type: ignore[no-untyped-def]
     tick = ControlTick(dm, Controller(p_d=(0.4, 0.0, 0.5)), 0.002)
     tick.command(tick.initial_state())
-    info = tick._info
-    p1, q1, p2, q2 = info[11:14], info[14:18], info[18:21], info[21:25]
+    info = tick.info
+    p1, q1, p2, q2 = info["p1"], info["q1"], info["p2"], info["q2"]
     off = quat_rotate(quat_conj(q1), p2 - p1)
     q_rd = quat_mul(quat_conj(q1), q2)
     p_a, q_a = absolute_frame(p1, q1, p2, q2)

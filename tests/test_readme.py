@@ -16,4 +16,4 @@ def test_readme_python_blocks_run():
         spaces.append(namespace)
     assert spaces[0]["run"].alpha_p.min() > 0.0  # the barrier example stays inside (0, 1)
     rec = spaces[1]["rec"]  # the robot example converges without a QP fallback
-    assert rec.e_p[-1] < 0.1 * rec.e_p[0] and rec.fallbacks == 0
+    assert rec.error_p[-1] < 0.1 * rec.error_p[0] and rec.fallbacks == 0

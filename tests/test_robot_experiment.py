@@ -234,6 +234,6 @@ def test_cli_video_decodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
 def test_config_hash_follows_the_model_content(monkeypatch) -> None:
     cfg = rx.builtin_experiment()
     h = rx.config_hash(cfg, "symmetric")
-    assert rx._model_digest(cfg.model) is not None  # the shipped file is hashed
-    monkeypatch.setattr(rx, "_model_digest", lambda spec: "edited model file")
+    assert rx.model_digest(cfg.model) is not None  # the shipped file is hashed
+    monkeypatch.setattr(rx, "model_digest", lambda spec: "edited model file")
     assert rx.config_hash(cfg, "symmetric") != h

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from dualarm import frames
+from dualarm.core.quat import from_matrix
 from dualarm.errors import InvalidInputError
 from dualarm.robot import (
     Kinematics,
@@ -17,7 +18,6 @@ from dualarm.robot import (
     relative_jacobian,
     twist_matrices_fast,
 )
-from dualarm.robot import kinematics as rk
 from dualarm.robot.model import DualArmModel, load_default
 from dualarm.rotations import (
     quat_conj,
@@ -204,7 +204,7 @@ def test_fast_and_reference_paths_agree(dm: DualArmModel) -> None:
             np.testing.assert_allclose(x, y, atol=1e-15)
 
 
-def test_mat2quat_port_matches_mujoco() -> None:
+def test_core_from_matrix_matches_mujoco() -> None:
     rng = np.random.default_rng(8)
     qs = _random_quats(rng, 200)
     # rotations by ~pi about each axis exercise all four branches
@@ -214,8 +214,7 @@ def test_mat2quat_port_matches_mujoco() -> None:
         mujoco.mju_quat2Mat(mat, q / np.linalg.norm(q))
         ref = np.zeros(4)
         mujoco.mju_mat2Quat(ref, mat)
-        got = np.zeros(4)
-        rk._mat2quat(mat, got)
+        got = np.asarray(from_matrix(mat))
         np.testing.assert_allclose(got, ref, atol=1e-15)
 
 

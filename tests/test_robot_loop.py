@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
+import zlib
 
 import numpy as np
 import pytest
 
 from dualarm import laws
 from dualarm.control import absolute_command, orientation_error
+from dualarm.core.types import GIVEN, PERIODIC
 from dualarm.errors import InvalidInputError, SolverError
 from dualarm.frames import absolute_frame, absolute_twist_matrices, disturbance
 from dualarm.relative import PairState, RelativeFeedback
@@ -26,12 +29,13 @@ from dualarm.robot.loop import (
 from dualarm.robot.model import load_default
 from dualarm.rotations import quat_conj, quat_from_rotvec, quat_mul, quat_rotate
 
+# (law_p, law_w, compensate): "compensated" is constant laws with the command compensating
 LAW_PAIRS = {
-    "symmetric": (laws.symmetric(), laws.symmetric()),
-    "constant": (laws.constant(1.0), laws.constant(1.0)),
-    "compensated": (laws.compensated(0.8), laws.compensated(0.2)),
-    "law1+law3": (laws.law1(), laws.law3()),
-    "law2+law4": (laws.law2(), laws.law4()),
+    "symmetric": (laws.symmetric(), laws.symmetric(), False),
+    "constant": (laws.constant(1.0), laws.constant(1.0), False),
+    "compensated": (laws.constant(0.8), laws.constant(0.2), True),
+    "law1+law3": (laws.law1(), laws.law3(), False),
+    "law2+law4": (laws.law2(), laws.law4(), False),
 }
 
 
@@ -57,11 +61,11 @@ def _controller(dm, q, dp=(0.03, 0.02, -0.02), drot=(0.05, -0.04, 0.03), pair="l
                 shrink=0.9, twist=(0.05, 0.0, -0.04), ik=None, kr=2.0):
     p1, q1, p2, q2 = _poses(dm, q)
     p_a, q_a = absolute_frame(p1, q1, p2, q2)
-    lp, lw = LAW_PAIRS[pair]
+    lp, lw, compensate = LAW_PAIRS[pair]
     return Controller(
         p_d=tuple(p_a + np.asarray(dp)), q_d=tuple(quat_mul(quat_from_rotvec(drot), q_a)),
         law_p=lp, law_w=lw, relative=_hold_relative(dm, q, kr, shrink, twist),
-        ik=ik or IKConfig(),
+        compensate_p=compensate, compensate_w=compensate, ik=ik or IKConfig(),
     )
 
 
@@ -75,18 +79,18 @@ def test_kernel_matches_reference_functions(dm, seed):
     tick = ControlTick(dm, ctrl, 0.002)
     z_p, z_w = 0.8, 0.2
     tick.command(LoopState(0.0, q, z_p, z_w))
-    info, J, b = tick._info, tick.ws.J, tick.ws.b
+    info, J, b = tick.info, tick.ws.J, tick.ws.b
     ks = Kinematics(dm).update(q)
     cs = cooperative_state(ks)
     np.testing.assert_allclose(J[:6], cs.J_r, atol=1e-12)
     np.testing.assert_allclose(J[6:], cs.J_a, atol=1e-10)
     p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
-    np.testing.assert_allclose(info[25:28], p_a, atol=1e-12)
-    assert min(np.abs(info[28:32] - q_a).max(), np.abs(info[28:32] + q_a).max()) < 1e-10
+    np.testing.assert_allclose(info["p_a"], p_a, atol=1e-12)
+    assert min(np.abs(info["q_a"] - q_a).max(), np.abs(info["q_a"] + q_a).max()) < 1e-10
     q_e = orientation_error(ctrl.q_d, q_a)
-    np.testing.assert_allclose(info[3:6], q_e[1:], atol=1e-10)
-    assert info[6] >= 0.0
-    v_rd = ctrl.relative(0.0, PairState(ks.p1, ks.p2, ks.q1, ks.q2))
+    np.testing.assert_allclose(info["q_e"][1:], q_e[1:], atol=1e-10)
+    assert info["q_e"][0] >= 0.0
+    v_rd = ctrl.relative(0.0, PairState(ks.p1, ks.q1, ks.p2, ks.q2))
     np.testing.assert_allclose(b[:6], v_rd, atol=1e-10)
     e_p = np.asarray(ctrl.p_d) - p_a
     v_ad = np.concatenate([
@@ -115,11 +119,11 @@ def _task_space_reference(ctrl, p1, q1, p2, q2, dt, n):
         p_a, q_a = absolute_frame(p1, q1, p2, q2)
         e_p = np.asarray(ctrl.p_d) - p_a
         q_e = orientation_error(ctrl.q_d, q_a)
-        v_rd = ctrl.relative(k * dt, PairState(p1, p2, q1, q2))
+        v_rd = ctrl.relative(k * dt, PairState(p1, q1, p2, q2))
         a_p, a_w = float(lp.alpha(z_p)), float(lw.alpha(z_w))
         v_ad = np.concatenate([
-            absolute_command(e_p, ctrl.kp, a_p, v_rd[:3], lp.compensates),
-            absolute_command(q_e[1:], ctrl.kw, a_w, v_rd[3:], lw.compensates),
+            absolute_command(e_p, ctrl.kp, a_p, v_rd[:3], ctrl.compensate_p),
+            absolute_command(q_e[1:], ctrl.kw, a_w, v_rd[3:], ctrl.compensate_w),
         ])
         v_a = disturbance(v_rd, v_ad, a_p, a_w)
         a1, a2 = absolute_twist_matrices(q1, q2)
@@ -145,7 +149,7 @@ def test_joint_loop_reproduces_task_space_model(dm, pair):
     rec = run_kinematic(dm, ctrl, q0, rate_hz=rate, duration=T)
     assert rec.fallbacks == 0 and rec.n_at_bound.max() == 0
     ref = _task_space_reference(ctrl, *_poses(dm, q0), 1.0 / rate, len(rec.t))
-    got = np.stack([rec.a_p, rec.a_w, rec.e_p, rec.angle], 1)
+    got = np.stack([rec.alpha_p, rec.alpha_w, rec.error_p, rec.angle], 1)
     err = np.abs(got - ref).max(0)
     scale = np.array([1.0, 1.0, ref[0, 2], ref[0, 3]])
     # O(dt) discretisation difference: the joint loop moves the tools along the arms'
@@ -161,7 +165,7 @@ def test_joint_loop_reproduces_task_space_model(dm, pair):
 # ------------------------------------------------------------------ (b) limits, randomised
 @pytest.mark.parametrize("pair", list(LAW_PAIRS))
 def test_limits_never_exceeded_random_targets(dm, pair):
-    rng = np.random.default_rng(abs(hash(pair)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(pair.encode()))
     lim = make_limits(dm.q_min, dm.q_max, dm.v_max)
     worst_q = 0.0
     worst_v = 0.0
@@ -171,8 +175,7 @@ def test_limits_never_exceeded_random_targets(dm, pair):
         ctrl = _controller(dm, q0, dp=rng.uniform(-1.5, 1.5, 3), drot=rng.uniform(-2, 2, 3),
                            pair=pair, shrink=float(rng.uniform(0.2, 2.0)),
                            twist=rng.uniform(-1, 1, 3), kr=5.0)
-        ctrl = Controller(ctrl.p_d, ctrl.q_d, ctrl.law_p, ctrl.law_w, 4.0, 4.0,
-                          ctrl.relative, ctrl.ik)
+        ctrl = dataclasses.replace(ctrl, kp=4.0, kw=4.0)
         rec = run_kinematic(dm, ctrl, q0, rate_hz=200.0, duration=4.0, limits=lim)
         qs = np.vstack([rec.q, rec.q_final])
         worst_q = max(worst_q, float(np.max(np.maximum(lim.q_min - qs, qs - lim.q_max))))
@@ -224,7 +227,7 @@ def test_closed_loop_falls_back_to_zero_velocity(dm):
     assert np.all(rec.qdot == 0.0)
     np.testing.assert_array_equal(rec.q_final, dm.q_home)
     # alpha is controller state: it keeps adapting during the fallback
-    assert np.ptp(rec.a_p) > 0.0
+    assert np.ptp(rec.alpha_p) > 0.0
 
 
 def test_soft_relative_never_fails_where_hard_does(dm):
@@ -242,7 +245,7 @@ def test_dynamic_loop_converges_within_limits(dm):
     kin = run_kinematic(dm, ctrl, rate_hz=250.0, duration=4.0)
     assert rec.fallbacks == 0
     # the orientation error decays at Kw/2 (eps_e = sin(angle/2)): ~exp(-2) in 4 s
-    for name in ("e_p", "angle", "rel_pos", "rel_rot"):
+    for name in ("error_p", "angle", "rel_pos", "rel_rot"):
         d, k = getattr(rec, name), getattr(kin, name)
         assert d[-1] < 0.2 * d[0], name
         # velocity servos (kv 10-40, joint damping) lag the kinematic loop a little
@@ -267,3 +270,58 @@ def test_dynamic_loop_rejects_a_control_period_that_is_not_whole_physics_steps()
         run_dynamic(dm, ctrl, rate_hz=400.0, duration=0.1, physics_dt=0.0024)
     rec = run_dynamic(dm, ctrl, rate_hz=250.0, duration=0.2, physics_dt=1e-3)
     assert rec.t.size == 50 and rec.rate_hz == pytest.approx(250.0)
+
+
+# ------------------------------------------------------------------ relative tasks, records, types
+def test_python_relative_task_matches_the_compiled_one(dm):
+    ctrl = _controller(dm, dm.q_home, pair="law2+law4")
+    task = ctrl.relative
+    wrapped = dataclasses.replace(ctrl, relative=lambda t, s: task(t, s))  # a Python callable
+    a = run_kinematic(dm, ctrl, rate_hz=250.0, duration=0.5)
+    b = run_kinematic(dm, wrapped, rate_hz=250.0, duration=0.5)
+    np.testing.assert_allclose(b.q, a.q, atol=1e-12)
+    np.testing.assert_allclose(b.alpha_p, a.alpha_p, atol=1e-12)
+    assert np.all(np.isnan(b.rel_pos)) and np.all(np.isfinite(a.rel_pos))
+
+
+def test_periodic_relative_task_is_compiled_and_matches_python(dm):
+    from dualarm.relative import PeriodicRelative
+
+    per = PeriodicRelative((0.02, 0.0, 0.01, 0.0, 0.1, 0.0), frequency=1.0, phase=0.3)
+    ctrl = dataclasses.replace(_controller(dm, dm.q_home), relative=per)
+    wrapped = dataclasses.replace(ctrl, relative=lambda t, s: per(t, s))
+    assert ControlTick(dm, ctrl, 0.004).params["controller"]["relative"] == PERIODIC
+    assert ControlTick(dm, wrapped, 0.004).params["controller"]["relative"] == GIVEN
+    a = run_kinematic(dm, ctrl, rate_hz=250.0, duration=0.5)
+    b = run_kinematic(dm, wrapped, rate_hz=250.0, duration=0.5)
+    np.testing.assert_allclose(b.q, a.q, atol=1e-12)
+    np.testing.assert_allclose(b.c_p, a.c_p, atol=1e-12)
+
+
+def test_tick_info_record_and_aliases(dm):
+    ctrl = _controller(dm, dm.q_home, pair="law1+law3")
+    tick = ControlTick(dm, ctrl, 0.002)
+    st = tick.initial_state()
+    info = tick.command(st)
+    rec = tick.info
+    for name in ("alpha_p", "alpha_w", "error_p", "error_w", "angle", "V", "c_p", "c_w",
+                 "z_p", "z_w"):
+        assert rec[name] == getattr(info, name), name
+    assert (info.a_p, info.a_w, info.e_p, info.eps_e) == (
+        info.alpha_p, info.alpha_w, info.error_p, info.error_w)
+    assert info.z_p == float(ctrl.law_p.step(st.z_p, info.c_p, 0.002))
+    assert tick.params["controller"]["kp"].tolist() == list(ctrl.kp)
+    r = run_kinematic(dm, ctrl, rate_hz=100.0, duration=0.05)
+    assert r.a_p is r.alpha_p and r.a_w is r.alpha_w
+    assert r.e_p is r.error_p and r.eps_e is r.error_w
+
+
+def test_robot_controller_is_the_task_space_controller_with_a_3d_target():
+    from dualarm.controller import Controller as TaskController
+
+    ctrl = Controller(p_d=(0.5, 0.0, 0.4), law_p=laws.constant(0.7), compensate_p=True)
+    assert isinstance(ctrl, TaskController) and isinstance(ctrl.ik, IKConfig)
+    with pytest.raises(InvalidInputError, match="3-D p_d"):
+        Controller(p_d=(0.5, 0.0))
+    with pytest.raises(InvalidInputError, match="IKConfig"):
+        Controller(p_d=(0.5, 0.0, 0.4), ik=None)

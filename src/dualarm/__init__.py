@@ -40,6 +40,7 @@ _LAZY = {
 
 if TYPE_CHECKING:  # pragma: no cover
     from dualarm.config import Scenario, load_scenario, parse_scenario
+    from dualarm.controller import Controller
     from dualarm.frames import (
         absolute_frame,
         cooperation_matrix,
@@ -49,7 +50,6 @@ if TYPE_CHECKING:  # pragma: no cover
         relative_frame,
         resolve,
     )
-    from dualarm.controller import Controller
     from dualarm.laws import (
         Asymmetric,
         Barrier,
@@ -64,8 +64,8 @@ if TYPE_CHECKING:  # pragma: no cover
         make_law,
         symmetric,
     )
-    from dualarm.relative import PairState, PeriodicRelative, RelativeFeedback
     from dualarm.problem import TaskSpaceProblem
+    from dualarm.relative import PairState, PeriodicRelative, RelativeFeedback
     from dualarm.sim import RunResult, Trajectory, simulate, simulate_batch
 
 

@@ -37,8 +37,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from dualarm.errors import ScenarioError
 from dualarm.laws import CooperationLaw, make_law
-from dualarm.relative import PeriodicRelative, RelativeFeedback
 from dualarm.problem import TaskSpaceProblem
+from dualarm.relative import PeriodicRelative, RelativeFeedback
 
 if sys.version_info >= (3, 11):
     import tomllib

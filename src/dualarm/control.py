@@ -23,32 +23,31 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dualarm._ufuncs import lazy_gufunc, lazy_ufunc
 from dualarm.core import control as _cc
 from dualarm.core.quat import qangle
 from dualarm.errors import InvalidInputError
-from dualarm.rotations import Array, _as, _put4, _v3, _v4
+from dualarm.ufuncs import Array, last_axis, lazy_gufunc, lazy_ufunc, put4, vec3, vec4
 
 
 # ------------------------------------------------------------------------- kernels
 @lazy_gufunc(["void(float64[:], float64[:], float64[:])"], "(n),(n)->(n)")
 def _orientation_error(q_d, q_a, out):  # type: ignore[no-untyped-def]
-    _put4(out, _cc.orientation_error(_v4(q_d), _v4(q_a)))
+    put4(out, _cc.orientation_error(vec4(q_d), vec4(q_a)))
 
 
 @lazy_gufunc(["void(float64[:], float64[:], float64[:])"], "(n),(m)->(n)")
 def _error_rate(q_e, omega_a, out):  # type: ignore[no-untyped-def]
-    _put4(out, _cc.orientation_error_rate(_v4(q_e), _v3(omega_a)))
+    put4(out, _cc.orientation_error_rate(vec4(q_e), vec3(omega_a)))
 
 
 @lazy_gufunc(["void(float64[:], float64[:], float64[:])"], "(n),(m)->(n)")
 def _error_rate_printed(q_e, omega_a, out):  # type: ignore[no-untyped-def]
-    _put4(out, _cc.orientation_error_rate_printed(_v4(q_e), _v3(omega_a)))
+    put4(out, _cc.orientation_error_rate_printed(vec4(q_e), vec3(omega_a)))
 
 
 @lazy_gufunc(["void(float64[:], float64[:])"], "(n)->()")
 def _angle(q, out):  # type: ignore[no-untyped-def]
-    out[0] = qangle(_v4(q))
+    out[0] = qangle(vec4(q))
 
 
 @lazy_ufunc(["float64(float64, float64, float64, float64, boolean)"])
@@ -64,12 +63,12 @@ def position_error(p_d: ArrayLike, p_a: ArrayLike) -> Array:
 
 def orientation_error(q_d: ArrayLike, q_a: ArrayLike) -> Array:
     """``Q_e = Q_d (x) Q_a^-1`` with ``eta_e >= 0``."""
-    return _orientation_error(_as(q_d, 4, "q_d"), _as(q_a, 4, "q_a"))
+    return _orientation_error(last_axis(q_d, 4, "q_d"), last_axis(q_a, 4, "q_a"))
 
 
 def orientation_error_rate(q_e: ArrayLike, omega_a: ArrayLike) -> Array:
     """Corrected propagation of ``Q_e`` (erratum 1): ``-1/2 Q_e (x) [0, omega_a]``."""
-    return _error_rate(_as(q_e, 4, "q_e"), _as(omega_a, 3, "omega_a"))
+    return _error_rate(last_axis(q_e, 4, "q_e"), last_axis(omega_a, 3, "omega_a"))
 
 
 def orientation_error_rate_printed(q_e: ArrayLike, omega_a: ArrayLike) -> Array:
@@ -77,12 +76,12 @@ def orientation_error_rate_printed(q_e: ArrayLike, omega_a: ArrayLike) -> Array:
 
     ``eta_dot = -1/2 eps^T omega``, ``eps_dot = 1/2 (eta I - S(eps)) omega``.
     """
-    return _error_rate_printed(_as(q_e, 4, "q_e"), _as(omega_a, 3, "omega_a"))
+    return _error_rate_printed(last_axis(q_e, 4, "q_e"), last_axis(omega_a, 3, "omega_a"))
 
 
 def orientation_angle(q_e: ArrayLike) -> Array:
     """Angle (rad) of the error rotation: ``2 atan2(|eps_e|, |eta_e|)``."""
-    return _angle(_as(q_e, 4, "q_e"))
+    return _angle(last_axis(q_e, 4, "q_e"))
 
 
 def absolute_command(

@@ -140,4 +140,4 @@ class Controller:
             rel.fill(r, frames, n)
         else:
             r["relative"] = GIVEN
-        return r[()]
+        return r[()]  # type: ignore[no-any-return,return-value]

@@ -30,10 +30,20 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dualarm._ufuncs import lazy_gufunc, lazy_ufunc
 from dualarm.core import frames as _cf
 from dualarm.core.quat import qlog
-from dualarm.rotations import _D3, _D66, Array, _as, _put3, _put4, _v3, _v4
+from dualarm.ufuncs import (
+    SHAPE3,
+    SHAPE66,
+    Array,
+    last_axis,
+    lazy_gufunc,
+    lazy_ufunc,
+    put3,
+    put4,
+    vec3,
+    vec4,
+)
 
 _F3 = ["float64(float64, float64, float64)"]
 
@@ -56,22 +66,22 @@ def _resolve(v_a, v_r, a, v1, v2):  # type: ignore[no-untyped-def]
 
 @lazy_gufunc(["void(float64[:], float64[:], float64[:])"], "(n),(n)->(n)")
 def _relative_quat(q1, q2, out):  # type: ignore[no-untyped-def]
-    _put4(out, _cf.relative_quat(_v4(q1), _v4(q2)))
+    put4(out, _cf.relative_quat(vec4(q1), vec4(q2)))
 
 
 @lazy_gufunc(["void(float64[:], float64[:], float64[:], float64[:])"], "(n),(n),(m)->(m)")
 def _relative_rotvec(q1, q2, shape3, out):  # type: ignore[no-untyped-def]
-    _put3(out, qlog(_cf.relative_quat(_v4(q1), _v4(q2))))
+    put3(out, qlog(_cf.relative_quat(vec4(q1), vec4(q2))))
 
 
 @lazy_gufunc(["void(float64[:], float64[:], float64[:], float64[:])"], "(n),(n),(m)->(m)")
 def _relative_rotvec_world(q1, q2, shape3, out):  # type: ignore[no-untyped-def]
-    _put3(out, _cf.relative_rotvec_world(_v4(q1), _v4(q2)))
+    put3(out, _cf.relative_rotvec_world(vec4(q1), vec4(q2)))
 
 
 @lazy_gufunc(["void(float64[:], float64[:], float64, float64[:])"], "(n),(n),()->(n)")
 def _ects_orientation(q1, q2, a_w, out):  # type: ignore[no-untyped-def]
-    _put4(out, _cf.ects_orientation(_v4(q1), _v4(q2), a_w))
+    put4(out, _cf.ects_orientation(vec4(q1), vec4(q2), a_w))
 
 
 @lazy_gufunc(
@@ -80,7 +90,7 @@ def _ects_orientation(q1, q2, a_w, out):  # type: ignore[no-untyped-def]
     "(n),(n),(),(),(k,k)->(k,k),(k,k)",
 )
 def _ects_matrices(q1, q2, a_p, a_w, shape66, a1, a2):  # type: ignore[no-untyped-def]
-    m, _ = _cf.ects_block(_v4(q1), _v4(q2), a_w)
+    m, _ = _cf.ects_block(vec4(q1), vec4(q2), a_w)
     a1[:, :] = 0.0
     a2[:, :] = 0.0
     for i in range(3):
@@ -101,7 +111,7 @@ def _ects_twist(  # type: ignore[no-untyped-def]
     p1, q1, p2, q2, v1, v2, a_p, a_w, a_p_dot, a_w_dot, out
 ):
     lin, ang = _cf.ects_twist(
-        _v3(p1), _v4(q1), _v3(p2), _v4(q2), (v1[0], v1[1], v1[2]), (v1[3], v1[4], v1[5]),
+        vec3(p1), vec4(q1), vec3(p2), vec4(q2), (v1[0], v1[1], v1[2]), (v1[3], v1[4], v1[5]),
         (v2[0], v2[1], v2[2]), (v2[3], v2[4], v2[5]), a_p, a_w, a_p_dot, a_w_dot,
     )
     out[0], out[1], out[2] = lin
@@ -115,14 +125,14 @@ def _f(x: ArrayLike) -> Array:
 
 def relative_rotvec(q1: ArrayLike, q2: ArrayLike) -> Array:
     """``phi = Log(R1^T R2)``: the shortest relative rotation vector, in frame 1 (rad)."""
-    return _relative_rotvec(_as(q1, 4, "q1"), _as(q2, 4, "q2"), _D3)
+    return _relative_rotvec(last_axis(q1, 4, "q1"), last_axis(q2, 4, "q2"), SHAPE3)
 
 
 def relative_frame(
     p1: ArrayLike, q1: ArrayLike, p2: ArrayLike, q2: ArrayLike
 ) -> tuple[Array, Array]:
     """Relative frame ``(p_r, Q_r) = (p2 - p1, Q1^-1 (x) Q2)`` (paper ``relative_frame``)."""
-    return _f(p2) - _f(p1), _relative_quat(_as(q1, 4, "q1"), _as(q2, 4, "q2"))
+    return _f(p2) - _f(p1), _relative_quat(last_axis(q1, 4, "q1"), last_axis(q2, 4, "q2"))
 
 
 def extended_absolute_frame(
@@ -141,7 +151,7 @@ def extended_absolute_frame(
     a_p = _f(alpha_p)
     a_w = a_p if alpha_w is None else _f(alpha_w)
     p = _blend(_f(p1), _f(p2), a_p[..., None])
-    q = _ects_orientation(_as(q1, 4, "q1"), _as(q2, 4, "q2"), a_w)
+    q = _ects_orientation(last_axis(q1, 4, "q1"), last_axis(q2, 4, "q2"), a_w)
     return p, q
 
 
@@ -230,7 +240,7 @@ def extended_absolute_twist_matrices(
     """
     a_p = _f(alpha_p)
     a_w = a_p if alpha_w is None else _f(alpha_w)
-    a1, a2 = _ects_matrices(_as(q1, 4, "q1"), _as(q2, 4, "q2"), a_p, a_w, _D66)
+    a1, a2 = _ects_matrices(last_axis(q1, 4, "q1"), last_axis(q2, 4, "q2"), a_p, a_w, SHAPE66)
     return a1, a2
 
 
@@ -248,7 +258,7 @@ def extended_absolute_alpha_rates(
     twist is ``A1 v1 + A2 v2 + [ (p1 - p2) a_p_dot ; -R1 phi a_w_dot ]``. ``R1 phi = psi =
     Log(Q2 (x) Q1^-1)``, the relative rotation vector in the world frame.
     """
-    psi = _relative_rotvec_world(_as(q1, 4, "q1"), _as(q2, 4, "q2"), _D3)
+    psi = _relative_rotvec_world(last_axis(q1, 4, "q1"), last_axis(q2, 4, "q2"), SHAPE3)
     return _f(p1) - _f(p2), -psi
 
 
@@ -268,8 +278,9 @@ def extended_absolute_twist(
     a_p = _f(alpha_p)
     a_w = a_p if alpha_w is None else _f(alpha_w)
     return _ects_twist(
-        _as(p1, 3, "p1"), _as(q1, 4, "q1"), _as(p2, 3, "p2"), _as(q2, 4, "q2"),
-        _as(v1, 6, "v1"), _as(v2, 6, "v2"), a_p, a_w, _f(alpha_p_dot), _f(alpha_w_dot),
+        last_axis(p1, 3, "p1"), last_axis(q1, 4, "q1"), last_axis(p2, 3, "p2"),
+        last_axis(q2, 4, "q2"), last_axis(v1, 6, "v1"), last_axis(v2, 6, "v2"), a_p, a_w,
+        _f(alpha_p_dot), _f(alpha_w_dot),
     )
 
 

@@ -33,9 +33,9 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from dualarm._ufuncs import lazy_ufunc
 from dualarm.core import laws as _core
 from dualarm.errors import InvalidInputError
+from dualarm.ufuncs import lazy_ufunc
 
 Array = np.ndarray[Any, np.dtype[np.float64]]
 
@@ -155,7 +155,7 @@ class CooperationLaw:
         r["gamma"] = self.gamma
         r["k"] = self.k
         r["use_abs"] = self.use_abs
-        return r[()]
+        return r[()]  # type: ignore[no-any-return,return-value]
 
     # -- coordinates ------------------------------------------------------------------
     def initial_state(self) -> float:

@@ -24,64 +24,24 @@ shape (numba needs every output dimension to appear among the inputs).
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from dualarm._ufuncs import lazy_gufunc
 from dualarm.core import quat as _q
-from dualarm.core._jit import jit
 from dualarm.errors import InvalidInputError
-
-Array = NDArray[np.float64]
-
-
-def _as(x: ArrayLike, last: int, name: str) -> Array:
-    a = np.asarray(x, dtype=np.float64)
-    if a.ndim == 0 or a.shape[-1] != last:
-        raise InvalidInputError(f"{name} must have last axis of length {last}, got shape {a.shape}")
-    return a
-
-
-def _dummy(*shape: int) -> Array:
-    d = np.zeros(shape)
-    d.setflags(write=False)
-    return d
-
-
-_D3, _D4, _D33, _D66 = _dummy(3), _dummy(4), _dummy(3, 3), _dummy(6, 6)
-
-
-# ------------------------------------------------------------ tuple <-> array (kernels)
-@jit
-def _v3(a):  # type: ignore[no-untyped-def]
-    return (a[0], a[1], a[2])
-
-
-@jit
-def _v4(a):  # type: ignore[no-untyped-def]
-    return (a[0], a[1], a[2], a[3])
-
-
-@jit
-def _m9(r):  # type: ignore[no-untyped-def]
-    return (r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2])
-
-
-@jit
-def _put3(out, v):  # type: ignore[no-untyped-def]
-    out[0], out[1], out[2] = v
-
-
-@jit
-def _put4(out, q):  # type: ignore[no-untyped-def]
-    out[0], out[1], out[2], out[3] = q
-
-
-@jit
-def _put9(out, m):  # type: ignore[no-untyped-def]
-    out[0, 0], out[0, 1], out[0, 2] = m[0], m[1], m[2]
-    out[1, 0], out[1, 1], out[1, 2] = m[3], m[4], m[5]
-    out[2, 0], out[2, 1], out[2, 2] = m[6], m[7], m[8]
-
+from dualarm.ufuncs import (
+    SHAPE3,
+    SHAPE4,
+    SHAPE33,
+    Array,
+    last_axis,
+    lazy_gufunc,
+    mat9,
+    put3,
+    put4,
+    put9,
+    vec3,
+    vec4,
+)
 
 _V_M = ["void(float64[:], float64[:, :])"]
 _V_V = ["void(float64[:], float64[:])"]
@@ -91,100 +51,100 @@ _VV_V = ["void(float64[:], float64[:], float64[:])"]
 # ------------------------------------------------------------------------- kernels
 @lazy_gufunc(_V_M, "(n)->(n,n)")
 def _skew(v, out):  # type: ignore[no-untyped-def]
-    _put9(out, _q.skew(_v3(v)))
+    put9(out, _q.skew(vec3(v)))
 
 
 @lazy_gufunc(_VV_V, "(n),(n)->(n)")
 def _mul(a, b, out):  # type: ignore[no-untyped-def]
-    _put4(out, _q.qmul(_v4(a), _v4(b)))
+    put4(out, _q.qmul(vec4(a), vec4(b)))
 
 
 @lazy_gufunc(_V_V, "(n)->(n)")
 def _conj(q, out):  # type: ignore[no-untyped-def]
-    _put4(out, _q.qconj(_v4(q)))
+    put4(out, _q.qconj(vec4(q)))
 
 
 @lazy_gufunc(_VV_V, "(n)->(n),()")
 def _normalize(q, out, norm):  # type: ignore[no-untyped-def]
-    t = _v4(q)
+    t = vec4(q)
     norm[0] = _q.qnorm(t)
-    _put4(out, _q.qnormalize(t))
+    put4(out, _q.qnormalize(t))
 
 
 @lazy_gufunc(_V_V, "(n)->(n)")
 def _positive(q, out):  # type: ignore[no-untyped-def]
-    _put4(out, _q.qpositive(_v4(q)))
+    put4(out, _q.qpositive(vec4(q)))
 
 
 @lazy_gufunc(_VV_V, "(m),(n)->(n)")
 def _exp(phi, shape4, out):  # type: ignore[no-untyped-def]
-    _put4(out, _q.qexp(_v3(phi)))
+    put4(out, _q.qexp(vec3(phi)))
 
 
 @lazy_gufunc(_VV_V, "(n),(m)->(m)")
 def _log(q, shape3, out):  # type: ignore[no-untyped-def]
-    _put3(out, _q.qlog(_v4(q)))
+    put3(out, _q.qlog(vec4(q)))
 
 
 @lazy_gufunc(["void(float64[:], float64, float64[:])"], "(n),()->(n)")
 def _pow(q, s, out):  # type: ignore[no-untyped-def]
-    _put4(out, _q.qpow(_v4(q), s))
+    put4(out, _q.qpow(vec4(q), s))
 
 
 @lazy_gufunc(_VV_V, "(n),(m)->(m)")
 def _rotate(q, v, out):  # type: ignore[no-untyped-def]
-    _put3(out, _q.qrotate(_v4(q), _v3(v)))
+    put3(out, _q.qrotate(vec4(q), vec3(v)))
 
 
 @lazy_gufunc(["void(float64[:], float64[:, :], float64[:, :])"], "(n),(m,m)->(m,m)")
 def _to_matrix(q, shape33, out):  # type: ignore[no-untyped-def]
-    _put9(out, _q.to_matrix(_v4(q)))
+    put9(out, _q.to_matrix(vec4(q)))
 
 
 @lazy_gufunc(["void(float64[:, :], float64[:], float64[:])"], "(n,n),(m)->(m)")
 def _from_matrix(r, shape4, out):  # type: ignore[no-untyped-def]
-    _put4(out, _q.qpositive(_q.from_matrix(_m9(r))))
+    put4(out, _q.qpositive(_q.from_matrix(mat9(r))))
 
 
 @lazy_gufunc(_V_M, "(n)->(n,n)")
 def _so3_exp(phi, out):  # type: ignore[no-untyped-def]
-    _put9(out, _q.to_matrix(_q.qexp(_v3(phi))))
+    put9(out, _q.to_matrix(_q.qexp(vec3(phi))))
 
 
 @lazy_gufunc(["void(float64[:, :], float64[:])"], "(n,n)->(n)")
 def _so3_log(r, out):  # type: ignore[no-untyped-def]
-    _put3(out, _q.qlog(_q.qpositive(_q.from_matrix(_m9(r)))))
+    put3(out, _q.qlog(_q.qpositive(_q.from_matrix(mat9(r)))))
 
 
 @lazy_gufunc(_V_M, "(n)->(n,n)")
 def _left_jacobian(phi, out):  # type: ignore[no-untyped-def]
-    _put9(out, _q.left_jacobian(_v3(phi)))
+    put9(out, _q.left_jacobian(vec3(phi)))
 
 
 @lazy_gufunc(_V_M, "(n)->(n,n)")
 def _left_jacobian_inv(phi, out):  # type: ignore[no-untyped-def]
-    _put9(out, _q.left_jacobian_inv(_v3(phi)))
+    put9(out, _q.left_jacobian_inv(vec3(phi)))
 
 
 # -------------------------------------------------------------------- public faces
 def skew(v: ArrayLike) -> Array:
     """Skew-symmetric matrix ``S(v)`` with ``S(v) w = v x w``; shape ``(..., 3, 3)``."""
-    return _skew(_as(v, 3, "v"))
+    return _skew(last_axis(v, 3, "v"))
 
 
 def quat_mul(a: ArrayLike, b: ArrayLike) -> Array:
     """Hamilton product ``a (x) b`` of quaternions ``(w, x, y, z)``."""
-    return _mul(_as(a, 4, "a"), _as(b, 4, "b"))
+    return _mul(last_axis(a, 4, "a"), last_axis(b, 4, "b"))
 
 
 def quat_conj(q: ArrayLike) -> Array:
     """Conjugate ``{eta, -eps}``; the inverse of a unit quaternion."""
-    return _conj(_as(q, 4, "q"))
+    return _conj(last_axis(q, 4, "q"))
 
 
 def quat_normalize(q: ArrayLike, name: str = "quaternion") -> Array:
     """Return ``q / |q|``; raise :class:`InvalidInputError` for a zero or non-finite ``q``."""
-    q = _as(q, 4, name)
+    q = last_axis(q, 4, name)
     if np.all(np.isfinite(q)):
         with np.errstate(divide="ignore", invalid="ignore"):  # a zero q raises below
             out, n = _normalize(q)
@@ -197,33 +157,33 @@ def quat_normalize(q: ArrayLike, name: str = "quaternion") -> Array:
 
 def quat_positive(q: ArrayLike) -> Array:
     """Flip ``q`` to ``-q`` where ``w < 0`` (same rotation, shortest-path representative)."""
-    return _positive(_as(q, 4, "q"))
+    return _positive(last_axis(q, 4, "q"))
 
 
 def quat_from_rotvec(phi: ArrayLike) -> Array:
     """``Exp``: rotation vector (rad) to unit quaternion ``{cos(t/2), sin(t/2) axis}``."""
-    return _exp(_as(phi, 3, "phi"), _D4)
+    return _exp(last_axis(phi, 3, "phi"), SHAPE4)
 
 
 def quat_to_rotvec(q: ArrayLike) -> Array:
     """``Log``: unit quaternion to the shortest rotation vector (angle in ``[0, pi]``)."""
-    return _log(_as(q, 4, "q"), _D3)
+    return _log(last_axis(q, 4, "q"), SHAPE3)
 
 
 def quat_pow(q: ArrayLike, t: ArrayLike) -> Array:
     """Shortest-path power ``q^t = Exp(t Log(q))`` for scalar or broadcastable ``t``."""
-    q = _as(q, 4, "q")
+    q = last_axis(q, 4, "q")
     return _pow(q, np.asarray(t, dtype=np.float64))
 
 
 def quat_rotate(q: ArrayLike, v: ArrayLike) -> Array:
     """Rotate vectors ``v`` by unit quaternions ``q``: ``R(q) v``."""
-    return _rotate(_as(q, 4, "q"), _as(v, 3, "v"))
+    return _rotate(last_axis(q, 4, "q"), last_axis(v, 3, "v"))
 
 
 def quat_to_matrix(q: ArrayLike) -> Array:
     """Rotation matrix of unit quaternion ``q``; shape ``(..., 3, 3)``."""
-    return _to_matrix(_as(q, 4, "q"), _D33)
+    return _to_matrix(last_axis(q, 4, "q"), SHAPE33)
 
 
 def _as_matrix(r: ArrayLike) -> Array:
@@ -235,12 +195,12 @@ def _as_matrix(r: ArrayLike) -> Array:
 
 def matrix_to_quat(r: ArrayLike) -> Array:
     """Unit quaternion (``w >= 0``) of rotation matrices ``r`` (Shepperd's method)."""
-    return _from_matrix(_as_matrix(r), _D4)
+    return _from_matrix(_as_matrix(r), SHAPE4)
 
 
 def so3_exp(phi: ArrayLike) -> Array:
     """Rotation matrix ``Exp(phi)`` of a rotation vector (Rodrigues)."""
-    return _so3_exp(_as(phi, 3, "phi"))
+    return _so3_exp(last_axis(phi, 3, "phi"))
 
 
 def so3_log(r: ArrayLike) -> Array:
@@ -253,7 +213,7 @@ def left_jacobian(phi: ArrayLike) -> Array:
 
     ``J_l = I + (1 - cos t)/t^2 S + (t - sin t)/t^3 S^2`` with ``t = |phi|``.
     """
-    return _left_jacobian(_as(phi, 3, "phi"))
+    return _left_jacobian(last_axis(phi, 3, "phi"))
 
 
 def right_jacobian(phi: ArrayLike) -> Array:
@@ -266,7 +226,7 @@ def left_jacobian_inv(phi: ArrayLike) -> Array:
 
     Valid for ``|phi| < 2 pi``; shortest rotation vectors have ``|phi| <= pi``.
     """
-    return _left_jacobian_inv(_as(phi, 3, "phi"))
+    return _left_jacobian_inv(last_axis(phi, 3, "phi"))
 
 
 def right_jacobian_inv(phi: ArrayLike) -> Array:

@@ -181,7 +181,7 @@ def _check_threads(threads: int) -> int:
 
     if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
         raise InvalidInputError(f"threads must be a whole number >= 1, got {threads!r}")
-    return min(threads, int(numba.config.NUMBA_NUM_THREADS))
+    return min(threads, int(numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
 
 
 # ---------------------------------------------------------------------------- batches
@@ -327,12 +327,12 @@ def simulate_batch(
         if bool(met["diverged"]) and errors == "raise":
             raise _diverged(integrator, i if n > 1 else None)
         metrics = metrics_dict(met, pb.plant == "frames")
-        tr = None
+        run: Trajectory | None = None
         if trajectories:
             k = int(nsteps[i]) // every + 1 if not met["diverged"] else \
                 int(met["steps"]) // every + 1
-            tr = _trajectory(pb, trajs[i, :k], metrics)
-        out.append(RunResult(metrics, tr, float(met["V_max_increase"]), bool(met["diverged"])))
+            run = _trajectory(pb, trajs[i, :k], metrics)
+        out.append(RunResult(metrics, run, float(met["V_max_increase"]), bool(met["diverged"])))
     return out
 
 

@@ -10,7 +10,7 @@
 
 from __future__ import annotations
 
-from dualarm.core._jit import jit
+from dualarm.core.jit import jit
 from dualarm.core.quat import qconj, qmul, qpositive
 
 

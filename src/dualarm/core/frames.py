@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 
-from dualarm.core._jit import jit
+from dualarm.core.jit import jit
 from dualarm.core.quat import (
     SMALL,
     inverse_jacobian_coefficient,

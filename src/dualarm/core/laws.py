@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 
-from dualarm.core._jit import jit
+from dualarm.core.jit import jit
 
 FIXED, ASYMMETRIC, BARRIER = 0, 1, 2
 _LN2 = math.log(2.0)

@@ -26,9 +26,9 @@ import numpy as np
 from numba import prange
 
 from dualarm.core import laws as L
-from dualarm.core._jit import jit
 from dualarm.core.control import command_channel, dot3, orientation_error, position_error
 from dualarm.core.frames import cts_orientation, resolve_channel
+from dualarm.core.jit import jit
 from dualarm.core.metrics import (
     SETTLING_FRACTION,
     alpha_start,

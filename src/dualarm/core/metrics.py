@@ -12,7 +12,7 @@ The same update runs inside the integrators (every step) and over recorded sampl
 
 from __future__ import annotations
 
-from dualarm.core._jit import jit
+from dualarm.core.jit import jit
 
 SETTLING_FRACTION = 0.02
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 
-from dualarm.core._jit import jit
+from dualarm.core.jit import jit
 
 SMALL = 1e-4  # rad; below it, series replace the closed forms
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 
-from dualarm.core._jit import jit
+from dualarm.core.jit import jit
 from dualarm.core.quat import qconj, qmul, qpositive, qrotate
 
 

@@ -58,8 +58,9 @@ from dualarm.errors import InvalidInputError, SolverError
 from dualarm.rotations import Array
 
 #: DAQP exit flags that mean an optimal solution was found (1 optimal, 2 soft optimal).
-_DAQP_OK = (1, 2)
-_DAQP_FLAGS = {
+DAQP_OK = (1, 2)
+#: What DAQP's failure exit flags mean.
+DAQP_FLAGS = {
     -1: "infeasible",
     -2: "cycling detected",
     -3: "unbounded",
@@ -68,6 +69,11 @@ _DAQP_FLAGS = {
     -6: "initial working set overdetermined",
     -7: "time limit reached",
 }
+
+
+def daqp_reason(flag: int) -> str:
+    """Human-readable meaning of a DAQP exit flag (``exit flag N`` if unknown)."""
+    return DAQP_FLAGS.get(int(flag), f"exit flag {flag}")
 
 
 class Objective(NamedTuple):
@@ -184,6 +190,10 @@ class IKProblem(NamedTuple):
     upper: Array
     A: Array
     b: Array
+
+    def copy(self) -> IKProblem:
+        """A deep copy (fresh arrays; the tick's problem views its reused buffers)."""
+        return IKProblem(*(np.array(a, copy=True) for a in self))
 
     def to_qpsolvers(self) -> Any:
         """The same QP as a ``qpsolvers.Problem`` (``P = H``, ``q = c``, ``lb``, ``ub``, ``A``)."""
@@ -409,10 +419,6 @@ def build_problem(
     return IKProblem(ws.H, ws.c, bnd[0], bnd[1], ws.A0, ws.b[:0])
 
 
-def _copy_problem(p: IKProblem) -> IKProblem:
-    return IKProblem(*(np.array(a, copy=True) for a in p))
-
-
 def solve_problem(
     problem: IKProblem, workspace: IKWorkspace | None = None, unconstrained: bool = True
 ) -> IKSolution:
@@ -444,12 +450,12 @@ def solve_problem(
         bl = problem.lower
         sense = workspace.sense if workspace is not None else np.zeros(n, dtype=c_int)
     x, _, flag, info = daqp.solve(problem.H, problem.c, problem.A, bu, bl, sense)
-    if flag not in _DAQP_OK:
-        reason = _DAQP_FLAGS.get(int(flag), f"exit flag {flag}")
-        raise SolverError(f"joint-velocity QP failed: DAQP {reason}", _copy_problem(problem))
+    if flag not in DAQP_OK:
+        raise SolverError(f"joint-velocity QP failed: DAQP {daqp_reason(flag)}",
+                          problem.copy())
     if not math.isfinite(float(x @ x)):  # NaN/inf propagate into the dot product
         raise SolverError("joint-velocity QP returned non-finite joint velocities "
-                          "(non-finite Jacobian, target or weight?)", _copy_problem(problem))
+                          "(non-finite Jacobian, target or weight?)", problem.copy())
     np.maximum(x, problem.lower, out=x)
     np.minimum(x, problem.upper, out=x)
     n_bound = int(np.count_nonzero(info["lam"][:n]))

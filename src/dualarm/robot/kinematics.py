@@ -19,9 +19,11 @@ The angular block used here is a closed form of the same map. With
 shortest path) and ``b = 1 - a_w``, ``M = b R1 J_l(b phi) J_r(phi)^-1 R2^T`` equals
 ``b J_l(b psi) J_l(psi)^-1`` (``J_r(phi)^-1 R2^T = J_l(phi)^-1 R1^T`` and
 ``R J_l(x) R^T = J_l(R x)``), a polynomial in ``S(psi)``:
-``M = b ((1 - k2 t^2) I + k1 S(psi) + k2 psi psi^T)`` with ``t = |psi|``. It is evaluated
-by compiled (numba, ``cache=True``) scalar kernels, much faster than the general vectorised
-functions of :mod:`dualarm.frames` for a single state.
+``M = b ((1 - k2 t^2) I + k1 S(psi) + k2 psi psi^T)`` with ``t = |psi|``. It, the frames and
+the tool quaternions (MuJoCo's ``mju_mat2Quat``) are the compiled core's
+(:func:`dualarm.core.frames.ects_block`, :mod:`dualarm.core.quat`), called from small compiled
+(numba) kernels that apply them to the Jacobian columns: much faster than the general
+vectorised functions of :mod:`dualarm.frames` for a single state.
 
 Kinematics use ``mj_kinematics``, ``mj_comPos`` and ``mj_jacSite`` only (no ``mj_forward``).
 """
@@ -36,12 +38,18 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
+from dualarm.core.frames import (
+    blend,
+    ects_block,
+    ects_orientation,
+    ects_position,
+    relative_quat,
+)
+from dualarm.core.quat import from_matrix, matvec
 from dualarm.errors import InvalidInputError
 from dualarm.robot.model import DualArmModel
 
 Array = NDArray[np.float64]
-
-_SMALL = 1e-4  # angle (rad) below which Taylor series replace closed forms
 
 
 class KinState(NamedTuple):
@@ -91,155 +99,87 @@ class CooperativeState(NamedTuple):
 
 
 # --------------------------------------------------------------------- compiled kernels
+# The frames and the ECTS block are those of the compiled core (dualarm.core); these kernels
+# only apply them to the Jacobian columns and gather MuJoCo's buffers.
 
 
-@njit(cache=True)
-def _ects_block(q1: Array, q2: Array, a_w: float, m: Array) -> tuple[float, float, float]:
-    """Write ``M`` (``omega_aE = (I - M) omega1 + M omega2``) into ``m``; return ``psi``.
+@njit(cache=True, nogil=True)
+def cooperative_jacobians_into(  # type: ignore[no-untyped-def]
+    jac1, jac2, cols, a_p, m, j_r, j_a
+):  # pragma: no cover - compiled
+    """Relative and ECTS absolute Jacobians from the two tools' Jacobians, in place.
 
-    ``psi = Log(Q2 (x) Q1^-1)`` (shortest path, ``w >= 0``), ``b = 1 - a_w``,
-    ``M = b J_l(b psi) J_l(psi)^-1 = b ((1 - k2 t^2) I + k1 S(psi) + k2 psi psi^T)``.
+    ``jac1``, ``jac2``: ``6 x nv`` tool Jacobians ``[linear; angular]`` (world frame), of
+    which the columns ``cols`` are used (``n`` of them); ``m``: the ECTS angular block of
+    :func:`dualarm.core.frames.ects_block` (row-major 9-tuple). Writes the ``6 x n``
+    ``j_r = J2 - J1`` and ``j_a = [a_p J1_v + (1 - a_p) J2_v; J1_w + M (J2_w - J1_w)]``.
     """
-    aw, ax, ay, az = q2[0], q2[1], q2[2], q2[3]
-    bw, bx, by, bz = q1[0], -q1[1], -q1[2], -q1[3]
-    w = aw * bw - ax * bx - ay * by - az * bz
-    x = aw * bx + ax * bw + ay * bz - az * by
-    y = aw * by - ax * bz + ay * bw + az * bx
-    z = aw * bz + ax * by - ay * bx + az * bw
-    if w < 0.0:
-        w, x, y, z = -w, -x, -y, -z
-    n = math.sqrt(x * x + y * y + z * z)
-    if n < _SMALL:
-        ws = w if w != 0.0 else 1.0
-        k = 2.0 / ws * (1.0 - n * n / (3.0 * ws * ws))
-    else:
-        k = 2.0 * math.atan2(n, w) / n
-    px, py, pz = k * x, k * y, k * z
-    t2 = px * px + py * py + pz * pz
-    t = math.sqrt(t2)
-    b = 1.0 - a_w
-    bt = b * t
-    if abs(bt) < _SMALL:  # (1 - cos u)/u^2 and (u - sin u)/u^3, u = b t
-        cb = 0.5 - bt * bt / 24.0
-        cc = 1.0 / 6.0 - bt * bt / 120.0
-    else:
-        cb = (1.0 - math.cos(bt)) / (bt * bt)
-        cc = (bt - math.sin(bt)) / (bt * bt * bt)
-    c1 = b * cb
-    c2 = b * b * cc
-    if t < _SMALL:  # J_l^-1 = I - S/2 + d S^2
-        d = 1.0 / 12.0 + t2 / 720.0
-    else:
-        d = 1.0 / t2 - 1.0 / (2.0 * t * math.tan(0.5 * t))
-    k1 = b * (c1 - 0.5 - t2 * (c1 * d - 0.5 * c2))
-    k2 = b * (c2 + d - 0.5 * c1 - t2 * c2 * d)
-    diag = b - k2 * t2
-    m[0, 0] = diag + k2 * px * px
-    m[0, 1] = -k1 * pz + k2 * px * py
-    m[0, 2] = k1 * py + k2 * px * pz
-    m[1, 0] = k1 * pz + k2 * py * px
-    m[1, 1] = diag + k2 * py * py
-    m[1, 2] = -k1 * px + k2 * py * pz
-    m[2, 0] = -k1 * py + k2 * pz * px
-    m[2, 1] = k1 * px + k2 * pz * py
-    m[2, 2] = diag + k2 * pz * pz
-    return px, py, pz
+    for j in range(cols.shape[0]):
+        c = cols[j]
+        for r in range(6):
+            j_r[r, j] = jac2[r, c] - jac1[r, c]
+        for r in range(3):
+            j_a[r, j] = blend(jac1[r, c], jac2[r, c], a_p)
+        mw = matvec(m, (j_r[3, j], j_r[4, j], j_r[5, j]))
+        for r in range(3):
+            j_a[3 + r, j] = jac1[3 + r, c] + mw[r]
 
 
 @njit(cache=True)
-def _ects_jacobian_into(
-    j1: Array, j2: Array, a_p: float, m: Array, out: Array
-) -> None:
-    """``out = [a_p J1_v + (1 - a_p) J2_v; J1_w + M (J2_w - J1_w)]``."""
-    ncol = j1.shape[1]
-    for c in range(ncol):
-        for i in range(3):
-            out[i, c] = a_p * j1[i, c] + (1.0 - a_p) * j2[i, c]
-        d0 = j2[3, c] - j1[3, c]
-        d1 = j2[4, c] - j1[4, c]
-        d2 = j2[5, c] - j1[5, c]
-        for i in range(3):
-            out[3 + i, c] = j1[3 + i, c] + m[i, 0] * d0 + m[i, 1] * d1 + m[i, 2] * d2
-
-
-@njit(cache=True)
-def _cooperative_kernel(
-    p1: Array, q1: Array, p2: Array, q2: Array, j1: Array, j2: Array, a_p: float, a_w: float,
-    vec: Array, jac: Array,
-) -> None:
-    """Fill ``vec = [p_a, q_a, p_r, q_r, psi]`` (17) and ``jac = [J_a, J_r]`` (2, 6, n)."""
-    m = np.empty((3, 3))
-    px, py, pz = _ects_block(q1, q2, a_w, m)
-    _ects_jacobian_into(j1, j2, a_p, m, jac[0])
-    for i in range(6):
-        for c in range(j1.shape[1]):
-            jac[1, i, c] = j2[i, c] - j1[i, c]
+def _ects_block_matrix(q1, q2, a_w, m):  # type: ignore[no-untyped-def]
+    """``M`` of :func:`dualarm.core.frames.ects_block` into the 3 x 3 ``m``."""
+    blk, _ = ects_block((q1[0], q1[1], q1[2], q1[3]), (q2[0], q2[1], q2[2], q2[3]), a_w)
     for i in range(3):
-        vec[i] = a_p * p1[i] + (1.0 - a_p) * p2[i]
-        vec[7 + i] = p2[i] - p1[i]
-    # Q_aE = Exp(b psi) (x) Q1
-    b = 1.0 - a_w
-    ux, uy, uz = b * px, b * py, b * pz
-    t = math.sqrt(ux * ux + uy * uy + uz * uz)
-    k = 0.5 - t * t / 48.0 if t < _SMALL else math.sin(0.5 * t) / t
-    ew, ex, ey, ez = math.cos(0.5 * t), k * ux, k * uy, k * uz
-    bw, bx, by, bz = q1[0], q1[1], q1[2], q1[3]
-    vec[3] = ew * bw - ex * bx - ey * by - ez * bz
-    vec[4] = ew * bx + ex * bw + ey * bz - ez * by
-    vec[5] = ew * by - ex * bz + ey * bw + ez * bx
-    vec[6] = ew * bz + ex * by - ey * bx + ez * bw
-    # Q_r = Q1^-1 (x) Q2
-    cw, cx, cy, cz = q1[0], -q1[1], -q1[2], -q1[3]
-    dw, dx, dy, dz = q2[0], q2[1], q2[2], q2[3]
-    vec[10] = cw * dw - cx * dx - cy * dy - cz * dz
-    vec[11] = cw * dx + cx * dw + cy * dz - cz * dy
-    vec[12] = cw * dy - cx * dz + cy * dw + cz * dx
-    vec[13] = cw * dz + cx * dy - cy * dx + cz * dw
-    vec[14] = px
-    vec[15] = py
-    vec[16] = pz
+        for j in range(3):
+            m[i, j] = blk[3 * i + j]
 
 
 @njit(cache=True)
-def _mat2quat(mat: Array, quat: Array) -> None:
-    """Port of MuJoCo's ``mju_mat2Quat`` (row-major 3x3 in ``mat[0:9]``)."""
-    tr = mat[0] + mat[4] + mat[8]
-    if tr > 0.0:
-        quat[0] = 0.5 * math.sqrt(1.0 + tr)
-        quat[1] = 0.25 * (mat[7] - mat[5]) / quat[0]
-        quat[2] = 0.25 * (mat[2] - mat[6]) / quat[0]
-        quat[3] = 0.25 * (mat[3] - mat[1]) / quat[0]
-    elif mat[0] > mat[4] and mat[0] > mat[8]:
-        quat[1] = 0.5 * math.sqrt(1.0 + mat[0] - mat[4] - mat[8])
-        quat[0] = 0.25 * (mat[7] - mat[5]) / quat[1]
-        quat[2] = 0.25 * (mat[1] + mat[3]) / quat[1]
-        quat[3] = 0.25 * (mat[2] + mat[6]) / quat[1]
-    elif mat[4] > mat[8]:
-        quat[2] = 0.5 * math.sqrt(1.0 - mat[0] + mat[4] - mat[8])
-        quat[0] = 0.25 * (mat[2] - mat[6]) / quat[2]
-        quat[1] = 0.25 * (mat[1] + mat[3]) / quat[2]
-        quat[3] = 0.25 * (mat[5] + mat[7]) / quat[2]
-    else:
-        quat[3] = 0.5 * math.sqrt(1.0 - mat[0] - mat[4] + mat[8])
-        quat[0] = 0.25 * (mat[3] - mat[1]) / quat[3]
-        quat[1] = 0.25 * (mat[2] + mat[6]) / quat[3]
-        quat[2] = 0.25 * (mat[5] + mat[7]) / quat[3]
-    nrm = math.sqrt(quat[0] ** 2 + quat[1] ** 2 + quat[2] ** 2 + quat[3] ** 2)
+def _ects_jacobian_kernel(q1, q2, j1, j2, a_p, a_w, j_r, j_a):  # type: ignore[no-untyped-def]
+    """ECTS absolute and relative Jacobians of gathered ``6 x n`` arm Jacobians."""
+    m, _ = ects_block((q1[0], q1[1], q1[2], q1[3]), (q2[0], q2[1], q2[2], q2[3]), a_w)
+    cooperative_jacobians_into(j1, j2, np.arange(j1.shape[1]), a_p, m, j_r, j_a)
+
+
+@njit(cache=True)
+def _cooperative_kernel(  # type: ignore[no-untyped-def]
+    p1, q1, p2, q2, j1, j2, a_p, a_w, p_a, q_a, p_r, q_r, psi, j_a, j_r
+):
+    """ECTS absolute frame ``(p_a, q_a)``, relative frame ``(p_r, q_r)``, ``psi``, Jacobians."""
+    a = (p1[0], p1[1], p1[2])
+    b = (p2[0], p2[1], p2[2])
+    qa = (q1[0], q1[1], q1[2], q1[3])
+    qb = (q2[0], q2[1], q2[2], q2[3])
+    m, w = ects_block(qa, qb, a_w)
+    cooperative_jacobians_into(j1, j2, np.arange(j1.shape[1]), a_p, m, j_r, j_a)
+    pa = ects_position(a, b, a_p)
+    qe = ects_orientation(qa, qb, a_w)
+    qr = relative_quat(qa, qb)
+    for i in range(3):
+        p_a[i] = pa[i]
+        p_r[i] = b[i] - a[i]
+        psi[i] = w[i]
     for i in range(4):
-        quat[i] /= nrm
+        q_a[i] = qe[i]
+        q_r[i] = qr[i]
 
 
 @njit(cache=True)
-def _collect_kernel(
-    site_xpos: Array, site_xmat: Array, s1: int, s2: int, jacs: Array, dof: NDArray[np.intp],
-    vec: Array, jac: Array,
-) -> None:
-    """Fill ``vec = [p1, q1, p2, q2]`` (14) and ``jac[k] = [jacp_k; jacr_k][:, dof]``."""
+def _collect_kernel(  # type: ignore[no-untyped-def]
+    site_xpos, site_xmat, s1, s2, jacs, dof, p1, q1, p2, q2, jac
+):
+    """Tool poses and ``jac[k] = [jacp_k; jacr_k][:, dof]``.
+
+    The quaternions are :func:`dualarm.core.quat.from_matrix` of ``site_xmat`` (MuJoCo's sign).
+    """
+    a = from_matrix(site_xmat[s1])
+    b = from_matrix(site_xmat[s2])
     for i in range(3):
-        vec[i] = site_xpos[s1, i]
-        vec[7 + i] = site_xpos[s2, i]
-    _mat2quat(site_xmat[s1], vec[3:7])
-    _mat2quat(site_xmat[s2], vec[10:14])
+        p1[i] = site_xpos[s1, i]
+        p2[i] = site_xpos[s2, i]
+    for i in range(4):
+        q1[i] = a[i]
+        q2[i] = b[i]
     for k in range(2):
         for r in range(6):
             for c in range(dof.shape[0]):
@@ -277,7 +217,7 @@ def twist_matrices_fast(
     a_p = _check_alpha(alpha_p, "alpha_p")
     a_w = a_p if alpha_w is None else _check_alpha(alpha_w, "alpha_w")
     m = np.empty((3, 3))
-    _ects_block(_quat(q1), _quat(q2), a_w, m)
+    _ects_block_matrix(_quat(q1), _quat(q2), a_w, m)
     a1 = np.zeros((6, 6))
     a2 = np.zeros((6, 6))
     for i in range(3):
@@ -304,10 +244,8 @@ def extended_absolute_jacobian(
     """
     a_p = _check_alpha(alpha_p, "alpha_p")
     a_w = a_p if alpha_w is None else _check_alpha(alpha_w, "alpha_w")
-    m = np.empty((3, 3))
-    _ects_block(ks.q1, ks.q2, a_w, m)
     out = np.empty_like(ks.J1)
-    _ects_jacobian_into(ks.J1, ks.J2, a_p, m, out)
+    _ects_jacobian_kernel(ks.q1, ks.q2, ks.J1, ks.J2, a_p, a_w, np.empty_like(ks.J1), out)
     return out
 
 
@@ -330,12 +268,11 @@ def cooperative_state(
     """
     a_p = _check_alpha(alpha_p, "alpha_p")
     a_w = a_p if alpha_w is None else _check_alpha(alpha_w, "alpha_w")
-    vec = np.empty(17)
-    jac = np.empty((2,) + ks.J1.shape)
-    _cooperative_kernel(ks.p1, ks.q1, ks.p2, ks.q2, ks.J1, ks.J2, a_p, a_w, vec, jac)
-    return CooperativeState(
-        vec[0:3], vec[3:7], vec[7:10], vec[10:14], jac[0], jac[1], vec[14:17]
-    )
+    cs = CooperativeState(np.empty(3), np.empty(4), np.empty(3), np.empty(4),
+                          np.empty_like(ks.J1), np.empty_like(ks.J1), np.empty(3))
+    _cooperative_kernel(ks.p1, ks.q1, ks.p2, ks.q2, ks.J1, ks.J2, a_p, a_w,
+                        cs.p_a, cs.q_a, cs.p_r, cs.q_r, cs.psi, cs.J_a, cs.J_r)
+    return cs
 
 
 # --------------------------------------------------------------------- forward kinematics
@@ -352,8 +289,9 @@ class Kinematics:
 
     Holds its own ``MjData`` (uncontrolled coordinates stay at ``dm.qpos_home``) and calls
     ``mj_kinematics``, ``mj_comPos`` and ``mj_jacSite`` (twice) per :meth:`update`; the
-    quaternion and the Jacobian columns are gathered by a compiled kernel (a port of
-    ``mju_mat2Quat``). Not thread-safe: use one instance per thread.
+    quaternion (:func:`dualarm.core.quat.from_matrix`, ``mju_mat2Quat``'s branches) and the
+    Jacobian columns are gathered by a compiled kernel. Not thread-safe: use one instance per
+    thread.
 
     Example:
         >>> kin = Kinematics(load_default())
@@ -411,11 +349,11 @@ class Kinematics:
         (jp1, jr1), (jp2, jr2) = self._jac_parts
         mujoco.mj_jacSite(m, d, jp1, jr1, self._s1)
         mujoco.mj_jacSite(m, d, jp2, jr2, self._s2)
-        vec = np.empty(14)
         jac = np.empty((2, 6, self._n))
-        _collect_kernel(self._site_xpos, self._site_xmat, self._s1, self._s2, self._jacs, self._dof,
-                        vec, jac)
-        return KinState(vec[0:3], vec[3:7], vec[7:10], vec[10:14], jac[0], jac[1])
+        ks = KinState(np.empty(3), np.empty(4), np.empty(3), np.empty(4), jac[0], jac[1])
+        _collect_kernel(self._site_xpos, self._site_xmat, self._s1, self._s2, self._jacs,
+                        self._dof, ks.p1, ks.q1, ks.p2, ks.q2, jac)
+        return ks
 
 
 def compute_state(dm: DualArmModel, data: mujoco.MjData, q: ArrayLike) -> KinState:

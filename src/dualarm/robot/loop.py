@@ -3,35 +3,40 @@
 One control tick (period ``dt``, state ``q`` (rad), law states ``z_p``, ``z_w``), all in the
 **world** frame, twists ``[p_dot; omega]`` (m/s, rad/s), quaternions ``(w, x, y, z)``:
 
-1. kinematics: tool poses ``p_i, Q_i`` and ``6 x n`` Jacobians ``J_i`` (``mj_kinematics``,
-   ``mj_comPos``, ``mj_jacSite``); CTS absolute frame ``p_a = (p1 + p2)/2``,
-   ``Q_a = Exp(psi/2) (x) Q1`` with ``psi = Log(Q2 (x) Q1^-1)`` (shortest path, equal to
-   :func:`dualarm.frames.absolute_frame`); ``J_r = J2 - J1``, exact ``J_a = A1 J1 + A2 J2``
-   (the closed form of :mod:`dualarm.robot.kinematics`);
-2. errors ``e_p = p_d - p_a``, ``Q_e = Q_d (x) Q_a^-1 = {eta_e, eps_e}`` with ``eta_e >= 0``
-   (:func:`dualarm.control.orientation_error`);
-3. relative task ``v_rd`` (any :data:`dualarm.relative.RelativeTask`; the paper's
-   :class:`~dualarm.relative.RelativeFeedback` runs compiled), couplings
+1. kinematics: tool poses ``p_i, Q_i`` (``Q_i`` with the branches of MuJoCo's
+   ``mju_mat2Quat``) and ``6 x n`` Jacobians ``J_i`` (``mj_kinematics``, ``mj_comPos``,
+   ``mj_jacSite``); CTS absolute frame ``p_a = (p1 + p2)/2``,
+   ``Q_a = Q1 (x) sqrt(Q1^-1 (x) Q2)`` (equal to :func:`dualarm.frames.absolute_frame`);
+   ``J_r = J2 - J1``, exact ``J_a = [(J1_v + J2_v)/2; J1_w + M (J2_w - J1_w)]`` with ``M``
+   the CTS angular block (erratum 2, :mod:`dualarm.robot.kinematics`);
+2. errors ``e_p = p_d - p_a``, ``Q_e = Q_d (x) Q_a^-1 = {eta_e, eps_e}`` with ``eta_e >= 0``;
+3. relative task ``v_rd``: :class:`~dualarm.relative.RelativeFeedback` and
+   :class:`~dualarm.relative.PeriodicRelative` run compiled, any other
+   :data:`~dualarm.relative.RelativeTask` is called in Python; couplings
    ``c_p = e_p . v_rd[:3]``, ``c_w = eps_e . v_rd[3:]``;
-4. absolute command ``v_ad = [Kp e_p; Kw eps_e]`` (``- (alpha - 1/2) v_rd`` per channel for a
-   compensated law) and ``v_a* = (Lambda(a_p, a_w) - I/2) v_rd + v_ad``, ``a = law.alpha(z)``;
+4. absolute command ``v_ad = [Kp e_p; Kw eps_e]`` (``- (alpha - 1/2) v_rd`` on a channel with
+   ``compensate_p`` / ``compensate_w``) and ``v_a* = (Lambda(a_p, a_w) - I/2) v_rd + v_ad``,
+   ``a = alpha(z)``;
 5. the joint-velocity QP of :mod:`dualarm.robot.ik` (``J_r qdot ~ v_rd``,
    ``J_a qdot ~ v_a*``, limits); a failed QP falls back to ``qdot = 0`` and is counted;
-6. law step ``z <- law.step(z, c, dt)`` (zero-order hold) and, in the kinematic loop, the
-   exact integration ``q <- q + qdot dt``.
+6. law step ``z <- step(z, c, dt)`` (zero-order hold) and, in the kinematic loop, the exact
+   integration ``q <- q + qdot dt``.
 
-``V = 1/2 |e_p|^2 + 2 (1 - eta_e) + law_p.lyapunov(z_p) + law_w.lyapunov(z_w)`` is recorded.
+``V = 1/2 |e_p|^2 + 2 (1 - eta_e) + V_p(z_p) + V_w(z_w)`` is recorded.
 
-For speed (a whole tick in ~25 us), steps 1-4 and the QP assembly run in one compiled
-(numba) kernel and the law step in scalar Python; both are tested against the library's
-reference functions (:mod:`dualarm.frames`, :mod:`dualarm.control`, :mod:`dualarm.relative`,
-:meth:`dualarm.laws.CooperationLaw.step`, :mod:`dualarm.robot.kinematics`).
+For speed (a whole tick in ~12 us), steps 1-4, the QP assembly, the unconstrained minimiser,
+the law steps and ``V`` run in one compiled kernel, :func:`control_kernel`. It computes the
+method only through the compiled core (:mod:`dualarm.core`: quaternions, CTS/ECTS frames and
+block, errors, command, relative feedback, law steps, ``V``), the functions the task-space
+integrators run too; it reads its parameters from a :data:`~dualarm.robot.tick_types.TICK`
+record and writes what it computed into a :data:`~dualarm.robot.tick_types.TICK_INFO` record
+(:attr:`ControlTick.info`). Only DAQP (when a bound is active) and a Python relative task run
+outside it.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -42,74 +47,63 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
-from dualarm._kernels import _qmul
+from dualarm.controller import Controller as TaskController
+from dualarm.core import laws as core_laws
+from dualarm.core.control import (
+    command_channel,
+    dot3,
+    orientation_error,
+    position_error,
+)
+from dualarm.core.frames import (
+    absolute_target_channel,
+    cts_orientation,
+    ects_block,
+    ects_position,
+)
+from dualarm.core.loop import lyapunov
+from dualarm.core.quat import from_matrix, qangle
+from dualarm.core.relative import feedback_frames, periodic_factor
+from dualarm.core.types import FEEDBACK, GIVEN, PERIODIC
 from dualarm.errors import InvalidInputError, ModelError, SolverError
-from dualarm.laws import CooperationLaw, symmetric
-from dualarm.relative import PairState, RelativeFeedback, RelativeTask
+from dualarm.relative import PairState
 from dualarm.robot.ik import (
-    _DAQP_FLAGS,
-    _DAQP_OK,
+    DAQP_OK,
     IKConfig,
     IKProblem,
     IKWorkspace,
     JointLimits,
-    _copy_problem,
     assemble_qp,
+    daqp_reason,
     unconstrained_solution,
 )
-from dualarm.robot.kinematics import _ects_block, _mat2quat
+from dualarm.robot.kinematics import cooperative_jacobians_into
+from dualarm.robot.tick_types import TICK, TICK_INFO
 from dualarm.rotations import Array
-
-_SMALL = 1e-4  # rad; below it, series replace closed forms (as in robot.kinematics)
 
 
 # ----------------------------------------------------------------------------- config/state
-def _vec(x: float | Sequence[float], n: int, name: str, positive: bool = False) -> Array:
-    a = np.asarray(x, dtype=np.float64)
-    a = np.full(n, float(a)) if a.ndim == 0 else a.ravel()
-    if a.shape != (n,) or not np.all(np.isfinite(a)) or (positive and np.any(a <= 0)):
-        cond = "positive" if positive else "finite"
-        raise InvalidInputError(f"{name} must be a {cond} scalar or {n} values, got {x!r}")
-    return a
-
-
 @dataclass(frozen=True)
-class Controller:
-    """Frozen configuration of the cooperative controller (no state).
+class Controller(TaskController):
+    """The cooperative controller on a robot: :class:`dualarm.controller.Controller` plus the QP.
+
+    All the attributes of the task-space controller (``p_d`` must be 3-D; a "compensated"
+    controller is ``constant(a)`` laws with ``compensate_p = compensate_w = True``), and:
 
     Attributes:
-        p_d: desired absolute position (m, world frame).
-        q_d: desired absolute orientation, unit quaternion ``(w, x, y, z)`` (normalised).
-        law_p: translation cooperation law (``a_p``).
-        law_w: rotation cooperation law (``a_w``).
-        kp: absolute position gain ``Kp`` (1/s), scalar or 3 diagonal values.
-        kw: absolute orientation gain ``Kw`` (1/s), scalar or 3 values.
-        relative: relative task ``(t, PairState) -> v_rd`` (world-frame twist ``v2 - v1``).
         ik: QP weights and limit handling.
 
     """
 
-    p_d: tuple[float, ...]
-    q_d: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0)
-    law_p: CooperationLaw = field(default_factory=symmetric)
-    law_w: CooperationLaw = field(default_factory=symmetric)
-    kp: float | tuple[float, ...] = 1.0
-    kw: float | tuple[float, ...] = 1.0
-    relative: RelativeTask = field(default_factory=RelativeFeedback)
     ik: IKConfig = field(default_factory=IKConfig)
 
     def __post_init__(self) -> None:
-        p = _vec(self.p_d, 3, "p_d")
-        q = _vec(self.q_d, 4, "q_d")
-        nq = float(np.linalg.norm(q))
-        if nq < 1e-9:
-            raise InvalidInputError(f"q_d must be a nonzero quaternion, got {self.q_d!r}")
-        object.__setattr__(self, "p_d", tuple(float(v) for v in p))
-        object.__setattr__(self, "q_d", tuple(float(v) for v in q / nq))
-        _vec(self.kp, 3, "kp", positive=True)
-        _vec(self.kw, 3, "kw", positive=True)
-        if not callable(self.relative):
-            raise InvalidInputError("relative must be a callable (t, PairState) -> v_rd")
+        super().__post_init__()
+        if self.dim != 3:
+            raise InvalidInputError(
+                f"a robot controller needs a 3-D p_d (m, world frame), got {self.p_d!r}")
+        if not isinstance(self.ik, IKConfig):
+            raise InvalidInputError(f"ik must be an IKConfig, got {self.ik!r}")
 
 
 class LoopState(NamedTuple):
@@ -128,10 +122,10 @@ class TickInfo(NamedTuple):
         qdot: commanded joint velocities (rad/s); zeros after a QP failure.
         z_p: next translation law state.
         z_w: next rotation law state.
-        a_p: current ``a_p``.
-        a_w: current ``a_w``.
-        e_p: ``|e_p|`` (m).
-        eps_e: ``|eps_e|``.
+        alpha_p: current ``alpha_p``.
+        alpha_w: current ``alpha_w``.
+        error_p: ``|e_p|`` (m).
+        error_w: ``|eps_e|``.
         angle: orientation error angle ``2 atan2(|eps_e|, eta_e)`` (rad).
         rel_pos: relative position error (m) of a :class:`RelativeFeedback` task, else NaN.
         rel_rot: relative orientation error angle (rad) of such a task, else NaN.
@@ -146,10 +140,10 @@ class TickInfo(NamedTuple):
     qdot: Array
     z_p: float
     z_w: float
-    a_p: float
-    a_w: float
-    e_p: float
-    eps_e: float
+    alpha_p: float
+    alpha_w: float
+    error_p: float
+    error_w: float
     angle: float
     rel_pos: float
     rel_rot: float
@@ -159,135 +153,147 @@ class TickInfo(NamedTuple):
     status: int
     n_at_bound: int
 
+    @property
+    def a_p(self) -> float:
+        """Former name of :attr:`alpha_p`."""
+        return self.alpha_p
+
+    @property
+    def a_w(self) -> float:
+        """Former name of :attr:`alpha_w`."""
+        return self.alpha_w
+
+    @property
+    def e_p(self) -> float:
+        """Former name of :attr:`error_p`."""
+        return self.error_p
+
+    @property
+    def eps_e(self) -> float:
+        """Former name of :attr:`error_w`."""
+        return self.error_w
+
 
 # ----------------------------------------------------------------------------- kernel
-# prm layout (float64): 0-2 p_d, 3-6 q_d, 7-9 kp, 10-12 kw, 13-18 kr, 19-21 offset,
-# 22-25 q_rd, 26 compensate_p, 27 compensate_w, 28 w_r, 29 w_a, 30 lambda + w_q,
-# 31 w_q k_q, 32 limit_gain / dt, 33 site 1, 34 site 2, 35 feedback task, 36 a_p, 37 a_w,
-# 38 try the unconstrained minimiser
-_P_LEN = 39
-# info layout: 0-2 e_p, 3-5 eps_e, 6 eta_e, 7 c_p, 8 c_w, 9 rel_pos, 10 rel_rot,
-# 11-13 p1, 14-17 q1, 18-20 p2, 21-24 q2, 25-27 p_a, 28-31 q_a
-_I_LEN = 32
+@njit(cache=True, nogil=True)
+def _put(dst, src):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    for i in range(len(src)):
+        dst[i] = src[i]
 
 
 @njit(cache=True, nogil=True)
-def control_kernel(
-    jac: Array, dof: Any, site_xpos: Array, site_xmat: Array, prm: Array, v_rd_in: Array,
-    q: Array, lim: Array, J: Array, b: Array, H: Array, L: Array, cb: Array, xsol: Array,
-    info: Array,
-) -> bool:  # pragma: no cover - compiled
-    """Steps 1-4 of the module docstring and the QP assembly, in place.
+def control_kernel(  # type: ignore[no-untyped-def]
+    prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, v_rd_in, q, lim, J, b, H, L, cb, xsol,
+    info,
+):  # pragma: no cover - compiled
+    """Steps 1-4 and 6 of the module docstring, the QP assembly and ``V``, in place.
 
-    ``jac``: ``2 x 6 x nv`` site Jacobians ``[jacp; jacr]`` of the two tools; ``dof``: the
-    ``n`` dof addresses; ``site_xpos``/``site_xmat``: MuJoCo's site poses; ``lim``:
-    ``[q_min; q_max; v_max; q_home]``. Writes ``J = [J_r; J_a]``, ``b = [v_rd; v_a*]``,
-    ``H``, ``cb = [c; lower; upper]`` and ``info``. If ``prm[38]`` is set, also tries the
-    unconstrained minimiser into ``xsol`` (``L`` scratch) and returns whether the box holds it.
+    ``prm``: a :data:`~dualarm.robot.tick_types.TICK` array (1 record); ``z_p``, ``z_w``: the
+    law states; ``t``: time (s); ``jac``: ``2 x 6 x nv`` site Jacobians ``[jacp; jacr]`` of
+    the two tools; ``dof``: the ``n`` dof addresses; ``site_xpos``/``site_xmat``: MuJoCo's
+    site poses; ``v_rd_in``: ``v_rd`` of a Python relative task (``GIVEN``); ``q``: joints;
+    ``lim``: ``[q_min; q_max; v_max; q_home]``. Writes ``J = [J_r; J_a]``,
+    ``b = [v_rd; v_a*]``, ``H``, ``cb = [c; lower; upper]`` and the
+    :data:`~dualarm.robot.tick_types.TICK_INFO` record ``info[0]``. If
+    ``prm.qp.unconstrained_first``, also tries the unconstrained minimiser into ``xsol``
+    (``L`` scratch).
+
+    Returns ``(free, z_p_next, z_w_next, alpha_p, alpha_w, error_p, error_w, angle, rel_pos,
+    rel_rot, V, c_p, c_w)`` (the order of :class:`TickInfo`); ``free``: the box holds the
+    unconstrained minimiser, which is then the QP's optimum.
     """
-    n = dof.shape[0]
-    jac1 = jac[0]
-    jac2 = jac[1]
-    s1 = int(prm[33])
-    s2 = int(prm[34])
-    xpos1 = site_xpos[s1]
-    xpos2 = site_xpos[s2]
-    xmat1 = site_xmat[s1]
-    xmat2 = site_xmat[s2]
-    feedback = prm[35] != 0.0
-    a_p = prm[36]
-    a_w = prm[37]
-    _mat2quat(xmat1, info[14:18])
-    _mat2quat(xmat2, info[21:25])
-    for i in range(3):
-        info[11 + i] = xpos1[i]
-        info[18 + i] = xpos2[i]
-    q10, q11, q12, q13 = info[14], info[15], info[16], info[17]
-    q20, q21, q22, q23 = info[21], info[22], info[23], info[24]
-    # psi = Log(Q2 (x) Q1^-1) (world frame) and M = 1/2 J_l(psi/2) J_l(psi)^-1, exact CTS
-    mm = np.empty((3, 3))
-    px, py, pz = _ects_block(info[14:18], info[21:25], 0.5, mm)
-    t2 = px * px + py * py + pz * pz
-    t = math.sqrt(t2)
-    m00, m01, m02 = mm[0, 0], mm[0, 1], mm[0, 2]
-    m10, m11, m12 = mm[1, 0], mm[1, 1], mm[1, 2]
-    m20, m21, m22 = mm[2, 0], mm[2, 1], mm[2, 2]
-    # Jacobians: J_r = J2 - J1; J_a = [ (J1v + J2v)/2 ; J1w + M (J2w - J1w) ]
-    for j in range(n):
-        col = dof[j]
-        for r in range(6):
-            J[r, j] = jac2[r, col] - jac1[r, col]
-        for r in range(3):
-            J[6 + r, j] = 0.5 * (jac1[r, col] + jac2[r, col])
-        d0 = J[3, j]
-        d1 = J[4, j]
-        d2 = J[5, j]
-        J[9, j] = jac1[3, col] + m00 * d0 + m01 * d1 + m02 * d2
-        J[10, j] = jac1[4, col] + m10 * d0 + m11 * d1 + m12 * d2
-        J[11, j] = jac1[5, col] + m20 * d0 + m21 * d1 + m22 * d2
-    # absolute frame: p_a = (p1 + p2)/2, Q_a = Exp(psi/2) (x) Q1
-    # Exp(psi/2) as a quaternion: (cos(t/4), sin(t/4) psi / t)
-    ht = 0.25 * t
-    ks = 0.25 - t2 / 384.0 if t < _SMALL else math.sin(ht) / t
-    qa0, qa1, qa2, qa3 = _qmul(math.cos(ht), ks * px, ks * py, ks * pz, q10, q11, q12, q13)
-    info[28], info[29], info[30], info[31] = qa0, qa1, qa2, qa3
-    for i in range(3):
-        pa = 0.5 * (xpos1[i] + xpos2[i])
-        info[25 + i] = pa
-        info[i] = prm[i] - pa
-    # Q_e = Q_d (x) Q_a^-1, eta_e >= 0
-    e0, e1, e2, e3 = _qmul(prm[3], prm[4], prm[5], prm[6], qa0, -qa1, -qa2, -qa3)
-    if e0 < 0.0:
-        e0, e1, e2, e3 = -e0, -e1, -e2, -e3
-    info[3], info[4], info[5], info[6] = e1, e2, e3, e0
-    # relative task
-    if feedback:
-        o0, o1, o2 = prm[19], prm[20], prm[21]
-        # R1 offset = Q1 (x) [0, o] (x) Q1^-1
-        u0, u1, u2, u3 = _qmul(q10, q11, q12, q13, 0.0, o0, o1, o2)
-        _, r0, r1, r2 = _qmul(u0, u1, u2, u3, q10, -q11, -q12, -q13)
-        ex = xpos1[0] + r0 - xpos2[0]
-        ey = xpos1[1] + r1 - xpos2[1]
-        ez = xpos1[2] + r2 - xpos2[2]
-        g0, g1, g2, g3 = _qmul(q10, q11, q12, q13, prm[22], prm[23], prm[24], prm[25])
-        f0, f1, f2, f3 = _qmul(g0, g1, g2, g3, q20, -q21, -q22, -q23)
-        if f0 < 0.0:
-            f0, f1, f2, f3 = -f0, -f1, -f2, -f3
-        b[0] = prm[13] * ex
-        b[1] = prm[14] * ey
-        b[2] = prm[15] * ez
-        b[3] = prm[16] * f1
-        b[4] = prm[17] * f2
-        b[5] = prm[18] * f3
-        info[9] = math.sqrt(ex * ex + ey * ey + ez * ez)
-        info[10] = 2.0 * math.atan2(math.sqrt(f1 * f1 + f2 * f2 + f3 * f3), f0)
+    p = prm[0]
+    sc = p.controller
+    out = info[0]
+    lp = sc.law_p
+    lw = sc.law_w
+    a_p = core_laws.alpha_of(lp.kind, z_p)
+    a_w = core_laws.alpha_of(lw.kind, z_w)
+    # 1. tool poses, CTS frame, J_r and the exact J_a
+    x1 = site_xpos[p.site1]
+    x2 = site_xpos[p.site2]
+    p1 = (x1[0], x1[1], x1[2])
+    p2 = (x2[0], x2[1], x2[2])
+    q1 = from_matrix(site_xmat[p.site1])
+    q2 = from_matrix(site_xmat[p.site2])
+    m, _ = ects_block(q1, q2, 0.5)
+    cooperative_jacobians_into(jac[0], jac[1], dof, 0.5, m, J[:6], J[6:])
+    p_a = ects_position(p1, p2, 0.5)
+    q_a = cts_orientation(q1, q2)
+    # 2. errors
+    e_p = position_error(sc.p_d, p_a)
+    q_e = orientation_error(sc.q_d, q_a)
+    eps = (q_e[1], q_e[2], q_e[3])
+    # 3. relative task
+    rel_pos = math.nan
+    rel_rot = math.nan
+    if sc.relative == FEEDBACK:
+        lin, ang, rel_pos, rel_rot = feedback_frames(p1, q1, p2, q2, sc.kr, sc.offset, sc.q_rd)
+    elif sc.relative == PERIODIC:
+        f = periodic_factor(t, sc.frequency, sc.phase)
+        amp = sc.amplitude
+        lin = (amp[0] * f, amp[1] * f, amp[2] * f)
+        ang = (amp[3] * f, amp[4] * f, amp[5] * f)
     else:
-        for i in range(6):
-            b[i] = v_rd_in[i]
-        info[9] = np.nan
-        info[10] = np.nan
-    cp = info[0] * b[0] + info[1] * b[1] + info[2] * b[2]
-    cw = info[3] * b[3] + info[4] * b[4] + info[5] * b[5]
-    info[7] = cp
-    info[8] = cw
-    # v_a* = (Lambda - I/2) v_rd + v_ad, v_ad = [Kp e_p; Kw eps_e] (- (a - 1/2) v_rd if comp.)
-    sp = (a_p - 0.5) * (1.0 - prm[26])
-    sw = (a_w - 0.5) * (1.0 - prm[27])
+        lin = (v_rd_in[0], v_rd_in[1], v_rd_in[2])
+        ang = (v_rd_in[3], v_rd_in[4], v_rd_in[5])
+    c_p = dot3(e_p, lin)
+    c_w = dot3(eps, ang)
+    # 4. v_a* = (Lambda - I/2) v_rd + v_ad
+    v_ap = absolute_target_channel(command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p),
+                                   lin, a_p)
+    v_aw = absolute_target_channel(command_channel(eps, sc.kw, a_w, ang, sc.compensate_w),
+                                   ang, a_w)
     for i in range(3):
-        b[6 + i] = sp * b[i] + prm[7 + i] * info[i]
-        b[9 + i] = sw * b[3 + i] + prm[10 + i] * info[3 + i]
-    c = cb[0]
-    bounds = cb[1:]
-    assemble_qp(J, b, prm[28], prm[29], prm[30], prm[31], lim[3], q, lim[:2], lim[2],
-                prm[32], H, c, bounds)
-    if prm[38] != 0.0:
-        return unconstrained_solution(H, c, cb[1], cb[2], L, xsol)
-    return False
+        b[i] = lin[i]
+        b[3 + i] = ang[i]
+        b[6 + i] = v_ap[i]
+        b[9 + i] = v_aw[i]
+    # 5. the QP (and its unconstrained minimiser)
+    qp = p.qp
+    assemble_qp(J, b, qp.w_r, qp.w_a, qp.diag, qp.wqk, lim[3], q, lim[:2], lim[2],
+                qp.limit_rate, H, cb[0], cb[1:])
+    free = False
+    if qp.unconstrained_first:
+        free = unconstrained_solution(H, cb[0], cb[1], cb[2], L, xsol)
+    # 6. law steps (zero-order hold) and what was computed
+    z_p_next = core_laws.step(lp.kind, lp.gamma, lp.k, lp.use_abs, z_p, c_p, p.dt)
+    z_w_next = core_laws.step(lw.kind, lw.gamma, lw.k, lw.use_abs, z_w, c_w, p.dt)
+    _put(out.p1, p1)
+    _put(out.q1, q1)
+    _put(out.p2, p2)
+    _put(out.q2, q2)
+    _put(out.p_a, p_a)
+    _put(out.q_a, q_a)
+    _put(out.e_p, e_p)
+    _put(out.q_e, q_e)
+    for i in range(6):
+        out.v_rd[i] = b[i]
+        out.v_a[i] = b[6 + i]
+    v = lyapunov(sc, out, z_p, z_w)
+    error_p = math.sqrt(dot3(e_p, e_p))
+    error_w = math.sqrt(dot3(eps, eps))
+    angle = qangle(q_e)
+    out.c_p = c_p
+    out.c_w = c_w
+    out.rel_pos = rel_pos
+    out.rel_rot = rel_rot
+    out.alpha_p = a_p
+    out.alpha_w = a_w
+    out.error_p = error_p
+    out.error_w = error_w
+    out.angle = angle
+    out.V = v
+    out.z_p = z_p_next
+    out.z_w = z_w_next
+    out.free = free
+    return (free, z_p_next, z_w_next, a_p, a_w, error_p, error_w, angle, rel_pos, rel_rot, v,
+            c_p, c_w)
 
 
 # ----------------------------------------------------------------------------- the tick
 class ControlTick:
-    """One control tick of :class:`Controller` on a :class:`DualArmModel`, with buffers.
+    """One control tick of a :class:`Controller` on a :class:`DualArmModel`, with buffers.
 
     Holds its own ``MjData`` for kinematics and scratch arrays only; the loop state is passed
     in and returned (:meth:`command`, :meth:`step`), never kept.
@@ -296,7 +302,9 @@ class ControlTick:
         dm: a :class:`dualarm.robot.model.DualArmModel`-like object (``model``,
             ``site_ids``, ``qpos_idx``, ``dof_idx``, ``q_min``, ``q_max``, ``v_max``,
             ``q_home``, ``qpos_home``).
-        controller: the controller configuration.
+        controller: the controller configuration (a task-space
+            :class:`dualarm.controller.Controller` with a 3-D ``p_d`` is accepted too; it
+            gets the default :class:`IKConfig`).
         dt: control period (s).
         limits: joint limits (default: the model's).
         unconstrained_first: try the unconstrained minimiser before DAQP (exact: it is the
@@ -307,13 +315,16 @@ class ControlTick:
     def __init__(
         self,
         dm: Any,
-        controller: Controller,
+        controller: TaskController,
         dt: float,
         limits: JointLimits | None = None,
         unconstrained_first: bool = True,
     ) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise InvalidInputError(f"dt must be a finite number > 0 s, got {dt!r}")
+        if not isinstance(controller, TaskController):
+            raise InvalidInputError(
+                f"controller must be a dualarm.robot.loop.Controller, got {controller!r}")
         self.dm = dm
         self.controller = controller
         self.dt = float(dt)
@@ -342,39 +353,40 @@ class ControlTick:
         self.ws = IKWorkspace(self.n)
         self._cb = np.zeros((3, self.n))  # [c; lower; upper]
         self._c, self._lo, self._hi = self._cb[0], self._cb[1], self._cb[2]
-        self._info = np.zeros(_I_LEN)
+        self._info = np.zeros(1, TICK_INFO)
         self._vrd = np.zeros(6)
-        cfg = controller.ik
+        cfg = getattr(controller, "ik", None) or IKConfig()
         self._hard = cfg.hard_relative
-        self._lp = controller.law_p
-        self._lw = controller.law_w
-        rel = controller.relative
-        self._feedback = isinstance(rel, RelativeFeedback)
-        prm = np.zeros(_P_LEN)
-        prm[0:3] = controller.p_d
-        prm[3:7] = controller.q_d
-        prm[7:10] = _vec(controller.kp, 3, "kp")
-        prm[10:13] = _vec(controller.kw, 3, "kw")
-        if isinstance(rel, RelativeFeedback):
-            prm[13:19] = _vec(rel.kr, 6, "kr")
-            prm[19:22] = (0.0, 0.0, 0.0) if rel.offset is None else _vec(rel.offset, 3, "offset")
-            q_rd = np.asarray(rel.q_rd, dtype=np.float64)
-            prm[22:26] = q_rd / np.linalg.norm(q_rd)
-        prm[26] = 1.0 if controller.law_p.compensates else 0.0
-        prm[27] = 1.0 if controller.law_w.compensates else 0.0
-        prm[28] = 0.0 if self._hard else cfg.relative_weight
-        prm[29] = cfg.absolute_weight
-        prm[30] = cfg.damping + cfg.posture_weight
-        prm[31] = cfg.posture_weight * cfg.posture_gain
-        prm[32] = cfg.limit_gain / self.dt
-        prm[33], prm[34] = self._sid
-        prm[35] = 1.0 if self._feedback else 0.0
-        prm[38] = 1.0 if (unconstrained_first and not self._hard) else 0.0
+        prm = np.zeros(1, TICK)
+        prm["controller"] = controller.record(frames=True)
+        qp = prm["qp"]
+        qp["w_r"] = 0.0 if self._hard else cfg.relative_weight
+        qp["w_a"] = cfg.absolute_weight
+        qp["diag"] = cfg.damping + cfg.posture_weight
+        qp["wqk"] = cfg.posture_weight * cfg.posture_gain
+        qp["limit_rate"] = cfg.limit_gain / self.dt
+        qp["unconstrained_first"] = bool(unconstrained_first and not self._hard)
+        prm["site1"], prm["site2"] = self._sid
+        prm["dt"] = self.dt
         self._prm = prm
+        self._given = bool(prm["controller"]["relative"][0] == GIVEN)
         self._sense = (self.ws.sense_eq if self._hard else self.ws.sense)
         self._bu = np.zeros(self.n + 6)
         self._bl = np.zeros(self.n + 6)
         self._zero = np.zeros(self.n)
+
+    @property
+    def params(self) -> np.void:
+        """The :data:`~dualarm.robot.tick_types.TICK` record the kernel reads."""
+        return self._prm[0]
+
+    @property
+    def info(self) -> np.void:
+        """The :data:`~dualarm.robot.tick_types.TICK_INFO` record of the last assembled tick.
+
+        A view: the next tick overwrites it (copy it to keep it).
+        """
+        return self._info[0]
 
     def initial_state(self, q0: ArrayLike | None = None, t0: float = 0.0) -> LoopState:
         """``LoopState`` at ``q0`` (default: the model's home) with the laws' initial states."""
@@ -405,36 +417,27 @@ class ControlTick:
     def _problem_view(self) -> IKProblem:
         ws = self.ws
         if self._hard:
-            return _copy_problem(IKProblem(ws.H, self._c, self._lo, self._hi, ws.J[:6],
-                                           ws.b[:6]))
-        return _copy_problem(IKProblem(ws.H, self._c, self._lo, self._hi, ws.A0, ws.b[:0]))
+            return IKProblem(ws.H, self._c, self._lo, self._hi, ws.J[:6], ws.b[:6]).copy()
+        return IKProblem(ws.H, self._c, self._lo, self._hi, ws.A0, ws.b[:0]).copy()
 
-    def _assemble(self, state: LoopState) -> tuple[float, float, bool]:
+    def _assemble(self, state: LoopState) -> tuple[Any, ...]:
         q = state.q
         self._kinematics(q)
-        prm = self._prm
-        a_p = self._lp.alpha_scalar(state.z_p)
-        a_w = self._lw.alpha_scalar(state.z_w)
-        prm[36] = a_p
-        prm[37] = a_w
-        if not self._feedback:
-            self._kinematics_for_task(state)
+        if self._given:
+            self._relative_velocity(state)
         ws = self.ws
-        free = control_kernel(
-            self._jac, self._dof, self._site_xpos, self._site_xmat, prm, self._vrd, q, self._lim,
-            ws.J, ws.b, ws.H, ws.L, self._cb, ws.x, self._info,
+        return control_kernel(  # type: ignore[no-any-return]
+            self._prm, float(state.z_p), float(state.z_w), float(state.t), self._jac,
+            self._dof, self._site_xpos, self._site_xmat, self._vrd, q, self._lim, ws.J, ws.b,
+            ws.H, ws.L, self._cb, ws.x, self._info,
         )
-        return a_p, a_w, free
 
-    def _kinematics_for_task(self, state: LoopState) -> None:
-        """Evaluate a general (Python) relative task at the current tool poses."""
+    def _relative_velocity(self, state: LoopState) -> None:
+        """Evaluate a Python relative task at the current tool poses."""
         d = self.data
         s1, s2 = self._sid
-        q1 = np.empty(4)
-        q2 = np.empty(4)
-        mujoco.mju_mat2Quat(q1, d.site_xmat[s1])
-        mujoco.mju_mat2Quat(q2, d.site_xmat[s2])
-        ps = PairState(d.site_xpos[s1].copy(), d.site_xpos[s2].copy(), q1, q2)
+        ps = PairState(d.site_xpos[s1].copy(), np.array(from_matrix(d.site_xmat[s1])),
+                       d.site_xpos[s2].copy(), np.array(from_matrix(d.site_xmat[s2])))
         v = np.asarray(self.controller.relative(state.t, ps), dtype=np.float64)
         if v.shape != (6,) or not np.all(np.isfinite(v)):
             raise InvalidInputError(f"the relative task must return 6 finite values, got {v!r}")
@@ -446,7 +449,8 @@ class ControlTick:
         A failed QP gives ``qdot = 0`` and ``status < 0`` (no exception); use
         :meth:`solve` to get the :class:`SolverError`.
         """
-        a_p, a_w, free = self._assemble(state)
+        (free, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v, c_p,
+         c_w) = self._assemble(state)
         status = 1
         nb = 0
         try:
@@ -457,21 +461,8 @@ class ControlTick:
         except SolverError as exc:
             qdot = self._zero.copy()
             status = int(getattr(exc, "flag", -1))
-        info = self._info
-        c_p = float(info[7])
-        c_w = float(info[8])
-        dt = self.dt
-        lp, lw = self._lp, self._lw
-        eta = float(info[6])
-        ep = math.sqrt(info[0] ** 2 + info[1] ** 2 + info[2] ** 2)
-        en = math.sqrt(info[3] ** 2 + info[4] ** 2 + info[5] ** 2)
-        v = (0.5 * ep * ep + 2.0 * (1.0 - eta) + lp.lyapunov_scalar(state.z_p)
-             + lw.lyapunov_scalar(state.z_w))
-        return TickInfo(
-            qdot, lp.step_scalar(state.z_p, c_p, dt), lw.step_scalar(state.z_w, c_w, dt),
-            a_p, a_w, ep, en, 2.0 * math.atan2(en, eta), float(info[9]), float(info[10]), v,
-            c_p, c_w, status, nb,
-        )
+        return TickInfo(qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v,
+                        c_p, c_w, status, nb)
 
     def _solve(self) -> tuple[Array, int, int]:
         ws = self.ws
@@ -486,11 +477,9 @@ class ControlTick:
             x, _, flag, info = daqp.solve(ws.H, self._c, ws.J[:6], bu, bl, self._sense)
         else:
             x, _, flag, info = daqp.solve(ws.H, self._c, ws.A0, hi, lo, self._sense)
-        if flag not in _DAQP_OK:
-            err = SolverError(
-                f"joint-velocity QP failed: DAQP {_DAQP_FLAGS.get(int(flag), flag)}",
-                self._problem_view(),
-            )
+        if flag not in DAQP_OK:
+            err = SolverError(f"joint-velocity QP failed: DAQP {daqp_reason(flag)}",
+                              self._problem_view())
             err.flag = int(flag)  # type: ignore[attr-defined]
             raise err
         if not math.isfinite(float(x @ x)):
@@ -509,7 +498,7 @@ class ControlTick:
             SolverError: the QP failed; ``.problem`` is the :class:`IKProblem` (a copy).
 
         """
-        free = self._assemble(state)[2]
+        free = self._assemble(state)[0]
         return self.ws.x.copy() if free else self._solve()[0]
 
     def step(self, state: LoopState) -> tuple[LoopState, TickInfo]:
@@ -524,19 +513,22 @@ class ControlTick:
 class Record:
     """Arrays of a closed-loop run, one row per control tick (pre-step values).
 
+    The task-space vocabulary (:data:`dualarm.core.types.SAMPLE`): ``alpha_p``, ``alpha_w``,
+    ``error_p`` (``|e_p|``, m), ``error_w`` (``|eps_e|``), ``angle`` (rad), ``V``.
     ``q`` and ``qdot`` are ``(N, n)`` (rad, rad/s); ``status`` holds DAQP exit flags (1 ok,
     < 0 failed: zero velocity was applied); ``fallbacks`` counts the failures;
     ``n_at_bound`` is the number of active velocity bounds per tick. ``q_final`` is the
-    configuration after the last tick.
+    configuration after the last tick. ``a_p``, ``a_w``, ``e_p`` and ``eps_e`` are read-only
+    aliases (former names).
     """
 
     t: Array
     q: Array
     qdot: Array
-    a_p: Array
-    a_w: Array
-    e_p: Array
-    eps_e: Array
+    alpha_p: Array
+    alpha_w: Array
+    error_p: Array
+    error_w: Array
     angle: Array
     rel_pos: Array
     rel_rot: Array
@@ -550,13 +542,33 @@ class Record:
     rate_hz: float = 0.0
     mode: str = "kinematic"
 
+    @property
+    def a_p(self) -> Array:
+        """Former name of :attr:`alpha_p`."""
+        return self.alpha_p
+
+    @property
+    def a_w(self) -> Array:
+        """Former name of :attr:`alpha_w`."""
+        return self.alpha_w
+
+    @property
+    def e_p(self) -> Array:
+        """Former name of :attr:`error_p` (``|e_p|``, m)."""
+        return self.error_p
+
+    @property
+    def eps_e(self) -> Array:
+        """Former name of :attr:`error_w` (``|eps_e|``)."""
+        return self.error_w
+
     @classmethod
     def allocate(cls, n_ticks: int, n: int, rate_hz: float, mode: str) -> Record:
         """Zeroed arrays for ``n_ticks`` ticks of ``n`` joints."""
         z = np.zeros
         return cls(
-            t=z(n_ticks), q=z((n_ticks, n)), qdot=z((n_ticks, n)), a_p=z(n_ticks),
-            a_w=z(n_ticks), e_p=z(n_ticks), eps_e=z(n_ticks), angle=z(n_ticks),
+            t=z(n_ticks), q=z((n_ticks, n)), qdot=z((n_ticks, n)), alpha_p=z(n_ticks),
+            alpha_w=z(n_ticks), error_p=z(n_ticks), error_w=z(n_ticks), angle=z(n_ticks),
             rel_pos=z(n_ticks), rel_rot=z(n_ticks), V=z(n_ticks), c_p=z(n_ticks),
             c_w=z(n_ticks), status=z(n_ticks, dtype=np.int32),
             n_at_bound=z(n_ticks, dtype=np.int32), q_final=z(n), fallbacks=0,
@@ -568,10 +580,10 @@ class Record:
         self.t[k] = t
         self.q[k] = q
         self.qdot[k] = info.qdot
-        self.a_p[k] = info.a_p
-        self.a_w[k] = info.a_w
-        self.e_p[k] = info.e_p
-        self.eps_e[k] = info.eps_e
+        self.alpha_p[k] = info.alpha_p
+        self.alpha_w[k] = info.alpha_w
+        self.error_p[k] = info.error_p
+        self.error_w[k] = info.error_w
         self.angle[k] = info.angle
         self.rel_pos[k] = info.rel_pos
         self.rel_rot[k] = info.rel_rot

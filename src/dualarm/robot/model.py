@@ -61,7 +61,10 @@ DEFAULT_VELOCITY_LIMIT = 1.0
 #: Half range (rad or m) used for a joint that MuJoCo marks as unlimited.
 UNLIMITED_RANGE = math.pi
 
-_ASSETS = Path(__file__).resolve().parent.parent / "assets"
+#: Directory of the model files shipped with the package.
+ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
+#: The built-in two-Panda MJCF of :func:`load_default`.
+DEFAULT_MODEL_FILE = ASSETS_DIR / "two_panda.xml"
 _ARM_NAMES = ("arm 1", "arm 2")
 
 
@@ -430,7 +433,7 @@ def load_default() -> DualArmModel:
     keyframe ``home``.
     """
     return from_file(
-        _ASSETS / "two_panda.xml",
+        DEFAULT_MODEL_FILE,
         sites=("left_tcp", "right_tcp"),
         joints=(
             tuple(f"left_joint{i}" for i in range(1, 8)),
