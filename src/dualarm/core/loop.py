@@ -37,8 +37,8 @@ from dualarm.core.metrics import (
     channel_update,
 )
 from dualarm.core.quat import qexp, qmul, qnormalize
-from dualarm.core.relative import feedback_frames, feedback_points, periodic_factor
-from dualarm.core.types import CONTROL, FEEDBACK, FRAMES, PERIODIC, RK4, STATE_SIZE
+from dualarm.core.relative import desired_twist, periodic_factor
+from dualarm.core.types import CONTROL, FRAMES, PERIODIC, RK4, STATE_SIZE
 
 DIVERGENCE_FACTOR = 1e6  # |e_p| beyond this many times max(1, |e_p(0)|), or |alpha| > 1e6
 
@@ -63,23 +63,9 @@ def controls(sc, f, x, v_rd_given, out):  # type: ignore[no-untyped-def]
     a_w = L.alpha_of(sc.law_w.kind, x[15])
     p_a = (0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1]), 0.5 * (p1[2] + p2[2]))
     e_p = position_error(sc.p_d, p_a)
-    ang = (0.0, 0.0, 0.0)
-    out.rel_pos = math.nan
-    out.rel_rot = math.nan
-    if sc.relative == FEEDBACK:
-        if frames:
-            lin, ang, rp, rr = feedback_frames(p1, q1, p2, q2, sc.kr, sc.offset, sc.q_rd)
-            out.rel_rot = rr
-        else:
-            lin, rp = feedback_points(p1, p2, sc.kr, sc.offset)
-        out.rel_pos = rp
-    elif sc.relative == PERIODIC:
-        a = sc.amplitude
-        lin = (a[0] * f, a[1] * f, a[2] * f)
-        ang = (a[3] * f, a[4] * f, a[5] * f)
-    else:
-        lin = (v_rd_given[0], v_rd_given[1], v_rd_given[2])
-        ang = (v_rd_given[3], v_rd_given[4], v_rd_given[5])
+    lin, ang, rel_pos, rel_rot = desired_twist(sc, frames, f, p1, q1, p2, q2, v_rd_given)
+    out.rel_pos = rel_pos
+    out.rel_rot = rel_rot
     v1l, v2l = resolve_channel(command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p), lin, a_p)
     q_e = (1.0, 0.0, 0.0, 0.0)
     c_w = 0.0

@@ -13,6 +13,7 @@ import math
 
 from dualarm.core.jit import jit
 from dualarm.core.quat import qconj, qmul, qpositive, qrotate
+from dualarm.core.types import FEEDBACK, PERIODIC
 
 
 @jit
@@ -46,3 +47,31 @@ def periodic_factor(t, frequency, phase):  # type: ignore[no-untyped-def]
     """``2 pi f cos(2 pi f t + phase)``: ``v_rd = amplitude * factor``."""
     w = 2.0 * math.pi * frequency
     return w * math.cos(w * t + phase)
+
+
+@jit
+def desired_twist(sc, frames, f, p1, q1, p2, q2, v_rd_given):  # type: ignore[no-untyped-def]
+    """``v_rd`` of a :data:`~dualarm.core.types.SCENARIO` record's relative task.
+
+    ``f`` is :func:`periodic_factor` at the current time (periodic task only); ``v_rd_given``
+    (6) is the task's value when it is a Python callable (``GIVEN``). Returns
+    ``(v_rd linear, v_rd angular, |position error|, error angle)``, the errors of a feedback
+    task (NaN otherwise; the angle is 0 for points).
+    """
+    rel_pos = math.nan
+    rel_rot = math.nan
+    if sc.relative == FEEDBACK:
+        if frames:
+            lin, ang, rel_pos, rel_rot = feedback_frames(p1, q1, p2, q2, sc.kr, sc.offset,
+                                                         sc.q_rd)
+        else:
+            lin, rel_pos = feedback_points(p1, p2, sc.kr, sc.offset)
+            ang = (0.0, 0.0, 0.0)
+    elif sc.relative == PERIODIC:
+        a = sc.amplitude
+        lin = (a[0] * f, a[1] * f, a[2] * f)
+        ang = (a[3] * f, a[4] * f, a[5] * f)
+    else:
+        lin = (v_rd_given[0], v_rd_given[1], v_rd_given[2])
+        ang = (v_rd_given[3], v_rd_given[4], v_rd_given[5])
+    return lin, ang, rel_pos, rel_rot

@@ -63,8 +63,8 @@ from dualarm.core.frames import (
 )
 from dualarm.core.loop import lyapunov
 from dualarm.core.quat import from_matrix, qangle
-from dualarm.core.relative import feedback_frames, periodic_factor
-from dualarm.core.types import FEEDBACK, GIVEN, PERIODIC
+from dualarm.core.relative import desired_twist, periodic_factor
+from dualarm.core.types import GIVEN, PERIODIC
 from dualarm.errors import InvalidInputError, ModelError, SolverError
 from dualarm.relative import PairState
 from dualarm.robot.ik import (
@@ -225,18 +225,8 @@ def control_kernel(  # type: ignore[no-untyped-def]
     q_e = orientation_error(sc.q_d, q_a)
     eps = (q_e[1], q_e[2], q_e[3])
     # 3. relative task
-    rel_pos = math.nan
-    rel_rot = math.nan
-    if sc.relative == FEEDBACK:
-        lin, ang, rel_pos, rel_rot = feedback_frames(p1, q1, p2, q2, sc.kr, sc.offset, sc.q_rd)
-    elif sc.relative == PERIODIC:
-        f = periodic_factor(t, sc.frequency, sc.phase)
-        amp = sc.amplitude
-        lin = (amp[0] * f, amp[1] * f, amp[2] * f)
-        ang = (amp[3] * f, amp[4] * f, amp[5] * f)
-    else:
-        lin = (v_rd_in[0], v_rd_in[1], v_rd_in[2])
-        ang = (v_rd_in[3], v_rd_in[4], v_rd_in[5])
+    f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
+    lin, ang, rel_pos, rel_rot = desired_twist(sc, True, f, p1, q1, p2, q2, v_rd_in)
     c_p = dot3(e_p, lin)
     c_w = dot3(eps, ang)
     # 4. v_a* = (Lambda - I/2) v_rd + v_ad
