@@ -74,20 +74,24 @@ def metrics_dict(met: Any, frames: bool) -> dict[str, Any]:
             "orientation": channel_dict(met["orientation"]), **ap, **aw}
 
 
-def metrics_of_samples(t: ArrayLike, error_p: ArrayLike, alpha_p: ArrayLike,
-                       error_w: ArrayLike | None = None,
-                       alpha_w: ArrayLike | None = None) -> dict[str, Any]:
-    """The metrics dictionary of a recorded run (``error_w is None`` for points)."""
-    met = np.zeros((), METRICS)
-    met["position"] = _channel(t, error_p)
-    a = np.asarray(alpha_p, dtype=np.float64)
-    met["alpha_p_min"], met["alpha_p_max"], met["alpha_p_final"] = a.min(), a.max(), a[-1]
-    if error_w is None or alpha_w is None:
-        return metrics_dict(met, False)
-    met["orientation"] = _channel(t, error_w)
-    a = np.asarray(alpha_w, dtype=np.float64)
-    met["alpha_w_min"], met["alpha_w_max"], met["alpha_w_final"] = a.min(), a.max(), a[-1]
-    return metrics_dict(met, True)
+def samples_metrics(samples: np.ndarray) -> np.void:
+    """A :data:`~dualarm.core.types.METRICS` record of recorded :data:`~dualarm.core.types.SAMPLE` records.
+
+    The same accumulators as the integrators, over the samples instead of every step.
+    """
+    met = np.zeros(1, METRICS)
+    m = met[0]
+    t = np.ascontiguousarray(samples["t"])
+    m["position"] = _channel(t, samples["error_p"])
+    m["orientation"] = _channel(t, samples["error_w"])
+    for a in ("alpha_p", "alpha_w"):
+        v = samples[a]
+        m[f"{a}_min"], m[f"{a}_max"], m[f"{a}_final"] = v.min(), v.max(), v[-1]
+    v = samples["V"]
+    m["V_initial"], m["V_final"] = v[0], v[-1]
+    m["V_max_increase"] = float(np.diff(v).max()) if v.size > 1 else 0.0
+    m["steps"] = v.size - 1
+    return m
 
 
 def alpha_metrics(alpha: ArrayLike, name: str) -> dict[str, float]:

@@ -32,7 +32,7 @@ import numpy as np
 from dualarm.core import loop as _loop
 from dualarm.core.types import CONTROL, METRICS, RK4, SAMPLE, SCENARIO, STATE_SIZE, ZOH
 from dualarm.errors import DivergenceError, InvalidInputError
-from dualarm.metrics import metrics_dict, metrics_of_samples
+from dualarm.metrics import metrics_dict, samples_metrics
 from dualarm.problem import TaskSpaceProblem
 from dualarm.rotations import Array
 
@@ -375,30 +375,13 @@ def _run_python(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float, steps:
 
 
 def _metrics_from_samples(pb: TaskSpaceProblem, smp: np.ndarray) -> np.void:
-    """A METRICS record from samples (the same accumulators the kernels run)."""
-    from dualarm.core import metrics as _cm
-    from dualarm.core.types import CHANNEL
-
-    met = np.zeros(1, METRICS)
-    m = met[0]
-    ok = np.all(np.isfinite(smp["V"])) and np.all(np.isfinite(smp["error_p"]))
+    """A METRICS record from samples, with the kernels' divergence rule."""
+    met = samples_metrics(smp)
     bound = _loop.DIVERGENCE_FACTOR * max(1.0, float(smp["error_p"][0]))
+    ok = np.all(np.isfinite(smp["V"])) and np.all(np.isfinite(smp["error_p"]))
     if not ok or np.max(smp["error_p"]) > bound or np.max(np.abs(smp["alpha_p"])) > 1e6:
-        m["diverged"] = True
-        return m
-    t = np.ascontiguousarray(smp["t"])
-    for name, key in (("position", "error_p"), ("orientation", "error_w")):
-        ch = np.zeros(1, CHANNEL)
-        _cm.channel_of_samples(t, np.ascontiguousarray(smp[key]), _cm.SETTLING_FRACTION, ch[0])
-        m[name] = ch[0]
-    for a in ("alpha_p", "alpha_w"):
-        v = smp[a]
-        m[f"{a}_min"], m[f"{a}_max"], m[f"{a}_final"] = v.min(), v.max(), v[-1]
-    dv = np.diff(smp["V"])
-    m["V_max_increase"] = float(dv.max()) if dv.size else 0.0
-    m["V_initial"], m["V_final"] = smp["V"][0], smp["V"][-1]
-    m["steps"] = smp.size - 1
-    return m
+        met["diverged"] = True
+    return met
 
 
 def state_vector(pb: TaskSpaceProblem, p1: Any, q1: Any, p2: Any, q2: Any, z_p: float,
@@ -484,11 +467,7 @@ def simulate_adaptive(
     met = _metrics_from_samples(pb, smp)
     if met["diverged"]:
         raise _diverged("adaptive")
-    frames = pb.plant == "frames"
-    metrics = metrics_of_samples(smp["t"], smp["error_p"], smp["alpha_p"],
-                                 smp["error_w"] if frames else None,
-                                 smp["alpha_w"] if frames else None)
-    return _trajectory(pb, smp, metrics)
+    return _trajectory(pb, smp, metrics_dict(met, pb.plant == "frames"))
 
 
 def simulate(pb: TaskSpaceProblem, integrator: str = "rk4", **options: Any) -> Trajectory:
