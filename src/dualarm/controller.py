@@ -118,7 +118,15 @@ class Controller:
         """This controller as a :data:`dualarm.core.types.SCENARIO` record.
 
         A user callable relative task is stored as ``GIVEN`` (the caller supplies ``v_rd``).
+        The record is built once per plant kind and then reused (read-only: the controller is
+        frozen).
         """
+        cache: dict[bool, np.void] = self.__dict__.setdefault("_records", {})
+        if frames not in cache:
+            cache[frames] = self._build_record(frames)
+        return cache[frames]
+
+    def _build_record(self, frames: bool) -> np.void:
         n = self.dim
         if frames and n != 3:
             raise InvalidInputError(f"a frames plant needs a 3-D p_d, got {self.p_d!r}")
@@ -140,4 +148,5 @@ class Controller:
             rel.fill(r, frames, n)
         else:
             r["relative"] = GIVEN
+        r.setflags(write=False)  # shared by every caller: read-only
         return r[()]  # type: ignore[no-any-return,return-value]

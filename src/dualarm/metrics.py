@@ -75,7 +75,7 @@ def metrics_dict(met: Any, frames: bool) -> dict[str, Any]:
 
 
 def samples_metrics(samples: np.ndarray) -> np.void:
-    """A :data:`~dualarm.core.types.METRICS` record of recorded :data:`~dualarm.core.types.SAMPLE` records.
+    """A :data:`~dualarm.core.types.METRICS` record of recorded ``SAMPLE`` records.
 
     The same accumulators as the integrators, over the samples instead of every step.
     """

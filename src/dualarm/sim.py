@@ -159,14 +159,13 @@ def _given(pb: TaskSpaceProblem, t: float, x: Array) -> Array:
 
 
 def _trajectory(pb: TaskSpaceProblem, s: np.ndarray, metrics: dict[str, Any]) -> Trajectory:
+    """Field views of the recorded :data:`SAMPLE` records (no copies)."""
     n = pb.dim
-    t = s["t"].copy()
     if pb.plant == "points":
-        return Trajectory(t, s["p1"][:, :n].copy(), s["p2"][:, :n].copy(), s["alpha_p"].copy(),
-                          s["error_p"].copy(), s["V"].copy(), metrics=metrics)
-    return Trajectory(t, s["p1"].copy(), s["p2"].copy(), s["alpha_p"].copy(),
-                      s["error_p"].copy(), s["V"].copy(), s["q1"].copy(), s["q2"].copy(),
-                      s["alpha_w"].copy(), s["error_w"].copy(), s["angle"].copy(), metrics)
+        return Trajectory(s["t"], s["p1"][:, :n], s["p2"][:, :n], s["alpha_p"], s["error_p"],
+                          s["V"], metrics=metrics)
+    return Trajectory(s["t"], s["p1"], s["p2"], s["alpha_p"], s["error_p"], s["V"], s["q1"],
+                      s["q2"], s["alpha_w"], s["error_w"], s["angle"], metrics)
 
 
 def _diverged(integrator: str, index: int | None = None) -> DivergenceError:
@@ -308,19 +307,20 @@ def simulate_batch(
         if not pb.controller.compiled_relative:
             python.append(i)
     samples = int(nsteps.max()) // every + 1 if (trajectories and n) else 0
-    compiled = np.setdiff1d(np.arange(n), python)
-    mets = np.zeros(n, METRICS)
-    trajs = np.zeros((n, samples), SAMPLE)
-    if compiled.size:
-        m, tr = run_records(recs[compiled], x0[compiled], step, nsteps[compiled], method,
-                            every, samples, threads)
-        mets[compiled] = m
-        trajs[compiled] = tr
-    for i in python:
-        m1, tr1 = _run_python(problems[i], recs[i], x0[i], step, int(nsteps[i]), method,
-                              every, samples)
-        mets[i] = m1
-        trajs[i] = tr1
+    if not python:  # the usual case: one compiled call, its arrays used as they are
+        mets, trajs = run_records(recs, x0, step, nsteps, method, every, samples, threads)
+    else:
+        compiled = np.setdiff1d(np.arange(n), python)
+        mets = np.zeros(n, METRICS)
+        trajs = np.zeros((n, samples), SAMPLE)
+        if compiled.size:
+            m, tr = run_records(recs[compiled], x0[compiled], step, nsteps[compiled], method,
+                                every, samples, threads)
+            mets[compiled] = m
+            trajs[compiled] = tr
+        for i in python:
+            mets[i], trajs[i] = _run_python(problems[i], recs[i], x0[i], step,
+                                            int(nsteps[i]), method, every, samples)
     out = []
     for i, pb in enumerate(problems):
         met = mets[i]

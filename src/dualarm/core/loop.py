@@ -182,6 +182,32 @@ def _normalize_quats(x):  # type: ignore[no-untyped-def]
 
 
 @jit
+def _axpy(out, x, h, k, frames):  # type: ignore[no-untyped-def]
+    """``out = x + h k`` on the entries that move (points: positions and ``z_p`` only)."""
+    if frames:
+        for i in range(STATE_SIZE):
+            out[i] = x[i] + h * k[i]
+    else:
+        for i in range(3):
+            out[i] = x[i] + h * k[i]
+            out[7 + i] = x[7 + i] + h * k[7 + i]
+        out[14] = x[14] + h * k[14]
+
+
+@jit
+def _rk4_update(x, dt, k1, k2, k3, k4, frames):  # type: ignore[no-untyped-def]
+    """``x += dt/6 (k1 + 2 k2 + 2 k3 + k4)``, then unit quaternions again (frames)."""
+    c = dt / 6.0
+    if frames:
+        for i in range(STATE_SIZE):
+            x[i] += c * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+        _normalize_quats(x)
+    else:
+        for i in (0, 1, 2, 7, 8, 9, 14):
+            x[i] += c * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
+
+
+@jit
 def _store(sample, t, x, a_p, a_w, err_p, err_w, angle, v):  # type: ignore[no-untyped-def]
     sample.t = t
     for i in range(3):
@@ -210,7 +236,7 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
     1000 steps), so the stages need no trigonometry.
     """
     x = x0.copy()
-    xt = np.empty(STATE_SIZE)
+    xt = x0.copy()  # for points the quaternion entries stay the identity
     k1 = np.empty(STATE_SIZE)
     k2 = np.empty(STATE_SIZE)
     k3 = np.empty(STATE_SIZE)
@@ -273,24 +299,18 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
             # cos and sin at t + dt/2, then at t + dt
             cm = cs * ch - sn * sh
             sm = sn * ch + cs * sh
-            for i in range(STATE_SIZE):
-                xt[i] = x[i] + h * k1[i]
+            _axpy(xt, x, h, k1, frames)
             controls(sc, w * cm, xt, nothing, ctl)
             rates_from(sc, ctl, xt, k2)
-            for i in range(STATE_SIZE):
-                xt[i] = x[i] + h * k2[i]
+            _axpy(xt, x, h, k2, frames)
             controls(sc, w * cm, xt, nothing, ctl)
             rates_from(sc, ctl, xt, k3)
             cs = cm * ch - sm * sh
             sn = sm * ch + cm * sh
-            for i in range(STATE_SIZE):
-                xt[i] = x[i] + dt * k3[i]
+            _axpy(xt, x, dt, k3, frames)
             controls(sc, w * cs, xt, nothing, ctl)
             rates_from(sc, ctl, xt, k4)
-            for i in range(STATE_SIZE):
-                x[i] += dt / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
-            if frames:
-                _normalize_quats(x)
+            _rk4_update(x, dt, k1, k2, k3, k4, frames)
         else:
             zoh_step(sc, ctl, x, dt, xt)
             for i in range(STATE_SIZE):
