@@ -65,11 +65,20 @@ def damping(k, use_abs, c):  # type: ignore[no-untyped-def]
 
 
 @jit
-def z_rate(kind, gamma, k, use_abs, z, c):  # type: ignore[no-untyped-def]
-    """``z_dot`` (1/s): ``gamma (c - (alpha - 1/2) d)`` for adaptive kinds, else 0."""
+def z_rate_at(kind, gamma, k, use_abs, alpha, c):  # type: ignore[no-untyped-def]
+    """``z_dot`` (1/s) at the cooperation parameter ``alpha``: ``gamma (c - (alpha - 1/2) d)``.
+
+    (0 for fixed laws.) The integrators pass the ``alpha`` they already evaluated.
+    """
     if kind == FIXED:
         return 0.0
-    return gamma * (c - (alpha_of(kind, z) - 0.5) * damping(k, use_abs, c))
+    return gamma * (c - (alpha - 0.5) * damping(k, use_abs, c))
+
+
+@jit
+def z_rate(kind, gamma, k, use_abs, z, c):  # type: ignore[no-untyped-def]
+    """``z_dot`` (1/s) at the law state ``z``."""
+    return z_rate_at(kind, gamma, k, use_abs, alpha_of(kind, z), c)
 
 
 @jit

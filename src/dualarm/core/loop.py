@@ -126,14 +126,14 @@ def rates_from(sc, ctl, x, out):  # type: ignore[no-untyped-def]
         _quat_rate(ctl.v1, ctl.q1, out, 3)
         _quat_rate(ctl.v2, ctl.q2, out, 10)
         lw = sc.law_w
-        out[15] = L.z_rate(lw.kind, lw.gamma, lw.k, lw.use_abs, x[15], ctl.c_w)
+        out[15] = L.z_rate_at(lw.kind, lw.gamma, lw.k, lw.use_abs, ctl.alpha_w, ctl.c_w)
     else:
         for i in range(4):
             out[3 + i] = 0.0
             out[10 + i] = 0.0
         out[15] = 0.0
     lp = sc.law_p
-    out[14] = L.z_rate(lp.kind, lp.gamma, lp.k, lp.use_abs, x[14], ctl.c_p)
+    out[14] = L.z_rate_at(lp.kind, lp.gamma, lp.k, lp.use_abs, ctl.alpha_p, ctl.c_p)
 
 
 @jit
