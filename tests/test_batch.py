@@ -105,3 +105,40 @@ def test_records_api_metrics_only():
     assert mets.dtype == METRICS and trajs.shape == (2, 0)
     ref = simulate(pbs[0]).metrics
     assert float(mets[0]["position"]["iae"]) == ref["position"]["iae"]
+
+
+def test_records_api_rejects_bad_sizes_and_states():
+    pb = S.pose("barrier")
+    recs = np.array([pb.record()], dtype=SCENARIO)
+    x0 = pb.initial_vector()[None]
+    for kw, match in (({"dt": -1.0, "steps": 10}, "dt must"), ({"dt": 1e-3, "steps": -5},
+                      "steps must"), ({"dt": 1e-3, "steps": 10, "every": 0}, "every must"),
+                      ({"dt": 1e-3, "steps": 100, "samples": 3}, "samples = 3 is too small")):
+        with pytest.raises(DualArmError, match=match):
+            run_records(recs, x0, **kw)
+    bad = x0.copy()
+    bad[0, 3:7] = 0.0
+    with pytest.raises(DualArmError, match="unit quaternion q1"):
+        run_records(recs, bad, 1e-3, 10)
+
+
+def test_a_diverged_run_keeps_only_real_samples():
+    # kr dt = 10: RK4 is unstable on the relative feedback, the state grows ~10x a step
+    wild = TaskSpaceProblem("points", [0], [1], [3], law_p=L.constant(0.9),
+                            relative=RelativeFeedback(1e4), duration=1.0)
+    res = simulate_batch([wild], dt=1e-3, output_dt=1e-3, trajectories=True, errors="flag")[0]
+    tr = res.trajectory
+    assert res.diverged and 1 <= tr.t.size < 1001
+    assert np.all(np.diff(tr.t) > 0)  # no zeroed record appended after the last real one
+    assert np.all(np.isfinite(tr.V))
+
+
+def test_a_subclassed_task_with_its_own_call_runs_its_call():
+    class Slower(RelativeFeedback):
+        def __call__(self, t, state):
+            return 0.5 * super().__call__(t, state)
+
+    base = S.one_d("asymmetric")
+    a = simulate(base.replace(relative=Slower(1.0)), dt=1e-3)
+    b = simulate(base.replace(relative=RelativeFeedback(0.5)), dt=1e-3)
+    assert a.metrics["iae"] == pytest.approx(b.metrics["iae"], rel=1e-10)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, Phase, event, example, given, settings
+from hypothesis import HealthCheck, Phase, assume, event, example, given, settings
 from hypothesis import strategies as st
 
 from dualarm import laws as L
@@ -410,8 +410,7 @@ def test_integrators_agree_with_the_oracle(spec: Spec) -> None:
     ref_tr = O.simulate(spec.oracle(), dt=2.5e-4)
     # the strategy keeps runs away from shortest-path boundaries; if one still gets within
     # 1e-3 of one, its vector field jumps there and fixed-step paths differ by O(dt)
-    if float(ref_tr.flip_margin.min()) < 1e-3:
-        return
+    assume(float(ref_tr.flip_margin.min()) >= 1e-3)  # counted by hypothesis as a discard
     ref = _on_ms_grid(ref_tr, 4)
     # rk4 as a member of a threaded batch with other problems (metrics at every step),
     # which is bit-identical to the single run

@@ -112,7 +112,7 @@ class Controller:
     @property
     def compiled_relative(self) -> bool:
         """Whether the relative task runs inside the compiled kernels (a shipped task)."""
-        return isinstance(self.relative, (RelativeFeedback, PeriodicRelative))
+        return type(self.relative) in (RelativeFeedback, PeriodicRelative)
 
     def record(self, frames: bool = True) -> np.void:
         """This controller as a :data:`dualarm.core.types.SCENARIO` record.
@@ -144,8 +144,8 @@ class Controller:
         r["kr"] = 1.0
         r["q_rd"] = (1.0, 0.0, 0.0, 0.0)
         rel = self.relative
-        if isinstance(rel, (RelativeFeedback, PeriodicRelative)):
-            rel.fill(r, frames, n)
+        if type(rel) in (RelativeFeedback, PeriodicRelative):  # a subclass may override __call__
+            rel.fill(r, frames, n)  # type: ignore[attr-defined]
         else:
             r["relative"] = GIVEN
         r.setflags(write=False)  # shared by every caller: read-only

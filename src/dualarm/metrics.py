@@ -91,6 +91,7 @@ def samples_metrics(samples: np.ndarray) -> np.void:
     m["V_initial"], m["V_final"] = v[0], v[-1]
     m["V_max_increase"] = float(np.diff(v).max()) if v.size > 1 else 0.0
     m["steps"] = v.size - 1
+    m["samples"] = v.size
     return m
 
 

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from dualarm.core import loop as _loop
-from dualarm.core.types import CONTROL, METRICS, RK4, SAMPLE, SCENARIO, STATE_SIZE, ZOH
+from dualarm.core.types import CONTROL, FRAMES, METRICS, RK4, SAMPLE, SCENARIO, STATE_SIZE, ZOH
 from dualarm.errors import DivergenceError, InvalidInputError
 from dualarm.metrics import metrics_dict, samples_metrics
 from dualarm.problem import TaskSpaceProblem
@@ -218,11 +218,34 @@ def run_records(
     x0 = np.ascontiguousarray(x0, dtype=np.float64)
     if x0.shape != (n, STATE_SIZE):
         raise InvalidInputError(f"x0 must have shape ({n}, {STATE_SIZE}), got {x0.shape}")
-    dts = np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,)).copy()
-    nst = np.broadcast_to(np.asarray(steps, dtype=np.int64), (n,)).copy()
-    ev = np.broadcast_to(np.asarray(every, dtype=np.int64), (n,)).copy()
+    try:
+        dts = np.broadcast_to(np.asarray(dt, dtype=np.float64), (n,)).copy()
+        nst = np.broadcast_to(np.asarray(steps, dtype=np.int64), (n,)).copy()
+        ev = np.broadcast_to(np.asarray(every, dtype=np.int64), (n,)).copy()
+    except (TypeError, ValueError):
+        raise InvalidInputError(f"dt, steps and every must be scalars or {n} numbers, got "
+                                f"{dt!r}, {steps!r}, {every!r}") from None
+    if not (np.all(np.isfinite(dts)) and np.all(dts > 0)):
+        raise InvalidInputError(f"dt must be finite and > 0 s, got {dt!r}")
+    if np.any(nst < 0) or np.any(nst > MAX_STEPS):
+        raise InvalidInputError(f"steps must be in [0, {MAX_STEPS:.0e}], got {steps!r}")
+    if np.any(ev < 1):
+        raise InvalidInputError(f"every must be a whole number >= 1, got {every!r}")
+    frames = scenarios["plant"] == FRAMES
+    for name, sl in (("q1", slice(3, 7)), ("q2", slice(10, 14))):
+        nq = np.linalg.norm(x0[:, sl], axis=1)
+        bad = frames & ~(np.isfinite(nq) & (np.abs(nq - 1.0) < 1e-6))
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            raise InvalidInputError(f"x0[{i}] must hold a unit quaternion {name} (w, x, y, z), "
+                                    f"got {x0[i, sl].tolist()}")
+    if not np.all(np.isfinite(x0)):
+        raise InvalidInputError("x0 must be finite")
     if method not in (RK4, ZOH):
         raise InvalidInputError(f"method must be RK4 ({RK4}) or ZOH ({ZOH}), got {method!r}")
+    if samples and int(samples) < int(np.max(nst // ev)) + 1:
+        raise InvalidInputError(f"samples = {samples} is too small for steps // every + 1 = "
+                                f"{int(np.max(nst // ev)) + 1} (or 0 for metrics only)")
     mets = np.zeros(n, METRICS)
     trajs = np.zeros((n, max(0, int(samples))), SAMPLE)
     nt = _check_threads(threads)
@@ -280,8 +303,18 @@ def simulate_batch(
         if not isinstance(pb, TaskSpaceProblem):
             raise InvalidInputError(f"problems[{i}] must be a TaskSpaceProblem, got {pb!r}")
     if integrator == "adaptive":
-        return [RunResult(tr.metrics, tr if trajectories else None)
-                for tr in (simulate_adaptive(pb, output_dt=output_dt) for pb in problems)]
+        res = []
+        for i, pb in enumerate(problems):
+            try:
+                tr = simulate_adaptive(pb, output_dt=output_dt)
+            except DivergenceError:
+                if errors == "raise":
+                    raise _diverged(integrator, i if len(problems) > 1 else None) from None
+                res.append(RunResult({}, None, math.inf, True))
+                continue
+            dv = float(np.max(np.diff(tr.V))) if tr.V.size > 1 else 0.0
+            res.append(RunResult(tr.metrics, tr if trajectories else None, dv, False))
+        return res
     if integrator == "rk4":
         step = 5e-4 if dt is None else float(dt)
         method = RK4
@@ -314,10 +347,10 @@ def simulate_batch(
         mets = np.zeros(n, METRICS)
         trajs = np.zeros((n, samples), SAMPLE)
         if compiled.size:
-            m, tr = run_records(recs[compiled], x0[compiled], step, nsteps[compiled], method,
-                                every, samples, threads)
+            m, recorded = run_records(recs[compiled], x0[compiled], step, nsteps[compiled],
+                                      method, every, samples, threads)
             mets[compiled] = m
-            trajs[compiled] = tr
+            trajs[compiled] = recorded
         for i in python:
             mets[i], trajs[i] = _run_python(problems[i], recs[i], x0[i], step,
                                             int(nsteps[i]), method, every, samples)
@@ -329,9 +362,7 @@ def simulate_batch(
         metrics = metrics_dict(met, pb.plant == "frames")
         run: Trajectory | None = None
         if trajectories:
-            k = int(nsteps[i]) // every + 1 if not met["diverged"] else \
-                int(met["steps"]) // every + 1
-            run = _trajectory(pb, trajs[i, :k], metrics)
+            run = _trajectory(pb, trajs[i, :int(met["samples"])], metrics)
         out.append(RunResult(metrics, run, float(met["V_max_increase"]), bool(met["diverged"])))
     return out
 
@@ -363,6 +394,10 @@ def _run_python(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float, steps:
                 x[3:7] /= np.linalg.norm(x[3:7])
                 x[10:14] /= np.linalg.norm(x[10:14])
         xs[s + 1] = x
+        if not (np.all(np.isfinite(x)) and abs(x[14]) <= 1e6 and abs(x[15]) <= 1e6):
+            steps = s + 1  # diverged: stop here, as the compiled loop does
+            xs = xs[:steps + 1]
+            break
     ts = np.arange(steps + 1) * dt
     smp = np.zeros(steps + 1, SAMPLE)
     _loop.evaluate_samples(rec, ts, xs, smp)
@@ -371,6 +406,7 @@ def _run_python(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float, steps:
     if samples:
         sel = smp[::every]
         tr[:sel.size] = sel
+        met["samples"] = sel.size
     return met, tr
 
 
@@ -379,7 +415,8 @@ def _metrics_from_samples(pb: TaskSpaceProblem, smp: np.ndarray) -> np.void:
     met = samples_metrics(smp)
     bound = _loop.DIVERGENCE_FACTOR * max(1.0, float(smp["error_p"][0]))
     ok = np.all(np.isfinite(smp["V"])) and np.all(np.isfinite(smp["error_p"]))
-    if not ok or np.max(smp["error_p"]) > bound or np.max(np.abs(smp["alpha_p"])) > 1e6:
+    big = max(float(np.max(np.abs(smp["alpha_p"]))), float(np.max(np.abs(smp["alpha_w"]))))
+    if not ok or np.max(smp["error_p"]) > bound or big > 1e6:
         met["diverged"] = True
     return met
 

@@ -287,7 +287,7 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
         if not (math.isfinite(v) and err_p <= bound and abs(a_p) <= 1e6 and abs(a_w) <= 1e6):
             met.diverged = True
             break
-        if record and s % every == 0:
+        if record and s % every == 0 and j < traj.shape[0]:
             _store(traj[j], t, x, a_p, a_w, err_p, err_w,
                    2.0 * math.atan2(err_w, abs(q_e[0])), v)
             j += 1
@@ -320,6 +320,7 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
             sn = sn * (ch * ch - sh * sh) + c0 * (2.0 * sh * ch)
     if not frames:
         met.orientation.iae = 0.0
+    met.samples = j
     return j
 
 

@@ -82,6 +82,7 @@ METRICS = np.dtype(
         ("V_initial", np.float64), ("V_final", np.float64),
         ("V_max_increase", np.float64),  # max over steps of V(k+1) - V(k)
         ("steps", np.int64),             # steps taken (fewer than asked if diverged)
+        ("samples", np.int64),           # samples stored in the trajectory buffer
         ("diverged", np.bool_),
     ],
     align=True,
