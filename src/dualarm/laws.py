@@ -66,6 +66,11 @@ def _zrate_u(kind, gamma, k, use_abs, z, c):  # type: ignore[no-untyped-def]
 
 
 @lazy_ufunc(["f8(i8, f8, f8, b1, f8, f8)"])
+def _zrate_at_u(kind, gamma, k, use_abs, alpha, c):  # type: ignore[no-untyped-def]
+    return _core.z_rate_at(kind, gamma, k, use_abs, alpha, c)
+
+
+@lazy_ufunc(["f8(i8, f8, f8, b1, f8, f8)"])
 def _alpha_rate_u(kind, gamma, k, use_abs, z, c):  # type: ignore[no-untyped-def]
     return _core.alpha_rate(kind, gamma, k, use_abs, z, c)
 
@@ -83,6 +88,11 @@ def _vdot_u(kind, k, use_abs, z, c):  # type: ignore[no-untyped-def]
 @lazy_ufunc(["f8(i8, f8, f8, b1, f8, f8, f8)"])
 def _step_u(kind, gamma, k, use_abs, z, c, dt):  # type: ignore[no-untyped-def]
     return _core.step(kind, gamma, k, use_abs, z, c, dt)
+
+
+@lazy_ufunc(["f8(f8, b1, f8)"])
+def _damping_u(k, use_abs, c):  # type: ignore[no-untyped-def]
+    return _core.damping(k, use_abs, c)
 
 
 @lazy_ufunc(["f8(f8)"])
@@ -168,12 +178,13 @@ class CooperationLaw:
 
     def damping(self, c: ArrayLike) -> Array:
         """``d = k + |c|`` (translation laws) or ``d = k`` (rotation laws)."""
-        c = np.asarray(c, dtype=np.float64)
-        return self.k + np.abs(c) if self.use_abs else np.full_like(c, self.k)
+        return np.asarray(_damping_u(self.k, self.use_abs, np.asarray(c, dtype=np.float64)))
 
     def drive(self, alpha: ArrayLike, c: ArrayLike) -> Array:
         """``s(alpha, c) = c - (alpha - 1/2) d``, the common factor of laws 1-4."""
-        return np.asarray(c) - (np.asarray(alpha) - 0.5) * self.damping(c)
+        return np.asarray(_zrate_at_u(self.code if self.adaptive else _core.ASYMMETRIC, 1.0,
+                                      self.k, self.use_abs, np.asarray(alpha, dtype=np.float64),
+                                      np.asarray(c, dtype=np.float64)))
 
     # -- continuous time --------------------------------------------------------------
     def z_rate(self, z: ArrayLike, c: ArrayLike) -> Array:
