@@ -195,19 +195,29 @@ class TaskSpaceProblem:
         """The :data:`dualarm.core.types.SCENARIO` record of this problem."""
         return self.controller.record(self.plant == "frames")
 
-    def initial_vector(self) -> np.ndarray:
-        """The state ``[p1, q1, p2, q2, z_p, z_w]`` (16) at ``t = 0``."""
+    def state_vector(self, p1: Any, q1: Any, p2: Any, q2: Any, z_p: float,
+                     z_w: float = 0.5) -> np.ndarray:
+        """The closed-loop state ``[p1, q1, p2, q2, z_p, z_w]`` (16) of this plant.
+
+        Points use the first ``n`` position entries and keep identity quaternions.
+        """
         x = np.zeros(STATE_SIZE)
         n = self.dim
-        x[0:n] = self.initial.p1
-        x[7:7 + n] = self.initial.p2
+        x[0:n] = np.asarray(p1, dtype=np.float64)
+        x[7:7 + n] = np.asarray(p2, dtype=np.float64)
         x[3] = x[10] = 1.0
-        if self.initial.q1 is not None and self.initial.q2 is not None:
-            x[3:7] = self.initial.q1
-            x[10:14] = self.initial.q2
-        x[14] = self.controller.law_p.initial_state()
-        x[15] = self.controller.law_w.initial_state()
+        if self.plant == "frames":
+            x[3:7] = np.asarray(q1, dtype=np.float64)
+            x[10:14] = np.asarray(q2, dtype=np.float64)
+        x[14] = z_p
+        x[15] = z_w
         return x
+
+    def initial_vector(self) -> np.ndarray:
+        """The state ``[p1, q1, p2, q2, z_p, z_w]`` (16) at ``t = 0``."""
+        i = self.initial
+        return self.state_vector(i.p1, i.q1, i.p2, i.q2, self.controller.law_p.initial_state(),
+                                 self.controller.law_w.initial_state())
 
     def pair_state(self, x: np.ndarray) -> PairState:
         """The :class:`PairState` of a state vector (what a relative task receives)."""

@@ -394,7 +394,8 @@ def _run_python(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float, steps:
                 x[3:7] /= np.linalg.norm(x[3:7])
                 x[10:14] /= np.linalg.norm(x[10:14])
         xs[s + 1] = x
-        if not (np.all(np.isfinite(x)) and abs(x[14]) <= 1e6 and abs(x[15]) <= 1e6):
+        if not (np.all(np.isfinite(x)) and abs(x[14]) <= _loop.ALPHA_BOUND
+                and abs(x[15]) <= _loop.ALPHA_BOUND):
             steps = s + 1  # diverged: stop here, as the compiled loop does
             xs = xs[:steps + 1]
             break
@@ -416,7 +417,7 @@ def _metrics_from_samples(pb: TaskSpaceProblem, smp: np.ndarray) -> np.void:
     bound = _loop.DIVERGENCE_FACTOR * max(1.0, float(smp["error_p"][0]))
     ok = np.all(np.isfinite(smp["V"])) and np.all(np.isfinite(smp["error_p"]))
     big = max(float(np.max(np.abs(smp["alpha_p"]))), float(np.max(np.abs(smp["alpha_w"]))))
-    if not ok or np.max(smp["error_p"]) > bound or big > 1e6:
+    if not ok or np.max(smp["error_p"]) > bound or big > _loop.ALPHA_BOUND:
         met["diverged"] = True
     return met
 
@@ -424,17 +425,7 @@ def _metrics_from_samples(pb: TaskSpaceProblem, smp: np.ndarray) -> np.void:
 def state_vector(pb: TaskSpaceProblem, p1: Any, q1: Any, p2: Any, q2: Any, z_p: float,
                  z_w: float = 0.5) -> Array:
     """The closed-loop state ``[p1, q1, p2, q2, z_p, z_w]`` (16) of ``pb``'s plant."""
-    x = np.zeros(STATE_SIZE)
-    n = pb.dim
-    x[0:n] = np.asarray(p1, dtype=np.float64)
-    x[7:7 + n] = np.asarray(p2, dtype=np.float64)
-    x[3] = x[10] = 1.0
-    if pb.plant == "frames":
-        x[3:7] = np.asarray(q1, dtype=np.float64)
-        x[10:14] = np.asarray(q2, dtype=np.float64)
-    x[14] = z_p
-    x[15] = z_w
-    return x
+    return pb.state_vector(p1, q1, p2, q2, z_p, z_w)
 
 
 def commands(pb: TaskSpaceProblem, t: float, x: Array) -> np.void:

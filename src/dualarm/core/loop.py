@@ -40,7 +40,8 @@ from dualarm.core.quat import qexp, qmul, qnormalize
 from dualarm.core.relative import desired_twist, periodic_factor
 from dualarm.core.types import CONTROL, FRAMES, PERIODIC, RK4, STATE_SIZE
 
-DIVERGENCE_FACTOR = 1e6  # |e_p| beyond this many times max(1, |e_p(0)|), or |alpha| > 1e6
+DIVERGENCE_FACTOR = 1e6  # |e_p| beyond this many times max(1, |e_p(0)|) means diverged
+ALPHA_BOUND = 1e6  # and so does |alpha| (or |z|) beyond this
 
 
 @jit
@@ -230,8 +231,9 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
 
     Metrics go into the :data:`METRICS` record ``met``; if ``traj`` (a :data:`SAMPLE` array)
     is not empty, every ``every``-th state is stored in it. A non-finite state, ``|e_p|``
-    beyond :data:`DIVERGENCE_FACTOR` times ``max(1, |e_p(0)|)`` or ``|alpha| > 1e6`` stops the
-    run with ``met.diverged`` set. The periodic task's ``cos(w t + phase)`` is advanced by
+    beyond :data:`DIVERGENCE_FACTOR` times ``max(1, |e_p(0)|)`` or ``|alpha|`` beyond
+    :data:`ALPHA_BOUND` stops the run with ``met.diverged`` set. The periodic task's
+    ``cos(w t + phase)`` is advanced by
     exact rotations of ``(cos, sin)`` by ``w dt / 2`` (re-seeded from ``math.cos`` every
     1000 steps), so the stages need no trigonometry.
     """
@@ -284,7 +286,8 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
         v_prev = v
         met.V_final = v
         met.steps = s
-        if not (math.isfinite(v) and err_p <= bound and abs(a_p) <= 1e6 and abs(a_w) <= 1e6):
+        if not (math.isfinite(v) and err_p <= bound and abs(a_p) <= ALPHA_BOUND
+                and abs(a_w) <= ALPHA_BOUND):
             met.diverged = True
             break
         if record and s % every == 0 and j < traj.shape[0]:
