@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +14,7 @@ import pytest
 from dualarm.cli import main
 from dualarm.errors import DualArmError, ScenarioError
 from dualarm.experiments import robot as rx
+from dualarm.experiments.robot import runs as rx_runs
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 VARIANT_KEYS = {"position", "orientation", "relative", "alpha", "lyapunov", "limits",
@@ -235,5 +238,29 @@ def test_config_hash_follows_the_model_content(monkeypatch) -> None:
     cfg = rx.builtin_experiment()
     h = rx.config_hash(cfg, "symmetric")
     assert rx.model_digest(cfg.model) is not None  # the shipped file is hashed
-    monkeypatch.setattr(rx, "model_digest", lambda spec: "edited model file")
+    monkeypatch.setattr(rx_runs, "model_digest", lambda spec: "edited model file")
     assert rx.config_hash(cfg, "symmetric") != h
+
+
+def test_reading_a_robot_toml_does_not_load_the_integrators() -> None:
+    code = (
+        "import sys\n"
+        "from dualarm.experiments import robot as rx\n"
+        f"rx.load_experiment({str(EXAMPLES / 'robot_mating.toml')!r})\n"
+        "heavy = ['dualarm.sim', 'dualarm.problem', 'dualarm.core.loop', 'dualarm.robot.loop',\n"
+        "         'dualarm.config']\n"
+        "print(' '.join(m for m in heavy if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == ""
+
+
+def test_package_reexports_every_public_name() -> None:
+    import importlib
+
+    for name in rx.__all__:
+        assert getattr(rx, name) is not None
+    for module in ("schema", "setup", "runs", "metrics", "figure", "video"):
+        mod = importlib.import_module(f"dualarm.experiments.robot.{module}")
+        assert set(mod.__all__) <= set(rx.__all__), module

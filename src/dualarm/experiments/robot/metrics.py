@@ -1,0 +1,158 @@
+"""Metrics of the robot experiment's runs and the comparison table.
+
+:func:`variant_metrics` summarises one run (errors, IAE, settling, relative errors, alpha,
+Lyapunov function, joint-limit activity, QP fallbacks); :func:`comparison` sets each variant
+against ``symmetric``; :func:`table_rows` formats ``metrics.json`` for
+:data:`TABLE_HEADER`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from dualarm.metrics import alpha_metrics, channel_metrics, format_value, iae
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dualarm.robot.loop import Record
+    from dualarm.robot.model import DualArmModel
+
+
+def limit_activity(dm: DualArmModel, rec: Record, limit_gain: float) -> dict[str, Any]:
+    """Joint-limit activity of a run.
+
+    A joint is *at a position bound* in a tick when its commanded velocity equals the
+    position-limit bound of the QP box, ``g (q_max - q) / dt`` or ``g (q_min - q) / dt``
+    (within 1e-9 rad/s), and that bound is tighter than ``v_max``; *at a velocity bound*
+    when ``|qdot| = v_max``.
+
+    Returns:
+        ``active_fraction`` (ticks with any active QP bound), ``max_joints_at_bound``,
+        ``position_bound_fraction``, ``velocity_bound_fraction``, ``closest_rad`` (smallest
+        distance to a position limit over the run), ``closest_joint``,
+        ``max_violation_rad`` (largest excursion past a limit, 0 if none).
+
+    """
+    q = np.vstack([rec.q, rec.q_final[None, :]])
+    qd = rec.qdot
+    lo, hi, vmax = dm.q_min, dm.q_max, dm.v_max
+    dt = 1.0 / rec.rate_hz
+    qk = rec.q
+    up_pos = limit_gain * (hi - qk) / dt
+    lo_pos = limit_gain * (lo - qk) / dt
+    tol = 1e-9
+    at_pos = ((up_pos < vmax) & (np.abs(qd - up_pos) <= tol * (1 + np.abs(up_pos)))) | (
+        (lo_pos > -vmax) & (np.abs(qd - lo_pos) <= tol * (1 + np.abs(lo_pos))))
+    at_vel = np.abs(np.abs(qd) - vmax) <= tol * vmax
+    margin = np.minimum(q - lo, hi - q)
+    j = int(np.argmin(margin.min(axis=0)))
+    names = [n for arm in dm.joint_names for n in arm]
+    nb = rec.n_at_bound
+    return {
+        "active_fraction": float(np.mean(nb > 0)),
+        "max_joints_at_bound": int(nb.max(initial=0)),
+        "position_bound_fraction": float(np.mean(at_pos.any(axis=1))),
+        "velocity_bound_fraction": float(np.mean(at_vel.any(axis=1))),
+        "closest_rad": float(margin.min()),
+        "closest_joint": names[j],
+        "max_violation_rad": float(max(0.0, -float(margin.min()))),
+    }
+
+
+def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95) -> dict[str, Any]:
+    """Metrics of one run (errors in m and rad, IAE in m s and rad s, times in s).
+
+    Keys: ``position`` and ``orientation`` (``settling_time`` at 2 % of the initial error or
+    ``None``, ``iae``, ``final_error``, ``initial_error``; the record holds the pre-step
+    values of each tick, so the IAE covers ``[0, T - 1/rate]`` and ``final_error`` is the
+    error at the last tick, ``T - 1/rate``; orientation is the error angle
+    ``2 atan2(|eps_e|, eta_e)``), ``relative`` (``position_final``, ``position_iae``,
+    ``rotation_final``, ``rotation_iae``, ``position_initial``, ``rotation_initial``),
+    ``alpha`` (min/max/final of ``alpha_p`` and ``alpha_w``), ``lyapunov`` (``V0``,
+    ``V_final``, ``max_increase`` over one tick, ``monotone``), ``limits``
+    (:func:`limit_activity`), ``fallbacks`` (failed QPs), ``coupling0`` (``c_p``, ``c_w`` at
+    ``t = 0``).
+    """
+    t = rec.t
+    pos = channel_metrics(t, rec.error_p)
+    ori = channel_metrics(t, rec.angle)
+    pos["initial_error"] = float(rec.error_p[0])
+    ori["initial_error"] = float(rec.angle[0])
+    dv = np.diff(rec.V)
+    max_inc = float(dv.max()) if dv.size else 0.0
+    return {
+        "position": pos,
+        "orientation": ori,
+        "relative": {
+            "position_initial": float(rec.rel_pos[0]),
+            "position_final": float(rec.rel_pos[-1]),
+            "position_iae": iae(t, rec.rel_pos),
+            "rotation_initial": float(rec.rel_rot[0]),
+            "rotation_final": float(rec.rel_rot[-1]),
+            "rotation_iae": iae(t, rec.rel_rot),
+        },
+        "alpha": {**alpha_metrics(rec.alpha_p, "alpha_p"),
+                  **alpha_metrics(rec.alpha_w, "alpha_w")},
+        "lyapunov": {"V0": float(rec.V[0]), "V_final": float(rec.V[-1]),
+                     "max_increase": max_inc, "monotone": bool(max_inc <= 1e-12)},
+        "limits": limit_activity(dm, rec, limit_gain),
+        "fallbacks": int(rec.fallbacks),
+        "coupling0": {"c_p": float(rec.c_p[0]), "c_w": float(rec.c_w[0])},
+    }
+
+
+def comparison(variants: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """IAE change of each variant against symmetric: ``iae / iae_sym - 1`` (< 0 is better)."""
+    if "symmetric" not in variants:
+        return {}
+    ref = variants["symmetric"]
+    out: dict[str, Any] = {}
+    for ch in ("position", "orientation"):
+        r = ref[ch]["iae"]
+        out[f"{ch}_iae_change"] = {
+            v: (m[ch]["iae"] / r - 1.0 if r > 0 else 0.0) for v, m in variants.items()}
+    return out
+
+
+TABLE_HEADER = [
+    "law", "IAE p", "ts p", "IAE θ", "ts θ", "rel p", "rel θ", "α_p ext", "α_w ext", "bound",
+    "margin", "V↓", "fb",
+]
+#: Units of :data:`TABLE_HEADER` (for a caption).
+TABLE_UNITS = (
+    "IAE p in m s, IAE θ in rad s, settling ts in s (2 %), final relative errors rel p in m "
+    "and rel θ in rad, α ext: the alpha farthest from 1/2, bound: ticks with an active QP "
+    "bound, margin: closest approach to a joint limit (rad), V↓: V non-increasing, "
+    "fb: QP fallbacks"
+)
+
+
+def _extreme(a: Mapping[str, float], name: str) -> float:
+    lo, hi = a[f"{name}_min"], a[f"{name}_max"]
+    return lo if abs(lo - 0.5) > abs(hi - 0.5) else hi
+
+
+def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
+    """Rows for :data:`TABLE_HEADER`, one per variant."""
+    rows = []
+    for v, m in metrics["variants"].items():
+        a = m["alpha"]
+        lim = m["limits"]
+        rows.append([
+            v, format_value(m["position"]["iae"]), format_value(m["position"]["settling_time"]),
+            format_value(m["orientation"]["iae"]), format_value(m["orientation"]["settling_time"]),
+            f"{m['relative']['position_final']:.0e}", f"{m['relative']['rotation_final']:.0e}",
+            f"{_extreme(a, 'alpha_p'):.2f}", f"{_extreme(a, 'alpha_w'):.2f}",
+            f"{100 * lim['active_fraction']:.0f}%", format_value(lim["closest_rad"], 2),
+            "yes" if m["lyapunov"]["monotone"] else f"+{m['lyapunov']['max_increase']:.0e}",
+            str(m["fallbacks"]),
+        ])
+    return rows
+
+
+__all__ = [
+    "TABLE_HEADER", "TABLE_UNITS", "comparison", "limit_activity", "table_rows",
+    "variant_metrics",
+]

@@ -1,0 +1,245 @@
+"""The robot experiment's configuration: pydantic models of a TOML file, and the built-ins.
+
+A :class:`RobotExperiment` names the two-arm model, the duration and control rate, the
+mode (kinematic or MuJoCo dynamics), the variants to run (:data:`VARIANTS`), the start
+configuration, the absolute goal, the mating (relative) task, the absolute gains, the
+parameters of the adaptive laws and the weights of the joint-velocity QP
+(``examples/robot_mating.toml``). Unknown keys and invalid values are a
+:class:`~dualarm.errors.ScenarioError` naming the field.
+
+Reading and validating a file imports neither the task-space integrators nor the robot
+control loop; checking a registry model name imports :mod:`dualarm.robot.model` (MuJoCo).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from dualarm.errors import ScenarioError
+from dualarm.validation import check_quaternion, read_toml, validate
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dualarm.robot.ik import IKConfig
+
+VariantName = Literal["symmetric", "constant", "asymmetric", "barrier"]
+#: The four cooperation variants, in display order.
+VARIANTS: tuple[VariantName, ...] = ("symmetric", "constant", "asymmetric", "barrier")
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+Vector = list[float]
+
+
+def _available_models() -> tuple[str, ...]:
+    """The model registry's names (imports :mod:`dualarm.robot.model`, hence MuJoCo)."""
+    from dualarm.robot.model import available_models
+
+    return available_models()
+
+
+class ModelSpec(BaseModel):
+    """Which two-arm model: a registry name, or an MJCF/URDF path with site and joint names."""
+
+    model_config = _STRICT
+    name: str = Field("default", description="registry name (default, panda_pair, yumi)")
+    path: str | None = Field(None, description="MJCF/URDF file; overrides name")
+    sites: list[str] | None = Field(None, description="tool sites of arm 1 and arm 2")
+    joints: list[list[str]] | None = Field(None, description="joint names of arm 1, arm 2")
+
+    @model_validator(mode="after")
+    def _check(self) -> ModelSpec:
+        if self.path is None:
+            if self.name not in _available_models():
+                raise ValueError(f"unknown model {self.name!r}; valid names: "
+                                 f"{', '.join(_available_models())} (or give 'path')")
+            if self.sites is not None or self.joints is not None:
+                raise ValueError("'sites' and 'joints' apply to a model given by 'path' only")
+        else:
+            if self.sites is None or len(self.sites) != 2:
+                raise ValueError("a model file needs 'sites' = [tool site of arm 1, of arm 2]")
+            if self.joints is None or len(self.joints) != 2 or not all(self.joints):
+                raise ValueError("a model file needs 'joints' = [[arm 1 joints], [arm 2 joints]]")
+        return self
+
+
+class StartSpec(BaseModel):
+    """Start configuration: home + ``offset`` + wrist twist, or explicit ``q0`` (rad)."""
+
+    model_config = _STRICT
+    q0: Vector | None = Field(None, description="explicit start joints (rad); overrides the rest")
+    offset: Vector | None = Field(None, description="added to the home configuration (rad)")
+    wrist_twist: float = Field(0.3, description="+w on arm 1's last joint, -w on arm 2's (rad)")
+
+
+class GoalSpec(BaseModel):
+    """Absolute goal: offset of the start's CTS absolute pose, or absolute values."""
+
+    model_config = _STRICT
+    kind: Literal["offset", "absolute"] = "offset"
+    position: Vector = Field(default_factory=lambda: [0.0, -0.15, 0.0],
+                             description="dp (offset) or p_d (absolute), m, world frame")
+    rotation: Vector = Field(default_factory=lambda: [0.0, 0.0, 0.3],
+                             description="rotation vector (rad, world frame): dr or Q_d")
+    quaternion: Vector | None = Field(None, description="Q_d (w, x, y, z) for kind 'absolute'")
+
+    @model_validator(mode="after")
+    def _check(self) -> GoalSpec:
+        if len(self.position) != 3 or len(self.rotation) != 3:
+            raise ValueError("position and rotation must have 3 components each")
+        if self.quaternion is not None:
+            if self.kind != "absolute":
+                raise ValueError("'quaternion' applies to kind = 'absolute' only")
+            check_quaternion("quaternion", self.quaternion)
+        return self
+
+
+class MatingSpec(BaseModel):
+    """Relative (mating) task: target relative pose and feedback gain."""
+
+    model_config = _STRICT
+    kr: float = Field(3.0, gt=0, description="relative feedback gain Kr (1/s), > 0")
+    gap: float = Field(0.06, ge=0, description="final hand distance along the home line (m)")
+    offset: Vector | None = Field(None, description="desired p2 - p1 in frame 1 (m); "
+                                                     "overrides gap")
+    q_rd: Vector | None = Field(None, description="desired Q1^-1 Q2 (w, x, y, z); "
+                                                   "default: the home relative orientation")
+
+    @model_validator(mode="after")
+    def _check(self) -> MatingSpec:
+        if self.offset is not None and len(self.offset) != 3:
+            raise ValueError("offset must have 3 components")
+        check_quaternion("q_rd", self.q_rd)
+        return self
+
+
+class GainsSpec(BaseModel):
+    """Absolute feedback gains ``Kp`` (1/s) and ``Kw`` (1/s)."""
+
+    model_config = _STRICT
+    kp: float = Field(1.0, gt=0, description="absolute position gain (1/s), > 0")
+    kw: float = Field(2.0, gt=0, description="absolute orientation gain (1/s), > 0")
+
+
+class LawSpec(BaseModel):
+    """Parameters of the adaptive laws (laws 1-4).
+
+    ``k_p`` has the units of ``c_p = e_p . p_rd`` (m^2/s); the paper's 0.25 is for a 1 m
+    task, the default 0.1 suits errors of ~0.15 m. ``k_w`` (1/s) as in the paper.
+    """
+
+    model_config = _STRICT
+    gamma: float = Field(100.0, gt=0, description="adaptation gain (1/s), > 0")
+    k_p: float = Field(0.1, ge=0, description="translation damping, >= 0")
+    k_w: float = Field(0.25, ge=0, description="rotation damping, >= 0")
+
+
+class IKSpec(BaseModel):
+    """Weights of the joint-velocity QP (:class:`dualarm.robot.ik.IKConfig`)."""
+
+    model_config = _STRICT
+    relative_weight: float = Field(1e3, ge=0)
+    absolute_weight: float = Field(1.0, ge=0)
+    damping: float = Field(1e-6, ge=0)
+    posture_weight: float = Field(0.0, ge=0)
+    posture_gain: float = Field(1.0, ge=0)
+    limit_gain: float = Field(0.95, gt=0, le=1)
+    hard_relative: bool = False
+
+    def build(self) -> IKConfig:
+        """The :class:`IKConfig`."""
+        from dualarm.robot.ik import IKConfig
+
+        return IKConfig(**self.model_dump())
+
+
+class RobotExperiment(BaseModel):
+    """A complete robot experiment (see :mod:`dualarm.experiments.robot`)."""
+
+    model_config = _STRICT
+    name: str = "mating"
+    model: ModelSpec = Field(default_factory=ModelSpec)  # validated (MuJoCo) on use only
+    duration: float = Field(6.0, gt=0, le=600, description="simulated time (s)")
+    rate_hz: float = Field(500.0, ge=10, le=10000, description="control rate (Hz)")
+    mode: Literal["kinematic", "dynamic"] = "kinematic"
+    physics_dt: float = Field(1e-3, gt=0, description="MuJoCo step in dynamic mode (s)")
+    variants: list[VariantName] = Field(default_factory=lambda: list(VARIANTS))
+    start: StartSpec = StartSpec()
+    goal: GoalSpec = GoalSpec()
+    mating: MatingSpec = MatingSpec()
+    gains: GainsSpec = GainsSpec()
+    laws: LawSpec = LawSpec()
+    ik: IKSpec = IKSpec()
+
+    @model_validator(mode="after")
+    def _check(self) -> RobotExperiment:
+        if not self.variants:
+            raise ValueError(f"variants must name at least one of {', '.join(VARIANTS)}")
+        if len(set(self.variants)) != len(self.variants):
+            raise ValueError("variants must not repeat")
+        if self.mode == "dynamic" and self.physics_dt > 1.0 / self.rate_hz:
+            raise ValueError(f"physics_dt must be <= 1/rate_hz = {1.0 / self.rate_hz:g} s")
+        ratio = 1.0 / (self.rate_hz * self.physics_dt)
+        if self.mode == "dynamic" and abs(ratio - round(ratio)) > 1e-6 * ratio:
+            raise ValueError(f"1/rate_hz = {1.0 / self.rate_hz:g} s must be a whole number of "
+                             f"physics steps of {self.physics_dt:g} s")
+        return self
+
+
+def parse_experiment(data: Mapping[str, Any]) -> RobotExperiment:
+    """Validate an experiment mapping; raise :class:`ScenarioError` with one clear line."""
+    return validate(RobotExperiment, data)
+
+
+def load_experiment(path: str | Path) -> RobotExperiment:
+    """Load and validate an experiment TOML file (see ``examples/robot_mating.toml``)."""
+    return parse_experiment(read_toml(path, "experiment"))
+
+
+def _with(cfg: RobotExperiment, **changes: Any) -> RobotExperiment:
+    """A validated copy of ``cfg`` with top-level (or dotted ``a.b``) fields replaced."""
+    data = cfg.model_dump()
+    for key, value in changes.items():
+        cur = data
+        *head, last = key.split(".")
+        for h in head:
+            cur = cur[h]
+        cur[last] = value
+    return parse_experiment(data)
+
+
+def builtin_experiment(model: str = "default") -> RobotExperiment:
+    """The built-in nominal demo tuned for ``model`` (``default``, ``panda_pair``, ``yumi``).
+
+    The Panda models use the defaults of :class:`RobotExperiment`; YuMi (smaller, hands 0.64 m
+    apart at home) uses the same design with its own numbers (``examples/robot_yumi.toml``).
+    """
+    if model in ("default", "panda_pair"):
+        return parse_experiment({"name": "mating", "model": {"name": model}})
+    if model == "yumi":
+        return parse_experiment({
+            "name": "mating_yumi", "model": {"name": "yumi"},
+            "start": {"wrist_twist": 0.3},
+            "goal": {"position": [0.0, -0.15, 0.0], "rotation": [0.0, 0.0, 0.3]},
+            "mating": {"gap": 0.08},
+        })
+    raise ScenarioError(f"no built-in experiment for model {model!r}; valid: "
+                        f"{', '.join(_available_models())}")
+
+
+def far_goal_experiment() -> RobotExperiment:
+    """The limit-pushing scenario: the goal lies 0.39 m back, right and down.
+
+    Arm 2 (right) folds into its shoulder (joint 2) and elbow (joint 4) limits and the goal
+    is not reachable; the joint limits, not the cooperation law, decide the final error.
+    """
+    return _with(builtin_experiment("default"), name="far_goal",
+                 **{"goal.position": [-0.25, -0.15, -0.25]})
+
+
+__all__ = [
+    "VARIANTS", "GainsSpec", "GoalSpec", "IKSpec", "LawSpec", "MatingSpec", "ModelSpec",
+    "RobotExperiment", "StartSpec", "VariantName", "Vector", "builtin_experiment",
+    "far_goal_experiment", "load_experiment", "parse_experiment",
+]

@@ -1,0 +1,170 @@
+"""The setup of a robot experiment: the model, the start, the goal and the mating task.
+
+**Tasks** (world frame, m, rad, quaternions ``(w, x, y, z)``):
+
+* relative (the mating): :class:`~dualarm.relative.RelativeFeedback`
+  ``v_rd = Kr [p1 + R1 o - p2; eps(Q1 Q_rd Q2^-1)]``. By default the target is derived from the
+  model's home: ``o = R1h^T g u`` with ``u`` the unit vector from hand 1 to hand 2 at home
+  and ``g`` the mating gap (m), ``Q_rd = Q1h^-1 Q2h`` (the hands' home relative
+  orientation). The start is the home plus joint offsets, by default a twist ``+w`` of arm
+  1's last joint and ``-w`` of arm 2's, so the hands start apart **and** misaligned;
+* absolute: ``p_d = p_a0 + dp``, ``Q_d = Exp(dr) (x) Q_a0`` (an offset of the CTS absolute
+  pose at the start) or given absolute values.
+
+:meth:`Setup.controller` builds the :class:`~dualarm.robot.loop.Controller` of a variant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from dualarm import laws
+from dualarm.errors import InvalidInputError, ScenarioError
+from dualarm.experiments.robot.schema import VARIANTS, ModelSpec, RobotExperiment, Vector
+from dualarm.frames import absolute_frame
+from dualarm.relative import RelativeFeedback
+from dualarm.robot.kinematics import Kinematics
+from dualarm.robot.loop import Controller
+from dualarm.robot.model import DualArmModel, from_file, load_model
+from dualarm.rotations import (
+    Array,
+    quat_conj,
+    quat_from_rotvec,
+    quat_mul,
+    quat_positive,
+    quat_rotate,
+)
+
+
+@lru_cache(maxsize=8)
+def _load(name: str, path: str | None, sites: tuple[str, ...] | None,
+          joints: tuple[tuple[str, ...], ...] | None) -> DualArmModel:
+    if path is None:
+        return load_model(name)
+    if sites is None or joints is None:
+        raise ScenarioError("a model file needs 'sites' and 'joints'")
+    return from_file(path, (sites[0], sites[1]), (joints[0], joints[1]))
+
+
+def load_experiment_model(spec: ModelSpec) -> DualArmModel:
+    """The :class:`DualArmModel` of ``spec`` (cached per process; models are read-only)."""
+    return _load(spec.name, spec.path, tuple(spec.sites) if spec.sites else None,
+                 tuple(tuple(j) for j in spec.joints) if spec.joints else None)
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Everything derived from a :class:`RobotExperiment` and its model.
+
+    Attributes:
+        cfg: the experiment.
+        dm: the two-arm model.
+        q0: start joints (rad), inside the limits.
+        p_d: desired absolute position (m, world).
+        q_d: desired absolute orientation ``(w, x, y, z)``.
+        relative: the mating task.
+        start: start poses ``p1, q1, p2, q2, p_a, q_a`` (m, quaternions).
+
+    """
+
+    cfg: RobotExperiment
+    dm: DualArmModel
+    q0: Array
+    p_d: Array
+    q_d: Array
+    relative: RelativeFeedback
+    start: dict[str, Array] = field(repr=False)
+
+    def law_pair(self, variant: str) -> tuple[laws.CooperationLaw, laws.CooperationLaw]:
+        """Translation and rotation laws of ``variant``."""
+        lp = self.cfg.laws
+        if variant == "symmetric":
+            return laws.symmetric(), laws.symmetric()
+        if variant == "constant":
+            return laws.constant(1.0), laws.constant(1.0)
+        if variant == "asymmetric":
+            return laws.law1(lp.gamma, lp.k_p), laws.law3(lp.gamma, lp.k_w)
+        if variant == "barrier":
+            return laws.law2(lp.gamma, lp.k_p), laws.law4(lp.gamma, lp.k_w)
+        raise InvalidInputError(f"unknown variant {variant!r}; valid: {', '.join(VARIANTS)}")
+
+    def controller(self, variant: str) -> Controller:
+        """The :class:`Controller` of ``variant``."""
+        law_p, law_w = self.law_pair(variant)
+        g = self.cfg.gains
+        return Controller(p_d=tuple(self.p_d), q_d=tuple(self.q_d), law_p=law_p, law_w=law_w,
+                          kp=g.kp, kw=g.kw, relative=self.relative, ik=self.cfg.ik.build())
+
+
+def _n_vec(v: Vector, n: int, name: str, model: str) -> Array:
+    if len(v) != n:
+        raise ScenarioError(f"invalid '{name}': model {model!r} has {n} controlled joints, "
+                            f"got {len(v)} values")
+    return np.array(v, dtype=np.float64)
+
+
+def start_configuration(cfg: RobotExperiment, dm: DualArmModel) -> Array:
+    """Start joints ``q0`` (rad): ``start.q0``, else home + ``offset`` + wrist twist.
+
+    Raises:
+        ScenarioError: wrong length, or ``q0`` outside the joint limits (names the joint).
+
+    """
+    s = cfg.start
+    n = dm.n_joints
+    if s.q0 is not None:
+        q0 = _n_vec(s.q0, n, "start.q0", dm.name)
+    else:
+        q0 = np.array(dm.q_home, dtype=np.float64)
+        if s.offset is not None:
+            q0 = q0 + _n_vec(s.offset, n, "start.offset", dm.name)
+        q0[dm.n_arm1 - 1] += s.wrist_twist
+        q0[n - 1] -= s.wrist_twist
+    names = [j for arm in dm.joint_names for j in arm]
+    bad = [f"{names[i]} = {q0[i]:.4g} not in [{dm.q_min[i]:.4g}, {dm.q_max[i]:.4g}]"
+           for i in range(n) if not dm.q_min[i] <= q0[i] <= dm.q_max[i]]
+    if bad:
+        raise ScenarioError(f"start configuration outside the joint limits of {dm.name!r}: "
+                            + "; ".join(bad))
+    return q0
+
+
+def build(cfg: RobotExperiment, dm: DualArmModel | None = None) -> Setup:
+    """Load the model (unless given) and derive ``q0``, the goal and the mating task."""
+    dm = load_experiment_model(cfg.model) if dm is None else dm
+    kin = Kinematics(dm)
+    home = kin.update(dm.q_home)
+    q0 = start_configuration(cfg, dm)
+    ks = kin.update(q0)
+    p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
+    g = cfg.goal
+    if g.kind == "offset":
+        p_d = p_a + np.asarray(g.position)
+        q_d = quat_mul(quat_from_rotvec(np.asarray(g.rotation)), q_a)
+    else:
+        p_d = np.asarray(g.position, dtype=np.float64)
+        q_d = (np.asarray(g.quaternion, dtype=np.float64) if g.quaternion is not None
+               else quat_from_rotvec(np.asarray(g.rotation)))
+    q_d = quat_positive(q_d / np.linalg.norm(q_d))
+    m = cfg.mating
+    if m.offset is not None:
+        offset = np.asarray(m.offset, dtype=np.float64)
+    else:
+        line = home.p2 - home.p1
+        dist = float(np.linalg.norm(line))
+        if dist < 1e-9:
+            raise ScenarioError("the tools coincide at home; give 'mating.offset' explicitly")
+        offset = quat_rotate(quat_conj(home.q1), line * (m.gap / dist))
+    q_rd = (np.asarray(m.q_rd, dtype=np.float64) if m.q_rd is not None
+            else quat_mul(quat_conj(home.q1), home.q2))
+    q_rd = quat_positive(q_rd / np.linalg.norm(q_rd))
+    rel = RelativeFeedback(kr=m.kr, offset=tuple(float(v) for v in offset),
+                           q_rd=(float(q_rd[0]), float(q_rd[1]), float(q_rd[2]), float(q_rd[3])))
+    start = {"p1": ks.p1, "q1": ks.q1, "p2": ks.p2, "q2": ks.q2, "p_a": p_a, "q_a": q_a}
+    return Setup(cfg, dm, q0, np.asarray(p_d, dtype=np.float64), q_d, rel, start)
+
+
+__all__ = ["Setup", "build", "load_experiment_model", "start_configuration"]
