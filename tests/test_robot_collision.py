@@ -1,0 +1,223 @@
+"""Geom-pair distances, default pairs and the velocity-damper rows (robot/collision.py)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from dualarm.errors import InvalidInputError
+from dualarm.robot import collision as col
+from dualarm.robot.model import DualArmModel, available_models, load_model
+
+DETECT = 0.10
+
+
+@pytest.fixture(scope="module")
+def dm() -> DualArmModel:
+    return load_model("default")
+
+
+@pytest.fixture(scope="module")
+def cm(dm: DualArmModel) -> col.CollisionModel:
+    return col.CollisionModel(dm, detection_distance=DETECT)
+
+
+def _closer(dm: DualArmModel, s: float) -> np.ndarray:
+    """Home with both shoulders turned by s (rad) towards the other arm."""
+    q = dm.q_home.copy()
+    q[0] -= s
+    q[dm.n_arm1] += s
+    return q
+
+
+def _data(dm: DualArmModel, q: np.ndarray) -> mujoco.MjData:
+    d = mujoco.MjData(dm.model)
+    d.qpos[:] = dm.qpos_home
+    d.qpos[dm.qpos_idx] = q
+    mujoco.mj_kinematics(dm.model, d)
+    return d
+
+
+def _dist(dm: DualArmModel, q: np.ndarray, g1: int, g2: int) -> float:
+    d = _data(dm, q)
+    return float(mujoco.mj_geomDistance(dm.model, d, g1, g2, 1.0, None))
+
+
+def _jacobian_rows(dm: DualArmModel, cm: col.CollisionModel, q: np.ndarray):
+    """Distance-Jacobian rows (-G) from `rows`, with the pair index of each row."""
+    d = _data(dm, q)
+    G = np.full((cm.n_pairs, dm.n_joints), np.nan)
+    h = np.full(cm.n_pairs, np.nan)
+    r = cm.rows(d, None, 0.0, 1.0, 1.0, G, h)
+    dist, fromto = cm.distances(d)
+    idx = np.flatnonzero(dist < DETECT)
+    assert r == idx.size  # no degenerate normals at these configurations
+    np.testing.assert_allclose(h[:r], dist[idx], rtol=0, atol=1e-12)  # gain = dt = 1
+    return -G[:r], idx, dist, fromto
+
+
+def test_jacobian_matches_finite_difference(dm, cm):
+    rng = np.random.default_rng(0)
+    eps = 1e-6
+    checked = 0
+    for _ in range(12):
+        q = _closer(dm, rng.uniform(0.12, 0.19)) + rng.normal(0.0, 0.03, dm.n_joints)
+        J, idx, dist, fromto = _jacobian_rows(dm, cm, q)
+        for row, i in zip(J, idx, strict=True):
+            if dist[i] <= 1e-4 or np.linalg.norm(fromto[i, 3:] - fromto[i, :3]) < 1e-6:
+                continue  # touching / degenerate nearest points
+            g1, g2 = (int(g) for g in cm.pairs.ids[i])
+            for _ in range(3):
+                v = rng.normal(size=dm.n_joints)
+                v /= np.linalg.norm(v)
+                d0 = _dist(dm, q, g1, g2)
+                dp = _dist(dm, q + eps * v, g1, g2)
+                dn = _dist(dm, q - eps * v, g1, g2)
+                fd = (dp - dn) / (2 * eps)
+                # skip a switch of the nearest feature (one-sided slopes disagree)
+                if abs((dp - d0) / eps - (d0 - dn) / eps) > 1e-4 * max(1.0, abs(fd)):
+                    continue
+                an = float(row @ v)
+                scale = max(abs(an), 1e-3 * np.linalg.norm(row))
+                assert abs(fd - an) <= 1e-5 * scale + 1e-9, (cm.pairs.names[i], fd, an)
+                checked += 1
+    assert checked >= 30
+
+
+def test_kernel_rows_match_mj_jac_reference(dm, cm):
+    q = _closer(dm, 0.2)
+    d = _data(dm, q)
+    cols = dm.dof_idx[: dm.n_arm1]  # arm 1's columns only
+    G = np.zeros((cm.n_pairs, cols.size))
+    h = np.zeros(cm.n_pairs)
+    r = cm.rows(d, cols, 0.01, 0.5, 0.002, G, h)
+    dist, fromto = cm.distances(d)
+    mujoco.mj_comPos(dm.model, d)
+    ref_G, ref_h = [], []
+    for i in np.flatnonzero(dist < DETECT):
+        row = cm.jacobian_row(d, int(i), float(dist[i]), fromto[i])
+        assert row is not None
+        ref_G.append(-row[cols])
+        ref_h.append(0.5 * (dist[i] - 0.01) / 0.002)
+    assert r == len(ref_G) > 5
+    np.testing.assert_allclose(G[:r], np.array(ref_G), atol=1e-12)
+    np.testing.assert_allclose(h[:r], ref_h, atol=1e-9)
+
+
+def test_distance_negative_when_penetrating(dm, cm):
+    d = _data(dm, _closer(dm, 0.22))  # about 16 mm deep (deeper, box-box EPA picks z)
+    dist, fromto = cm.distances(d)
+    i = cm.pairs.index("left_hand/#0", "right_hand/#0")
+    assert dist[i] < -0.01
+    # the damper's normal still points from geom 1 to geom 2 (from left to right hand)
+    n = cm.normal(d, i, float(dist[i]), fromto[i])
+    c1, c2 = d.geom_xpos[cm.pairs.ids[i]]
+    assert n is not None and float(n @ (c2 - c1)) > 0.0
+    # separated at home
+    dist0, _ = cm.distances(_data(dm, dm.q_home))
+    assert dist0.min() > 0.1
+
+
+def test_default_pairs_structure(dm):
+    m = dm.model
+    p = col.default_pairs(dm)
+    assert len(p) == 132
+    parent = m.body_parentid
+    for g1, g2 in p.ids:
+        b1, b2 = m.geom_bodyid[g1], m.geom_bodyid[g2]
+        assert b1 != b2 and parent[b1] != b2 and parent[b2] != b1
+    names = set(p.names)
+    for a, b in [
+        ("left_link6/#0", "right_link6/#0"),
+        ("left_link7/#0", "right_link7/#0"),
+        ("left_hand/#0", "right_hand/#0"),
+        ("left_link6/#1", "right_hand/#1"),
+        ("left_link3/#0", "right_link3/#0"),
+        ("left_hand/#0", "table_top"),
+        ("right_link4/#0", "table_top"),
+    ]:
+        assert (a, b) in names, (a, b)
+    flat = {n for pair in p.names for n in pair}
+    assert not any(n.startswith(("left_link0", "left_link1", "left_link2")) for n in flat)
+    assert ("left_link3/#0", "table_top") not in names  # table pairs from link 4 only
+    # ids and names agree
+    for (g1, g2), (n1, n2) in zip(p.ids, p.names, strict=True):
+        assert col.geoms_of(m, n1)[0] == g1 and col.geoms_of(m, n2)[0] == g2
+
+
+def test_default_pairs_other_models():
+    pp = col.default_pairs(load_model("panda_pair"))
+    assert len(pp) == 33
+    assert ("left_panda_link7/#0", "right_panda_link7/#0") in pp.names
+    assert ("left_panda_link4/#0", "table_top") in pp.names
+    if "yumi" in available_models():
+        try:
+            ym = load_model("yumi")
+        except Exception:  # pragma: no cover - optional package broken
+            return
+        yp = col.default_pairs(ym)
+        assert len(yp) == 25  # no table: arm-arm only
+        assert all("collision" in a and "collision" in b for a, b in yp.names)
+
+
+def test_pairs_excludes_same_and_adjacent_bodies(dm):
+    m = dm.model
+    p = col.pairs(m, ["left_link5", "left_link6"], ["left_link6", "left_link7", "right_link6"])
+    bodies = {(m.body(m.geom_bodyid[a]).name, m.body(m.geom_bodyid[b]).name) for a, b in p.ids}
+    assert bodies == {
+        ("left_link5", "left_link7"),
+        ("left_link5", "right_link6"),
+        ("left_link6", "right_link6"),
+    }
+    # an unordered pair appears once
+    q = col.pairs(m, ["left_hand", "right_hand"], ["left_hand", "right_hand"])
+    assert len(q) == 9
+
+
+def test_unknown_names_suggest(dm):
+    m = dm.model
+    with pytest.raises(InvalidInputError, match="left_hand"):
+        col.geoms_of(m, "left_hnd")
+    with pytest.raises(InvalidInputError, match="table_top"):
+        col.pairs(m, "left_hand", ["table_tp"])
+    with pytest.raises(InvalidInputError, match="left_hand/#2"):
+        col.geoms_of(m, "left_hand/#7")
+    with pytest.raises(ValueError):
+        col.geoms_of(m, "nothing_like_it_at_all")
+
+
+def test_rows_none_when_far(dm, cm):
+    d = _data(dm, dm.q_home)
+    G = np.full((cm.n_pairs, dm.n_joints), 7.0)
+    h = np.full(cm.n_pairs, 7.0)
+    assert cm.rows(d, None, 0.01, 0.5, 0.002, G, h) == 0
+    assert np.all(G == 7.0) and np.all(h == 7.0)
+    with pytest.raises(InvalidInputError):
+        cm.rows(d, None, 0.01, 0.5, 0.002, G[:3], h)
+
+
+def test_broad_phase_keeps_every_near_pair(dm, cm):
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        q = _closer(dm, rng.uniform(0.0, 0.35)) + rng.normal(0.0, 0.2, dm.n_joints)
+        d = _data(dm, q)
+        dist, _ = cm.distances(d)
+        near = set(cm.near_pairs(d).tolist())
+        assert set(np.flatnonzero(dist < DETECT).tolist()) <= near
+
+
+def test_trajectory_clearance(dm):
+    s = np.linspace(0.0, 0.25, 16)
+    qs = np.array([_closer(dm, v) for v in s])
+    c = col.trajectory_clearance(dm, qs)
+    assert c.per_tick.shape == (16,)
+    assert np.all(np.diff(c.per_tick) <= 1e-12)  # the arms only approach
+    assert c.tick == 15 and c.min_distance == pytest.approx(c.per_tick[-1])
+    assert c.min_distance < 0 < c.per_tick[0]
+    assert c.pair == ("left_hand/#0", "right_hand/#0")
+    cm = col.CollisionModel(dm)
+    dist0, _ = cm.distances(_data(dm, qs[0]))
+    assert c.per_tick[0] == pytest.approx(dist0.min())
+    with pytest.raises(InvalidInputError):
+        col.trajectory_clearance(dm, qs[:, :5])
