@@ -16,7 +16,8 @@ from dualarm.core.types import GIVEN, PERIODIC
 from dualarm.errors import InvalidInputError, SolverError
 from dualarm.frames import absolute_frame, absolute_twist_matrices, disturbance
 from dualarm.relative import PairState, RelativeFeedback
-from dualarm.robot.ik import IKConfig, IKProblem, make_limits
+from dualarm.robot.ik import IKConfig, make_limits
+from dualarm.robot.qp import QPProblem
 from dualarm.robot.kinematics import Kinematics, cooperative_state
 from dualarm.robot.loop import (
     Controller,
@@ -79,7 +80,7 @@ def test_kernel_matches_reference_functions(dm, seed):
     tick = ControlTick(dm, ctrl, 0.002)
     z_p, z_w = 0.8, 0.2
     tick.command(LoopState(0.0, q, z_p, z_w))
-    info, J, b = tick.info, tick.ws.J, tick.ws.b
+    info, J, b = tick.info, tick.J, tick.b
     ks = Kinematics(dm).update(q)
     cs = cooperative_state(ks)
     np.testing.assert_allclose(J[:6], cs.J_r, atol=1e-12)
@@ -214,9 +215,11 @@ def test_forced_failure_raises_solver_error_with_problem(dm):
     with pytest.raises(SolverError) as exc:
         tick.solve(st)
     prob = exc.value.problem
-    assert isinstance(prob, IKProblem) and prob.A.shape == (6, dm.n_joints)
+    assert isinstance(prob, QPProblem) and prob.A_eq.shape == (6, dm.n_joints)
     assert np.all(prob.upper <= 1e-4)
-    assert prob.to_qpsolvers() is not None
+    qp = prob.to_qpsolvers()
+    np.testing.assert_array_equal(qp.A, prob.A_eq)
+    np.testing.assert_array_equal(qp.ub, prob.upper)
 
 
 def test_closed_loop_falls_back_to_zero_velocity(dm):

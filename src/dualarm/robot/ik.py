@@ -155,6 +155,15 @@ class IKConfig:
         limit_gain: ``g`` in ``(0, 1]``: fraction of the distance to a position limit that
             may be covered in one tick.
         hard_relative: make the relative task an equality constraint instead of a cost.
+        hierarchical: strict priorities (limits, then relative, then absolute, then
+            posture) instead of weights (:mod:`dualarm.robot.qp`).
+        solver: ``"daqp"`` or any ``qpsolvers`` backend (weighted QP only).
+        collision: velocity-damper collision avoidance on the model's default geom pairs
+            (arm-arm and arm-table, :func:`dualarm.robot.collision.default_pairs`).
+        collision_margin: distance (m) the damper keeps between the geoms of a pair.
+        collision_detection: distance (m) below which a pair gets a constraint row.
+        collision_gain: fraction of ``d - margin`` that one tick may close, in ``(0, 1]``.
+        acceleration_limit: joint acceleration limit (rad/s^2) or ``None`` for none.
 
     """
 
@@ -165,6 +174,13 @@ class IKConfig:
     posture_gain: float = 1.0
     limit_gain: float = 0.95
     hard_relative: bool = False
+    hierarchical: bool = False
+    solver: str = "daqp"
+    collision: bool = False
+    collision_margin: float = 0.01
+    collision_detection: float = 0.10
+    collision_gain: float = 0.05
+    acceleration_limit: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("relative_weight", "absolute_weight", "damping", "posture_weight",
@@ -176,6 +192,28 @@ class IKConfig:
             raise InvalidInputError(f"limit_gain must be in (0, 1], got {self.limit_gain!r}")
         if float(self.absolute_weight) + float(self.damping) <= 0.0:
             raise InvalidInputError("absolute_weight + damping must be > 0 (H definite)")
+        if self.hierarchical and not float(self.damping) > 0.0:
+            raise InvalidInputError(
+                f"a hierarchical QP needs damping > 0 (it selects among the optimal "
+                f"solutions), got {self.damping!r}")
+        for name in ("collision_margin", "collision_detection"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InvalidInputError(f"{name} must be finite and >= 0 m, got {v!r}")
+        if not float(self.collision_detection) > float(self.collision_margin):
+            raise InvalidInputError(
+                f"collision_detection ({self.collision_detection!r} m) must exceed "
+                f"collision_margin ({self.collision_margin!r} m)")
+        if not 0.0 < float(self.collision_gain) <= 1.0:
+            raise InvalidInputError(
+                f"collision_gain must be in (0, 1], got {self.collision_gain!r}")
+        a = self.acceleration_limit
+        if a is not None and not (math.isfinite(float(a)) and float(a) > 0.0):
+            raise InvalidInputError(
+                f"acceleration_limit must be > 0 rad/s^2 or None, got {a!r}")
+        from dualarm.robot.qp import check_solver
+
+        check_solver(self.solver, self.hierarchical)
 
 
 class IKProblem(NamedTuple):

@@ -1,7 +1,7 @@
 """Typed records of the robot control tick (numpy structured dtypes, read by name in numba).
 
-The compiled tick (:func:`dualarm.robot.loop.control_kernel`) reads its parameters from a
-:data:`TICK` record (``prm.controller.kp``, ``prm.qp.w_r``, ``prm.controller.law_p.gamma``)
+The compiled tick (:func:`dualarm.robot.tick.control_kernel`) reads its parameters from a
+:data:`TICK` record (``prm.controller.kp``, ``prm.controller.law_p.gamma``, ``prm.dt``)
 and writes what it computed into a :data:`TICK_INFO` record, never into packed arrays. The
 controller part is the task-space :data:`dualarm.core.types.SCENARIO` record of
 :meth:`dualarm.controller.Controller.record`, so both loops read the same numbers.
@@ -16,23 +16,9 @@ import numpy as np
 
 from dualarm.core.types import SCENARIO
 
-QP = np.dtype(
-    [
-        ("w_r", np.float64),         # relative task weight (0 when the task is an equality)
-        ("w_a", np.float64),         # absolute task weight
-        ("diag", np.float64),        # lambda + w_q: damping plus posture weight
-        ("wqk", np.float64),         # w_q k_q: posture weight times posture gain (1/s)
-        ("limit_rate", np.float64),  # limit_gain / dt (1/s): position limits as velocity bounds
-        ("unconstrained_first", np.bool_),  # try the unconstrained minimiser before DAQP
-    ],
-    align=True,
-)
-"""The joint-velocity QP's scalars (:mod:`dualarm.robot.ik`)."""
-
 TICK = np.dtype(
     [
         ("controller", SCENARIO),  # the cooperative controller (plant FRAMES)
-        ("qp", QP),
         ("site1", np.int64),       # MuJoCo site id of tool 1
         ("site2", np.int64),       # MuJoCo site id of tool 2
         ("dt", np.float64),        # control period (s): the laws' zero-order-hold step
@@ -49,6 +35,7 @@ TICK_INFO = np.dtype(
         ("e_p", np.float64, 3),                          # p_d - p_a (m)
         ("q_e", np.float64, 4),                          # Q_d (x) Q_a^-1, eta_e >= 0
         ("v_rd", np.float64, 6),                         # desired relative twist v2 - v1
+        ("v_ad", np.float64, 6),                         # [Kp e_p; Kw eps_e] (+ compensation)
         ("v_a", np.float64, 6),                          # (Lambda - I/2) v_rd + v_ad
         ("c_p", np.float64), ("c_w", np.float64),        # couplings e_p . p_rd, eps_e . w_rd
         ("rel_pos", np.float64), ("rel_rot", np.float64),  # feedback task errors (m, rad)
@@ -58,7 +45,6 @@ TICK_INFO = np.dtype(
         ("angle", np.float64),                           # angle of Q_e (rad)
         ("V", np.float64),                               # Lyapunov function
         ("z_p", np.float64), ("z_w", np.float64),        # next law states (after the step)
-        ("free", np.bool_),                              # the unconstrained minimiser was kept
     ],
     align=True,
 )

@@ -1,0 +1,479 @@
+"""One assembler from tasks and limits to the joint-velocity QP; weighted and strict solves.
+
+Variables ``x = [qdot; u]``: the ``n`` joint velocities (rad/s) and, when the QP chooses the
+cooperation (:class:`~dualarm.robot.alpha.QPAlpha`), ``u = (alpha_p - 1/2, alpha_w - 1/2)``.
+
+**Inputs.** Task levels ``L_1, ..., L_K`` (highest priority first), each a list of
+:class:`~dualarm.robot.tasks.Task` with rows ``A_t x ~ v_t`` and weights ``w_t``; limits giving
+bounds ``lower <= x <= upper`` and rows ``G x <= h``; a regularisation ``1/2 x^T R x + r^T x``
+(Levenberg-Marquardt damping ``lambda`` on ``qdot``; the cooperation cost on ``u``).
+
+**Weighted QP** (all levels flattened, priorities expressed by the weights only)::
+
+    minimise 1/2 sum_t w_t |A_t x - v_t|^2 + 1/2 x^T R x + r^T x
+    s.t.     lower <= x <= upper,  G x <= h
+
+i.e. ``H = sum_t w_t A_t^T A_t + R``, ``c = -sum_t w_t A_t^T v_t + r``; a joint task
+(``A = I``) adds ``w I`` without forming rows. Solved by DAQP directly (``daqp.solve``), after
+trying the unconstrained minimiser (Cholesky) when no inequality row is present: if the box
+holds it, it is the optimum. Any other ``qpsolvers`` backend can be named.
+
+**Hierarchical (lexicographic) QP**: level 0 is the limits; then, level after level,
+``min |w_k|^2`` subject to ``A_k x - w_k = v_k`` (rows scaled by ``sqrt(w_t)`` within a level)
+and to the optimal residuals of every level above, which become constraints; ``R, r`` pick
+the solution among the minimisers of the last level. DAQP solves this natively (its
+``break_points``; Arnstrom's hierarchical LDP), so that a lower level can never change a
+higher level's residual (up to DAQP's soft-constraint regularisation ``rho_soft``, here
+``1e-12``). The final projection onto the box (``np.clip``) guards against solver tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+from ctypes import c_int
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import daqp
+import numpy as np
+from numba import njit
+
+from dualarm.errors import InvalidInputError, SolverError
+from dualarm.robot.limits.base import Limit
+from dualarm.robot.tasks.base import JointTask, Task, TickContext
+from dualarm.rotations import Array
+
+#: DAQP exit flags that mean a solution was found: 1 optimal, 2 soft optimal, 3 (hierarchy)
+#: no degrees of freedom left for the remaining levels (the levels above are solved).
+DAQP_FOUND = (1, 2, 3)
+#: DAQP's soft-constraint regularisation in the hierarchical solve.
+RHO_SOFT = 1e-12
+_BIG = 1e30
+_FLAGS = {
+    -1: "infeasible", -2: "cycling detected", -3: "unbounded", -4: "iteration limit reached",
+    -5: "non-convex problem", -6: "initial working set overdetermined",
+    -7: "time limit reached", -8: "unsupported problem",
+}
+
+
+def daqp_reason(flag: int) -> str:
+    """Meaning of a DAQP exit flag."""
+    return _FLAGS.get(int(flag), f"exit flag {flag}")
+
+
+class QPProblem(NamedTuple):
+    """An assembled joint-velocity QP (copies; see the module docstring).
+
+    ``min 1/2 x^T H x + c^T x`` s.t. ``lower <= x <= upper``, ``G x <= h`` (weighted form);
+    ``A``, ``v`` and ``break_rows`` are the stacked task rows and where each level starts.
+    """
+
+    H: Array
+    c: Array
+    lower: Array
+    upper: Array
+    G: Array
+    h: Array
+    A_eq: Array
+    b_eq: Array
+    A: Array
+    v: Array
+    break_rows: tuple[int, ...]
+
+    def to_qpsolvers(self) -> Any:
+        """The weighted QP as a ``qpsolvers.Problem`` (hard task rows as equalities)."""
+        import qpsolvers
+
+        has_g = self.G.shape[0] > 0
+        has_eq = self.A_eq.shape[0] > 0
+        return qpsolvers.Problem(self.H, self.c, G=self.G if has_g else None,
+                                 h=self.h if has_g else None,
+                                 A=self.A_eq if has_eq else None,
+                                 b=self.b_eq if has_eq else None,
+                                 lb=self.lower, ub=self.upper)
+
+
+class QPResult(NamedTuple):
+    """The solution: ``x`` (``[qdot; u]``), the solver's flag and active-constraint count."""
+
+    x: Array
+    status: int
+    n_active: int
+
+
+def available_solvers() -> tuple[str, ...]:
+    """Solver names accepted by :class:`QPSolver`: ``daqp`` and ``qpsolvers``' backends."""
+    import qpsolvers
+
+    return tuple(dict.fromkeys(["daqp", *qpsolvers.available_solvers]))
+
+
+def check_solver(name: str, hierarchical: bool) -> str:
+    """``name`` if it can solve the QP, else :class:`InvalidInputError` naming the valid ones."""
+    if not isinstance(name, str):
+        raise InvalidInputError(f"solver must be a name (str), got {name!r}")
+    if hierarchical and name != "daqp":
+        raise InvalidInputError(
+            f"the hierarchical QP is solved by DAQP's prioritised solver; solver {name!r} "
+            "can only solve the weighted QP (use solver = 'daqp' or hierarchical = false)")
+    if name == "daqp":
+        return name
+    valid = available_solvers()
+    if name not in valid:
+        import difflib
+
+        near = difflib.get_close_matches(name, valid, n=1)
+        hint = f"; did you mean {near[0]!r}?" if near else ""
+        raise InvalidInputError(
+            f"unknown or unavailable QP solver {name!r}{hint} (installed: {', '.join(valid)})")
+    return name
+
+
+def _failed(message: str, problem: QPProblem | None, flag: int) -> SolverError:
+    err = SolverError(message, problem)
+    err.flag = flag  # type: ignore[attr-defined]
+    return err
+
+
+# ----------------------------------------------------------------------------- compiled
+@njit(cache=True, nogil=True)
+def accumulate(A, v, w, m, dw, dv, R, r, H, c):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``H = sum_i w_i a_i a_i^T + diag(dw) + R``, ``c = -sum_i w_i v_i a_i - dw dv + r``.
+
+    Rows ``a_i = A[i]`` for ``i < m``; ``dw``/``dv``: weights and targets of the joint tasks
+    (per variable, already summed: ``dw = sum w``, ``dw dv = sum w v``).
+    """
+    nv = H.shape[0]
+    for i in range(nv):
+        for j in range(i, nv):
+            s = R[i, j]
+            for k in range(m):
+                s += w[k] * A[k, i] * A[k, j]
+            H[i, j] = s
+            H[j, i] = s
+        H[i, i] += dw[i]
+        s = r[i] - dv[i]
+        for k in range(m):
+            s -= w[k] * v[k] * A[k, i]
+        c[i] = s
+
+
+@njit(cache=True, nogil=True)
+def cholesky_solve(H, c, lower, upper, L, x):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Solve ``H x = -c`` by Cholesky (``L`` scratch); ``True`` iff the box holds ``x``.
+
+    For a strictly convex QP whose only constraints are the box, a feasible unconstrained
+    minimiser is the optimum. ``False`` (``x`` unspecified) if ``H`` is not numerically
+    positive definite or not finite.
+    """
+    n = H.shape[0]
+    for j in range(n):
+        s = H[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 1e-300:
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            t = H[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    for i in range(n):
+        t = -c[i]
+        for k in range(i):
+            t -= L[i, k] * x[k]
+        x[i] = t / L[i, i]
+    for i in range(n - 1, -1, -1):
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * x[k]
+        x[i] = t / L[i, i]
+    for i in range(n):
+        if not lower[i] <= x[i] <= upper[i]:
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def row_residuals(A, v, x, starts, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``out[t] = |A_t x - v_t|`` for the row blocks ``starts[t]:starts[t + 1]``."""
+    for t in range(starts.shape[0] - 1):
+        s = 0.0
+        for i in range(starts[t], starts[t + 1]):
+            e = -v[i]
+            for j in range(x.shape[0]):
+                e += A[i, j] * x[j]
+            s += e * e
+        out[t] = math.sqrt(s)
+
+
+@njit(cache=True, nogil=True)
+def finish(A, v, x, starts, lower, upper, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Project ``x`` onto the box, then the block residuals; ``False`` if ``x`` is not finite."""
+    for j in range(x.shape[0]):
+        if not math.isfinite(x[j]):
+            return False
+        x[j] = min(max(x[j], lower[j]), upper[j])
+    row_residuals(A, v, x, starts, out)
+    return True
+
+
+@njit(cache=True, nogil=True)
+def open_box(lower, upper, n, lo_extra, hi_extra):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``lower = -BIG``, ``upper = BIG`` on the ``n`` joints; the extra variables' bounds."""
+    for j in range(n):
+        lower[j] = -1e30
+        upper[j] = 1e30
+    for j in range(n, lower.shape[0]):
+        lower[j] = lo_extra
+        upper[j] = hi_extra
+
+
+@njit(cache=True, nogil=True)
+def empty_joint(lower, upper, n):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """First joint whose bounds cross (``lower > upper``), or -1."""
+    for j in range(n):
+        if lower[j] > upper[j]:
+            return j
+    return -1
+
+
+# ----------------------------------------------------------------------------- assembler
+@dataclass(frozen=True)
+class QPSolver:
+    """How the QP is solved.
+
+    Attributes:
+        hierarchical: strict priorities (lexicographic, DAQP) instead of weights.
+        solver: ``"daqp"`` (direct fast path) or any ``qpsolvers`` backend name (weighted
+            QP only).
+        unconstrained_first: in the weighted QP, try the unconstrained minimiser first.
+    """
+
+    hierarchical: bool = False
+    solver: str = "daqp"
+    unconstrained_first: bool = True
+
+    def __post_init__(self) -> None:
+        check_solver(self.solver, self.hierarchical)
+
+
+class Assembler:
+    """Turns task levels and limits into the QP at each tick, and solves it.
+
+    Args:
+        ctx: the tick context (gives ``n``, ``n_var``).
+        levels: task levels, highest priority first (a weighted QP flattens them).
+        limits: box and row limits.
+        damping: ``lambda`` (> 0 keeps the weighted ``H`` definite), on ``qdot``.
+        R, r: regularisation on ``x`` added to the cost (``n_var x n_var``, ``n_var``), e.g. the
+            cooperation cost of the alpha variables; ``None`` for zero.
+        solver: a :class:`QPSolver`.
+    """
+
+    def __init__(self, ctx: TickContext, levels: list[list[Task]], limits: list[Limit],
+                 damping: float, R: Array | None, r: Array | None, solver: QPSolver) -> None:
+        if not levels or not any(levels):
+            raise InvalidInputError("the QP needs at least one task")
+        for lvl in levels:
+            for t in lvl:
+                if not isinstance(t, Task):
+                    raise InvalidInputError(f"not a dualarm.robot.tasks.Task: {t!r}")
+        for lim in limits:
+            if not isinstance(lim, Limit):
+                raise InvalidInputError(f"not a dualarm.robot.limits.Limit: {lim!r}")
+        if not (math.isfinite(damping) and damping >= 0.0):
+            raise InvalidInputError(f"damping must be finite and >= 0, got {damping!r}")
+        if solver.hierarchical and not damping > 0.0:
+            raise InvalidInputError(
+                f"the hierarchical QP needs damping > 0 (it selects the solution), got {damping!r}")
+        self.ctx = ctx
+        self.solver = solver
+        self.hierarchical = solver.hierarchical
+        n, nv = ctx.n, ctx.n_var
+        self.n, self.n_var = n, nv
+        self.levels = [list(lvl) for lvl in levels if lvl]
+        self.tasks = [t for lvl in self.levels for t in lvl]
+        # row tasks (and, in the hierarchy, joint tasks as identity rows)
+        self._row_tasks: list[tuple[Task, slice]] = []
+        self._joint_tasks: list[tuple[JointTask, slice]] = []
+        starts = [0]
+        break_rows = [0]
+        row = 0
+        self._task_rows: list[slice] = []
+        for lvl in self.levels:
+            for t in lvl:
+                m = int(t.size(ctx))
+                if m <= 0:
+                    raise InvalidInputError(f"task {t!r} has {m} rows")
+                sl = slice(row, row + m)
+                self._task_rows.append(sl)
+                if isinstance(t, JointTask) and not self.hierarchical:
+                    self._joint_tasks.append((t, sl))
+                else:
+                    self._row_tasks.append((t, sl))
+                row += m
+                starts.append(row)
+            break_rows.append(row)
+        self.m = row
+        self.A = np.zeros((row, nv))
+        self.v = np.zeros(row)
+        self.w = np.zeros(row)
+        for t, sl in zip(self.tasks, self._task_rows, strict=True):
+            self.w[sl] = float(t.weight)
+        self.sw = np.sqrt(self.w)
+        # the weighted QP adds joint tasks as w I (their identity rows, filled once, serve
+        # only the residuals)
+        self.wacc = self.w.copy()
+        for _t, sl in self._joint_tasks:
+            self.wacc[sl] = 0.0
+            self.A[sl, :n] = np.eye(n)
+        # hard tasks (weighted QP only): equality constraints, not costs
+        hard = np.zeros(row, dtype=bool)
+        if not self.hierarchical:
+            for t, sl in zip(self.tasks, self._task_rows, strict=True):
+                if getattr(t, "hard", False):
+                    hard[sl] = True
+        self.wacc[hard] = 0.0
+        self.hard = np.flatnonzero(hard)
+        self.starts = np.asarray(starts, dtype=np.int64)
+        self.break_rows = tuple(break_rows)
+        self.residuals = np.zeros(len(self.tasks))
+        self.box_limits = sorted((lim for lim in limits if type(lim).box is not Limit.box),
+                                 key=lambda lim: lim.order)
+        self.row_limits = [lim for lim in limits if lim.max_rows(ctx) > 0]
+        self.max_g = sum(int(lim.max_rows(ctx)) for lim in self.row_limits)
+        self.G = np.zeros((self.max_g, nv))
+        self.h = np.zeros(self.max_g)
+        self.k = 0
+        self.lower = np.zeros(nv)
+        self.upper = np.zeros(nv)
+        self.R = np.zeros((nv, nv)) if R is None else np.array(R, dtype=np.float64)
+        self.r = np.zeros(nv) if r is None else np.array(r, dtype=np.float64)
+        self.R[np.arange(n), np.arange(n)] += damping
+        self.dw = np.zeros(nv)
+        self.dv = np.zeros(nv)
+        self.H = np.zeros((nv, nv))
+        self.c = np.zeros(nv)
+        self.L = np.zeros((nv, nv))
+        self.x = np.zeros(nv)
+        self.alpha_bounds = (-0.5, 0.5)
+        self._lo_q = self.lower[:n]
+        self._hi_q = self.upper[:n]
+
+    # -- assembly ---------------------------------------------------------------------
+    def fill(self) -> None:
+        """Evaluate every task and limit at the context's tick."""
+        ctx = self.ctx
+        A, v = self.A, self.v
+        for t, sl in self._row_tasks:
+            t.fill(ctx, A[sl], v[sl])
+        lo, hi = self.lower, self.upper
+        n = self.n
+        open_box(lo, hi, n, self.alpha_bounds[0], self.alpha_bounds[1])
+        lo_q, hi_q = self._lo_q, self._hi_q
+        for lim in self.box_limits:
+            lim.box(ctx, lo_q, hi_q)
+        j = empty_joint(lo_q, hi_q, n)
+        if j >= 0:
+            raise _failed(f"the joint limits leave no velocity for joint {j}: "
+                          f"[{lo_q[j]:.4g}, {hi_q[j]:.4g}] rad/s", None, -101)
+        k = 0
+        for lim in self.row_limits:
+            mk = lim.max_rows(ctx)
+            k += int(lim.rows(ctx, self.G[k:k + mk], self.h[k:k + mk]))
+        self.k = k
+
+    def weighted(self) -> None:
+        """``H``, ``c`` of the weighted QP from the filled rows."""
+        dw, dv = self.dw, self.dv
+        dw[:] = 0.0
+        dv[:] = 0.0
+        if self._joint_tasks:
+            n = self.n
+            for t, sl in self._joint_tasks:
+                jt = self.v[sl]
+                t.target(self.ctx, jt)
+                wt = float(t.weight)
+                dw[:n] += wt
+                dv[:n] += wt * jt
+        accumulate(self.A, self.v, self.wacc, self.m, dw, dv, self.R, self.r, self.H, self.c)
+
+    def problem(self) -> QPProblem:
+        """The assembled QP (copies), for inspection or another solver."""
+        self.weighted()
+        k = self.k
+        return QPProblem(self.H.copy(), self.c.copy(), self.lower.copy(), self.upper.copy(),
+                         self.G[:k].copy(), self.h[:k].copy(), self.A[self.hard],
+                         self.v[self.hard], self.A.copy(), self.v.copy(), self.break_rows)
+
+    # -- solves -----------------------------------------------------------------------
+    def solve(self) -> QPResult:
+        """Fill and solve; the result's ``x`` is a fresh array, projected onto the box.
+
+        Raises:
+            SolverError: the solver failed; ``.problem`` is the :class:`QPProblem`.
+        """
+        self.fill()
+        if self.hierarchical:
+            res = self._solve_hierarchical()
+        else:
+            self.weighted()
+            res = self._solve_weighted()
+        if not finish(self.A, self.v, res.x, self.starts, self.lower, self.upper,
+                      self.residuals):
+            raise _failed("the joint-velocity QP returned non-finite values", self.problem(),
+                          -100)
+        return res
+
+    def _solve_weighted(self) -> QPResult:
+        k = self.k
+        s = self.solver
+        ne = self.hard.shape[0]
+        if s.unconstrained_first and k == 0 and ne == 0 and cholesky_solve(
+                self.H, self.c, self.lower, self.upper, self.L, self.x):
+            return QPResult(self.x.copy(), 1, 0)
+        if s.solver == "daqp":
+            nv = self.n_var
+            if k or ne:
+                ve = self.v[self.hard]
+                A = np.concatenate([self.G[:k], self.A[self.hard]])
+                bu = np.concatenate([self.upper, self.h[:k], ve])
+                bl = np.concatenate([self.lower, np.full(k, -_BIG), ve])
+            else:
+                A = self.G[:0]
+                bu, bl = self.upper, self.lower
+            sense = np.zeros(nv + k + ne, dtype=c_int)
+            sense[nv + k:] = 5  # equality
+            x, _, flag, info = daqp.solve(self.H, self.c, A, bu, bl, sense)
+            if flag not in DAQP_FOUND:
+                raise _failed(f"joint-velocity QP failed: DAQP {daqp_reason(flag)}",
+                              self.problem(), int(flag))
+            return QPResult(x, int(flag), int(np.count_nonzero(info["lam"][:nv + k])))
+        import qpsolvers
+
+        prob = self.problem()
+        sol = qpsolvers.solve_problem(prob.to_qpsolvers(), solver=s.solver)
+        if not sol.found or sol.x is None:
+            raise _failed(f"joint-velocity QP failed: {s.solver} found no solution", prob, -1)
+        return QPResult(np.asarray(sol.x, dtype=np.float64), 1, -1)
+
+    def _solve_hierarchical(self) -> QPResult:
+        nv, k, m = self.n_var, self.k, self.m
+        sw = self.sw
+        rows = np.empty((k + m, nv))
+        rows[:k] = self.G[:k]
+        np.multiply(self.A, sw[:, None], out=rows[k:])
+        vs = self.v * sw
+        bu = np.concatenate([self.upper, self.h[:k], vs])
+        bl = np.concatenate([self.lower, np.full(k, -_BIG), vs])
+        bp = np.asarray([0, *(nv + k + b for b in self.break_rows)], dtype=np.intc)
+        sense = np.zeros(nv + k + m, dtype=c_int)
+        x, _, flag, info = daqp.solve(self.R, self.r, rows, bu, bl, sense, break_points=bp,
+                                      rho_soft=RHO_SOFT)
+        if flag not in DAQP_FOUND:
+            raise _failed(f"hierarchical joint-velocity QP failed: DAQP {daqp_reason(flag)}",
+                          self.problem(), int(flag))
+        return QPResult(x, int(flag), int(np.count_nonzero(info["lam"][:nv + k])))

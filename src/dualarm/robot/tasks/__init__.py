@@ -1,0 +1,14 @@
+"""Composable joint-velocity tasks (one per file): relative, absolute, frame, posture, damping.
+
+A user task subclasses :class:`Task` (or :class:`JointTask`) and implements ``size`` and
+``fill``; see ``examples/robot_custom_task.py``.
+"""
+
+from dualarm.robot.tasks.absolute import AbsoluteTask
+from dualarm.robot.tasks.base import JointTask, Task, TickContext
+from dualarm.robot.tasks.frame import FrameTask
+from dualarm.robot.tasks.posture import DampingTask, PostureTask
+from dualarm.robot.tasks.relative import RelativeTask
+
+__all__ = ["AbsoluteTask", "DampingTask", "FrameTask", "JointTask", "PostureTask",
+           "RelativeTask", "Task", "TickContext"]
