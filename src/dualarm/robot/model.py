@@ -511,11 +511,20 @@ def _add_velocity_actuators(
         act.ctrlrange = [-v, v]
 
 
-def _no_contacts(spec: mujoco.MjSpec) -> None:
-    for g in spec.geoms:
-        if g.name not in ("floor", "table_top"):
-            g.contype = 0
-            g.conaffinity = 0
+def _no_contacts(model: mujoco.MjModel, keep: Sequence[str] = ("floor", "table_top")) -> None:
+    """Zero ``contype``/``conaffinity`` of every geom except ``keep`` on the compiled model.
+
+    Done after compiling, not on the spec: MuJoCo builds a mesh's convex hull (and the
+    graph that ``mj_geomDistance`` and the narrow phase walk, ``model.mesh_graphadr != -1``)
+    only for meshes used by a geom that can collide at compile time. With the bits zeroed
+    on the spec, the hull was never built and ``mj_geomDistance`` on a mesh pair took
+    25-250 us instead of a few us. Zeroing them on the ``MjModel`` keeps the hulls and still
+    disables every arm contact in simulation.
+    """
+    for g in range(model.ngeom):
+        if model.geom(g).name not in keep:
+            model.geom_contype[g] = 0
+            model.geom_conaffinity[g] = 0
 
 
 def load_panda_pair() -> DualArmModel:
@@ -560,12 +569,12 @@ def load_panda_pair() -> DualArmModel:
     joints = {side: [f"{side}_panda_joint{i}" for i in range(1, 8)] for side in ("left", "right")}
     kv = (200.0,) * 4 + (50.0,) * 3
     _add_velocity_actuators(parent, joints["left"] + joints["right"], PANDA_V_MAX * 2, kv * 2)
-    _no_contacts(parent)
     parent.add_key(name="home", qpos=list(PANDA_HOME_LEFT + PANDA_HOME_RIGHT))
     try:
         model = parent.compile()
     except ValueError as exc:
         raise ModelError(f"could not compile the panda_pair model: {exc}") from exc
+    _no_contacts(model)
     return from_mjmodel(
         model, ("left_tcp", "right_tcp"), (joints["left"], joints["right"]),
         velocity_limits=PANDA_V_MAX * 2, name="panda_pair",
@@ -627,14 +636,11 @@ def load_yumi() -> DualArmModel:
                               quat=_xyaxes_quat((0.0, 1.0, 0.0), (-0.45, 0.0, 0.893)))
     spec.worldbody.add_light(name="key", pos=[0.5, 0.0, 2.5], dir=[0.0, 0.0, -1.0],
                              castshadow=False, type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
-    for g in spec.geoms:
-        if g.name != "floor":
-            g.contype = 0
-            g.conaffinity = 0
     try:
         model = spec.compile()
     except ValueError as exc:
         raise ModelError(f"could not compile the yumi model: {exc}") from exc
+    _no_contacts(model, keep=("floor",))
     home = np.array(_YUMI_HOME["l"] + _YUMI_HOME["r"])
     return from_mjmodel(
         model, ("left_tcp", "right_tcp"), (joints["l"], joints["r"]),
