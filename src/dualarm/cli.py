@@ -126,8 +126,15 @@ def robot(
     ] = False,
     fresh: Annotated[bool, typer.Option("--fresh", help="re-run up-to-date variants")] = False,
     no_figure: Annotated[bool, typer.Option("--no-figure", help="metrics only")] = False,
+    no_collision: Annotated[
+        bool, typer.Option("--no-collision", help="switch collision avoidance off")
+    ] = False,
+    hierarchical: Annotated[
+        bool | None, typer.Option("--hierarchical/--weighted",
+                                  help="strict task priorities, or the weighted QP")
+    ] = None,
 ) -> None:
-    """Two hands mate two parts while the pair moves to a goal: four cooperation laws."""
+    """Two hands mate two parts while the pair moves to a goal: the cooperation laws compared."""
     from dualarm.errors import InvalidInputError
     from dualarm.experiments import robot as rx
 
@@ -138,6 +145,13 @@ def robot(
         cfg = rx.load_experiment(config)
         if model is not None:
             cfg = rx.parse_experiment({**cfg.model_dump(), "model": {"name": model}})
+    if no_collision or hierarchical is not None:
+        ik = cfg.ik.model_dump()
+        if no_collision:
+            ik["collision"] = False
+        if hierarchical is not None:
+            ik["hierarchical"] = hierarchical
+        cfg = rx.parse_experiment({**cfg.model_dump(), "ik": ik})
     if dynamic:
         cfg = rx.parse_experiment({**cfg.model_dump(), "mode": "dynamic",
                                    "rate_hz": min(cfg.rate_hz, 250.0)})

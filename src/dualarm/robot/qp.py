@@ -246,18 +246,26 @@ class QPSolver:
     """How the QP is solved.
 
     Attributes:
-        hierarchical: strict priorities (lexicographic, DAQP) instead of weights.
+        hierarchical: strict priorities (lexicographic) instead of weights.
         solver: ``"daqp"`` (direct fast path) or any ``qpsolvers`` backend name (weighted
             QP only).
         unconstrained_first: in the weighted QP, try the unconstrained minimiser first.
+        method: how the hierarchy is solved: ``"cascade"`` (default; one DAQP solve per
+            level, each level's task values kept as equalities below it, the limits hard in
+            every level) or ``"daqp"`` (DAQP's native prioritised solve, ``break_points``;
+            there the limits form a soft level 0: see the module docstring).
     """
 
     hierarchical: bool = False
     solver: str = "daqp"
     unconstrained_first: bool = True
+    method: str = "cascade"
 
     def __post_init__(self) -> None:
         check_solver(self.solver, self.hierarchical)
+        if self.method not in ("cascade", "daqp"):
+            raise InvalidInputError(
+                f"hierarchical method must be 'cascade' or 'daqp', got {self.method!r}")
 
 
 class Assembler:
@@ -417,7 +425,9 @@ class Assembler:
             SolverError: the solver failed; ``.problem`` is the :class:`QPProblem`.
         """
         self.fill()
-        if self.hierarchical:
+        if self.hierarchical and self.solver.method == "cascade":
+            res = self._solve_cascade()
+        elif self.hierarchical:
             res = self._solve_hierarchical()
         else:
             self.weighted()
@@ -459,6 +469,48 @@ class Assembler:
         if not sol.found or sol.x is None:
             raise _failed(f"joint-velocity QP failed: {s.solver} found no solution", prob, -1)
         return QPResult(np.asarray(sol.x, dtype=np.float64), 1, -1)
+
+    def _solve_cascade(self) -> QPResult:
+        nv, k = self.n_var, self.k
+        n = self.n
+        A, v, w = self.A, self.v, self.w
+        H, c = self.H, self.c
+        zero_d = np.zeros(nv)
+        x_prev: Array | None = None
+        status = 1
+        n_active = 0
+        for li in range(len(self.levels)):
+            r0, r1 = self.break_rows[li], self.break_rows[li + 1]
+            accumulate(A[r0:r1], v[r0:r1], w[r0:r1], r1 - r0, zero_d, zero_d, self.R, self.r,
+                       H, c)
+            if x_prev is None:
+                ne = 0
+                E = A[:0]
+            else:
+                ne = r0
+                E = A[:r0]
+            if k == 0 and ne == 0 and cholesky_solve(H, c, self.lower, self.upper, self.L,
+                                                     self.x):
+                x_prev = self.x.copy()
+                continue
+            e = E @ x_prev if x_prev is not None else v[:0]
+            Ain = np.concatenate([self.G[:k], E])
+            bu = np.concatenate([self.upper, self.h[:k], e])
+            bl = np.concatenate([self.lower, np.full(k, -_BIG), e])
+            sense = np.zeros(nv + k + ne, dtype=c_int)
+            sense[nv + k:] = 5
+            x, _, flag, info = daqp.solve(H, c, Ain, bu, bl, sense)
+            if flag not in DAQP_FOUND:
+                if x_prev is None:
+                    raise _failed(f"hierarchical joint-velocity QP failed at level 1: DAQP "
+                                  f"{daqp_reason(flag)}", self.problem(), int(flag))
+                status = 3  # a lower level could not be solved: keep the levels above
+                break
+            x_prev = np.asarray(x, dtype=np.float64)
+            n_active = int(np.count_nonzero(info["lam"][:nv + k]))
+        assert x_prev is not None
+        del n
+        return QPResult(x_prev, status, n_active)
 
     def _solve_hierarchical(self) -> QPResult:
         nv, k, m = self.n_var, self.k, self.m

@@ -73,8 +73,15 @@ def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95) -> 
     ``alpha`` (min/max/final of ``alpha_p`` and ``alpha_w``), ``lyapunov`` (``V0``,
     ``V_final``, ``max_increase`` over one tick, ``monotone``), ``limits``
     (:func:`limit_activity`), ``fallbacks`` (failed QPs), ``coupling0`` (``c_p``, ``c_w`` at
-    ``t = 0``).
+    ``t = 0``), ``clearance`` (the smallest signed distance over the run between the
+    model's default collision pairs, arm-arm and arm-table, in m, negative when they
+    interpenetrate, the pair and the time, :func:`dualarm.robot.collision.trajectory_clearance`),
+    ``qp`` (largest residuals of the relative and absolute tasks, largest number of
+    inequality rows).
     """
+    from dualarm.robot.collision import trajectory_clearance
+
+    cl = trajectory_clearance(dm, rec.q)
     t = rec.t
     pos = channel_metrics(t, rec.error_p)
     ori = channel_metrics(t, rec.angle)
@@ -100,7 +107,18 @@ def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95) -> 
         "limits": limit_activity(dm, rec, limit_gain),
         "fallbacks": int(rec.fallbacks),
         "coupling0": {"c_p": float(rec.c_p[0]), "c_w": float(rec.c_w[0])},
+        "clearance": {"min_distance": float(cl.min_distance), "pair": list(cl.pair),
+                      "time": float(rec.t[cl.tick])},
+        "qp": {"residual_relative_max": _nanmax(rec.residual_relative),
+               "residual_absolute_max": _nanmax(rec.residual_absolute),
+               "rows_max": int(np.max(rec.n_rows)) if rec.n_rows is not None else None},
     }
+
+
+def _nanmax(a: Any) -> float | None:
+    if a is None or not np.any(np.isfinite(a)):
+        return None
+    return float(np.nanmax(a))
 
 
 def comparison(variants: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
@@ -118,14 +136,14 @@ def comparison(variants: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
 
 TABLE_HEADER = [
     "law", "IAE p", "ts p", "IAE θ", "ts θ", "rel p", "rel θ", "α_p ext", "α_w ext", "bound",
-    "margin", "V↓", "fb",
+    "margin", "clear", "V↓", "fb",
 ]
 #: Units of :data:`TABLE_HEADER` (for a caption).
 TABLE_UNITS = (
     "IAE p in m s, IAE θ in rad s, settling ts in s (2 %), final relative errors rel p in m "
     "and rel θ in rad, α ext: the alpha farthest from 1/2, bound: ticks with an active QP "
-    "bound, margin: closest approach to a joint limit (rad), V↓: V non-increasing, "
-    "fb: QP fallbacks"
+    "bound, margin: closest approach to a joint limit (rad), clear: closest approach of two "
+    "monitored geoms (mm, < 0: they interpenetrate), V↓: V non-increasing, fb: QP fallbacks"
 )
 
 
@@ -146,6 +164,7 @@ def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
             f"{m['relative']['position_final']:.0e}", f"{m['relative']['rotation_final']:.0e}",
             f"{_extreme(a, 'alpha_p'):.2f}", f"{_extreme(a, 'alpha_w'):.2f}",
             f"{100 * lim['active_fraction']:.0f}%", format_value(lim["closest_rad"], 2),
+            f"{1000 * m['clearance']['min_distance']:.1f}" if "clearance" in m else "-",
             "yes" if m["lyapunov"]["monotone"] else f"+{m['lyapunov']['max_increase']:.0e}",
             str(m["fallbacks"]),
         ])

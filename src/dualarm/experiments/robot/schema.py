@@ -25,9 +25,11 @@ from dualarm.validation import check_quaternion, read_toml, validate
 if TYPE_CHECKING:  # pragma: no cover
     from dualarm.robot.ik import IKConfig
 
-VariantName = Literal["symmetric", "constant", "asymmetric", "barrier"]
-#: The four cooperation variants, in display order.
-VARIANTS: tuple[VariantName, ...] = ("symmetric", "constant", "asymmetric", "barrier")
+VariantName = Literal["symmetric", "constant", "asymmetric", "barrier", "qp", "manipulability"]
+#: The cooperation variants, in display order: the paper's four (symmetric, master-slave,
+#: laws 1+3, laws 2+4), alpha chosen by the QP, and the manipulability-ratio baseline.
+VARIANTS: tuple[VariantName, ...] = ("symmetric", "constant", "asymmetric", "barrier", "qp",
+                                     "manipulability")
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 Vector = list[float]
 
@@ -65,12 +67,13 @@ class ModelSpec(BaseModel):
 
 
 class StartSpec(BaseModel):
-    """Start configuration: home + ``offset`` + wrist twist, or explicit ``q0`` (rad)."""
+    """Start configuration: home + ``offset`` + spread + wrist twist, or explicit ``q0`` (rad)."""
 
     model_config = _STRICT
     q0: Vector | None = Field(None, description="explicit start joints (rad); overrides the rest")
     offset: Vector | None = Field(None, description="added to the home configuration (rad)")
-    wrist_twist: float = Field(0.3, description="+w on arm 1's last joint, -w on arm 2's (rad)")
+    wrist_twist: float = Field(0.6, description="+w on arm 1's last joint, -w on arm 2's (rad)")
+    spread: float = Field(0.3, description="+s on arm 1's first joint, -s on arm 2's (rad)")
 
 
 class GoalSpec(BaseModel):
@@ -100,7 +103,7 @@ class MatingSpec(BaseModel):
 
     model_config = _STRICT
     kr: float = Field(3.0, gt=0, description="relative feedback gain Kr (1/s), > 0")
-    gap: float = Field(0.06, ge=0, description="final hand distance along the home line (m)")
+    gap: float = Field(0.22, ge=0, description="final hand distance along the home line (m)")
     offset: Vector | None = Field(None, description="desired p2 - p1 in frame 1 (m); "
                                                      "overrides gap")
     q_rd: Vector | None = Field(None, description="desired Q1^-1 Q2 (w, x, y, z); "
@@ -136,7 +139,11 @@ class LawSpec(BaseModel):
 
 
 class IKSpec(BaseModel):
-    """Weights of the joint-velocity QP (:class:`dualarm.robot.ik.IKConfig`)."""
+    """The joint-velocity QP (:class:`dualarm.robot.ik.IKConfig`).
+
+    Unlike the API's ``IKConfig``, collision avoidance is on by default here (the demo and
+    every robot experiment).
+    """
 
     model_config = _STRICT
     relative_weight: float = Field(1e3, ge=0)
@@ -146,12 +153,23 @@ class IKSpec(BaseModel):
     posture_gain: float = Field(1.0, ge=0)
     limit_gain: float = Field(0.95, gt=0, le=1)
     hard_relative: bool = False
+    hierarchical: bool = Field(False, description="strict priorities (else weighted)")
+    solver: str = Field("daqp", description="daqp, or a qpsolvers backend (weighted only)")
+    collision: bool = Field(True, description="arm-arm and arm-table collision avoidance")
+    collision_margin: float = Field(0.01, ge=0, description="distance kept (m)")
+    collision_detection: float = Field(0.10, gt=0, description="pairs closer get a row (m)")
+    collision_gain: float = Field(0.05, gt=0, le=1)
+    acceleration_limit: float | None = Field(None, gt=0, description="rad/s^2")
 
     def build(self) -> IKConfig:
         """The :class:`IKConfig`."""
+        from dualarm.errors import InvalidInputError
         from dualarm.robot.ik import IKConfig
 
-        return IKConfig(**self.model_dump())
+        try:
+            return IKConfig(**self.model_dump())
+        except InvalidInputError as exc:
+            raise ScenarioError(f"invalid [ik]: {exc}") from None
 
 
 class RobotExperiment(BaseModel):
@@ -220,7 +238,7 @@ def builtin_experiment(model: str = "default") -> RobotExperiment:
     if model == "yumi":
         return parse_experiment({
             "name": "mating_yumi", "model": {"name": "yumi"},
-            "start": {"wrist_twist": 0.3},
+            "start": {"wrist_twist": 0.3, "spread": 0.0},
             "goal": {"position": [0.0, -0.15, 0.0], "rotation": [0.0, 0.0, 0.3]},
             "mating": {"gap": 0.08},
         })

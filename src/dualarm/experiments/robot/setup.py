@@ -26,8 +26,9 @@ from dualarm.errors import InvalidInputError, ScenarioError
 from dualarm.experiments.robot.schema import VARIANTS, ModelSpec, RobotExperiment, Vector
 from dualarm.frames import absolute_frame
 from dualarm.relative import RelativeFeedback
+from dualarm.robot.alpha import ManipulabilityRatio, QPAlpha
+from dualarm.robot.controller import Controller
 from dualarm.robot.kinematics import Kinematics
-from dualarm.robot.loop import Controller
 from dualarm.robot.model import DualArmModel, from_file, load_model
 from dualarm.rotations import (
     Array,
@@ -89,14 +90,19 @@ class Setup:
             return laws.law1(lp.gamma, lp.k_p), laws.law3(lp.gamma, lp.k_w)
         if variant == "barrier":
             return laws.law2(lp.gamma, lp.k_p), laws.law4(lp.gamma, lp.k_w)
+        if variant in ("qp", "manipulability"):
+            return laws.symmetric(), laws.symmetric()
         raise InvalidInputError(f"unknown variant {variant!r}; valid: {', '.join(VARIANTS)}")
 
     def controller(self, variant: str) -> Controller:
         """The :class:`Controller` of ``variant``."""
         law_p, law_w = self.law_pair(variant)
         g = self.cfg.gains
+        coop = (QPAlpha() if variant == "qp"
+                else ManipulabilityRatio() if variant == "manipulability" else None)
         return Controller(p_d=tuple(self.p_d), q_d=tuple(self.q_d), law_p=law_p, law_w=law_w,
-                          kp=g.kp, kw=g.kw, relative=self.relative, ik=self.cfg.ik.build())
+                          kp=g.kp, kw=g.kw, relative=self.relative, ik=self.cfg.ik.build(),
+                          cooperation=coop)
 
 
 def _n_vec(v: Vector, n: int, name: str, model: str) -> Array:
@@ -123,6 +129,8 @@ def start_configuration(cfg: RobotExperiment, dm: DualArmModel) -> Array:
             q0 = q0 + _n_vec(s.offset, n, "start.offset", dm.name)
         q0[dm.n_arm1 - 1] += s.wrist_twist
         q0[n - 1] -= s.wrist_twist
+        q0[0] += s.spread
+        q0[dm.n_arm1] -= s.spread
     names = [j for arm in dm.joint_names for j in arm]
     bad = [f"{names[i]} = {q0[i]:.4g} not in [{dm.q_min[i]:.4g}, {dm.q_max[i]:.4g}]"
            for i in range(n) if not dm.q_min[i] <= q0[i] <= dm.q_max[i]]
