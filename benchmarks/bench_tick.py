@@ -1,35 +1,85 @@
-"""Cost of one control tick on the default two-Panda model: dualarm vs mink.
+"""Cost of one control tick on the default two-Panda model: dualarm vs mink, with collisions.
 
-Ours: kinematics (mj_kinematics, mj_comPos, 2x mj_jacSite) + CTS frames and exact Jacobians +
-errors + relative task + cooperation laws (law 1 + law 3) + QP (box, DAQP; the
-unconstrained minimiser first) + integration ``q += qdot dt``: ``ControlTick.step``.
-Also reported: the same tick with DAQP forced on every tick.
+Five variants, timed side by side in one run (interleaved repeats, best median kept):
 
-mink 1.3 (benchmark-only extra), same MjModel, closest task set: a RelativeFrameTask
-(tool 2 in tool 1, cost 1e3 like our relative weight) + a FrameTask (tool 1, cost 1) +
-ConfigurationLimit + VelocityLimit, solver "daqp"; one tick = configuration.update(q) +
-solve_ik + integrate_inplace.
+* ``weighted``: our default weighted QP (``IKConfig()``): kinematics (mj_kinematics,
+  mj_comPos, 2x mj_jacSite) + CTS frames and exact Jacobians + errors + relative task +
+  cooperation laws (law 1 + law 3) + QP (box, DAQP; the unconstrained minimiser first) +
+  integration ``q += qdot dt``: ``ControlTick.step``;
+* ``hierarchy``: ``IKConfig(hierarchical=True)``: strict priorities (limits, relative,
+  absolute) in one DAQP call with break points;
+* ``hierarchy_collision``: ``IKConfig(hierarchical=True, collision=True)``: plus the
+  velocity-damper ``CollisionLimit`` on ``default_pairs(dm)`` (132 pairs: arm-arm and
+  arm-table), margin 0.01 m, detection 0.10 m, gain 0.05;
+* ``mink``: mink 1.3 (benchmark-only extra), closest task set: a RelativeFrameTask (tool 2
+  in tool 1, cost 1e3 like our relative weight, same relative target as ours, task gain
+  ``kr dt`` so that its error decays at our ``kr = 1/s``; with mink's default gain 1 the
+  whole error is asked for in one tick and DAQP reports no solution) + a FrameTask (tool 1,
+  cost 1, gain 1, target displaced like ours) + ConfigurationLimit + VelocityLimit, solver
+  "daqp"; one tick = configuration.update(q) + solve_ik + integrate_inplace;
+* ``mink_collision``: the same plus ``mink.CollisionAvoidanceLimit`` on the SAME 132 geom
+  pairs (passed as ``([g1], [g2])`` id pairs), ``minimum_distance_from_collisions=0.01``,
+  ``collision_detection_distance=0.10`` and ``gain=0.05`` (our damper gain; mink's default
+  is 0.85). mink drops every pair that fails MuJoCo's contype/conaffinity test when the
+  limit is built, and the default model's arm geoms have ``contype = conaffinity = 0``
+  (contacts are disabled), so mink would keep none of the pairs: mink therefore gets a
+  copy of the MjModel with ``contype = conaffinity = 1`` on the pair geoms (this changes
+  nothing in mink's kinematics; the benchmark checks that mink keeps exactly our 132
+  pairs).
 
-Run: /work/venv/bin/python benchmarks/bench_tick.py [--ticks 6000] [--repeats 3]
+Two scenarios, each starting at the home configuration (hand distance 0.325 m, closest
+pair hand-hand 0.145 m):
+
+* ``far``: today's ``make_controller``: the relative task brings the tools to 0.9 of their
+  home distance, the absolute frame moves by (0.08, 0.05, -0.06) m; the hands stay just
+  outside the 0.10 m detection distance, collision rows are (almost) never active;
+* ``close``: the relative target is 0.5 of the home distance, which would make the hands
+  interpenetrate; they enter the detection distance within the first few hundred ticks and the
+  collision rows stay active for the rest of the run (the mean number of active rows
+  ``info.n_rows`` of ``hierarchy_collision`` is reported, and for mink the number of
+  finite rows of its collision constraint, counted in an untimed pass).
+
+Headline figures: ``weighted``, ``hierarchy`` and ``mink`` in ``far`` (as before);
+``hierarchy_collision`` and ``mink_collision`` in ``close``. Targets: ``weighted / mink <=
+0.2`` and ``hierarchy_collision / mink_collision <= 0.5``. All ten (variant, scenario)
+figures are printed and put in the JSON under ``by_scenario``.
+
+Run: .venv/bin/python benchmarks/bench_tick.py [--ticks 6000] [--repeats 3] [--rate 500]
 The last line printed is a JSON object with the figures.
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import platform
 import time
+from collections.abc import Callable
 
 import numpy as np
 
 from dualarm import laws
 from dualarm.frames import absolute_frame
 from dualarm.relative import RelativeFeedback
+from dualarm.robot.collision import default_pairs, trajectory_clearance
+from dualarm.robot.ik import IKConfig
 from dualarm.robot.loop import Controller, ControlTick
 from dualarm.robot.model import load_default
 from dualarm.rotations import quat_conj, quat_mul, quat_rotate
+
+#: Relative target as a fraction of the home tool distance, per scenario.
+SCENARIOS = {"far": 0.9, "close": 0.5}
+#: Absolute-frame (ours) / tool-1 (mink) displacement of the target (m).
+DISPLACEMENT = (0.08, 0.05, -0.06)
+#: Gain of the relative task (1/s): ours RelativeFeedback(kr), mink's task gain kr dt.
+KR = 1.0
+#: Untimed ticks before each timed run.
+WARMUP = 300
+VARIANTS = ("weighted", "hierarchy", "hierarchy_collision", "mink", "mink_collision")
+HEADLINE = {"weighted": "far", "hierarchy": "far", "hierarchy_collision": "close",
+            "mink": "far", "mink_collision": "close"}
 
 
 def _cpu() -> str:
@@ -47,7 +97,8 @@ def _stats(ts: np.ndarray) -> tuple[float, float]:
     return float(np.median(ts) * 1e6), float(np.percentile(ts, 90) * 1e6)
 
 
-def make_controller(dm):  # type: ignore[no-untyped-def]
+def home_relative(dm):  # type: ignore[no-untyped-def]
+    """``(offset, q_rd, p_a, q_a)`` at home: tool 2 in tool 1 and the absolute frame."""
     tick = ControlTick(dm, Controller(p_d=(0.4, 0.0, 0.5)), 0.002)
     tick.command(tick.initial_state())
     info = tick.info
@@ -55,43 +106,88 @@ def make_controller(dm):  # type: ignore[no-untyped-def]
     off = quat_rotate(quat_conj(q1), p2 - p1)
     q_rd = quat_mul(quat_conj(q1), q2)
     p_a, q_a = absolute_frame(p1, q1, p2, q2)
-    rel = RelativeFeedback(kr=1.0, offset=tuple(off * 0.9), q_rd=tuple(q_rd))
+    return off, q_rd, p_a, q_a
+
+
+def make_controller(dm, ik: IKConfig | None = None, scale: float = 0.9):  # type: ignore[no-untyped-def]
+    """The benchmark's controller: relative target ``scale`` x the home offset, law 1 + law 3."""
+    off, q_rd, p_a, q_a = home_relative(dm)
+    rel = RelativeFeedback(kr=KR, offset=tuple(off * scale), q_rd=tuple(q_rd))
     return Controller(
-        p_d=tuple(p_a + np.array([0.08, 0.05, -0.06])), q_d=tuple(q_a),
-        law_p=laws.law1(), law_w=laws.law3(), relative=rel,
+        p_d=tuple(p_a + np.array(DISPLACEMENT)), q_d=tuple(q_a),
+        law_p=laws.law1(), law_w=laws.law3(), relative=rel, ik=ik or IKConfig(),
     )
 
 
-def bench_ours(dm, ticks: int, dt: float, unconstrained_first: bool):  # type: ignore[no-untyped-def]
-    tick = ControlTick(dm, make_controller(dm), dt, unconstrained_first=unconstrained_first)
-    state = tick.initial_state()
-    for _ in range(300):
-        state, _ = tick.step(state)
-    state = tick.initial_state()
-    ts = np.empty(ticks)
-    pc = time.perf_counter
-    for k in range(ticks):
-        t0 = pc()
-        state, _ = tick.step(state)
-        ts[k] = pc() - t0
-    return ts, state
+class Runner:
+    """One variant in one scenario: ``reset()``, ``one()`` (a tick), ``q`` and ``rows()``."""
+
+    one: Callable[[], None]
+    reset: Callable[[], None]
+    q: Callable[[], np.ndarray]
+    rows: Callable[[], int]
 
 
-def bench_mink(dm, ticks: int, dt: float):  # type: ignore[no-untyped-def]
+def ours(dm, dt: float, ik: IKConfig, scale: float) -> Runner:  # type: ignore[no-untyped-def]
+    tick = ControlTick(dm, make_controller(dm, ik, scale), dt)
+    s0 = tick.initial_state()
+    st = [s0]
+    last = [0]
+    step = tick.step
+
+    def one() -> None:
+        st[0], info = step(st[0])
+        last[0] = info.n_rows
+
+    def reset() -> None:
+        st[0] = s0
+
+    r = Runner()
+    r.one, r.reset, r.q, r.rows = one, reset, lambda: st[0].q, lambda: last[0]
+    return r
+
+
+def mink_model(dm):  # type: ignore[no-untyped-def]
+    """A copy of the MjModel with contype = conaffinity = 1 on the default pairs' geoms."""
+    model = copy.copy(dm.model)
+    geoms = np.unique(default_pairs(dm).ids.ravel())
+    model.geom_contype[geoms] = 1
+    model.geom_conaffinity[geoms] = 1
+    return model
+
+
+def mink_runner(dm, dt: float, scale: float, collision: bool, ik: IKConfig) -> Runner:  # type: ignore[no-untyped-def]
     import mink
 
-    model = dm.model
+    model = mink_model(dm)
     s1, s2 = dm.site_names
-    cfg = mink.Configuration(model, q=np.array(dm.qpos_home))
+    q0 = np.array(dm.qpos_home)
+    cfg = mink.Configuration(model, q=q0)
+    off, q_rd, _, _ = home_relative(dm)
+    # gain = kr dt: the relative error decays at our RelativeFeedback's rate kr = 1/s (with
+    # mink's default gain 1 the whole error is asked for in one tick and DAQP fails)
     rel = mink.RelativeFrameTask(s2, "site", s1, "site", position_cost=1e3,
-                                 orientation_cost=1e3)
-    rel.set_target_from_configuration(cfg)
+                                 orientation_cost=1e3, gain=KR * dt)
+    rel.set_target(mink.SE3(np.r_[q_rd, off * scale]))
     ft = mink.FrameTask(s1, "site", position_cost=1.0, orientation_cost=1.0)
     t1 = cfg.get_transform_frame_to_world(s1, "site")
-    ft.set_target(mink.SE3.from_translation(np.array([0.08, 0.05, -0.06])) @ t1)
-    vel = {mujoco_name: float(v) for mujoco_name, v in zip(
+    ft.set_target(mink.SE3.from_translation(np.array(DISPLACEMENT)) @ t1)
+    vel = {name: float(v) for name, v in zip(
         [j for g in dm.joint_names for j in g], dm.v_max, strict=True)}
-    limits = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, vel)]
+    limits: list = [mink.ConfigurationLimit(model), mink.VelocityLimit(model, vel)]
+    col = None
+    if collision:
+        pairs = default_pairs(dm)
+        col = mink.CollisionAvoidanceLimit(
+            model, geom_pairs=[([int(a)], [int(b)]) for a, b in pairs.ids],
+            gain=ik.collision_gain,
+            minimum_distance_from_collisions=ik.collision_margin,
+            collision_detection_distance=ik.collision_detection,
+        )
+        ours_set = {(min(a, b), max(a, b)) for a, b in pairs.ids.tolist()}
+        if set(col.geom_id_pairs) != ours_set:
+            raise RuntimeError(f"mink kept {len(col.geom_id_pairs)} of {len(pairs)} pairs")
+        limits.append(col)
     tasks = [rel, ft]
     q = cfg.q.copy()
 
@@ -101,8 +197,37 @@ def bench_mink(dm, ticks: int, dt: float):  # type: ignore[no-untyped-def]
         cfg.integrate_inplace(v, dt)
         q[:] = cfg.q
 
-    for _ in range(300):
-        one()
+    def reset() -> None:
+        q[:] = q0
+
+    def rows() -> int:  # untimed: rows of the collision constraint at the current q
+        if col is None:
+            return 0
+        cfg.update(q)
+        return int(np.count_nonzero(np.isfinite(col.compute_qp_inequalities(cfg, dt).h)))
+
+    r = Runner()
+    r.one, r.reset, r.q, r.rows = one, reset, lambda: q[dm.qpos_idx], rows
+    return r
+
+
+def make_runner(name: str, dm, dt: float, scale: float) -> Runner:  # type: ignore[no-untyped-def]
+    coll = IKConfig(hierarchical=True, collision=True)
+    if name == "weighted":
+        return ours(dm, dt, IKConfig(), scale)
+    if name == "hierarchy":
+        return ours(dm, dt, IKConfig(hierarchical=True), scale)
+    if name == "hierarchy_collision":
+        return ours(dm, dt, coll, scale)
+    return mink_runner(dm, dt, scale, name == "mink_collision", coll)
+
+
+def timed(r: Runner, ticks: int) -> np.ndarray:
+    r.reset()
+    for _ in range(WARMUP):
+        r.one()
+    r.reset()
+    one = r.one
     ts = np.empty(ticks)
     pc = time.perf_counter
     for k in range(ticks):
@@ -120,36 +245,88 @@ def main() -> None:
     args = ap.parse_args()
     dm = load_default()
     dt = 1.0 / args.rate
-    best: dict[str, tuple[float, float]] = {}
+    runners = {(v, s): make_runner(v, dm, dt, scale)
+               for s, scale in SCENARIOS.items() for v in VARIANTS}
+    best: dict[tuple[str, str], tuple[float, float]] = {}
     for _ in range(args.repeats):
-        for name, fn in (
-            ("ours", lambda: bench_ours(dm, args.ticks, dt, True)[0]),
-            ("ours_daqp_every_tick", lambda: bench_ours(dm, args.ticks, dt, False)[0]),
-            ("mink", lambda: bench_mink(dm, args.ticks, dt)),
-        ):
-            med, p90 = _stats(fn())
-            if name not in best or med < best[name][0]:
-                best[name] = (med, p90)
-    _, final = bench_ours(dm, args.ticks, dt, True)
+        for key, r in runners.items():
+            med, p90 = _stats(timed(r, args.ticks))
+            if key not in best or med < best[key][0]:
+                best[key] = (med, p90)
+    # untimed pass: active collision rows and minimum clearance of every variant
+    pairs = default_pairs(dm)
+    active: dict[tuple[str, str], dict[str, float]] = {}
+    sub = max(1, args.ticks // 1000)
+    for s in SCENARIOS:
+        for v in VARIANTS:
+            r = runners[(v, s)]
+            r.reset()
+            qs = np.empty((args.ticks, dm.n_joints))
+            rows = np.zeros(args.ticks)
+            for k in range(args.ticks):
+                r.one()
+                qs[k] = r.q()
+                if v.endswith("collision"):
+                    rows[k] = r.rows()
+            clr = trajectory_clearance(dm, qs[::sub], pairs)
+            active[(v, s)] = {
+                "mean_rows": float(rows.mean()),
+                "frac_ticks_with_rows": float(np.mean(rows > 0)),
+                "min_distance_m": clr.min_distance,
+            }
     cpu = f"{_cpu()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     print(f"machine: {cpu}")
-    print(f"{args.ticks} ticks at {args.rate:g} Hz, best median of {args.repeats} interleaved runs")
-    for name, (med, p90) in best.items():
-        print(f"  {name:22s} median {med:7.1f} us   p90 {p90:7.1f} us")
-    ratio = best["ours"][0] / best["mink"][0]
-    ratio_daqp = best["ours_daqp_every_tick"][0] / best["mink"][0]
-    print(f"  ours / mink = {ratio:.3f} (1/{1 / ratio:.1f}); with DAQP every tick "
-          f"{ratio_daqp:.3f} (1/{1 / ratio_daqp:.1f})")
-    print(f"  target: ours median <= 50 us: {best['ours'][0] <= 50.0}; "
-          f"<= mink/5: {ratio <= 0.2}")
-    print(json.dumps({
-        "ours_median_us": round(best["ours"][0], 2), "ours_p90_us": round(best["ours"][1], 2),
-        "ours_daqp_every_tick_median_us": round(best["ours_daqp_every_tick"][0], 2),
-        "ours_daqp_every_tick_p90_us": round(best["ours_daqp_every_tick"][1], 2),
-        "mink_median_us": round(best["mink"][0], 2), "mink_p90_us": round(best["mink"][1], 2),
-        "ratio": round(ratio, 4), "ratio_daqp_every_tick": round(ratio_daqp, 4),
+    print(f"{args.ticks} ticks at {args.rate:g} Hz, best median of {args.repeats} interleaved "
+          f"runs; {len(pairs)} geom pairs; scenarios: relative target "
+          + ", ".join(f"{s} = {k:g} x home distance" for s, k in SCENARIOS.items()))
+    for s in SCENARIOS:
+        print(f"  scenario {s}:")
+        for v in VARIANTS:
+            med, p90 = best[(v, s)]
+            extra = ""
+            if (v, s) in active:
+                a = active[(v, s)]
+                extra = f"   min clearance {a['min_distance_m'] * 1e3:6.1f} mm"
+                if v.endswith("collision"):
+                    extra += (f", active rows mean {a['mean_rows']:.2f} "
+                              f"({a['frac_ticks_with_rows'] * 100:.0f}% of ticks)")
+            mark = " *" if HEADLINE[v] == s else "  "
+            print(f"   {mark}{v:20s} median {med:7.1f} us   p90 {p90:7.1f} us{extra}")
+    head = {v: best[(v, HEADLINE[v])] for v in VARIANTS}
+    r1 = head["weighted"][0] / head["mink"][0]
+    r2 = head["hierarchy_collision"][0] / head["mink_collision"][0]
+    r1c = best[("weighted", "close")][0] / best[("mink", "close")][0]
+    r2f = best[("hierarchy_collision", "far")][0] / best[("mink_collision", "far")][0]
+    print("  (* headline figures)")
+    print(f"  weighted / mink (far) = {r1:.3f} (1/{1 / r1:.1f}), target <= 0.2: {r1 <= 0.2}"
+          f"   [close: {r1c:.3f}]")
+    print(f"  hierarchy_collision / mink_collision (close) = {r2:.3f} (1/{1 / r2:.1f}), "
+          f"target <= 0.5: {r2 <= 0.5}   [far: {r2f:.3f}]")
+    mean_rows = active[("hierarchy_collision", "close")]["mean_rows"]
+    out: dict[str, object] = {}
+    for v in VARIANTS:
+        out[f"{v}_median_us"] = round(head[v][0], 2)
+        out[f"{v}_p90_us"] = round(head[v][1], 2)
+    out.update({
+        "ratio_weighted_mink": round(r1, 4),
+        "ratio_hierarchy_collision_mink_collision": round(r2, 4),
+        "target_weighted_mink_met": r1 <= 0.2,
+        "target_hierarchy_collision_mink_collision_met": r2 <= 0.5,
+        "mean_active_rows": round(mean_rows, 3),
+        "mink_collision_mean_active_rows": round(
+            active[("mink_collision", "close")]["mean_rows"], 3),
+        "headline_scenario": HEADLINE,
+        "by_scenario": {
+            s: {v: {"median_us": round(best[(v, s)][0], 2), "p90_us": round(best[(v, s)][1], 2),
+                    **({k: round(x, 4) for k, x in active[(v, s)].items()}
+                       if (v, s) in active else {})}
+                for v in VARIANTS}
+            for s in SCENARIOS
+        },
+        "scenarios": SCENARIOS, "n_pairs": len(pairs),
         "ticks": args.ticks, "rate_hz": args.rate, "machine": cpu,
-    }))
+    })
+    print(json.dumps(out))
 
 
 if __name__ == "__main__":
