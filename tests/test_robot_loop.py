@@ -17,7 +17,6 @@ from dualarm.errors import InvalidInputError, SolverError
 from dualarm.frames import absolute_frame, absolute_twist_matrices, disturbance
 from dualarm.relative import PairState, RelativeFeedback
 from dualarm.robot.ik import IKConfig, make_limits
-from dualarm.robot.qp import QPProblem
 from dualarm.robot.kinematics import Kinematics, cooperative_state
 from dualarm.robot.loop import (
     Controller,
@@ -28,6 +27,7 @@ from dualarm.robot.loop import (
     save_npz,
 )
 from dualarm.robot.model import load_default
+from dualarm.robot.qp import QPProblem
 from dualarm.rotations import quat_conj, quat_from_rotvec, quat_mul, quat_rotate
 
 # (law_p, law_w, compensate): "compensated" is constant laws with the command compensating

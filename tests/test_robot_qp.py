@@ -1,0 +1,205 @@
+"""The open robot controller: tasks, limits, the weighted and hierarchical QP, solvers, alpha."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dualarm import laws
+from dualarm.errors import InvalidInputError
+from dualarm.experiments import robot as rx
+from dualarm.experiments.robot.schema import parse_experiment
+from dualarm.frames import absolute_frame
+from dualarm.relative import RelativeFeedback
+from dualarm.robot.alpha import ManipulabilityRatio, QPAlpha
+from dualarm.robot.collision import trajectory_clearance
+from dualarm.robot.ik import IKConfig
+from dualarm.robot.kinematics import Kinematics
+from dualarm.robot.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
+from dualarm.robot.loop import Controller, ControlTick, LoopState, run_kinematic
+from dualarm.robot.model import load_default
+from dualarm.robot.tasks import AbsoluteTask, FrameTask, PostureTask, RelativeTask
+from dualarm.rotations import quat_conj, quat_from_rotvec, quat_mul, quat_rotate
+
+
+@pytest.fixture(scope="module")
+def dm():
+    return load_default()
+
+
+def _controller(dm, **kw):
+    ks = Kinematics(dm).update(dm.q_home)
+    p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
+    off = quat_rotate(quat_conj(ks.q1), ks.p2 - ks.p1) * 0.8
+    rel = RelativeFeedback(kr=2.0, offset=tuple(off),
+                           q_rd=tuple(quat_mul(quat_mul(quat_conj(ks.q1), ks.q2),
+                                               quat_from_rotvec([0.0, 0.0, 0.2]))))
+    base = dict(p_d=tuple(p_a + np.array([0.05, -0.04, 0.03])),
+                q_d=tuple(quat_mul(quat_from_rotvec([0.0, 0.1, 0.2]), q_a)),
+                law_p=laws.law1(), law_w=laws.law3(), relative=rel)
+    base.update(kw)
+    return Controller(**base)
+
+
+def _state(dm, rng):
+    q = np.clip(dm.q_home + rng.uniform(-0.3, 0.3, dm.n_joints), dm.q_min, dm.q_max)
+    return LoopState(0.0, q, 0.6, 0.4, np.zeros(dm.n_joints))
+
+
+# ------------------------------------------------------------------ strict priorities
+@pytest.mark.parametrize("seed", range(3))
+def test_lower_levels_never_change_a_higher_level(dm, seed):
+    st = _state(dm, np.random.default_rng(seed))
+    ik = IKConfig(hierarchical=True)
+    ks = Kinematics(dm).update(st.q)
+    goal = FrameTask(arm=1, position=tuple(ks.p1 + [0.1, 0.0, -0.1]), gain_p=3.0)
+    variants = [
+        [[RelativeTask()], [AbsoluteTask()]],
+        [[RelativeTask()], [AbsoluteTask()], [PostureTask(gain=5.0, weight=1.0)]],
+        [[RelativeTask()], [AbsoluteTask(), goal]],
+        [[RelativeTask()], [goal], [AbsoluteTask()]],
+    ]
+    res_rel = []
+    res_abs = []
+    for levels in variants:
+        tick = ControlTick(dm, _controller(dm, ik=ik, tasks=levels), 0.002)
+        info = tick.command(st)
+        assert info.status in (1, 2, 3)
+        res_rel.append(info.residual_relative)
+        res_abs.append(info.residual_absolute)
+    assert max(res_rel) - min(res_rel) < 1e-9, res_rel
+    # the absolute level is the same whenever nothing is placed above it
+    assert abs(res_abs[0] - res_abs[1]) < 1e-9
+    assert abs(res_abs[0] - res_abs[2]) > 1e-6 or res_abs[0] < 1e-9
+
+
+def test_weighted_lets_the_absolute_task_leak_into_the_relative_one():
+    # the far goal drives arm 2 into its shoulder and elbow limits (robot_far_goal.toml)
+    out = {}
+    for hier in (False, True):
+        d = rx.far_goal_experiment().model_dump(mode="json")
+        d["ik"] = dict(d["ik"], hierarchical=hier)
+        d["variants"] = ["asymmetric"]
+        setup = rx.build(parse_experiment(d))
+        rec = rx.run_variant(setup, "asymmetric")
+        assert rec.n_at_bound.max() > 0  # the limits are active
+        out[hier] = float(np.nanmax(rec.residual_relative))
+        # the paper's Lyapunov condition holds along the run when both levels are met
+        assert np.diff(rec.V).max() <= 1e-9
+    assert out[True] < 1e-7  # the hierarchy meets the relative task
+    assert out[False] > 100 * out[True]  # the weighted QP trades some of it away
+
+
+# ------------------------------------------------------------------ solvers
+def test_named_qpsolvers_backend_matches_daqp(dm):
+    st = _state(dm, np.random.default_rng(7))
+    lims = (JointPositionLimit(), JointVelocityLimit(v_max=(0.05,) * dm.n_joints))
+    x = {}
+    for solver in ("daqp", "quadprog"):
+        tick = ControlTick(dm, _controller(dm, ik=IKConfig(solver=solver), limits=lims), 0.002)
+        info = tick.command(st)
+        assert info.status == 1 and info.n_at_bound != 0 or solver != "daqp"
+        x[solver] = info.qdot
+    np.testing.assert_allclose(x["quadprog"], x["daqp"], atol=1e-6)
+
+
+def test_solver_names_are_checked():
+    with pytest.raises(InvalidInputError, match="did you mean 'quadprog'"):
+        IKConfig(solver="quadprgo")
+    with pytest.raises(InvalidInputError, match="hierarchical"):
+        IKConfig(solver="quadprog", hierarchical=True)
+
+
+# ------------------------------------------------------------------ limits
+def test_acceleration_limit_bounds_the_velocity_change(dm):
+    a_max = 0.2
+    ctrl = _controller(dm, ik=IKConfig(acceleration_limit=a_max))
+    rec = run_kinematic(dm, ctrl, rate_hz=500.0, duration=0.6)
+    dq = np.diff(np.vstack([np.zeros(dm.n_joints), rec.qdot]), axis=0)
+    assert np.abs(dq).max() <= a_max / 500.0 + 1e-9
+    free = run_kinematic(dm, _controller(dm), rate_hz=500.0, duration=0.6)
+    assert np.abs(np.diff(free.qdot, axis=0)).max() > 2 * a_max / 500.0  # it did bind
+
+
+def test_user_limits_and_tasks_are_validated(dm):
+    with pytest.raises(InvalidInputError, match="Limit"):
+        _controller(dm, limits=[object()])
+    with pytest.raises(InvalidInputError, match="Task"):
+        _controller(dm, tasks=[[RelativeTask()], ["absolute"]])
+    with pytest.raises(InvalidInputError, match="a_max"):
+        JointAccelerationLimit(a_max=-1.0)
+    with pytest.raises(InvalidInputError, match="fixed"):
+        _controller(dm, cooperation=QPAlpha())
+
+
+# ------------------------------------------------------------------ collision avoidance
+def test_collision_example_collides_without_avoidance_and_keeps_the_margin_with_it():
+    cfg = rx.load_experiment("examples/robot_collision.toml")
+    clear = {}
+    for on in (False, True):
+        d = cfg.model_dump(mode="json")
+        d["ik"] = dict(d["ik"], collision=on)
+        d["variants"] = ["asymmetric"]
+        setup = rx.build(parse_experiment(d))
+        rec = rx.run_variant(setup, "asymmetric")
+        clear[on] = trajectory_clearance(setup.dm, rec.q).min_distance
+        if on:
+            assert rec.error_p[-1] < 0.02 * rec.error_p[0]  # the absolute position converges
+            assert rec.n_rows.max() > 0
+    assert clear[False] < -0.03  # the wrists and hands interpenetrate
+    assert clear[True] >= cfg.ik.collision_margin - 1e-3
+
+
+def test_default_demo_is_collision_free_and_converges():
+    cfg = rx.builtin_experiment()
+    assert cfg.ik.collision
+    setup = rx.build(cfg)
+    for v in cfg.variants:
+        rec = rx.run_variant(setup, v)
+        assert trajectory_clearance(setup.dm, rec.q).min_distance >= cfg.ik.collision_margin - 1e-3
+        assert rec.error_p[-1] < 0.05 * rec.error_p[0], v
+        assert rec.rel_pos[-1] < 0.01 * rec.rel_pos[0], v
+
+
+# ------------------------------------------------------------------ choosing alpha
+def test_qp_alpha_stays_in_range_and_follows_the_coupling(dm):
+    ctrl = _controller(dm, law_p=laws.symmetric(), law_w=laws.symmetric(),
+                       cooperation=QPAlpha())
+    rec = run_kinematic(dm, ctrl, rate_hz=500.0, duration=1.0)
+    assert np.all((rec.alpha_p >= 0.0) & (rec.alpha_p <= 1.0))
+    assert np.all((rec.alpha_w >= 0.0) & (rec.alpha_w <= 1.0))
+    # where nothing binds, u = c / rho: alpha moves to the side the coupling asks for
+    k = int(np.argmax(np.abs(rec.c_p)))
+    assert np.sign(rec.alpha_p[k] - 0.5) == np.sign(rec.c_p[k])
+    assert np.diff(rec.V).max() <= 1e-9
+
+
+def test_manipulability_ratio(dm):
+    st = _state(dm, np.random.default_rng(3))
+    ctrl = _controller(dm, law_p=laws.symmetric(), law_w=laws.symmetric(),
+                       cooperation=ManipulabilityRatio())
+    tick = ControlTick(dm, ctrl, 0.002)
+    info = tick.command(st)
+    ks = Kinematics(dm).update(st.q)
+    a1, a2 = dm.arm_slices
+    w1 = np.sqrt(np.linalg.det(ks.J1[:3, a1] @ ks.J1[:3, a1].T))
+    w2 = np.sqrt(np.linalg.det(ks.J2[:3, a2] @ ks.J2[:3, a2].T))
+    assert info.alpha_p == pytest.approx(w2 / (w1 + w2), rel=1e-9)
+
+
+def test_default_weighted_tick_matches_the_former_fused_qp(dm):
+    # the assembler reproduces H = w_r J_r^T J_r + w_a J_a^T J_a + lambda I of robot.ik
+    from dualarm.robot.ik import JointLimits, build_problem
+
+    st = _state(dm, np.random.default_rng(11))
+    tick = ControlTick(dm, _controller(dm), 0.002)
+    prob = tick.problem(st)
+    ref = build_problem(tick.J[:6], tick.b[:6], tick.J[6:], tick.b[6:], st.q,
+                        JointLimits.from_model(dm), 0.002)
+    np.testing.assert_allclose(prob.H, ref.H, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(prob.c, ref.c, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(prob.lower, ref.lower, atol=1e-12)
+    np.testing.assert_allclose(prob.upper, ref.upper, atol=1e-12)
+    assert dataclasses.is_dataclass(tick.controller)
