@@ -18,7 +18,7 @@ from dualarm.experiments.robot import runs as rx_runs
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 VARIANT_KEYS = {"position", "orientation", "relative", "alpha", "lyapunov", "limits",
-                "fallbacks", "coupling0"}
+                "fallbacks", "coupling0", "clearance", "qp"}
 CHANNEL_KEYS = {"settling_time", "iae", "final_error", "initial_error"}
 LIMIT_KEYS = {"active_fraction", "max_joints_at_bound", "position_bound_fraction",
               "velocity_bound_fraction", "closest_rad", "closest_joint", "max_violation_rad"}
@@ -63,7 +63,7 @@ def test_demo_writes_documented_outputs(nominal: rx.ExperimentResult) -> None:
 def test_adaptive_laws_beat_symmetric_in_nominal_scenario(nominal: rx.ExperimentResult) -> None:
     v = nominal.metrics["variants"]
     sym_p, sym_w = v["symmetric"]["position"], v["symmetric"]["orientation"]
-    # measured: asymmetric -41 % (position) / -31 % (orientation), barrier -31 % / -28 %
+    # measured: asymmetric -58 % (position) / -31 % (orientation), barrier -46 % / -28 %
     assert v["asymmetric"]["position"]["iae"] < 0.75 * sym_p["iae"]
     assert v["barrier"]["position"]["iae"] < 0.85 * sym_p["iae"]
     for law in ("asymmetric", "barrier"):
@@ -72,7 +72,10 @@ def test_adaptive_laws_beat_symmetric_in_nominal_scenario(nominal: rx.Experiment
         assert v[law]["lyapunov"]["monotone"]
         assert v[law]["relative"]["position_final"] < 1e-3
         assert v[law]["relative"]["rotation_final"] < 1e-3
-        assert v[law]["limits"]["active_fraction"] == 0.0  # no limit binds in the nominal run
+        # no position limit binds in the nominal run; the fast start of the mating (the hands
+        # 0.56 m apart, Kr = 3) touches a velocity limit on a few ticks at most
+        assert v[law]["limits"]["position_bound_fraction"] == 0.0
+        assert v[law]["limits"]["active_fraction"] <= 0.01
     assert v["symmetric"]["lyapunov"]["monotone"]
     # alpha moves toward 0 (arm 1 does the mating) and returns to 1/2
     a = v["asymmetric"]["alpha"]

@@ -76,20 +76,38 @@ def test_lower_levels_never_change_a_higher_level(dm, seed):
 
 
 def test_weighted_lets_the_absolute_task_leak_into_the_relative_one():
-    # the far goal drives arm 2 into its shoulder and elbow limits (robot_far_goal.toml)
-    out = {}
+    # the far goal drives arm 2 into its shoulder and elbow limits (robot_far_goal.toml);
+    # along that run, change only the absolute goal and look at the relative residual
+    setup = rx.build(rx.far_goal_experiment())
+    rec = rx.run_variant(setup, "asymmetric")
+    ticks = [k for k in range(len(rec.t) // 2, len(rec.t), 100) if rec.n_at_bound[k] > 0]
+    assert len(ticks) >= 5  # the limits are active
+    leak = {}
     for hier in (False, True):
-        d = rx.far_goal_experiment().model_dump(mode="json")
-        d["ik"] = dict(d["ik"], hierarchical=hier)
-        d["variants"] = ["asymmetric"]
-        setup = rx.build(parse_experiment(d))
-        rec = rx.run_variant(setup, "asymmetric")
-        assert rec.n_at_bound.max() > 0  # the limits are active
-        out[hier] = float(np.nanmax(rec.residual_relative))
-        # the paper's Lyapunov condition holds along the run when both levels are met
-        assert np.diff(rec.V).max() <= 1e-9
-    assert out[True] < 1e-7  # the hierarchy meets the relative task
-    assert out[False] > 100 * out[True]  # the weighted QP trades some of it away
+        ik = IKConfig(hierarchical=hier)
+        ctrl = dataclasses.replace(setup.controller("asymmetric"), ik=ik)
+        moved = dataclasses.replace(ctrl, p_d=tuple(np.asarray(ctrl.p_d) + [0.1, -0.1, 0.1]))
+        t1, t2 = ControlTick(setup.dm, ctrl, 0.002), ControlTick(setup.dm, moved, 0.002)
+        diffs = []
+        for k in ticks:
+            st = LoopState(rec.t[k], rec.q[k], 0.5, 0.5, rec.qdot[k - 1])
+            diffs.append(abs(t1.command(st).residual_relative
+                             - t2.command(st).residual_relative))
+        leak[hier] = max(diffs)
+    assert leak[True] < 1e-9, leak  # strict priority: the absolute goal cannot reach it
+    assert leak[False] > 1e-6, leak  # weights: moving the absolute goal moves it
+
+
+def test_hierarchy_meets_both_levels_and_v_decreases():
+    d = rx.far_goal_experiment().model_dump(mode="json")
+    d["ik"] = dict(d["ik"], hierarchical=True)
+    setup = rx.build(parse_experiment(d))
+    rec = rx.run_variant(setup, "asymmetric")
+    assert rec.fallbacks == 0
+    # the relative level is met up to its damping; V (the paper's Lyapunov function)
+    # never increases along the run
+    assert np.nanmax(rec.residual_relative) < 1e-3
+    assert np.diff(rec.V).max() <= 1e-9
 
 
 # ------------------------------------------------------------------ solvers

@@ -171,6 +171,16 @@ def robot(
     _table(f"{cfg.name}: model {m['model']}, {cfg.mode}, {cfg.duration:g} s at "
            f"{cfg.rate_hz:g} Hz", rx.TABLE_HEADER, rx.table_rows(m))
     console.print(rx.TABLE_UNITS)
+    qc = m.get("qp_comparison")
+    if qc:
+        rows = [[mode, f"{s['position_iae']:.4g}", f"{s['orientation_iae']:.4g}",
+                 f"{s['residual_relative_max']:.1e}", f"{s['residual_absolute_max']:.1e}",
+                 f"{s['clearance_mm']:.1f}", "yes" if s["V_monotone"] else "no",
+                 str(s["fallbacks"])]
+                for mode, s in qc.items() if mode != "variant"]
+        _table(f"weighted vs hierarchical QP ({qc['variant']})",
+               ["QP", "IAE p", "IAE θ", "max |r_rel|", "max |r_abs|", "clear", "V↓", "fb"],
+               rows)
     for ch, changes in m["comparison"].items():
         parts = [f"{v} {100 * c:+.1f} %" for v, c in changes.items() if v != "symmetric"]
         console.print(f"{ch.replace('_', ' ')} vs symmetric: {', '.join(parts)}")

@@ -157,6 +157,8 @@ class IKConfig:
         hard_relative: make the relative task an equality constraint instead of a cost.
         hierarchical: strict priorities (limits, then relative, then absolute, then
             posture) instead of weights (:mod:`dualarm.robot.qp`).
+        level_damping: damping of each level of the hierarchy, relative to the level's
+            largest task weight (> 0).
         solver: ``"daqp"`` or any ``qpsolvers`` backend (weighted QP only).
         collision: velocity-damper collision avoidance on the model's default geom pairs
             (arm-arm and arm-table, :func:`dualarm.robot.collision.default_pairs`).
@@ -175,6 +177,7 @@ class IKConfig:
     limit_gain: float = 0.95
     hard_relative: bool = False
     hierarchical: bool = False
+    level_damping: float = 1e-4
     solver: str = "daqp"
     collision: bool = False
     collision_margin: float = 0.01
@@ -196,6 +199,9 @@ class IKConfig:
             raise InvalidInputError(
                 f"a hierarchical QP needs damping > 0 (it selects among the optimal "
                 f"solutions), got {self.damping!r}")
+        ld = float(self.level_damping)
+        if not (math.isfinite(ld) and ld > 0.0):
+            raise InvalidInputError(f"level_damping must be finite and > 0, got {ld!r}")
         for name in ("collision_margin", "collision_detection"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0.0):

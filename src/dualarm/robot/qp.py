@@ -18,7 +18,14 @@ i.e. ``H = sum_t w_t A_t^T A_t + R``, ``c = -sum_t w_t A_t^T v_t + r``; a joint 
 trying the unconstrained minimiser (Cholesky) when no inequality row is present: if the box
 holds it, it is the optimum. Any other ``qpsolvers`` backend can be named.
 
-**Hierarchical (lexicographic) QP**: level 0 is the limits; then, level after level,
+**Hierarchical (lexicographic) QP**, by default as a cascade (Kanoun et al. 2011): level
+``k`` solves ``min 1/2 sum_t (w_t / w_max) |A_t x - v_t|^2 + 1/2 mu |qdot|^2`` (``mu`` the
+level damping, ``1e-4``: without it a blocked higher level, e.g. a relative task pressed
+against a collision constraint, drives the joints to their speed limits for vanishing
+gains) subject to the limits (hard, in every level) and to ``A_j x = A_j x_{k-1}`` for every
+row of the levels above (their achieved task velocities, kept exactly). A lower level can
+therefore never change a higher level's residual. The native alternative
+(``method="daqp"``): level 0 is the limits; then, level after level,
 ``min |w_k|^2`` subject to ``A_k x - w_k = v_k`` (rows scaled by ``sqrt(w_t)`` within a level)
 and to the optimal residuals of every level above, which become constraints; ``R, r`` pick
 the solution among the minimisers of the last level. DAQP solves this natively (its
@@ -46,6 +53,8 @@ from dualarm.rotations import Array
 #: DAQP exit flags that mean a solution was found: 1 optimal, 2 soft optimal, 3 (hierarchy)
 #: no degrees of freedom left for the remaining levels (the levels above are solved).
 DAQP_FOUND = (1, 2, 3)
+#: Damping of a hierarchy level that can be met (relative to its largest weight).
+EXACT_DAMPING = 1e-9
 #: DAQP's soft-constraint regularisation in the hierarchical solve.
 RHO_SOFT = 1e-12
 _BIG = 1e30
@@ -240,6 +249,50 @@ def empty_joint(lower, upper, n):  # type: ignore[no-untyped-def]  # pragma: no 
     return -1
 
 
+@njit(cache=True, nogil=True)
+def stack_level(G, h, k, A, ne, x, lower, upper, Ain, bu, bl, sense):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """One cascade level's constraints into DAQP's arrays (in place).
+
+    Bounds ``lower, upper`` (``nv``), inequality rows ``G[:k] x <= h[:k]``, and equalities
+    ``A[:ne] y = A[:ne] x`` (the achieved task values of the levels above, ``x`` their
+    solution).
+    """
+    nv = lower.shape[0]
+    for j in range(nv):
+        bu[j] = upper[j]
+        bl[j] = lower[j]
+        sense[j] = 0
+    for i in range(k):
+        for j in range(nv):
+            Ain[i, j] = G[i, j]
+        bu[nv + i] = h[i]
+        bl[nv + i] = -1e30
+        sense[nv + i] = 0
+    for i in range(ne):
+        s = 0.0
+        for j in range(nv):
+            a = A[i, j]
+            Ain[k + i, j] = a
+            s += a * x[j]
+        bu[nv + k + i] = s
+        bl[nv + k + i] = s
+        sense[nv + k + i] = 5
+
+
+@njit(cache=True, nogil=True)
+def block_residual(A, v, x, r0, r1):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``|A[r0:r1] x - v[r0:r1]|`` and ``|v[r0:r1]|``."""
+    s = 0.0
+    t = 0.0
+    for i in range(r0, r1):
+        e = -v[i]
+        for j in range(x.shape[0]):
+            e += A[i, j] * x[j]
+        s += e * e
+        t += v[i] * v[i]
+    return math.sqrt(s), math.sqrt(t)
+
+
 # ----------------------------------------------------------------------------- assembler
 @dataclass(frozen=True)
 class QPSolver:
@@ -279,10 +332,13 @@ class Assembler:
         R, r: regularisation on ``x`` added to the cost (``n_var x n_var``, ``n_var``), e.g. the
             cooperation cost of the alpha variables; ``None`` for zero.
         solver: a :class:`QPSolver`.
+        level_damping: damping of each level of the cascade hierarchy, relative to the
+            level's largest task weight (> 0).
     """
 
     def __init__(self, ctx: TickContext, levels: list[list[Task]], limits: list[Limit],
-                 damping: float, R: Array | None, r: Array | None, solver: QPSolver) -> None:
+                 damping: float, R: Array | None, r: Array | None, solver: QPSolver,
+                 level_damping: float = 1e-4) -> None:
         if not levels or not any(levels):
             raise InvalidInputError("the QP needs at least one task")
         for lvl in levels:
@@ -294,6 +350,8 @@ class Assembler:
                 raise InvalidInputError(f"not a dualarm.robot.limits.Limit: {lim!r}")
         if not (math.isfinite(damping) and damping >= 0.0):
             raise InvalidInputError(f"damping must be finite and >= 0, got {damping!r}")
+        if not (math.isfinite(level_damping) and level_damping > 0.0):
+            raise InvalidInputError(f"level_damping must be finite and > 0, got {level_damping!r}")
         if solver.hierarchical and not damping > 0.0:
             raise InvalidInputError(
                 f"the hierarchical QP needs damping > 0 (it selects the solution), got {damping!r}")
@@ -360,6 +418,17 @@ class Assembler:
         self.upper = np.zeros(nv)
         self.R = np.zeros((nv, nv)) if R is None else np.array(R, dtype=np.float64)
         self.r = np.zeros(nv) if r is None else np.array(r, dtype=np.float64)
+        self.R_level = self.R.copy()
+        self.R_level[np.arange(n), np.arange(n)] += level_damping
+        self.R_exact = self.R.copy()
+        self.R_exact[np.arange(n), np.arange(n)] += EXACT_DAMPING
+        self._zero_d = np.zeros(nv)
+        self._flag = 0
+        self._Ain = np.zeros((self.max_g + row, nv))
+        self._bu = np.zeros(nv + self.max_g + row)
+        self._bl = np.zeros(nv + self.max_g + row)
+        self._sense = np.zeros(nv + self.max_g + row, dtype=c_int)
+        self._x0 = np.zeros(nv)
         self.R[np.arange(n), np.arange(n)] += damping
         self.dw = np.zeros(nv)
         self.dv = np.zeros(nv)
@@ -461,7 +530,7 @@ class Assembler:
             if flag not in DAQP_FOUND:
                 raise _failed(f"joint-velocity QP failed: DAQP {daqp_reason(flag)}",
                               self.problem(), int(flag))
-            return QPResult(x, int(flag), int(np.count_nonzero(info["lam"][:nv + k])))
+            return QPResult(x, int(flag), int(np.count_nonzero(info["lam"][:nv])))
         import qpsolvers
 
         prob = self.problem()
@@ -471,46 +540,57 @@ class Assembler:
         return QPResult(np.asarray(sol.x, dtype=np.float64), 1, -1)
 
     def _solve_cascade(self) -> QPResult:
-        nv, k = self.n_var, self.k
-        n = self.n
-        A, v, w = self.A, self.v, self.w
-        H, c = self.H, self.c
-        zero_d = np.zeros(nv)
         x_prev: Array | None = None
         status = 1
         n_active = 0
         for li in range(len(self.levels)):
             r0, r1 = self.break_rows[li], self.break_rows[li + 1]
-            accumulate(A[r0:r1], v[r0:r1], w[r0:r1], r1 - r0, zero_d, zero_d, self.R, self.r,
-                       H, c)
-            if x_prev is None:
-                ne = 0
-                E = A[:0]
-            else:
-                ne = r0
-                E = A[:r0]
-            if k == 0 and ne == 0 and cholesky_solve(H, c, self.lower, self.upper, self.L,
-                                                     self.x):
-                x_prev = self.x.copy()
-                continue
-            e = E @ x_prev if x_prev is not None else v[:0]
-            Ain = np.concatenate([self.G[:k], E])
-            bu = np.concatenate([self.upper, self.h[:k], e])
-            bl = np.concatenate([self.lower, np.full(k, -_BIG), e])
-            sense = np.zeros(nv + k + ne, dtype=c_int)
-            sense[nv + k:] = 5
-            x, _, flag, info = daqp.solve(H, c, Ain, bu, bl, sense)
-            if flag not in DAQP_FOUND:
+            # exact first; a level that cannot be met (blocked by a limit or a collision
+            # row) is solved again damped, so that its residual cannot demand the joints'
+            # top speeds for vanishing gains
+            sol = self._level(li, x_prev, self.R_exact)
+            if sol is not None:
+                res, size = block_residual(self.A, self.v, sol[0], r0, r1)
+                if res > 1e-6 * (1.0 + size):
+                    damped = self._level(li, x_prev, self.R_level)
+                    if damped is not None:
+                        sol = damped
+            if sol is None:
                 if x_prev is None:
-                    raise _failed(f"hierarchical joint-velocity QP failed at level 1: DAQP "
-                                  f"{daqp_reason(flag)}", self.problem(), int(flag))
+                    raise _failed("hierarchical joint-velocity QP failed at level 1: DAQP "
+                                  f"{daqp_reason(self._flag)}", self.problem(), self._flag)
                 status = 3  # a lower level could not be solved: keep the levels above
                 break
-            x_prev = np.asarray(x, dtype=np.float64)
-            n_active = int(np.count_nonzero(info["lam"][:nv + k]))
+            x_prev, n_active = sol[0], sol[1]
         assert x_prev is not None
-        del n
         return QPResult(x_prev, status, n_active)
+
+    def _level(self, li: int, x_prev: Array | None, R: Array) -> tuple[Array, int] | None:
+        """Solve level ``li`` of the cascade with the regularisation ``R``.
+
+        ``None`` if DAQP fails (its flag in ``self._flag``).
+        """
+        nv, k = self.n_var, self.k
+        A, v, w = self.A, self.v, self.w
+        H, c = self.H, self.c
+        r0, r1 = self.break_rows[li], self.break_rows[li + 1]
+        # each level in its own units: weights relative to the level's largest
+        wl = w[r0:r1] / max(float(w[r0:r1].max()), 1e-300)
+        accumulate(A[r0:r1], v[r0:r1], wl, r1 - r0, self._zero_d, self._zero_d, R, self.r, H,
+                   c)
+        ne = 0 if x_prev is None else r0
+        if k == 0 and ne == 0 and cholesky_solve(H, c, self.lower, self.upper, self.L, self.x):
+            return self.x.copy(), 0
+        m = k + ne
+        Ain, bu, bl, sense = self._Ain[:m], self._bu[:nv + m], self._bl[:nv + m], \
+            self._sense[:nv + m]
+        stack_level(self.G, self.h, k, A, ne, self._x0 if x_prev is None else x_prev,
+                    self.lower, self.upper, Ain, bu, bl, sense)
+        x, _, flag, info = daqp.solve(H, c, Ain, bu, bl, sense)
+        if flag not in DAQP_FOUND:
+            self._flag = int(flag)
+            return None
+        return np.asarray(x, dtype=np.float64), int(np.count_nonzero(info["lam"][:nv]))
 
     def _solve_hierarchical(self) -> QPResult:
         nv, k, m = self.n_var, self.k, self.m

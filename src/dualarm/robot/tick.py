@@ -316,6 +316,7 @@ class ControlTick:
             self.ctx, levels, list(limit_list(controller, limits)), cfg.damping, R, None,
             QPSolver(hierarchical=cfg.hierarchical, solver=cfg.solver,
                      unconstrained_first=unconstrained_first),
+            level_damping=cfg.level_damping,
         )
         tasks = self.qp.tasks
         self._i_rel = _find(tasks, RelativeTask)

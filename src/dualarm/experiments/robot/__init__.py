@@ -43,7 +43,8 @@ _SCHEMA = ("VARIANTS", "GainsSpec", "GoalSpec", "IKSpec", "LawSpec", "MatingSpec
            "ModelSpec", "RobotExperiment", "StartSpec", "VariantName", "Vector",
            "builtin_experiment", "far_goal_experiment", "load_experiment", "parse_experiment")
 _SETUP = ("Setup", "build", "load_experiment_model", "start_configuration")
-_RUNS = ("ExperimentResult", "config_hash", "load_run", "model_digest", "run_experiment",
+_RUNS = ("ExperimentResult", "config_hash", "load_run", "model_digest", "qp_comparison",
+         "run_experiment",
          "run_variant", "save_run")
 _METRICS = ("TABLE_HEADER", "TABLE_UNITS", "comparison", "limit_activity", "table_rows",
             "variant_metrics")
@@ -120,6 +121,7 @@ __all__ = [
     "VariantName", "Vector", "build", "builtin_experiment", "comparison", "config_hash",
     "far_goal_experiment", "limit_activity", "load_experiment", "load_experiment_model",
     "load_run", "make_figure", "model_digest", "normalised_joints", "parse_experiment",
-    "render_run_video", "run_experiment", "run_variant", "save_run", "start_configuration",
+    "qp_comparison", "render_run_video", "run_experiment", "run_variant", "save_run",
+    "start_configuration",
     "table_rows", "variant_metrics", "video_frames", "video_indices",
 ]

@@ -158,6 +158,41 @@ class ExperimentResult:
     files: list[Path]
 
 
+def qp_comparison(setup: Setup, variant: str, record: Record) -> dict[str, Any]:
+    """The weighted and the hierarchical QP on one variant: residuals, IAE, clearance, cost.
+
+    ``record`` is the variant's run with the experiment's own QP; the other mode is run here
+    (not stored). Returns ``{"variant", "weighted": {...}, "hierarchical": {...}}`` with, per
+    mode, ``position_iae`` (m s), ``residual_relative_max`` (m/s, rad/s),
+    ``residual_absolute_max``, ``clearance_mm``, ``V_monotone`` and ``fallbacks``.
+    """
+    import dataclasses
+
+    from dualarm.robot.collision import trajectory_clearance
+
+    cfg = setup.cfg
+    own = "hierarchical" if cfg.ik.hierarchical else "weighted"
+    other = "weighted" if cfg.ik.hierarchical else "hierarchical"
+    ctrl = setup.controller(variant)
+    ctrl = dataclasses.replace(ctrl, ik=dataclasses.replace(ctrl.ik,
+                                                            hierarchical=not cfg.ik.hierarchical))
+    if cfg.mode == "dynamic":
+        rec2 = run_dynamic(setup.dm, ctrl, setup.q0, cfg.rate_hz, cfg.duration, cfg.physics_dt)
+    else:
+        rec2 = run_kinematic(setup.dm, ctrl, setup.q0, cfg.rate_hz, cfg.duration)
+
+    def summary(rec: Record) -> dict[str, Any]:
+        m = variant_metrics(setup.dm, rec, cfg.ik.limit_gain)
+        return {"position_iae": m["position"]["iae"],
+                "orientation_iae": m["orientation"]["iae"],
+                "residual_relative_max": m["qp"]["residual_relative_max"],
+                "residual_absolute_max": m["qp"]["residual_absolute_max"],
+                "clearance_mm": 1000 * trajectory_clearance(setup.dm, rec.q).min_distance,
+                "V_monotone": m["lyapunov"]["monotone"], "fallbacks": m["fallbacks"]}
+
+    return {"variant": variant, own: summary(record), other: summary(rec2)}
+
+
 def run_experiment(
     cfg: RobotExperiment,
     out: str | Path,
@@ -223,6 +258,9 @@ def run_experiment(
         "comparison": comparison(per_variant),
         "config": cfg.model_dump(mode="json"),
     }
+    qv = next((v for v in ("asymmetric", "barrier") if v in records), None)
+    if qv is not None:
+        metrics["qp_comparison"] = qp_comparison(setup, qv, records[qv])
     files.append(write_json(out / "metrics.json", metrics))
     t_fig = 0.0
     if figure:
@@ -234,6 +272,7 @@ def run_experiment(
 
 
 __all__ = [
-    "ExperimentResult", "config_hash", "load_run", "model_digest", "run_experiment",
+    "ExperimentResult", "config_hash", "load_run", "model_digest", "qp_comparison",
+    "run_experiment",
     "run_variant", "save_run",
 ]

@@ -154,6 +154,7 @@ class IKSpec(BaseModel):
     limit_gain: float = Field(0.95, gt=0, le=1)
     hard_relative: bool = False
     hierarchical: bool = Field(False, description="strict priorities (else weighted)")
+    level_damping: float = Field(1e-4, gt=0, description="damping of each hierarchy level")
     solver: str = Field("daqp", description="daqp, or a qpsolvers backend (weighted only)")
     collision: bool = Field(True, description="arm-arm and arm-table collision avoidance")
     collision_margin: float = Field(0.01, ge=0, description="distance kept (m)")
@@ -240,7 +241,7 @@ def builtin_experiment(model: str = "default") -> RobotExperiment:
             "name": "mating_yumi", "model": {"name": "yumi"},
             "start": {"wrist_twist": 0.3, "spread": 0.0},
             "goal": {"position": [0.0, -0.15, 0.0], "rotation": [0.0, 0.0, 0.3]},
-            "mating": {"gap": 0.08},
+            "mating": {"gap": 0.22},
         })
     raise ScenarioError(f"no built-in experiment for model {model!r}; valid: "
                         f"{', '.join(_available_models())}")
