@@ -17,7 +17,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 _MAX_POINTS = 1000
 _COLORS = {"symmetric": "tab:blue", "constant": "tab:gray", "asymmetric": "tab:red",
-           "barrier": "tab:green"}
+           "barrier": "tab:green", "qp": "tab:purple", "manipulability": "tab:brown"}
 
 
 def normalised_joints(dm: DualArmModel, q: Array) -> Array:
