@@ -221,3 +221,19 @@ def test_default_weighted_tick_matches_the_former_fused_qp(dm):
     np.testing.assert_allclose(prob.lower, ref.lower, atol=1e-12)
     np.testing.assert_allclose(prob.upper, ref.upper, atol=1e-12)
     assert dataclasses.is_dataclass(tick.controller)
+
+
+@pytest.mark.parametrize("name", ["robot_mating", "robot_far_goal", "robot_yumi"])
+def test_every_shipped_robot_example_is_collision_free(name):
+    import importlib.util
+
+    if name == "robot_yumi" and importlib.util.find_spec("robosuite_models") is None:
+        pytest.skip("robosuite-models is not installed (pip install robosuite-models)")
+    cfg = rx.load_experiment(f"examples/{name}.toml")
+    assert cfg.ik.collision
+    setup = rx.build(cfg)
+    for v in cfg.variants:
+        rec = rx.run_variant(setup, v)
+        clear = trajectory_clearance(setup.dm, rec.q)
+        # link geoms of the two arms, and the arms against the table
+        assert clear.min_distance >= cfg.ik.collision_margin - 1e-3, (v, clear.pair)
