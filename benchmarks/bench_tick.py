@@ -7,7 +7,7 @@ Five variants, timed side by side in one run (interleaved repeats, best median k
   cooperation laws (law 1 + law 3) + QP (box, DAQP; the unconstrained minimiser first) +
   integration ``q += qdot dt``: ``ControlTick.step``;
 * ``hierarchy``: ``IKConfig(hierarchical=True)``: strict priorities (limits, relative,
-  absolute) in one DAQP call with break points;
+  absolute) as a cascade of DAQP solves (dualarm.robot.qp);
 * ``hierarchy_collision``: ``IKConfig(hierarchical=True, collision=True)``: plus the
   velocity-damper ``CollisionLimit`` on ``default_pairs(dm)`` (132 pairs: arm-arm and
   arm-table), margin 0.01 m, detection 0.10 m, gain 0.05;

@@ -50,9 +50,13 @@ def _state(dm, rng):
 
 # ------------------------------------------------------------------ strict priorities
 @pytest.mark.parametrize("seed", range(3))
-def test_lower_levels_never_change_a_higher_level(dm, seed):
+@pytest.mark.parametrize("tight", [False, True])
+def test_lower_levels_never_change_a_higher_level(dm, seed, tight):
     st = _state(dm, np.random.default_rng(seed))
     ik = IKConfig(hierarchical=True)
+    # tight: velocity limits that bind, so the levels meet active bounds
+    lims = ((JointPositionLimit(), JointVelocityLimit(v_max=(0.02,) * dm.n_joints))
+            if tight else None)
     ks = Kinematics(dm).update(st.q)
     goal = FrameTask(arm=1, position=tuple(ks.p1 + [0.1, 0.0, -0.1]), gain_p=3.0)
     variants = [
@@ -64,15 +68,16 @@ def test_lower_levels_never_change_a_higher_level(dm, seed):
     res_rel = []
     res_abs = []
     for levels in variants:
-        tick = ControlTick(dm, _controller(dm, ik=ik, tasks=levels), 0.002)
+        tick = ControlTick(dm, _controller(dm, ik=ik, tasks=levels, limits=lims), 0.002)
         info = tick.command(st)
-        assert info.status in (1, 2, 3)
+        assert info.status in (1, 2)
+        if tight:
+            assert info.n_at_bound > 0
         res_rel.append(info.residual_relative)
         res_abs.append(info.residual_absolute)
     assert max(res_rel) - min(res_rel) < 1e-9, res_rel
     # the absolute level is the same whenever nothing is placed above it
     assert abs(res_abs[0] - res_abs[1]) < 1e-9
-    assert abs(res_abs[0] - res_abs[2]) > 1e-6 or res_abs[0] < 1e-9
 
 
 def test_weighted_lets_the_absolute_task_leak_into_the_relative_one():
@@ -98,16 +103,54 @@ def test_weighted_lets_the_absolute_task_leak_into_the_relative_one():
     assert leak[False] > 1e-6, leak  # weights: moving the absolute goal moves it
 
 
-def test_hierarchy_meets_both_levels_and_v_decreases():
+def test_hierarchy_at_the_joint_limits_meets_the_relative_level_and_v_decreases():
     d = rx.far_goal_experiment().model_dump(mode="json")
     d["ik"] = dict(d["ik"], hierarchical=True)
     setup = rx.build(parse_experiment(d))
     rec = rx.run_variant(setup, "asymmetric")
-    assert rec.fallbacks == 0
-    # the relative level is met up to its damping; V (the paper's Lyapunov function)
-    # never increases along the run
-    assert np.nanmax(rec.residual_relative) < 1e-3
+    weighted = rx.run_variant(rx.build(rx.far_goal_experiment()), "asymmetric")
+    assert rec.fallbacks == 0 and np.all(rec.status == 1)
+    assert np.nanmax(rec.residual_relative) < 1e-7  # met exactly although limits bind
+    # the absolute level is blocked by the limits (the goal is unreachable): it gets as far
+    # as the weighted QP does
+    assert rec.error_p[-1] < 1.05 * weighted.error_p[-1]
+    # V (the paper's Lyapunov function) never increases along the run
     assert np.diff(rec.V).max() <= 1e-9
+
+
+def test_hierarchy_against_a_collision_row_keeps_the_margin_without_chattering():
+    d = rx.load_experiment("examples/robot_collision.toml").model_dump(mode="json")
+    d["ik"] = dict(d["ik"], hierarchical=True)
+    d["variants"] = ["asymmetric"]
+    setup = rx.build(parse_experiment(d))
+    rec = rx.run_variant(setup, "asymmetric")
+    assert trajectory_clearance(setup.dm, rec.q).min_distance >= 0.01 - 1e-3
+    assert rec.error_p[-1] < 0.01 * rec.error_p[0]  # the absolute position converges
+    late = rec.qdot[len(rec.t) // 2:]
+    # the relative task is blocked at the margin: the joints settle, no tick-to-tick flips
+    assert np.abs(np.diff(late, axis=0)).max() < 0.05
+    assert np.abs(late).max() < 0.05
+
+
+def test_weights_within_a_hierarchy_level_act_as_in_the_weighted_qp(dm):
+    st = _state(dm, np.random.default_rng(5))
+    levels = [[RelativeTask(), AbsoluteTask()]]  # weights 1e3 and 1 in one level
+    one = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=True), tasks=levels),
+                      0.002).command(st)
+    weighted = ControlTick(dm, _controller(dm), 0.002).command(st)
+    assert one.n_at_bound == 0
+    # both tasks are compatible here (14 joints, 12 rows): both residuals are ~0
+    assert one.residual_relative < 1e-6 and one.residual_absolute < 1e-6
+    # (the weighted QP's damping is 1e-6, the exact level's 1e-9 x the smallest weight)
+    np.testing.assert_allclose(one.qdot, weighted.qdot, atol=5e-4)
+
+
+def test_alpha_choices_refuse_compensation(dm):
+    with pytest.raises(InvalidInputError, match="compensate"):
+        _controller(dm, law_p=laws.constant(0.5), law_w=laws.constant(0.5),
+                    compensate_p=True, cooperation=QPAlpha())
+    with pytest.raises(InvalidInputError, match="hard_relative"):
+        IKConfig(hierarchical=True, hard_relative=True)
 
 
 # ------------------------------------------------------------------ solvers

@@ -105,6 +105,11 @@ class Controller(TaskController):
                 raise InvalidInputError(
                     f"cooperation={self.cooperation.name!r} chooses alpha itself: use fixed "
                     "laws (e.g. dualarm.laws.symmetric()), not adaptive ones")
+            if self.compensate_p or self.compensate_w:
+                raise InvalidInputError(
+                    f"cooperation={self.cooperation.name!r} cannot be combined with "
+                    "compensate_p/compensate_w (the compensation would use the previous "
+                    "tick's alpha); set both to False")
 
 
 def task_levels(controller: TaskController) -> Levels:

@@ -157,8 +157,14 @@ class IKConfig:
         hard_relative: make the relative task an equality constraint instead of a cost.
         hierarchical: strict priorities (limits, then relative, then absolute, then
             posture) instead of weights (:mod:`dualarm.robot.qp`).
-        level_damping: damping of each level of the hierarchy, relative to the level's
-            largest task weight (> 0).
+        level_damping: damping of a hierarchy level that cannot be met, relative to the
+            level's smallest task weight (> 0): one value per level, the last one repeated
+            for deeper levels. Default ``(0.1, 1e-3)``: measured on
+            ``examples/robot_collision.toml`` with ``hierarchical``, a blocked first level
+            with ``1e-4`` lets the wrists chatter (+-0.35 rad/s from tick to tick), with
+            ``0.1`` not (0.007 rad/s, as the weighted QP); on the far goal, a blocked
+            absolute level with ``1e-2`` ends 57 mm from the goal, with ``1e-3`` 25 mm (as
+            the weighted QP).
         solver: ``"daqp"`` or any ``qpsolvers`` backend (weighted QP only).
         collision: velocity-damper collision avoidance on the model's default geom pairs
             (arm-arm and arm-table, :func:`dualarm.robot.collision.default_pairs`).
@@ -177,7 +183,7 @@ class IKConfig:
     limit_gain: float = 0.95
     hard_relative: bool = False
     hierarchical: bool = False
-    level_damping: float = 1e-4
+    level_damping: float | tuple[float, ...] = (0.1, 1e-3)
     solver: str = "daqp"
     collision: bool = False
     collision_margin: float = 0.01
@@ -195,13 +201,16 @@ class IKConfig:
             raise InvalidInputError(f"limit_gain must be in (0, 1], got {self.limit_gain!r}")
         if float(self.absolute_weight) + float(self.damping) <= 0.0:
             raise InvalidInputError("absolute_weight + damping must be > 0 (H definite)")
-        if self.hierarchical and not float(self.damping) > 0.0:
+        if self.hierarchical and self.hard_relative:
             raise InvalidInputError(
-                f"a hierarchical QP needs damping > 0 (it selects among the optimal "
-                f"solutions), got {self.damping!r}")
-        ld = float(self.level_damping)
-        if not (math.isfinite(ld) and ld > 0.0):
-            raise InvalidInputError(f"level_damping must be finite and > 0, got {ld!r}")
+                "hard_relative applies to the weighted QP; in the hierarchical QP the "
+                "relative task is already a strict level (set hard_relative = false)")
+        lds = (self.level_damping if isinstance(self.level_damping, (tuple, list))
+               else (self.level_damping,))
+        if not lds or not all(math.isfinite(float(v)) and float(v) > 0.0 for v in lds):
+            raise InvalidInputError(
+                f"level_damping must be one or more finite values > 0, got {self.level_damping!r}")
+        object.__setattr__(self, "level_damping", tuple(float(v) for v in lds))
         for name in ("collision_margin", "collision_detection"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0.0):

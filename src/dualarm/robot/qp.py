@@ -18,20 +18,24 @@ i.e. ``H = sum_t w_t A_t^T A_t + R``, ``c = -sum_t w_t A_t^T v_t + r``; a joint 
 trying the unconstrained minimiser (Cholesky) when no inequality row is present: if the box
 holds it, it is the optimum. Any other ``qpsolvers`` backend can be named.
 
-**Hierarchical (lexicographic) QP**, by default as a cascade (Kanoun et al. 2011): level
-``k`` solves ``min 1/2 sum_t (w_t / w_max) |A_t x - v_t|^2 + 1/2 mu |qdot|^2`` (``mu`` the
-level damping, ``1e-4``: without it a blocked higher level, e.g. a relative task pressed
-against a collision constraint, drives the joints to their speed limits for vanishing
-gains) subject to the limits (hard, in every level) and to ``A_j x = A_j x_{k-1}`` for every
-row of the levels above (their achieved task velocities, kept exactly). A lower level can
-therefore never change a higher level's residual. The native alternative
-(``method="daqp"``): level 0 is the limits; then, level after level,
-``min |w_k|^2`` subject to ``A_k x - w_k = v_k`` (rows scaled by ``sqrt(w_t)`` within a level)
-and to the optimal residuals of every level above, which become constraints; ``R, r`` pick
-the solution among the minimisers of the last level. DAQP solves this natively (its
-``break_points``; Arnstrom's hierarchical LDP), so that a lower level can never change a
-higher level's residual (up to DAQP's soft-constraint regularisation ``rho_soft``, here
-``1e-12``). The final projection onto the box (``np.clip``) guards against solver tolerance.
+**Hierarchical (lexicographic) QP**, a cascade of QPs (Kanoun et al. 2011): level ``k``
+solves ``min 1/2 sum_t (w_t / w_max) |A_t x - v_t|^2 + 1/2 mu w_min |qdot|^2`` subject to
+the limits (hard, in every level) and to ``A_j x = A_j x_{k-1}`` for every row of the levels
+above (their achieved task velocities, kept exactly), so a lower level can never change a
+higher level's residual. ``mu`` is ``1e-9`` when the level can be met; when it cannot (a
+task blocked by a limit or a collision row, weighted residual ``r`` at the exact solution),
+the level is solved again with ``mu = mu_b min(1, (r / 0.01)^2)`` (``mu_b`` the level
+damping, by default ``0.1`` for the first level and ``1e-3`` below, see
+:class:`~dualarm.robot.ik.IKConfig`): without damping a blocked level drives the joints to
+their speed limits for vanishing gains, and the continuous schedule keeps the command from
+jumping between an exact and a damped solution from tick to tick. A level that DAQP cannot
+solve keeps the levels above (status :data:`LOWER_LEVEL_FAILED`). The final projection onto the box
+(``np.clip``) guards against solver tolerance.
+
+DAQP's own prioritised solver (``break_points``) was tried first and is not used: it
+treats the limits as a soft level 0 (in a blocked collision case the clearance fell to 5 mm
+against a 10 mm margin and the pair drifted 0.5 m off its goal), and with three levels it
+returned after the second.
 """
 
 from __future__ import annotations
@@ -46,6 +50,7 @@ import numpy as np
 from numba import njit
 
 from dualarm.errors import InvalidInputError, SolverError
+from dualarm.robot.ik import daqp_reason
 from dualarm.robot.limits.base import Limit
 from dualarm.robot.tasks.base import JointTask, Task, TickContext
 from dualarm.rotations import Array
@@ -53,21 +58,12 @@ from dualarm.rotations import Array
 #: DAQP exit flags that mean a solution was found: 1 optimal, 2 soft optimal, 3 (hierarchy)
 #: no degrees of freedom left for the remaining levels (the levels above are solved).
 DAQP_FOUND = (1, 2, 3)
-#: Damping of a hierarchy level that can be met (relative to its largest weight).
-EXACT_DAMPING = 1e-9
-#: DAQP's soft-constraint regularisation in the hierarchical solve.
-RHO_SOFT = 1e-12
+#: Weighted residual (m/s, rad/s) at which a blocked hierarchy level gets the full damping.
+R_BLOCKED = 1e-2
+#: Status of a hierarchical solve whose lower level could not be solved (the levels above
+#: are): not a failure, but recorded.
+LOWER_LEVEL_FAILED = 3
 _BIG = 1e30
-_FLAGS = {
-    -1: "infeasible", -2: "cycling detected", -3: "unbounded", -4: "iteration limit reached",
-    -5: "non-convex problem", -6: "initial working set overdetermined",
-    -7: "time limit reached", -8: "unsupported problem",
-}
-
-
-def daqp_reason(flag: int) -> str:
-    """Meaning of a DAQP exit flag."""
-    return _FLAGS.get(int(flag), f"exit flag {flag}")
 
 
 class QPProblem(NamedTuple):
@@ -103,7 +99,7 @@ class QPProblem(NamedTuple):
 
 
 class QPResult(NamedTuple):
-    """The solution: ``x`` (``[qdot; u]``), the solver's flag and active-constraint count."""
+    """The solution: ``x`` (``[qdot; u]``), the solver's flag and the active joint bounds."""
 
     x: Array
     status: int
@@ -303,22 +299,14 @@ class QPSolver:
         solver: ``"daqp"`` (direct fast path) or any ``qpsolvers`` backend name (weighted
             QP only).
         unconstrained_first: in the weighted QP, try the unconstrained minimiser first.
-        method: how the hierarchy is solved: ``"cascade"`` (default; one DAQP solve per
-            level, each level's task values kept as equalities below it, the limits hard in
-            every level) or ``"daqp"`` (DAQP's native prioritised solve, ``break_points``;
-            there the limits form a soft level 0: see the module docstring).
     """
 
     hierarchical: bool = False
     solver: str = "daqp"
     unconstrained_first: bool = True
-    method: str = "cascade"
 
     def __post_init__(self) -> None:
         check_solver(self.solver, self.hierarchical)
-        if self.method not in ("cascade", "daqp"):
-            raise InvalidInputError(
-                f"hierarchical method must be 'cascade' or 'daqp', got {self.method!r}")
 
 
 class Assembler:
@@ -332,13 +320,14 @@ class Assembler:
         R, r: regularisation on ``x`` added to the cost (``n_var x n_var``, ``n_var``), e.g. the
             cooperation cost of the alpha variables; ``None`` for zero.
         solver: a :class:`QPSolver`.
-        level_damping: damping of each level of the cascade hierarchy, relative to the
+        level_damping: damping of a blocked level of the cascade (one value per level, the
+            last repeated), relative to the
             level's largest task weight (> 0).
     """
 
     def __init__(self, ctx: TickContext, levels: list[list[Task]], limits: list[Limit],
                  damping: float, R: Array | None, r: Array | None, solver: QPSolver,
-                 level_damping: float = 1e-4) -> None:
+                 level_damping: float | tuple[float, ...] = (0.1, 1e-3)) -> None:
         if not levels or not any(levels):
             raise InvalidInputError("the QP needs at least one task")
         for lvl in levels:
@@ -350,11 +339,11 @@ class Assembler:
                 raise InvalidInputError(f"not a dualarm.robot.limits.Limit: {lim!r}")
         if not (math.isfinite(damping) and damping >= 0.0):
             raise InvalidInputError(f"damping must be finite and >= 0, got {damping!r}")
-        if not (math.isfinite(level_damping) and level_damping > 0.0):
-            raise InvalidInputError(f"level_damping must be finite and > 0, got {level_damping!r}")
-        if solver.hierarchical and not damping > 0.0:
+        lds = tuple(level_damping) if isinstance(level_damping, (tuple, list)) else (
+            level_damping,)
+        if not lds or not all(math.isfinite(float(v)) and float(v) > 0.0 for v in lds):
             raise InvalidInputError(
-                f"the hierarchical QP needs damping > 0 (it selects the solution), got {damping!r}")
+                f"level_damping must be one or more finite values > 0, got {level_damping!r}")
         self.ctx = ctx
         self.solver = solver
         self.hierarchical = solver.hierarchical
@@ -418,10 +407,19 @@ class Assembler:
         self.upper = np.zeros(nv)
         self.R = np.zeros((nv, nv)) if R is None else np.array(R, dtype=np.float64)
         self.r = np.zeros(nv) if r is None else np.array(r, dtype=np.float64)
+        self.level_damping = [float(lds[min(i, len(lds) - 1)])
+                              for i in range(len(self.levels))]
+        self._R0 = self.R.copy()
+        self._diag = np.arange(n)  # the regularisation without the weighted QP's damping
         self.R_level = self.R.copy()
-        self.R_level[np.arange(n), np.arange(n)] += level_damping
-        self.R_exact = self.R.copy()
-        self.R_exact[np.arange(n), np.arange(n)] += EXACT_DAMPING
+        # per level: weights relative to the level's largest, and their smallest
+        self._wl = np.zeros(row)
+        self._wmin = []
+        for li in range(len(self.levels)):
+            r0, r1 = self.break_rows[li], self.break_rows[li + 1]
+            wl = self.w[r0:r1] / max(float(self.w[r0:r1].max()), 1e-300)
+            self._wl[r0:r1] = wl
+            self._wmin.append(max(float(wl.min()), 1e-12))
         self._zero_d = np.zeros(nv)
         self._flag = 0
         self._Ain = np.zeros((self.max_g + row, nv))
@@ -494,10 +492,8 @@ class Assembler:
             SolverError: the solver failed; ``.problem`` is the :class:`QPProblem`.
         """
         self.fill()
-        if self.hierarchical and self.solver.method == "cascade":
+        if self.hierarchical:
             res = self._solve_cascade()
-        elif self.hierarchical:
-            res = self._solve_hierarchical()
         else:
             self.weighted()
             res = self._solve_weighted()
@@ -530,7 +526,7 @@ class Assembler:
             if flag not in DAQP_FOUND:
                 raise _failed(f"joint-velocity QP failed: DAQP {daqp_reason(flag)}",
                               self.problem(), int(flag))
-            return QPResult(x, int(flag), int(np.count_nonzero(info["lam"][:nv])))
+            return QPResult(x, int(flag), int(np.count_nonzero(info["lam"][:self.n])))
         import qpsolvers
 
         prob = self.problem()
@@ -544,38 +540,52 @@ class Assembler:
         status = 1
         n_active = 0
         for li in range(len(self.levels)):
-            r0, r1 = self.break_rows[li], self.break_rows[li + 1]
-            # exact first; a level that cannot be met (blocked by a limit or a collision
-            # row) is solved again damped, so that its residual cannot demand the joints'
-            # top speeds for vanishing gains
-            sol = self._level(li, x_prev, self.R_exact)
+            # exact first (damping EXACT_DAMPING_SCALE x the level's smallest weight);
+            # a level that cannot be met (blocked by a limit or a collision row) is solved
+            # again with the damping mu = level_damping * min(1, (r / R_BLOCKED)^2), r its
+            # weighted residual at the exact solution: continuous in r, so the command does
+            # not jump between an exact and a damped solution from one tick to the next
+            sol = self._level(li, x_prev, self.EXACT_DAMPING_SCALE)
             if sol is not None:
-                res, size = block_residual(self.A, self.v, sol[0], r0, r1)
-                if res > 1e-6 * (1.0 + size):
-                    damped = self._level(li, x_prev, self.R_level)
+                res = self._weighted_residual(li, sol[0])
+                mu = self.level_damping[li] * min(1.0, (res / R_BLOCKED) ** 2)
+                if mu > self.EXACT_DAMPING_SCALE * 10.0:
+                    damped = self._level(li, x_prev, mu)
                     if damped is not None:
                         sol = damped
             if sol is None:
                 if x_prev is None:
                     raise _failed("hierarchical joint-velocity QP failed at level 1: DAQP "
                                   f"{daqp_reason(self._flag)}", self.problem(), self._flag)
-                status = 3  # a lower level could not be solved: keep the levels above
+                status = LOWER_LEVEL_FAILED
                 break
             x_prev, n_active = sol[0], sol[1]
         assert x_prev is not None
         return QPResult(x_prev, status, n_active)
 
-    def _level(self, li: int, x_prev: Array | None, R: Array) -> tuple[Array, int] | None:
-        """Solve level ``li`` of the cascade with the regularisation ``R``.
+    EXACT_DAMPING_SCALE = 1e-9
+
+    def _weighted_residual(self, li: int, x: Array) -> float:
+        r0, r1 = self.break_rows[li], self.break_rows[li + 1]
+        wl = self._wl[r0:r1]
+        e = self.A[r0:r1] @ x - self.v[r0:r1]
+        return float(np.sqrt(np.sum(wl * e * e)))
+
+    def _level(self, li: int, x_prev: Array | None, mu: float) -> tuple[Array, int] | None:
+        """Solve level ``li`` of the cascade with the damping ``mu`` on ``qdot``.
 
         ``None`` if DAQP fails (its flag in ``self._flag``).
         """
         nv, k = self.n_var, self.k
-        A, v, w = self.A, self.v, self.w
+        A, v = self.A, self.v
         H, c = self.H, self.c
         r0, r1 = self.break_rows[li], self.break_rows[li + 1]
-        # each level in its own units: weights relative to the level's largest
-        wl = w[r0:r1] / max(float(w[r0:r1].max()), 1e-300)
+        # each level in its own units: weights relative to the level's largest; the damping
+        # relative to its smallest
+        wl = self._wl[r0:r1]
+        R = self.R_level
+        np.copyto(R, self._R0)
+        R[self._diag, self._diag] += mu * self._wmin[li]
         accumulate(A[r0:r1], v[r0:r1], wl, r1 - r0, self._zero_d, self._zero_d, R, self.r, H,
                    c)
         ne = 0 if x_prev is None else r0
@@ -590,22 +600,4 @@ class Assembler:
         if flag not in DAQP_FOUND:
             self._flag = int(flag)
             return None
-        return np.asarray(x, dtype=np.float64), int(np.count_nonzero(info["lam"][:nv]))
-
-    def _solve_hierarchical(self) -> QPResult:
-        nv, k, m = self.n_var, self.k, self.m
-        sw = self.sw
-        rows = np.empty((k + m, nv))
-        rows[:k] = self.G[:k]
-        np.multiply(self.A, sw[:, None], out=rows[k:])
-        vs = self.v * sw
-        bu = np.concatenate([self.upper, self.h[:k], vs])
-        bl = np.concatenate([self.lower, np.full(k, -_BIG), vs])
-        bp = np.asarray([0, *(nv + k + b for b in self.break_rows)], dtype=np.intc)
-        sense = np.zeros(nv + k + m, dtype=c_int)
-        x, _, flag, info = daqp.solve(self.R, self.r, rows, bu, bl, sense, break_points=bp,
-                                      rho_soft=RHO_SOFT)
-        if flag not in DAQP_FOUND:
-            raise _failed(f"hierarchical joint-velocity QP failed: DAQP {daqp_reason(flag)}",
-                          self.problem(), int(flag))
-        return QPResult(x, int(flag), int(np.count_nonzero(info["lam"][:nv + k])))
+        return np.asarray(x, dtype=np.float64), int(np.count_nonzero(info["lam"][:self.n]))

@@ -20,7 +20,7 @@ class Record:
     ``error_p`` (``|e_p|``, m), ``error_w`` (``|eps_e|``), ``angle`` (rad), ``V``.
     ``q`` and ``qdot`` are ``(N, n)`` (rad, rad/s); ``status`` holds DAQP exit flags (1 ok,
     < 0 failed: zero velocity was applied); ``fallbacks`` counts the failures;
-    ``n_at_bound`` is the number of active velocity bounds per tick. ``q_final`` is the
+    ``n_at_bound`` is the number of joints held at a QP bound per tick. ``q_final`` is the
     configuration after the last tick. ``residual_relative`` / ``residual_absolute`` are the
     task residuals ``|J qdot - v|`` of the relative and absolute tasks (NaN without one) and
     ``n_rows`` the inequality rows of each tick's QP (e.g. collision pairs within detection);

@@ -96,9 +96,9 @@ class TickInfo(NamedTuple):
             :class:`RelativeFeedback` task, else NaN.
         V: Lyapunov function value.
         c_p, c_w: couplings ``e_p . v_rd[:3]``, ``eps_e . v_rd[3:]``.
-        status: solver flag (1 optimal; 2, 3 see :data:`dualarm.robot.qp.DAQP_FOUND`;
-            negative: failed, fallback used).
-        n_at_bound: active bounds and inequality rows at the solution.
+        status: solver flag (1 optimal, 2 soft optimal, 3 a lower hierarchy level could not
+            be solved and the levels above were kept; negative: failed, fallback used).
+        n_at_bound: joints held at a bound of the QP (position or velocity limit).
         residual_relative, residual_absolute: ``|J_r qdot - v_rd|``, ``|J_a qdot - v_a*|``
             (NaN without such a task).
         n_rows: inequality rows in the QP (e.g. collision pairs within detection).

@@ -154,7 +154,8 @@ class IKSpec(BaseModel):
     limit_gain: float = Field(0.95, gt=0, le=1)
     hard_relative: bool = False
     hierarchical: bool = Field(False, description="strict priorities (else weighted)")
-    level_damping: float = Field(1e-4, gt=0, description="damping of each hierarchy level")
+    level_damping: list[float] = Field([0.1, 1e-3], min_length=1,
+                                       description="damping of a blocked hierarchy level")
     solver: str = Field("daqp", description="daqp, or a qpsolvers backend (weighted only)")
     collision: bool = Field(True, description="arm-arm and arm-table collision avoidance")
     collision_margin: float = Field(0.01, ge=0, description="distance kept (m)")

@@ -18,7 +18,7 @@ class PostureTask(JointTask):
     Attributes:
         gain: ``k`` (1/s).
         weight: cost weight (small: a posture task only uses what the others leave).
-        target: ``q_t`` (rad), ``n`` values, or ``None`` for the model's home.
+        target_q: ``q_t`` (rad), ``n`` values, or ``None`` for the model's home.
     """
 
     gain: float = 1.0
