@@ -276,17 +276,101 @@ def stack_level(G, h, k, A, ne, x, lower, upper, Ain, bu, bl, sense):  # type: i
 
 
 @njit(cache=True, nogil=True)
-def block_residual(A, v, x, r0, r1):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """``|A[r0:r1] x - v[r0:r1]|`` and ``|v[r0:r1]|``."""
+def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``min 1/2 x^T H x + c^T x`` s.t. ``E[:m] x = E[:m] xp``; ``True`` iff the box holds x.
+
+    Range-space method: ``H = L L^T``, ``Y = L^-1 E^T``, ``z = L^-1 c``, the Schur
+    complement ``S = Y^T Y`` (Cholesky, in place), ``S lam = -(e + Y^T z)``,
+    ``x = -L^-T (z + Y lam)``. For a strictly convex QP whose only other constraints are the
+    box, a feasible equality-constrained minimiser is the optimum. ``False`` if ``H`` or
+    ``S`` is not numerically positive definite (e.g. dependent rows) or ``x`` leaves the box.
+    """
+    n = H.shape[0]
+    for j in range(n):  # H = L L^T
+        t = H[j, j]
+        for k in range(j):
+            t -= L[j, k] * L[j, k]
+        if not t > 1e-300:
+            return False
+        d = math.sqrt(t)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            t = H[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    for r in range(m):  # Y[:, r] = L^-1 E[r]
+        for i in range(n):
+            t = E[r, i]
+            for k in range(i):
+                t -= L[i, k] * Y[k, r]
+            Y[i, r] = t / L[i, i]
+    for i in range(n):  # z = L^-1 c, kept in x
+        t = c[i]
+        for k in range(i):
+            t -= L[i, k] * x[k]
+        x[i] = t / L[i, i]
+    lam = np.empty(m)
+    for r in range(m):  # rhs = -(e + Y^T z), e = E xp
+        t = 0.0
+        for i in range(n):
+            t += E[r, i] * xp[i] + Y[i, r] * x[i]
+        lam[r] = -t
+    for a in range(m):  # S = Y^T Y = C C^T, in place (lower)
+        for b in range(a + 1):
+            t = 0.0
+            for i in range(n):
+                t += Y[i, a] * Y[i, b]
+            S[a, b] = t
+    for j in range(m):
+        t = S[j, j]
+        for k in range(j):
+            t -= S[j, k] * S[j, k]
+        if not t > 1e-12 * (1.0 + S[j, j]):
+            return False
+        d = math.sqrt(t)
+        S[j, j] = d
+        for i in range(j + 1, m):
+            t = S[i, j]
+            for k in range(j):
+                t -= S[i, k] * S[j, k]
+            S[i, j] = t / d
+    for i in range(m):  # forward, then backward: S lam = rhs
+        t = lam[i]
+        for k in range(i):
+            t -= S[i, k] * lam[k]
+        lam[i] = t / S[i, i]
+    for i in range(m - 1, -1, -1):
+        t = lam[i]
+        for k in range(i + 1, m):
+            t -= S[k, i] * lam[k]
+        lam[i] = t / S[i, i]
+    for i in range(n):  # w = z + Y lam
+        t = x[i]
+        for r in range(m):
+            t += Y[i, r] * lam[r]
+        x[i] = -t
+    for i in range(n - 1, -1, -1):  # x = L^-T w
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * x[k]
+        x[i] = t / L[i, i]
+    for i in range(n):
+        if not lower[i] <= x[i] <= upper[i]:
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def block_residual(A, v, w, x, r0, r1):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Weighted residual ``sqrt(sum_i w_i (A_i x - v_i)^2)`` over rows ``r0:r1``."""
     s = 0.0
-    t = 0.0
     for i in range(r0, r1):
         e = -v[i]
         for j in range(x.shape[0]):
             e += A[i, j] * x[j]
-        s += e * e
-        t += v[i] * v[i]
-    return math.sqrt(s), math.sqrt(t)
+        s += w[i] * e * e
+    return math.sqrt(s)
 
 
 # ----------------------------------------------------------------------------- assembler
@@ -427,6 +511,8 @@ class Assembler:
         self._bl = np.zeros(nv + self.max_g + row)
         self._sense = np.zeros(nv + self.max_g + row, dtype=c_int)
         self._x0 = np.zeros(nv)
+        self._Y = np.zeros((nv, max(row, 1)))
+        self._S = np.zeros((max(row, 1), max(row, 1)))
         self.R[np.arange(n), np.arange(n)] += damping
         self.dw = np.zeros(nv)
         self.dv = np.zeros(nv)
@@ -567,9 +653,7 @@ class Assembler:
 
     def _weighted_residual(self, li: int, x: Array) -> float:
         r0, r1 = self.break_rows[li], self.break_rows[li + 1]
-        wl = self._wl[r0:r1]
-        e = self.A[r0:r1] @ x - self.v[r0:r1]
-        return float(np.sqrt(np.sum(wl * e * e)))
+        return float(block_residual(self.A, self.v, self._wl, x, r0, r1))
 
     def _level(self, li: int, x_prev: Array | None, mu: float) -> tuple[Array, int] | None:
         """Solve level ``li`` of the cascade with the damping ``mu`` on ``qdot``.
@@ -590,6 +674,9 @@ class Assembler:
                    c)
         ne = 0 if x_prev is None else r0
         if k == 0 and ne == 0 and cholesky_solve(H, c, self.lower, self.upper, self.L, self.x):
+            return self.x.copy(), 0
+        if k == 0 and x_prev is not None and equality_solve(
+                H, c, A, ne, self.lower, self.upper, x_prev, self.L, self._Y, self._S, self.x):
             return self.x.copy(), 0
         m = k + ne
         Ain, bu, bl, sense = self._Ain[:m], self._bu[:nv + m], self._bl[:nv + m], \
