@@ -195,6 +195,75 @@ def robot(
     console.print(f"total {time.perf_counter() - t0:.2f} s")
 
 
+@app.command()
+def sweep(
+    config: Annotated[Path, typer.Argument(help="sweep TOML (examples/sweep_quick.toml)")],
+    out: OutOption = Path("out/sweep"),
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="start a Dask LocalCluster of N workers")
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option("--scheduler", help="address of a running Dask scheduler")
+    ] = None,
+    fresh: Annotated[bool, typer.Option("--fresh", help="discard what --out holds")] = False,
+    no_figure: Annotated[bool, typer.Option("--no-figure", help="table only")] = False,
+) -> None:
+    """Many closed-loop runs from one sweep file: chunks, Parquet, resumable, local or Dask."""
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    from dualarm.io import write_json
+    from dualarm.sweep import load_sweep, run_sweep
+    from dualarm.sweep import summary as S
+
+    if workers is not None and scheduler is not None:
+        raise InvalidInputError("give --workers or --scheduler, not both")
+    spec, base = load_sweep(config)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    console.print(f"{spec.name}: {spec.n_runs} runs ({spec.tasks} tasks x {spec.grid_size} "
+                  f"grid points) in {spec.n_chunks} chunks -> {out}")
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+               TextColumn("{task.fields[rate]}"), TimeElapsedColumn(), TimeRemainingColumn())
+    with Progress(*columns, console=console, transient=False) as bar:
+        task = bar.add_task("runs", total=spec.n_runs, rate="")
+        first: list[int] = []
+        t_first = [time.perf_counter()]
+
+        def progress(done: int, total: int, message: str) -> None:
+            if not first:  # the first call reports what was already on disk
+                first.append(done)
+                t_first[0] = time.perf_counter()
+            dt = time.perf_counter() - t_first[0]
+            new = done - first[0]
+            rate = f"{new / dt:,.0f} runs/s" if dt > 0 and new > 0 else ""
+            bar.update(task, completed=done, rate=rate)
+
+        res = run_sweep(spec, base, out, workers=workers, scheduler=scheduler, fresh=fresh,
+                        progress=progress,
+                        on_dashboard=lambda url: console.print(f"Dask dashboard: {url}"))
+    if res.damaged:
+        for c, why in res.damaged:
+            console.print(f"chunk {c}: {why}; recomputed")
+    keys = list(spec.grid)
+    summ = S.summarise(res.table, keys)
+    write_json(out / "summary.json", {"sweep": spec.name, "runs": res.table.num_rows,
+                                      "summary": summ})
+    if summ:
+        _table(f"{spec.name}: each law against symmetric on the same tasks (ratio < 1: better)",
+               S.TABLE_HEADER, S.table_rows(summ, keys))
+    figs = [] if no_figure else S.make_figure(res.table, keys, out / "sweep")
+    console.print(f"wrote {out}/results.parquet ({res.table.num_rows} rows), summary.json"
+                  f"{''.join(', ' + p.name for p in figs)}; computed {len(res.computed)} "
+                  f"chunks, resumed {len(res.resumed)}, in {time.perf_counter() - t0:.1f} s")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
     command = typer.main.get_command(app)

@@ -1,0 +1,191 @@
+"""Execute a sweep: chunks computed locally or as Dask tasks, stored, resumed, joined.
+
+Each chunk is a pure function of the sweep (``compute_chunk``): its runs are seeded by the
+chunk index (:mod:`dualarm.sweep.sample`), so the table does not depend on where or in which
+order chunks run. The process that drives the sweep writes every finished chunk atomically
+(:mod:`dualarm.sweep.store`); a sweep started again with the same file and ``--out``
+recomputes only the chunks whose file is missing or cannot be trusted, and ends with the
+same ``results.parquet``.
+
+Engines: ``workers = None`` runs the chunks one after another in this process; ``workers =
+N`` starts a Dask ``LocalCluster`` of ``N`` single-threaded worker processes; ``scheduler =
+"tcp://host:8786"`` uses an existing Dask cluster (an unreachable one is a one-line
+:class:`SweepError` after ``connect_timeout`` seconds). With Dask, chunks are submitted as
+tasks and their tables come back to this process, so workers need no shared file system.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dualarm.errors import DualArmError
+from dualarm.sweep.sample import chunk_runs, chunk_tasks
+from dualarm.sweep.spec import SweepSpec, sweep_hash
+from dualarm.sweep.store import check_manifest, chunk_path, read_chunk, write_table
+
+
+class SweepError(DualArmError):
+    """A sweep cannot run: unreachable scheduler, unwritable output, bad engine options."""
+
+
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` did.
+
+    Attributes:
+        table: all rows (a ``pyarrow.Table``, sorted by ``run_id``).
+        computed: chunks computed in this call; ``resumed``: chunks read from disk;
+        damaged: ``(chunk, reason)`` of chunk files that were not trusted and recomputed.
+        seconds: wall time; ``dashboard``: the Dask dashboard address, if any.
+    """
+
+    table: Any
+    computed: list[int] = field(default_factory=list)
+    resumed: list[int] = field(default_factory=list)
+    damaged: list[tuple[int, str]] = field(default_factory=list)
+    seconds: float = 0.0
+    dashboard: str | None = None
+
+
+def compute_chunk(spec_json: str, base: dict[str, Any], chunk: int) -> Any:
+    """The ``pyarrow.Table`` of chunk ``chunk`` (runs in a worker; pure)."""
+    import pyarrow as pa
+
+    spec = SweepSpec.model_validate_json(spec_json)
+    runs = chunk_runs(spec, base, chunk)
+    if spec.kind == "robot":
+        from dualarm.sweep.robot import run_chunk as run_robot
+
+        cols = run_robot(spec, runs)
+    else:
+        from dualarm.sweep.taskspace import run_chunk
+
+        cols = run_chunk(spec, runs)
+    return pa.table(cols)
+
+
+def _runs_in(spec: SweepSpec, chunk: int) -> int:
+    return len(chunk_tasks(spec, chunk)) * spec.grid_size
+
+
+def _client(workers: int | None, scheduler: str | None, connect_timeout: float) -> Any:
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as exc:  # pragma: no cover - dask is a declared dependency
+        raise SweepError(f"--workers/--scheduler need dask[distributed] ({exc})") from None
+    if scheduler is not None:
+        try:
+            return Client(scheduler, timeout=f"{connect_timeout}s"), None
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f"cannot reach the Dask scheduler {scheduler!r} within "
+                             f"{connect_timeout:g} s ({type(exc).__name__}); start one with "
+                             "`dask scheduler` and `dask worker ADDRESS`") from None
+    assert workers is not None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address="127.0.0.1:0", silence_logs=40)
+    return Client(cluster), cluster
+
+
+def run_sweep(
+    spec: SweepSpec,
+    base: dict[str, Any],
+    out: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    fresh: bool = False,
+    connect_timeout: float = 5.0,
+    progress: Callable[[int, int, str], None] | None = None,
+    on_dashboard: Callable[[str], None] | None = None,
+) -> SweepResult:
+    """Run (or resume) the sweep into ``out`` and return its table.
+
+    Args:
+        spec: the sweep, from :func:`dualarm.sweep.load_sweep`.
+        base: its base scenario (a mapping), from the same call.
+        out: output directory.
+        workers: Dask ``LocalCluster`` workers (``None``: in this process).
+        scheduler: address of an existing Dask scheduler (overrides ``workers``).
+        fresh: discard what ``out`` holds.
+        connect_timeout: seconds to wait for ``scheduler``.
+        progress: called as ``progress(runs_done, runs_total, message)`` after each chunk.
+        on_dashboard: called with the Dask dashboard address when there is one.
+
+    Raises:
+        ScenarioError: ``out`` holds a different sweep (and not ``fresh``).
+        SweepError: engine problems (bad ``workers``, unreachable scheduler).
+    """
+    try:
+        import pyarrow as pa
+    except ImportError:
+        raise SweepError("dualarm sweep needs pyarrow and dask: pip install "
+                         "'dualarm[sweep]'") from None
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise SweepError(f"workers must be an integer >= 1, got {workers!r}")
+    t0 = time.perf_counter()
+    out = Path(out)
+    digest = sweep_hash(spec, base)
+    check_manifest(out, digest, {"name": spec.name, "runs": spec.n_runs,
+                                 "chunks": spec.n_chunks}, fresh)
+    res = SweepResult(table=None)
+    tables: dict[int, Any] = {}
+    todo: list[int] = []
+    for c in range(spec.n_chunks):
+        table, why = read_chunk(chunk_path(out, c), digest, c, _runs_in(spec, c))
+        if table is None:
+            todo.append(c)
+            if why != "missing":
+                res.damaged.append((c, why))
+        else:
+            tables[c] = table
+            res.resumed.append(c)
+    total = spec.n_runs
+    done = sum(_runs_in(spec, c) for c in tables)
+    if progress:
+        progress(done, total, f"{len(tables)} chunks on disk, {len(todo)} to compute")
+
+    def finish(c: int, table: Any) -> None:
+        nonlocal done
+        write_table(chunk_path(out, c), table,
+                    {"dualarm.sweep_hash": digest, "dualarm.chunk": str(c)})
+        tables[c] = table
+        res.computed.append(c)
+        done += table.num_rows
+        if progress:
+            progress(done, total, f"chunk {c}")
+
+    spec_json = spec.model_dump_json()
+    if todo and workers is None and scheduler is None:
+        for c in todo:
+            finish(c, compute_chunk(spec_json, base, c))
+    elif todo:
+        from distributed import as_completed
+
+        client, cluster = _client(workers, scheduler, connect_timeout)
+        try:
+            res.dashboard = client.dashboard_link
+            if on_dashboard and res.dashboard:
+                on_dashboard(res.dashboard)
+            futures = {client.submit(compute_chunk, spec_json, base, c, key=f"chunk-{c}-"
+                                     f"{digest[:12]}", pure=False): c for c in todo}
+            for fut in as_completed(futures):
+                finish(futures[fut], fut.result())
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    table = pa.concat_tables([tables[c] for c in range(spec.n_chunks)],
+                             promote_options="default")
+    table = table.sort_by("run_id").replace_schema_metadata(None)
+    write_table(out / "results.parquet", table, {"dualarm.sweep_hash": digest})
+    res.table = table
+    res.seconds = time.perf_counter() - t0
+    (out / "timing.json").write_text(json.dumps({"seconds": res.seconds,
+                                                 "computed": len(res.computed),
+                                                 "resumed": len(res.resumed)}))
+    return res

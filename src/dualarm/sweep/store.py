@@ -1,0 +1,105 @@
+"""Where a sweep lives on disk: a manifest, one Parquet file per chunk, the final table.
+
+``OUT/sweep.json`` (the sweep's hash and size), ``OUT/chunks/chunk-NNNNNN.parquet`` (one per
+finished chunk, written atomically: temporary file, fsync, ``os.replace``; its schema metadata
+holds the sweep hash and the chunk index), ``OUT/results.parquet`` (all rows, by ``run_id``),
+``OUT/summary.json`` and figures. A chunk file is trusted only if it opens completely, carries
+this sweep's hash and index, and has the expected number of rows; anything else is reported
+and recomputed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from dualarm.errors import ScenarioError
+
+#: Manifest file name.
+MANIFEST = "sweep.json"
+
+
+def chunk_path(out: Path, chunk: int) -> Path:
+    """The Parquet file of chunk ``chunk``."""
+    return out / "chunks" / f"chunk-{chunk:06d}.parquet"
+
+
+def _atomic_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def write_table(path: Path, table: Any, metadata: dict[str, str] | None = None) -> Path:
+    """Write a ``pyarrow.Table`` to Parquet atomically, with extra schema metadata."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    if metadata:
+        meta = dict(table.schema.metadata or {})
+        meta.update({k.encode(): v.encode() for k, v in metadata.items()})
+        table = table.replace_schema_metadata(meta)
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd")
+    _atomic_bytes(path, sink.getvalue().to_pybytes())
+    return path
+
+
+def read_chunk(path: Path, digest: str, chunk: int, n_rows: int) -> tuple[Any | None, str]:
+    """The chunk's table if it is complete and this sweep's, else ``(None, reason)``."""
+    import pyarrow.parquet as pq
+
+    if not path.exists():
+        return None, "missing"
+    try:
+        table = pq.read_table(path)
+    except Exception as exc:  # noqa: BLE001 - any unreadable file is recomputed
+        return None, f"unreadable ({type(exc).__name__})"
+    meta = table.schema.metadata or {}
+    if meta.get(b"dualarm.sweep_hash", b"").decode() != digest:
+        return None, "from another sweep"
+    if meta.get(b"dualarm.chunk", b"").decode() != str(chunk):
+        return None, "holds another chunk"
+    if table.num_rows != n_rows:
+        return None, f"has {table.num_rows} rows, expected {n_rows}"
+    return table, "ok"
+
+
+def check_manifest(out: Path, digest: str, info: dict[str, Any], fresh: bool) -> None:
+    """Create the manifest, or check that ``out`` holds this sweep.
+
+    Raises:
+        ScenarioError: ``out`` holds another sweep (a changed sweep file) and not ``fresh``.
+    """
+    path = out / MANIFEST
+    if path.exists() and not fresh:
+        try:
+            old = json.loads(path.read_text())
+        except (OSError, ValueError):
+            old = None
+        if old is None or old.get("hash") != digest:
+            raise ScenarioError(
+                f"{str(out)!r} holds a different sweep (the sweep file changed, or the "
+                f"manifest {MANIFEST} is damaged); use a new --out or pass --fresh to discard "
+                "its results")
+        return
+    if fresh:
+        for p in (out / "chunks").glob("chunk-*.parquet") if (out / "chunks").exists() else ():
+            p.unlink()
+        for name in ("results.parquet", "summary.json"):
+            (out / name).unlink(missing_ok=True)
+    _atomic_bytes(path, json.dumps({"hash": digest, **info}, indent=2).encode())

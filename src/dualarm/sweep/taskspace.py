@@ -1,0 +1,91 @@
+"""Run one task-space chunk: every run's scenario through one compiled batch, one row each.
+
+Row columns: ``run_id``, ``task_id``; the grid values (one column per ``[grid]`` key) and
+the sampled values (one column per ``[random]`` key, vectors as ``key[i]``); the initial
+couplings ``c_p0 = e_p . v_rd[:3]`` and ``c_w0 = eps_e . v_rd[3:]`` (``e_p``, ``eps_e`` the
+absolute errors at ``t = 0``, ``v_rd`` the relative task's velocity there); the metrics of
+:func:`dualarm.simulate_batch` (``position_iae`` in m s, ``position_settling`` in s or NaN
+if never within 2 %, ``position_final`` in m, the same for ``orientation`` on frames, alpha
+minimum/maximum/final), ``V_max_increase`` and ``diverged``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from dualarm.config import parse_scenario
+from dualarm.control import orientation_error
+from dualarm.frames import absolute_frame
+from dualarm.problem import TaskSpaceProblem
+from dualarm.relative import PairState
+from dualarm.sim import simulate_batch
+from dualarm.sweep.sample import Run
+from dualarm.sweep.spec import SweepSpec
+
+
+def flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    """``value`` as columns: a scalar under ``prefix``, a vector under ``prefix[i]``."""
+    if isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            out[f"{prefix}[{i}]"] = v
+    else:
+        out[prefix] = value
+
+
+def initial_couplings(pb: TaskSpaceProblem) -> tuple[float, float]:
+    """``(c_p0, c_w0)`` at ``t = 0`` (``c_w0 = 0`` for points)."""
+    st: PairState = pb.initial
+    v = np.asarray(pb.relative(0.0, st), dtype=np.float64)
+    if pb.plant == "frames":
+        assert st.q1 is not None and st.q2 is not None and pb.q_d is not None
+        p_a, q_a = absolute_frame(st.p1, st.q1, st.p2, st.q2)
+        e_p = pb.p_d - p_a
+        eps = orientation_error(pb.q_d, q_a)[1:]
+        return float(e_p @ v[:3]), float(eps @ v[3:6])
+    e_p = pb.p_d - 0.5 * (np.asarray(st.p1) + np.asarray(st.p2))
+    return float(e_p @ v[: e_p.size]), 0.0
+
+
+def _nan(v: float | None) -> float:
+    return math.nan if v is None else float(v)
+
+
+def run_chunk(spec: SweepSpec, runs: Sequence[Run]) -> dict[str, list[Any]]:
+    """Simulate ``runs`` in one batch; the rows as a column mapping (see module docstring)."""
+    problems = [parse_scenario(r.config).problem() for r in runs]
+    opts: dict[str, Any] = ({"dt": spec.dt} if spec.integrator == "rk4"
+                            else {"rate_hz": spec.rate_hz})
+    results = simulate_batch(problems, spec.integrator, errors="flag", **opts)
+    rows: list[dict[str, Any]] = []
+    for r, pb, res in zip(runs, problems, results, strict=True):
+        row: dict[str, Any] = {"run_id": r.run_id, "task_id": r.task_id}
+        for k, v in r.grid.items():
+            flatten(k, v, row)
+        for k, v in r.sampled.items():
+            flatten(k, v, row)
+        row["c_p0"], row["c_w0"] = initial_couplings(pb)
+        m: Mapping[str, Any] = res.metrics
+        channels = ("position", "orientation") if pb.plant == "frames" else ("position",)
+        for ch in ("position", "orientation"):
+            mc = (m[ch] if pb.plant == "frames" else m) if ch in channels else {}
+            row[f"{ch}_iae"] = _nan(mc.get("iae"))
+            row[f"{ch}_settling"] = _nan(mc.get("settling_time"))
+            row[f"{ch}_final"] = _nan(mc.get("final_error"))
+        for a in ("alpha_p", "alpha_w"):
+            for s in ("min", "max", "final"):
+                row[f"{a}_{s}"] = _nan(m.get(f"{a}_{s}"))
+        row["V_max_increase"] = float(res.V_max_increase)
+        row["diverged"] = bool(res.diverged)
+        rows.append(row)
+    cols: dict[str, list[Any]] = {}
+    for row in rows:
+        for k in row:
+            cols.setdefault(k, [])
+    for row in rows:
+        for k in cols:
+            cols[k].append(row.get(k))
+    return cols
