@@ -280,3 +280,37 @@ def test_every_shipped_robot_example_is_collision_free(name):
         clear = trajectory_clearance(setup.dm, rec.q)
         # link geoms of the two arms, and the arms against the table
         assert clear.min_distance >= cfg.ik.collision_margin - 1e-3, (v, clear.pair)
+
+
+def test_arm_table_collision_avoidance():
+    # a goal below the table top: without avoidance the wrist goes through the table
+    out = {}
+    for on in (False, True):
+        d = rx.builtin_experiment().model_dump(mode="json")
+        d["goal"] = dict(d["goal"], position=[0.1, 0.0, -0.45])
+        d["ik"] = dict(d["ik"], collision=on)
+        d["variants"] = ["symmetric"]
+        d["duration"] = 4.0
+        setup = rx.build(parse_experiment(d))
+        rec = rx.run_variant(setup, "symmetric")
+        out[on] = trajectory_clearance(setup.dm, rec.q)
+    assert out[False].min_distance < -0.02 and "table_top" in out[False].pair
+    assert out[True].min_distance >= 0.01 - 1e-3
+
+
+def test_frame_task_drives_a_tool_to_its_pose(dm):
+    from dualarm.robot.tasks import DampingTask
+
+    ks = Kinematics(dm).update(dm.q_home)
+    target_p = ks.p1 + np.array([0.05, 0.03, -0.04])
+    target_q = quat_mul(quat_from_rotvec([0.0, 0.0, 0.2]), ks.q1)
+    task = FrameTask(arm=1, position=tuple(target_p), orientation=tuple(target_q),
+                     gain_p=2.0, gain_w=2.0)
+    ctrl = _controller(dm, tasks=[[task, DampingTask(weight=1e-4)]])
+    rec = run_kinematic(dm, ctrl, rate_hz=500.0, duration=3.0)
+    end = Kinematics(dm).update(rec.q_final)
+    assert np.linalg.norm(end.p1 - target_p) < 0.01 * 0.0707  # exp(-6) of 7 cm, roughly
+    err = quat_mul(target_q, quat_conj(end.q1))
+    assert 2 * np.arccos(min(1.0, abs(err[0]))) < 0.01 * 0.2
+    with pytest.raises(InvalidInputError, match="arm"):
+        FrameTask(arm=3, position=(0.0, 0.0, 0.0))
