@@ -7,6 +7,9 @@ absolute errors at ``t = 0``, ``v_rd`` the relative task's velocity there); the 
 :func:`dualarm.simulate_batch` (``position_iae`` in m s, ``position_settling`` in s or NaN
 if never within 2 %, ``position_final`` in m, the same for ``orientation`` on frames, alpha
 minimum/maximum/final), ``V_max_increase`` and ``diverged``.
+
+With ``integrator = "discrete"`` the control rate is ``rate_hz`` of the sweep, or, when
+``integrator.rate_hz`` is a grid or random key, each run's own (one batch per rate).
 """
 
 from __future__ import annotations
@@ -57,9 +60,20 @@ def _nan(v: float | None) -> float:
 def run_chunk(spec: SweepSpec, runs: Sequence[Run]) -> dict[str, list[Any]]:
     """Simulate ``runs`` in one batch; the rows as a column mapping (see module docstring)."""
     problems = [parse_scenario(r.config).problem() for r in runs]
-    opts: dict[str, Any] = ({"dt": spec.dt} if spec.integrator == "rk4"
-                            else {"rate_hz": spec.rate_hz})
-    results = simulate_batch(problems, spec.integrator, errors="flag", **opts)
+    if spec.integrator == "rk4":
+        results = simulate_batch(problems, "rk4", errors="flag", dt=spec.dt)
+    else:
+        # the control rate may itself be swept ("integrator.rate_hz"): one batch per rate
+        swept = "integrator.rate_hz" in spec.grid or "integrator.rate_hz" in spec.random
+        rates = [float(r.config["integrator"]["rate_hz"]) if swept else spec.rate_hz
+                 for r in runs]
+        results = [None] * len(runs)  # type: ignore[list-item]
+        for rate in dict.fromkeys(rates):
+            idx = [i for i, x in enumerate(rates) if x == rate]
+            out = simulate_batch([problems[i] for i in idx], "discrete", errors="flag",
+                                 rate_hz=rate)
+            for i, res in zip(idx, out, strict=True):
+                results[i] = res
     rows: list[dict[str, Any]] = []
     for r, pb, res in zip(runs, problems, results, strict=True):
         row: dict[str, Any] = {"run_id": r.run_id, "task_id": r.task_id}
