@@ -207,6 +207,9 @@ def sweep(
     ] = None,
     fresh: Annotated[bool, typer.Option("--fresh", help="discard what --out holds")] = False,
     no_figure: Annotated[bool, typer.Option("--no-figure", help="table only")] = False,
+    tasks: Annotated[
+        int | None, typer.Option("--tasks", help="run only the first N tasks (a smoke test)")
+    ] = None,
 ) -> None:
     """Many closed-loop runs from one sweep file: chunks, Parquet, resumable, local or Dask."""
     from rich.progress import (
@@ -225,6 +228,10 @@ def sweep(
     if workers is not None and scheduler is not None:
         raise InvalidInputError("give --workers or --scheduler, not both")
     spec, base = load_sweep(config)
+    if tasks is not None:
+        if tasks < 1:
+            raise InvalidInputError(f"--tasks must be >= 1, got {tasks}")
+        spec = spec.model_copy(update={"tasks": min(tasks, spec.tasks)})
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     console.print(f"{spec.name}: {spec.n_runs} runs ({spec.tasks} tasks x {spec.grid_size} "
