@@ -6,7 +6,8 @@ couplings ``c_p0 = e_p . v_rd[:3]`` and ``c_w0 = eps_e . v_rd[3:]`` (``e_p``, ``
 absolute errors at ``t = 0``, ``v_rd`` the relative task's velocity there); the metrics of
 :func:`dualarm.simulate_batch` (``position_iae`` in m s, ``position_settling`` in s or NaN
 if never within 2 %, ``position_final`` in m, the same for ``orientation`` on frames, alpha
-minimum/maximum/final), ``V_max_increase`` and ``diverged``.
+minimum/maximum/final), ``V_max_increase``, ``diverged`` and ``error`` (empty, or why the
+integrator refused the run, e.g. an RK4 step too large for its gamma: its metrics are NaN).
 
 With ``integrator = "discrete"`` the control rate is ``rate_hz`` of the sweep, or, when
 ``integrator.rate_hz`` is a grid or random key, each run's own (one batch per rate).
@@ -22,6 +23,7 @@ import numpy as np
 
 from dualarm.config import parse_scenario
 from dualarm.control import orientation_error
+from dualarm.errors import InvalidInputError
 from dualarm.frames import absolute_frame
 from dualarm.problem import TaskSpaceProblem
 from dualarm.relative import PairState
@@ -60,8 +62,20 @@ def _nan(v: float | None) -> float:
 def run_chunk(spec: SweepSpec, runs: Sequence[Run]) -> dict[str, list[Any]]:
     """Simulate ``runs`` in one batch; the rows as a column mapping (see module docstring)."""
     problems = [parse_scenario(r.config).problem() for r in runs]
+    errors = [""] * len(runs)
     if spec.integrator == "rk4":
-        results = simulate_batch(problems, "rk4", errors="flag", dt=spec.dt)
+        try:
+            results = simulate_batch(problems, "rk4", errors="flag", dt=spec.dt)
+        except InvalidInputError:
+            # a run the integrator refuses (e.g. dt too large for its gamma): run one by one
+            # and record the refusal in that run's row instead of stopping the sweep
+            results = []
+            for i, pb in enumerate(problems):
+                try:
+                    results.extend(simulate_batch([pb], "rk4", errors="flag", dt=spec.dt))
+                except InvalidInputError as exc:
+                    errors[i] = " ".join(str(exc).split())
+                    results.append(None)  # type: ignore[arg-type]
     else:
         # the control rate may itself be swept ("integrator.rate_hz"): one batch per rate
         swept = "integrator.rate_hz" in spec.grid or "integrator.rate_hz" in spec.random
@@ -75,13 +89,25 @@ def run_chunk(spec: SweepSpec, runs: Sequence[Run]) -> dict[str, list[Any]]:
             for i, res in zip(idx, out, strict=True):
                 results[i] = res
     rows: list[dict[str, Any]] = []
-    for r, pb, res in zip(runs, problems, results, strict=True):
+    for idx, (r, pb, res) in enumerate(zip(runs, problems, results, strict=True)):
         row: dict[str, Any] = {"run_id": r.run_id, "task_id": r.task_id}
         for k, v in r.grid.items():
             flatten(k, v, row)
         for k, v in r.sampled.items():
             flatten(k, v, row)
         row["c_p0"], row["c_w0"] = initial_couplings(pb)
+        row["error"] = errors[idx]
+        if res is None:
+            for ch in ("position", "orientation"):
+                for s in ("iae", "settling", "final"):
+                    row[f"{ch}_{s}"] = math.nan
+            for a in ("alpha_p", "alpha_w"):
+                for s in ("min", "max", "final"):
+                    row[f"{a}_{s}"] = math.nan
+            row["V_max_increase"] = math.nan
+            row["diverged"] = False
+            rows.append(row)
+            continue
         m: Mapping[str, Any] = res.metrics
         channels = ("position", "orientation") if pb.plant == "frames" else ("position",)
         for ch in ("position", "orientation"):

@@ -1,0 +1,196 @@
+"""The tables and figures of docs/STUDY.md, from the study sweeps' results.parquet files.
+
+Run the sweeps first (commands in docs/STUDY.md), then:
+
+    python examples/study_report.py [--root out] [--figures out/study]
+
+It looks for ROOT/study_taskspace, study_gamma_k, study_rate and study_robot (each the
+--out of a `dualarm sweep`), falls back to out/examples/study_* (the small versions CI
+runs), prints markdown tables and writes the figures. Missing sweeps are skipped.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+
+def _load(d: Path) -> dict[str, np.ndarray] | None:
+    import pyarrow.parquet as pq
+
+    p = d / "results.parquet"
+    if not p.exists():
+        return None
+    t = pq.read_table(p).to_pydict()
+    return {k: np.asarray(v, dtype=object) for k, v in t.items()}
+
+
+def _f(t: dict[str, np.ndarray], k: str) -> np.ndarray:
+    return np.asarray(t[k], dtype=float)
+
+
+def pairs(t: dict[str, np.ndarray], law: str, keys: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices of ``law`` and of the symmetric run of the same task and other keys."""
+    idx = {}
+    for i in np.flatnonzero(t["law"] == "symmetric"):
+        idx[(t["task_id"][i],) + tuple(t[k][i] for k in keys)] = i
+    a, b = [], []
+    for i in np.flatnonzero(t["law"] == law):
+        j = idx.get((t["task_id"][i],) + tuple(t[k][i] for k in keys))
+        if j is not None:
+            a.append(i)
+            b.append(j)
+    return np.asarray(a, dtype=int), np.asarray(b, dtype=int)
+
+
+def headline(t: dict[str, np.ndarray], keys: list[str], title: str) -> list[str]:
+    laws = [x for x in dict.fromkeys(t["law"].tolist()) if x != "symmetric"]
+    lines = [f"**{title}** ({len(set(t['task_id'].tolist()))} tasks)", "",
+             "| law | win IAE p | median IAE p ratio (5-95 %) | win IAE θ | median IAE θ ratio |"
+             " settling p worse | alpha_p range | alpha outside [0, 1] |",
+             "|---|---|---|---|---|---|---|---|"]
+    for law in laws:
+        a, b = pairs(t, law, keys)
+        r = _f(t, "position_iae")[a] / _f(t, "position_iae")[b]
+        rw = _f(t, "orientation_iae")[a] / _f(t, "orientation_iae")[b]
+        sa, sb = _f(t, "position_settling")[a], _f(t, "position_settling")[b]
+        worse = np.mean((sa > sb + 1e-9) | (np.isnan(sa) & ~np.isnan(sb)))
+        lo = np.nanmin(_f(t, "alpha_p_min")[a])
+        hi = np.nanmax(_f(t, "alpha_p_max")[a])
+        out = np.mean((_f(t, "alpha_p_min")[a] < 0) | (_f(t, "alpha_p_max")[a] > 1)
+                      | (_f(t, "alpha_w_min")[a] < 0) | (_f(t, "alpha_w_max")[a] > 1))
+        okw = np.isfinite(rw)
+        lines.append(
+            f"| {law} | {np.mean(r < 1):.1%} | {np.median(r):.3f} ({np.percentile(r, 5):.2f}-"
+            f"{np.percentile(r, 95):.2f}) | {np.mean(rw[okw] < 1) if okw.any() else np.nan:.1%} |"
+            f" {np.median(rw[okw]) if okw.any() else np.nan:.3f} | {worse:.1%} | "
+            f"[{lo:.2f}, {hi:.2f}] | {out:.1%} |")
+    return lines
+
+
+def by_coupling(t: dict[str, np.ndarray], keys: list[str]) -> list[str]:
+    lines = ["| law | abs(c_p0) < 0.05 | 0.05-0.2 | 0.2-1 | >= 1 (m^2/s) |",
+             "|---|---|---|---|---|"]
+    for law in ("asymmetric", "barrier"):
+        a, b = pairs(t, law, keys)
+        if not a.size:
+            continue
+        r = _f(t, "position_iae")[a] / _f(t, "position_iae")[b]
+        c = np.abs(_f(t, "c_p0")[b])
+        cells = []
+        for lo, hi in ((0, 0.05), (0.05, 0.2), (0.2, 1.0), (1.0, np.inf)):
+            s = (c >= lo) & (c < hi)
+            cells.append(f"{np.median(r[s]):.3f} (n={s.sum()})" if s.any() else "-")
+        lines.append(f"| {law} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def by_key(t: dict[str, np.ndarray], keys: list[str], show: list[str]) -> list[str]:
+    lines = ["| law | " + " | ".join(show) + " | tasks | win IAE p | median IAE p ratio | "
+             "V increased (share of runs) |", "|---|" + "---|" * (len(show) + 4)]
+    for law in ("asymmetric", "barrier"):
+        a, b = pairs(t, law, keys)
+        if not a.size:
+            continue
+        combos = sorted(set(tuple(t[k][i] for k in show) for i in a))
+        for combo in combos:
+            s = np.array([tuple(t[k][i] for k in show) == combo for i in a])
+            r = _f(t, "position_iae")[a[s]] / _f(t, "position_iae")[b[s]]
+            vinc = np.mean(_f(t, "V_max_increase")[a[s]] > 1e-12)
+            lines.append(f"| {law} | " + " | ".join(str(x) for x in combo) +
+                         f" | {s.sum()} | {np.mean(r < 1):.1%} | {np.median(r):.3f} | {vinc:.1%} |")
+    return lines
+
+
+def robot_table(t: dict[str, np.ndarray]) -> list[str]:
+    lines = ["| law | tasks | win IAE p | median IAE p ratio | win IAE θ | median IAE θ ratio |"
+             " runs with a joint limit hit | median ratio, limit hit / not | min clearance (mm) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    laws = [x for x in dict.fromkeys(t["law"].tolist()) if x != "symmetric"]
+    for law in laws:
+        a, b = pairs(t, law, [])
+        r = _f(t, "position_iae")[a] / _f(t, "position_iae")[b]
+        rw = _f(t, "orientation_iae")[a] / _f(t, "orientation_iae")[b]
+        hit = np.asarray(t["limit_hit"][a], dtype=bool) | np.asarray(t["limit_hit"][b], dtype=bool)
+        med_hit = f"{np.median(r[hit]):.3f}" if hit.any() else "-"
+        med_free = f"{np.median(r[~hit]):.3f}" if (~hit).any() else "-"
+        clear = 1000 * np.nanmin(_f(t, "clearance_min")[a])
+        lines.append(f"| {law} | {a.size} | {np.mean(r < 1):.1%} | {np.median(r):.3f} | "
+                     f"{np.mean(rw < 1):.1%} | {np.median(rw):.3f} | {np.mean(hit):.1%} | "
+                     f"{med_hit} / {med_free} | {clear:.1f} |")
+    return lines
+
+
+def figure(t: dict[str, np.ndarray], keys: list[str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    for law, col in (("asymmetric", "tab:red"), ("barrier", "tab:green"),
+                     ("master-slave", "tab:gray")):
+        a, b = pairs(t, law, keys)
+        if not a.size:
+            continue
+        r = _f(t, "position_iae")[a] / _f(t, "position_iae")[b]
+        ax[0].hist(np.log10(r), bins=60, histtype="step", lw=1.5, color=col, label=law)
+        ax[1].scatter(_f(t, "c_p0")[b], r, s=2, alpha=0.3, color=col, label=law)
+    ax[0].set_xlabel("log10(IAE p / IAE p of symmetric)")
+    ax[0].set_ylabel("tasks")
+    ax[0].legend()
+    ax[1].set_xscale("symlog", linthresh=0.05)
+    ax[1].set_yscale("log")
+    ax[1].set_xlabel("initial coupling c_p0 = e_p . p_rd (m^2/s)")
+    ax[1].set_ylabel("IAE p ratio to symmetric")
+    for x in ax:
+        x.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--root", default="out")
+    ap.add_argument("--figures", default="out/study")
+    args = ap.parse_args()
+    root = Path(args.root)
+    figs = Path(args.figures)
+
+    def find(name: str) -> dict[str, np.ndarray] | None:
+        for d in (root / name, Path("out/examples") / name):
+            t = _load(d)
+            if t is not None:
+                print(f"<!-- {name}: {d} -->")
+                return t
+        print(f"<!-- {name}: not found (run the sweep first) -->")
+        return None
+
+    t = find("study_taskspace")
+    if t is not None:
+        print("\n".join(headline(t, [], "Task space, 4 laws")))
+        print()
+        print("IAE p ratio to symmetric by the initial coupling (median):\n")
+        print("\n".join(by_coupling(t, [])))
+        figure(t, [], figs / "taskspace.png")
+        print()
+    t = find("study_gamma_k")
+    if t is not None:
+        print("\n".join(by_key(t, ["law.gamma", "law.k"], ["law.gamma", "law.k"])))
+        print()
+    t = find("study_rate")
+    if t is not None:
+        print("\n".join(by_key(t, ["integrator.rate_hz"], ["integrator.rate_hz"])))
+        print()
+    t = find("study_robot")
+    if t is not None:
+        print("\n".join(robot_table(t)))
+    print(f"\nfigures in {figs}")
+
+
+if __name__ == "__main__":
+    main()
