@@ -83,10 +83,10 @@ def run_chunk(spec: SweepSpec, runs: Sequence[Run]) -> dict[str, list[Any]]:
                  for r in runs]
         results = [None] * len(runs)  # type: ignore[list-item]
         for rate in dict.fromkeys(rates):
-            idx = [i for i, x in enumerate(rates) if x == rate]
-            out = simulate_batch([problems[i] for i in idx], "discrete", errors="flag",
+            members = [i for i, x in enumerate(rates) if x == rate]
+            out = simulate_batch([problems[i] for i in members], "discrete", errors="flag",
                                  rate_hz=rate)
-            for i, res in zip(idx, out, strict=True):
+            for i, res in zip(members, out, strict=True):
                 results[i] = res
     rows: list[dict[str, Any]] = []
     for idx, (r, pb, res) in enumerate(zip(runs, problems, results, strict=True)):
