@@ -27,7 +27,7 @@ they overlap, so :func:`dualarm.sweep.summary.summarise` applies):
   joint at a bound), ``limit_hit`` (any bound active in any tick), ``closest_limit_rad``
   (smallest distance of a joint to a position limit over the run, rad);
 * ``clearance_min`` (m, the smallest signed distance of the model's default collision pairs
-  over the run; negative: interpenetration), ``clearance_pair`` (``"geom1|geom2"``),
+  over the run, checked every :data:`CLEARANCE_EVERY`-th tick; negative: interpenetration), ``clearance_pair`` (``"geom1|geom2"``),
   ``collision_free`` (``clearance_min >= collision_margin - 1 mm``, the margin kept with
   collision avoidance; with ``ik.collision = false``: ``clearance_min > 0``);
 * ``fallbacks`` (QPs without solution: zero velocity applied), ``reached`` (both absolute
@@ -69,6 +69,10 @@ _FLOAT_COLUMNS = (
     "closest_limit_rad", "clearance_min",
 )
 
+
+#: The clearance is checked on every CLEARANCE_EVERY-th tick (10 ms at 500 Hz): the distance
+#: calls cost more than the closed loop itself.
+CLEARANCE_EVERY = 5
 
 def _nan(v: Any) -> float:
     return math.nan if v is None else float(v)
@@ -126,7 +130,7 @@ def metrics_row(setup: Any, variant: str, rec: Any) -> dict[str, Any]:
                fallbacks=int(rec.fallbacks), reached=False, diverged=bool(diverged))
     if diverged:
         return row
-    m = rx.variant_metrics(setup.dm, rec, ik.limit_gain)
+    m = rx.variant_metrics(setup.dm, rec, ik.limit_gain, clearance_every=CLEARANCE_EVERY)
     for ch in ("position", "orientation"):
         row[f"{ch}_iae"] = _nan(m[ch]["iae"])
         row[f"{ch}_settling"] = _nan(m[ch]["settling_time"])

@@ -61,7 +61,8 @@ def limit_activity(dm: DualArmModel, rec: Record, limit_gain: float) -> dict[str
     }
 
 
-def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95) -> dict[str, Any]:
+def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95,
+                    clearance_every: int = 1) -> dict[str, Any]:
     """Metrics of one run (errors in m and rad, IAE in m s and rad s, times in s).
 
     Keys: ``position`` and ``orientation`` (``settling_time`` at 2 % of the initial error or
@@ -77,11 +78,13 @@ def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95) -> 
     model's default collision pairs, arm-arm and arm-table, in m, negative when they
     interpenetrate, the pair and the time, :func:`dualarm.robot.collision.trajectory_clearance`),
     ``qp`` (largest residuals of the relative and absolute tasks, largest number of
-    inequality rows).
+    inequality rows). ``clearance_every = k`` checks the clearance on every ``k``-th tick only
+    (the distance calls cost more than the closed loop itself; sweeps use ``k = 5``).
     """
     from dualarm.robot.collision import trajectory_clearance
 
-    cl = trajectory_clearance(dm, rec.q)
+    step = max(1, int(clearance_every))
+    cl = trajectory_clearance(dm, rec.q[::step])
     t = rec.t
     pos = channel_metrics(t, rec.error_p)
     ori = channel_metrics(t, rec.angle)
@@ -108,7 +111,7 @@ def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95) -> 
         "fallbacks": int(rec.fallbacks),
         "coupling0": {"c_p": float(rec.c_p[0]), "c_w": float(rec.c_w[0])},
         "clearance": {"min_distance": float(cl.min_distance), "pair": list(cl.pair),
-                      "time": float(rec.t[cl.tick])},
+                      "time": float(rec.t[cl.tick * step])},
         "qp": {"residual_relative_max": _nanmax(rec.residual_relative),
                "residual_absolute_max": _nanmax(rec.residual_absolute),
                "rows_max": int(np.max(rec.n_rows)) if rec.n_rows is not None else None},
