@@ -89,7 +89,7 @@ def by_coupling(t: dict[str, np.ndarray], keys: list[str]) -> list[str]:
 
 def by_key(t: dict[str, np.ndarray], keys: list[str], show: list[str]) -> list[str]:
     lines = ["| law | " + " | ".join(show) + " | tasks | win IAE p | median IAE p ratio | "
-             "V increased (share of runs) |", "|---|" + "---|" * (len(show) + 4)]
+             "V increased (share of runs) | refused |", "|---|" + "---|" * (len(show) + 5)]
     for law in ("asymmetric", "barrier"):
         a, b = pairs(t, law, keys)
         if not a.size:
@@ -98,9 +98,11 @@ def by_key(t: dict[str, np.ndarray], keys: list[str], show: list[str]) -> list[s
         for combo in combos:
             s = np.array([tuple(t[k][i] for k in show) == combo for i in a])
             r = _f(t, "position_iae")[a[s]] / _f(t, "position_iae")[b[s]]
-            vinc = np.mean(_f(t, "V_max_increase")[a[s]] > 1e-12)
+            ok = np.isfinite(r)  # runs the integrator refused (RK4 step too large) are NaN
+            vinc = np.mean(_f(t, "V_max_increase")[a[s]][ok] > 1e-12)
             lines.append(f"| {law} | " + " | ".join(str(x) for x in combo) +
-                         f" | {s.sum()} | {np.mean(r < 1):.1%} | {np.median(r):.3f} | {vinc:.1%} |")
+                         f" | {s.sum()} | {np.mean(r[ok] < 1):.1%} | {np.median(r[ok]):.3f} | "
+                         f"{vinc:.1%} | {int((~ok).sum())} |")
     return lines
 
 
