@@ -4,7 +4,8 @@ Run the sweeps first (commands in docs/STUDY.md), then:
 
     python examples/study_report.py [--root out] [--figures out/study]
 
-It looks for ROOT/study_taskspace, study_gamma_k, study_rate and study_robot (each the
+It looks for ROOT/study_taskspace, study_gamma_k, study_rate, study_robot and
+study_robot_mink (each the
 --out of a `dualarm sweep`), falls back to out/examples/study_* (the small versions CI
 runs), prints markdown tables and writes the figures. Missing sweeps are skipped.
 """
@@ -188,9 +189,11 @@ def main() -> None:
     if t is not None:
         print("\n".join(by_key(t, ["integrator.rate_hz"], ["integrator.rate_hz"])))
         print()
-    t = find("study_robot")
-    if t is not None:
-        print("\n".join(robot_table(t)))
+    for name in ("study_robot", "study_robot_mink"):
+        t = find(name)
+        if t is not None:
+            print("\n".join(robot_table(t)))
+            print()
     print(f"\nfigures in {figs}")
 
 
