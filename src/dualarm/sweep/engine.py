@@ -69,6 +69,30 @@ def compute_chunk(spec_json: str, base: dict[str, Any], chunk: int) -> Any:
     return pa.table(cols)
 
 
+def check_runs(spec: SweepSpec, base: dict[str, Any]) -> None:
+    """Validate the first task's runs (one per grid point) before any work starts.
+
+    A bad ``[grid]`` value or ``[random]`` key path is then a one-line error before the
+    manifest is written or a Dask cluster is started (not a worker traceback).
+
+    Raises:
+        ScenarioError: a run's configuration fails the base's schema.
+    """
+    first = chunk_runs(spec.model_copy(update={"chunk_size": 1}), base, 0)
+    if spec.kind == "robot":
+        try:  # the robot engine knows variants the experiment schema does not ("mink")
+            from dualarm.sweep.robot import check_config
+        except ImportError:  # pragma: no cover - compute_chunk reports it
+            return
+        for r in first:
+            check_config(r.config)
+    else:
+        from dualarm.config import parse_scenario
+
+        for r in first:
+            parse_scenario(r.config).problem()
+
+
 def _runs_in(spec: SweepSpec, chunk: int) -> int:
     return len(chunk_tasks(spec, chunk)) * spec.grid_size
 
@@ -130,6 +154,7 @@ def run_sweep(
     t0 = time.perf_counter()
     out = Path(out)
     digest = sweep_hash(spec, base)
+    check_runs(spec, base)
     check_manifest(out, digest, {"name": spec.name, "runs": spec.n_runs,
                                  "chunks": spec.n_chunks}, fresh)
     res = SweepResult(table=None)

@@ -20,6 +20,8 @@ from dualarm.errors import ScenarioError
 
 #: Manifest file name.
 MANIFEST = "sweep.json"
+_UMASK = os.umask(0)
+os.umask(_UMASK)
 
 
 def chunk_path(out: Path, chunk: int) -> Path:
@@ -31,6 +33,7 @@ def _atomic_bytes(path: Path, data: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual file mode
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()

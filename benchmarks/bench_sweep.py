@@ -1,0 +1,218 @@
+"""Throughput of `dualarm sweep`: a 10,000-task pose sweep on a Dask LocalCluster of 1 and of 2
+workers, and a robot sweep in one process.
+
+    python benchmarks/bench_sweep.py [--tasks 10000] [--chunk-size 250] [--robot-tasks 25]
+
+Each task is a random dual-arm pose task like examples/sweep_quick.toml (both tools displaced,
+turned by up to 1 rad, a random target and relative gain) run with one law (barrier) for
+``--duration`` s at RK4 ``dt = --dt`` (10 s at 1e-3: 1e4 steps a run, 1e8 scenario-steps for
+the default 10,000 tasks). Each cluster is started and its workers' numba kernels are loaded
+(a tiny chunk on every worker) before the clock starts; the timed part is ``run_sweep`` on
+that cluster (``scheduler=`` its address) into a fresh directory: sampling, validation,
+simulation, the tables' trip back, the atomic chunk files and results.parquet. Peak RSS is
+each worker's ``ru_maxrss`` after the sweep (so it includes its start-up and the warm-up).
+
+The robot sweep uses examples/sweep_robot.toml (``tasks`` set to ``--robot-tasks``; its grid
+has 4 variants, so the default 25 tasks are 100 runs, ~1 s each with mink among them: 200
+tasks would be 800 runs, too long for the default) through ``run_sweep`` in this process,
+after a one-task warm-up; it reports "not available yet" (null in the JSON) while that file
+or ``dualarm.sweep.robot`` does not exist (or with ``--robot-tasks 0``).
+
+Prints its figures; the last line is one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from dualarm.sweep import compute_chunk, parse_sweep, run_sweep
+from dualarm.validation import read_toml
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "examples"
+
+#: The random pose tasks of examples/sweep_quick.toml.
+RANDOM = {
+    "initial.p1": {"uniform": [[0.7, -0.3, -0.5], [1.3, 0.3, 0.1]]},
+    "initial.p2": {"uniform": [[-0.3, -0.1, -0.05], [0.3, 0.5, 0.55]]},
+    "initial.q1": {"rotation": 1.0},
+    "initial.q2": {"rotation": 1.0},
+    "target.p": {"uniform": [[-0.3, -0.3, -0.3], [0.3, 0.3, 0.3]]},
+    "relative.kr": {"choice": [0.5, 1.0, 2.0]},
+}
+
+TARGET_SCALING = 1.6
+TARGET_STEPS = 1e7
+TARGET_MEM_MB = 1024.0
+
+
+def pose_sweep(tasks: int, chunk_size: int, duration: float, dt: float) -> dict[str, Any]:
+    base = read_toml(EXAMPLES / "pose_symmetric.toml")
+    base["duration"] = duration
+    return {"name": "bench", "kind": "taskspace", "tasks": tasks, "seed": 7,
+            "chunk_size": chunk_size, "integrator": "rk4", "dt": dt,
+            "grid": {"law": ["barrier"]}, "random": RANDOM, "base": base}
+
+
+def _warm(spec_json: str, base: dict[str, Any]) -> int:
+    """Run on every worker: load/compile the kernels with a tiny chunk."""
+    return int(compute_chunk(spec_json, base, 0).num_rows)
+
+
+def _peak_rss_mb() -> float:
+    """This process's peak resident set (MB; Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def on_cluster(n_workers: int, data: dict[str, Any], tiny: dict[str, Any],
+               out: Path) -> dict[str, Any]:
+    """Start a LocalCluster of ``n_workers``, warm it up, time the sweep on it."""
+    from distributed import Client, LocalCluster
+
+    t0 = time.perf_counter()
+    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                           dashboard_address="127.0.0.1:0", silence_logs=40)
+    client = Client(cluster)
+    client.wait_for_workers(n_workers)
+    t_start = time.perf_counter() - t0
+    try:
+        tspec, tbase = parse_sweep(tiny)
+        t1 = time.perf_counter()
+        warmed = client.run(_warm, tspec.model_dump_json(), tbase)
+        t_warm = time.perf_counter() - t1
+        assert len(warmed) == n_workers, warmed
+        spec, base = parse_sweep(data)
+        t2 = time.perf_counter()
+        res = run_sweep(spec, base, out, scheduler=cluster.scheduler_address)
+        seconds = time.perf_counter() - t2
+        rss = client.run(_peak_rss_mb)
+    finally:
+        client.close()
+        cluster.close()
+    assert res.table.num_rows == spec.n_runs and len(res.computed) == spec.n_chunks
+    return {"seconds": seconds, "start_s": t_start, "warm_s": t_warm, "table": res.table,
+            "rss_mb": sorted(rss.values()), "runs": spec.n_runs,
+            "chunks_per_worker": spec.n_chunks / n_workers}
+
+
+def robot_sweep(tasks: int, tmp: Path) -> dict[str, Any] | None:
+    path = EXAMPLES / "sweep_robot.toml"
+    if tasks < 1 or not path.exists():
+        return None
+    try:
+        import dualarm.sweep.robot  # noqa: F401
+    except ImportError:
+        return None
+    data = read_toml(path, "sweep")
+    warm = dict(data, tasks=1, chunk_size=1)
+    spec_w, base_w = parse_sweep(warm, EXAMPLES)
+    t0 = time.perf_counter()
+    run_sweep(spec_w, base_w, tmp / "robot-warm")
+    t_warm = time.perf_counter() - t0
+    spec, base = parse_sweep(dict(data, tasks=tasks), EXAMPLES)
+    t1 = time.perf_counter()
+    res = run_sweep(spec, base, tmp / "robot")
+    seconds = time.perf_counter() - t1
+    return {"runs": res.table.num_rows, "seconds": seconds, "warm_s": t_warm,
+            "grid_points": spec.grid_size, "chunks": spec.n_chunks}
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--tasks", type=int, default=10_000, help="pose tasks (runs)")
+    ap.add_argument("--chunk-size", type=int, default=250, help="tasks per chunk")
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds a run")
+    ap.add_argument("--dt", type=float, default=1e-3, help="RK4 step (s)")
+    ap.add_argument("--robot-tasks", type=int, default=25,
+                    help="robot sweep tasks (x the file's grid points; 0: skip)")
+    args = ap.parse_args(argv)
+
+    data = pose_sweep(args.tasks, args.chunk_size, args.duration, args.dt)
+    tiny = pose_sweep(2, 2, 0.05, args.dt)
+    steps_per_run = round(args.duration / args.dt)
+    total_steps = args.tasks * steps_per_run
+    print(f"pose sweep: {args.tasks} tasks x 1 law (barrier), {args.duration:g} s at "
+          f"dt {args.dt:g} = {steps_per_run} steps a run, {total_steps:.3g} scenario-steps, "
+          f"chunks of {args.chunk_size}")
+    load = os.getloadavg()[0]
+    print(f"  {os.cpu_count()} CPUs, load average {load:.2f} before the start"
+          + ("  (WARNING: the machine is busy; the figures, above all the scaling, are "
+             "understated)" if load > 0.5 else ""))
+    out: dict[str, Any] = {"tasks": args.tasks, "chunk_size": args.chunk_size,
+                           "steps_per_run": steps_per_run, "cpus": os.cpu_count(),
+                           "load_before": round(load, 2)}
+    with tempfile.TemporaryDirectory(prefix="bench_sweep_") as d:
+        tmp = Path(d)
+        r: dict[int, dict[str, Any]] = {}
+        for n in (1, 2):
+            r[n] = on_cluster(n, data, tiny, tmp / f"w{n}")
+            rate = r[n]["runs"] / r[n]["seconds"]
+            print(f"  {n} worker{'s' if n > 1 else ' '}: {r[n]['seconds']:7.1f} s  "
+                  f"{rate:7.1f} runs/s  {total_steps / r[n]['seconds'] / n:.3g} "
+                  f"scenario-steps/s per worker  (cluster start {r[n]['start_s']:.1f} s, "
+                  f"warm-up {r[n]['warm_s']:.1f} s, not timed)  peak RSS per worker "
+                  + ", ".join(f"{m:.0f}" for m in r[n]["rss_mb"]) + " MB")
+        same = r[1]["table"].num_rows == r[2]["table"].num_rows and all(
+            a.combine_chunks().view("int64").equals(b.combine_chunks().view("int64"))
+            if a.type == "double" else a.equals(b)
+            for a, b in zip(r[1]["table"].columns, r[2]["table"].columns, strict=True))
+        print(f"  1- and 2-worker tables identical: {same}")
+        robot = robot_sweep(args.robot_tasks, tmp)
+    rps1 = r[1]["runs"] / r[1]["seconds"]
+    rps2 = r[2]["runs"] / r[2]["seconds"]
+    scaling = rps2 / rps1
+    steps1 = total_steps / r[1]["seconds"]
+    steps2 = total_steps / r[2]["seconds"] / 2
+    peak = max(r[1]["rss_mb"] + r[2]["rss_mb"])
+    print(f"  scaling 2 over 1 worker: {scaling:.2f}x")
+    print(f"  driver peak RSS: {_peak_rss_mb():.0f} MB")
+    if robot is None:
+        print("robot sweep: not available yet")
+        robot_rps = None
+    else:
+        robot_rps = robot["runs"] / robot["seconds"]
+        print(f"robot sweep: {robot['runs']} runs ({args.robot_tasks} tasks x "
+              f"{robot['grid_points']} grid points, {robot['chunks']} chunks) in one process: "
+              f"{robot['seconds']:.1f} s, {robot_rps:.2f} runs/s (warm-up "
+              f"{robot['warm_s']:.1f} s, not timed)")
+    checks = [
+        (f"2 workers >= {TARGET_SCALING}x 1 worker", scaling >= TARGET_SCALING,
+         f"{scaling:.2f}x"),
+        (f">= {TARGET_STEPS:.0e} scenario-steps/s per worker", steps1 >= TARGET_STEPS,
+         f"{steps1:.3g} (1 worker), {steps2:.3g} (2 workers)"),
+        (f"peak memory per worker < {TARGET_MEM_MB:.0f} MB", peak < TARGET_MEM_MB,
+         f"{peak:.0f} MB"),
+    ]
+    print("targets:")
+    for what, ok, value in checks:
+        print(f"  {'met    ' if ok else 'NOT met'}  {what}: {value}")
+    out.update({
+        "runs_per_s_1worker": round(rps1, 2),
+        "runs_per_s_2workers": round(rps2, 2),
+        "scaling_2_over_1": round(scaling, 3),
+        "scenario_steps_per_s_per_worker": round(steps1),
+        "scenario_steps_per_s_per_worker_2workers": round(steps2),
+        "seconds_1worker": round(r[1]["seconds"], 2),
+        "seconds_2workers": round(r[2]["seconds"], 2),
+        "cluster_start_s": [round(r[1]["start_s"], 2), round(r[2]["start_s"], 2)],
+        "peak_mem_mb_per_worker": round(peak, 1),
+        "robot_runs_per_s": None if robot_rps is None else round(robot_rps, 3),
+        "tables_identical": same,
+        "targets_met": {"scaling": scaling >= TARGET_SCALING,
+                        "steps_per_s": steps1 >= TARGET_STEPS,
+                        "memory": peak < TARGET_MEM_MB},
+    })
+    sys.stdout.flush()
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
