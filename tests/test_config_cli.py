@@ -91,10 +91,16 @@ def test_example_files_are_the_papers_scenarios(stem, builder):
 
 
 def test_every_example_file_loads():
-    files = sorted(f for f in EXAMPLES.glob("*.toml") if not f.name.startswith("robot_"))
+    from dualarm.experiments import robot as rx
+    from dualarm.sweep import load_sweep
+
+    kinds = {"robot_": rx.load_experiment, "sweep_": load_sweep, "study_": load_sweep}
+    files = sorted(EXAMPLES.glob("*.toml"))
     assert len(files) >= 12
     for f in files:
-        load_scenario(f)
+        loader = next((fn for pre, fn in kinds.items() if f.name.startswith(pre)),
+                      load_scenario)
+        loader(f)
 
 
 def test_cli_simulate_writes_outputs(tmp_path):
