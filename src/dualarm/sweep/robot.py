@@ -27,7 +27,8 @@ they overlap, so :func:`dualarm.sweep.summary.summarise` applies):
   joint at a bound), ``limit_hit`` (any bound active in any tick), ``closest_limit_rad``
   (smallest distance of a joint to a position limit over the run, rad);
 * ``clearance_min`` (m, the smallest signed distance of the model's default collision pairs
-  over the run, checked every :data:`CLEARANCE_EVERY`-th tick; negative: interpenetration), ``clearance_pair`` (``"geom1|geom2"``),
+  over the run, checked every :data:`CLEARANCE_EVERY`-th tick; negative: interpenetration),
+  ``clearance_pair`` (``"geom1|geom2"``),
   ``collision_free`` (``clearance_min >= collision_margin - 1 mm``, the margin kept with
   collision avoidance; with ``ik.collision = false``: ``clearance_min > 0``);
 * ``fallbacks`` (QPs without solution: zero velocity applied), ``reached`` (both absolute
