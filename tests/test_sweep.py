@@ -214,7 +214,8 @@ def _start_and_signal(path: Path, out: Path, sig: int) -> subprocess.Popen[str]:
         time.sleep(0.005)
     assert proc.poll() is None, "the sweep finished before it could be interrupted"
     proc.send_signal(sig)
-    proc.communicate(timeout=60)
+    _, err = proc.communicate(timeout=60)
+    proc.stderr_text = err  # type: ignore[attr-defined]
     return proc
 
 
@@ -245,8 +246,9 @@ def test_resume_after_sigint(kill_sweep: tuple[Path, pa.Table], tmp_path: Path) 
     path, ref = kill_sweep
     out = tmp_path / "out"
     proc = _start_and_signal(path, out, signal.SIGINT)
-    # The exit code after Ctrl-C is the CLI's business (it should be 130); what matters here
-    # is that nothing on disk is corrupted.
+    # Ctrl-C: one line, exit code 130, and nothing on disk corrupted
+    assert proc.returncode == 130, proc.stderr_text  # type: ignore[attr-defined]
+    assert proc.stderr_text.strip().splitlines()[-1] == "dualarm: interrupted"  # type: ignore[attr-defined]
     assert not (out / "results.parquet").exists()
     assert 0 < len(check_chunks(out)) < 20, proc.returncode
     _resume(path, out, ref)

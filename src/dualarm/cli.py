@@ -275,7 +275,10 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
     command = typer.main.get_command(app)
     try:
-        command.main(args=argv, prog_name="dualarm", standalone_mode=False)
+        rv = command.main(args=argv, prog_name="dualarm", standalone_mode=False)
+    except KeyboardInterrupt:
+        print("dualarm: interrupted", file=sys.stderr)
+        sys.exit(130)
     except tuple(_EXIT) as e:
         sys.exit(getattr(e, "exit_code", 0))
     except tuple(_USAGE) as e:
@@ -295,6 +298,12 @@ def main(argv: list[str] | None = None) -> None:
     except OSError as e:  # e.g. an unwritable output directory or a full disk
         print(f"dualarm: error: {e}", file=sys.stderr)
         sys.exit(1)
+    # click returns the exit code instead of raising in non-standalone mode (e.g. 130 after
+    # a KeyboardInterrupt it handled itself): honour it
+    if isinstance(rv, int) and rv != 0:
+        if rv == 130:
+            print("dualarm: interrupted", file=sys.stderr)
+        sys.exit(rv)
 
 
 if __name__ == "__main__":  # pragma: no cover
