@@ -550,9 +550,9 @@ class Assembler:
     def weighted(self) -> None:
         """``H``, ``c`` of the weighted QP from the filled rows."""
         dw, dv = self.dw, self.dv
-        dw[:] = 0.0
-        dv[:] = 0.0
-        if self._joint_tasks:
+        if self._joint_tasks:  # (without joint tasks dw and dv stay zero)
+            dw[:] = 0.0
+            dv[:] = 0.0
             n = self.n
             for t, sl in self._joint_tasks:
                 jt = self.v[sl]
