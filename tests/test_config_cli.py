@@ -129,3 +129,14 @@ def test_cli_bad_input_is_one_line_and_exit_code_2(tmp_path):
 
 def test_dualarm_error_is_a_value_error():
     assert issubclass(DualArmError, ValueError)
+
+
+def test_an_output_path_that_cannot_be_created_is_exit_2(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(SystemExit) as exc:
+        main(["simulate", str(EXAMPLES / "planar_barrier.toml"), "--out",
+              str(blocker / "sub")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("dualarm: error:")

@@ -267,3 +267,18 @@ def test_package_reexports_every_public_name() -> None:
     for module in ("schema", "setup", "runs", "metrics", "figure", "video"):
         mod = importlib.import_module(f"dualarm.experiments.robot.{module}")
         assert set(mod.__all__) <= set(rx.__all__), module
+
+
+def test_damaged_npz_in_out_is_recomputed(tmp_path: Path) -> None:
+    cfg = _short(rx.builtin_experiment(), duration=0.2, variants=["symmetric", "asymmetric"])
+    first = rx.run_experiment(cfg, tmp_path, figure=False)
+    good = (tmp_path / "asymmetric.npz").read_bytes()
+    (tmp_path / "asymmetric.npz").write_bytes(good[: len(good) // 2])  # truncated
+    (tmp_path / "symmetric.npz").write_bytes(b"not a zip file")  # corrupt
+    lines: list[str] = []
+    again = rx.run_experiment(cfg, tmp_path, figure=False, progress=lines.append)
+    assert sorted(again.ran) == ["asymmetric", "symmetric"] and not again.skipped
+    assert sum("damaged or unreadable" in line for line in lines) == 2
+    for v in ("symmetric", "asymmetric"):
+        np.testing.assert_array_equal(again.records[v].q, first.records[v].q)
+    assert rx.load_run(tmp_path / "asymmetric.npz") is not None

@@ -254,6 +254,17 @@ def test_resume_after_sigint(kill_sweep: tuple[Path, pa.Table], tmp_path: Path) 
     _resume(path, out, ref)
 
 
+def test_sigterm_exits_143_and_resumes(kill_sweep: tuple[Path, pa.Table],
+                                       tmp_path: Path) -> None:
+    path, ref = kill_sweep
+    out = tmp_path / "out"
+    proc = _start_and_signal(path, out, signal.SIGTERM)
+    assert proc.returncode == 143, proc.stderr_text  # type: ignore[attr-defined]
+    assert proc.stderr_text.strip().splitlines()[-1] == "dualarm: terminated"  # type: ignore[attr-defined]
+    assert not list((out / "chunks").glob("*.tmp"))
+    _resume(path, out, ref)
+
+
 # ------------------------------------------------------------------ changed sweep, damage
 
 

@@ -6,7 +6,9 @@ line on stderr and exits with code 2, without a traceback.
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Annotated
@@ -165,6 +167,10 @@ def robot(
 
         gl_backend()  # no GL: fail now, not after the runs
         video.parent.mkdir(parents=True, exist_ok=True)
+        import os
+
+        if not os.access(video.parent, os.W_OK):
+            raise InvalidInputError(f"--video {str(video)!r}: the folder is not writable")
     res = rx.run_experiment(cfg, out, fresh=fresh, figure=not no_figure,
                             progress=lambda line: console.print(f"  {line}"))
     m = res.metrics
@@ -271,14 +277,28 @@ def sweep(
                   f"chunks, resumed {len(res.resumed)}, in {time.perf_counter() - t0:.1f} s")
 
 
+class _Terminated(BaseException):
+    """Raised in the main thread by SIGTERM, so that ``finally`` blocks run (pools close)."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise _Terminated()
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
     command = typer.main.get_command(app)
+    previous = signal.getsignal(signal.SIGTERM)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         rv = command.main(args=argv, prog_name="dualarm", standalone_mode=False)
     except KeyboardInterrupt:
         print("dualarm: interrupted", file=sys.stderr)
         sys.exit(130)
+    except _Terminated:
+        print("dualarm: terminated", file=sys.stderr)
+        sys.exit(143)
     except tuple(_EXIT) as e:
         sys.exit(getattr(e, "exit_code", 0))
     except tuple(_USAGE) as e:
@@ -297,7 +317,10 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(2)
     except OSError as e:  # e.g. an unwritable output directory or a full disk
         print(f"dualarm: error: {e}", file=sys.stderr)
-        sys.exit(1)
+        sys.exit(2)
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, previous)
     # click returns the exit code instead of raising in non-standalone mode (e.g. 130 after
     # a KeyboardInterrupt it handled itself): honour it
     if isinstance(rv, int) and rv != 0:

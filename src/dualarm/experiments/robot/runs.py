@@ -115,11 +115,15 @@ def save_run(record: Record, path: str | Path, digest: str) -> Path:
 
 
 def load_run(path: str | Path) -> tuple[Record, str] | None:
-    """``(Record, config_hash)`` from a file of :func:`save_run`; ``None`` if unreadable."""
+    """``(Record, config_hash)`` from a file of :func:`save_run`; ``None`` if unreadable.
+
+    Any file that cannot be read completely (truncated, corrupt, not an npz, missing fields)
+    is ``None``: the caller re-runs the variant rather than trusting it.
+    """
     try:
         with np.load(path, allow_pickle=False) as f:
             data = {k: f[k] for k in f.files}
-    except (OSError, ValueError, EOFError):
+    except Exception:  # noqa: BLE001 - BadZipFile, zlib.error, OSError, ValueError, ...
         return None
     digest = data.pop("config_hash", None)
     if digest is None:
@@ -231,6 +235,8 @@ def run_experiment(
             if progress:
                 progress(f"{v}: up to date ({path.name}), skipped")
             continue
+        if stored is None and path.exists() and not fresh and progress:
+            progress(f"{v}: {path.name} is damaged or unreadable; running it again")
         t0 = time.perf_counter()
         rec = run_variant(setup, v)
         files.append(save_run(rec, path, digest))
