@@ -140,3 +140,16 @@ def test_an_output_path_that_cannot_be_created_is_exit_2(tmp_path, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("dualarm: error:")
+
+
+def test_version_and_public_names(capsys):
+    import dualarm
+
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"dualarm {dualarm.__version__}"
+    names = dir(dualarm)
+    assert {"simulate", "simulate_batch", "TaskSpaceProblem", "law2"} <= set(names)
+    assert not {"Any", "TYPE_CHECKING", "import_module"} & set(names)
+    assert all(hasattr(dualarm, n) for n in names)

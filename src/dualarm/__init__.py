@@ -5,8 +5,9 @@ here; the robot layer (MuJoCo models, QP differential IK, closed loops, video) l
 :mod:`dualarm.robot` and its modules.
 """
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from importlib import import_module as _import_module
+from typing import TYPE_CHECKING as _TYPE_CHECKING
+from typing import Any as _Any
 
 from dualarm.errors import (
     DivergenceError,
@@ -38,7 +39,7 @@ _LAZY = {
     "simulate": "dualarm.sim", "simulate_batch": "dualarm.sim", "RunResult": "dualarm.sim",
 }
 
-if TYPE_CHECKING:  # pragma: no cover
+if _TYPE_CHECKING:  # pragma: no cover
     from dualarm.config import Scenario, load_scenario, parse_scenario
     from dualarm.controller import Controller
     from dualarm.frames import (
@@ -69,16 +70,27 @@ if TYPE_CHECKING:  # pragma: no cover
     from dualarm.sim import RunResult, Trajectory, simulate, simulate_batch
 
 
-def __getattr__(name: str) -> Any:
+def __getattr__(name: str) -> _Any:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'dualarm' has no attribute {name!r}")
-    value = getattr(import_module(module), name)
+    value = getattr(_import_module(module), name)
     globals()[name] = value
     return value
 
 
-__version__ = "0.1.0"
+def __dir__() -> list[str]:
+    """The public names (``__all__``), loaded or not yet."""
+    return sorted(__all__)
+
+
+try:  # the installed distribution's version, one source of truth (pyproject.toml)
+    from importlib.metadata import PackageNotFoundError as _NotFound
+    from importlib.metadata import version as _version
+
+    __version__ = _version("dualarm")
+except _NotFound:  # pragma: no cover - running from a source tree that is not installed
+    __version__ = "0.1.0"
 
 __all__ = [
     "Asymmetric",

@@ -39,6 +39,14 @@ try:
 except ImportError:  # pragma: no cover
     pass
 
+def _version(value: bool) -> None:
+    if value:
+        from dualarm import __version__
+
+        print(f"dualarm {__version__}")
+        raise typer.Exit()
+
+
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
@@ -46,6 +54,18 @@ app = typer.Typer(
     rich_markup_mode=None,
     help="Cooperative dual-arm control with online-adapted cooperation (asymmetric ECTS).",
 )
+
+
+@app.callback()
+def _root(
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True,
+                           help="print the version and exit")
+    ] = False,
+) -> None:
+    """Cooperative dual-arm control with online-adapted cooperation (asymmetric ECTS)."""
+
+
 console = Console(width=None if sys.stdout.isatty() else 130)
 
 def _out_dir(value: Path) -> Path:
