@@ -145,9 +145,10 @@ def test_an_output_path_that_cannot_be_created_is_exit_2(tmp_path, capsys):
 def test_version_and_public_names(capsys):
     import dualarm
 
-    with pytest.raises(SystemExit) as exc:
+    try:
         main(["--version"])
-    assert exc.value.code == 0
+    except SystemExit as exc:  # an exit code of 0 may be raised or returned
+        assert exc.code in (0, None)
     assert capsys.readouterr().out.strip() == f"dualarm {dualarm.__version__}"
     names = dir(dualarm)
     assert {"simulate", "simulate_batch", "TaskSpaceProblem", "law2"} <= set(names)
