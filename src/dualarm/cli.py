@@ -73,6 +73,13 @@ def _out_dir(value: Path) -> Path:
     if value.exists() and not value.is_dir():
         raise InvalidInputError(f"--out {str(value)!r} exists and is not a directory; give a "
                                 "directory (it is created if missing)")
+    for parent in value.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InvalidInputError(
+                    f"--out {str(value)!r} cannot be created: {str(parent)!r} is a file, not a "
+                    "directory; give a directory (it is created if missing)")
+            break
     return value
 
 

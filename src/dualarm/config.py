@@ -35,7 +35,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from dualarm.laws import CooperationLaw, make_law
 from dualarm.problem import TaskSpaceProblem
 from dualarm.relative import PeriodicRelative, RelativeFeedback
-from dualarm.validation import check_quaternion, read_toml, validate
+from dualarm.validation import check_file_kind, check_quaternion, read_toml, validate
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
@@ -236,4 +236,6 @@ def parse_scenario(data: Mapping[str, Any]) -> Scenario:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Load and validate a scenario TOML file."""
-    return parse_scenario(read_toml(path, "scenario"))
+    data = read_toml(path, "scenario")
+    check_file_kind(data, path, "scenario")
+    return parse_scenario(data)

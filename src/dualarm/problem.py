@@ -6,6 +6,7 @@ or ``"frames"`` (two rigid frames moving with their commanded world twists).
 
 from __future__ import annotations
 
+import difflib
 import math
 from typing import Any, Literal
 
@@ -67,7 +68,9 @@ class TaskSpaceProblem:
         compensate_w: bool = False,
     ) -> None:
         if plant not in PLANTS:
-            raise InvalidInputError(f"plant must be 'points' or 'frames', got {plant!r}")
+            close = difflib.get_close_matches(str(plant), PLANTS, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise InvalidInputError(f"plant must be 'points' or 'frames', got {plant!r}{hint}")
         frames = plant == "frames"
         if controller is None:
             if p_d is None:

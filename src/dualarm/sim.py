@@ -316,7 +316,14 @@ def simulate_batch(
             res.append(RunResult(tr.metrics, tr if trajectories else None, dv, False))
         return res
     if integrator == "rk4":
-        step = 5e-4 if dt is None else float(dt)
+        step = 5e-4 if dt is None else dt
+        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+            raise InvalidInputError(f"dt must be a finite number > 0 s, got {dt!r}")
+        step = float(step)
+        if not (isinstance(output_dt, (int, float)) and math.isfinite(output_dt)
+                and output_dt > 0):
+            raise InvalidInputError(f"output_dt must be a finite number > 0 s, got "
+                                    f"{output_dt!r}")
         method = RK4
     else:
         if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):

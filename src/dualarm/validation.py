@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
 
@@ -42,13 +43,24 @@ def check_quaternion(name: str, q: list[float] | None) -> list[float] | None:
 
 
 def _fields_of(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
-    """Valid keys at ``loc`` (for suggestions)."""
+    """Valid keys at ``loc`` (for suggestions); ``dict[str, Model]`` fields are followed."""
     cur: Any = model
-    for part in loc[:-1]:
+    parts = list(loc[:-1])
+    while parts:
+        part = parts.pop(0)
         f = cur.model_fields.get(part) if isinstance(part, str) else None
-        if f is None or not isinstance(f.annotation, type):
+        if f is None:
             return []
-        cur = f.annotation
+        ann = f.annotation
+        args = [a for a in get_args(ann) if a is not type(None)]
+        if get_origin(ann) is dict and len(args) == 2 and parts:
+            parts.pop(0)  # the dict's key: the value is the model below
+            ann = args[1]
+        elif not isinstance(ann, type) and len(args) == 1:  # Model | None
+            ann = args[0]
+        if not isinstance(ann, type):
+            return []
+        cur = ann
     return list(cur.model_fields) if hasattr(cur, "model_fields") else []
 
 
@@ -66,6 +78,11 @@ def _describe(err: ValidationError, model: type[BaseModel]) -> str:
         msg = msg[len("Value error, "):]
     got = e.get("input")
     tail = "" if isinstance(got, dict) else f" (got {got!r})"
+    if e["type"] == "literal_error" and isinstance(got, str):
+        options = re.findall(r"'([^']*)'", str(e.get("ctx", {}).get("expected", "")))
+        close = difflib.get_close_matches(got, options, n=1)
+        if close:
+            tail += f"; did you mean '{close[0]}'?"
     return f"invalid '{where}': {msg}{tail}"
 
 
@@ -75,6 +92,39 @@ def validate(model: type[M], data: Mapping[str, Any]) -> M:
         return model.model_validate(dict(data))
     except ValidationError as err:
         raise ScenarioError(_describe(err, model)) from None
+
+
+#: Top-level keys only a sweep file or only a robot experiment has (a task-space scenario
+#: has ``plant``): they tell which command a file given to the wrong one is for.
+_FILE_KINDS = (
+    ("sweep", "dualarm sweep", ("tasks", "seed", "chunk_size", "base", "base_file", "grid",
+                                "random")),
+    ("robot experiment", "dualarm robot", ("model", "variants", "mating", "rate_hz", "mode",
+                                           "physics_dt", "start", "goal", "laws", "ik")),
+)
+
+
+def check_file_kind(data: Mapping[str, Any], path: str | Path, expected: str) -> None:
+    """Reject a file meant for another command, saying which one.
+
+    ``expected`` is ``"scenario"`` (``dualarm simulate``) or ``"robot experiment"``
+    (``dualarm robot``).
+
+    Raises:
+        ScenarioError: ``data`` is a sweep file, a robot experiment given as a scenario or a
+            task-space scenario (it has ``plant``) given as a robot experiment.
+    """
+    if expected == "robot experiment" and "plant" in data:
+        raise ScenarioError(f"{path} is a task-space scenario (it has 'plant'), not a robot "
+                            "experiment: run it with `dualarm simulate`")
+    what = "task-space scenario" if expected == "scenario" else expected
+    for kind, command, keys in _FILE_KINDS:
+        found = [k for k in keys if k in data]
+        if kind == expected or not found or "plant" in data:
+            continue
+        raise ScenarioError(f"{path} looks like a {kind} file (it has "
+                            f"{', '.join(repr(k) for k in found)}), not a {what}: run it "
+                            f"with `{command}`")
 
 
 def read_toml(path: str | Path, what: str = "scenario") -> dict[str, Any]:
@@ -90,4 +140,4 @@ def read_toml(path: str | Path, what: str = "scenario") -> dict[str, Any]:
         raise ScenarioError(f"{p}: not a text (TOML) file") from None
 
 
-__all__ = ["check_quaternion", "read_toml", "validate"]
+__all__ = ["check_file_kind", "check_quaternion", "read_toml", "validate"]

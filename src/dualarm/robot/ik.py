@@ -133,10 +133,13 @@ def make_limits(q_min: ArrayLike, q_max: ArrayLike, v_max: ArrayLike) -> JointLi
             f"{lo.shape}, {hi.shape}, {vm.shape}"
         )
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(np.isfinite(vm))):
-        raise InvalidInputError("joint limits must be finite")
+        raise InvalidInputError(f"joint limits must be finite, got q_min={lo.tolist()}, "
+                                f"q_max={hi.tolist()}, v_max={vm.tolist()}")
     if np.any(lo >= hi):
         bad = np.flatnonzero(lo >= hi)
-        raise InvalidInputError(f"q_min must be < q_max; violated at joints {bad.tolist()}")
+        raise InvalidInputError(
+            f"q_min must be < q_max; violated at joints {bad.tolist()} (q_min "
+            f"{lo[bad].tolist()}, q_max {hi[bad].tolist()})")
     if np.any(vm <= 0):
         raise InvalidInputError(f"v_max must be > 0 rad/s, got {vm.tolist()}")
     return JointLimits(lo, hi, vm, -vm, np.stack([lo, hi]))

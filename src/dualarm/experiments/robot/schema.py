@@ -13,6 +13,7 @@ control loop; checking a registry model name imports :mod:`dualarm.robot.model` 
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -20,7 +21,7 @@ from typing import TYPE_CHECKING, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dualarm.errors import ScenarioError
-from dualarm.validation import check_quaternion, read_toml, validate
+from dualarm.validation import check_file_kind, check_quaternion, read_toml, validate
 
 if TYPE_CHECKING:  # pragma: no cover
     from dualarm.robot.ik import IKConfig
@@ -53,9 +54,12 @@ class ModelSpec(BaseModel):
     @model_validator(mode="after")
     def _check(self) -> ModelSpec:
         if self.path is None:
-            if self.name not in _available_models():
-                raise ValueError(f"unknown model {self.name!r}; valid names: "
-                                 f"{', '.join(_available_models())} (or give 'path')")
+            names = _available_models()
+            if self.name not in names:
+                close = difflib.get_close_matches(self.name, names, n=1)
+                hint = f"did you mean {close[0]!r}? " if close else ""
+                raise ValueError(f"unknown model {self.name!r}; {hint}valid names: "
+                                 f"{', '.join(names)} (or give 'path')")
             if self.sites is not None or self.joints is not None:
                 raise ValueError("'sites' and 'joints' apply to a model given by 'path' only")
         else:
@@ -214,7 +218,9 @@ def parse_experiment(data: Mapping[str, Any]) -> RobotExperiment:
 
 def load_experiment(path: str | Path) -> RobotExperiment:
     """Load and validate an experiment TOML file (see ``examples/robot_mating.toml``)."""
-    return parse_experiment(read_toml(path, "experiment"))
+    data = read_toml(path, "experiment")
+    check_file_kind(data, path, "robot experiment")
+    return parse_experiment(data)
 
 
 def _with(cfg: RobotExperiment, **changes: Any) -> RobotExperiment:
@@ -244,7 +250,9 @@ def builtin_experiment(model: str = "default") -> RobotExperiment:
             "goal": {"position": [0.0, -0.15, 0.0], "rotation": [0.0, 0.0, 0.3]},
             "mating": {"gap": 0.22},
         })
-    raise ScenarioError(f"no built-in experiment for model {model!r}; valid: "
+    close = difflib.get_close_matches(str(model), _available_models(), n=1)
+    hint = f"did you mean {close[0]!r}? " if close else ""
+    raise ScenarioError(f"no built-in experiment for model {model!r}; {hint}valid: "
                         f"{', '.join(_available_models())}")
 
 
