@@ -55,6 +55,7 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from dualarm.errors import InvalidInputError, SolverError
+from dualarm.robot.linalg import cholesky_solve
 from dualarm.rotations import Array
 
 #: DAQP exit flags that mean an optimal solution was found (1 optimal, 2 soft optimal).
@@ -380,44 +381,10 @@ def assemble_qp(
         bounds[1, i] = min(max(hi, -vm), vm)
 
 
-@njit(cache=True, nogil=True)
-def unconstrained_solution(
-    H: Array, c: Array, lower: Array, upper: Array, L: Array, x: Array
-) -> bool:  # pragma: no cover - compiled
-    """Solve ``H x = -c`` by Cholesky (``L`` scratch); ``True`` iff the box holds ``x``.
-
-    For a strictly convex QP whose only constraints are the box, a feasible unconstrained
-    minimiser is the QP's optimum, so the active-set solver can be skipped. Returns ``False``
-    (``x`` unspecified) if ``H`` is not numerically positive definite or not finite.
-    """
-    n = H.shape[0]
-    for j in range(n):
-        s = H[j, j]
-        for k in range(j):
-            s -= L[j, k] * L[j, k]
-        if not s > 1e-300:  # also catches NaN
-            return False
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            t = H[i, j]
-            for k in range(j):
-                t -= L[i, k] * L[j, k]
-            L[i, j] = t / d
-    for i in range(n):  # forward: L y = -c
-        t = -c[i]
-        for k in range(i):
-            t -= L[i, k] * x[k]
-        x[i] = t / L[i, i]
-    for i in range(n - 1, -1, -1):  # backward: L^T x = y
-        t = x[i]
-        for k in range(i + 1, n):
-            t -= L[k, i] * x[k]
-        x[i] = t / L[i, i]
-    for i in range(n):
-        if not lower[i] <= x[i] <= upper[i]:  # also catches NaN
-            return False
-    return True
+#: Solve ``H x = -c`` by Cholesky (``L`` scratch); ``True`` iff the box holds ``x``: for a
+#: strictly convex QP whose only constraints are the box, a feasible unconstrained minimiser
+#: is the QP's optimum (:func:`dualarm.robot.linalg.cholesky_solve`).
+unconstrained_solution = cholesky_solve
 
 
 def build_problem(

@@ -51,7 +51,7 @@ import numpy as np
 from dualarm.errors import ScenarioError
 from dualarm.sweep.sample import Run
 from dualarm.sweep.spec import SweepSpec
-from dualarm.sweep.taskspace import flatten
+from dualarm.sweep.taskspace import flatten, to_columns
 
 #: The baseline variant name (not one of the experiment schema's variants).
 MINK = "mink"
@@ -196,14 +196,7 @@ def run_chunk(spec: SweepSpec, runs: Sequence[Run]) -> dict[str, list[Any]]:
         row["variant"] = variant
         row.update(metrics_row(setup, variant, rec))
         rows.append(row)
-    cols: dict[str, list[Any]] = {}
-    for row in rows:
-        for k in row:
-            cols.setdefault(k, [])
-    for row in rows:
-        for k in cols:
-            cols[k].append(row.get(k))
-    return cols
+    return to_columns(rows)
 
 
 __all__ = ["MINK", "check_config", "metrics_row", "run_chunk", "run_one", "run_variant_of"]

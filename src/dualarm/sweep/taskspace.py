@@ -121,6 +121,11 @@ def run_chunk(spec: SweepSpec, runs: Sequence[Run]) -> dict[str, list[Any]]:
         row["V_max_increase"] = float(res.V_max_increase)
         row["diverged"] = bool(res.diverged)
         rows.append(row)
+    return to_columns(rows)
+
+
+def to_columns(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[Any]]:
+    """Rows as columns: every key of any row, in first-seen order; ``None`` where absent."""
     cols: dict[str, list[Any]] = {}
     for row in rows:
         for k in row:

@@ -1,0 +1,138 @@
+"""Small compiled dense solvers of the joint-velocity QP (Cholesky, range-space method).
+
+Used by :mod:`dualarm.robot.qp` (the assembler's shortcuts) and :mod:`dualarm.robot.ik`
+(the former fused QP, kept as a reference); one implementation for both.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def cholesky(H, L):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``H = L L^T`` into the lower triangle of ``L``.
+
+    ``False`` if ``H`` is not numerically positive definite (a pivot ``<= 1e-300``) or not
+    finite.
+    """
+    n = H.shape[0]
+    for j in range(n):
+        s = H[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > 1e-300:  # also catches NaN
+            return False
+        d = math.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            t = H[i, j]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    return True
+
+
+@njit(cache=True, nogil=True)
+def cholesky_solve(H, c, lower, upper, L, x):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Solve ``H x = -c`` by Cholesky (``L`` scratch); ``True`` iff the box holds ``x``.
+
+    For a strictly convex QP whose only constraints are the box, a feasible unconstrained
+    minimiser is the optimum. ``False`` (``x`` unspecified) if ``H`` is not numerically
+    positive definite or not finite.
+    """
+    n = H.shape[0]
+    if not cholesky(H, L):
+        return False
+    for i in range(n):
+        t = -c[i]
+        for k in range(i):
+            t -= L[i, k] * x[k]
+        x[i] = t / L[i, i]
+    for i in range(n - 1, -1, -1):
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * x[k]
+        x[i] = t / L[i, i]
+    for i in range(n):
+        if not lower[i] <= x[i] <= upper[i]:
+            return False
+    return True
+
+
+@njit(cache=True, nogil=True)
+def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``min 1/2 x^T H x + c^T x`` s.t. ``E[:m] x = E[:m] xp``; ``True`` iff the box holds x.
+
+    Range-space method: ``H = L L^T``, ``Y = L^-1 E^T``, ``z = L^-1 c``, the Schur
+    complement ``S = Y^T Y`` (Cholesky, in place), ``S lam = -(e + Y^T z)``,
+    ``x = -L^-T (z + Y lam)``. For a strictly convex QP whose only other constraints are the
+    box, a feasible equality-constrained minimiser is the optimum. ``False`` if ``H`` or
+    ``S`` is not numerically positive definite (e.g. dependent rows) or ``x`` leaves the box.
+    """
+    n = H.shape[0]
+    if not cholesky(H, L):  # H = L L^T
+        return False
+    for r in range(m):  # Y[:, r] = L^-1 E[r]
+        for i in range(n):
+            t = E[r, i]
+            for k in range(i):
+                t -= L[i, k] * Y[k, r]
+            Y[i, r] = t / L[i, i]
+    for i in range(n):  # z = L^-1 c, kept in x
+        t = c[i]
+        for k in range(i):
+            t -= L[i, k] * x[k]
+        x[i] = t / L[i, i]
+    lam = np.empty(m)
+    for r in range(m):  # rhs = -(e + Y^T z), e = E xp
+        t = 0.0
+        for i in range(n):
+            t += E[r, i] * xp[i] + Y[i, r] * x[i]
+        lam[r] = -t
+    for a in range(m):  # S = Y^T Y = C C^T, in place (lower)
+        for b in range(a + 1):
+            t = 0.0
+            for i in range(n):
+                t += Y[i, a] * Y[i, b]
+            S[a, b] = t
+    for j in range(m):
+        t = S[j, j]
+        for k in range(j):
+            t -= S[j, k] * S[j, k]
+        if not t > 1e-12 * (1.0 + S[j, j]):
+            return False
+        d = math.sqrt(t)
+        S[j, j] = d
+        for i in range(j + 1, m):
+            t = S[i, j]
+            for k in range(j):
+                t -= S[i, k] * S[j, k]
+            S[i, j] = t / d
+    for i in range(m):  # forward, then backward: S lam = rhs
+        t = lam[i]
+        for k in range(i):
+            t -= S[i, k] * lam[k]
+        lam[i] = t / S[i, i]
+    for i in range(m - 1, -1, -1):
+        t = lam[i]
+        for k in range(i + 1, m):
+            t -= S[k, i] * lam[k]
+        lam[i] = t / S[i, i]
+    for i in range(n):  # w = z + Y lam
+        t = x[i]
+        for r in range(m):
+            t += Y[i, r] * lam[r]
+        x[i] = -t
+    for i in range(n - 1, -1, -1):  # x = L^-T w
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * x[k]
+        x[i] = t / L[i, i]
+    for i in range(n):
+        if not lower[i] <= x[i] <= upper[i]:
+            return False
+    return True
