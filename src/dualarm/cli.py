@@ -10,12 +10,13 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.table import Table
 
 from dualarm.errors import DualArmError, InvalidInputError
 
@@ -66,7 +67,25 @@ def _root(
     """Cooperative dual-arm control with online-adapted cooperation (asymmetric ECTS)."""
 
 
-console = Console(width=None if sys.stdout.isatty() else 130)
+def console_width(environ: Mapping[str, str] | None = None) -> int:
+    """Width of the console output (characters).
+
+    ``COLUMNS`` if it is a positive integer; else the terminal's width if stdout is a
+    terminal; else 80. Tables are split to fit it (:mod:`dualarm.tables`), never cut.
+    """
+    import os
+    import shutil
+
+    env = os.environ if environ is None else environ
+    cols = env.get("COLUMNS", "").strip()
+    if cols.isdigit() and int(cols) > 0:
+        return int(cols)
+    if sys.stdout.isatty():
+        return shutil.get_terminal_size((80, 24)).columns
+    return 80
+
+
+console = Console(width=console_width())
 
 def _out_dir(value: Path) -> Path:
     """``--out`` must be a directory or not exist yet (it is created)."""
@@ -87,52 +106,119 @@ OutOption = Annotated[Path, typer.Option("--out", "-o", help="output directory (
                                          callback=_out_dir)]
 
 
-def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
-    t = Table(title=title)
-    for i, h in enumerate(header):
-        t.add_column(h, no_wrap=i < 2)  # names stay whole; numbers may wrap
-    for r in rows:
-        t.add_row(*r)
-    console.print(t)
+def _table(title: str, header: list[str], rows: list[list[str]], keys: int = 1) -> None:
+    """Print a table at the console width, split into parts that repeat the ``keys`` columns."""
+    from dualarm.tables import fitted_tables
+
+    for t in fitted_tables(title, header, rows, console.width, keys):
+        console.print(t)
+
+
+PdfOption = Annotated[bool, typer.Option("--pdf", help="also write the figures as PDF")]
+
+
+@contextmanager
+def _progress(enabled: bool = True) -> Iterator[Any]:
+    """A ``rich`` progress display (bar, count, elapsed time) on the console, or ``None``."""
+    if not enabled:
+        yield None
+        return
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    columns = (TextColumn("{task.description}"), BarColumn(bar_width=24),
+               MofNCompleteColumn(), TimeElapsedColumn())
+    with Progress(*columns, console=console, transient=False) as bar:
+        yield bar
 
 
 @app.command()
 def paper(
     out: OutOption = Path("out/paper"),
     no_figures: Annotated[bool, typer.Option("--no-figures", help="metrics only")] = False,
+    pdf: PdfOption = False,
 ) -> None:
     """Regenerate the paper's five figures, its metrics table and metrics.json."""
-    from dualarm.experiments.paper import TABLE_HEADER, run_paper, table_rows
+    from dualarm.experiments.paper import TABLE_CAPTION, TABLE_HEADER, run_paper, table_rows
+    from dualarm.style import formats_with
 
     t0 = time.perf_counter()
-    metrics = run_paper(out, figures=not no_figures)
+    with _progress() as bar:
+        tasks: dict[str, Any] = {}
+
+        def progress(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                what = "integrating the runs" if stage == "runs" else "drawing the figures"
+                tasks[stage] = bar.add_task(what, total=total)
+            bar.update(tasks[stage], completed=done, total=total)
+
+        metrics = run_paper(out, figures=not no_figures, formats=formats_with(pdf),
+                            progress=progress)
     _table("Absolute-task metrics (settling at 2 % of the initial error)", TABLE_HEADER,
-           table_rows(metrics))
-    what = "metrics.json and table.md" if no_figures else "metrics.json, table.md, 5 figures"
+           table_rows(metrics), keys=2)
+    console.print(TABLE_CAPTION)
+    kinds = "PNG, SVG, PDF" if pdf else "PNG, SVG"
+    what = ("metrics.json and table.md" if no_figures
+            else f"metrics.json, table.md, 5 figures ({kinds})")
     console.print(f"wrote {what} to {out} in {time.perf_counter() - t0:.2f} s")
+
+
+def _law_name(sc: Any) -> str:
+    """The law of a scenario: the translation law's kind, or ``translation/rotation``."""
+    p, w = sc.law.translation.kind, sc.law.rotation.kind
+    return p if sc.plant == "points" or p == w else f"{p}/{w}"
 
 
 @app.command()
 def simulate(
     scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
     out: OutOption = Path("out/simulate"),
+    as_json: Annotated[
+        bool, typer.Option("--json", help="print the metrics as JSON on stdout, nothing else")
+    ] = False,
+    pdf: PdfOption = False,
 ) -> None:
-    """Simulate one task-space scenario: trajectory.npz, metrics.json and a figure."""
+    """Simulate one task-space scenario: trajectory.npz, metrics.json and a figure (PNG, SVG)."""
+    import json
+
     from dualarm import plots
     from dualarm.config import load_scenario
+    from dualarm.experiments.paper import TABLE_CAPTION, TABLE_HEADER, metric_row
     from dualarm.io import json_safe, write_json, write_npz
     from dualarm.sim import simulate as run
+    from dualarm.style import formats_with, law_style
 
     sc = load_scenario(scenario)
-    tr = run(sc.problem(), sc.integrator.kind, **sc.integrator_options())
-    out.mkdir(parents=True, exist_ok=True)
-    write_npz(out / "trajectory.npz", tr.arrays())
-    write_json(out / "metrics.json", tr.metrics)
-    panels = plots.PANELS_POSE if sc.plant == "frames" else plots.PANELS_POINTS
-    plots.save(plots.figure({sc.name: tr}, panels, f"{sc.name} ({sc.integrator.kind})"),
-               out / "figure", formats=("png",))
-    console.print_json(data=json_safe(tr.metrics))
-    console.print(f"wrote {out}/trajectory.npz, metrics.json, figure.png")
+    law = _law_name(sc)
+    with _progress(enabled=not as_json) as bar:
+        step = bar.add_task(f"integrating ({sc.integrator.kind})", total=1) if bar else None
+        tr = run(sc.problem(), sc.integrator.kind, **sc.integrator_options())
+        out.mkdir(parents=True, exist_ok=True)
+        write_npz(out / "trajectory.npz", tr.arrays())
+        write_json(out / "metrics.json", tr.metrics)
+        if bar:
+            bar.update(step, completed=1)
+            step = bar.add_task("drawing the figure", total=1)
+        panels = plots.PANELS_POSE if sc.plant == "frames" else plots.PANELS_POINTS
+        styles = {law: law_style(law.split("/")[0])}
+        fig = plots.figure({law: tr}, panels, f"{sc.name} ({law}, {sc.integrator.kind})",
+                           styles=styles)
+        files = plots.save(fig, out / "figure", formats_with(pdf))
+        if bar:
+            bar.update(step, completed=1)
+    if as_json:
+        print(json.dumps(json_safe(tr.metrics), indent=2))
+        return
+    _table(f"{sc.name}: metrics (settling at 2 % of the initial error)", TABLE_HEADER,
+           [metric_row(sc.plant, law, tr.metrics)], keys=2)
+    console.print(TABLE_CAPTION)
+    console.print(f"wrote {out}/trajectory.npz, metrics.json, "
+                  f"{', '.join(p.name for p in files)}")
 
 
 @app.command()
@@ -155,6 +241,7 @@ def robot(
     ] = False,
     fresh: Annotated[bool, typer.Option("--fresh", help="re-run up-to-date variants")] = False,
     no_figure: Annotated[bool, typer.Option("--no-figure", help="metrics only")] = False,
+    pdf: PdfOption = False,
     no_collision: Annotated[
         bool, typer.Option("--no-collision", help="switch collision avoidance off")
     ] = False,
@@ -198,8 +285,23 @@ def robot(
 
         if not os.access(video.parent, os.W_OK):
             raise InvalidInputError(f"--video {str(video)!r}: the folder is not writable")
-    res = rx.run_experiment(cfg, out, fresh=fresh, figure=not no_figure,
-                            progress=lambda line: console.print(f"  {line}"))
+    with _progress() as bar:
+        steps = bar.add_task("running the variants", total=len(cfg.variants) + 1)
+
+        def progress(line: str) -> None:
+            bar.console.print(f"  {line}")
+            bar.advance(steps)
+            if bar.tasks[0].completed >= len(cfg.variants):
+                bar.update(steps, description="metrics, QP comparison"
+                           + ("" if no_figure else ", figure"))
+
+        res = rx.run_experiment(cfg, out, fresh=fresh, figure=not no_figure and not pdf,
+                                progress=progress)
+        if pdf and not no_figure:
+            from dualarm.style import formats_with
+
+            rx.make_figure(res.setup, res.records, out / "robot", formats_with(True))
+        bar.update(steps, completed=len(cfg.variants) + 1)
     m = res.metrics
     _table(f"{cfg.name}: model {m['model']}, {cfg.mode}, {cfg.duration:g} s at "
            f"{cfg.rate_hz:g} Hz", rx.TABLE_HEADER, rx.table_rows(m))
@@ -212,13 +314,14 @@ def robot(
                  str(s["fallbacks"])]
                 for mode, s in qc.items() if mode != "variant"]
         _table(f"weighted vs hierarchical QP ({qc['variant']})",
-               ["QP", "IAE p", "IAE θ", "max |r_rel|", "max |r_abs|", "clear", "V↓", "fb"],
-               rows)
+               ["QP", "IAE p (m s)", "IAE θ (rad s)", "max |r_rel| (SI)", "max |r_abs| (SI)",
+                "clear (mm)", "V↓", "fb (count)"], rows)
     for ch, changes in m["comparison"].items():
         parts = [f"{v} {100 * c:+.1f} %" for v, c in changes.items() if v != "symmetric"]
         console.print(f"{ch.replace('_', ' ')} vs symmetric: {', '.join(parts)}")
     console.print(f"wrote {out}/metrics.json, {len(cfg.variants)} npz"
-                  f"{'' if no_figure else ', robot.png/svg'} in {res.timings['total']:.2f} s "
+                  f"{'' if no_figure else ', robot.png/svg' + ('/pdf' if pdf else '')} in "
+                  f"{res.timings['total']:.2f} s "
                   f"(ran {len(res.ran)}, resumed {len(res.skipped)})")
     if video is not None:
         t1 = time.perf_counter()
@@ -240,6 +343,7 @@ def sweep(
     ] = None,
     fresh: Annotated[bool, typer.Option("--fresh", help="discard what --out holds")] = False,
     no_figure: Annotated[bool, typer.Option("--no-figure", help="table only")] = False,
+    pdf: PdfOption = False,
     tasks: Annotated[
         int | None, typer.Option("--tasks", help="run only the first N tasks (a smoke test)")
     ] = None,
@@ -298,7 +402,9 @@ def sweep(
     if summ:
         _table(f"{spec.name}: each law against symmetric on the same tasks (ratio < 1: better)",
                S.TABLE_HEADER, S.table_rows(summ, keys))
-    figs = [] if no_figure else S.make_figure(res.table, keys, out / "sweep")
+    from dualarm.style import formats_with
+
+    figs = [] if no_figure else S.make_figure(res.table, keys, out / "sweep", formats_with(pdf))
     console.print(f"wrote {out}/results.parquet ({res.table.num_rows} rows), summary.json"
                   f"{''.join(', ' + p.name for p in figs)}; computed {len(res.computed)} "
                   f"chunks, resumed {len(res.resumed)}, in {time.perf_counter() - t0:.1f} s")

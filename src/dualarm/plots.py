@@ -1,9 +1,15 @@
-"""Matplotlib figures of task-space runs (errors, cooperation parameters, V)."""
+"""Matplotlib figures of task-space runs (errors, cooperation parameters, V).
+
+Every figure of the package is drawn with the helpers here and the styles of
+:mod:`dualarm.style`: one colour and dash pattern per law, the legend in a strip between the
+title and the axes (never over data), units on every axis label, log decades in math text
+(``10^k``), files written atomically as PNG and SVG (PDF on request).
+"""
 
 from __future__ import annotations
 
 import io
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -11,22 +17,32 @@ import matplotlib
 
 matplotlib.use("Agg")
 matplotlib.rcParams["svg.fonttype"] = "none"  # text stays text: smaller, faster SVG
+matplotlib.rcParams["pdf.fonttype"] = 42  # TrueType in PDF: editable text
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import ticker  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 
 from dualarm.io import atomic_write  # noqa: E402
 from dualarm.sim import Trajectory  # noqa: E402
+from dualarm.style import FORMATS, LawStyle, check_formats, law_style  # noqa: E402
 
-# (attribute or callable, y label, log scale)
+# (attribute or callable, y label with unit, log scale)
 Panel = tuple[str, str, bool]
+#: An x-y panel: (x label, y label, {run: (x, y)}, a point to mark (the goal) or None).
+PathPanel = tuple[str, str, Mapping[str, tuple[np.ndarray, np.ndarray]],
+                  tuple[float, float] | None]
 
 MAX_POINTS = 800  # per plotted line; the runs are sampled every millisecond
+TIME_LABEL = "time (s)"
+V_LABEL = "Lyapunov function V (SI units)"
 
-# Plain-text labels (Unicode): mathtext parsing costs about a third of the render time.
+# Plain-text labels (Unicode): mathtext parsing costs about a third of the render time;
+# only the log-axis decades are math text.
 PANELS_POINTS: tuple[Panel, ...] = (
     ("error_p", "‖p_d − p_a‖ (m)", False),
-    ("error_p", "‖p_d − p_a‖ (m, log scale)", True),
+    ("error_p", "‖p_d − p_a‖, log scale (m)", True),
     ("alpha_p", "α_p (-)", False),
 )
 PANELS_POSE: tuple[Panel, ...] = (
@@ -35,8 +51,54 @@ PANELS_POSE: tuple[Panel, ...] = (
     ("angle", "orientation error angle (rad)", False),
     ("alpha_p", "α_p (-)", False),
     ("alpha_w", "α_ω (-)", False),
-    ("V", "Lyapunov function V (log scale)", True),
+    ("V", V_LABEL + ", log scale", True),
 )
+
+
+def style_axes(ax: Axes, xlabel: str, ylabel: str, log: bool = False) -> None:
+    """Labels, grid and ticks of one panel; ``log``: a log y axis labelled ``10^k``.
+
+    Few ticks and no minor ones: creating tick artists dominates the drawing time.
+    """
+    ax.xaxis.set_major_locator(ticker.MaxNLocator(6))
+    if log:
+        ax.set_yscale("log")
+        ax.yaxis.set_major_locator(ticker.LogLocator(numticks=6))
+        ax.yaxis.set_major_formatter(ticker.LogFormatterSciNotation())
+        ax.yaxis.set_minor_locator(ticker.NullLocator())
+    else:
+        ax.yaxis.set_major_locator(ticker.MaxNLocator(5))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+
+
+def line_kwargs(st: LawStyle, lw: float = 1.5) -> dict[str, Any]:
+    """``plot`` keyword arguments of a law style (colour, dashes, width, label)."""
+    return {"color": st.color, "linestyle": st.linestyle, "lw": lw, "label": st.label}
+
+
+def legend_strip(fig: plt.Figure, handles: Sequence[Any], labels: Sequence[str],
+                 top: float, ncol: int) -> Any:
+    """A frameless legend centred in the figure, its top ``top`` (figure fraction)."""
+    return fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, top),
+                      ncol=max(1, ncol), frameon=False, fontsize=9, handlelength=3.0,
+                      columnspacing=1.8)
+
+
+def legend_rows(n: int, width: float, per_entry: float = 2.7) -> tuple[int, int]:
+    """``(columns, rows)`` of a legend strip of ``n`` entries on a ``width``-inch figure."""
+    ncol = max(1, min(n, int(width // per_entry)))
+    return ncol, int(np.ceil(n / ncol)) if n else 0
+
+
+def law_handles(names: Iterable[str], styles: Mapping[str, LawStyle] | None = None,
+                lw: float = 1.8) -> tuple[list[Line2D], list[str]]:
+    """Legend proxies (line samples) of the laws ``names``."""
+    sts = [(styles or {}).get(n) or law_style(n) for n in names]
+    return ([Line2D([], [], color=s.color, linestyle=s.linestyle, lw=lw)  # type: ignore[arg-type]
+             for s in sts],
+            [s.label for s in sts])
 
 
 def figure(
@@ -44,42 +106,59 @@ def figure(
     panels: Sequence[Panel],
     title: str,
     extra: Mapping[str, tuple[str, Mapping[str, np.ndarray]]] | None = None,
+    styles: Mapping[str, LawStyle] | None = None,
+    path: PathPanel | None = None,
 ) -> plt.Figure:
-    """One subplot per panel (time on x, s), one line per run, a shared legend."""
+    """One subplot per panel (time on x, s), one line per run, a legend strip under the title.
+
+    Args:
+        runs: trajectories keyed by law name (styled by :func:`dualarm.style.law_style`)
+            or by any name given in ``styles``.
+        panels: ``(Trajectory attribute, y label with unit, log y)`` per panel.
+        title: the figure title.
+        extra: further time panels, ``{key: (y label, {run: y})}``.
+        styles: styles of run names that are not law names (e.g. a gain sweep of one law).
+        path: an x-y panel after the time panels (e.g. the path of the absolute point).
+    """
     items = list(panels) + [(k, v[0], False) for k, v in (extra or {}).items()]
-    ncol = min(3, len(items))
-    nrow = int(np.ceil(len(items) / ncol))
-    width, height = 4.6 * ncol, 2.7 * nrow + 0.7
+    n_axes = len(items) + (path is not None)
+    ncol = min(3, n_axes)
+    nrow = int(np.ceil(n_axes / ncol))
+    width = 4.6 * ncol
+    lcol, lrows = legend_rows(len(runs), width)
+    head = 0.45 + 0.27 * lrows  # title and legend strip (in)
+    height = 2.7 * nrow + head + 0.25
     fig, axes = plt.subplots(nrow, ncol, figsize=(width, height), squeeze=False)
+    sts = {n: (styles or {}).get(n) or law_style(n) for n in runs}
     for ax, (key, label, log) in zip(axes.flat, items, strict=False):
         for name, tr in runs.items():
-            if extra and key in extra:
-                y = extra[key][1].get(name)
-            else:
-                y = getattr(tr, key)
+            y = extra[key][1].get(name) if extra and key in extra else getattr(tr, key)
             if y is None:
                 continue
             step = max(1, len(tr.t) // MAX_POINTS)
-            ax.plot(tr.t[::step], np.asarray(y)[::step], label=name, lw=1.4)
-        # few ticks and no minor ones: creating tick artists dominates the drawing time
-        ax.xaxis.set_major_locator(ticker.MaxNLocator(6))
-        if log:
-            ax.set_yscale("log")
-            ax.yaxis.set_major_locator(ticker.LogLocator(numticks=6))
-            ax.yaxis.set_major_formatter(ticker.LogFormatter())  # plain "1e-05" labels
-            ax.yaxis.set_minor_locator(ticker.NullLocator())
-        else:
-            ax.yaxis.set_major_locator(ticker.MaxNLocator(5))
-        ax.set_xlabel("time (s)")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-    for ax in list(axes.flat)[len(items):]:
-        ax.set_visible(False)
-    axes.flat[0].legend(fontsize=8)
-    fig.suptitle(title)
+            ax.plot(tr.t[::step], np.asarray(y)[::step], **line_kwargs(sts[name], 1.4))
+        style_axes(ax, TIME_LABEL, label, log)
+    if path is not None:
+        ax = axes.flat[len(items)]
+        xlabel, ylabel, xy, goal = path
+        for name, (x, y) in xy.items():
+            step = max(1, len(x) // MAX_POINTS)
+            ax.plot(np.asarray(x)[::step], np.asarray(y)[::step], **line_kwargs(sts[name], 1.4))
+        if goal is not None:
+            ax.plot([goal[0]], [goal[1]], marker="*", ms=11, color="k", ls="none",
+                    label="goal p_d")
+            ax.annotate("goal p_d", goal, xytext=(6, -12), textcoords="offset points",
+                        fontsize=8)
+        style_axes(ax, xlabel, ylabel)
+        ax.set_aspect("equal", adjustable="datalim")
+    for ax in list(axes.flat)[n_axes:]:
+        fig.delaxes(ax)  # never an empty panel (the grid is filled row by row)
+    handles, labels = law_handles(runs, styles)
+    legend_strip(fig, handles, labels, 1 - 0.42 / height, lcol)
+    fig.suptitle(title, y=1 - 0.08 / height, va="top")
     # fixed margins: tight_layout costs about as much as drawing the figure
     fig.subplots_adjust(left=0.75 / width, right=1 - 0.15 / width, bottom=0.55 / height,
-                        top=1 - 0.55 / height, wspace=0.33, hspace=0.5)
+                        top=1 - head / height, wspace=0.33, hspace=0.5)
     return fig
 
 
@@ -87,10 +166,10 @@ def _writer(data: bytes) -> Callable[[IO[bytes]], object]:
     return lambda f: f.write(data)
 
 
-def save(fig: plt.Figure, stem: str | Path, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
-    """Save ``fig`` atomically as ``stem.png`` / ``stem.svg`` and close it."""
+def save(fig: plt.Figure, stem: str | Path, formats: Sequence[str] = FORMATS) -> list[Path]:
+    """Save ``fig`` atomically as ``stem.png`` / ``stem.svg`` (and ``.pdf``) and close it."""
     try:
-        return _save_all(fig, stem, formats)
+        return _save_all(fig, stem, check_formats(formats))
     finally:
         plt.close(fig)
 

@@ -8,6 +8,7 @@ more than 0.1 % and ``benchmarks/bench_paper.py`` that an independent DOP853 int
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,21 +18,43 @@ from dualarm.experiments import scenarios as S
 from dualarm.io import write_json, write_text
 from dualarm.metrics import format_value
 from dualarm.sim import Trajectory, simulate_rk4
+from dualarm.style import FORMATS
 
 DT = 5e-4
 OUTPUT_DT = 1e-3
 
 
-def run_all(dt: float = DT, output_dt: float = OUTPUT_DT) -> dict[str, Any]:
-    """Every experiment's trajectory, keyed as ``metrics.json``."""
+#: ``progress(stage, done, total)``: called as the work advances (for a progress bar).
+Progress = Callable[[str, int, int], None]
+
+
+def run_all(dt: float = DT, output_dt: float = OUTPUT_DT,
+            progress: Progress | None = None) -> dict[str, Any]:
+    """Every experiment's trajectory, keyed as ``metrics.json``.
+
+    ``progress("runs", done, total)`` is called after each of the runs.
+    """
+    problems = S.all_problems()
+    total = sum(len(pb) if isinstance(pb, dict) else 1
+                for items in problems.values() for pb in items.values())
+    done = 0
+
+    def run(p: Any) -> Trajectory:
+        nonlocal done
+        tr = simulate_rk4(p, dt, output_dt)
+        done += 1
+        if progress is not None:
+            progress("runs", done, total)
+        return tr
+
     out: dict[str, Any] = {}
-    for group, items in S.all_problems().items():
+    for group, items in problems.items():
         out[group] = {}
         for name, pb in items.items():
             if isinstance(pb, dict):
-                out[group][name] = {k: simulate_rk4(p, dt, output_dt) for k, p in pb.items()}
+                out[group][name] = {k: run(p) for k, p in pb.items()}
             else:
-                out[group][name] = simulate_rk4(pb, dt, output_dt)
+                out[group][name] = run(pb)
     return out
 
 
@@ -66,27 +89,46 @@ def decimated(tr: Trajectory, max_points: int = FIGURE_POINTS) -> Trajectory:
     return Trajectory(**fields)
 
 
-FigureJob = tuple[str, str, dict[str, Trajectory], Any]
+#: ``(file stem, title, labelled runs, keyword arguments of plots.figure)``
+FigureJob = tuple[str, str, dict[str, Trajectory], dict[str, Any]]
+
+DAMPING_TITLES = {"asymmetric": "law 1 (asymmetric)", "barrier": "law 2 (barrier)"}
 
 
 def figure_jobs(runs: dict[str, Any]) -> list[FigureJob]:
-    """``(file stem, title, labelled runs, extra panels)`` of the five figures, decimated."""
+    """``(file stem, title, labelled runs, options)`` of the five figures, decimated.
+
+    The runs of a law comparison are keyed by law name (styled by
+    :func:`dualarm.style.law_style`); those of a damping sweep by ``k = ...``, in shades of
+    the law's colour (dark: small k).
+    """
+    from dualarm.style import LawStyle, law_style, shades
+
     d: dict[str, Any] = {
         g: {n: (decimated(v) if isinstance(v, Trajectory) else
                 {k: decimated(t) for k, t in v.items()}) for n, v in runs[g].items()}
         for g in runs}
     jobs: list[FigureJob] = [
-        ("fig_one_d", "1-D point pair (p1=0, p2=1, p_d=3, k=0.25)", d["one_d"], None)]
-    for law, title in (("asymmetric", "law 1 (asymmetric)"), ("barrier", "law 2 (barrier)")):
+        ("fig_one_d", "1-D point pair (p1=0, p2=1, p_d=3, k=0.25)", d["one_d"], {})]
+    for law, title in DAMPING_TITLES.items():
         labelled = {f"k = {k}": tr for k, tr in d["damping"][law].items()}
-        jobs.append((f"fig_damping_{law}", f"Damping k of {title}, 1-D case", labelled, None))
+        base = law_style(law)
+        styles = {n: LawStyle(c, base.linestyle, base.marker, n)
+                  for n, c in zip(labelled, shades(law, len(labelled)), strict=True)}
+        jobs.append((f"fig_damping_{law}", f"Damping k of {title}, 1-D case", labelled,
+                     {"styles": styles}))
     comps = {n: planar_components(tr) for n, tr in d["planar"].items()}
     extra = {
         "along": ("p_d − p_a along p_2 − p_1 (m)", {n: c[0] for n, c in comps.items()}),
         "across": ("p_d − p_a across p_2 − p_1 (m)", {n: c[1] for n, c in comps.items()}),
     }
-    jobs.append(("fig_planar", "Planar point pair (p_d = [-0.1, 0.1])", d["planar"], extra))
-    jobs.append(("fig_pose", "Dual-arm pose (two rigid frames)", d["pose"], None))
+    p_d = np.asarray(S.planar("symmetric").p_d, dtype=float)
+    centre = {n: 0.5 * (tr.p1 + tr.p2) for n, tr in d["planar"].items()}
+    path = ("absolute point p_a, x (m)", "absolute point p_a, y (m)",
+            {n: (c[:, 0], c[:, 1]) for n, c in centre.items()}, (float(p_d[0]), float(p_d[1])))
+    jobs.append(("fig_planar", "Planar point pair (p_d = [-0.1, 0.1])", d["planar"],
+                 {"extra": extra, "path": path}))
+    jobs.append(("fig_pose", "Dual-arm pose (two rigid frames)", d["pose"], {}))
     # the most expensive first, so that two workers finish together
     return jobs[::-1]
 
@@ -95,13 +137,17 @@ def _import_plots() -> None:
     from dualarm import plots  # noqa: F401  (matplotlib, imported while the parent computes)
 
 
-def _render(job: FigureJob, out: str) -> list[str]:
+def _render(job: FigureJob, out: str, formats: Sequence[str] = FORMATS) -> list[str]:
     from dualarm import plots
 
-    stem, title, labelled, extra = job
+    stem, title, labelled, options = job
     panels = plots.PANELS_POSE if stem == "fig_pose" else plots.PANELS_POINTS
-    fig = plots.figure(labelled, panels, title, extra)
-    return [str(p) for p in plots.save(fig, Path(out) / stem)]
+    fig = plots.figure(labelled, panels, title, **options)
+    return [str(p) for p in plots.save(fig, Path(out) / stem, formats)]
+
+
+def _render_star(args: tuple[FigureJob, str, Sequence[str]]) -> list[str]:
+    return _render(*args)
 
 
 def figure_pool(workers: int | None = None) -> Any:
@@ -118,60 +164,92 @@ def figure_pool(workers: int | None = None) -> Any:
     return mp.get_context("fork").Pool(n, initializer=_import_plots)
 
 
-def make_figures(runs: dict[str, Any], out: Path, pool: Any = None) -> list[Path]:
-    """The paper's five figures as PNG and SVG under ``out`` (in ``pool`` if given)."""
+def make_figures(runs: dict[str, Any], out: Path, pool: Any = None,
+                 formats: Sequence[str] = FORMATS,
+                 progress: Progress | None = None) -> list[Path]:
+    """The paper's five figures (PNG and SVG, or ``formats``) under ``out``, in ``pool`` if given.
+
+    ``progress("figures", done, 5)`` is called as each figure is written.
+    """
     jobs = figure_jobs(runs)
-    if pool is None:
-        done = [_render(j, str(out)) for j in jobs]
+    args = [(j, str(out), tuple(formats)) for j in jobs]
+    results = map(_render_star, args) if pool is None else pool.imap_unordered(_render_star, args)
+    done: list[list[str]] = []
+    for files in results:
+        done.append(files)
+        if progress is not None:
+            progress("figures", len(done), len(jobs))
+    return sorted(Path(p) for files in done for p in files)
+
+
+#: Columns of the metrics table: ``p`` is the position error ``|p_d - p_a|`` (m), ``ε`` the
+#: orientation error ``|eps_e|`` of ``Q_d Q_a^-1`` (dimensionless, ``sin(theta/2)``), so
+#: its IAE is in s; settling at 2 % of the initial error (``never``: not by the end).
+TABLE_HEADER = ["experiment", "law", "settling p (s)", "IAE p (m s)", "final p (m)",
+                "α_p range (-)", "settling ε (s)", "IAE ε (s)", "final ε (-)",
+                "α_ω range (-)"]
+#: A caption for :data:`TABLE_HEADER`.
+TABLE_CAPTION = ("p: position error |p_d - p_a| (m); ε: orientation error |ε_e| of "
+                 "Q_d Q_a^-1 (-, = sin(θ/2)); settling at 2 % of the initial error; "
+                 "-: no such channel")
+
+
+def _range(m: dict[str, Any], key: str) -> str:
+    return f"[{m[key + '_min']:.3g}, {m[key + '_max']:.3g}]"
+
+
+def metric_row(experiment: str, law: str, m: dict[str, Any]) -> list[str]:
+    """One row of :data:`TABLE_HEADER` from a run's metrics (points or frames)."""
+    if "position" in m:  # frames: both channels
+        pos, ori = m["position"], m["orientation"]
+        rot = [format_value(ori["settling_time"]), format_value(ori["iae"], 4),
+               format_value(ori["final_error"]), _range(m, "alpha_w")]
     else:
-        done = pool.starmap(_render, [(j, str(out)) for j in jobs], chunksize=1)
-    return [Path(p) for files in done for p in files]
+        pos, rot = m, ["-"] * 4
+    return [experiment, law, format_value(pos["settling_time"]), format_value(pos["iae"], 4),
+            format_value(pos["final_error"]), _range(m, "alpha_p"), *rot]
 
 
 def table_rows(metrics: dict[str, Any]) -> list[list[str]]:
-    """Rows ``[experiment, law, settling (s), IAE, final, alpha range]`` for printing."""
-    rows = []
-    for group in ("one_d", "planar"):
-        for name, m in metrics[group].items():
-            rows.append([group, name, format_value(m["settling_time"]), format_value(m["iae"], 4),
-                         format_value(m["final_error"]),
-                         f"[{m['alpha_p_min']:.3g}, {m['alpha_p_max']:.3g}]"])
-    for law, ks in metrics["damping"].items():
-        for k, m in ks.items():
-            rows.append([f"damping {law}", f"k={k}", format_value(m["settling_time"]),
-                         format_value(m["iae"], 4), format_value(m["final_error"]),
-                         f"[{m['alpha_p_min']:.3g}, {m['alpha_p_max']:.3g}]"])
-    for name, m in metrics["pose"].items():
-        for ch, key in (("position", "alpha_p"), ("orientation", "alpha_w")):
-            c = m[ch]
-            rows.append([f"pose {ch}", name, format_value(c["settling_time"]),
-                         format_value(c["iae"], 4), format_value(c["final_error"]),
-                         f"[{m[key + '_min']:.3g}, {m[key + '_max']:.3g}]"])
+    """Rows of :data:`TABLE_HEADER`, one per experiment and law (or damping k)."""
+    rows = [metric_row(g, name, m) for g in ("one_d", "planar") for name, m in metrics[g].items()]
+    rows += [metric_row(f"damping k={k}", law, m)
+             for law, ks in metrics["damping"].items() for k, m in ks.items()]
+    rows += [metric_row("pose", name, m) for name, m in metrics["pose"].items()]
     return rows
-
-
-TABLE_HEADER = ["experiment", "law", "settling (s)", "IAE", "final error", "alpha range"]
 
 
 def markdown_table(metrics: dict[str, Any]) -> str:
     """The metrics table as GitHub markdown."""
     lines = ["| " + " | ".join(TABLE_HEADER) + " |", "|" + "---|" * len(TABLE_HEADER)]
     lines += ["| " + " | ".join(r) + " |" for r in table_rows(metrics)]
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n\n" + TABLE_CAPTION + "\n"
 
 
-def run_paper(out: str | Path, figures: bool = True) -> dict[str, Any]:
-    """Run everything; write ``metrics.json``, ``table.md`` (and figures); return metrics."""
+def run_paper(out: str | Path, figures: bool = True, formats: Sequence[str] = FORMATS,
+              progress: Progress | None = None) -> dict[str, Any]:
+    """Run everything; write ``metrics.json``, ``table.md`` (and figures); return metrics.
+
+    Args:
+        out: output directory (created).
+        figures: also draw the five figures.
+        formats: their file formats (:data:`dualarm.style.ALL_FORMATS`).
+        progress: ``progress(stage, done, total)``, stage ``"runs"`` then ``"figures"``.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
+    if figures:
+        from dualarm.style import check_formats
+
+        formats = check_formats(formats)  # bad formats: fail before computing
     pool = figure_pool() if figures else None
     try:
-        runs = run_all()
+        runs = run_all(progress=progress)
         metrics = metrics_of(runs)
         write_json(out / "metrics.json", metrics)
         write_text(out / "table.md", markdown_table(metrics))
         if figures:
-            make_figures(runs, out, pool)
+            make_figures(runs, out, pool, formats, progress)
     finally:
         if pool is not None:
             pool.close()

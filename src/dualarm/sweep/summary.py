@@ -13,10 +13,13 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from dualarm.style import FORMATS, law_style
 
 CHANNELS = ("position", "orientation")
 
@@ -83,8 +86,9 @@ def summarise(table: Any, grid_keys: list[str]) -> list[dict[str, Any]]:
     return out
 
 
-TABLE_HEADER = ["law", "tasks", "win p", "IAE p ratio", "5-95 %", "win θ", "IAE θ ratio",
-                "ts p ratio", "win p | c<0", "win p | c>=0", "α_p range", "div"]
+TABLE_HEADER = ["law", "tasks (count)", "win p (%)", "IAE p ratio (-)", "5-95 % (-)",
+                "win θ (%)", "IAE θ ratio (-)", "ts p ratio (-)", "win p | c<0 (%)",
+                "win p | c>=0 (%)", "α_p range (-)", "div (count)"]
 
 
 def _f(v: Any, fmt: str = ".3f") -> str:
@@ -110,23 +114,28 @@ def table_rows(summary: list[dict[str, Any]], grid_keys: list[str]) -> list[list
     return rows
 
 
-def make_figure(table: Any, grid_keys: list[str], stem: Path) -> list[Path]:
-    """``stem.png``: the IAE-ratio distribution per law, and the ratio against ``c_p0``."""
-    import matplotlib
+def make_figure(table: Any, grid_keys: list[str], stem: Path,
+                formats: Sequence[str] = FORMATS) -> list[Path]:
+    """``stem.png`` / ``.svg``: the IAE-ratio distribution per law, and the ratio against ``c_p0``.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    Left: histogram of ``log10(IAE_p(law) / IAE_p(symmetric))`` over the paired tasks;
+    right: the same ratio against the symmetric run's initial coupling ``c_p0`` (m^2/s).
+    Laws are drawn in their :func:`dualarm.style.law_style`; the legend is a strip under the
+    title. ``formats``: file formats (PNG and SVG by default, PDF on request).
+    """
     if "law" not in grid_keys:
         return []
+    from dualarm import plots  # matplotlib (Agg) on first use only
+
+    plt = plots.plt
     cols = _columns(table)
     others = [k for k in grid_keys if k != "law"]
     sym = {(cols["task_id"][i],) + tuple(cols[k][i] for k in others): i
            for i in range(table.num_rows) if cols["law"][i] == "symmetric"}
     laws = [x for x in dict.fromkeys(cols["law"].tolist()) if x != "symmetric"]
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4.2))
-    colors = {"constant": "tab:gray", "asymmetric": "tab:red", "barrier": "tab:green",
-              "compensated": "tab:orange", "qp": "tab:purple", "manipulability": "tab:brown"}
+    width, height = 11.5, 4.9
+    fig, ax = plt.subplots(1, 2, figsize=(width, height))
+    drawn = []
     for law in laws:
         r, c = [], []
         for i in range(table.num_rows):
@@ -140,28 +149,25 @@ def make_figure(table: Any, grid_keys: list[str], stem: Path) -> list[Path]:
                 c.append(float(cols["c_p0"][j]))
         if not r:
             continue
+        st = law_style(law)
         ra = np.log10(np.asarray(r))
-        ax[0].hist(ra, bins=40, histtype="step", lw=1.5, label=law, color=colors.get(law))
-        ax[1].scatter(c, ra, s=4, alpha=0.5, label=law, color=colors.get(law))
-    for a in ax:
-        a.grid(alpha=0.3)
+        ax[0].hist(ra, bins=40, histtype="step", lw=1.5, color=st.color, linestyle=st.linestyle,
+                   label=st.label)
+        ax[1].scatter(c, ra, s=9, alpha=0.6, color=st.color, marker=st.marker, label=st.label,
+                      linewidths=0)
+        drawn.append(law)
     ax[0].axvline(0.0, color="k", lw=0.8)
-    ax[0].set_xlabel("log10(IAE p / IAE p of symmetric)")
-    ax[0].set_ylabel("runs")
-    ax[0].legend()
+    plots.style_axes(ax[0], "log₁₀ of IAE p / IAE p of symmetric (-)", "paired tasks (count)")
     ax[1].axhline(0.0, color="k", lw=0.8)
     ax[1].axvline(0.0, color="k", lw=0.8)
-    ax[1].set_xlabel("initial coupling c_p0 = e_p . p_rd (m^2/s)")
-    ax[1].set_ylabel("log10(IAE p ratio)")
-    fig.suptitle("each law against symmetric on the same tasks (< 0: better)")
-    fig.tight_layout()
-    from dualarm.io import atomic_path
-
-    paths = []
-    for ext in ("png",):
-        p = stem.with_suffix(f".{ext}")
-        with atomic_path(p) as tmp:
-            fig.savefig(tmp, dpi=110, format=ext)
-        paths.append(p)
-    plt.close(fig)
-    return paths
+    plots.style_axes(ax[1], "initial coupling c_p0 = e_p · v_rd,p of symmetric (m²/s)",
+                     "log₁₀ of IAE p ratio to symmetric (-)")
+    handles, labels = plots.law_handles(drawn)
+    ncol, rows = plots.legend_rows(len(drawn), width)
+    head = 0.45 + 0.27 * rows
+    plots.legend_strip(fig, handles, labels, 1 - 0.42 / height, ncol)
+    fig.suptitle("each law against symmetric on the same tasks (< 0: better)",
+                 y=1 - 0.08 / height, va="top")
+    fig.subplots_adjust(left=0.7 / width, right=1 - 0.2 / width, bottom=0.6 / height,
+                        top=1 - head / height, wspace=0.25)
+    return plots.save(fig, stem, formats)

@@ -138,8 +138,8 @@ def comparison(variants: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
 
 
 TABLE_HEADER = [
-    "law", "IAE p", "ts p", "IAE θ", "ts θ", "rel p", "rel θ", "α_p ext", "α_w ext", "bound",
-    "margin", "clear", "V↓", "fb",
+    "law", "IAE p (m s)", "ts p (s)", "IAE θ (rad s)", "ts θ (s)", "rel p (m)", "rel θ (rad)",
+    "α_p ext (-)", "α_ω ext (-)", "bound (%)", "margin (rad)", "clear (mm)", "V↓", "fb (count)",
 ]
 #: Units of :data:`TABLE_HEADER` (for a caption).
 TABLE_UNITS = (
