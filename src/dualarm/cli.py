@@ -314,7 +314,7 @@ def robot(
                  str(s["fallbacks"])]
                 for mode, s in qc.items() if mode != "variant"]
         _table(f"weighted vs hierarchical QP ({qc['variant']})",
-               ["QP", "IAE p (m s)", "IAE θ (rad s)", "max |r_rel| (SI)", "max |r_abs| (SI)",
+               ["QP", "IAE p (m·s)", "IAE θ (rad·s)", "max |r_rel| (SI)", "max |r_abs| (SI)",
                 "clear (mm)", "V↓", "fb (count)"], rows)
     for ch, changes in m["comparison"].items():
         parts = [f"{v} {100 * c:+.1f} %" for v, c in changes.items() if v != "symmetric"]

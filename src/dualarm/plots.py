@@ -36,7 +36,7 @@ PathPanel = tuple[str, str, Mapping[str, tuple[np.ndarray, np.ndarray]],
 
 MAX_POINTS = 800  # per plotted line; the runs are sampled every millisecond
 TIME_LABEL = "time (s)"
-V_LABEL = "Lyapunov function V (SI units)"
+V_LABEL = "Lyapunov function V"
 
 # Plain-text labels (Unicode): mathtext parsing costs about a third of the render time;
 # only the log-axis decades are math text.
@@ -51,7 +51,7 @@ PANELS_POSE: tuple[Panel, ...] = (
     ("angle", "orientation error angle (rad)", False),
     ("alpha_p", "α_p (-)", False),
     ("alpha_w", "α_ω (-)", False),
-    ("V", V_LABEL + ", log scale", True),
+    ("V", V_LABEL + ", log (SI units)", True),
 )
 
 
@@ -86,18 +86,18 @@ def legend_strip(fig: plt.Figure, handles: Sequence[Any], labels: Sequence[str],
                       columnspacing=1.8)
 
 
-def legend_rows(n: int, width: float, per_entry: float = 2.7) -> tuple[int, int]:
+def legend_rows(n: int, width: float, per_entry: float = 2.4) -> tuple[int, int]:
     """``(columns, rows)`` of a legend strip of ``n`` entries on a ``width``-inch figure."""
     ncol = max(1, min(n, int(width // per_entry)))
     return ncol, int(np.ceil(n / ncol)) if n else 0
 
 
 def law_handles(names: Iterable[str], styles: Mapping[str, LawStyle] | None = None,
-                lw: float = 1.8) -> tuple[list[Line2D], list[str]]:
-    """Legend proxies (line samples) of the laws ``names``."""
+                lw: float = 1.8, markers: bool = False) -> tuple[list[Line2D], list[str]]:
+    """Legend proxies (line samples, with the law's marker if ``markers``) of ``names``."""
     sts = [(styles or {}).get(n) or law_style(n) for n in names]
-    return ([Line2D([], [], color=s.color, linestyle=s.linestyle, lw=lw)  # type: ignore[arg-type]
-             for s in sts],
+    return ([Line2D([], [], color=s.color, linestyle=s.linestyle,  # type: ignore[arg-type]
+                    lw=lw, marker=s.marker if markers else None, ms=5) for s in sts],
             [s.label for s in sts])
 
 
@@ -147,8 +147,8 @@ def figure(
         if goal is not None:
             ax.plot([goal[0]], [goal[1]], marker="*", ms=11, color="k", ls="none",
                     label="goal p_d")
-            ax.annotate("goal p_d", goal, xytext=(6, -12), textcoords="offset points",
-                        fontsize=8)
+            ax.annotate("goal p_d", goal, xytext=(-7, 7), textcoords="offset points",
+                        fontsize=8, ha="right")
         style_axes(ax, xlabel, ylabel)
         ax.set_aspect("equal", adjustable="datalim")
     for ax in list(axes.flat)[n_axes:]:

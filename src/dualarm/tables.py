@@ -3,8 +3,8 @@
 A table wider than the console is split into several tables, one under the other, each
 repeating the key columns (e.g. experiment and law) and taking as many of the remaining
 columns, in order, as fit. Cells never wrap or shorten (a number is printed whole or not in
-that part); headers may wrap at their spaces (columns widen towards one-line headers while
-the width allows). In a continuation part, rows whose cells there
+that part); headers may wrap at their spaces (columns widen to one-line headers, the cheapest
+first, while the width allows). In a continuation part, rows whose cells there
 are all ``-`` (no such channel) are left out.
 
 Width (characters) of a part: ``sum(w_i) + 3 n + 1`` for ``n`` columns of content widths
@@ -83,13 +83,20 @@ def fitted_tables(title: str, header: Sequence[str], rows: Sequence[Sequence[str
                      if n == 0 or any(r[i] != EMPTY for i in cols[keys:])]
         if not part_rows:
             continue
-        # the space left widens columns towards one-line headers, left to right
+        # the space left gives one-line headers, the cheapest first
         spare = width - 1 - sum(widths[i] + COLUMN_OVERHEAD for i in cols)
+        grown = {i: widths[i] for i in cols}
+        for i in sorted(cols, key=lambda i: full[i] - widths[i]):
+            if full[i] - widths[i] <= spare:
+                spare -= full[i] - widths[i]
+                grown[i] = full[i]
+        for i in cols:  # then what is left, to the first columns still wrapped
+            add = min(spare, full[i] - grown[i])
+            grown[i] += add
+            spare -= add
         t = Table(title=title if n == 0 else f"{title} (continued)", expand=False)
         for i in cols:
-            grow = max(0, min(full[i] - widths[i], spare))
-            spare -= grow
-            t.add_column(header[i], width=widths[i] + grow, no_wrap=False, overflow="fold",
+            t.add_column(header[i], width=grown[i], no_wrap=False, overflow="fold",
                          justify="left" if i < keys else "right")
         for r in part_rows:
             t.add_row(*(r[i] for i in cols))

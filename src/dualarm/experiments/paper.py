@@ -113,7 +113,7 @@ def figure_jobs(runs: dict[str, Any]) -> list[FigureJob]:
     for law, title in DAMPING_TITLES.items():
         labelled = {f"k = {k}": tr for k, tr in d["damping"][law].items()}
         base = law_style(law)
-        styles = {n: LawStyle(c, base.linestyle, base.marker, n)
+        styles = {n: LawStyle(c, "-", base.marker, n)
                   for n, c in zip(labelled, shades(law, len(labelled)), strict=True)}
         jobs.append((f"fig_damping_{law}", f"Damping k of {title}, 1-D case", labelled,
                      {"styles": styles}))
@@ -137,13 +137,19 @@ def _import_plots() -> None:
     from dualarm import plots  # noqa: F401  (matplotlib, imported while the parent computes)
 
 
-def _render(job: FigureJob, out: str, formats: Sequence[str] = FORMATS) -> list[str]:
+def build_figure(job: FigureJob) -> Any:
+    """The matplotlib ``Figure`` of one :func:`figure_jobs` entry."""
     from dualarm import plots
 
     stem, title, labelled, options = job
     panels = plots.PANELS_POSE if stem == "fig_pose" else plots.PANELS_POINTS
-    fig = plots.figure(labelled, panels, title, **options)
-    return [str(p) for p in plots.save(fig, Path(out) / stem, formats)]
+    return plots.figure(labelled, panels, title, **options)
+
+
+def _render(job: FigureJob, out: str, formats: Sequence[str] = FORMATS) -> list[str]:
+    from dualarm import plots
+
+    return [str(p) for p in plots.save(build_figure(job), Path(out) / job[0], formats)]
 
 
 def _render_star(args: tuple[FigureJob, str, Sequence[str]]) -> list[str]:
@@ -185,7 +191,7 @@ def make_figures(runs: dict[str, Any], out: Path, pool: Any = None,
 #: Columns of the metrics table: ``p`` is the position error ``|p_d - p_a|`` (m), ``ε`` the
 #: orientation error ``|eps_e|`` of ``Q_d Q_a^-1`` (dimensionless, ``sin(theta/2)``), so
 #: its IAE is in s; settling at 2 % of the initial error (``never``: not by the end).
-TABLE_HEADER = ["experiment", "law", "settling p (s)", "IAE p (m s)", "final p (m)",
+TABLE_HEADER = ["experiment", "law", "settling p (s)", "IAE p (m·s)", "final p (m)",
                 "α_p range (-)", "settling ε (s)", "IAE ε (s)", "final ε (-)",
                 "α_ω range (-)"]
 #: A caption for :data:`TABLE_HEADER`.

@@ -116,15 +116,25 @@ def table_rows(summary: list[dict[str, Any]], grid_keys: list[str]) -> list[list
 
 def make_figure(table: Any, grid_keys: list[str], stem: Path,
                 formats: Sequence[str] = FORMATS) -> list[Path]:
-    """``stem.png`` / ``.svg``: the IAE-ratio distribution per law, and the ratio against ``c_p0``.
+    """:func:`build_figure` saved as ``stem.png`` / ``.svg`` (or ``formats``); ``[]``: none."""
+    fig = build_figure(table, grid_keys)
+    if fig is None:
+        return []
+    from dualarm import plots
+
+    return plots.save(fig, stem, formats)
+
+
+def build_figure(table: Any, grid_keys: list[str]) -> Any:
+    """The IAE-ratio distribution per law, and the ratio against ``c_p0`` (``None``: no law key).
 
     Left: histogram of ``log10(IAE_p(law) / IAE_p(symmetric))`` over the paired tasks;
     right: the same ratio against the symmetric run's initial coupling ``c_p0`` (m^2/s).
     Laws are drawn in their :func:`dualarm.style.law_style`; the legend is a strip under the
-    title. ``formats``: file formats (PNG and SVG by default, PDF on request).
+    title.
     """
     if "law" not in grid_keys:
-        return []
+        return None
     from dualarm import plots  # matplotlib (Agg) on first use only
 
     plt = plots.plt
@@ -153,7 +163,7 @@ def make_figure(table: Any, grid_keys: list[str], stem: Path,
         ra = np.log10(np.asarray(r))
         ax[0].hist(ra, bins=40, histtype="step", lw=1.5, color=st.color, linestyle=st.linestyle,
                    label=st.label)
-        ax[1].scatter(c, ra, s=9, alpha=0.6, color=st.color, marker=st.marker, label=st.label,
+        ax[1].scatter(c, ra, s=16, alpha=0.7, color=st.color, marker=st.marker, label=st.label,
                       linewidths=0)
         drawn.append(law)
     ax[0].axvline(0.0, color="k", lw=0.8)
@@ -162,7 +172,7 @@ def make_figure(table: Any, grid_keys: list[str], stem: Path,
     ax[1].axvline(0.0, color="k", lw=0.8)
     plots.style_axes(ax[1], "initial coupling c_p0 = e_p · v_rd,p of symmetric (m²/s)",
                      "log₁₀ of IAE p ratio to symmetric (-)")
-    handles, labels = plots.law_handles(drawn)
+    handles, labels = plots.law_handles(drawn, markers=True)
     ncol, rows = plots.legend_rows(len(drawn), width)
     head = 0.45 + 0.27 * rows
     plots.legend_strip(fig, handles, labels, 1 - 0.42 / height, ncol)
@@ -170,4 +180,4 @@ def make_figure(table: Any, grid_keys: list[str], stem: Path,
                  y=1 - 0.08 / height, va="top")
     fig.subplots_adjust(left=0.7 / width, right=1 - 0.2 / width, bottom=0.6 / height,
                         top=1 - head / height, wspace=0.25)
-    return plots.save(fig, stem, formats)
+    return fig

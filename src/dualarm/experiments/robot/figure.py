@@ -26,14 +26,20 @@ def normalised_joints(dm: DualArmModel, q: Array) -> Array:
 
 def make_figure(setup: Setup, records: Mapping[str, Record], stem: str | Path,
                 formats: Sequence[str] = FORMATS) -> list[Path]:
-    """Draw the nine-panel figure of a run and save it as ``stem.png`` and ``stem.svg``.
+    """Draw :func:`build_figure` and save it as ``stem.png`` and ``stem.svg`` (or ``formats``)."""
+    from dualarm import plots
+
+    return plots.save(build_figure(setup, records), stem, formats)
+
+
+def build_figure(setup: Setup, records: Mapping[str, Record]) -> Any:
+    """The nine-panel figure of a run (a matplotlib ``Figure``).
 
     Panels: absolute position and orientation errors, relative errors (log), ``alpha_p``,
     ``alpha_w``, ``V`` (log), the closest normalised approach to a joint limit per variant,
     and the joints of one run normalised to their limits (arm 1 solid, arm 2 dashed; joint
     ``j`` of both arms in the same colour). Variants are drawn in their
-    :func:`dualarm.style.law_style`; the legends sit outside the axes. ``formats``: the
-    file formats (PNG and SVG by default, PDF on request).
+    :func:`dualarm.style.law_style`; the legends sit outside the axes.
     """
     from dualarm import plots  # matplotlib (Agg) on first use only
 
@@ -48,7 +54,7 @@ def make_figure(setup: Setup, records: Mapping[str, Record], stem: str | Path,
         ("rel_rot", "relative rotation error, log scale (rad)", True),
         ("alpha_p", "α_p (-)", False),
         ("alpha_w", "α_ω (-)", False),
-        ("V", plots.V_LABEL + ", log scale", True),
+        ("V", plots.V_LABEL + ", log (SI units)", True),
     )
     sts = {v: law_style(v) for v in records}
     for k, (key, label, log) in enumerate(panels):
@@ -77,7 +83,7 @@ def make_figure(setup: Setup, records: Mapping[str, Record], stem: str | Path,
                  y=1 - 0.08 / height, va="top")
     fig.subplots_adjust(left=0.75 / width, right=1 - 2.0 / width, bottom=0.55 / height,
                         top=1 - head / height, wspace=0.3, hspace=0.4)
-    return plots.save(fig, stem, formats)
+    return fig
 
 
 def _joint_panel(plt: Any, ax: Any, setup: Setup, rec: Record, name: str) -> None:
@@ -110,4 +116,4 @@ def _joint_panel(plt: Any, ax: Any, setup: Setup, rec: Record, name: str) -> Non
               fontsize=9, handlelength=2.6, title=f"{name} joints", title_fontsize=9)
 
 
-__all__ = ["make_figure", "normalised_joints"]
+__all__ = ["build_figure", "make_figure", "normalised_joints"]

@@ -138,15 +138,15 @@ def comparison(variants: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
 
 
 TABLE_HEADER = [
-    "law", "IAE p (m s)", "ts p (s)", "IAE θ (rad s)", "ts θ (s)", "rel p (m)", "rel θ (rad)",
+    "law", "IAE p (m·s)", "ts p (s)", "IAE θ (rad·s)", "ts θ (s)", "rel p (m)", "rel θ (rad)",
     "α_p ext (-)", "α_ω ext (-)", "bound (%)", "margin (rad)", "clear (mm)", "V↓", "fb (count)",
 ]
-#: Units of :data:`TABLE_HEADER` (for a caption).
+#: A caption of :data:`TABLE_HEADER` (the units are in the headers).
 TABLE_UNITS = (
-    "IAE p in m s, IAE θ in rad s, settling ts in s (2 %), final relative errors rel p in m "
-    "and rel θ in rad, α ext: the alpha farthest from 1/2, bound: ticks with an active QP "
-    "bound, margin: closest approach to a joint limit (rad), clear: closest approach of two "
-    "monitored geoms (mm, < 0: they interpenetrate), V↓: V non-increasing, fb: QP fallbacks"
+    "ts: settling at 2 % of the initial error; rel p, rel θ: final relative errors; α ext: "
+    "the alpha farthest from 1/2; bound: ticks with an active QP bound; margin: closest "
+    "approach to a joint limit; clear: closest approach of two monitored geoms (< 0: they "
+    "interpenetrate); V↓: V non-increasing (else its largest rise); fb: QP fallbacks"
 )
 
 
