@@ -2,6 +2,12 @@
 
 Bad input (any :class:`dualarm.errors.DualArmError`, a bad option or argument) prints one
 line on stderr and exits with code 2, without a traceback.
+
+Output: the width is ``COLUMNS`` if set, else the terminal's, else 80 (stdout not a
+terminal); a table wider than that is printed in parts that repeat its key columns
+(:mod:`dualarm.tables`), never with a cut number. Steps longer than about a second show a
+progress bar. Figures are written as PNG and SVG; ``--pdf`` adds PDF.
+``dualarm simulate --json`` prints only the metrics, as JSON, on stdout.
 """
 
 from __future__ import annotations
@@ -421,6 +427,7 @@ def _on_sigterm(signum: int, frame: object) -> None:
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
     command = typer.main.get_command(app)
+    console.width = console_width()  # COLUMNS as it is now (tests, wrappers)
     previous = signal.getsignal(signal.SIGTERM)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _on_sigterm)

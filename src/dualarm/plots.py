@@ -126,7 +126,7 @@ def figure(
     nrow = int(np.ceil(n_axes / ncol))
     width = 4.6 * ncol
     lcol, lrows = legend_rows(len(runs), width)
-    head = 0.45 + 0.27 * lrows  # title and legend strip (in)
+    head = 0.55 + 0.3 * lrows  # title and legend strip (in)
     height = 2.7 * nrow + head + 0.25
     fig, axes = plt.subplots(nrow, ncol, figsize=(width, height), squeeze=False)
     sts = {n: (styles or {}).get(n) or law_style(n) for n in runs}

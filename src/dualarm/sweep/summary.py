@@ -174,7 +174,7 @@ def build_figure(table: Any, grid_keys: list[str]) -> Any:
                      "log₁₀ of IAE p ratio to symmetric (-)")
     handles, labels = plots.law_handles(drawn, markers=True)
     ncol, rows = plots.legend_rows(len(drawn), width)
-    head = 0.45 + 0.27 * rows
+    head = 0.55 + 0.3 * rows
     plots.legend_strip(fig, handles, labels, 1 - 0.42 / height, ncol)
     fig.suptitle("each law against symmetric on the same tasks (< 0: better)",
                  y=1 - 0.08 / height, va="top")

@@ -76,7 +76,7 @@ def build_figure(setup: Setup, records: Mapping[str, Record]) -> Any:
     _joint_panel(plt, ax[8], setup, records[show], show)
     handles, labels = plots.law_handles(records)
     ncol, rows = plots.legend_rows(len(records), width - 2.0)
-    head = 0.45 + 0.27 * rows
+    head = 0.55 + 0.3 * rows
     plots.legend_strip(fig, handles, labels, 1 - 0.42 / height, ncol)
     cfg = setup.cfg
     fig.suptitle(f"{cfg.name}: model {setup.dm.name}, {cfg.mode}, {cfg.rate_hz:g} Hz",
