@@ -32,8 +32,18 @@ def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
     return code, cap.out, cap.err
 
 
+BOX = re.compile("[┃│┏┗┡└━]")
+
+
 def assert_fits(out: str, width: int = 80) -> None:
-    for line in out.splitlines():
+    """Table and progress-bar lines fit in ``width``; nothing is cut ('…').
+
+    Message lines (``wrote PATH ...``) are not broken by rich (the terminal wraps them),
+    so that paths and numbers stay whole.
+    """
+    lines = [ln for ln in out.splitlines() if BOX.search(ln)]
+    assert lines
+    for line in lines:
         assert cell_len(line) <= width, line
     assert "…" not in out
 
@@ -80,6 +90,7 @@ def test_fitted_tables_keep_every_cell_whole_at_any_width():
                                 for _ in range(n_cols - 1)] for i in range(4)]
         parts = tables.fitted_tables("t", header, rows, width, keys=1)
         text = "".join(render(t, width) for t in parts)
+        assert all(cell_len(ln) <= width for ln in text.splitlines())
         assert_fits(text, width)
         assert_rows_whole(text, rows, 1)
         # as few parts as the widths allow: two neighbouring parts would not fit in one

@@ -91,7 +91,13 @@ def console_width(environ: Mapping[str, str] | None = None) -> int:
     return 80
 
 
-console = Console(width=console_width())
+# soft wrap: a message line (paths, numbers) is never broken by rich; the terminal wraps it
+console = Console(width=console_width(), soft_wrap=True)
+
+
+def _caption(text: str) -> None:
+    """Print prose wrapped at the console width (at spaces)."""
+    console.print(text, soft_wrap=False)
 
 def _out_dir(value: Path) -> Path:
     """``--out`` must be a directory or not exist yet (it is created)."""
@@ -167,7 +173,7 @@ def paper(
                             progress=progress)
     _table("Absolute-task metrics (settling at 2 % of the initial error)", TABLE_HEADER,
            table_rows(metrics), keys=2)
-    console.print(TABLE_CAPTION)
+    _caption(TABLE_CAPTION)
     kinds = "PNG, SVG, PDF" if pdf else "PNG, SVG"
     what = ("metrics.json and table.md" if no_figures
             else f"metrics.json, table.md, 5 figures ({kinds})")
@@ -222,7 +228,7 @@ def simulate(
         return
     _table(f"{sc.name}: metrics (settling at 2 % of the initial error)", TABLE_HEADER,
            [metric_row(sc.plant, law, tr.metrics)], keys=2)
-    console.print(TABLE_CAPTION)
+    _caption(TABLE_CAPTION)
     console.print(f"wrote {out}/trajectory.npz, metrics.json, "
                   f"{', '.join(p.name for p in files)}")
 
@@ -311,7 +317,7 @@ def robot(
     m = res.metrics
     _table(f"{cfg.name}: model {m['model']}, {cfg.mode}, {cfg.duration:g} s at "
            f"{cfg.rate_hz:g} Hz", rx.TABLE_HEADER, rx.table_rows(m))
-    console.print(rx.TABLE_UNITS)
+    _caption(rx.TABLE_UNITS)
     qc = m.get("qp_comparison")
     if qc:
         rows = [[mode, f"{s['position_iae']:.4g}", f"{s['orientation_iae']:.4g}",

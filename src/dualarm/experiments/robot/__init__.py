@@ -48,7 +48,7 @@ _RUNS = ("ExperimentResult", "config_hash", "load_run", "model_digest", "qp_comp
          "run_variant", "save_run")
 _METRICS = ("TABLE_HEADER", "TABLE_UNITS", "comparison", "limit_activity", "table_rows",
             "variant_metrics")
-_FIGURE = ("make_figure", "normalised_joints")
+_FIGURE = ("build_figure", "make_figure", "normalised_joints")
 _VIDEO = ("render_run_video", "video_frames", "video_indices")
 _LAZY = {
     name: f"{__name__}.{module}"
@@ -58,7 +58,7 @@ _LAZY = {
 }
 
 if TYPE_CHECKING:  # pragma: no cover
-    from dualarm.experiments.robot.figure import make_figure, normalised_joints
+    from dualarm.experiments.robot.figure import build_figure, make_figure, normalised_joints
     from dualarm.experiments.robot.metrics import (
         TABLE_HEADER,
         TABLE_UNITS,
@@ -117,6 +117,7 @@ def __dir__() -> list[str]:
 
 __all__ = [
     "TABLE_HEADER", "TABLE_UNITS", "VARIANTS", "ExperimentResult", "GainsSpec", "GoalSpec",
+    "build_figure",
     "IKSpec", "LawSpec", "MatingSpec", "ModelSpec", "RobotExperiment", "Setup", "StartSpec",
     "VariantName", "Vector", "build", "builtin_experiment", "comparison", "config_hash",
     "far_goal_experiment", "limit_activity", "load_experiment", "load_experiment_model",
