@@ -127,33 +127,15 @@ def robot_table(t: dict[str, np.ndarray]) -> list[str]:
 
 
 def figure(t: dict[str, np.ndarray], keys: list[str], path: Path) -> None:
-    import matplotlib
+    """The sweep figure of ``dualarm sweep`` (IAE-ratio histogram, ratio against c_p0)."""
+    import pyarrow as pa
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from dualarm import plots
+    from dualarm.sweep.summary import build_figure
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    for law, col in (("asymmetric", "tab:red"), ("barrier", "tab:green"),
-                     ("master-slave", "tab:gray")):
-        a, b = pairs(t, law, keys)
-        if not a.size:
-            continue
-        r = _f(t, "position_iae")[a] / _f(t, "position_iae")[b]
-        ax[0].hist(np.log10(r), bins=60, histtype="step", lw=1.5, color=col, label=law)
-        ax[1].scatter(_f(t, "c_p0")[b], r, s=2, alpha=0.3, color=col, label=law)
-    ax[0].set_xlabel("log10(IAE p / IAE p of symmetric)")
-    ax[0].set_ylabel("tasks")
-    ax[0].legend()
-    ax[1].set_xscale("symlog", linthresh=0.05)
-    ax[1].set_yscale("log")
-    ax[1].set_xlabel("initial coupling c_p0 = e_p . p_rd (m^2/s)")
-    ax[1].set_ylabel("IAE p ratio to symmetric")
-    for x in ax:
-        x.grid(alpha=0.3)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    fig = build_figure(pa.table({k: v.tolist() for k, v in t.items()}), ["law", *keys])
+    if fig is not None:
+        plots.save(fig, path.with_suffix(""), ("png",))
 
 
 def main() -> None:
