@@ -41,8 +41,15 @@ def assert_fits(out: str, width: int = 80) -> None:
     Message lines (``wrote PATH ...``) are not broken by rich (the terminal wraps them),
     so that paths and numbers stay whole.
     """
-    lines = [ln for ln in out.splitlines() if BOX.search(ln)]
+    all_lines = out.splitlines()
+    lines = [ln for ln in all_lines if BOX.search(ln)]
     assert lines
+    for i, ln in enumerate(all_lines):  # a table's title: the lines just above its top
+        j = i - 1
+        while ln.startswith("┏") and j >= 0 and not BOX.search(all_lines[j]) \
+                and not all_lines[j].startswith(("  ", "wrote")):
+            lines.append(all_lines[j])
+            j -= 1
     for line in lines:
         assert cell_len(line) <= width, line
     assert "…" not in out
@@ -155,7 +162,7 @@ def test_paper_table_on_a_wide_console_is_one_table(tmp_path, capsys, monkeypatc
 
 
 def test_simulate_prints_a_table_and_json_on_request(tmp_path, capsys, cols80):
-    toml = str(ROOT / "examples" / "pose_barrier.toml")
+    toml = str(ROOT / "examples" / "shears_periodic.toml")  # a long title
     code, out, err = run(capsys, "simulate", toml, "--out", str(tmp_path / "a"))
     assert code == 0, err
     assert_fits(out)

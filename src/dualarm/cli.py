@@ -123,7 +123,7 @@ def _table(title: str, header: list[str], rows: list[list[str]], keys: int = 1) 
     from dualarm.tables import fitted_tables
 
     for t in fitted_tables(title, header, rows, console.width, keys):
-        console.print(t)
+        console.print(t, soft_wrap=False)  # the title wraps at the width too
 
 
 PdfOption = Annotated[bool, typer.Option("--pdf", help="also write the figures as PDF")]
@@ -217,7 +217,8 @@ def simulate(
             bar.update(step, completed=1)
             step = bar.add_task("drawing the figure", total=1)
         panels = plots.PANELS_POSE if sc.plant == "frames" else plots.PANELS_POINTS
-        styles = {law: law_style(law.split("/")[0])}
+        first = law_style(law.split("/")[0])  # mixed laws: the translation law's colour
+        styles = {law: first if "/" not in law else first._replace(label=law)}
         fig = plots.figure({law: tr}, panels, f"{sc.name} ({law}, {sc.integrator.kind})",
                            styles=styles)
         files = plots.save(fig, out / "figure", formats_with(pdf))
