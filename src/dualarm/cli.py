@@ -131,7 +131,11 @@ PdfOption = Annotated[bool, typer.Option("--pdf", help="also write the figures a
 
 @contextmanager
 def _progress(enabled: bool = True) -> Iterator[Any]:
-    """A ``rich`` progress display (bar, count, elapsed time) on the console, or ``None``."""
+    """A ``rich`` progress display (bar, count, elapsed time) on the console, or ``None``.
+
+    No refresh thread (``auto_refresh=False``; callers pass ``refresh=True``): the paper's
+    figure workers are forked while it is shown, and a fork must not copy a thread's locks.
+    """
     if not enabled:
         yield None
         return
@@ -145,7 +149,7 @@ def _progress(enabled: bool = True) -> Iterator[Any]:
 
     columns = (TextColumn("{task.description}"), BarColumn(bar_width=24),
                MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*columns, console=console, transient=False) as bar:
+    with Progress(*columns, console=console, transient=False, auto_refresh=False) as bar:
         yield bar
 
 
@@ -167,7 +171,7 @@ def paper(
             if stage not in tasks:
                 what = "integrating the runs" if stage == "runs" else "drawing the figures"
                 tasks[stage] = bar.add_task(what, total=total)
-            bar.update(tasks[stage], completed=done, total=total)
+            bar.update(tasks[stage], completed=done, total=total, refresh=True)
 
         metrics = run_paper(out, figures=not no_figures, formats=formats_with(pdf),
                             progress=progress)
@@ -209,6 +213,8 @@ def simulate(
     law = _law_name(sc)
     with _progress(enabled=not as_json) as bar:
         step = bar.add_task(f"integrating ({sc.integrator.kind})", total=1) if bar else None
+        if bar:
+            bar.refresh()
         tr = run(sc.problem(), sc.integrator.kind, **sc.integrator_options())
         out.mkdir(parents=True, exist_ok=True)
         write_npz(out / "trajectory.npz", tr.arrays())
@@ -216,6 +222,7 @@ def simulate(
         if bar:
             bar.update(step, completed=1)
             step = bar.add_task("drawing the figure", total=1)
+            bar.refresh()
         panels = plots.PANELS_POSE if sc.plant == "frames" else plots.PANELS_POINTS
         first = law_style(law.split("/")[0])  # mixed laws: the translation law's colour
         styles = {law: first if "/" not in law else first._replace(label=law)}
@@ -223,7 +230,7 @@ def simulate(
                            styles=styles)
         files = plots.save(fig, out / "figure", formats_with(pdf))
         if bar:
-            bar.update(step, completed=1)
+            bar.update(step, completed=1, refresh=True)
     if as_json:
         print(json.dumps(json_safe(tr.metrics), indent=2))
         return
@@ -300,6 +307,7 @@ def robot(
             raise InvalidInputError(f"--video {str(video)!r}: the folder is not writable")
     with _progress() as bar:
         steps = bar.add_task("running the variants", total=len(cfg.variants) + 1)
+        bar.refresh()
 
         def progress(line: str) -> None:
             bar.console.print(f"  {line}")
@@ -307,6 +315,7 @@ def robot(
             if bar.tasks[0].completed >= len(cfg.variants):
                 bar.update(steps, description="metrics, QP comparison"
                            + ("" if no_figure else ", figure"))
+            bar.refresh()
 
         res = rx.run_experiment(cfg, out, fresh=fresh, figure=not no_figure and not pdf,
                                 progress=progress)
@@ -314,7 +323,7 @@ def robot(
             from dualarm.style import formats_with
 
             rx.make_figure(res.setup, res.records, out / "robot", formats_with(True))
-        bar.update(steps, completed=len(cfg.variants) + 1)
+        bar.update(steps, completed=len(cfg.variants) + 1, refresh=True)
     m = res.metrics
     _table(f"{cfg.name}: model {m['model']}, {cfg.mode}, {cfg.duration:g} s at "
            f"{cfg.rate_hz:g} Hz", rx.TABLE_HEADER, rx.table_rows(m))
