@@ -233,6 +233,13 @@ def test_law_style_resolves_aliases_and_is_stable_for_unknown_names():
     assert len(set(colors)) == len(colors)  # one colour per law
 
 
+def test_unknown_names_in_one_figure_get_different_colours():
+    names = [f"run {i}" for i in range(len(style.FALLBACK_COLORS))] + ["barrier"]
+    sts = style.styles_for(names)
+    assert len({s.color for s in sts.values()}) == len(names)
+    assert sts["barrier"] == style.LAW_STYLES["barrier"]
+
+
 def test_shades_run_dark_to_light():
     from matplotlib.colors import to_rgb
 

@@ -26,7 +26,13 @@ from matplotlib.lines import Line2D  # noqa: E402
 
 from dualarm.io import atomic_write  # noqa: E402
 from dualarm.sim import Trajectory  # noqa: E402
-from dualarm.style import FORMATS, LawStyle, check_formats, law_style  # noqa: E402
+from dualarm.style import (  # noqa: E402
+    FORMATS,
+    LawStyle,
+    check_formats,
+    law_style,
+    styles_for,
+)
 
 # (attribute or callable, y label with unit, log scale)
 Panel = tuple[str, str, bool]
@@ -129,7 +135,7 @@ def figure(
     head = 0.55 + 0.3 * lrows  # title and legend strip (in)
     height = 2.7 * nrow + head + 0.25
     fig, axes = plt.subplots(nrow, ncol, figsize=(width, height), squeeze=False)
-    sts = {n: (styles or {}).get(n) or law_style(n) for n in runs}
+    sts = {**styles_for(runs), **{n: st for n, st in (styles or {}).items() if n in runs}}
     for ax, (key, label, log) in zip(axes.flat, items, strict=False):
         for name, tr in runs.items():
             y = extra[key][1].get(name) if extra and key in extra else getattr(tr, key)
@@ -153,7 +159,7 @@ def figure(
         ax.set_aspect("equal", adjustable="datalim")
     for ax in list(axes.flat)[n_axes:]:
         fig.delaxes(ax)  # never an empty panel (the grid is filled row by row)
-    handles, labels = law_handles(runs, styles)
+    handles, labels = law_handles(runs, sts)
     legend_strip(fig, handles, labels, 1 - 0.42 / height, lcol)
     fig.suptitle(title, y=1 - 0.08 / height, va="top")
     # fixed margins: tight_layout costs about as much as drawing the figure

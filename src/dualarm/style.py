@@ -20,7 +20,7 @@ The module imports nothing heavy (no matplotlib), so tables and tests can use it
 from __future__ import annotations
 
 import zlib
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import NamedTuple
 
 from dualarm.errors import InvalidInputError
@@ -102,6 +102,27 @@ def law_style(name: str) -> LawStyle:
     return LawStyle(color, "-", "o", name)
 
 
+def styles_for(names: Iterable[str]) -> dict[str, LawStyle]:
+    """:func:`law_style` of each name, with unknown names kept apart from each other.
+
+    An unknown name takes its hashed fallback colour, or the next fallback colour not yet
+    used by an earlier name of ``names``, so no two lines of one figure look alike.
+    """
+    out: dict[str, LawStyle] = {}
+    for name in names:
+        st = law_style(name)
+        if canonical(name) not in LAW_STYLES:
+            used = {o.color for o in out.values()}
+            start = FALLBACK_COLORS.index(st.color)
+            for k in range(len(FALLBACK_COLORS)):
+                color = FALLBACK_COLORS[(start + k) % len(FALLBACK_COLORS)]
+                if color not in used:
+                    st = st._replace(color=color)
+                    break
+        out[name] = st
+    return out
+
+
 def shades(name: str, n: int) -> list[str]:
     """``n`` shades of law ``name``'s colour, dark to light (for a sweep of one law's gain).
 
@@ -138,5 +159,5 @@ def formats_with(pdf: bool) -> tuple[str, ...]:
 __all__ = [
     "ALIASES", "ALL_FORMATS", "ARM_LABELS", "ARM_LINESTYLES", "FALLBACK_COLORS", "FORMATS",
     "JOINT_CMAP", "LAW_STYLES", "LawStyle", "LineStyle", "canonical", "check_formats",
-    "formats_with", "law_style", "shades",
+    "formats_with", "law_style", "shades", "styles_for",
 ]
