@@ -304,6 +304,43 @@ def sweep(
                   f"chunks, resumed {len(res.resumed)}, in {time.perf_counter() - t0:.1f} s")
 
 
+@app.command()
+def view(
+    out_dir: Annotated[Path, typer.Argument(help="folder of a finished `dualarm robot` run")],
+    port: Annotated[
+        int, typer.Option("--port", help="TCP port (the next free one if taken; 0: any)")
+    ] = 8080,
+    host: Annotated[
+        str, typer.Option("--host", help="interface to listen on (default: this machine only)")
+    ] = "127.0.0.1",
+) -> None:
+    """Serve an interactive 3-D page of a finished robot run in the browser (Ctrl-C stops)."""
+    from dualarm.viewer import ViewerDependencyError, load_run_dir
+
+    if not 0 <= port <= 65535:
+        raise InvalidInputError(f"--port must be in 0..65535, got {port}")
+    run = load_run_dir(out_dir)
+    try:
+        import viser  # noqa: F401
+    except ImportError:
+        raise ViewerDependencyError("dualarm view needs viser: pip install 'dualarm[view]'"
+                                    ) from None
+    from dualarm.viewer.app import LOCAL_HOSTS, Viewer
+
+    if host not in LOCAL_HOSTS:
+        print(f"dualarm: warning: listening on {host}: anyone who can reach this machine on "
+              f"port {port} can view this run", file=sys.stderr, flush=True)
+    viewer = Viewer(run, host=host, port=port)
+    try:
+        moved = f" (port {port} was taken)" if port not in (0, viewer.port) else ""
+        print(f"dualarm view: serving {run.directory} ({', '.join(run.variants)}) at "
+              f"{viewer.url}{moved}; Ctrl-C stops", flush=True)
+        while True:
+            time.sleep(0.5)
+    finally:
+        viewer.stop()
+
+
 class _Terminated(BaseException):
     """Raised in the main thread by SIGTERM, so that ``finally`` blocks run (pools close)."""
 

@@ -1,0 +1,397 @@
+"""The browser viewer of a finished robot run: a viser server and its page.
+
+:class:`Viewer` serves one run (:func:`~dualarm.viewer.data.load_run_dir`) on
+``http://HOST:PORT``. The page (viser's own client, served from the installed ``viser``
+package: nothing is fetched from elsewhere) shows:
+
+* the robot of every variant, side by side in a grid on one floor (same time everywhere),
+  or one variant alone (the ``show`` menu); the meshes of the model when it has them, else
+  its capsules, cylinders and boxes (:mod:`~dualarm.viewer.geometry`), posed by
+  ``mj_kinematics`` from the recorded ``q`` (:mod:`~dualarm.viewer.replay`);
+* per variant: the two tool frames (short thin triads), the CTS absolute frame (long
+  triad on a ball of the variant's colour), its path over the whole run (a line of that
+  colour) and the goal (a long thin triad in a translucent yellow ball); x red, y green,
+  z blue;
+* a time slider, a play/pause button, the playback speed and a loop switch;
+* the shown variants' ``alpha_p``, ``alpha_w``, ``|e_p|`` and orientation error against
+  time, with a cursor at the slider's time (:mod:`~dualarm.viewer.plot`), and their values
+  at that time.
+
+Security: viser's HTTP handler serves only the files of its built client (URL segments
+``..`` are refused); the run's data reach the page only as the scene and plot messages
+this module sends over the WebSocket. No file of the run folder is served by URL.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dualarm.viewer.data import RunData
+from dualarm.viewer.geometry import GeomMesh, geom_meshes
+from dualarm.viewer.plot import TimePlot
+from dualarm.viewer.replay import Replay, replay
+from dualarm.viewer.style import GOAL_RGB, variant_rgb
+
+#: Entry of the ``show`` menu that puts every variant side by side.
+ALL = "all, side by side"
+#: Playback speeds offered (simulated seconds per wall-clock second).
+SPEEDS = ("0.25x", "0.5x", "1x", "2x")
+#: Wall-clock period (s) of the playback thread.
+_FRAME_PERIOD = 1.0 / 20.0
+#: Local hosts: listening on anything else exposes the run to the network.
+LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
+@dataclass(frozen=True)
+class _Layout:
+    names: list[str]
+    offsets: np.ndarray  # (k, 3) m, world frame
+    centre: np.ndarray  # (3,) of the whole grid
+    size: float  # m, the grid's larger horizontal extent
+
+
+def _rgb(c: tuple[int, int, int]) -> tuple[int, int, int]:
+    return (int(c[0]), int(c[1]), int(c[2]))
+
+
+class Viewer:
+    """A running viewer of ``run`` (call :meth:`stop`, or use as a context manager).
+
+    Args:
+        run: the run (:func:`~dualarm.viewer.data.load_run_dir`).
+        host: interface to listen on (``127.0.0.1``: this machine only).
+        port: TCP port; if it is taken the next free one is used (see :attr:`port`), ``0``
+            lets the system choose.
+
+    """
+
+    def __init__(self, run: RunData, host: str = "127.0.0.1", port: int = 8080) -> None:
+        import viser
+
+        self.run = run
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._playing = False
+        self._time = 0.0
+        dm = run.dm
+        self._meshes: list[GeomMesh] = geom_meshes(dm.model)
+        gids = [g.geom_id for g in self._meshes]
+        self._replays: dict[str, Replay] = {
+            v: replay(dm, np.asarray(r.t), np.asarray(r.q), gids) for v, r in run.records.items()}
+        self._records = run.records
+        self._t_end = float(max(r.t[-1] for r in run.records.values()))
+        rate = float(run.cfg.rate_hz)
+        self._step = max(1.0 / rate, self._t_end / 2000.0) if self._t_end > 0 else 1.0
+        self._extent = self._model_extent()
+        self._plots: dict[str, TimePlot] = {}
+
+        server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.server = server
+        self.host = host
+        self.port = int(server.get_port())
+        try:
+            self._build_page()
+        except BaseException:
+            server.stop()
+            raise
+        self._thread = threading.Thread(target=self._play_loop, name="dualarm-view-play",
+                                        daemon=True)
+        self._thread.start()
+
+    # ------------------------------------------------------------------ public
+
+    @property
+    def url(self) -> str:
+        """The page's address."""
+        host = f"[{self.host}]" if ":" in self.host else self.host
+        return f"http://{host}:{self.port}/"
+
+    def stop(self) -> None:
+        """Stop playback and the server (idempotent; returns within about a second)."""
+        if self._stop.is_set():
+            return
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.server.stop()
+
+    def __enter__(self) -> Viewer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def show_time(self, t: float) -> None:
+        """Pose every shown robot, frame and cursor at time ``t`` (s)."""
+        with self._lock:
+            self._time = min(max(float(t), 0.0), self._t_end)
+            self._update()
+
+    # ------------------------------------------------------------------ layout
+
+    def _model_extent(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounding box (m, world) of the drawn geoms over the first variant's run."""
+        rp = next(iter(self._replays.values()))
+        lo = np.full(3, np.inf)
+        hi = np.full(3, -np.inf)
+        for j, g in enumerate(self._meshes):
+            r = float(np.max(np.linalg.norm(g.vertices, axis=1))) if len(g.vertices) else 0.0
+            p = rp.geom_pos[:, j]
+            lo = np.minimum(lo, p.min(axis=0) - r)
+            hi = np.maximum(hi, p.max(axis=0) + r)
+        if not np.all(np.isfinite(lo)):
+            lo, hi = np.array([-0.5, -0.5, 0.0]), np.array([0.5, 0.5, 1.0])
+        lo[2] = min(lo[2], 0.0)
+        return lo, hi
+
+    def _layout(self, names: list[str]) -> _Layout:
+        lo, hi = self._extent
+        span = hi - lo
+        ncol = min(len(names), 3)
+        dx, dy = span[0] + 0.5, span[1] + 0.5
+        offsets = np.zeros((len(names), 3))
+        for i in range(len(names)):
+            r, c = divmod(i, ncol)
+            offsets[i] = (-r * dx, (c - (ncol - 1) / 2.0) * dy, 0.0)
+        mid = (lo + hi) / 2.0
+        centre = mid + offsets.mean(axis=0)
+        nrow = (len(names) + ncol - 1) // ncol
+        size = float(max(ncol * dy, nrow * dx))
+        return _Layout(names, offsets, centre, size)
+
+    # ------------------------------------------------------------------ page
+
+    def _build_page(self) -> None:
+        server = self.server
+        run = self.run
+        cfg = run.cfg
+        server.scene.set_up_direction("+z")
+        server.gui.configure_theme(control_width="large", show_logo=False,
+                                   show_share_button=False, dark_mode=False,
+                                   brand_color=(0, 114, 178))
+        server.scene.configure_environment_map("studio", environment_intensity=0.6)
+        self._layout_now = self._layout(run.variants)
+        self._add_floor()
+        self._add_robots()
+        self._add_frames()
+
+        gui = server.gui
+        m = run.metrics
+        gui.add_markdown(
+            f"**{m.get('experiment', cfg.name)}** · model `{m.get('model', cfg.model.name)}` · "
+            f"{cfg.mode} · {cfg.duration:g} s at {cfg.rate_hz:g} Hz")
+        self._show = gui.add_dropdown("show", (ALL, *run.variants), initial_value=ALL)
+        self._slider = gui.add_slider("time (s)", min=0.0, max=round(self._t_end, 6),
+                                      step=self._step, initial_value=0.0)
+        self._play = gui.add_button("play", icon=None)
+        self._speed = gui.add_dropdown("speed", SPEEDS, initial_value="1x")
+        self._loop = gui.add_checkbox("loop", initial_value=True)
+        self._readout = gui.add_markdown("")
+        self._plot_image = gui.add_image(self._plot_for(run.variants).image(0.0),
+                                         label="alpha and errors (cursor: slider time)",
+                                         format="png")
+        with gui.add_folder("legend", expand_by_default=True):
+            gui.add_markdown(
+                "Axes: x red, y green, z blue.  \n"
+                "Short thin triads: the tool frames of arm 1 and arm 2.  \n"
+                "Long triad on a coloured ball: the CTS absolute frame (the variant's colour); "
+                "the line of that colour: its path over the run.  \n"
+                "Long thin triad in a yellow ball: the goal.")
+
+        @self._slider.on_update
+        def _(_: Any) -> None:
+            self.show_time(float(self._slider.value))
+
+        @self._show.on_update
+        def _(_: Any) -> None:
+            with self._lock:
+                names = run.variants if self._show.value == ALL else [str(self._show.value)]
+                self._layout_now = self._layout(names)
+                self._relayout()
+                self._plot_image.image = self._plot_for(names).image(self._time)
+                self._update()
+            self._aim_cameras()
+
+        @self._play.on_click
+        def _(_: Any) -> None:
+            with self._lock:
+                self._playing = not self._playing
+                if self._playing and self._time >= self._t_end - 1e-12:
+                    self._time = 0.0
+                self._play.label = "pause" if self._playing else "play"
+
+        self._relayout()
+        self._aim_cameras(initial=True)
+        self._update()
+
+    def _plot_for(self, names: list[str]) -> TimePlot:
+        key = "\x00".join(names)
+        if key not in self._plots:
+            self._plots[key] = TimePlot({v: self._records[v] for v in names},
+                                        {v: variant_rgb(v) for v in names})
+        return self._plots[key]
+
+    def _add_floor(self) -> None:
+        size = max(4.0, 2.0 * self._layout(self.run.variants).size)
+        c = self._layout(self.run.variants).centre
+        self.server.scene.add_grid(
+            "/floor", width=size, height=size, plane="xy", cell_size=0.1, section_size=0.5,
+            cell_color=(215, 215, 220), section_color=(170, 170, 180), plane_color=(242, 242, 245),
+            plane_opacity=1.0, shadow_opacity=0.2, position=(float(c[0]), float(c[1]), 0.0))
+
+    def _add_robots(self) -> None:
+        scene = self.server.scene
+        self._geom_handles = []
+        one = np.zeros((1, 3))
+        for g in self._meshes:
+            h = scene.add_batched_meshes_simple(
+                f"/robot/{g.geom_id}_{g.name}", g.vertices, g.faces,
+                batched_wxyzs=np.array([[1.0, 0.0, 0.0, 0.0]]), batched_positions=one,
+                batched_colors=_rgb(g.rgb), opacity=g.opacity if g.opacity < 1 else None,
+                flat_shading=False)
+            self._geom_handles.append(h)
+
+    def _add_frames(self) -> None:
+        scene = self.server.scene
+        unit = np.array([[1.0, 0.0, 0.0, 0.0]])
+        z = np.zeros((1, 3))
+        self._tools = scene.add_batched_axes("/frames/tools", unit, z, axes_length=0.06,
+                                             axes_radius=0.003)
+        self._absolute = scene.add_batched_axes("/frames/absolute", unit, z,
+                                                axes_length=0.13, axes_radius=0.006)
+        import trimesh.creation as tc
+
+        ball = tc.icosphere(subdivisions=2, radius=1.0)
+        bv = np.asarray(ball.vertices, dtype=np.float32)
+        bf = np.asarray(ball.faces, dtype=np.uint32)
+        self._abs_ball = scene.add_batched_meshes_simple(
+            "/frames/absolute_ball", bv * 0.016, bf, batched_wxyzs=unit, batched_positions=z,
+            batched_colors=(0, 0, 0))
+        self._goal_axes = scene.add_batched_axes("/frames/goal", unit, z, axes_length=0.16,
+                                                 axes_radius=0.0025)
+        self._goal_ball = scene.add_batched_meshes_simple(
+            "/frames/goal_ball", bv * 0.035, bf, batched_wxyzs=unit, batched_positions=z,
+            batched_colors=GOAL_RGB, opacity=0.45, cast_shadow=False)
+        self._paths: list[Any] = []
+        self._labels: list[Any] = []
+
+    def _relayout(self) -> None:
+        """Instances, paths and labels for the variants now shown."""
+        lay = self._layout_now
+        scene = self.server.scene
+        for h in self._paths + self._labels:
+            h.remove()
+        self._paths, self._labels = [], []
+        k = len(lay.names)
+        p_d, q_d = self.run.goal
+        with self.server.atomic():
+            self._goal_axes.batched_positions = p_d[None, :] + lay.offsets
+            self._goal_axes.batched_wxyzs = np.repeat(q_d[None, :], k, axis=0)
+            self._goal_ball.batched_positions = p_d[None, :] + lay.offsets
+            self._goal_ball.batched_wxyzs = np.repeat(np.array([[1.0, 0, 0, 0]]), k, axis=0)
+            self._abs_ball.batched_colors = np.array([variant_rgb(v) for v in lay.names],
+                                                     dtype=np.uint8)
+            lo, hi = self._extent
+            for i, v in enumerate(lay.names):
+                rp = self._replays[v]
+                pts = rp.abs_pos[:: max(1, len(rp.t) // 400)] + lay.offsets[i]
+                if len(pts) >= 2:
+                    seg = np.stack([pts[:-1], pts[1:]], axis=1)
+                    self._paths.append(scene.add_line_segments(
+                        f"/paths/{v}", seg.astype(np.float32), colors=variant_rgb(v),
+                        line_width=2.5))
+                top = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.12])
+                self._labels.append(scene.add_label(
+                    f"/labels/{v}", v, position=tuple(float(x) for x in top + lay.offsets[i]),
+                    font_screen_scale=1.3, anchor="bottom-center"))
+
+    def _aim_cameras(self, initial: bool = False) -> None:
+        lay = self._layout_now
+        lo, hi = self._extent
+        c = lay.centre.copy()
+        c[2] = 0.55 * (lo[2] + hi[2])
+        d = max(1.6, 1.15 * lay.size)
+        pos = c + d * np.array([0.95, -0.35, 0.55])
+        if initial:
+            self.server.initial_camera.position = tuple(float(x) for x in pos)
+            self.server.initial_camera.look_at = tuple(float(x) for x in c)
+            self.server.initial_camera.up = (0.0, 0.0, 1.0)
+            return
+        for client in self.server.get_clients().values():
+            with client.atomic():
+                client.camera.position = tuple(float(x) for x in pos)
+                client.camera.look_at = tuple(float(x) for x in c)
+
+    # ------------------------------------------------------------------ updates
+
+    def _update(self) -> None:
+        lay = self._layout_now
+        t = self._time
+        ks = [self._replays[v].index(t) for v in lay.names]
+        reps = [self._replays[v] for v in lay.names]
+        with self.server.atomic():
+            for j, h in enumerate(self._geom_handles):
+                h.batched_positions = np.stack(
+                    [rp.geom_pos[k, j] for rp, k in zip(reps, ks)]) + lay.offsets
+                h.batched_wxyzs = np.stack([rp.geom_quat[k, j] for rp, k in zip(reps, ks)])
+            self._tools.batched_positions = np.concatenate(
+                [rp.tool_pos[k] + lay.offsets[i] for i, (rp, k) in enumerate(zip(reps, ks))])
+            self._tools.batched_wxyzs = np.concatenate([rp.tool_quat[k]
+                                                        for rp, k in zip(reps, ks)])
+            apos = np.stack([rp.abs_pos[k] for rp, k in zip(reps, ks)]) + lay.offsets
+            aquat = np.stack([rp.abs_quat[k] for rp, k in zip(reps, ks)])
+            self._absolute.batched_positions = apos
+            self._absolute.batched_wxyzs = aquat
+            self._abs_ball.batched_positions = apos
+            self._abs_ball.batched_wxyzs = np.repeat(np.array([[1.0, 0, 0, 0]]), len(ks), 0)
+            self._plot_image.image = self._plot_for(lay.names).image(t)
+            self._readout.content = self._readout_text(t)
+
+    def _snap(self, t: float) -> float:
+        return round(round(t / self._step) * self._step, 9)
+
+    def _readout_text(self, t: float) -> str:
+        rows = ["| variant | α_p | α_w | \\|e_p\\| (m) | angle (rad) |",
+                "|:--|--:|--:|--:|--:|"]
+        for v in self._layout_now.names:
+            r = self._records[v]
+            k = self._replays[v].index(t)
+            rows.append(f"| {v} | {r.alpha_p[k]:.3f} | {r.alpha_w[k]:.3f} | "
+                        f"{r.error_p[k]:.4f} | {r.angle[k]:.4f} |")
+        return f"t = {t:.3f} s\n\n" + "\n".join(rows)
+
+    def _play_loop(self) -> None:
+        last = time.perf_counter()
+        while not self._stop.wait(_FRAME_PERIOD):
+            now = time.perf_counter()
+            dt, last = now - last, now
+            if not self._playing:
+                continue
+            speed = float(str(self._speed.value).rstrip("x"))
+            with self._lock:
+                t = self._time + speed * dt
+                if t > self._t_end + 1e-9:
+                    if bool(self._loop.value):
+                        t = 0.0
+                    else:
+                        t = self._t_end
+                        self._playing = False
+                        self._play.label = "play"
+                self._time = t
+                snapped = self._snap(t)
+                if snapped != float(self._slider.value):
+                    self._slider.value = snapped  # its callback poses the scene
+
+
+def serve(directory: str, host: str = "127.0.0.1", port: int = 8080) -> Viewer:
+    """Load the run in ``directory`` and start a :class:`Viewer` of it."""
+    from dualarm.viewer.data import load_run_dir
+
+    return Viewer(load_run_dir(directory), host=host, port=port)
+
+
+__all__ = ["ALL", "LOCAL_HOSTS", "SPEEDS", "Viewer", "serve"]
