@@ -24,6 +24,9 @@ this module sends over the WebSocket. No file of the run folder is served by URL
 
 from __future__ import annotations
 
+import contextlib
+import math
+import io
 import threading
 import time
 from dataclasses import dataclass
@@ -59,6 +62,11 @@ def _rgb(c: tuple[int, int, int]) -> tuple[int, int, int]:
     return (int(c[0]), int(c[1]), int(c[2]))
 
 
+def _no_share(*args: object, **kwargs: object) -> None:
+    """Refuse a share-URL request (a public tunnel through an external service)."""
+    return None
+
+
 class Viewer:
     """A running viewer of ``run`` (call :meth:`stop`, or use as a context manager).
 
@@ -77,6 +85,7 @@ class Viewer:
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._playing = False
+        self._syncing = False
         self._time = 0.0
         dm = run.dm
         self._meshes: list[GeomMesh] = geom_meshes(dm.model)
@@ -90,7 +99,11 @@ class Viewer:
         self._extent = self._model_extent()
         self._plots: dict[str, TimePlot] = {}
 
-        server = viser.ViserServer(host=host, port=port, verbose=False)
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: we print our own
+            server = viser.ViserServer(host=host, port=port, verbose=False)
+        # A page could ask the server to open a public share tunnel (an external service):
+        # never, whatever a client sends.
+        server.request_share_url = _no_share  # type: ignore[method-assign]
         self.server = server
         self.host = host
         self.port = int(server.get_port())
@@ -117,7 +130,8 @@ class Viewer:
             return
         self._stop.set()
         self._thread.join(timeout=2.0)
-        self.server.stop()
+        with contextlib.redirect_stdout(io.StringIO()):  # "(viser) Server stopped"
+            self.server.stop()
 
     def __enter__(self) -> Viewer:
         return self
@@ -126,10 +140,17 @@ class Viewer:
         self.stop()
 
     def show_time(self, t: float) -> None:
-        """Pose every shown robot, frame and cursor at time ``t`` (s)."""
+        """Pose every shown robot, frame and cursor at time ``t`` (s); move the slider there."""
         with self._lock:
             self._time = min(max(float(t), 0.0), self._t_end)
             self._update()
+            snapped = self._snap(self._time)
+            if not self._syncing and snapped != float(self._slider.value):
+                self._syncing = True
+                try:
+                    self._slider.value = snapped
+                finally:
+                    self._syncing = False
 
     # ------------------------------------------------------------------ layout
 
@@ -151,8 +172,8 @@ class Viewer:
     def _layout(self, names: list[str]) -> _Layout:
         lo, hi = self._extent
         span = hi - lo
-        ncol = min(len(names), 3)
-        dx, dy = span[0] + 0.5, span[1] + 0.5
+        ncol = min(len(names), math.ceil(math.sqrt(len(names))))
+        dx, dy = span[0] + 0.4, span[1] + 0.4
         offsets = np.zeros((len(names), 3))
         for i in range(len(names)):
             r, c = divmod(i, ncol)
@@ -173,7 +194,7 @@ class Viewer:
         server.gui.configure_theme(control_width="large", show_logo=False,
                                    show_share_button=False, dark_mode=False,
                                    brand_color=(0, 114, 178))
-        server.scene.configure_environment_map("studio", environment_intensity=0.6)
+        self._add_lights()
         self._layout_now = self._layout(run.variants)
         self._add_floor()
         self._add_robots()
@@ -194,7 +215,7 @@ class Viewer:
         self._plot_image = gui.add_image(self._plot_for(run.variants).image(0.0),
                                          label="alpha and errors (cursor: slider time)",
                                          format="png")
-        with gui.add_folder("legend", expand_by_default=True):
+        with gui.add_folder("what is drawn", expand_by_default=False):
             gui.add_markdown(
                 "Axes: x red, y green, z blue.  \n"
                 "Short thin triads: the tool frames of arm 1 and arm 2.  \n"
@@ -204,7 +225,8 @@ class Viewer:
 
         @self._slider.on_update
         def _(_: Any) -> None:
-            self.show_time(float(self._slider.value))
+            if not self._syncing:
+                self.show_time(float(self._slider.value))
 
         @self._show.on_update
         def _(_: Any) -> None:
@@ -228,6 +250,15 @@ class Viewer:
         self._aim_cameras(initial=True)
         self._update()
 
+    def _add_lights(self) -> None:
+        """Soft studio reflections, one key light from the front-left above (shadows), fill."""
+        scene = self.server.scene
+        scene.configure_default_lights(enabled=False)
+        scene.configure_environment_map("studio", environment_intensity=0.3)
+        scene.add_light_directional("/lights/key", intensity=0.9, cast_shadow=True,
+                                    position=(3.0, -2.0, 5.0))
+        scene.add_light_ambient("/lights/fill", intensity=0.25)
+
     def _plot_for(self, names: list[str]) -> TimePlot:
         key = "\x00".join(names)
         if key not in self._plots:
@@ -236,7 +267,7 @@ class Viewer:
         return self._plots[key]
 
     def _add_floor(self) -> None:
-        size = max(4.0, 2.0 * self._layout(self.run.variants).size)
+        size = self._layout(self.run.variants).size + 1.5
         c = self._layout(self.run.variants).centre
         self.server.scene.add_grid(
             "/floor", width=size, height=size, plane="xy", cell_size=0.1, section_size=0.5,
@@ -274,8 +305,8 @@ class Viewer:
         self._goal_axes = scene.add_batched_axes("/frames/goal", unit, z, axes_length=0.16,
                                                  axes_radius=0.0025)
         self._goal_ball = scene.add_batched_meshes_simple(
-            "/frames/goal_ball", bv * 0.035, bf, batched_wxyzs=unit, batched_positions=z,
-            batched_colors=GOAL_RGB, opacity=0.45, cast_shadow=False)
+            "/frames/goal_ball", bv * 0.03, bf, batched_wxyzs=unit, batched_positions=z,
+            batched_colors=GOAL_RGB, opacity=0.6, cast_shadow=False)
         self._paths: list[Any] = []
         self._labels: list[Any] = []
 
@@ -303,7 +334,7 @@ class Viewer:
                     seg = np.stack([pts[:-1], pts[1:]], axis=1)
                     self._paths.append(scene.add_line_segments(
                         f"/paths/{v}", seg.astype(np.float32), colors=variant_rgb(v),
-                        line_width=2.5))
+                        thickness=0.005))
                 top = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.12])
                 self._labels.append(scene.add_label(
                     f"/labels/{v}", v, position=tuple(float(x) for x in top + lay.offsets[i]),
@@ -314,8 +345,9 @@ class Viewer:
         lo, hi = self._extent
         c = lay.centre.copy()
         c[2] = 0.55 * (lo[2] + hi[2])
-        d = max(1.6, 1.15 * lay.size)
-        pos = c + d * np.array([0.95, -0.35, 0.55])
+        d = 0.65 * lay.size + 0.4
+        c = c + 0.16 * d * np.array([0.31, 0.95, 0.0])  # the panel covers the right side
+        pos = c + d * np.array([0.92, -0.3, 0.5])
         if initial:
             self.server.initial_camera.position = tuple(float(x) for x in pos)
             self.server.initial_camera.look_at = tuple(float(x) for x in c)
@@ -381,10 +413,7 @@ class Viewer:
                         t = self._t_end
                         self._playing = False
                         self._play.label = "play"
-                self._time = t
-                snapped = self._snap(t)
-                if snapped != float(self._slider.value):
-                    self._slider.value = snapped  # its callback poses the scene
+                self.show_time(t)
 
 
 def serve(directory: str, host: str = "127.0.0.1", port: int = 8080) -> Viewer:

@@ -36,7 +36,7 @@ class TimePlot:
     """
 
     def __init__(self, records: Mapping[str, Any], colours: Mapping[str, tuple[int, int, int]],
-                 width: int = 520, height: int = 640) -> None:
+                 width: int = 520, height: int = 560) -> None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
@@ -54,6 +54,8 @@ class TimePlot:
                 y = np.asarray(getattr(rec, field), dtype=np.float64)
                 ax.plot(t, y, lw=1.6, color=np.asarray(self.colours[v]) / 255.0, label=v)
                 self._series.append((ax, v, t, y))
+            if field.startswith("alpha"):
+                ax.set_ylim(-0.05, 1.05)
             ax.set_ylabel(label, fontsize=9)
             ax.grid(True, alpha=0.3)
             ax.tick_params(labelsize=8)
