@@ -249,6 +249,17 @@ def test_show_time_and_views(viewer) -> None:  # type: ignore[no-untyped-def]
     viewer._show.value = ALL
     assert np.array(h.batched_positions).shape == (2, 3)
     viewer.show_time(0.0)
+    assert float(viewer._slider.value) == 0.0
+    # playback advances the time and the slider, and stops at the end without loop
+    viewer._loop.value = False
+    viewer._playing = True
+    deadline = time.monotonic() + 20
+    while viewer._playing and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not viewer._playing and viewer._time == pytest.approx(t_end)
+    assert float(viewer._slider.value) == pytest.approx(t_end, abs=viewer._step)
+    viewer._loop.value = True
+    viewer.show_time(0.0)
 
 
 def test_ctrl_c_stops_the_server(run_dir: Path) -> None:

@@ -25,8 +25,8 @@ this module sends over the WebSocket. No file of the run folder is served by URL
 from __future__ import annotations
 
 import contextlib
-import math
 import io
+import math
 import threading
 import time
 from dataclasses import dataclass
@@ -86,6 +86,7 @@ class Viewer:
         self._stop = threading.Event()
         self._playing = False
         self._syncing = False
+        self._static_stale = True  # static geoms (table, bases) need placing
         self._time = 0.0
         dm = run.dm
         self._meshes: list[GeomMesh] = geom_meshes(dm.model)
@@ -148,7 +149,7 @@ class Viewer:
             if not self._syncing and snapped != float(self._slider.value):
                 self._syncing = True
                 try:
-                    self._slider.value = snapped
+                    self._slider.value = snapped  # type: ignore[misc]
                 finally:
                     self._syncing = False
 
@@ -206,7 +207,8 @@ class Viewer:
             f"**{m.get('experiment', cfg.name)}** · model `{m.get('model', cfg.model.name)}` · "
             f"{cfg.mode} · {cfg.duration:g} s at {cfg.rate_hz:g} Hz")
         self._show = gui.add_dropdown("show", (ALL, *run.variants), initial_value=ALL)
-        self._slider = gui.add_slider("time (s)", min=0.0, max=round(self._t_end, 6),
+        self._slider = gui.add_slider("time (s)", min=0.0,
+                                      max=round(max(self._t_end, self._step), 6),
                                       step=self._step, initial_value=0.0)
         self._play = gui.add_button("play", icon=None)
         self._speed = gui.add_dropdown("speed", SPEEDS, initial_value="1x")
@@ -313,6 +315,7 @@ class Viewer:
     def _relayout(self) -> None:
         """Instances, paths and labels for the variants now shown."""
         lay = self._layout_now
+        self._static_stale = True
         scene = self.server.scene
         for h in self._paths + self._labels:
             h.remove()
@@ -337,7 +340,7 @@ class Viewer:
                         thickness=0.005))
                 top = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.12])
                 self._labels.append(scene.add_label(
-                    f"/labels/{v}", v, position=tuple(float(x) for x in top + lay.offsets[i]),
+                    f"/labels/{v}", v, position=np.asarray(top + lay.offsets[i], dtype=np.float64),
                     font_screen_scale=1.3, anchor="bottom-center"))
 
     def _aim_cameras(self, initial: bool = False) -> None:
@@ -349,14 +352,14 @@ class Viewer:
         c = c + 0.16 * d * np.array([0.31, 0.95, 0.0])  # the panel covers the right side
         pos = c + d * np.array([0.92, -0.3, 0.5])
         if initial:
-            self.server.initial_camera.position = tuple(float(x) for x in pos)
-            self.server.initial_camera.look_at = tuple(float(x) for x in c)
+            self.server.initial_camera.position = pos
+            self.server.initial_camera.look_at = c
             self.server.initial_camera.up = (0.0, 0.0, 1.0)
             return
         for client in self.server.get_clients().values():
             with client.atomic():
-                client.camera.position = tuple(float(x) for x in pos)
-                client.camera.look_at = tuple(float(x) for x in c)
+                client.camera.position = pos
+                client.camera.look_at = c
 
     # ------------------------------------------------------------------ updates
 
@@ -364,24 +367,26 @@ class Viewer:
         lay = self._layout_now
         t = self._time
         ks = [self._replays[v].index(t) for v in lay.names]
-        reps = [self._replays[v] for v in lay.names]
+        pairs = [(self._replays[v], k) for v, k in zip(lay.names, ks, strict=True)]
+        off = lay.offsets
         with self.server.atomic():
             for j, h in enumerate(self._geom_handles):
-                h.batched_positions = np.stack(
-                    [rp.geom_pos[k, j] for rp, k in zip(reps, ks)]) + lay.offsets
-                h.batched_wxyzs = np.stack([rp.geom_quat[k, j] for rp, k in zip(reps, ks)])
+                if not (self._meshes[j].moving or self._static_stale):
+                    continue
+                h.batched_positions = np.stack([rp.geom_pos[k, j] for rp, k in pairs]) + off
+                h.batched_wxyzs = np.stack([rp.geom_quat[k, j] for rp, k in pairs])
             self._tools.batched_positions = np.concatenate(
-                [rp.tool_pos[k] + lay.offsets[i] for i, (rp, k) in enumerate(zip(reps, ks))])
-            self._tools.batched_wxyzs = np.concatenate([rp.tool_quat[k]
-                                                        for rp, k in zip(reps, ks)])
-            apos = np.stack([rp.abs_pos[k] for rp, k in zip(reps, ks)]) + lay.offsets
-            aquat = np.stack([rp.abs_quat[k] for rp, k in zip(reps, ks)])
+                [rp.tool_pos[k] + off[i] for i, (rp, k) in enumerate(pairs)])
+            self._tools.batched_wxyzs = np.concatenate([rp.tool_quat[k] for rp, k in pairs])
+            apos = np.stack([rp.abs_pos[k] for rp, k in pairs]) + off
+            aquat = np.stack([rp.abs_quat[k] for rp, k in pairs])
             self._absolute.batched_positions = apos
             self._absolute.batched_wxyzs = aquat
             self._abs_ball.batched_positions = apos
             self._abs_ball.batched_wxyzs = np.repeat(np.array([[1.0, 0, 0, 0]]), len(ks), 0)
             self._plot_image.image = self._plot_for(lay.names).image(t)
             self._readout.content = self._readout_text(t)
+        self._static_stale = False
 
     def _snap(self, t: float) -> float:
         return round(round(t / self._step) * self._step, 9)
@@ -406,14 +411,13 @@ class Viewer:
             speed = float(str(self._speed.value).rstrip("x"))
             with self._lock:
                 t = self._time + speed * dt
-                if t > self._t_end + 1e-9:
-                    if bool(self._loop.value):
-                        t = 0.0
-                    else:
-                        t = self._t_end
-                        self._playing = False
-                        self._play.label = "play"
+                at_end = t > self._t_end + 1e-9
+                if at_end:
+                    t = 0.0 if bool(self._loop.value) else self._t_end
                 self.show_time(t)
+                if at_end and not bool(self._loop.value):
+                    self._playing = False
+                    self._play.label = "play"
 
 
 def serve(directory: str, host: str = "127.0.0.1", port: int = 8080) -> Viewer:

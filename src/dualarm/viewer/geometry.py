@@ -58,7 +58,8 @@ class GeomMesh:
     moving: bool
 
 
-def _primitive(kind: str, size: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+def _primitive(kind: str, size: NDArray[np.float64]
+               ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     import trimesh.creation as tc
 
     if kind == "sphere":

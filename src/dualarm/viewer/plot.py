@@ -47,7 +47,7 @@ class TimePlot:
         FigureCanvasAgg(fig)
         axes = fig.subplots(len(PANELS), 1, sharex=True)
         self._series: list[tuple[Any, str, NDArray[np.float64], NDArray[np.float64]]] = []
-        for ax, (field, label) in zip(axes, PANELS):
+        for ax, (field, label) in zip(axes, PANELS, strict=True):
             for v in self.names:
                 rec = records[v]
                 t = np.asarray(rec.t, dtype=np.float64)
