@@ -96,7 +96,8 @@ class Viewer:
         self._records = run.records
         self._t_end = float(max(r.t[-1] for r in run.records.values()))
         rate = float(run.cfg.rate_hz)
-        self._step = max(1.0 / rate, self._t_end / 2000.0) if self._t_end > 0 else 1.0
+        ticks = max(len(r.t) for r in run.records.values())
+        self._step = math.ceil(ticks / 2000) / rate  # a whole number of ticks, <= 2000 stops
         self._extent = self._model_extent()
         self._plots: dict[str, TimePlot] = {}
 
@@ -156,17 +157,24 @@ class Viewer:
     # ------------------------------------------------------------------ layout
 
     def _model_extent(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounding box (m, world) of the drawn geoms over the first variant's run."""
+        """Bounding box (m, world) of the drawn geoms' vertices.
+
+        At the first variant's first and last tick; 0.2 % / 99.8 % quantiles, so that a
+        stray vertex does not count.
+        """
+        from dualarm.rotations import quat_rotate
+
         rp = next(iter(self._replays.values()))
-        lo = np.full(3, np.inf)
-        hi = np.full(3, -np.inf)
+        pts = []
         for j, g in enumerate(self._meshes):
-            r = float(np.max(np.linalg.norm(g.vertices, axis=1))) if len(g.vertices) else 0.0
-            p = rp.geom_pos[:, j]
-            lo = np.minimum(lo, p.min(axis=0) - r)
-            hi = np.maximum(hi, p.max(axis=0) + r)
-        if not np.all(np.isfinite(lo)):
-            lo, hi = np.array([-0.5, -0.5, 0.0]), np.array([0.5, 0.5, 1.0])
+            v = g.vertices[:: max(1, len(g.vertices) // 500)].astype(np.float64)
+            for k in (0, len(rp.t) - 1):
+                pts.append(rp.geom_pos[k, j] + np.asarray(quat_rotate(rp.geom_quat[k, j], v)))
+        if not pts:
+            return np.array([-0.5, -0.5, 0.0]), np.array([0.5, 0.5, 1.0])
+        allp = np.concatenate(pts)
+        lo = np.quantile(allp, 0.002, axis=0)
+        hi = np.quantile(allp, 0.998, axis=0)
         lo[2] = min(lo[2], 0.0)
         return lo, hi
 
@@ -349,7 +357,7 @@ class Viewer:
         c = lay.centre.copy()
         c[2] = 0.55 * (lo[2] + hi[2])
         d = 0.65 * lay.size + 0.4
-        c = c + 0.16 * d * np.array([0.31, 0.95, 0.0])  # the panel covers the right side
+        c = c + 0.2 * d * np.array([0.31, 0.95, 0.0])  # the panel covers the right side
         pos = c + d * np.array([0.92, -0.3, 0.5])
         if initial:
             self.server.initial_camera.position = pos

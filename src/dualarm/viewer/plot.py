@@ -54,8 +54,10 @@ class TimePlot:
                 y = np.asarray(getattr(rec, field), dtype=np.float64)
                 ax.plot(t, y, lw=1.6, color=np.asarray(self.colours[v]) / 255.0, label=v)
                 self._series.append((ax, v, t, y))
-            if field.startswith("alpha"):
-                ax.set_ylim(-0.05, 1.05)
+            if field.startswith("alpha"):  # the whole of [0, 1], and what leaves it
+                ys = np.concatenate([np.asarray(getattr(records[v], field)) for v in self.names])
+                ax.set_ylim(min(-0.05, float(np.nanmin(ys)) - 0.05),
+                            max(1.05, float(np.nanmax(ys)) + 0.05))
             ax.set_ylabel(label, fontsize=9)
             ax.grid(True, alpha=0.3)
             ax.tick_params(labelsize=8)
