@@ -103,6 +103,18 @@ def test_cli_without_a_finished_run_one_line_exit_2(tmp_path: Path,
     assert err.startswith("dualarm: error:")
 
 
+@pytest.mark.parametrize("host", ["no-such-host.invalid", "10.255.255.254"])
+def test_cli_bad_host_one_line_exit_2(run_dir: Path, host: str,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    from dualarm.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["view", str(run_dir), "--host", host, "--port", "0"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and host in err and "127.0.0.1" in err
+
+
 def test_importing_dualarm_does_not_import_viser() -> None:
     code = "import sys, dualarm, dualarm.cli, dualarm.viewer; print('viser' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -325,11 +325,14 @@ def view(
     except ImportError:
         raise ViewerDependencyError("dualarm view needs viser: pip install 'dualarm[view]'"
                                     ) from None
-    from dualarm.viewer.app import LOCAL_HOSTS, Viewer
+    from dualarm.viewer.app import LOCAL_HOSTS, Viewer, check_host
 
+    check_host(host)
     if host not in LOCAL_HOSTS:
         print(f"dualarm: warning: listening on {host}: anyone who can reach this machine on "
               f"port {port} can view this run", file=sys.stderr, flush=True)
+    print(f"dualarm view: preparing {len(run.variants)} variants of {run.directory} ...",
+          flush=True)
     viewer = Viewer(run, host=host, port=port)
     try:
         moved = f" (port {port} was taken)" if port not in (0, viewer.port) else ""

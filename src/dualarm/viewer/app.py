@@ -27,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import socket
 import threading
 import time
 from dataclasses import dataclass
@@ -62,6 +63,27 @@ def _rgb(c: tuple[int, int, int]) -> tuple[int, int, int]:
     return (int(c[0]), int(c[1]), int(c[2]))
 
 
+def check_host(host: str) -> None:
+    """Raise :class:`~dualarm.errors.InvalidInputError` unless this machine can listen on ``host``.
+
+    (viser would otherwise try 1000 ports on an address it cannot bind, then wait forever.)
+    """
+    from dualarm.errors import InvalidInputError
+
+    try:
+        infos = socket.getaddrinfo(host, 0, type=socket.SOCK_STREAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise InvalidInputError(f"--host {host!r} is not a known host name or address ({exc}); "
+                                "give an address of this machine, e.g. 127.0.0.1") from None
+    family, _, _, _, addr = infos[0]
+    with socket.socket(family, socket.SOCK_STREAM) as s:
+        try:
+            s.bind(addr[:2] if family == socket.AF_INET else addr)
+        except OSError as exc:
+            raise InvalidInputError(f"cannot listen on --host {host!r} ({exc.strerror}); give "
+                                    "an address of this machine, e.g. 127.0.0.1") from None
+
+
 def _no_share(*args: object, **kwargs: object) -> None:
     """Refuse a share-URL request (a public tunnel through an external service)."""
     return None
@@ -81,6 +103,7 @@ class Viewer:
     def __init__(self, run: RunData, host: str = "127.0.0.1", port: int = 8080) -> None:
         import viser
 
+        check_host(host)
         self.run = run
         self._lock = threading.RLock()
         self._stop = threading.Event()
@@ -435,4 +458,4 @@ def serve(directory: str, host: str = "127.0.0.1", port: int = 8080) -> Viewer:
     return Viewer(load_run_dir(directory), host=host, port=port)
 
 
-__all__ = ["ALL", "LOCAL_HOSTS", "SPEEDS", "Viewer", "serve"]
+__all__ = ["ALL", "LOCAL_HOSTS", "SPEEDS", "Viewer", "check_host", "serve"]
