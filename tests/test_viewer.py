@@ -346,6 +346,10 @@ def test_page_in_headless_chromium(viewer, tmp_path: Path) -> None:  # type: ign
             page.goto(viewer.url)
             page.wait_for_selector("canvas", timeout=60_000)
             page.get_by_role("slider").first.wait_for(timeout=60_000)
+            deadline = time.monotonic() + 60
+            while not viewer.server.get_clients() and time.monotonic() < deadline:
+                page.wait_for_timeout(200)
+            assert viewer.server.get_clients(), "the page never connected to the server"
             clip = {"x": 0, "y": 180, "width": 820, "height": 600}  # the 3-D view
             before = _settled(page, clip)
             assert before.std() > 5  # not a blank canvas

@@ -116,7 +116,7 @@ class Viewer:
         gids = [g.geom_id for g in self._meshes]
         self._replays: dict[str, Replay] = {
             v: replay(dm, np.asarray(r.t), np.asarray(r.q), gids) for v, r in run.records.items()}
-        self._records = run.records
+        self._records: dict[str, Any] = dict(run.records)
         self._t_end = float(max(r.t[-1] for r in run.records.values()))
         rate = float(run.cfg.rate_hz)
         ticks = max(len(r.t) for r in run.records.values())

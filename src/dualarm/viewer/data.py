@@ -13,11 +13,16 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from dualarm.errors import DualArmError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dualarm.experiments.robot.schema import RobotExperiment
+    from dualarm.robot.model import DualArmModel
+    from dualarm.robot.record import Record
 
 
 class RunDataError(DualArmError):
@@ -44,9 +49,9 @@ class RunData:
 
     directory: Path
     metrics: dict[str, Any]
-    cfg: Any
-    dm: Any
-    records: dict[str, Any]
+    cfg: RobotExperiment
+    dm: DualArmModel
+    records: dict[str, Record]
     goal: tuple[np.ndarray, np.ndarray]
 
     @property
@@ -115,7 +120,7 @@ def load_run_dir(directory: str | Path) -> RunData:
                            f"valid any more ({exc}); {_hint(d)} again") from None
     goal = _goal(metrics, d / "metrics.json")
     dm = load_experiment_model(cfg.model)
-    records: dict[str, Any] = {}
+    records: dict[str, Record] = {}
     for name in metrics["variants"]:
         if name not in VARIANTS:
             raise RunDataError(f"metrics.json names an unknown variant {name!r}; valid: "

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
@@ -19,6 +20,9 @@ from numpy.typing import NDArray
 
 from dualarm.frames import absolute_frame
 from dualarm.rotations import matrix_to_quat
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dualarm.robot.model import DualArmModel
 
 Array = NDArray[np.float64]
 
@@ -52,7 +56,7 @@ class Replay:
         return min(max(k, 0), len(self.t) - 1)
 
 
-def replay(dm: object, t: Array, q: Array, geom_ids: Sequence[int]) -> Replay:
+def replay(dm: DualArmModel, t: Array, q: Array, geom_ids: Sequence[int]) -> Replay:
     """Forward kinematics of ``q`` (``(N, n)`` rad) at times ``t`` (``(N,)`` s).
 
     Args:
@@ -62,12 +66,12 @@ def replay(dm: object, t: Array, q: Array, geom_ids: Sequence[int]) -> Replay:
         geom_ids: the geoms whose poses are wanted.
 
     """
-    model = dm.model  # type: ignore[attr-defined]
+    model = dm.model
     data = mujoco.MjData(model)
-    data.qpos[:] = dm.qpos_home  # type: ignore[attr-defined]
+    data.qpos[:] = dm.qpos_home
     gids = np.asarray(list(geom_ids), dtype=np.intp)
-    sids = np.asarray(dm.site_ids, dtype=np.intp)  # type: ignore[attr-defined]
-    qidx = np.asarray(dm.qpos_idx, dtype=np.intp)  # type: ignore[attr-defined]
+    sids = np.asarray(dm.site_ids, dtype=np.intp)
+    qidx = np.asarray(dm.qpos_idx, dtype=np.intp)
     n = len(t)
     gpos = np.empty((n, len(gids), 3))
     gmat = np.empty((n, len(gids), 9))
