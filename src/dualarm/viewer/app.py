@@ -339,7 +339,7 @@ class Viewer:
                                                  axes_radius=0.0025)
         self._goal_ball = scene.add_batched_meshes_simple(
             "/frames/goal_ball", bv * 0.03, bf, batched_wxyzs=unit, batched_positions=z,
-            batched_colors=GOAL_RGB, opacity=0.6, cast_shadow=False)
+            batched_colors=GOAL_RGB, opacity=0.7, cast_shadow=False)
         self._paths: list[Any] = []
         self._labels: list[Any] = []
 
@@ -379,7 +379,7 @@ class Viewer:
         lo, hi = self._extent
         c = lay.centre.copy()
         c[2] = 0.55 * (lo[2] + hi[2])
-        d = 0.65 * lay.size + 0.4
+        d = 0.65 * lay.size + 0.6
         c = c + 0.2 * d * np.array([0.31, 0.95, 0.0])  # the panel covers the right side
         pos = c + d * np.array([0.92, -0.3, 0.5])
         if initial:

@@ -58,6 +58,8 @@ class TimePlot:
                 ys = np.concatenate([np.asarray(getattr(records[v], field)) for v in self.names])
                 ax.set_ylim(min(-0.05, float(np.nanmin(ys)) - 0.05),
                             max(1.05, float(np.nanmax(ys)) + 0.05))
+            else:  # errors are >= 0: the axis starts at 0
+                ax.set_ylim(bottom=0.0)
             ax.set_ylabel(label, fontsize=9)
             ax.grid(True, alpha=0.3)
             ax.tick_params(labelsize=8)

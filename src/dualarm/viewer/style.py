@@ -12,7 +12,7 @@ VARIANT_RGB: dict[str, tuple[int, int, int]] = {
     "manipulability": (230, 159, 0),   # orange
 }
 #: Colour of the goal marker.
-GOAL_RGB = (240, 228, 66)  # yellow
+GOAL_RGB = (235, 185, 0)  # a deep yellow (readable on the light floor)
 
 
 def variant_rgb(name: str) -> tuple[int, int, int]:
