@@ -373,7 +373,7 @@ def test_page_in_headless_chromium(viewer, tmp_path: Path) -> None:  # type: ign
             assert viewer._time == pytest.approx(viewer._t_end)
             after = _settled(page, clip)
             changed = np.abs(after - shown).max(axis=2) > 30
-            assert changed.mean() > 0.001, changed.mean()
+            assert changed.mean() > 0.005, changed.mean()  # measured 0.02; frames alone < 0.001
             page.screenshot(path=str(tmp_path / "viewer.png"))
         finally:
             ctx.close()
