@@ -16,8 +16,9 @@ A law is given by its kind and parameters as plain scalars (the same numbers tha
 ``c = e_p . p_rd`` or ``eps_e . omega_rd``.
 
 Discrete step (zero-order hold, ``c`` frozen over ``dt``): the exact exponential solution for
-the asymmetric kind, one backward-Euler step in ``z`` (Newton, bracketed, unconditionally
-stable and monotone) for the barrier kind. Explicit Euler is never used: it diverges once
+the asymmetric kind, one backward-Euler step in ``z`` (safeguarded Newton: bracketed, with
+bisection when Newton leaves the bracket; unconditionally stable and monotone) for the
+barrier kind. Explicit Euler is never used: it diverges once
 ``gamma d dt > 2``.
 """
 
@@ -122,15 +123,26 @@ def step(kind, gamma, k, use_abs, z, c, dt):  # type: ignore[no-untyped-def]
         gd = gamma * d * dt
         gain = -math.expm1(-gd) / d if gd > 1e-12 else gamma * dt
         return 0.5 + (z - 0.5) * math.exp(-gd) + c * gain
-    # barrier: y = z + h (c - (sigmoid(y) - 1/2) d), h = gamma dt; the root lies in [lo, hi]
+    # barrier: the root y of g(y) = y - z - h (c - (sigmoid(y) - 1/2) d), h = gamma dt.
+    # g is strictly increasing with g(lo) <= 0 <= g(hi): safeguarded Newton, the bracket
+    # shrunk at every iterate and a bisection whenever Newton leaves it (plain Newton
+    # cycles once h d is large, e.g. h d = 16 from logit(1/4)).
     h = gamma * dt
     lo = z + h * (c - 0.5 * d)
     hi = z + h * (c + 0.5 * d)
     y = min(max(z + h * (c - (sigmoid(z) - 0.5) * d), lo), hi)
-    for _ in range(60):
+    for _ in range(200):
         a = sigmoid(y)
         g = y - z - h * (c - (a - 0.5) * d)
-        y_new = min(max(y - g / (1.0 + h * d * a * (1.0 - a)), lo), hi)
+        if g > 0.0:
+            hi = y
+        elif g < 0.0:
+            lo = y
+        else:
+            return y
+        y_new = y - g / (1.0 + h * d * a * (1.0 - a))
+        if not lo < y_new < hi:
+            y_new = 0.5 * (lo + hi)
         if abs(y_new - y) <= 1e-13 * (1.0 + abs(y)):
             return y_new
         y = y_new
