@@ -61,7 +61,8 @@ def test_master_slave_settles_later(m):
     pose = m["pose"]
     assert pose["constant"]["position"]["iae"] > pose["symmetric"]["position"]["iae"]
     assert pose["constant"]["orientation"]["settling_time"] is None  # not settled by T = 10 s
-    assert pose["symmetric"]["orientation"]["settling_time"] is not None
+    settled = pose["symmetric"]["orientation"]["settling_time"]
+    assert settled is not None and 0.0 < settled < 10.0
 
 
 def test_barrier_keeps_alpha_inside_where_law_1_leaves(m, runs):

@@ -262,11 +262,13 @@ def test_reading_a_robot_toml_does_not_load_the_integrators() -> None:
 def test_package_reexports_every_public_name() -> None:
     import importlib
 
-    for name in rx.__all__:
-        assert getattr(rx, name) is not None
+    defined = {}
     for module in ("schema", "setup", "runs", "metrics", "figure", "video"):
         mod = importlib.import_module(f"dualarm.experiments.robot.{module}")
         assert set(mod.__all__) <= set(rx.__all__), module
+        defined.update({name: getattr(mod, name) for name in mod.__all__})
+    for name in rx.__all__:  # the very objects of the modules, not stand-ins
+        assert name in defined and getattr(rx, name) is defined[name], name
 
 
 def test_damaged_npz_in_out_is_recomputed(tmp_path: Path) -> None:
@@ -281,4 +283,7 @@ def test_damaged_npz_in_out_is_recomputed(tmp_path: Path) -> None:
     assert sum("damaged or unreadable" in line for line in lines) == 2
     for v in ("symmetric", "asymmetric"):
         np.testing.assert_array_equal(again.records[v].q, first.records[v].q)
-    assert rx.load_run(tmp_path / "asymmetric.npz") is not None
+    stored = rx.load_run(tmp_path / "asymmetric.npz")  # rewritten complete, same content
+    assert stored is not None
+    np.testing.assert_array_equal(stored[0].q, first.records["asymmetric"].q)
+    assert stored[1] == rx.config_hash(cfg, "asymmetric")
