@@ -130,6 +130,21 @@ def test_barrier_step_stays_inside_and_never_overshoots(gamma, k, use_abs, alpha
         assert z1 <= z
 
 
+def test_barrier_step_where_plain_newton_cycled() -> None:
+    # found by the test above: from alpha = 1/4 with gamma dt d = 16 (c = 0), the former
+    # plain (clamped) Newton iteration cycled between y ~ +-3 and returned after 60 steps a
+    # point that is no root, alpha+ = 0.999 (overshooting alpha* = 1/2). The root of
+    # y - z + h (sigmoid(y) - 1/2) d = 0, found independently by bisection:
+    from scipy.optimize import brentq
+
+    law = L.Barrier(0.5, 1.0, 2.0, False)
+    z = float(L.logit(0.25))
+    root = brentq(lambda y: y - z + 8.0 * (float(L.sigmoid(y)) - 0.5) * 2.0, -20.0, 20.0,
+                  xtol=1e-15)
+    z1 = law.step_scalar(z, 0.0, 8.0)
+    assert abs(z1 - root) <= 1e-12 and 0.25 < law.alpha_scalar(z1) < 0.5
+
+
 # ------------------------------------------------------------------ scenarios
 LAWS = ("law1", "law2", "law3", "law4")
 
