@@ -134,16 +134,13 @@ def step(kind, gamma, k, use_abs, z, c, dt):  # type: ignore[no-untyped-def]
     for _ in range(200):
         a = sigmoid(y)
         g = y - z - h * (c - (a - 0.5) * d)
+        newton = g / (1.0 + h * d * a * (1.0 - a))
+        if abs(newton) <= 1e-13 * (1.0 + abs(y)):  # converged: a last Newton step
+            return y - newton
         if g > 0.0:
             hi = y
-        elif g < 0.0:
-            lo = y
         else:
-            return y
-        y_new = y - g / (1.0 + h * d * a * (1.0 - a))
-        if not lo < y_new < hi:
-            y_new = 0.5 * (lo + hi)
-        if abs(y_new - y) <= 1e-13 * (1.0 + abs(y)):
-            return y_new
-        y = y_new
+            lo = y
+        y_new = y - newton
+        y = y_new if lo < y_new < hi else 0.5 * (lo + hi)
     return y
