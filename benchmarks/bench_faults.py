@@ -18,12 +18,13 @@ jitter allowance 50 %). Columns:
   ``|eps_e| <= 2 max(base |eps_e|, 1e-3)`` hold for the rest of the run ("no" if never);
 * ``e_p@T``: the final error (m) against the fault-free run's.
 
-Extra rows: every fault in one run (each in its own window), and what the guard's margin is
-for: joint limits shrunk to a box of +-0.02 rad around home (the arms press against them at
-once) with encoder noise and jitter over the whole run, with the default guard and with
-``Guard(margin=0, jitter=0)`` (recovery there is against the fault-free run in the same box).
+Extra rows: the huge relative velocity without the guard's alpha bound, every fault in one
+run (each in its own window), and what the guard's margin is for: joint limits shrunk to a
+box of +-0.02 rad around home (the arms press against them at once) with encoder noise and
+jitter over the whole run, with the default guard and with ``Guard(margin=0, jitter=0)``
+(recovery there is against the fault-free run in the same box).
 
-Run: PYTHONPATH=src .venv/bin/python benchmarks/bench_faults.py [--duration 8]. The last line
+Run: PYTHONPATH=src .venv/bin/python benchmarks/bench_faults.py [--duration 10]. The last line
 printed is a JSON object with every figure.
 """
 
@@ -76,11 +77,12 @@ def faults_table() -> dict[str, list[F.Fault]]:
         "target out of reach (+2 m x, 0.5 s)": [F.UnreachableTarget(START, START + 0.5)],
         "target out of reach (+2 m x, 2 s)": [F.UnreachableTarget(**w)],
         "NaN from the model (joint 0)": [F.ModelNaN(**w, joint=0)],
+        "relative model returns 1e300": [F.HugeRelative(**w)],
         "all of them, staggered": [
             F.VelocitySaturation(1.0, 1.5, fraction=0.02), F.StuckJoint(1.5, 2.0, joint=1),
             F.EncoderNoise(1.0, 3.0, amplitude=5e-4), F.DroppedTicks(2.0, 2.5, every=2),
             F.TimeJitter(1.0, 3.0, fraction=0.3), F.InfeasibleQP(2.5, 2.7),
-            F.UnreachableTarget(2.7, 2.9), F.ModelNaN(2.9, 3.0)],
+            F.UnreachableTarget(2.7, 2.85), F.HugeRelative(2.85, 2.9), F.ModelNaN(2.9, 3.0)],
     }
 
 
@@ -138,6 +140,11 @@ def main() -> None:
     tight = make_limits(qh - 0.02, qh + 0.02, v_max)
     noisy = [F.EncoderNoise(0.0, a.duration, amplitude=5e-4),
              F.TimeJitter(0.0, a.duration, fraction=0.3)]
+    t = time.perf_counter()
+    rec = F.run_guarded(dm, ctrl, [F.HugeRelative(START, STOP)], rate_hz=RATE,
+                        duration=a.duration, guard=F.Guard(alpha_bound=1e308))
+    rows.append(row("  same, Guard(alpha_bound=1e308)", rec, base, v_max,
+                    time.perf_counter() - t))
     for name, g in (("+-0.02 rad box, noise + jitter, Guard()", F.Guard()),
                     ("  same, Guard(margin=0, jitter=0)", F.Guard(margin=0.0, jitter=0.0))):
         t = time.perf_counter()

@@ -62,6 +62,7 @@ FAULTS = {
     "infeasible": F.InfeasibleQP(**W),
     "unreachable": F.UnreachableTarget(START, START + 0.25),
     "nan": F.ModelNaN(**W, joint=0),
+    "huge": F.HugeRelative(**W),
 }
 
 
@@ -161,6 +162,22 @@ def test_nan_from_the_model_is_rejected_and_laws_held(dm, ctrl) -> None:
     assert np.isfinite(rec.alpha_p[w[-1] + 1])
 
 
+def test_huge_relative_velocity_cannot_poison_alpha(dm, ctrl) -> None:
+    # the model of the relative motion returns 1e300: every QP of the window fails (zero
+    # velocity), and law 3 would take alpha_w to ~1e300 (alpha -> 1/2 + c / k, no a-priori
+    # bound), which keeps every later QP failing long after the fault clears; the guard holds
+    # such a law state instead
+    f = F.HugeRelative(**W)
+    rec = F.run_guarded(dm, ctrl, [f], rate_hz=RATE, duration=2.0)
+    w = rec.fault != 0
+    assert rec.count(F.LAW_HELD) == int(w.sum()) == rec.count(F.QP_FALLBACK)
+    assert np.all(rec.status[~w] > 0) and np.all(np.abs(rec.alpha_w[~w] - 0.5) < 1.0)
+    raw = F.run_guarded(dm, ctrl, [f], rate_hz=RATE, duration=2.0,
+                        guard=F.Guard(alpha_bound=1e308))
+    assert np.all(raw.status[raw.t >= STOP] < 0)  # without the bound: no recovery
+    assert np.max(np.abs(raw.alpha_w)) > 1e100
+
+
 def test_unreachable_target_is_bounded(dm, ctrl) -> None:
     rec = F.run_guarded(dm, ctrl, [F.UnreachableTarget(**W)], rate_hz=RATE, duration=1.2)
     _safe(dm, rec)
@@ -183,7 +200,8 @@ def test_long_unreachable_target_recovers(dm, ctrl) -> None:
 def test_all_faults_at_once(dm, ctrl, base) -> None:
     fl = [F.VelocitySaturation(0.5, 0.6, fraction=0.02), F.StuckJoint(0.6, 0.7, joint=1),
           F.EncoderNoise(0.5, 1.0), F.DroppedTicks(0.7, 0.8), F.TimeJitter(0.5, 1.0),
-          F.InfeasibleQP(0.8, 0.85), F.UnreachableTarget(0.85, 0.95), F.ModelNaN(0.95, 1.0)]
+          F.InfeasibleQP(0.8, 0.85), F.UnreachableTarget(0.85, 0.92), F.HugeRelative(0.92, 0.95),
+          F.ModelNaN(0.95, 1.0)]
     rec = F.run_guarded(dm, ctrl, fl, rate_hz=RATE, duration=T)
     _safe(dm, rec)
     for bit in F.FAULT_BITS.values():
@@ -233,3 +251,5 @@ def test_bad_fault_input() -> None:
         F.DroppedTicks(every=0)
     with pytest.raises(InvalidInputError, match="margin"):
         F.Guard(margin=-1.0)
+    with pytest.raises(InvalidInputError, match="alpha_bound"):
+        F.Guard(alpha_bound=0.0)

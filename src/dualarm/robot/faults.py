@@ -17,7 +17,11 @@ Between the tick and the drives sits the :class:`Guard` (units: rad, rad/s, s):
 1. a non-finite measurement is not given to the controller: zero velocity, law states
    held (``REJECT_MEASUREMENT``);
 2. a non-finite command or law state from the tick is dropped the same way
-   (``REJECT_COMMAND``); a failed QP already gives ``qdot = 0`` (``QP_FALLBACK``);
+   (``REJECT_COMMAND``); a failed QP already gives ``qdot = 0`` (``QP_FALLBACK``); a
+   finite next law state with ``|alpha - 1/2| > alpha_bound`` is not taken, that channel's
+   state is held (``LAW_HELD``: law 3's ``alpha -> 1/2 + c / k`` has no a-priori bound, and
+   a relative velocity of 1e300 from the model would otherwise leave ``alpha_w ~ 1e300``,
+   which fails every later QP for ``ln(1e300) / (gamma k)`` s after the fault clears);
 3. the command is clipped to ``|qdot| <= v_max`` (``VELOCITY_CLAMP``) and to
    ``q_min + margin <= q_ref + qdot dt (1 + jitter) <= q_max - margin`` (``POSITION_CLAMP``),
    ``q_ref`` the last finite measurement.
@@ -52,17 +56,19 @@ from dualarm.rotations import Array
 IntArray = np.ndarray[Any, np.dtype[np.int64]]
 
 # what was injected (one bit per fault kind)
-SATURATION, STUCK, NOISE, DROP, JITTER, INFEASIBLE, UNREACHABLE, NAN = (1 << i for i in range(8))
+SATURATION, STUCK, NOISE, DROP, JITTER, INFEASIBLE, UNREACHABLE, NAN, HUGE = (
+    1 << i for i in range(9))
 FAULT_BITS: dict[str, int] = {
     "saturation": SATURATION, "stuck": STUCK, "noise": NOISE, "drop": DROP,
-    "jitter": JITTER, "infeasible": INFEASIBLE, "unreachable": UNREACHABLE, "nan": NAN}
+    "jitter": JITTER, "infeasible": INFEASIBLE, "unreachable": UNREACHABLE, "nan": NAN,
+    "huge": HUGE}
 # what the guard did
-REJECT_MEASUREMENT, REJECT_COMMAND, QP_FALLBACK, HELD, VELOCITY_CLAMP, POSITION_CLAMP = (
-    1 << i for i in range(6))
+(REJECT_MEASUREMENT, REJECT_COMMAND, QP_FALLBACK, HELD, VELOCITY_CLAMP, POSITION_CLAMP,
+ LAW_HELD) = (1 << i for i in range(7))
 GUARD_BITS: dict[str, int] = {
     "reject_measurement": REJECT_MEASUREMENT, "reject_command": REJECT_COMMAND,
     "qp_fallback": QP_FALLBACK, "held": HELD, "velocity_clamp": VELOCITY_CLAMP,
-    "position_clamp": POSITION_CLAMP}
+    "position_clamp": POSITION_CLAMP, "law_held": LAW_HELD}
 
 
 def _window(start: float, stop: float) -> None:
@@ -252,6 +258,23 @@ class ModelNaN(Fault):
 
 
 @dataclass(frozen=True)
+class HugeRelative(Fault):
+    """The model of the relative motion returns ``value`` (m/s, rad/s) in every component."""
+
+    value: float = 1e300
+    bit: int = field(default=HUGE, init=False, repr=False)
+
+    def controller(self, base: TaskController) -> tuple[TaskController, JointLimits | None] | None:
+        """The base controller with a relative task returning ``value`` everywhere."""
+        v = np.full(6, float(self.value))
+
+        def huge(t: float, state: PairState) -> Array:
+            return v
+
+        return dataclasses.replace(base, relative=huge), None  # type: ignore[type-var]
+
+
+@dataclass(frozen=True)
 class Guard:
     """The safety filter between the tick and the drives (see the module docstring).
 
@@ -259,16 +282,21 @@ class Guard:
         margin: distance (rad) kept from the joint limits; at least the measurement-noise
             bound for the true joints to stay inside.
         jitter: bound on the relative period error the position clip allows for.
+        alpha_bound: largest ``|alpha - 1/2|`` a next law state may have to be taken.
     """
 
     margin: float = 1e-3
     jitter: float = 0.5
+    alpha_bound: float = 1e3
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.margin) and self.margin >= 0.0):
             raise InvalidInputError(f"Guard.margin must be >= 0 rad, got {self.margin!r}")
         if not (math.isfinite(self.jitter) and self.jitter >= 0.0):
             raise InvalidInputError(f"Guard.jitter must be >= 0, got {self.jitter!r}")
+        if not (math.isfinite(self.alpha_bound) and self.alpha_bound > 0.0):
+            raise InvalidInputError(
+                f"Guard.alpha_bound must be a finite number > 0, got {self.alpha_bound!r}")
 
     def clip(self, qdot: Array, q_ref: Array, limits: JointLimits, dt: float
              ) -> tuple[Array, int]:
@@ -401,6 +429,7 @@ def run_guarded(
     q = state.q.copy()
     q_ref = q.copy()
     z_p, z_w = state.z_p, state.z_w
+    law_p, law_w = controller.law_p, controller.law_w
     last = np.zeros(n)
     t_true = 0.0
     for k in range(n_ticks):
@@ -430,7 +459,14 @@ def run_guarded(
             if np.all(np.isfinite(info.qdot)) and math.isfinite(info.z_p) \
                     and math.isfinite(info.z_w):
                 qdot = np.asarray(info.qdot, dtype=np.float64)
-                z_p, z_w = info.z_p, info.z_w
+                if abs(law_p.alpha_scalar(info.z_p) - 0.5) <= guard.alpha_bound:
+                    z_p = info.z_p
+                else:
+                    gbits |= LAW_HELD
+                if abs(law_w.alpha_scalar(info.z_w) - 0.5) <= guard.alpha_bound:
+                    z_w = info.z_w
+                else:
+                    gbits |= LAW_HELD
             else:
                 qdot = np.zeros(n)
                 gbits |= REJECT_COMMAND
