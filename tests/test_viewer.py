@@ -192,7 +192,7 @@ def test_plot_cursor_follows_the_time(run_dir: Path) -> None:
     from dualarm.viewer.plot import TimePlot
 
     run = load_run_dir(run_dir)
-    plot = TimePlot(run.records, {"symmetric": (0, 114, 178), "asymmetric": (213, 94, 0)})
+    plot = TimePlot(run.records)
     t_end = float(run.records["symmetric"].t[-1])
     a, b = plot.image(0.0), plot.image(t_end)
     assert a.shape == (plot.height, plot.width, 3) and a.dtype == np.uint8
@@ -202,6 +202,61 @@ def test_plot_cursor_follows_the_time(run_dir: Path) -> None:
     ax = plot._axes[0].bbox
     assert cols.min() <= ax.x0 + 8 and cols.max() >= ax.x1 - 8
     assert np.array_equal(plot.image(0.0), a)  # the base image is not modified
+
+
+def _rgb255(color: str) -> tuple[int, int, int]:
+    """A colour as RGB 0-255, converted by matplotlib (not by the viewer's own helper)."""
+    from matplotlib.colors import to_rgb
+
+    r, g, b = (round(255 * c) for c in to_rgb(color))
+    return r, g, b
+
+
+def test_viewer_colours_are_the_shared_style() -> None:
+    from dualarm import style
+    from dualarm.errors import InvalidInputError
+    from dualarm.experiments.robot.schema import VARIANTS
+    from dualarm.viewer.style import GOAL_RGB, hex_rgb, variant_rgb, variant_styles
+
+    for name in VARIANTS:  # every robot variant is a law of dualarm.style, not a fallback
+        assert name in style.LAW_STYLES, name
+    for name, st in style.LAW_STYLES.items():
+        assert variant_rgb(name) == _rgb255(st.color), name
+    assert variant_styles(VARIANTS) == {v: style.LAW_STYLES[v] for v in VARIANTS}
+    assert len({variant_rgb(v) for v in VARIANTS}) == len(VARIANTS)
+    # the goal is no law: none has its colour
+    assert GOAL_RGB not in {_rgb255(st.color) for st in style.LAW_STYLES.values()}
+    with pytest.raises(InvalidInputError, match="#RRGGBB"):
+        hex_rgb("#12345")
+
+
+def test_page_and_plot_draw_each_variant_in_its_shared_style(viewer) -> None:  # type: ignore[no-untyped-def]
+    from matplotlib.colors import to_hex
+    from matplotlib.lines import Line2D
+
+    from dualarm import style
+
+    names = viewer._layout_now.names
+    assert names == ["symmetric", "asymmetric"]
+    want = {v: style.law_style(v) for v in names}
+    balls = np.asarray(viewer._abs_ball.batched_colors).reshape(len(names), 3)
+    for v, rgb in zip(names, balls, strict=True):
+        assert tuple(int(c) for c in rgb) == _rgb255(want[v].color), v
+    assert len(viewer._paths) == len(names)
+    for v, path in zip(names, viewer._paths, strict=True):
+        cols = np.asarray(path.colors).reshape(-1, 3)
+        assert {tuple(int(c) for c in row) for row in cols} == {_rgb255(want[v].color)}, v
+    assert [lab.text for lab in viewer._labels] == [want[v].label for v in names]
+    plot = viewer._plot_for(names)
+    for ax in plot._axes:
+        got = {ln.get_label(): ln for ln in ax.get_lines()}
+        for v in names:
+            line = got[want[v].label]
+            ref = Line2D([], [], linestyle=want[v].linestyle, lw=line.get_linewidth())
+            assert to_hex(line.get_color()) == want[v].color.lower(), v
+            assert line.get_linestyle() == ref.get_linestyle(), v
+            assert line._unscaled_dash_pattern == ref._unscaled_dash_pattern, v
+    assert plot.colours == {v: _rgb255(want[v].color) for v in names}
 
 
 # ----------------------------------------------------------------------------- the server

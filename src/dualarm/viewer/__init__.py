@@ -4,9 +4,10 @@ Modules, one job each: :mod:`~dualarm.viewer.data` (read and check the run folde
 :mod:`~dualarm.viewer.geometry` (the model's visible geoms as triangle meshes),
 :mod:`~dualarm.viewer.replay` (forward kinematics of the recorded joints),
 :mod:`~dualarm.viewer.plot` (alpha and error plots with a time cursor),
-:mod:`~dualarm.viewer.style` (colours) and :mod:`~dualarm.viewer.app` (the viser server and
-page). Needs the ``view`` extra (``pip install 'dualarm[view]'``: viser); nothing here is
-imported by ``import dualarm``, and ``viser`` only when a viewer starts.
+:mod:`~dualarm.viewer.style` (colours: the variants' from :mod:`dualarm.style`) and
+:mod:`~dualarm.viewer.app` (the viser server and page). Needs the ``view`` extra
+(``pip install 'dualarm[view]'``: viser); nothing here is imported by ``import dualarm``,
+and ``viser`` only when a viewer starts.
 """
 
 from __future__ import annotations

@@ -10,7 +10,8 @@ package: nothing is fetched from elsewhere) shows:
   ``mj_kinematics`` from the recorded ``q`` (:mod:`~dualarm.viewer.replay`);
 * per variant: the two tool frames (short thin triads), the CTS absolute frame (long
   triad on a ball of the variant's colour), its path over the whole run (a line of that
-  colour) and the goal (a long thin triad in a translucent yellow ball); x red, y green,
+  colour), its label above it (colour and label of :mod:`dualarm.style`, as in every
+  figure) and the goal (a long thin triad in a translucent yellow ball); x red, y green,
   z blue;
 * a time slider, a play/pause button, the playback speed and a loop switch;
 * the shown variants' ``alpha_p``, ``alpha_w``, ``|e_p|`` and orientation error against
@@ -39,7 +40,7 @@ from dualarm.viewer.data import RunData
 from dualarm.viewer.geometry import GeomMesh, geom_meshes
 from dualarm.viewer.plot import TimePlot
 from dualarm.viewer.replay import Replay, replay
-from dualarm.viewer.style import GOAL_RGB, variant_rgb
+from dualarm.viewer.style import BRAND_RGB, GOAL_RGB, hex_rgb, variant_styles
 
 #: Entry of the ``show`` menu that puts every variant side by side.
 ALL = "all, side by side"
@@ -123,6 +124,10 @@ class Viewer:
         self._step = math.ceil(ticks / 2000) / rate  # a whole number of ticks, <= 2000 stops
         self._extent = self._model_extent()
         self._plots: dict[str, TimePlot] = {}
+        #: variant -> its colour, dash and label (dualarm.style), fixed for the whole run.
+        self.styles = variant_styles(run.variants)
+        #: variant -> its colour as RGB 0-255 (balls, paths, plot cursor).
+        self.colours = {v: hex_rgb(st.color) for v, st in self.styles.items()}
 
         with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: we print our own
             server = viser.ViserServer(host=host, port=port, verbose=False)
@@ -225,7 +230,7 @@ class Viewer:
         server.scene.set_up_direction("+z")
         server.gui.configure_theme(control_width="large", show_logo=False,
                                    show_share_button=False, dark_mode=False,
-                                   brand_color=(0, 114, 178))
+                                   brand_color=BRAND_RGB)
         self._add_lights()
         self._layout_now = self._layout(run.variants)
         self._add_floor()
@@ -296,7 +301,7 @@ class Viewer:
         key = "\x00".join(names)
         if key not in self._plots:
             self._plots[key] = TimePlot({v: self._records[v] for v in names},
-                                        {v: variant_rgb(v) for v in names})
+                                        {v: self.styles[v] for v in names})
         return self._plots[key]
 
     def _add_floor(self) -> None:
@@ -358,7 +363,7 @@ class Viewer:
             self._goal_axes.batched_wxyzs = np.repeat(q_d[None, :], k, axis=0)
             self._goal_ball.batched_positions = p_d[None, :] + lay.offsets
             self._goal_ball.batched_wxyzs = np.repeat(np.array([[1.0, 0, 0, 0]]), k, axis=0)
-            self._abs_ball.batched_colors = np.array([variant_rgb(v) for v in lay.names],
+            self._abs_ball.batched_colors = np.array([self.colours[v] for v in lay.names],
                                                      dtype=np.uint8)
             lo, hi = self._extent
             for i, v in enumerate(lay.names):
@@ -367,11 +372,12 @@ class Viewer:
                 if len(pts) >= 2:
                     seg = np.stack([pts[:-1], pts[1:]], axis=1)
                     self._paths.append(scene.add_line_segments(
-                        f"/paths/{v}", seg.astype(np.float32), colors=variant_rgb(v),
+                        f"/paths/{v}", seg.astype(np.float32), colors=self.colours[v],
                         thickness=0.005))
                 top = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, hi[2] + 0.12])
                 self._labels.append(scene.add_label(
-                    f"/labels/{v}", v, position=np.asarray(top + lay.offsets[i], dtype=np.float64),
+                    f"/labels/{v}", self.styles[v].label,
+                    position=np.asarray(top + lay.offsets[i], dtype=np.float64),
                     font_screen_scale=1.3, anchor="bottom-center"))
 
     def _aim_cameras(self, initial: bool = False) -> None:

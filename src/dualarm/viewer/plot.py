@@ -4,7 +4,8 @@
 backend and keeps the pixels; :meth:`TimePlot.image` then only paints the cursor (a vertical
 line at the slider's time and a dot on each curve) into a copy, so moving the slider costs a
 copy and a few pixel writes, not a redraw. Units: time s, ``|e_p|`` m, angle
-``2 atan2(|eps_e|, eta_e)`` rad; ``alpha`` is dimensionless.
+``2 atan2(|eps_e|, eta_e)`` rad; ``alpha`` is dimensionless. A variant's curves have its
+colour, dash pattern and legend label of :mod:`dualarm.style` (as in every figure).
 """
 
 from __future__ import annotations
@@ -14,6 +15,9 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from dualarm.style import LawStyle
+from dualarm.viewer.style import RGB, hex_rgb, variant_styles
 
 #: (Record field, axis label) of the panels, top to bottom.
 PANELS: tuple[tuple[str, str], ...] = (
@@ -30,18 +34,22 @@ class TimePlot:
     Args:
         records: variant -> :class:`~dualarm.robot.loop.Record` (``t`` and the fields of
             :data:`PANELS`).
-        colours: variant -> ``(r, g, b)`` 0-255.
+        styles: variant -> :class:`~dualarm.style.LawStyle` (colour, dash, label); by
+            default :func:`~dualarm.viewer.style.variant_styles` of the records' variants.
         width, height: image size (pixels).
 
     """
 
-    def __init__(self, records: Mapping[str, Any], colours: Mapping[str, tuple[int, int, int]],
+    def __init__(self, records: Mapping[str, Any], styles: Mapping[str, LawStyle] | None = None,
                  width: int = 520, height: int = 560) -> None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
         self.names = list(records)
-        self.colours = {v: colours[v] for v in self.names}
+        given = variant_styles(self.names) if styles is None else styles
+        self.styles = {v: given[v] for v in self.names}
+        #: variant -> RGB 0-255 of its curves (the cursor dots' fill).
+        self.colours: dict[str, RGB] = {v: hex_rgb(st.color) for v, st in self.styles.items()}
         dpi = 100.0
         fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
         FigureCanvasAgg(fig)
@@ -52,7 +60,8 @@ class TimePlot:
                 rec = records[v]
                 t = np.asarray(rec.t, dtype=np.float64)
                 y = np.asarray(getattr(rec, field), dtype=np.float64)
-                ax.plot(t, y, lw=1.6, color=np.asarray(self.colours[v]) / 255.0, label=v)
+                st = self.styles[v]
+                ax.plot(t, y, lw=1.6, color=st.color, linestyle=st.linestyle, label=st.label)
                 self._series.append((ax, v, t, y))
             if field.startswith("alpha"):  # the whole of [0, 1], and what leaves it
                 ys = np.concatenate([np.asarray(getattr(records[v], field)) for v in self.names])
@@ -65,7 +74,7 @@ class TimePlot:
             ax.tick_params(labelsize=8)
             ax.margins(x=0)
         axes[-1].set_xlabel("time (s)", fontsize=9)
-        ncol = min(len(self.names), 3)
+        ncol = min(len(self.names), 2)  # the package's labels are long
         fig.legend(*axes[0].get_legend_handles_labels(), loc="upper center", ncol=ncol,
                    fontsize=8, frameon=False)
         top = 1.0 - (0.035 + 0.03 * ((len(self.names) + ncol - 1) // ncol)) * 640 / height

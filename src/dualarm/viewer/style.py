@@ -1,23 +1,50 @@
-"""Colours of the viewer: one per variant (Okabe-Ito, colour-blind safe), and of the markers."""
+"""The viewer's colours: the variants' from :mod:`dualarm.style`, plus the few that are no law.
+
+A variant's colour, dash pattern and label are the package's (:func:`dualarm.style.styles_for`,
+the same as in every figure); this module only turns the hex colours into the 0-255 RGB
+triples viser and the plot cursor take, and holds the colours of what is not a law: the goal
+marker and the page's accent colour.
+"""
 
 from __future__ import annotations
 
-#: Variant -> RGB (0-255), Okabe-Ito palette.
-VARIANT_RGB: dict[str, tuple[int, int, int]] = {
-    "symmetric": (0, 114, 178),        # blue
-    "constant": (96, 96, 96),          # grey (black in the palette, lightened for 3-D)
-    "asymmetric": (213, 94, 0),        # vermillion
-    "barrier": (0, 158, 115),          # bluish green
-    "qp": (204, 121, 167),             # reddish purple
-    "manipulability": (230, 159, 0),   # orange
-}
-#: Colour of the goal marker.
-GOAL_RGB = (235, 185, 0)  # a deep yellow (readable on the light floor)
+from collections.abc import Iterable
+
+from dualarm import style
+from dualarm.errors import InvalidInputError
+from dualarm.style import LawStyle
+
+#: An RGB colour, each channel 0-255.
+RGB = tuple[int, int, int]
 
 
-def variant_rgb(name: str) -> tuple[int, int, int]:
-    """The colour of ``name`` (an unknown name gets sky blue)."""
-    return VARIANT_RGB.get(name, (86, 180, 233))
+def hex_rgb(color: str) -> RGB:
+    """``"#RRGGBB"`` as ``(r, g, b)``, each 0-255."""
+    h = color.lstrip("#")
+    if len(h) != 6 or any(c not in "0123456789abcdefABCDEF" for c in h):
+        raise InvalidInputError(f"colour {color!r} is not of the form '#RRGGBB'")
+    return int(h[0:2], 16), int(h[2:4], 16), int(h[4:6], 16)
 
 
-__all__ = ["GOAL_RGB", "VARIANT_RGB", "variant_rgb"]
+def variant_styles(names: Iterable[str]) -> dict[str, LawStyle]:
+    """The style of each variant of a run (:func:`dualarm.style.styles_for`).
+
+    Computed once over all the run's variants, so that two unknown names never share a
+    colour and a variant keeps its colour whichever subset the page shows.
+    """
+    return style.styles_for(names)
+
+
+def variant_rgb(name: str) -> RGB:
+    """The colour of variant ``name``: :func:`dualarm.style.law_style`'s, as RGB 0-255."""
+    return hex_rgb(style.law_style(name).color)
+
+
+#: Colour of the goal marker (a translucent ball): Okabe-Ito yellow, the one colour of the
+#: palette that no law uses (not the laws' orange, so the goal is not read as a variant).
+GOAL_RGB: RGB = hex_rgb(style.YELLOW)
+#: Accent colour of the page's controls (viser's "brand colour"): Okabe-Ito blue.
+BRAND_RGB: RGB = hex_rgb(style.BLUE)
+
+
+__all__ = ["BRAND_RGB", "GOAL_RGB", "RGB", "hex_rgb", "variant_rgb", "variant_styles"]
