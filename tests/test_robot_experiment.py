@@ -233,7 +233,7 @@ def test_cli_video_decodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     reader = imageio.get_reader(video)
     frames = [f for f in reader]
     reader.close()
-    assert len(frames) == expected and frames[0].shape == (480, 640, 3)
+    assert len(frames) == expected and frames[0].shape == (720, 1280, 3)  # the 1280x720 grid
     assert f"{expected} frames" in capsys.readouterr().out
 
 

@@ -135,6 +135,19 @@ def simulate(
     console.print(f"wrote {out}/trajectory.npz, metrics.json, figure.png")
 
 
+def _video_size(text: str) -> tuple[int, int]:
+    """``WIDTHxHEIGHT`` (pixels, each a multiple of 16 from 320x240 up) as ``(w, h)``."""
+    parts = text.lower().split("x")
+    try:
+        w, h = (int(parts[0]), int(parts[1])) if len(parts) == 2 else (0, 0)
+    except ValueError:
+        w, h = 0, 0
+    if not (320 <= w <= 7680 and 240 <= h <= 4320 and w % 16 == 0 and h % 16 == 0):
+        raise InvalidInputError(f"--video-size {text!r}: give WIDTHxHEIGHT in pixels, "
+                                f"multiples of 16 between 320x240 and 7680x4320, e.g. 1280x720")
+    return w, h
+
+
 @app.command()
 def robot(
     config: Annotated[
@@ -145,11 +158,15 @@ def robot(
         str | None, typer.Option("--model", help="model: default, panda_pair or yumi")
     ] = None,
     video: Annotated[
-        Path | None, typer.Option("--video", help="render one variant to this MP4 file")
+        Path | None, typer.Option("--video", help="render all variants side by side to this "
+                                  "MP4 file")
     ] = None,
     video_variant: Annotated[
-        str, typer.Option("--video-variant", help="variant shown in the video")
-    ] = "asymmetric",
+        str | None, typer.Option("--video-variant", help="render only this variant")
+    ] = None,
+    video_size: Annotated[
+        str, typer.Option("--video-size", help="video size WIDTHxHEIGHT in pixels")
+    ] = "1280x720",
     dynamic: Annotated[
         bool, typer.Option("--dynamic", help="MuJoCo dynamics, velocity servos, <= 250 Hz")
     ] = False,
@@ -185,9 +202,10 @@ def robot(
         cfg = rx.parse_experiment({**cfg.model_dump(), "mode": "dynamic",
                                    "rate_hz": min(cfg.rate_hz, 250.0)})
     if video is not None:
-        if video_variant not in cfg.variants:
+        if video_variant is not None and video_variant not in cfg.variants:
             raise InvalidInputError(f"--video-variant {video_variant!r} is not run; choose "
                                     f"one of {', '.join(cfg.variants)}")
+        video_wh = _video_size(video_size)
         if video.suffix.lower() != ".mp4" or video.is_dir():
             raise InvalidInputError(f"--video must name an .mp4 file, got {str(video)!r}")
         from dualarm.robot.render import gl_backend
@@ -221,10 +239,19 @@ def robot(
                   f"{'' if no_figure else ', robot.png/svg'} in {res.timings['total']:.2f} s "
                   f"(ran {len(res.ran)}, resumed {len(res.skipped)})")
     if video is not None:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
         t1 = time.perf_counter()
-        n = rx.render_run_video(res.setup, res.records[video_variant], video)
-        console.print(f"wrote {video} ({n} frames, {video_variant}) in "
-                      f"{time.perf_counter() - t1:.2f} s")
+        shown = [video_variant] if video_variant is not None else list(cfg.variants)
+        with Progress(TextColumn("  rendering video"), BarColumn(),
+                      TextColumn("{task.completed}/{task.total} frames"),
+                      TimeRemainingColumn(), console=console, transient=True) as bar:
+            job = bar.add_task("video", total=None)
+            n = rx.render_grid_video(
+                res.setup, res.records, video, shown, width=video_wh[0], height=video_wh[1],
+                progress=lambda done, total: bar.update(job, completed=done, total=total))
+        console.print(f"wrote {video} ({n} frames, {', '.join(shown)}, "
+                      f"{video_wh[0]}x{video_wh[1]}) in {time.perf_counter() - t1:.2f} s")
     console.print(f"total {time.perf_counter() - t0:.2f} s")
 
 

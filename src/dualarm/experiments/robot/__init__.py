@@ -30,7 +30,8 @@ Modules, one job each:
   :func:`run_experiment` (outputs and caching are described there);
 * :mod:`~dualarm.experiments.robot.metrics`: metrics and the comparison table;
 * :mod:`~dualarm.experiments.robot.figure`: the figure;
-* :mod:`~dualarm.experiments.robot.video`: the video.
+* :mod:`~dualarm.experiments.robot.video`: the video (its frames:
+  :mod:`~dualarm.experiments.robot.grid_video`).
 
 Every public name of those modules is available here, imported on first use (PEP 562), so
 reading an experiment file does not load the robot control loop.
@@ -49,7 +50,7 @@ _RUNS = ("ExperimentResult", "config_hash", "load_run", "model_digest", "qp_comp
 _METRICS = ("TABLE_HEADER", "TABLE_UNITS", "comparison", "limit_activity", "table_rows",
             "variant_metrics")
 _FIGURE = ("make_figure", "normalised_joints")
-_VIDEO = ("render_run_video", "video_frames", "video_indices")
+_VIDEO = ("render_grid_video", "render_run_video", "video_frames", "video_indices")
 _LAZY = {
     name: f"{__name__}.{module}"
     for module, names in (("schema", _SCHEMA), ("setup", _SETUP), ("runs", _RUNS),
@@ -99,7 +100,12 @@ if TYPE_CHECKING:  # pragma: no cover
         load_experiment_model,
         start_configuration,
     )
-    from dualarm.experiments.robot.video import render_run_video, video_frames, video_indices
+    from dualarm.experiments.robot.video import (
+        render_grid_video,
+        render_run_video,
+        video_frames,
+        video_indices,
+    )
 
 
 def __getattr__(name: str) -> Any:
@@ -121,7 +127,8 @@ __all__ = [
     "VariantName", "Vector", "build", "builtin_experiment", "comparison", "config_hash",
     "far_goal_experiment", "limit_activity", "load_experiment", "load_experiment_model",
     "load_run", "make_figure", "model_digest", "normalised_joints", "parse_experiment",
-    "qp_comparison", "render_run_video", "run_experiment", "run_variant", "save_run",
+    "qp_comparison", "render_grid_video", "render_run_video", "run_experiment", "run_variant",
+    "save_run",
     "start_configuration",
     "table_rows", "variant_metrics", "video_frames", "video_indices",
 ]
