@@ -167,6 +167,10 @@ def robot(
     video_size: Annotated[
         str, typer.Option("--video-size", help="video size WIDTHxHEIGHT in pixels")
     ] = "1280x720",
+    video_meshes: Annotated[
+        bool, typer.Option("--video-meshes/--video-capsules",
+                           help="draw the default model with the Panda meshes if installed")
+    ] = True,
     dynamic: Annotated[
         bool, typer.Option("--dynamic", help="MuJoCo dynamics, velocity servos, <= 250 Hz")
     ] = False,
@@ -249,6 +253,7 @@ def robot(
             job = bar.add_task("video", total=None)
             n = rx.render_grid_video(
                 res.setup, res.records, video, shown, width=video_wh[0], height=video_wh[1],
+                meshes=video_meshes,
                 progress=lambda done, total: bar.update(job, completed=done, total=total))
         console.print(f"wrote {video} ({n} frames, {', '.join(shown)}, "
                       f"{video_wh[0]}x{video_wh[1]}) in {time.perf_counter() - t1:.2f} s")

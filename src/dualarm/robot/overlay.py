@@ -136,7 +136,7 @@ def draw_legend(draw: ImageDraw.ImageDraw, rect: Rect, items: Sequence[LegendIte
                 note: str = "") -> None:
     """A legend strip across ``rect``: swatches and labels left to right, ``note`` at the end."""
     draw.rectangle((rect.x, rect.y, rect.x + rect.w, rect.y + rect.h), fill=(24, 28, 36))
-    s = max(9, int(rect.h * 0.4))
+    s = max(9, int(rect.h * 0.36))
     f = font(s)
     r = max(4, s // 2)
     cy = rect.y + rect.h // 2

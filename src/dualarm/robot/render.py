@@ -13,12 +13,13 @@ this module does not rely on it; it creates its own EGL or OSMesa context
 
 Frames are drawn after ``mjv_updateScene`` by appending capsules to ``scene.geoms``
 (``mjv_initGeom`` + ``mjv_connector``): x red, y green, z blue. Shadows, reflections and
-multisampling are off for speed. Positions in m, world frame; quaternions ``(w, x, y, z)``.
+multisampling are off for speed. The model is drawn dressed (:func:`dualarm.robot.stage.dress`:
+brighter light, floor shown) on a sky gradient. Positions in m, world frame; quaternions
+``(w, x, y, z)``. The experiment's grid video is :mod:`dualarm.robot.grid`.
 """
 
 from __future__ import annotations
 
-import copy
 import importlib
 import os
 import subprocess
@@ -36,6 +37,7 @@ from dualarm.errors import InvalidInputError, ModelError, RenderError
 from dualarm.frames import absolute_frame
 from dualarm.io import atomic_path
 from dualarm.robot.model import DualArmModel
+from dualarm.robot.stage import dress, fill_sky, sky_image
 from dualarm.rotations import quat_to_matrix
 
 Array = NDArray[np.float64]
@@ -150,8 +152,8 @@ def _default_frames(kin_data: mujoco.MjData, dm: DualArmModel) -> tuple[Array, A
 class FrameRenderer:
     """Offscreen renderer of a :class:`DualArmModel` at given joint positions.
 
-    Use as a context manager (or call :meth:`close`). The model is copied (offscreen buffer
-    size, no multisampling), never modified.
+    Use as a context manager (or call :meth:`close`). The model is copied and dressed
+    (offscreen buffer size, light, floor shown), never modified.
 
     Args:
         dm: The two-arm model.
@@ -175,11 +177,10 @@ class FrameRenderer:
             raise InvalidInputError(f"width and height must be positive, got {width}x{height}")
         self.dm = dm
         self.width, self.height = int(width), int(height)
-        m = copy.copy(dm.model)  # MjModel copies are deep
-        m.vis.global_.offwidth = max(m.vis.global_.offwidth, self.width)
-        m.vis.global_.offheight = max(m.vis.global_.offheight, self.height)
-        m.vis.quality.offsamples = 0
+        m = dress(dm.model, self.width, self.height, shadows=False)  # a copy, lit, floor shown
         self._m = m
+        self._sky = sky_image(self.height, self.width)
+        self._depth = np.empty((self.height, self.width), dtype=np.float32)
         self._d = mujoco.MjData(m)
         self._d.qpos[:] = dm.qpos_home
         self.cam = mujoco.MjvCamera()
@@ -283,8 +284,9 @@ class FrameRenderer:
                 self.draw_axes(row[:3], row[3:], axis_length)
         self._ctx.make_current()
         mujoco.mjr_render(self._rect, self.scene, self._con)
-        mujoco.mjr_readPixels(self._rgb, None, self._rect, self._con)
-        img = self._rgb[::-1]
+        mujoco.mjr_readPixels(self._rgb, self._depth, self._rect, self._con)
+        img = np.ascontiguousarray(self._rgb[::-1])
+        fill_sky(img, self._depth[::-1], self._sky)
         if out is None:
             return img.copy()
         out[...] = img

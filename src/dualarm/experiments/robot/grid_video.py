@@ -40,6 +40,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from dualarm.experiments.robot.setup import Setup
     from dualarm.robot.loop import Record
 
+#: The camera keeps the links of each arm's last joints in view (4 of 7: elbow to hand).
+CONTEXT_JOINTS = 4
 #: Colours (RGB 0-255) of the alpha gauges.
 ALPHA_P_RGB = (255, 150, 40)
 ALPHA_W_RGB = (80, 200, 220)
@@ -54,15 +56,18 @@ LEGEND = (
     LegendItem("ball", _rgb255(ABSOLUTE_RGBA), "absolute frame (large)"),
     LegendItem("line", _rgb255(ABSOLUTE_RGBA), "its path"),
     LegendItem("ring", (190, 120, 240), "goal (translucent)"),
-    LegendItem("triad", (0, 0, 0), "axes x y z: red green blue"),
+    LegendItem("triad", (0, 0, 0), "x y z = red green blue"),
 )
 
 
-def _arm_bodies(dm: DualArmModel, data: mujoco.MjData) -> Array:
-    """World positions (m) of the bodies moved by the controlled joints (the whole arms)."""
+def _arm_bodies(dm: DualArmModel, data: mujoco.MjData, last: int | None = None) -> Array:
+    """World positions (m) of the bodies moved by the controlled joints.
+
+    With ``last``, only those of each arm's last ``last`` joints (e.g. forearm and wrist).
+    """
     m = dm.model
     ids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)
-           for arm in dm.joint_names for j in arm]
+           for arm in dm.joint_names for j in (arm if last is None else arm[-last:])]
     return np.array([data.xpos[m.jnt_bodyid[j]] for j in ids])
 
 
@@ -120,14 +125,14 @@ class GridVideo:
         self.support_z, self.table = table_under(look.model, data, pts)
         support = np.array([self.tracks[0].absolute[0, :3], setup.p_d])
         support[:, 2] = self.support_z
-        arms = _arm_bodies(look, data)
-        support = np.vstack([support, arms, arms + np.array([0.0, 0.0, 0.08])])
+        arms = _arm_bodies(look, data, CONTEXT_JOINTS)
+        support = np.vstack([support, arms])
         self.view = task_camera(pts, support, self.rects[0].w / self.rects[0].h, FOVY)
         self._bare = _bare_tools(look)
         self._goal = np.concatenate([setup.p_d, setup.q_d])
         self._i = 0
-        drawn = "" if look is setup.dm else f" (drawn with the {look.name} meshes)"
-        self.note = f"model {setup.dm.name}{drawn}, same camera and clock in every panel"
+        drawn = "" if look is setup.dm else f", {look.name} meshes"
+        self.note = f"model {setup.dm.name}{drawn}; one camera, one clock"
         self.renderer = GridRenderer(look, self.width, self.height, self.rects, self.view,
                                      shadows=shadows, fovy=FOVY)
 
