@@ -235,5 +235,4 @@ def render_run_video(
     return render_grid_video(setup, {variant: rec}, path, None, fps, width, height, progress)
 
 
-__all__ = ["LAW_TITLES", "PanelTrack", "panel_track", "render_grid_video", "render_run_video",
-           "task_camera", "task_points", "video_frames", "video_indices"]
+__all__ = ["render_grid_video", "render_run_video", "video_frames", "video_indices"]
