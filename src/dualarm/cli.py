@@ -250,7 +250,7 @@ def robot(
         with Progress(TextColumn("  rendering video"), BarColumn(),
                       TextColumn("{task.completed}/{task.total} frames"),
                       TimeRemainingColumn(), console=console, transient=True) as bar:
-            job = bar.add_task("video", total=None)
+            job = bar.add_task("video", total=len(rx.video_indices(res.records[shown[0]])))
             n = rx.render_grid_video(
                 res.setup, res.records, video, shown, width=video_wh[0], height=video_wh[1],
                 meshes=video_meshes,

@@ -42,7 +42,8 @@ def write_mp4(path: str | os.PathLike[str], frames: Iterable[NDArray[np.uint8]],
         with atomic_path(target, suffix=".mp4") as tmp:
             writer = imageio.get_writer(str(tmp), format="FFMPEG", mode="I", fps=fps,
                                         codec="libx264", macro_block_size=16, quality=quality,
-                                        pixelformat="yuv420p")
+                                        pixelformat="yuv420p",
+                                        output_params=["-preset", "veryfast"])
             try:
                 for frame in frames:
                     writer.append_data(frame)
