@@ -247,3 +247,24 @@ def test_cli_video_size_is_checked_before_the_runs(tmp_path: Path,
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--video-size '1000x7'" in err and "1280x720" in err
     assert not (tmp_path / "o" / "metrics.json").exists()
+
+
+def test_cli_video_variant_renders_one_panel(backend: str, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    import imageio.v2 as imageio
+
+    toml = tmp_path / "short.toml"
+    toml.write_text('duration = 0.3\nvariants = ["symmetric", "qp"]\n')
+    video = tmp_path / "one.mp4"
+    try:
+        main(["robot", str(toml), "--out", str(tmp_path / "o"), "--no-figure", "--video",
+              str(video), "--video-variant", "qp", "--video-size", "640x368",
+              "--video-capsules"])
+    except SystemExit as exc:  # pragma: no cover - only on failure
+        assert exc.code in (0, None)
+    out = capsys.readouterr().out
+    assert "(10 frames, qp, 640x368)" in out
+    reader = imageio.get_reader(video)
+    frames = [f for f in reader]
+    reader.close()
+    assert len(frames) == 10 and frames[0].shape == (368, 640, 3)
