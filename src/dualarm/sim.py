@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from dualarm.core import lanes as _lanes
 from dualarm.core import loop as _loop
 from dualarm.core.types import CONTROL, FRAMES, METRICS, RK4, SAMPLE, SCENARIO, STATE_SIZE, ZOH
 from dualarm.errors import DivergenceError, InvalidInputError
@@ -249,18 +250,44 @@ def run_records(
     mets = np.zeros(n, METRICS)
     trajs = np.zeros((n, max(0, int(samples))), SAMPLE)
     nt = _check_threads(threads)
+    # RK4 metrics-only runs of frame plants go through the lockstep kernel (bit-identical)
+    lanes = np.zeros(n, np.bool_)
+    if method == RK4 and not samples:
+        lanes = _lanes.lane_eligible(scenarios)
+    rest = np.flatnonzero(~lanes)
     if nt > 1 and n > 1:
         import numba
 
         old = numba.get_num_threads()
         numba.set_num_threads(nt)
         try:
-            _loop.run_batch_parallel(scenarios, x0, dts, nst, ev, method, trajs, mets)
+            if lanes.any():
+                _lanes.run_lanes_parallel(scenarios, np.flatnonzero(lanes), x0, dts, nst, mets)
+            if rest.size:
+                _run_subset(_loop.run_batch_parallel, rest, scenarios, x0, dts, nst, ev, method,
+                            trajs, mets)
         finally:
             numba.set_num_threads(old)
     else:
-        _loop.run_batch(scenarios, x0, dts, nst, ev, method, trajs, mets)
+        if lanes.any():
+            _lanes.run_lanes(scenarios, np.flatnonzero(lanes), x0, dts, nst, mets)
+        if rest.size:
+            _run_subset(_loop.run_batch, rest, scenarios, x0, dts, nst, ev, method, trajs, mets)
     return mets, trajs
+
+
+def _run_subset(kernel: Any, rest: np.ndarray, scenarios: np.ndarray, x0: np.ndarray,
+                dts: np.ndarray, nst: np.ndarray, ev: np.ndarray, method: int,
+                trajs: np.ndarray, mets: np.ndarray) -> None:
+    """``kernel`` (one-scenario batch) on the records ``rest``; results written in place."""
+    if rest.size == scenarios.shape[0]:
+        kernel(scenarios, x0, dts, nst, ev, method, trajs, mets)
+        return
+    sub_m = mets[rest]
+    sub_t = trajs[rest]
+    kernel(scenarios[rest], x0[rest], dts[rest], nst[rest], ev[rest], method, sub_t, sub_m)
+    mets[rest] = sub_m
+    trajs[rest] = sub_t
 
 
 def simulate_batch(

@@ -14,13 +14,13 @@ from dualarm.core.jit import jit
 from dualarm.core.quat import qconj, qmul, qpositive
 
 
-@jit
+@jit(inline="always")
 def position_error(p_d, p_a):  # type: ignore[no-untyped-def]
     """``e_p = p_d - p_a``."""
     return (p_d[0] - p_a[0], p_d[1] - p_a[1], p_d[2] - p_a[2])
 
 
-@jit
+@jit(inline="always")
 def orientation_error(q_d, q_a):  # type: ignore[no-untyped-def]
     """``Q_e = Q_d (x) Q_a^-1`` with ``eta_e >= 0``."""
     return qpositive(qmul(q_d, qconj(q_a)))
@@ -49,14 +49,14 @@ def orientation_error_rate_printed(q_e, omega_a):  # type: ignore[no-untyped-def
     )
 
 
-@jit
+@jit(inline="always")
 def command_component(error, gain, alpha, v_rd, compensate):  # type: ignore[no-untyped-def]
     """One component of the feedback: ``k e``, minus ``(alpha - 1/2) v_rd`` if ``compensate``."""
     s = alpha - 0.5 if compensate else 0.0
     return gain * error - s * v_rd
 
 
-@jit
+@jit(inline="always")
 def command_channel(error, gain, alpha, v_rd, compensate):  # type: ignore[no-untyped-def]
     """``K e`` (diagonal ``gain``), minus ``(alpha - 1/2) v_rd`` if ``compensate``."""
     return (
@@ -66,7 +66,7 @@ def command_channel(error, gain, alpha, v_rd, compensate):  # type: ignore[no-un
     )
 
 
-@jit
+@jit(inline="always")
 def dot3(a, b):  # type: ignore[no-untyped-def]
     """``a . b`` of two 3-vectors (the couplings ``c_p = e_p . p_rd``, ``c_w = eps_e . w_rd``)."""
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]

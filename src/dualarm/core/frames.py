@@ -40,7 +40,7 @@ from dualarm.core.quat import (
 )
 
 
-@jit
+@jit(inline="always")
 def relative_quat(q1, q2):  # type: ignore[no-untyped-def]
     """``Q_r = Q1^-1 (x) Q2``."""
     return qmul(qconj(q1), q2)
@@ -80,7 +80,7 @@ def ects_orientation(q1, q2, a_w):  # type: ignore[no-untyped-def]
     return qmul(q1, qexp((b * phi[0], b * phi[1], b * phi[2])))
 
 
-@jit
+@jit(inline="always")
 def cts_orientation(q1, q2):  # type: ignore[no-untyped-def]
     """CTS absolute orientation ``Q1 (x) sqrt(Q1^-1 (x) Q2)``."""
     return qmul(q1, qsqrt(relative_quat(q1, q2)))
@@ -140,13 +140,13 @@ def ects_twist(  # type: ignore[no-untyped-def]
     return lin, ang
 
 
-@jit
+@jit(inline="always")
 def resolve_component(v_a, v_r, a):  # type: ignore[no-untyped-def]
     """One component of the resolution: ``(v_a - (1 - a) v_r, v_a + a v_r)``."""
     return v_a - (1.0 - a) * v_r, v_a + a * v_r
 
 
-@jit
+@jit(inline="always")
 def resolve_channel(v_a, v_r, a):  # type: ignore[no-untyped-def]
     """One channel of the resolution: ``(v_a - (1 - a) v_r, v_a + a v_r)``."""
     x1, x2 = resolve_component(v_a[0], v_r[0], a)

@@ -26,18 +26,19 @@ from __future__ import annotations
 
 import math
 
+from dualarm.core.elementary import exp_neg, log1p_unit
 from dualarm.core.jit import jit
 
 FIXED, ASYMMETRIC, BARRIER = 0, 1, 2
 _LN2 = math.log(2.0)
 
 
-@jit
+@jit(inline="always")
 def sigmoid(z):  # type: ignore[no-untyped-def]
-    """``1 / (1 + exp(-z))`` without overflow."""
+    """``1 / (1 + exp(-z))`` without overflow or library calls (:func:`exp_neg`)."""
+    e = exp_neg(abs(z))
     if z >= 0.0:
-        return 1.0 / (1.0 + math.exp(-z))
-    e = math.exp(z)
+        return 1.0 / (1.0 + e)
     return e / (1.0 + e)
 
 
@@ -47,7 +48,7 @@ def logit(a):  # type: ignore[no-untyped-def]
     return math.log(a) - math.log1p(-a)
 
 
-@jit
+@jit(inline="always")
 def alpha_of(kind, z):  # type: ignore[no-untyped-def]
     """Cooperation parameter from the law state ``z``."""
     return sigmoid(z) if kind == BARRIER else z
@@ -59,13 +60,13 @@ def state_of(kind, alpha):  # type: ignore[no-untyped-def]
     return logit(alpha) if kind == BARRIER else alpha
 
 
-@jit
+@jit(inline="always")
 def damping(k, use_abs, c):  # type: ignore[no-untyped-def]
     """``d = k + |c|`` (translation laws) or ``k`` (rotation laws)."""
     return k + abs(c) if use_abs else k
 
 
-@jit
+@jit(inline="always")
 def z_rate_at(kind, gamma, k, use_abs, alpha, c):  # type: ignore[no-untyped-def]
     """``z_dot`` (1/s) at the cooperation parameter ``alpha``: ``gamma (c - (alpha - 1/2) d)``.
 
@@ -92,14 +93,16 @@ def alpha_rate(kind, gamma, k, use_abs, z, c):  # type: ignore[no-untyped-def]
     return r
 
 
-@jit
+@jit(inline="always")
 def lyapunov(kind, gamma, z):  # type: ignore[no-untyped-def]
     """The law's Lyapunov term, divided by gamma (0 for fixed laws)."""
     if kind == ASYMMETRIC:
         return 0.5 * (z - 0.5) ** 2 / gamma
     if kind == BARRIER:  # 1/2 (softplus(z) + softplus(-z)) - log 2
         az = abs(z)
-        return (0.5 * (az + 2.0 * math.log1p(math.exp(-az))) - _LN2) / gamma
+        # = (|z|/2 + log((1 + exp(-|z|)) / 2)) / gamma: 0 at z = 0, error ~ eps |z| (the
+        # z^2/8 near 0 cancels in |z|/2 - z/2; rounding below 0 is clipped: V >= 0)
+        return max(0.5 * az + log1p_unit(0.5 * (exp_neg(az) - 1.0)), 0.0) / gamma
     return 0.0
 
 

@@ -44,6 +44,60 @@ DIVERGENCE_FACTOR = 1e6  # |e_p| beyond this many times max(1, |e_p(0)|) means d
 ALPHA_BOUND = 1e6  # and so does |alpha| (or |z|) beyond this
 
 
+@jit(inline="always")
+def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # type: ignore[no-untyped-def]
+                 p1, u1, p2, u2, z_p, z_w, lin, ang):
+    """Steps 1, 2, 4, 5 at one state, given ``v_rd = (lin, ang)`` (step 3).
+
+    ``u1``/``u2`` are the unit orientations (unused for points). Returns
+    ``(v1 lin, v1 ang, v2 lin, v2 ang, e_p, Q_e, c_p, c_w, alpha_p, alpha_w)``. The one
+    composition of the primitives, shared by the one-scenario kernel (:func:`controls`) and
+    the many-lane kernel (:mod:`dualarm.core.lanes`).
+    """
+    a_p = L.alpha_of(kind_p, z_p)
+    a_w = L.alpha_of(kind_w, z_w)
+    p_a = (0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1]), 0.5 * (p1[2] + p2[2]))
+    e_p = position_error(p_d, p_a)
+    v1l, v2l = resolve_channel(command_channel(e_p, kp, a_p, lin, comp_p), lin, a_p)
+    q_e = (1.0, 0.0, 0.0, 0.0)
+    c_w = 0.0
+    v1w = (0.0, 0.0, 0.0)
+    v2w = (0.0, 0.0, 0.0)
+    if frames:
+        q_e = orientation_error(q_d, cts_orientation(u1, u2))
+        eps = (q_e[1], q_e[2], q_e[3])
+        c_w = dot3(eps, ang)
+        v1w, v2w = resolve_channel(command_channel(eps, kw, a_w, ang, comp_w), ang, a_w)
+    return v1l, v1w, v2l, v2w, e_p, q_e, dot3(e_p, lin), c_w, a_p, a_w
+
+
+@jit(inline="always")
+def _half_quat_rate(w, q):  # type: ignore[no-untyped-def]
+    """``1/2 [0, w] (x) q``."""
+    d = qmul((0.0, w[0], w[1], w[2]), q)
+    return 0.5 * d[0], 0.5 * d[1], 0.5 * d[2], 0.5 * d[3]
+
+
+@jit(inline="always")
+def pose_rates(frames, law_p, law_w, v1l, v1w, v2l, v2w, u1, u2,  # type: ignore[no-untyped-def]
+               a_p, a_w, c_p, c_w):
+    """``x_dot`` as ``(p1_dot, q1_dot, p2_dot, q2_dot, z_p_dot, z_w_dot)`` (:func:`pose_command`).
+
+    ``law_p``/``law_w`` are ``(kind, gamma, k, use_abs)``; points: zero quaternion rates and
+    ``z_w_dot = 0``.
+    """
+    zero4 = (0.0, 0.0, 0.0, 0.0)
+    dq1 = zero4
+    dq2 = zero4
+    dzw = 0.0
+    if frames:
+        dq1 = _half_quat_rate(v1w, u1)
+        dq2 = _half_quat_rate(v2w, u2)
+        dzw = L.z_rate_at(law_w[0], law_w[1], law_w[2], law_w[3], a_w, c_w)
+    dzp = L.z_rate_at(law_p[0], law_p[1], law_p[2], law_p[3], a_p, c_p)
+    return v1l, dq1, v2l, dq2, dzp, dzw
+
+
 @jit
 def controls(sc, f, x, v_rd_given, out):  # type: ignore[no-untyped-def]
     """Steps 1-5 at state ``x`` into the :data:`CONTROL` record ``out``.
@@ -55,29 +109,17 @@ def controls(sc, f, x, v_rd_given, out):  # type: ignore[no-untyped-def]
     frames = sc.plant == FRAMES
     p1 = (x[0], x[1], x[2])
     p2 = (x[7], x[8], x[9])
-    q1 = (1.0, 0.0, 0.0, 0.0)
-    q2 = (1.0, 0.0, 0.0, 0.0)
+    u1 = (1.0, 0.0, 0.0, 0.0)
+    u2 = (1.0, 0.0, 0.0, 0.0)
     if frames:
-        q1 = qnormalize((x[3], x[4], x[5], x[6]))
-        q2 = qnormalize((x[10], x[11], x[12], x[13]))
-    a_p = L.alpha_of(sc.law_p.kind, x[14])
-    a_w = L.alpha_of(sc.law_w.kind, x[15])
-    p_a = (0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1]), 0.5 * (p1[2] + p2[2]))
-    e_p = position_error(sc.p_d, p_a)
-    lin, ang, rel_pos, rel_rot = desired_twist(sc, frames, f, p1, q1, p2, q2, v_rd_given)
+        u1 = qnormalize((x[3], x[4], x[5], x[6]))
+        u2 = qnormalize((x[10], x[11], x[12], x[13]))
+    lin, ang, rel_pos, rel_rot = desired_twist(sc, frames, f, p1, u1, p2, u2, v_rd_given)
+    v1l, v1w, v2l, v2w, e_p, q_e, c_p, c_w, a_p, a_w = pose_command(
+        frames, sc.p_d, sc.q_d, sc.kp, sc.kw, sc.law_p.kind, sc.law_w.kind, sc.compensate_p,
+        sc.compensate_w, p1, u1, p2, u2, x[14], x[15], lin, ang)
     out.rel_pos = rel_pos
     out.rel_rot = rel_rot
-    v1l, v2l = resolve_channel(command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p), lin, a_p)
-    q_e = (1.0, 0.0, 0.0, 0.0)
-    c_w = 0.0
-    v1w = (0.0, 0.0, 0.0)
-    v2w = (0.0, 0.0, 0.0)
-    if frames:
-        q_e = orientation_error(sc.q_d, cts_orientation(q1, q2))
-        eps = (q_e[1], q_e[2], q_e[3])
-        c_w = dot3(eps, ang)
-        v1w, v2w = resolve_channel(command_channel(eps, sc.kw, a_w, ang, sc.compensate_w),
-                                   ang, a_w)
     for i in range(3):
         out.v1[i] = v1l[i]
         out.v1[3 + i] = v1w[i]
@@ -88,9 +130,9 @@ def controls(sc, f, x, v_rd_given, out):  # type: ignore[no-untyped-def]
         out.e_p[i] = e_p[i]
     for i in range(4):
         out.q_e[i] = q_e[i]
-        out.q1[i] = q1[i]
-        out.q2[i] = q2[i]
-    out.c_p = dot3(e_p, lin)
+        out.q1[i] = u1[i]
+        out.q2[i] = u2[i]
+    out.c_p = c_p
     out.c_w = c_w
     out.alpha_p = a_p
     out.alpha_w = a_w
@@ -108,33 +150,27 @@ def lyapunov(sc, ctl, z_p, z_w):  # type: ignore[no-untyped-def]
 
 
 @jit
-def _quat_rate(w, q, out, i):  # type: ignore[no-untyped-def]
-    """``out[i:i+4] = 1/2 [0, w] (x) q`` (``w`` = ``v[3:6]``)."""
-    d = qmul((0.0, w[3], w[4], w[5]), (q[0], q[1], q[2], q[3]))
-    out[i] = 0.5 * d[0]
-    out[i + 1] = 0.5 * d[1]
-    out[i + 2] = 0.5 * d[2]
-    out[i + 3] = 0.5 * d[3]
-
-
-@jit
 def rates_from(sc, ctl, x, out):  # type: ignore[no-untyped-def]
     """Write ``x_dot`` into ``out`` from the :func:`controls` record ``ctl`` at ``x``."""
-    for i in range(3):
-        out[i] = ctl.v1[i]
-        out[7 + i] = ctl.v2[i]
-    if sc.plant == FRAMES:
-        _quat_rate(ctl.v1, ctl.q1, out, 3)
-        _quat_rate(ctl.v2, ctl.q2, out, 10)
-        lw = sc.law_w
-        out[15] = L.z_rate_at(lw.kind, lw.gamma, lw.k, lw.use_abs, ctl.alpha_w, ctl.c_w)
-    else:
-        for i in range(4):
-            out[3 + i] = 0.0
-            out[10 + i] = 0.0
-        out[15] = 0.0
     lp = sc.law_p
-    out[14] = L.z_rate_at(lp.kind, lp.gamma, lp.k, lp.use_abs, ctl.alpha_p, ctl.c_p)
+    lw = sc.law_w
+    v1 = ctl.v1
+    v2 = ctl.v2
+    q1 = ctl.q1
+    q2 = ctl.q2
+    d = pose_rates(sc.plant == FRAMES, (lp.kind, lp.gamma, lp.k, lp.use_abs),
+                   (lw.kind, lw.gamma, lw.k, lw.use_abs), (v1[0], v1[1], v1[2]),
+                   (v1[3], v1[4], v1[5]), (v2[0], v2[1], v2[2]), (v2[3], v2[4], v2[5]),
+                   (q1[0], q1[1], q1[2], q1[3]), (q2[0], q2[1], q2[2], q2[3]),
+                   ctl.alpha_p, ctl.alpha_w, ctl.c_p, ctl.c_w)
+    for i in range(3):
+        out[i] = d[0][i]
+        out[7 + i] = d[2][i]
+    for i in range(4):
+        out[3 + i] = d[1][i]
+        out[10 + i] = d[3][i]
+    out[14] = d[4]
+    out[15] = d[5]
 
 
 @jit

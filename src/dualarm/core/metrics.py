@@ -26,16 +26,22 @@ def channel_start(ch, e0, frac):  # type: ignore[no-untyped-def]
     ch.final_error = e0
 
 
+@jit(inline="always")
+def channel_next(iae, settling, prev, thr, t, dt, e):  # type: ignore[no-untyped-def]
+    """``(iae, settling_time)`` after the sample ``e`` at ``t``, ``dt`` after ``prev``."""
+    iae = iae + 0.5 * dt * (prev + e)
+    if thr > 0.0 and e >= thr:
+        settling = -1.0
+    elif settling < 0.0:
+        settling = t - dt + dt * (prev - thr) / (prev - e)
+    return iae, settling
+
+
 @jit
 def channel_update(ch, t, dt, e):  # type: ignore[no-untyped-def]
     """Add the sample ``e`` at time ``t``, ``dt`` after the previous one."""
-    prev = ch.final_error
-    ch.iae += 0.5 * dt * (prev + e)
-    thr = ch.threshold
-    if thr > 0.0 and e >= thr:
-        ch.settling_time = -1.0
-    elif ch.settling_time < 0.0:
-        ch.settling_time = t - dt + dt * (prev - thr) / (prev - e)
+    ch.iae, ch.settling_time = channel_next(ch.iae, ch.settling_time, ch.final_error,
+                                            ch.threshold, t, dt, e)
     ch.final_error = e
 
 

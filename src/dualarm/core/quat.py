@@ -22,7 +22,7 @@ from dualarm.core.jit import jit
 SMALL = 1e-4  # rad; below it, series replace the closed forms
 
 
-@jit
+@jit(inline="always")
 def qmul(a, b):  # type: ignore[no-untyped-def]
     """Hamilton product ``a (x) b``."""
     a0, a1, a2, a3 = a
@@ -35,26 +35,26 @@ def qmul(a, b):  # type: ignore[no-untyped-def]
     )
 
 
-@jit
+@jit(inline="always")
 def qconj(q):  # type: ignore[no-untyped-def]
     """Conjugate ``{eta, -eps}``: the inverse of a unit quaternion."""
     return (q[0], -q[1], -q[2], -q[3])
 
 
-@jit
+@jit(inline="always")
 def qnorm(q):  # type: ignore[no-untyped-def]
     """Euclidean norm ``|q|``."""
     return math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
 
 
-@jit
+@jit(inline="always")
 def qnormalize(q):  # type: ignore[no-untyped-def]
     """``q / |q|`` (no check: callers validate non-zero input)."""
     r = 1.0 / qnorm(q)
     return (q[0] * r, q[1] * r, q[2] * r, q[3] * r)
 
 
-@jit
+@jit(inline="always")
 def qpositive(q):  # type: ignore[no-untyped-def]
     """``-q`` where ``w < 0``: the same rotation, shortest-path representative."""
     if q[0] < 0.0:
@@ -97,7 +97,7 @@ def qlog(q):  # type: ignore[no-untyped-def]
     return (k * x, k * y, k * z)
 
 
-@jit
+@jit(inline="always")
 def qsqrt(q):  # type: ignore[no-untyped-def]
     """Shortest-path square root ``Exp(Log(q)/2)`` without trigonometry: ``(1 + q)/|1 + q|``.
 
