@@ -6,12 +6,15 @@ line on stderr and exits with code 2, without a traceback.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, ParamSpec
 
 import typer
 from rich.console import Console
@@ -38,6 +41,9 @@ try:
     _ABORT.append(click.exceptions.Abort)
 except ImportError:  # pragma: no cover
     pass
+
+P = ParamSpec("P")
+
 
 def _version(value: bool) -> None:
     if value:
@@ -87,6 +93,30 @@ OutOption = Annotated[Path, typer.Option("--out", "-o", help="output directory (
                                          callback=_out_dir)]
 
 
+def _checked_outputs(command: Callable[P, None]) -> Callable[P, None]:
+    """Run ``command`` inside :func:`dualarm.io.output_dir` for ``out`` (and ``video``'s folder).
+
+    Every output folder is created and proven writable before any work (one line, exit 2,
+    if not); if the command fails or is interrupted, the folders it created are removed
+    again unless they hold complete files.
+    """
+
+    @functools.wraps(command)
+    def wrapper(*args: P.args, **kwargs: P.kwargs) -> None:
+        from dualarm.io import output_dir
+
+        with contextlib.ExitStack() as stack:
+            out = kwargs.get("out")
+            if isinstance(out, Path):
+                stack.enter_context(output_dir(out, "--out"))
+            video = kwargs.get("video")
+            if isinstance(video, Path) and not video.is_dir():
+                stack.enter_context(output_dir(video.parent, "--video"))
+            command(*args, **kwargs)
+
+    return wrapper
+
+
 def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
     t = Table(title=title)
     for i, h in enumerate(header):
@@ -97,6 +127,7 @@ def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
 
 
 @app.command()
+@_checked_outputs
 def paper(
     out: OutOption = Path("out/paper"),
     no_figures: Annotated[bool, typer.Option("--no-figures", help="metrics only")] = False,
@@ -113,6 +144,7 @@ def paper(
 
 
 @app.command()
+@_checked_outputs
 def simulate(
     scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
     out: OutOption = Path("out/simulate"),
@@ -136,6 +168,7 @@ def simulate(
 
 
 @app.command()
+@_checked_outputs
 def robot(
     config: Annotated[
         Path | None, typer.Argument(help="experiment TOML (default: the built-in demo)")
@@ -192,12 +225,7 @@ def robot(
             raise InvalidInputError(f"--video must name an .mp4 file, got {str(video)!r}")
         from dualarm.robot.render import gl_backend
 
-        gl_backend()  # no GL: fail now, not after the runs
-        video.parent.mkdir(parents=True, exist_ok=True)
-        import os
-
-        if not os.access(video.parent, os.W_OK):
-            raise InvalidInputError(f"--video {str(video)!r}: the folder is not writable")
+        gl_backend()  # no GL: fail now, not after the runs (the folder is checked already)
     res = rx.run_experiment(cfg, out, fresh=fresh, figure=not no_figure,
                             progress=lambda line: console.print(f"  {line}"))
     m = res.metrics
@@ -229,6 +257,7 @@ def robot(
 
 
 @app.command()
+@_checked_outputs
 def sweep(
     config: Annotated[Path, typer.Argument(help="sweep TOML (examples/sweep_quick.toml)")],
     out: OutOption = Path("out/sweep"),
@@ -308,18 +337,94 @@ class _Terminated(BaseException):
     """Raised in the main thread by SIGTERM, so that ``finally`` blocks run (pools close)."""
 
 
-def _on_sigterm(signum: int, frame: object) -> None:
-    raise _Terminated()
+#: Code in which a signal handler must not raise: numba's Python code called from its C
+#: dispatcher (the exception comes out as ``SystemError: CPUDispatcher(...) returned a
+#: result with an exception set``), the import machinery (a C extension being initialised,
+#: e.g. MuJoCo's, turns it into ``ImportError: initialization failed``) and finalisers
+#: (``__del__``, ``weakref``: the exception is printed and swallowed).
+_UNSAFE_MODULES = ("numba", "llvmlite", "weakref", "importlib")
+_RETRY_S = 0.02  # how often a deferred signal is looked at again (s)
+_pending: list[int] = []
+
+
+def _unsafe(frame: object) -> bool:
+    """Whether raising in ``frame`` (a signal handler's frame) could be lost or garbled."""
+    f = frame
+    while f is not None:
+        code = f.f_code  # type: ignore[attr-defined]
+        if code.co_name == "__del__" or f.f_globals.get(  # type: ignore[attr-defined]
+                "__name__", "").startswith(_UNSAFE_MODULES):
+            return True
+        f = f.f_back  # type: ignore[attr-defined]
+    return False
+
+
+def _raise_for(signum: int) -> None:
+    if signum == signal.SIGTERM:
+        raise _Terminated()
+    raise KeyboardInterrupt()
+
+
+def _on_signal(signum: int, frame: object) -> None:
+    """SIGINT / SIGTERM: raise now, or, inside numba's or a finaliser's code, a moment later.
+
+    A deferred signal is re-examined every ``_RETRY_S`` s through SIGALRM until the main
+    thread is in ordinary code (compiled nopython loops do not run handlers at all; the
+    signal is acted on when they return).
+    """
+    if _unsafe(frame):
+        if not _pending:
+            _pending.append(signum)
+        signal.setitimer(signal.ITIMER_REAL, _RETRY_S)
+        return
+    _pending.clear()
+    _raise_for(signum)
+
+
+def _on_alarm(signum: int, frame: object) -> None:
+    if _pending:
+        _on_signal(_pending[0], frame)
+
+
+def _install_handlers() -> dict[int, object]:
+    """Install the SIGINT / SIGTERM / SIGALRM handlers; return the previous ones."""
+    previous: dict[int, object] = {
+        s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM)}
+    signal.signal(signal.SIGINT, _on_signal)
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGALRM, _on_alarm)
+    return previous
+
+
+def _restore_handlers(previous: dict[int, object]) -> None:
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    _pending.clear()
+    for s, h in previous.items():
+        signal.signal(s, h)  # type: ignore[arg-type]
+
+
+def _from_signal(exc: BaseException) -> BaseException | None:
+    """The KeyboardInterrupt / _Terminated behind ``exc`` (a SystemError from numba), if any."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, (KeyboardInterrupt, _Terminated)):
+            return e
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return None
 
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
-    command = typer.main.get_command(app)
-    previous = signal.getsignal(signal.SIGTERM)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _on_sigterm)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = _install_handlers() if main_thread else {}
     try:
-        rv = command.main(args=argv, prog_name="dualarm", standalone_mode=False)
+        try:
+            command = typer.main.get_command(app)
+            rv = command.main(args=argv, prog_name="dualarm", standalone_mode=False)
+        except SystemError as e:  # numba: "... returned a result with an exception set"
+            raise (_from_signal(e) or e) from None
     except KeyboardInterrupt:
         print("dualarm: interrupted", file=sys.stderr)
         sys.exit(130)
@@ -346,8 +451,8 @@ def main(argv: list[str] | None = None) -> None:
         print(f"dualarm: error: {e}", file=sys.stderr)
         sys.exit(2)
     finally:
-        if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGTERM, previous)
+        if main_thread:
+            _restore_handlers(previous)
     # click returns the exit code instead of raising in non-standalone mode (e.g. 130 after
     # a KeyboardInterrupt it handled itself): honour it
     if isinstance(rv, int) and rv != 0:

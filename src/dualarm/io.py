@@ -12,6 +12,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from dualarm.errors import InvalidInputError
+
 
 @contextmanager
 def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
@@ -72,3 +74,90 @@ def write_npz(path: str | Path, arrays: Mapping[str, Any]) -> Path:
 def write_text(path: str | Path, text: str) -> Path:
     """Atomically write a text file."""
     return atomic_write(path, lambda f: f.write(text.encode()))
+
+
+class OutputError(InvalidInputError):
+    """An output path (``--out``, ``--video``) cannot be created or written."""
+
+
+def remove_temporaries(folder: str | Path) -> list[Path]:
+    """Delete the temporary files of interrupted atomic writes in ``folder``; return them.
+
+    :func:`atomic_path` (and the sweep's chunk writer) name them ``.NAME.XXXXXXXX.tmp``; a
+    process killed while writing (SIGKILL, a power cut) leaves one behind. Any file of
+    that form is incomplete by construction, so a new run may delete it.
+    """
+    d = Path(folder)
+    removed = []
+    if d.is_dir():
+        for p in d.glob(".*.tmp"):
+            if p.is_file():
+                p.unlink(missing_ok=True)
+                removed.append(p)
+    return removed
+
+
+def _missing_dirs(path: Path) -> list[Path]:
+    """``path`` and those of its ancestors that do not exist, deepest first."""
+    missing = []
+    for p in (path, *path.parents):
+        if p.exists():
+            break
+        missing.append(p)
+    return missing
+
+
+def _remove_if_empty(dirs: list[Path]) -> None:
+    for d in dirs:  # deepest first
+        try:
+            d.rmdir()
+        except OSError:  # not empty (a resumable state), or already gone
+            return
+
+
+def check_writable(path: str | Path, option: str = "--out") -> list[Path]:
+    """Create directory ``path`` if needed and prove it writable; return the folders created.
+
+    The proof is a real write (a temporary file, removed at once): permission bits say
+    nothing for root, nor for read-only mounts or full disks.
+
+    Raises:
+        OutputError: ``path`` is a file, lies under a file, or cannot be created or written
+            (``option`` names the command-line option in the message). Nothing is left
+            behind.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OutputError(f"{option} {str(p)!r} is a file, not a directory; give a writable "
+                          "directory (it is created if missing)")
+    created = _missing_dirs(p)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".dualarm-probe.", suffix=".tmp", dir=p)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        _remove_if_empty(created)
+        why = exc.strerror or type(exc).__name__
+        raise OutputError(f"{option} {str(p)!r} is not writable ({why}); give a writable "
+                          "directory (it is created if missing)") from None
+    return created
+
+
+@contextmanager
+def output_dir(path: str | Path, option: str = "--out") -> Iterator[Path]:
+    """Check ``path`` writable before any work (:func:`check_writable`); clean up on failure.
+
+    If the block raises (bad input, a model error, Ctrl-C, SIGTERM), the temporary files of
+    unfinished atomic writes are removed and so are the folders this call created, as long
+    as they hold nothing: no empty ``--out`` is left behind, and complete files (a
+    resumable state) are kept.
+    """
+    created = check_writable(path, option)
+    try:
+        yield Path(path)
+    except BaseException:
+        if Path(path).is_dir():
+            remove_temporaries(path)
+        _remove_if_empty(created)
+        raise

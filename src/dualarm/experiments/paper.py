@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from dualarm.experiments import scenarios as S
-from dualarm.io import write_json, write_text
+from dualarm.io import remove_temporaries, write_json, write_text
 from dualarm.metrics import format_value
 from dualarm.sim import Trajectory, simulate_rk4
 
@@ -91,7 +91,27 @@ def figure_jobs(runs: dict[str, Any]) -> list[FigureJob]:
     return jobs[::-1]
 
 
+def _worker_signals() -> None:
+    """A figure worker leaves Ctrl-C to the parent and exits cleanly on SIGTERM.
+
+    Ctrl-C reaches the whole process group: a worker that died of it would be replaced
+    and its task lost, and the parent would wait for it forever. The parent instead ends the
+    pool (``Pool.terminate``, i.e. SIGTERM), which raises ``SystemExit`` here so that an
+    atomic write in progress removes its temporary file.
+    """
+    import signal
+
+    def _exit(signum: int, frame: object) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _exit)
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    signal.setitimer(signal.ITIMER_REAL, 0)
+
+
 def _import_plots() -> None:
+    _worker_signals()
     from dualarm import plots  # noqa: F401  (matplotlib, imported while the parent computes)
 
 
@@ -172,6 +192,13 @@ def run_paper(out: str | Path, figures: bool = True) -> dict[str, Any]:
         write_text(out / "table.md", markdown_table(metrics))
         if figures:
             make_figures(runs, out, pool)
+    except BaseException:  # Ctrl-C, SIGTERM, an error: stop the workers, do not wait on them
+        if pool is not None:
+            pool.terminate()
+            pool.join()
+            pool = None
+        remove_temporaries(out)
+        raise
     finally:
         if pool is not None:
             pool.close()

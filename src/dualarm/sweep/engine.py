@@ -110,9 +110,16 @@ def _client(workers: int | None, scheduler: str | None, connect_timeout: float) 
                              f"{connect_timeout:g} s ({type(exc).__name__}); start one with "
                              "`dask scheduler` and `dask worker ADDRESS`") from None
     assert workers is not None
+    # workers ignore Ctrl-C (it reaches the whole process group): this process handles it
+    # and closes the cluster (dualarm.sweep.worker_init)
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0", silence_logs=40)
-    return Client(cluster), cluster
+                           dashboard_address="127.0.0.1:0", silence_logs=40,
+                           preload=["dualarm.sweep.worker_init"])
+    try:
+        return Client(cluster), cluster
+    except BaseException:
+        cluster.close()
+        raise
 
 
 def run_sweep(

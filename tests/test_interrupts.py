@@ -1,0 +1,170 @@
+"""Ctrl-C and SIGTERM at several points of every command (issue 9, item 1).
+
+Each case runs the real CLI in a subprocess, waits for a point (a time, a line it printed, a
+file it wrote), signals it and checks: one line on stderr (``dualarm: interrupted`` / ``...
+terminated``), exit 130 / 143, no traceback, an exit within ``EXIT_S`` s, no process left
+behind (figure pool, Dask workers, ffmpeg), and an output folder that holds only complete
+files (or none at all if nothing was written yet). SIGINT goes to the process group, as
+Ctrl-C does; SIGTERM to the process alone, as ``kill PID`` does, so the command itself must
+end its workers.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests.interrupt_tools import (
+    Point,
+    after,
+    assert_complete,
+    assert_one_line,
+    cli,
+    exists,
+    printed,
+    signal_cli,
+)
+
+INT, TERM = signal.SIGINT, signal.SIGTERM
+pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+
+#: A task-space scenario whose RK4 integration takes seconds (4 million steps).
+LONG_SCENARIO = Path(__file__).resolve().parents[1] / "examples" / "pose_barrier.toml"
+
+#: A short robot experiment: three variants of 2 s at 250 Hz.
+ROBOT = """name = "interrupt"
+duration = 2.0
+rate_hz = 250.0
+variants = ["symmetric", "asymmetric", "barrier"]
+"""
+
+
+def _check(args: list[str], out: Path, point: Point, sig: int) -> None:
+    res = signal_cli(args, point, sig, group=sig == INT)
+    assert_one_line(res, sig)
+    assert_complete(out)
+    print(f"signal at {res.at_s:.2f} s, exit after {res.exit_s:.2f} s, {res.children} children")
+
+
+@pytest.fixture
+def long_scenario(tmp_path: Path) -> Path:
+    text = LONG_SCENARIO.read_text().replace("duration = 10.0", "duration = 400.0")
+    path = tmp_path / "long.toml"
+    path.write_text(text + "\n[integrator]\ndt = 1e-4\noutput_dt = 0.1\n")
+    return path
+
+
+# --------------------------------------------------------------------------- paper
+
+PAPER_POINTS = {
+    "compile-integrate": lambda out: after(1.0),
+    "figure-pool": lambda out: exists(out / "metrics.json"),
+    "figures-written": lambda out: exists(out, "fig_*.png"),
+}
+
+
+@pytest.mark.parametrize(("where", "sig"), [("compile-integrate", INT), ("figure-pool", INT),
+                                            ("figures-written", INT), ("figure-pool", TERM),
+                                            ("figures-written", TERM)])
+def test_paper(tmp_path: Path, where: str, sig: int) -> None:
+    out = tmp_path / "paper"
+    _check(cli("paper", "--out", str(out)), out, PAPER_POINTS[where](out), sig)
+
+
+# --------------------------------------------------------------------------- simulate
+
+@pytest.mark.parametrize(("when", "sig"), [(0.8, INT), (2.5, INT), (2.5, TERM)])
+def test_simulate_integrating(tmp_path: Path, long_scenario: Path, when: float,
+                              sig: int) -> None:
+    out = tmp_path / "sim"
+    _check(cli("simulate", str(long_scenario), "--out", str(out)), out, after(when), sig)
+    assert not out.exists()  # nothing was written: no empty folder either
+
+
+@pytest.mark.parametrize("sig", [INT, TERM])
+def test_simulate_writing(tmp_path: Path, long_scenario: Path, sig: int) -> None:
+    out = tmp_path / "sim"
+    _check(cli("simulate", str(long_scenario), "--out", str(out)), out,
+           exists(out / "trajectory.npz"), sig)
+
+
+# --------------------------------------------------------------------------- robot
+
+@pytest.fixture
+def robot_toml(tmp_path: Path) -> Path:
+    path = tmp_path / "robot.toml"
+    path.write_text(ROBOT)
+    return path
+
+
+@pytest.mark.parametrize(("where", "sig"), [("start", INT), ("runs", INT), ("runs", TERM),
+                                            ("figure", INT), ("figure", TERM)])
+def test_robot(tmp_path: Path, robot_toml: Path, where: str, sig: int) -> None:
+    out = tmp_path / "robot"
+    point = {"start": after(1.0), "runs": printed("symmetric:"),
+             "figure": exists(out / "metrics.json")}[where]
+    _check(cli("robot", str(robot_toml), "--out", str(out)), out, point, sig)
+
+
+@pytest.mark.parametrize("sig", [INT, TERM])
+def test_robot_video(tmp_path: Path, robot_toml: Path, sig: int) -> None:
+    from dualarm.errors import RenderError
+    from dualarm.robot.render import gl_backend
+
+    try:
+        gl_backend()
+    except RenderError as exc:
+        pytest.skip(f"no offscreen OpenGL: {exc}")
+    out = tmp_path / "robot"
+    video = out / "video" / "demo.mp4"
+    # the video is written to a temporary file beside it while frames are rendered
+    _check(cli("robot", str(robot_toml), "--out", str(out), "--video", str(video)), out,
+           exists(video.parent, ".demo.mp4.*"), sig)
+    assert not video.exists()
+
+
+# --------------------------------------------------------------------------- sweep
+
+SWEEP = """name = "interrupt"
+kind = "taskspace"
+tasks = 40
+seed = 3
+chunk_size = 2
+dt = 5e-4
+
+[grid]
+law = ["symmetric", "barrier"]
+
+[random]
+"target.p" = {uniform = [[-0.3, -0.3, -0.3], [0.3, 0.3, 0.3]]}
+
+[base]
+plant = "frames"
+duration = 5.0
+[base.initial]
+p1 = [1.0, 0.0, -0.2]
+p2 = [0.0, 0.2, 0.25]
+q1 = [0.9, 0.261, 0.0, 0.348]
+q2 = [0.9, -0.195, -0.389, 0.0]
+[base.target]
+p = [0.0, 0.0, 0.0]
+q = [0.921, 0.275, 0.0, 0.275]
+"""
+
+
+@pytest.mark.parametrize(("workers", "sig"), [(None, INT), (2, INT), (2, TERM)])
+def test_sweep(tmp_path: Path, workers: int | None, sig: int) -> None:
+    pytest.importorskip("pyarrow")
+    if workers is not None:
+        pytest.importorskip("distributed")
+    path = tmp_path / "sweep.toml"
+    path.write_text(SWEEP)
+    out = tmp_path / "sweep"
+    args = cli("sweep", str(path), "--out", str(out), "--no-figure")
+    if workers is not None:
+        args += ["--workers", str(workers)]
+    _check(args, out, exists(out / "chunks", "chunk-*.parquet"), sig)
+    assert not (out / "results.parquet").exists()
