@@ -93,28 +93,36 @@ OutOption = Annotated[Path, typer.Option("--out", "-o", help="output directory (
                                          callback=_out_dir)]
 
 
-def _checked_outputs(command: Callable[P, None]) -> Callable[P, None]:
-    """Run ``command`` inside :func:`dualarm.io.output_dir` for ``out`` (and ``video``'s folder).
+def _checked_outputs(*, resumed: tuple[str, ...] = ()) -> Callable[
+        [Callable[P, None]], Callable[P, None]]:
+    """Run the command inside :func:`dualarm.io.output_dir` for ``out`` (and ``video``'s folder).
 
     Every output folder is created and proven writable before any work (one line, exit 2,
     if not); if the command fails or is interrupted, the folders it created are removed
-    again unless they hold complete files.
+    again unless they hold complete files. Damaged files already in ``out`` are reported,
+    one line each, before the command rewrites them (files matching ``resumed`` are left to
+    the command, which checks and reports them itself).
     """
 
-    @functools.wraps(command)
-    def wrapper(*args: P.args, **kwargs: P.kwargs) -> None:
-        from dualarm.io import output_dir
+    def decorate(command: Callable[P, None]) -> Callable[P, None]:
+        @functools.wraps(command)
+        def wrapper(*args: P.args, **kwargs: P.kwargs) -> None:
+            from dualarm.io import damaged_files, output_dir
 
-        with contextlib.ExitStack() as stack:
-            out = kwargs.get("out")
-            if isinstance(out, Path):
-                stack.enter_context(output_dir(out, "--out"))
-            video = kwargs.get("video")
-            if isinstance(video, Path) and not video.is_dir():
-                stack.enter_context(output_dir(video.parent, "--video"))
-            command(*args, **kwargs)
+            with contextlib.ExitStack() as stack:
+                out = kwargs.get("out")
+                if isinstance(out, Path):
+                    stack.enter_context(output_dir(out, "--out"))
+                    for path, why in damaged_files(out, skip=resumed):
+                        console.print(f"{path}: damaged ({why}); it is computed again")
+                video = kwargs.get("video")
+                if isinstance(video, Path) and not video.is_dir():
+                    stack.enter_context(output_dir(video.parent, "--video"))
+                command(*args, **kwargs)
 
-    return wrapper
+        return wrapper
+
+    return decorate
 
 
 def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
@@ -127,7 +135,7 @@ def _table(title: str, header: list[str], rows: list[list[str]]) -> None:
 
 
 @app.command()
-@_checked_outputs
+@_checked_outputs()
 def paper(
     out: OutOption = Path("out/paper"),
     no_figures: Annotated[bool, typer.Option("--no-figures", help="metrics only")] = False,
@@ -144,7 +152,7 @@ def paper(
 
 
 @app.command()
-@_checked_outputs
+@_checked_outputs()
 def simulate(
     scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
     out: OutOption = Path("out/simulate"),
@@ -168,7 +176,7 @@ def simulate(
 
 
 @app.command()
-@_checked_outputs
+@_checked_outputs(resumed=("*.npz",))
 def robot(
     config: Annotated[
         Path | None, typer.Argument(help="experiment TOML (default: the built-in demo)")
@@ -257,7 +265,7 @@ def robot(
 
 
 @app.command()
-@_checked_outputs
+@_checked_outputs(resumed=("sweep.json",))
 def sweep(
     config: Annotated[Path, typer.Argument(help="sweep TOML (examples/sweep_quick.toml)")],
     out: OutOption = Path("out/sweep"),
@@ -317,6 +325,8 @@ def sweep(
         res = run_sweep(spec, base, out, workers=workers, scheduler=scheduler, fresh=fresh,
                         progress=progress,
                         on_dashboard=lambda url: console.print(f"Dask dashboard: {url}"))
+    for line in res.repaired:
+        console.print(line)
     if res.damaged:
         for c, why in res.damaged:
             console.print(f"chunk {c}: {why}; recomputed")

@@ -161,3 +161,59 @@ def output_dir(path: str | Path, option: str = "--out") -> Iterator[Path]:
             remove_temporaries(path)
         _remove_if_empty(created)
         raise
+
+
+def file_damage(path: str | Path) -> str | None:
+    """Why the file ``path`` cannot be read completely, or ``None`` if it can (or is absent).
+
+    Checked by suffix: ``.npz`` (every array decompressed), ``.json`` (parsed), ``.png``
+    (signature and final ``IEND`` chunk), ``.svg`` (parsed as XML), ``.parquet`` (read),
+    ``.md`` (UTF-8 text ending in a newline). Other suffixes are not checked.
+    """
+    p = Path(path)
+    if not p.is_file():
+        return None
+    try:
+        data = p.read_bytes()
+        if p.suffix == ".npz":
+            with np.load(p, allow_pickle=False) as f:
+                for k in f.files:
+                    f[k]
+        elif p.suffix == ".json":
+            json.loads(data)
+        elif p.suffix == ".png":
+            if not (data.startswith(b"\x89PNG\r\n\x1a\n")
+                    and data[-12:-4] == b"\x00\x00\x00\x00IEND"):
+                return "not a complete PNG"
+        elif p.suffix == ".svg":
+            import xml.etree.ElementTree as ET
+
+            ET.fromstring(data)
+        elif p.suffix == ".parquet":
+            import pyarrow.parquet as pq
+
+            pq.read_table(p)
+        elif p.suffix == ".md":
+            if not data.decode().endswith("\n"):
+                return "truncated text"
+    except Exception as exc:  # noqa: BLE001 - any failure to read means damaged
+        return f"unreadable ({type(exc).__name__})"
+    return None
+
+
+def damaged_files(folder: str | Path, skip: tuple[str, ...] = ()) -> list[tuple[Path, str]]:
+    """``(file, reason)`` for the files directly in ``folder`` that :func:`file_damage` rejects.
+
+    Files matching a glob pattern of ``skip`` are not looked at.
+    """
+    d = Path(folder)
+    if not d.is_dir():
+        return []
+    out = []
+    for p in sorted(d.iterdir()):
+        if p.name.startswith(".") or any(p.match(s) for s in skip):
+            continue
+        why = file_damage(p)
+        if why is not None:
+            out.append((p, why))
+    return out

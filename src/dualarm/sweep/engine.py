@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from dualarm.errors import DualArmError
+from dualarm.io import remove_temporaries, write_text
 from dualarm.sweep.sample import chunk_runs, chunk_tasks
 from dualarm.sweep.spec import SweepSpec, sweep_hash
 from dualarm.sweep.store import check_manifest, chunk_path, read_chunk, write_table
@@ -41,6 +42,7 @@ class SweepResult:
         table: all rows (a ``pyarrow.Table``, sorted by ``run_id``).
         computed: chunks computed in this call; ``resumed``: chunks read from disk;
         damaged: ``(chunk, reason)`` of chunk files that were not trusted and recomputed.
+        repaired: one line per other damaged file that was rewritten (the manifest).
         seconds: wall time; ``dashboard``: the Dask dashboard address, if any.
     """
 
@@ -48,6 +50,7 @@ class SweepResult:
     computed: list[int] = field(default_factory=list)
     resumed: list[int] = field(default_factory=list)
     damaged: list[tuple[int, str]] = field(default_factory=list)
+    repaired: list[str] = field(default_factory=list)
     seconds: float = 0.0
     dashboard: str | None = None
 
@@ -162,9 +165,11 @@ def run_sweep(
     out = Path(out)
     digest = sweep_hash(spec, base)
     check_runs(spec, base)
-    check_manifest(out, digest, {"name": spec.name, "runs": spec.n_runs,
-                                 "chunks": spec.n_chunks}, fresh)
-    res = SweepResult(table=None)
+    note = check_manifest(out, digest, {"name": spec.name, "runs": spec.n_runs,
+                                        "chunks": spec.n_chunks}, fresh)
+    res = SweepResult(table=None, repaired=[note] if note else [])
+    remove_temporaries(out)
+    remove_temporaries(out / "chunks")
     tables: dict[int, Any] = {}
     todo: list[int] = []
     for c in range(spec.n_chunks):
@@ -217,7 +222,7 @@ def run_sweep(
     write_table(out / "results.parquet", table, {"dualarm.sweep_hash": digest})
     res.table = table
     res.seconds = time.perf_counter() - t0
-    (out / "timing.json").write_text(json.dumps({"seconds": res.seconds,
-                                                 "computed": len(res.computed),
-                                                 "resumed": len(res.resumed)}))
+    write_text(out / "timing.json", json.dumps({"seconds": res.seconds,
+                                                "computed": len(res.computed),
+                                                "resumed": len(res.resumed)}))
     return res

@@ -82,27 +82,56 @@ def read_chunk(path: Path, digest: str, chunk: int, n_rows: int) -> tuple[Any | 
     return table, "ok"
 
 
-def check_manifest(out: Path, digest: str, info: dict[str, Any], fresh: bool) -> None:
+def _chunk_hashes(out: Path) -> set[str]:
+    """The sweep hashes found in the metadata of the chunk files under ``out`` (readable ones)."""
+    import pyarrow.parquet as pq
+
+    found = set()
+    for p in sorted((out / "chunks").glob("chunk-*.parquet")) if (out / "chunks").exists() else ():
+        try:
+            meta = pq.read_schema(p).metadata or {}
+        except Exception:  # noqa: BLE001 - a damaged chunk is recomputed anyway
+            continue
+        found.add(meta.get(b"dualarm.sweep_hash", b"").decode())
+    return found
+
+
+def check_manifest(out: Path, digest: str, info: dict[str, Any], fresh: bool) -> str | None:
     """Create the manifest, or check that ``out`` holds this sweep.
 
+    A manifest that cannot be read (truncated, corrupt, not a manifest) is rewritten if no
+    chunk file under ``out`` belongs to another sweep (each chunk carries its sweep's hash,
+    so none is trusted blindly); the reason is returned for the caller to report.
+
     Raises:
-        ScenarioError: ``out`` holds another sweep (a changed sweep file) and not ``fresh``.
+        ScenarioError: ``out`` holds another sweep (a changed sweep file, or a damaged
+            manifest beside another sweep's chunks) and not ``fresh``.
     """
     path = out / MANIFEST
+    note = None
     if path.exists() and not fresh:
         try:
             old = json.loads(path.read_text())
-        except (OSError, ValueError):
-            old = None
-        if old is None or old.get("hash") != digest:
+        except (OSError, ValueError) as exc:
+            old = f"unreadable ({type(exc).__name__})"
+        if not (isinstance(old, dict) and isinstance(old.get("hash"), str)):
+            why = old if isinstance(old, str) else "not a sweep manifest"
+            if _chunk_hashes(out) - {digest}:
+                raise ScenarioError(
+                    f"{str(out)!r}: the manifest {MANIFEST} is damaged ({why}) and chunk "
+                    "files of another sweep are present; use a new --out or pass --fresh "
+                    "to discard them")
+            note = f"{MANIFEST}: damaged ({why}); rewritten (every chunk is checked)"
+        elif old["hash"] != digest:
             raise ScenarioError(
-                f"{str(out)!r} holds a different sweep (the sweep file changed, or the "
-                f"manifest {MANIFEST} is damaged); use a new --out or pass --fresh to discard "
-                "its results")
-        return
+                f"{str(out)!r} holds a different sweep (the sweep file changed); use a new "
+                "--out or pass --fresh to discard its results")
+        else:
+            return None
     if fresh:
         for p in (out / "chunks").glob("chunk-*.parquet") if (out / "chunks").exists() else ():
             p.unlink()
         for name in ("results.parquet", "summary.json"):
             (out / name).unlink(missing_ok=True)
     _atomic_bytes(path, json.dumps({"hash": digest, **info}, indent=2).encode())
+    return note

@@ -24,7 +24,7 @@ from dualarm.experiments.robot.figure import make_figure
 from dualarm.experiments.robot.metrics import comparison, variant_metrics
 from dualarm.experiments.robot.schema import ModelSpec, RobotExperiment
 from dualarm.experiments.robot.setup import Setup, build
-from dualarm.io import write_json
+from dualarm.io import remove_temporaries, write_json
 from dualarm.robot.loop import Record, run_dynamic, run_kinematic
 
 #: Bump when the meaning of a stored run changes (part of every config hash).
@@ -219,8 +219,9 @@ def run_experiment(
     """
     t_start = time.perf_counter()
     out = Path(out)
+    setup = build(cfg)  # a model error leaves no folder behind
     out.mkdir(parents=True, exist_ok=True)
-    setup = build(cfg)
+    remove_temporaries(out)  # left by a process killed while writing (SIGKILL)
     records: dict[str, Record] = {}
     ran: list[str] = []
     skipped: list[str] = []
@@ -237,6 +238,9 @@ def run_experiment(
             continue
         if stored is None and path.exists() and not fresh and progress:
             progress(f"{v}: {path.name} is damaged or unreadable; running it again")
+        elif stored is not None and progress:  # a whole run, of another configuration
+            progress(f"{v}: {path.name} holds a run of another configuration (config hash "
+                     "differs); running it again")
         t0 = time.perf_counter()
         rec = run_variant(setup, v)
         files.append(save_run(rec, path, digest))
