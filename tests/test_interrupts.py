@@ -11,6 +11,7 @@ end its workers.
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 from pathlib import Path
@@ -168,3 +169,61 @@ def test_sweep(tmp_path: Path, workers: int | None, sig: int) -> None:
         args += ["--workers", str(workers)]
     _check(args, out, exists(out / "chunks", "chunk-*.parquet"), sig)
     assert not (out / "results.parquet").exists()
+
+
+# --------------------------------------------------------------------------- many points
+
+#: ``DUALARM_INTERRUPT_POINTS=N`` (opt-in, slow): N evenly spaced signal times over a clean
+#: run of each command, alternating SIGINT (group) and SIGTERM (process).
+N_POINTS = int(os.environ.get("DUALARM_INTERRUPT_POINTS", "0"))
+#: How each command's output ends when it completed.
+FINAL = {"paper": "table.md, 5 figures", "simulate": "metrics.json, figure.png",
+         "robot": "\ntotal ", "robot-video": "\ntotal ", "sweep-dask": "results.parquet ("}
+
+
+@pytest.mark.skipif(N_POINTS < 1, reason="opt-in: set DUALARM_INTERRUPT_POINTS=N")
+@pytest.mark.parametrize("command", ["paper", "simulate", "robot", "robot-video",
+                                     "sweep-dask"])
+def test_many_points(tmp_path: Path, long_scenario: Path, robot_toml: Path,
+                     command: str) -> None:
+    import subprocess
+    import time
+
+    from tests.interrupt_tools import env
+
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(SWEEP)
+
+    def args(out: Path) -> list[str]:
+        return {"paper": cli("paper", "--out", str(out)),
+                "simulate": cli("simulate", str(long_scenario), "--out", str(out)),
+                "robot": cli("robot", str(robot_toml), "--out", str(out)),
+                "robot-video": cli("robot", str(robot_toml), "--out", str(out), "--video",
+                                   str(out / "demo.mp4")),
+                "sweep-dask": cli("sweep", str(sweep), "--out", str(out), "--no-figure",
+                                  "--workers", "2")}[command]
+
+    t0 = time.monotonic()
+    subprocess.run(args(tmp_path / "clean"), check=True, capture_output=True, env=env())
+    total = time.monotonic() - t0
+    exits, late = [], 0
+    for i in range(N_POINTS):
+        sig = INT if i % 2 == 0 else TERM
+        out = tmp_path / f"p{i}"
+        when = 0.05 + (i + 0.5) * total / N_POINTS
+        try:
+            res = signal_cli(args(out), after(when), sig, group=sig == INT)
+        except AssertionError as exc:
+            if "finished before" not in str(exc):
+                raise
+            late += 1
+            continue
+        assert_complete(out)
+        if FINAL[command] in res.stdout and res.returncode in (0, -sig):
+            late += 1  # after main() returned (interpreter shutdown): the work is complete
+            continue
+        assert_one_line(res, sig)
+        exits.append(res.exit_s)
+    print(f"\n{command}: clean run {total:.1f} s, {len(exits)} of {N_POINTS} points before "
+          f"the end ({late} after), exit after signal: median "
+          f"{sorted(exits)[len(exits) // 2]:.2f} s, max {max(exits):.2f} s")

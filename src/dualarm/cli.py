@@ -350,11 +350,15 @@ class _Terminated(BaseException):
 #: Code in which a signal handler must not raise: numba's Python code called from its C
 #: dispatcher (the exception comes out as ``SystemError: CPUDispatcher(...) returned a
 #: result with an exception set``), the import machinery (a C extension being initialised,
-#: e.g. MuJoCo's, turns it into ``ImportError: initialization failed``) and finalisers
-#: (``__del__``, ``weakref``: the exception is printed and swallowed).
-_UNSAFE_MODULES = ("numba", "llvmlite", "weakref", "importlib")
+#: e.g. MuJoCo's, turns it into ``ImportError: initialization failed``), finalisers
+#: (``__del__``, ``weakref``) and at-fork hooks (``logging``'s, run while
+#: ``multiprocessing`` forks), where the exception is printed and swallowed.
+_UNSAFE_MODULES = ("numba", "llvmlite", "weakref", "importlib", "logging",
+                   "multiprocessing.popen_fork")
 _RETRY_S = 0.02  # how often a deferred signal is looked at again (s)
-_pending: list[int] = []
+_WATCH_S = 0.2  # how often a raised one is checked for having been swallowed (s)
+_pending: list[int] = []  # a signal deferred out of unsafe code
+_raised: list[int] = []  # a signal raised as an exception that main() has not reported yet
 
 
 def _unsafe(frame: object) -> bool:
@@ -369,18 +373,15 @@ def _unsafe(frame: object) -> bool:
     return False
 
 
-def _raise_for(signum: int) -> None:
-    if signum == signal.SIGTERM:
-        raise _Terminated()
-    raise KeyboardInterrupt()
-
-
 def _on_signal(signum: int, frame: object) -> None:
-    """SIGINT / SIGTERM: raise now, or, inside numba's or a finaliser's code, a moment later.
+    """SIGINT / SIGTERM: raise ``KeyboardInterrupt`` / ``_Terminated`` in the main thread.
 
-    A deferred signal is re-examined every ``_RETRY_S`` s through SIGALRM until the main
-    thread is in ordinary code (compiled nopython loops do not run handlers at all; the
-    signal is acted on when they return).
+    Inside numba's, the import system's or a finaliser's code the signal is deferred and
+    re-examined every ``_RETRY_S`` s (through SIGALRM) until the main thread is in ordinary
+    code; compiled nopython loops run no handler at all, so it is acted on when they return.
+    Once raised, the exception is watched every ``_WATCH_S`` s: if nothing is handling it
+    any more and :func:`main` has not reported it, C code swallowed it (an at-fork hook, a
+    callback that prints "Exception ignored") and it is raised again.
     """
     if _unsafe(frame):
         if not _pending:
@@ -388,12 +389,22 @@ def _on_signal(signum: int, frame: object) -> None:
         signal.setitimer(signal.ITIMER_REAL, _RETRY_S)
         return
     _pending.clear()
-    _raise_for(signum)
+    _raised[:] = [signum]
+    signal.setitimer(signal.ITIMER_REAL, _WATCH_S)
+    if signum == signal.SIGTERM:
+        raise _Terminated()
+    raise KeyboardInterrupt()
 
 
 def _on_alarm(signum: int, frame: object) -> None:
     if _pending:
         _on_signal(_pending[0], frame)
+    elif _raised:
+        current = sys.exc_info()[1]
+        if current is not None and _from_signal(current) is not None:
+            signal.setitimer(signal.ITIMER_REAL, _WATCH_S)  # still unwinding (cleanup)
+        else:
+            _on_signal(_raised[0], frame)  # it was swallowed
 
 
 def _install_handlers() -> dict[int, object]:
@@ -409,8 +420,17 @@ def _install_handlers() -> dict[int, object]:
 def _restore_handlers(previous: dict[int, object]) -> None:
     signal.setitimer(signal.ITIMER_REAL, 0)
     _pending.clear()
+    _raised.clear()
     for s, h in previous.items():
         signal.signal(s, h)  # type: ignore[arg-type]
+
+
+def _stop_watch(main_thread: bool) -> None:
+    """The signal reached :func:`main`: stop watching it (and ignore repeats while exiting)."""
+    if main_thread:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        _pending.clear()
+        _raised.clear()
 
 
 def _from_signal(exc: BaseException) -> BaseException | None:
@@ -436,9 +456,11 @@ def main(argv: list[str] | None = None) -> None:
         except SystemError as e:  # numba: "... returned a result with an exception set"
             raise (_from_signal(e) or e) from None
     except KeyboardInterrupt:
+        _stop_watch(main_thread)
         print("dualarm: interrupted", file=sys.stderr)
         sys.exit(130)
     except _Terminated:
+        _stop_watch(main_thread)
         print("dualarm: terminated", file=sys.stderr)
         sys.exit(143)
     except tuple(_EXIT) as e:
@@ -450,8 +472,12 @@ def main(argv: list[str] | None = None) -> None:
         msg = " ".join(e.format_message().split())  # type: ignore[attr-defined]
         print(f"dualarm: error: {msg}", file=sys.stderr)
         sys.exit(2)
-    except tuple(_ABORT):
-        print("dualarm: aborted", file=sys.stderr)
+    except tuple(_ABORT) as e:
+        _stop_watch(main_thread)
+        if isinstance(_from_signal(e), _Terminated):
+            print("dualarm: terminated", file=sys.stderr)
+            sys.exit(143)
+        print("dualarm: interrupted" if _from_signal(e) else "dualarm: aborted", file=sys.stderr)
         sys.exit(130)
     except DualArmError as e:
         msg = " ".join(str(e).split())
