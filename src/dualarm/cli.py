@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import functools
-import signal
 import sys
 import threading
 import time
@@ -21,6 +20,13 @@ from rich.console import Console
 from rich.table import Table
 
 from dualarm.errors import DualArmError, InvalidInputError
+from dualarm.interrupts import Terminated as _Terminated
+from dualarm.interrupts import from_signal as _from_signal
+from dualarm.interrupts import install_handlers as _install_handlers
+from dualarm.interrupts import restore_handlers as _restore_handlers
+from dualarm.interrupts import start_watchdog as _start_watchdog
+from dualarm.interrupts import stop_watch as _stop_watch
+from dualarm.interrupts import stop_watchdog as _stop_watchdog
 
 # Usage errors: recent typer releases vendor click (typer._click), older ones raise the
 # click package's exceptions; click itself is not a dependency of recent typer.
@@ -107,12 +113,13 @@ def _checked_outputs(*, resumed: tuple[str, ...] = ()) -> Callable[
     def decorate(command: Callable[P, None]) -> Callable[P, None]:
         @functools.wraps(command)
         def wrapper(*args: P.args, **kwargs: P.kwargs) -> None:
-            from dualarm.io import damaged_files, output_dir
+            from dualarm.io import damaged_files, output_dir, remove_temporaries
 
             with contextlib.ExitStack() as stack:
                 out = kwargs.get("out")
                 if isinstance(out, Path):
                     stack.enter_context(output_dir(out, "--out"))
+                    remove_temporaries(out)  # of writes killed by SIGKILL
                     for path, why in damaged_files(out, skip=resumed):
                         console.print(f"{path}: damaged ({why}); it is computed again")
                 video = kwargs.get("video")
@@ -343,112 +350,11 @@ def sweep(
                   f"chunks, resumed {len(res.resumed)}, in {time.perf_counter() - t0:.1f} s")
 
 
-class _Terminated(BaseException):
-    """Raised in the main thread by SIGTERM, so that ``finally`` blocks run (pools close)."""
-
-
-#: Code in which a signal handler must not raise: numba's Python code called from its C
-#: dispatcher (the exception comes out as ``SystemError: CPUDispatcher(...) returned a
-#: result with an exception set``), the import machinery (a C extension being initialised,
-#: e.g. MuJoCo's, turns it into ``ImportError: initialization failed``), finalisers
-#: (``__del__``, ``weakref``) and at-fork hooks (``logging``'s, run while
-#: ``multiprocessing`` forks), where the exception is printed and swallowed.
-_UNSAFE_MODULES = ("numba", "llvmlite", "weakref", "importlib", "logging",
-                   "multiprocessing.popen_fork")
-_RETRY_S = 0.02  # how often a deferred signal is looked at again (s)
-_WATCH_S = 0.2  # how often a raised one is checked for having been swallowed (s)
-_pending: list[int] = []  # a signal deferred out of unsafe code
-_raised: list[int] = []  # a signal raised as an exception that main() has not reported yet
-
-
-def _unsafe(frame: object) -> bool:
-    """Whether raising in ``frame`` (a signal handler's frame) could be lost or garbled."""
-    f = frame
-    while f is not None:
-        code = f.f_code  # type: ignore[attr-defined]
-        if code.co_name == "__del__" or f.f_globals.get(  # type: ignore[attr-defined]
-                "__name__", "").startswith(_UNSAFE_MODULES):
-            return True
-        f = f.f_back  # type: ignore[attr-defined]
-    return False
-
-
-def _on_signal(signum: int, frame: object) -> None:
-    """SIGINT / SIGTERM: raise ``KeyboardInterrupt`` / ``_Terminated`` in the main thread.
-
-    Inside numba's, the import system's or a finaliser's code the signal is deferred and
-    re-examined every ``_RETRY_S`` s (through SIGALRM) until the main thread is in ordinary
-    code; compiled nopython loops run no handler at all, so it is acted on when they return.
-    Once raised, the exception is watched every ``_WATCH_S`` s: if nothing is handling it
-    any more and :func:`main` has not reported it, C code swallowed it (an at-fork hook, a
-    callback that prints "Exception ignored") and it is raised again.
-    """
-    if _unsafe(frame):
-        if not _pending:
-            _pending.append(signum)
-        signal.setitimer(signal.ITIMER_REAL, _RETRY_S)
-        return
-    _pending.clear()
-    _raised[:] = [signum]
-    signal.setitimer(signal.ITIMER_REAL, _WATCH_S)
-    if signum == signal.SIGTERM:
-        raise _Terminated()
-    raise KeyboardInterrupt()
-
-
-def _on_alarm(signum: int, frame: object) -> None:
-    if _pending:
-        _on_signal(_pending[0], frame)
-    elif _raised:
-        current = sys.exc_info()[1]
-        if current is not None and _from_signal(current) is not None:
-            signal.setitimer(signal.ITIMER_REAL, _WATCH_S)  # still unwinding (cleanup)
-        else:
-            _on_signal(_raised[0], frame)  # it was swallowed
-
-
-def _install_handlers() -> dict[int, object]:
-    """Install the SIGINT / SIGTERM / SIGALRM handlers; return the previous ones."""
-    previous: dict[int, object] = {
-        s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGALRM)}
-    signal.signal(signal.SIGINT, _on_signal)
-    signal.signal(signal.SIGTERM, _on_signal)
-    signal.signal(signal.SIGALRM, _on_alarm)
-    return previous
-
-
-def _restore_handlers(previous: dict[int, object]) -> None:
-    signal.setitimer(signal.ITIMER_REAL, 0)
-    _pending.clear()
-    _raised.clear()
-    for s, h in previous.items():
-        signal.signal(s, h)  # type: ignore[arg-type]
-
-
-def _stop_watch(main_thread: bool) -> None:
-    """The signal reached :func:`main`: stop watching it (and ignore repeats while exiting)."""
-    if main_thread:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        _pending.clear()
-        _raised.clear()
-
-
-def _from_signal(exc: BaseException) -> BaseException | None:
-    """The KeyboardInterrupt / _Terminated behind ``exc`` (a SystemError from numba), if any."""
-    seen: set[int] = set()
-    e: BaseException | None = exc
-    while e is not None and id(e) not in seen:
-        if isinstance(e, (KeyboardInterrupt, _Terminated)):
-            return e
-        seen.add(id(e))
-        e = e.__cause__ or e.__context__
-    return None
-
-
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
     main_thread = threading.current_thread() is threading.main_thread()
     previous = _install_handlers() if main_thread else {}
+    watchdog = _start_watchdog() if main_thread else None
     try:
         try:
             command = typer.main.get_command(app)
@@ -488,6 +394,7 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(2)
     finally:
         if main_thread:
+            _stop_watchdog(watchdog)
             _restore_handlers(previous)
     # click returns the exit code instead of raising in non-standalone mode (e.g. 130 after
     # a KeyboardInterrupt it handled itself): honour it

@@ -154,6 +154,8 @@ def output_dir(path: str | Path, option: str = "--out") -> Iterator[Path]:
     resumable state) are kept.
     """
     created = check_writable(path, option)
+    entry = (Path(path), created)
+    _IN_USE.append(entry)
     try:
         yield Path(path)
     except BaseException:
@@ -161,6 +163,24 @@ def output_dir(path: str | Path, option: str = "--out") -> Iterator[Path]:
             remove_temporaries(path)
         _remove_if_empty(created)
         raise
+    finally:
+        _IN_USE.remove(entry)
+
+
+#: The folders of the :func:`output_dir` blocks running now, with the folders each created.
+_IN_USE: list[tuple[Path, list[Path]]] = []
+
+
+def abandon_outputs() -> None:
+    """The cleanup of :func:`output_dir` for every block in use, for a process about to end.
+
+    Called by the CLI when it must exit at once (a signal during a compiled kernel): removes
+    temporaries, then the folders that the blocks created if they are empty.
+    """
+    for path, created in reversed(_IN_USE):
+        if path.is_dir():
+            remove_temporaries(path)
+        _remove_if_empty(created)
 
 
 def file_damage(path: str | Path) -> str | None:

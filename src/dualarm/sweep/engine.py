@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from dualarm.errors import DualArmError
+from dualarm.interrupts import critical
 from dualarm.io import remove_temporaries, write_text
 from dualarm.sweep.sample import chunk_runs, chunk_tasks
 from dualarm.sweep.spec import SweepSpec, sweep_hash
@@ -114,15 +115,30 @@ def _client(workers: int | None, scheduler: str | None, connect_timeout: float) 
                              "`dask scheduler` and `dask worker ADDRESS`") from None
     assert workers is not None
     # workers ignore Ctrl-C (it reaches the whole process group): this process handles it
-    # and closes the cluster (dualarm.sweep.worker_init)
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0", silence_logs=40,
-                           preload=["dualarm.sweep.worker_init"])
+    # and closes the cluster (dualarm.sweep.worker_init); a signal while the cluster starts
+    # is acted on once it has started (critical), so that it can be closed here
+    cluster = None
     try:
+        with critical():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address="127.0.0.1:0", silence_logs=40,
+                                   preload=["dualarm.sweep.worker_init"])
         return Client(cluster), cluster
     except BaseException:
-        cluster.close()
+        if cluster is not None:
+            cluster.close()
         raise
+
+
+_POLL_S = 0.02  # how often finished Dask futures are collected (s)
+
+
+def _quiet_dask() -> None:
+    """Silence Dask's and Tornado's loggers (for a shutdown after an interrupt)."""
+    import logging
+
+    for name in ("distributed", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def run_sweep(
@@ -201,8 +217,6 @@ def run_sweep(
         for c in todo:
             finish(c, compute_chunk(spec_json, base, c))
     elif todo:
-        from distributed import as_completed
-
         client, cluster = _client(workers, scheduler, connect_timeout)
         try:
             res.dashboard = client.dashboard_link
@@ -210,8 +224,19 @@ def run_sweep(
                 on_dashboard(res.dashboard)
             futures = {client.submit(compute_chunk, spec_json, base, c, key=f"chunk-{c}-"
                                      f"{digest[:12]}", pure=False): c for c in todo}
-            for fut in as_completed(futures):
-                finish(futures[fut], fut.result())
+            # poll here rather than block inside distributed's own waits: Ctrl-C then lands
+            # in this loop, not in a half-done gather (whose cancellation logs errors)
+            while futures:
+                ready = [f for f in futures if f.done()]
+                for fut in ready:
+                    with critical():
+                        table = fut.result()
+                    finish(futures.pop(fut), table)
+                if not ready:
+                    time.sleep(_POLL_S)
+        except BaseException:
+            _quiet_dask()  # interrupted: the cancelled tasks' log lines are noise
+            raise
         finally:
             client.close()
             if cluster is not None:
