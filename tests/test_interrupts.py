@@ -203,9 +203,10 @@ def test_many_points(tmp_path: Path, long_scenario: Path, robot_toml: Path,
                 "sweep-dask": cli("sweep", str(sweep), "--out", str(out), "--no-figure",
                                   "--workers", "2")}[command]
 
-    t0 = time.monotonic()
-    subprocess.run(args(tmp_path / "clean"), check=True, capture_output=True, env=env())
-    total = time.monotonic() - t0
+    for clean in ("clean1", "clean2"):  # the second with warm caches
+        t0 = time.monotonic()
+        subprocess.run(args(tmp_path / clean), check=True, capture_output=True, env=env())
+        total = time.monotonic() - t0
     exits, late = [], 0
     for i in range(N_POINTS):
         sig = INT if i % 2 == 0 else TERM
@@ -227,3 +228,59 @@ def test_many_points(tmp_path: Path, long_scenario: Path, robot_toml: Path,
     print(f"\n{command}: clean run {total:.1f} s, {len(exits)} of {N_POINTS} points before "
           f"the end ({late} after), exit after signal: median "
           f"{sorted(exits)[len(exits) // 2]:.2f} s, max {max(exits):.2f} s")
+
+
+# --------------------------------------------------------------------------- in process
+
+
+def test_critical_defers_then_raises() -> None:
+    import time
+
+    from dualarm import interrupts as I
+
+    previous = I.install_handlers()
+    try:
+        inside = []
+        with pytest.raises(KeyboardInterrupt):
+            with I.critical():
+                os.kill(os.getpid(), INT)
+                for _ in range(20):  # several SIGALRM retries pass: still deferred
+                    time.sleep(0.01)
+                inside.append("survived")
+        assert inside == ["survived"]
+    finally:
+        I.restore_handlers(previous)
+
+
+def test_interrupt_wrapped_by_a_library_is_one_line(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """ctypes turns a KeyboardInterrupt into ``ArgumentError: argument 1: KeyboardInterrupt``
+    and the video writer wraps that in a RenderError: still the one line and exit 130."""
+    import ctypes
+
+    import dualarm.sim
+    from dualarm.cli import main
+    from dualarm.errors import RenderError
+
+    class Converter:
+        @classmethod
+        def from_param(cls, value: object) -> object:
+            raise KeyboardInterrupt
+
+    callback = ctypes.CFUNCTYPE(None, ctypes.c_int)(lambda x: None)
+    callback.argtypes = [Converter]
+
+    def wrapped(*args: object, **kwargs: object) -> None:
+        try:
+            callback(1)
+        except ctypes.ArgumentError as exc:
+            raise RenderError(f"could not write video 'x.mp4': {exc}") from exc
+
+    monkeypatch.setattr(dualarm.sim, "simulate", wrapped)
+    scenario = Path(__file__).resolve().parents[1] / "examples" / "one_d_barrier.toml"
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", str(scenario), "--out", str(tmp_path / "o")])
+    assert info.value.code == 130
+    assert capsys.readouterr().err == "dualarm: interrupted\n"
+    assert not (tmp_path / "o").exists()

@@ -386,6 +386,11 @@ def main(argv: list[str] | None = None) -> None:
         print("dualarm: interrupted" if _from_signal(e) else "dualarm: aborted", file=sys.stderr)
         sys.exit(130)
     except DualArmError as e:
+        if _from_signal(e) is not None:  # e.g. a video writer that wrapped the interrupt
+            _stop_watch(main_thread)
+            term = isinstance(_from_signal(e), _Terminated)
+            print(f"dualarm: {'terminated' if term else 'interrupted'}", file=sys.stderr)
+            sys.exit(143 if term else 130)
         msg = " ".join(str(e).split())
         print(f"dualarm: error: {msg}", file=sys.stderr)
         sys.exit(2)

@@ -21,6 +21,7 @@ refinements make that hold *anywhere* in a command:
 from __future__ import annotations
 
 import contextlib
+import re
 import signal
 import sys
 import threading
@@ -37,9 +38,11 @@ class Terminated(BaseException):
 #: result with an exception set``), the import machinery (a C extension being initialised,
 #: e.g. MuJoCo's, turns it into ``ImportError: initialization failed``), finalisers
 #: (``__del__``, ``weakref``) and at-fork hooks (``logging``'s, run while
-#: ``multiprocessing`` forks), where the exception is printed and swallowed.
+#: ``multiprocessing`` forks), where the exception is printed and swallowed, and PyOpenGL's
+#: argument converters, called by ``ctypes``, which turns the exception into
+#: ``ArgumentError: argument 1: KeyboardInterrupt``.
 _UNSAFE_MODULES = ("numba", "llvmlite", "weakref", "importlib", "logging",
-                   "multiprocessing.popen_fork")
+                   "multiprocessing.popen_fork", "OpenGL")
 _RETRY_S = 0.02  # how often a deferred signal is looked at again (s)
 _WATCH_S = 0.2  # how often a raised one is checked for having been swallowed (s)
 _pending: list[int] = []  # a signal deferred out of unsafe code
@@ -221,12 +224,19 @@ def stop_watch(main_thread: bool) -> None:
 
 
 def from_signal(exc: BaseException) -> BaseException | None:
-    """The KeyboardInterrupt / Terminated behind ``exc`` (a SystemError from numba), if any."""
+    """The KeyboardInterrupt / Terminated behind ``exc``, if any.
+
+    Follows ``__cause__`` / ``__context__`` (a ``SystemError`` from numba, an error a
+    library raised ``from`` the interrupt), and reads ``ctypes.ArgumentError`` messages.
+    """
     seen: set[int] = set()
     e: BaseException | None = exc
     while e is not None and id(e) not in seen:
         if isinstance(e, (KeyboardInterrupt, Terminated)):
             return e
+        found = re.match(r"argument \d+: (KeyboardInterrupt|Terminated)\b", str(e))
+        if type(e).__name__ == "ArgumentError" and found:  # ctypes keeps only the name
+            return Terminated() if found[1] == "Terminated" else KeyboardInterrupt()
         seen.add(id(e))
         e = e.__cause__ or e.__context__
     return None

@@ -108,6 +108,7 @@ def _worker_signals() -> None:
     signal.signal(signal.SIGTERM, _exit)
     signal.signal(signal.SIGALRM, signal.SIG_DFL)
     signal.setitimer(signal.ITIMER_REAL, 0)
+    signal.set_wakeup_fd(-1)  # the parent's watchdog pipe (dualarm.interrupts) is not ours
 
 
 def _import_plots() -> None:
