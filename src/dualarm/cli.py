@@ -359,8 +359,11 @@ def main(argv: list[str] | None = None) -> None:
         try:
             command = typer.main.get_command(app)
             rv = command.main(args=argv, prog_name="dualarm", standalone_mode=False)
-        except SystemError as e:  # numba: "... returned a result with an exception set"
-            raise (_from_signal(e) or e) from None
+        except Exception as e:  # an interrupt that a library turned into another error
+            sig = _from_signal(e)  # (numba's SystemError, ctypes' ArgumentError, click's Abort)
+            if sig is None:
+                raise
+            raise sig from None
     except KeyboardInterrupt:
         _stop_watch(main_thread)
         print("dualarm: interrupted", file=sys.stderr)
@@ -378,19 +381,10 @@ def main(argv: list[str] | None = None) -> None:
         msg = " ".join(e.format_message().split())  # type: ignore[attr-defined]
         print(f"dualarm: error: {msg}", file=sys.stderr)
         sys.exit(2)
-    except tuple(_ABORT) as e:
-        _stop_watch(main_thread)
-        if isinstance(_from_signal(e), _Terminated):
-            print("dualarm: terminated", file=sys.stderr)
-            sys.exit(143)
-        print("dualarm: interrupted" if _from_signal(e) else "dualarm: aborted", file=sys.stderr)
+    except tuple(_ABORT):
+        print("dualarm: aborted", file=sys.stderr)
         sys.exit(130)
     except DualArmError as e:
-        if _from_signal(e) is not None:  # e.g. a video writer that wrapped the interrupt
-            _stop_watch(main_thread)
-            term = isinstance(_from_signal(e), _Terminated)
-            print(f"dualarm: {'terminated' if term else 'interrupted'}", file=sys.stderr)
-            sys.exit(143 if term else 130)
         msg = " ".join(str(e).split())
         print(f"dualarm: error: {msg}", file=sys.stderr)
         sys.exit(2)
