@@ -15,6 +15,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, ParamSpec
 
+if getattr(sys.modules.get("multiprocessing") and sys.modules["multiprocessing"]
+           .current_process(), "_inheriting", False):  # pragma: no cover - in a child
+    # a process spawned by this command (a Dask worker) that imports the command's main
+    # module: Ctrl-C reaches it too, but the command handles it and ends its children
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
 import typer
 from rich.console import Console
 from rich.table import Table
