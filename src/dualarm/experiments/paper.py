@@ -94,9 +94,9 @@ def figure_jobs(runs: dict[str, Any]) -> list[FigureJob]:
 def _worker_signals() -> None:
     """A figure worker leaves Ctrl-C to the parent and exits cleanly on SIGTERM.
 
-    Ctrl-C reaches the whole process group: a worker that died of it would be replaced
-    and its task lost, and the parent would wait for it forever. The parent instead ends the
-    pool (``Pool.terminate``, i.e. SIGTERM), which raises ``SystemExit`` here so that an
+    Ctrl-C reaches the whole process group: a worker that died of it would lose its task
+    and the parent would wait for it forever. The parent instead ends the workers
+    (:meth:`FigurePool.terminate`, SIGTERM), which raises ``SystemExit`` here so that an
     atomic write in progress removes its temporary file.
     """
     import signal
@@ -125,8 +125,99 @@ def _render(job: FigureJob, out: str) -> list[str]:
     return [str(p) for p in plots.save(fig, Path(out) / stem)]
 
 
-def figure_pool(workers: int | None = None) -> Any:
-    """A pool of forked workers that import matplotlib right away (``None`` on one core).
+def _figure_worker(conn: Any) -> None:
+    """A figure worker: import matplotlib, then render each ``(job, out)`` received."""
+    _import_plots()
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:  # the parent is gone
+            return
+        if msg is None:
+            return
+        job, out = msg
+        try:
+            conn.send((True, _render(job, out)))
+        except Exception as exc:  # noqa: BLE001 - reported by the parent
+            conn.send((False, exc))
+
+
+class FigurePool:
+    """Forked figure workers, one pipe each (no lock is shared between processes).
+
+    ``multiprocessing.Pool.terminate`` can block for ever on the task queue's lock when an
+    idle worker holds it (it waits in ``get()`` with the lock taken), which is what an
+    interrupt during the last figures met. Here each worker has its own pipe, the parent
+    hands out one job at a time (``multiprocessing.connection.wait``, which a signal
+    interrupts), and :meth:`terminate` sends SIGTERM (a worker exits through
+    ``SystemExit``, so a figure being written leaves no temporary file), then SIGKILL to
+    any worker still alive after 5 s.
+    """
+
+    def __init__(self, n: int) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        self.conns: list[Any] = []
+        self.procs: list[Any] = []
+        for _ in range(n):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_figure_worker, args=(child,), daemon=True)
+            proc.start()
+            child.close()
+            self.conns.append(parent)
+            self.procs.append(proc)
+
+    def render(self, jobs: list[FigureJob], out: str) -> list[list[str]]:
+        """``_render(job, out)`` of every job, in the workers; results in job order."""
+        from multiprocessing.connection import wait
+
+        results: list[list[str]] = [[] for _ in jobs]
+        todo = list(enumerate(jobs))
+        free = list(self.conns)
+        busy: dict[Any, int] = {}
+        while todo or busy:
+            while todo and free:
+                conn = free.pop()
+                i, job = todo.pop(0)
+                conn.send((job, out))
+                busy[conn] = i
+            ready: list[Any] = wait(list(busy))
+            for conn in ready:
+                try:
+                    ok, value = conn.recv()
+                except EOFError:
+                    raise RuntimeError("a figure worker died") from None
+                i = busy.pop(conn)
+                free.append(conn)
+                if not ok:
+                    raise value
+                results[i] = value
+        return results
+
+    def close(self) -> None:
+        """Let the workers finish and wait for them."""
+        for conn in self.conns:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+        for proc in self.procs:
+            proc.join()
+
+    def terminate(self) -> None:
+        """End the workers now: SIGTERM, then SIGKILL after 5 s."""
+        for proc in self.procs:
+            proc.terminate()
+        for proc in self.procs:
+            proc.join(5)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+
+
+def figure_pool(workers: int | None = None) -> FigurePool | None:
+    """Forked workers that import matplotlib right away (``None`` on one core).
 
     Start it before computing: the workers load matplotlib while the parent integrates.
     """
@@ -136,16 +227,16 @@ def figure_pool(workers: int | None = None) -> Any:
     n = min(5, workers if workers is not None else (os.cpu_count() or 1))
     if n < 2 or "fork" not in mp.get_all_start_methods():
         return None
-    return mp.get_context("fork").Pool(n, initializer=_import_plots)
+    return FigurePool(n)
 
 
-def make_figures(runs: dict[str, Any], out: Path, pool: Any = None) -> list[Path]:
+def make_figures(runs: dict[str, Any], out: Path, pool: FigurePool | None = None) -> list[Path]:
     """The paper's five figures as PNG and SVG under ``out`` (in ``pool`` if given)."""
     jobs = figure_jobs(runs)
     if pool is None:
         done = [_render(j, str(out)) for j in jobs]
     else:
-        done = pool.starmap(_render, [(j, str(out)) for j in jobs], chunksize=1)
+        done = pool.render(jobs, str(out))
     return [Path(p) for files in done for p in files]
 
 
@@ -196,12 +287,10 @@ def run_paper(out: str | Path, figures: bool = True) -> dict[str, Any]:
     except BaseException:  # Ctrl-C, SIGTERM, an error: stop the workers, do not wait on them
         if pool is not None:
             pool.terminate()
-            pool.join()
             pool = None
         remove_temporaries(out)
         raise
     finally:
         if pool is not None:
             pool.close()
-            pool.join()
     return metrics
