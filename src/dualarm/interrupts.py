@@ -40,9 +40,11 @@ class Terminated(BaseException):
 #: (``__del__``, ``weakref``) and at-fork hooks (``logging``'s, run while
 #: ``multiprocessing`` forks), where the exception is printed and swallowed, and PyOpenGL's
 #: argument converters, called by ``ctypes``, which turns the exception into
-#: ``ArgumentError: argument 1: KeyboardInterrupt``.
+#: ``ArgumentError: argument 1: KeyboardInterrupt``. Also matplotlib and Pillow (their C
+#: code turns it into e.g. ``ValueError: Invalid affine transformation matrix``) and
+#: ``zipfile`` (``np.savez``: a ZipFile cut while closing a member complains in ``__del__``).
 _UNSAFE_MODULES = ("numba", "llvmlite", "weakref", "importlib", "logging",
-                   "multiprocessing.popen_fork", "OpenGL")
+                   "multiprocessing.popen_fork", "OpenGL", "matplotlib", "PIL", "zipfile")
 _RETRY_S = 0.02  # how often a deferred signal is looked at again (s)
 _WATCH_S = 0.2  # how often a raised one is checked for having been swallowed (s)
 _pending: list[int] = []  # a signal deferred out of unsafe code
