@@ -22,6 +22,16 @@ if getattr(sys.modules.get("multiprocessing") and sys.modules["multiprocessing"]
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+elif (__name__ == "__main__" or Path(sys.argv[0]).name == "dualarm") and (
+        threading.current_thread() is threading.main_thread()):
+    # started as the command: until main() installs its handlers (the imports below take
+    # a few tenths of a second), a signal ends the process at once with the one line
+    import signal
+
+    from dualarm.interrupts import exit_at_once
+
+    signal.signal(signal.SIGINT, exit_at_once)
+    signal.signal(signal.SIGTERM, exit_at_once)
 
 import typer
 from rich.console import Console

@@ -51,6 +51,19 @@ _pending: list[int] = []  # a signal deferred out of unsafe code
 _raised: list[int] = []  # a signal raised as an exception that main() has not reported yet
 
 
+def exit_at_once(signum: int, frame: object) -> None:
+    """A handler for the start of the command, before :func:`install_handlers`.
+
+    Nothing has been written yet (modules are being imported): print the one line and end
+    the process without unwinding (an exception raised inside an import could be garbled).
+    """
+    import os
+
+    word, code = ("terminated", 143) if signum == signal.SIGTERM else ("interrupted", 130)
+    os.write(2, f"dualarm: {word}\n".encode())
+    os._exit(code)
+
+
 _critical: list[bool] = []  # the critical() blocks being run
 
 
