@@ -41,6 +41,7 @@ from dualarm.errors import DualArmError, InvalidInputError
 from dualarm.interrupts import Terminated as _Terminated
 from dualarm.interrupts import from_signal as _from_signal
 from dualarm.interrupts import install_handlers as _install_handlers
+from dualarm.interrupts import raise_pending as _raise_pending
 from dualarm.interrupts import restore_handlers as _restore_handlers
 from dualarm.interrupts import start_watchdog as _start_watchdog
 from dualarm.interrupts import stop_watch as _stop_watch
@@ -377,6 +378,7 @@ def main(argv: list[str] | None = None) -> None:
         try:
             command = typer.main.get_command(app)
             rv = command.main(args=argv, prog_name="dualarm", standalone_mode=False)
+            _raise_pending()  # a signal deferred until the very end is not lost
         except Exception as e:  # an interrupt that a library turned into another error
             sig = _from_signal(e)  # (numba's SystemError, ctypes' ArgumentError, click's Abort)
             if sig is None:

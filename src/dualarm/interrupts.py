@@ -51,6 +51,12 @@ _pending: list[int] = []  # a signal deferred out of unsafe code
 _raised: list[int] = []  # a signal raised as an exception that main() has not reported yet
 
 
+def raise_pending() -> None:
+    """Act now on a signal still deferred (it came during unsafe code the command ended in)."""
+    if _pending:
+        _on_signal(_pending[0], None)
+
+
 def exit_at_once(signum: int, frame: object) -> None:
     """A handler for the start of the command, before :func:`install_handlers`.
 
