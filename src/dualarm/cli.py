@@ -12,19 +12,46 @@ progress bar. Figures are written as PNG and SVG; ``--pdf`` adds PDF.
 
 from __future__ import annotations
 
-import signal
+import contextlib
+import functools
 import sys
 import threading
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, ParamSpec
+
+if getattr(sys.modules.get("multiprocessing") and sys.modules["multiprocessing"]
+           .current_process(), "_inheriting", False):  # pragma: no cover - in a child
+    # a process spawned by this command (a Dask worker) that imports the command's main
+    # module: Ctrl-C reaches it too, but the command handles it and ends its children
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+elif (__name__ == "__main__" or Path(sys.argv[0]).name == "dualarm") and (
+        threading.current_thread() is threading.main_thread()):
+    # started as the command: until main() installs its handlers (the imports below take
+    # a few tenths of a second), a signal ends the process at once with the one line
+    import signal
+
+    from dualarm.interrupts import exit_at_once
+
+    signal.signal(signal.SIGINT, exit_at_once)
+    signal.signal(signal.SIGTERM, exit_at_once)
 
 import typer
 from rich.console import Console
 
 from dualarm.errors import DualArmError, InvalidInputError
+from dualarm.interrupts import Terminated as _Terminated
+from dualarm.interrupts import from_signal as _from_signal
+from dualarm.interrupts import install_handlers as _install_handlers
+from dualarm.interrupts import raise_pending as _raise_pending
+from dualarm.interrupts import restore_handlers as _restore_handlers
+from dualarm.interrupts import start_watchdog as _start_watchdog
+from dualarm.interrupts import stop_watch as _stop_watch
+from dualarm.interrupts import stop_watchdog as _stop_watchdog
 
 # Usage errors: recent typer releases vendor click (typer._click), older ones raise the
 # click package's exceptions; click itself is not a dependency of recent typer.
@@ -45,6 +72,9 @@ try:
     _ABORT.append(click.exceptions.Abort)
 except ImportError:  # pragma: no cover
     pass
+
+P = ParamSpec("P")
+
 
 def _version(value: bool) -> None:
     if value:
@@ -118,6 +148,39 @@ OutOption = Annotated[Path, typer.Option("--out", "-o", help="output directory (
                                          callback=_out_dir)]
 
 
+def _checked_outputs(*, resumed: tuple[str, ...] = ()) -> Callable[
+        [Callable[P, None]], Callable[P, None]]:
+    """Run the command inside :func:`dualarm.io.output_dir` for ``out`` (and ``video``'s folder).
+
+    Every output folder is created and proven writable before any work (one line, exit 2,
+    if not); if the command fails or is interrupted, the folders it created are removed
+    again unless they hold complete files. Damaged files already in ``out`` are reported,
+    one line each, before the command rewrites them (files matching ``resumed`` are left to
+    the command, which checks and reports them itself).
+    """
+
+    def decorate(command: Callable[P, None]) -> Callable[P, None]:
+        @functools.wraps(command)
+        def wrapper(*args: P.args, **kwargs: P.kwargs) -> None:
+            from dualarm.io import damaged_files, output_dir, remove_temporaries
+
+            with contextlib.ExitStack() as stack:
+                out = kwargs.get("out")
+                if isinstance(out, Path):
+                    stack.enter_context(output_dir(out, "--out"))
+                    remove_temporaries(out)  # of writes killed by SIGKILL
+                    for path, why in damaged_files(out, skip=resumed):
+                        console.print(f"{path}: damaged ({why}); it is computed again")
+                video = kwargs.get("video")
+                if isinstance(video, Path) and not video.is_dir():
+                    stack.enter_context(output_dir(video.parent, "--video"))
+                command(*args, **kwargs)
+
+        return wrapper
+
+    return decorate
+
+
 def _table(title: str, header: list[str], rows: list[list[str]], keys: int = 1) -> None:
     """Print a table at the console width, split into parts that repeat the ``keys`` columns."""
     from dualarm.tables import fitted_tables
@@ -154,6 +217,7 @@ def _progress(enabled: bool = True) -> Iterator[Any]:
 
 
 @app.command()
+@_checked_outputs()
 def paper(
     out: OutOption = Path("out/paper"),
     no_figures: Annotated[bool, typer.Option("--no-figures", help="metrics only")] = False,
@@ -191,6 +255,7 @@ def _law_name(sc: Any) -> str:
 
 
 @app.command()
+@_checked_outputs()
 def simulate(
     scenario: Annotated[Path, typer.Argument(help="scenario TOML file")],
     out: OutOption = Path("out/simulate"),
@@ -255,6 +320,7 @@ def _video_size(text: str) -> tuple[int, int]:
 
 
 @app.command()
+@_checked_outputs(resumed=("*.npz",))
 def robot(
     config: Annotated[
         Path | None, typer.Argument(help="experiment TOML (default: the built-in demo)")
@@ -321,12 +387,7 @@ def robot(
             raise InvalidInputError(f"--video must name an .mp4 file, got {str(video)!r}")
         from dualarm.robot.render import gl_backend
 
-        gl_backend()  # no GL: fail now, not after the runs
-        video.parent.mkdir(parents=True, exist_ok=True)
-        import os
-
-        if not os.access(video.parent, os.W_OK):
-            raise InvalidInputError(f"--video {str(video)!r}: the folder is not writable")
+        gl_backend()  # no GL: fail now, not after the runs (the folder is checked already)
     with _progress() as bar:
         steps = bar.add_task("running the variants", total=len(cfg.variants) + 1)
         bar.refresh()
@@ -386,6 +447,7 @@ def robot(
 
 
 @app.command()
+@_checked_outputs(resumed=("sweep.json",))
 def sweep(
     config: Annotated[Path, typer.Argument(help="sweep TOML (examples/sweep_quick.toml)")],
     out: OutOption = Path("out/sweep"),
@@ -446,6 +508,8 @@ def sweep(
         res = run_sweep(spec, base, out, workers=workers, scheduler=scheduler, fresh=fresh,
                         progress=progress,
                         on_dashboard=lambda url: console.print(f"Dask dashboard: {url}"))
+    for line in res.repaired:
+        console.print(line)
     if res.damaged:
         for c, why in res.damaged:
             console.print(f"chunk {c}: {why}; recomputed")
@@ -504,27 +568,28 @@ def view(
         viewer.stop()
 
 
-class _Terminated(BaseException):
-    """Raised in the main thread by SIGTERM, so that ``finally`` blocks run (pools close)."""
-
-
-def _on_sigterm(signum: int, frame: object) -> None:
-    raise _Terminated()
-
-
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the app, turning user errors into one line and exit code 2."""
-    command = typer.main.get_command(app)
     console.width = console_width()  # COLUMNS as it is now (tests, wrappers)
-    previous = signal.getsignal(signal.SIGTERM)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _on_sigterm)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = _install_handlers() if main_thread else {}
+    watchdog = _start_watchdog() if main_thread else None
     try:
-        rv = command.main(args=argv, prog_name="dualarm", standalone_mode=False)
+        try:
+            command = typer.main.get_command(app)
+            rv = command.main(args=argv, prog_name="dualarm", standalone_mode=False)
+            _raise_pending()  # a signal deferred until the very end is not lost
+        except Exception as e:  # an interrupt that a library turned into another error
+            sig = _from_signal(e)  # (numba's SystemError, ctypes' ArgumentError, click's Abort)
+            if sig is None:
+                raise
+            raise sig from None
     except KeyboardInterrupt:
+        _stop_watch(main_thread)
         print("dualarm: interrupted", file=sys.stderr)
         sys.exit(130)
     except _Terminated:
+        _stop_watch(main_thread)
         print("dualarm: terminated", file=sys.stderr)
         sys.exit(143)
     except tuple(_EXIT) as e:
@@ -547,8 +612,9 @@ def main(argv: list[str] | None = None) -> None:
         print(f"dualarm: error: {e}", file=sys.stderr)
         sys.exit(2)
     finally:
-        if threading.current_thread() is threading.main_thread():
-            signal.signal(signal.SIGTERM, previous)
+        if main_thread:
+            _stop_watchdog(watchdog)
+            _restore_handlers(previous)
     # click returns the exit code instead of raising in non-standalone mode (e.g. 130 after
     # a KeyboardInterrupt it handled itself): honour it
     if isinstance(rv, int) and rv != 0:

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from dualarm.experiments import scenarios as S
-from dualarm.io import write_json, write_text
+from dualarm.io import remove_temporaries, write_json, write_text
 from dualarm.metrics import format_value
 from dualarm.sim import Trajectory, simulate_rk4
 from dualarm.style import FORMATS
@@ -133,7 +133,28 @@ def figure_jobs(runs: dict[str, Any]) -> list[FigureJob]:
     return jobs[::-1]
 
 
+def _worker_signals() -> None:
+    """A figure worker leaves Ctrl-C to the parent and exits cleanly on SIGTERM.
+
+    Ctrl-C reaches the whole process group: a worker that died of it would lose its task
+    and the parent would wait for it forever. The parent instead ends the workers
+    (:meth:`FigurePool.terminate`, SIGTERM), which raises ``SystemExit`` here so that an
+    atomic write in progress removes its temporary file.
+    """
+    import signal
+
+    def _exit(signum: int, frame: object) -> None:
+        raise SystemExit(128 + signum)
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _exit)
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    signal.setitimer(signal.ITIMER_REAL, 0)
+    signal.set_wakeup_fd(-1)  # the parent's watchdog pipe (dualarm.interrupts) is not ours
+
+
 def _import_plots() -> None:
+    _worker_signals()
     from dualarm import plots  # noqa: F401  (matplotlib, imported while the parent computes)
 
 
@@ -152,12 +173,105 @@ def _render(job: FigureJob, out: str, formats: Sequence[str] = FORMATS) -> list[
     return [str(p) for p in plots.save(build_figure(job), Path(out) / job[0], formats)]
 
 
-def _render_star(args: tuple[FigureJob, str, Sequence[str]]) -> list[str]:
-    return _render(*args)
+def _figure_worker(conn: Any) -> None:
+    """A figure worker: import matplotlib, then render each ``(job, out, formats)`` received."""
+    _import_plots()
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:  # the parent is gone
+            return
+        if msg is None:
+            return
+        job, out, formats = msg
+        try:
+            conn.send((True, _render(job, out, formats)))
+        except Exception as exc:  # noqa: BLE001 - reported by the parent
+            conn.send((False, exc))
 
 
-def figure_pool(workers: int | None = None) -> Any:
-    """A pool of forked workers that import matplotlib right away (``None`` on one core).
+class FigurePool:
+    """Forked figure workers, one pipe each (no lock is shared between processes).
+
+    ``multiprocessing.Pool.terminate`` can block for ever on the task queue's lock when an
+    idle worker holds it (it waits in ``get()`` with the lock taken), which is what an
+    interrupt during the last figures met. Here each worker has its own pipe, the parent
+    hands out one job at a time (``multiprocessing.connection.wait``, which a signal
+    interrupts), and :meth:`terminate` sends SIGTERM (a worker exits through
+    ``SystemExit``, so a figure being written leaves no temporary file), then SIGKILL to
+    any worker still alive after 5 s.
+    """
+
+    def __init__(self, n: int) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        self.conns: list[Any] = []
+        self.procs: list[Any] = []
+        for _ in range(n):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_figure_worker, args=(child,), daemon=True)
+            proc.start()
+            child.close()
+            self.conns.append(parent)
+            self.procs.append(proc)
+
+    def render(self, jobs: list[FigureJob], out: str, formats: Sequence[str] = FORMATS,
+               report: Callable[[int], None] | None = None) -> list[list[str]]:
+        """``_render(job, out, formats)`` of every job in the workers; results in job order.
+
+        ``report(done)`` is called as each figure is written.
+        """
+        from multiprocessing.connection import wait
+
+        results: list[list[str]] = [[] for _ in jobs]
+        todo = list(enumerate(jobs))
+        free = list(self.conns)
+        busy: dict[Any, int] = {}
+        while todo or busy:
+            while todo and free:
+                conn = free.pop()
+                i, job = todo.pop(0)
+                conn.send((job, out, tuple(formats)))
+                busy[conn] = i
+            ready: list[Any] = wait(list(busy))
+            for conn in ready:
+                try:
+                    ok, value = conn.recv()
+                except EOFError:
+                    raise RuntimeError("a figure worker died") from None
+                i = busy.pop(conn)
+                free.append(conn)
+                if not ok:
+                    raise value
+                results[i] = value
+                if report is not None:
+                    report(len(jobs) - len(todo) - len(busy))
+        return results
+
+    def close(self) -> None:
+        """Let the workers finish and wait for them."""
+        for conn in self.conns:
+            try:
+                conn.send(None)
+            except OSError:
+                pass
+        for proc in self.procs:
+            proc.join()
+
+    def terminate(self) -> None:
+        """End the workers now: SIGTERM, then SIGKILL after 5 s."""
+        for proc in self.procs:
+            proc.terminate()
+        for proc in self.procs:
+            proc.join(5)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+
+
+def figure_pool(workers: int | None = None) -> FigurePool | None:
+    """Forked workers that import matplotlib right away (``None`` on one core).
 
     Start it before computing: the workers load matplotlib while the parent integrates.
     """
@@ -167,10 +281,10 @@ def figure_pool(workers: int | None = None) -> Any:
     n = min(5, workers if workers is not None else (os.cpu_count() or 1))
     if n < 2 or "fork" not in mp.get_all_start_methods():
         return None
-    return mp.get_context("fork").Pool(n, initializer=_import_plots)
+    return FigurePool(n)
 
 
-def make_figures(runs: dict[str, Any], out: Path, pool: Any = None,
+def make_figures(runs: dict[str, Any], out: Path, pool: FigurePool | None = None,
                  formats: Sequence[str] = FORMATS,
                  progress: Progress | None = None) -> list[Path]:
     """The paper's five figures (PNG and SVG, or ``formats``) under ``out``, in ``pool`` if given.
@@ -178,13 +292,18 @@ def make_figures(runs: dict[str, Any], out: Path, pool: Any = None,
     ``progress("figures", done, 5)`` is called as each figure is written.
     """
     jobs = figure_jobs(runs)
-    args = [(j, str(out), tuple(formats)) for j in jobs]
-    results = map(_render_star, args) if pool is None else pool.imap_unordered(_render_star, args)
-    done: list[list[str]] = []
-    for files in results:
-        done.append(files)
+
+    def report(done: int) -> None:
         if progress is not None:
-            progress("figures", len(done), len(jobs))
+            progress("figures", done, len(jobs))
+
+    if pool is None:
+        done = []
+        for j in jobs:
+            done.append(_render(j, str(out), tuple(formats)))
+            report(len(done))
+    else:
+        done = pool.render(jobs, str(out), tuple(formats), report)
     return sorted(Path(p) for files in done for p in files)
 
 
@@ -256,8 +375,13 @@ def run_paper(out: str | Path, figures: bool = True, formats: Sequence[str] = FO
         write_text(out / "table.md", markdown_table(metrics))
         if figures:
             make_figures(runs, out, pool, formats, progress)
+    except BaseException:  # Ctrl-C, SIGTERM, an error: stop the workers, do not wait on them
+        if pool is not None:
+            pool.terminate()
+            pool = None
+        remove_temporaries(out)
+        raise
     finally:
         if pool is not None:
             pool.close()
-            pool.join()
     return metrics

@@ -24,6 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from dualarm.errors import DualArmError
+from dualarm.interrupts import critical
+from dualarm.io import remove_temporaries, write_text
 from dualarm.sweep.sample import chunk_runs, chunk_tasks
 from dualarm.sweep.spec import SweepSpec, sweep_hash
 from dualarm.sweep.store import check_manifest, chunk_path, read_chunk, write_table
@@ -41,6 +43,7 @@ class SweepResult:
         table: all rows (a ``pyarrow.Table``, sorted by ``run_id``).
         computed: chunks computed in this call; ``resumed``: chunks read from disk;
         damaged: ``(chunk, reason)`` of chunk files that were not trusted and recomputed.
+        repaired: one line per other damaged file that was rewritten (the manifest).
         seconds: wall time; ``dashboard``: the Dask dashboard address, if any.
     """
 
@@ -48,6 +51,7 @@ class SweepResult:
     computed: list[int] = field(default_factory=list)
     resumed: list[int] = field(default_factory=list)
     damaged: list[tuple[int, str]] = field(default_factory=list)
+    repaired: list[str] = field(default_factory=list)
     seconds: float = 0.0
     dashboard: str | None = None
 
@@ -110,9 +114,31 @@ def _client(workers: int | None, scheduler: str | None, connect_timeout: float) 
                              f"{connect_timeout:g} s ({type(exc).__name__}); start one with "
                              "`dask scheduler` and `dask worker ADDRESS`") from None
     assert workers is not None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0", silence_logs=40)
-    return Client(cluster), cluster
+    # workers ignore Ctrl-C (it reaches the whole process group): this process handles it
+    # and closes the cluster (dualarm.sweep.worker_init); a signal while the cluster starts
+    # is acted on once it has started (critical), so that it can be closed here
+    cluster = None
+    try:
+        with critical():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address="127.0.0.1:0", silence_logs=40,
+                                   preload=["dualarm.sweep.worker_init"])
+        return Client(cluster), cluster
+    except BaseException:
+        if cluster is not None:
+            cluster.close()
+        raise
+
+
+_POLL_S = 0.02  # how often finished Dask futures are collected (s)
+
+
+def _quiet_dask() -> None:
+    """Silence Dask's and Tornado's loggers (for a shutdown after an interrupt)."""
+    import logging
+
+    for name in ("distributed", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def run_sweep(
@@ -155,9 +181,11 @@ def run_sweep(
     out = Path(out)
     digest = sweep_hash(spec, base)
     check_runs(spec, base)
-    check_manifest(out, digest, {"name": spec.name, "runs": spec.n_runs,
-                                 "chunks": spec.n_chunks}, fresh)
-    res = SweepResult(table=None)
+    note = check_manifest(out, digest, {"name": spec.name, "runs": spec.n_runs,
+                                        "chunks": spec.n_chunks}, fresh)
+    res = SweepResult(table=None, repaired=[note] if note else [])
+    remove_temporaries(out)
+    remove_temporaries(out / "chunks")
     tables: dict[int, Any] = {}
     todo: list[int] = []
     for c in range(spec.n_chunks):
@@ -189,8 +217,6 @@ def run_sweep(
         for c in todo:
             finish(c, compute_chunk(spec_json, base, c))
     elif todo:
-        from distributed import as_completed
-
         client, cluster = _client(workers, scheduler, connect_timeout)
         try:
             res.dashboard = client.dashboard_link
@@ -198,8 +224,19 @@ def run_sweep(
                 on_dashboard(res.dashboard)
             futures = {client.submit(compute_chunk, spec_json, base, c, key=f"chunk-{c}-"
                                      f"{digest[:12]}", pure=False): c for c in todo}
-            for fut in as_completed(futures):
-                finish(futures[fut], fut.result())
+            # poll here rather than block inside distributed's own waits: Ctrl-C then lands
+            # in this loop, not in a half-done gather (whose cancellation logs errors)
+            while futures:
+                ready = [f for f in futures if f.done()]
+                for fut in ready:
+                    with critical():
+                        table = fut.result()
+                    finish(futures.pop(fut), table)
+                if not ready:
+                    time.sleep(_POLL_S)
+        except BaseException:
+            _quiet_dask()  # interrupted: the cancelled tasks' log lines are noise
+            raise
         finally:
             client.close()
             if cluster is not None:
@@ -210,7 +247,7 @@ def run_sweep(
     write_table(out / "results.parquet", table, {"dualarm.sweep_hash": digest})
     res.table = table
     res.seconds = time.perf_counter() - t0
-    (out / "timing.json").write_text(json.dumps({"seconds": res.seconds,
-                                                 "computed": len(res.computed),
-                                                 "resumed": len(res.resumed)}))
+    write_text(out / "timing.json", json.dumps({"seconds": res.seconds,
+                                                "computed": len(res.computed),
+                                                "resumed": len(res.resumed)}))
     return res
