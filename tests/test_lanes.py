@@ -1,0 +1,112 @@
+"""The lockstep lane kernel (core/lanes.py) against the one-scenario kernel (core/loop.py).
+
+Both compose the same primitives in the same order, so the metrics must be bit-identical,
+for any mix of laws, gains, relative tasks, durations and step sizes, including runs that
+diverge or end early, in blocks that are not full, on one thread or two.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from dualarm import PeriodicRelative, RelativeFeedback, TaskSpaceProblem, simulate_batch
+from dualarm import laws as L
+from dualarm.core import lanes
+from dualarm.core import loop as _loop
+from dualarm.core.types import METRICS, RK4, SAMPLE, SCENARIO
+from dualarm.sim import run_records
+
+
+def _rotation(rng, max_angle):
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    a = rng.uniform(0.0, max_angle)
+    return (math.cos(a / 2), *(math.sin(a / 2) * axis))
+
+
+def _law(rng):
+    pick = rng.integers(7)
+    gamma = float(rng.uniform(1.0, 200.0))
+    k = float(rng.uniform(0.0, 2.0))
+    a0 = float(rng.uniform(0.05, 0.95))
+    return [L.symmetric(), L.constant(float(rng.uniform(0, 1))), L.law1(gamma, k, a0),
+            L.law2(gamma, k, a0), L.law3(gamma, k, a0), L.law4(gamma, k, a0),
+            L.constant(1.0)][pick]
+
+
+def _problems(n, seed):
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        p1 = rng.uniform(-0.3, 0.3, 3)
+        p2 = p1 + rng.uniform(-0.5, 0.5, 3)
+        kind = i % 5
+        plant = "points" if i % 11 == 3 else "frames"
+        m = 6 if plant == "frames" else 3
+        if kind == 0:
+            rel = None
+        elif kind == 1:
+            rel = RelativeFeedback(kr=float(rng.uniform(0.5, 3)))  # one-scenario kernel
+        else:
+            rel = PeriodicRelative(tuple(rng.uniform(-0.2, 0.2, m)),
+                                   float(rng.uniform(0.1, 2.0)),
+                                   float(rng.uniform(0, 2 * math.pi)))
+        kw = {} if plant == "points" else {
+            "q1": _rotation(rng, 2.5), "q2": _rotation(rng, 2.5), "q_d": _rotation(rng, 2.5),
+            "kw": rng.uniform(0.2, 5.0, 3), "law_w": _law(rng),
+            "compensate_w": bool(rng.integers(2))}
+        out.append(TaskSpaceProblem(
+            plant, p1, p2, rng.uniform(-0.5, 0.5, 3), law_p=_law(rng), relative=rel,
+            kp=rng.uniform(0.2, 5.0, 3), compensate_p=bool(rng.integers(2)),
+            duration=float(rng.uniform(0.05, 0.6)), **kw))
+    # runs that stop early: alpha out of bounds at once, and an RK4-unstable gain
+    out.append(TaskSpaceProblem("frames", [0, 0, 0], [0.2, 0, 0], [0.3, 0.1, 0],
+                                law_p=L.constant(1e9), duration=0.2))
+    out.append(TaskSpaceProblem("frames", [0, 0, 0], [0.2, 0, 0], [0.3, 0.1, 0],
+                                kp=[1e5, 1e5, 1e5], duration=0.5))
+    return out
+
+
+def _same(a, b):
+    """Every field bit for bit (NaN included); the records' padding bytes do not count."""
+    return all(np.asarray(a[f]).tobytes() == np.asarray(b[f]).tobytes() for f in METRICS.names)
+
+
+def _records(pbs):
+    recs = np.array([p.record() for p in pbs], dtype=SCENARIO)
+    x0 = np.array([p.initial_vector() for p in pbs])
+    return recs, x0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_lanes_are_bit_identical_to_the_one_scenario_kernel(seed):
+    pbs = _problems(150, seed)  # 152 records: blocks of 64, 64 and a partial one
+    recs, x0 = _records(pbs)
+    n = len(pbs)
+    dt = np.random.default_rng(seed).choice([2e-4, 5e-4, 1e-3], n)
+    steps = np.array([int(round(p.duration / d)) for p, d in zip(pbs, dt, strict=True)])
+    eligible = lanes.lane_eligible(recs)
+    assert 60 < eligible.sum() < n  # both kernels are exercised
+    ref = np.zeros(n, METRICS)
+    _loop.run_batch(recs, x0, dt, steps, np.ones(n, np.int64), RK4, np.zeros((n, 0), SAMPLE),
+                    ref)
+    got, _ = run_records(recs, x0, dt, steps, RK4)
+    assert ref["diverged"].sum() >= 2
+    assert _same(ref, got)
+    two, _ = run_records(recs, x0, dt, steps, RK4, threads=2)
+    assert _same(two, ref)
+    # lanes only: the eligible records in one call give the same as the reference
+    idx = np.flatnonzero(eligible)
+    m = np.zeros(n, METRICS)
+    lanes.run_lanes(recs, idx, x0, dt, steps, m)
+    assert _same(m[idx], ref[idx])
+
+
+def test_simulate_batch_uses_lanes_and_equals_trajectory_runs():
+    pbs = [p for p in _problems(40, 7)[:40] if p.plant == "frames"]
+    fast = simulate_batch(pbs, "rk4", dt=1e-3, errors="flag")
+    slow = simulate_batch(pbs, "rk4", dt=1e-3, errors="flag", trajectories=True)  # loop.run
+    for a, b in zip(fast, slow, strict=True):
+        assert a.metrics == b.metrics
+        assert a.diverged == b.diverged
