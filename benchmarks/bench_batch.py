@@ -3,11 +3,14 @@
 N = 10,000 scenarios (``--n``), fixed step 1 ms, 10 s each (1e8 scenario-steps), RK4.
 Side by side in the same run:
 
-* ``simulate_batch`` on one thread and on two;
-* the same work one scenario at a time with ``scipy.integrate.solve_ivp`` (DOP853,
-  rtol 1e-10, atol 1e-12, through ``simulate(pb, "adaptive")``, whose right-hand side is the
-  compiled one: a conservative peer) on a sample of scenarios, extrapolated to N;
-* the metrics of the sample agree between the two (largest relative difference printed);
+* ``simulate_batch`` on one thread and on two (best of ``--repeat`` runs each);
+* the per-scenario scipy approach, one scenario at a time with ``scipy.integrate.solve_ivp``
+  (DOP853) on a sample of ``--sample`` scenarios, extrapolated to N, in two forms:
+  the closed loop written in plain numpy (``tests/oracle.py``, the suite's independent
+  reference: what a user without dualarm's kernels would integrate), rtol 1e-8 (this is the
+  ``speedup_vs_scipy`` of the JSON line), and dualarm's own compiled right-hand side through
+  ``simulate(pb, "adaptive")``, rtol 1e-10 (a stronger peer, ``..._compiled_rhs``);
+* the largest relative difference of the sample's metrics between the batch and each peer;
 * peak memory (resident set size of the whole process, MB).
 
 The last line is one JSON object. Run: ``python benchmarks/bench_batch.py [--n N]``.
@@ -20,7 +23,9 @@ import json
 import math
 import platform
 import resource
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -36,7 +41,7 @@ def random_rotation(rng: np.random.Generator, max_angle: float) -> tuple[float, 
     return (math.cos(a / 2), *(math.sin(a / 2) * axis))
 
 
-def problems(n: int, seed: int = 2026, duration: float = 10.0) -> list[TaskSpaceProblem]:
+def parameters(n: int, seed: int = 2026) -> list[dict]:
     """``n`` random pose scenarios: hands 0.2-0.6 m apart, goal within 0.3 m and 60 deg."""
     rng = np.random.default_rng(seed)
     out = []
@@ -45,14 +50,41 @@ def problems(n: int, seed: int = 2026, duration: float = 10.0) -> list[TaskSpace
         p2 = p1 + rng.uniform(0.2, 0.6) * rng.choice([-1, 1]) * np.eye(3)[rng.integers(3)]
         pd = 0.5 * (p1 + p2) + rng.uniform(-0.3, 0.3, 3)
         amp = np.concatenate([rng.uniform(-0.05, 0.05, 3), rng.uniform(-0.3, 0.3, 3)])
-        out.append(TaskSpaceProblem(
-            "frames", p1, p2, pd, law_p=law2(), law_w=law4(),
-            relative=PeriodicRelative(tuple(amp), float(rng.uniform(0.2, 1.0)),
-                                      float(rng.uniform(0, 2 * math.pi))),
-            kp=rng.uniform(0.5, 2.0, 3), kw=rng.uniform(0.5, 2.0, 3),
-            q1=random_rotation(rng, math.pi / 3), q2=random_rotation(rng, math.pi / 3),
-            q_d=random_rotation(rng, math.pi / 3), duration=duration))
+        out.append({
+            "p1": p1, "p2": p2, "p_d": pd, "amplitude": tuple(amp),
+            "frequency": float(rng.uniform(0.2, 1.0)), "phase": float(rng.uniform(0, 2 * math.pi)),
+            "kp": rng.uniform(0.5, 2.0, 3), "kw": rng.uniform(0.5, 2.0, 3),
+            "q1": random_rotation(rng, math.pi / 3), "q2": random_rotation(rng, math.pi / 3),
+            "q_d": random_rotation(rng, math.pi / 3)})
     return out
+
+
+def problems(n: int, seed: int = 2026, duration: float = 10.0) -> list[TaskSpaceProblem]:
+    """The scenarios of :func:`parameters` with barrier laws 2 and 4 (default gains)."""
+    return [TaskSpaceProblem(
+        "frames", d["p1"], d["p2"], d["p_d"], law_p=law2(), law_w=law4(),
+        relative=PeriodicRelative(d["amplitude"], d["frequency"], d["phase"]),
+        kp=d["kp"], kw=d["kw"], q1=d["q1"], q2=d["q2"], q_d=d["q_d"], duration=duration)
+        for d in parameters(n, seed)]
+
+
+def plain_numpy_scenarios(n: int, seed: int = 2026, duration: float = 10.0) -> list:
+    """The same scenarios for ``tests/oracle.py``: the closed loop written in plain numpy.
+
+    It is what a user without dualarm's kernels would integrate with ``solve_ivp``: an
+    independent implementation of the same equations (the test suite's reference).
+    """
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from tests import oracle as O
+
+    l2, l4 = law2(), law4()
+    lp = O.Law("barrier", l2.alpha0, l2.gamma, l2.k, True)
+    lw = O.Law("barrier", l4.alpha0, l4.gamma, l4.k, False)
+    return [O.Scenario("frames", tuple(d["p_d"]), tuple(d["kp"]), lp,
+                       O.Periodic(d["amplitude"], d["frequency"], d["phase"]),
+                       tuple(d["p1"]), tuple(d["p2"]), duration, q_d=d["q_d"],
+                       kw=tuple(d["kw"]), law_w=lw, q1=d["q1"], q2=d["q2"])
+            for d in parameters(n, seed)]
 
 
 def flat(m: dict) -> dict[str, float | None]:
@@ -70,6 +102,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=10_000)
     ap.add_argument("--sample", type=int, default=20)
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each batch; the best counts")
     args = ap.parse_args()
     dt = 1e-3
     pbs = problems(args.n)
@@ -77,12 +110,18 @@ def main() -> None:
     simulate_batch(pbs[:4], dt=dt, threads=1)  # compile / load the kernels
     simulate_batch(pbs[:4], dt=dt, threads=2)
 
-    t0 = time.perf_counter()
-    one = simulate_batch(pbs, dt=dt, threads=1)
-    t1 = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    two = simulate_batch(pbs, dt=dt, threads=2)
-    t2 = time.perf_counter() - t0
+    def best_of(threads: int) -> tuple[float, list]:
+        """Best wall time of ``args.repeat`` runs (the machine is shared), and the results."""
+        best = math.inf
+        res: list = []
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            res = simulate_batch(pbs, dt=dt, threads=threads)
+            best = min(best, time.perf_counter() - t0)
+        return best, res
+
+    t1, one = best_of(1)
+    t2, two = best_of(2)
     same = all(a.metrics == b.metrics for a, b in zip(one, two, strict=True))
 
     idx = np.linspace(0, args.n - 1, args.sample).astype(int)
@@ -98,6 +137,20 @@ def main() -> None:
             d = relative_difference(a[k], b[k])
             if d > worst:
                 worst, worst_key = d, k
+    # the per-scenario scipy approach as a user would write it: a plain numpy right-hand
+    # side (tests/oracle.py) through solve_ivp, at the tolerance that the 1e-4 agreement needs
+    scs = plain_numpy_scenarios(args.n)
+    from tests import oracle as O
+
+    t0 = time.perf_counter()
+    plain = [O.simulate(scs[i], dt=dt, rtol=1e-8, atol=1e-10).metrics for i in idx]
+    t_plain = (time.perf_counter() - t0) / len(idx)
+    worst_plain = 0.0
+    for i, r in zip(idx, plain, strict=True):
+        a = flat(one[i].metrics)
+        b = {f"{ch}.{k}": v for ch, m in r.items() for k, v in m.items()}
+        for k, v in b.items():
+            worst_plain = max(worst_plain, relative_difference(a[k], v))
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     s1, s2 = steps / t1, steps / t2
     print(f"machine: {platform.processor() or platform.machine()}, python "
@@ -111,13 +164,20 @@ def main() -> None:
           f"extrapolated to N: {t_ref * args.n:.0f} s -> {t_ref * args.n / t1:.0f}x slower "
           f"than 1 thread, {t_ref * args.n / t2:.0f}x than 2")
     print(f"largest relative metric difference batch vs solve_ivp: {worst:.2e} ({worst_key})")
+    print(f"solve_ivp DOP853 (rtol 1e-8) on a plain numpy closed loop (tests/oracle.py), one at "
+          f"a time: {t_plain:.3f} s per scenario on {len(idx)}, extrapolated to N: "
+          f"{t_plain * args.n:.0f} s -> {t_plain * args.n / t1:.0f}x slower than 1 thread; "
+          f"metrics agree to {worst_plain:.1e}")
     print(f"peak resident memory of the process: {peak_mb:.0f} MB")
     print(json.dumps({
         "n": args.n, "scenario_steps": steps,
         "scenario_steps_per_s_1core": s1, "scenario_steps_per_s_2cores": s2,
-        "speedup_vs_scipy": t_ref * args.n / t1, "speedup_vs_scipy_2cores": t_ref * args.n / t2,
-        "scipy_s_per_scenario": t_ref, "peak_mem_mb": peak_mb,
-        "max_metric_rel_diff": worst, "threads_identical": same,
+        "speedup_vs_scipy": t_plain * args.n / t1,
+        "speedup_vs_scipy_2cores": t_plain * args.n / t2,
+        "scipy_s_per_scenario": t_plain, "max_metric_rel_diff": max(worst, worst_plain),
+        "speedup_vs_scipy_compiled_rhs": t_ref * args.n / t1,
+        "scipy_compiled_rhs_s_per_scenario": t_ref, "peak_mem_mb": peak_mb,
+        "threads_identical": same,
     }))
 
 

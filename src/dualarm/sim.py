@@ -262,7 +262,8 @@ def run_records(
         numba.set_num_threads(nt)
         try:
             if lanes.any():
-                _lanes.run_lanes_parallel(scenarios, np.flatnonzero(lanes), x0, dts, nst, mets)
+                _lanes.compiled(_lanes.run_lanes_parallel)(
+                    scenarios, np.flatnonzero(lanes), x0, dts, nst, mets)
             if rest.size:
                 _run_subset(_loop.run_batch_parallel, rest, scenarios, x0, dts, nst, ev, method,
                             trajs, mets)
@@ -270,7 +271,8 @@ def run_records(
             numba.set_num_threads(old)
     else:
         if lanes.any():
-            _lanes.run_lanes(scenarios, np.flatnonzero(lanes), x0, dts, nst, mets)
+            _lanes.compiled(_lanes.run_lanes)(scenarios, np.flatnonzero(lanes), x0, dts, nst,
+                                              mets)
         if rest.size:
             _run_subset(_loop.run_batch, rest, scenarios, x0, dts, nst, ev, method, trajs, mets)
     return mets, trajs

@@ -25,7 +25,9 @@ one-scenario kernel stops.
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import llvmlite.binding as llvm
 import numpy as np
 from numba import prange
 
@@ -420,3 +422,63 @@ def run_lanes_parallel(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyp
     for j in prange(nb):
         b = j * LANES
         run_block(scs, idx[b:min(b + LANES, idx.shape[0])], x0s, dt, steps, mets)
+
+
+def _has_avx512() -> bool:
+    try:
+        return bool(llvm.get_host_cpu_features().get("avx512f", False))
+    except Exception:  # noqa: BLE001 - a host llvmlite cannot describe: stay at the default
+        return False
+
+
+def _warm_up(kernel: Any) -> None:
+    """Compile (or load from the cache) ``kernel`` on a one-record batch of the real types."""
+    from dualarm.core.types import METRICS, SCENARIO
+
+    rec = np.zeros(1, SCENARIO)
+    rec[0]["plant"] = FRAMES
+    rec[0]["q_d"][0] = 1.0
+    x0 = np.zeros((1, STATE_SIZE))
+    x0[0, 3] = x0[0, 10] = 1.0
+    kernel(rec, np.zeros(1, np.int64), x0, np.full(1, 1e-3), np.zeros(1, np.int64),
+           np.zeros(1, METRICS))
+
+
+def compiled(kernel: Any) -> Any:
+    """``kernel`` (:func:`run_lanes` or :func:`run_lanes_parallel`), compiled for this process.
+
+    The first time in a process, the kernel is compiled (or loaded from numba's cache) on a
+    one-record batch. Where the processor has AVX-512 it is compiled with 8 lanes a vector:
+    LLVM's cost model prefers 256-bit vectors on these processors, while the lane loops,
+    arithmetic only, run about 1.4x faster at width 8 (measured: 129 -> 90 ns a step). The
+    LLVM option is set only during that compilation (once per install: the result is cached)
+    and reset after it, so no other code is affected; LLVM's note about the few small loops
+    that cannot take the forced width (the parameter copies) is dropped from stderr, any
+    other output is passed on.
+    """
+    if kernel.signatures:
+        return kernel
+    if not _has_avx512():
+        _warm_up(kernel)
+        return kernel
+    import os
+    import sys
+    import tempfile
+
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        llvm.set_option("dualarm", "--force-vector-width=8")
+        try:
+            _warm_up(kernel)
+        finally:
+            llvm.set_option("dualarm", "--force-vector-width=0")
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            rest = [ln for ln in tmp.read().decode(errors="replace").splitlines()
+                    if "loop not vectorized" not in ln]
+    if rest:
+        print("\n".join(rest), file=sys.stderr)
+    return kernel
