@@ -18,6 +18,16 @@ from dualarm.experiments import scenarios as S
 from dualarm.sim import run_records
 
 
+def _flat(m, prefix=""):
+    out = {}
+    for k, v in m.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[prefix + k] = v
+    return out
+
+
 def _mix():
     shears = TaskSpaceProblem(
         "frames", [0.3, -0.1, 0.0], [0.3, 0.1, 0.0], [0.5, 0.1, 0.2],
@@ -34,7 +44,19 @@ def test_batch_equals_one_at_a_time_in_input_order(integrator, opts):
     pbs = _mix()
     batch = simulate_batch(pbs, integrator, **opts)
     for pb, res in zip(pbs, batch, strict=True):
-        assert res.metrics == simulate(pb, integrator, **opts).metrics
+        one = simulate(pb, integrator, **opts).metrics
+        barrier_lanes = (integrator == "rk4" and pb.plant == "frames"
+                         and "barrier" in (pb.controller.law_p.kind, pb.controller.law_w.kind))
+        if barrier_lanes:  # the lane kernel's call-free exp: within 2 ulp (test_lanes.py)
+            a, b = _flat(res.metrics), _flat(one)
+            assert a.keys() == b.keys()
+            for k, v in a.items():
+                if v is None or b[k] is None or isinstance(v, bool):
+                    assert v == b[k], k
+                else:
+                    assert v == pytest.approx(b[k], rel=1e-12, nan_ok=True), k
+        else:
+            assert res.metrics == one
         assert res.trajectory is None  # metrics only unless asked
     # reversed input gives reversed output
     rev = simulate_batch(pbs[::-1], integrator, **opts)

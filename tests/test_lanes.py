@@ -1,8 +1,10 @@
 """The lockstep lane kernel (core/lanes.py) against the one-scenario kernel (core/loop.py).
 
-Both compose the same primitives in the same order, so the metrics must be bit-identical,
-for any mix of laws, gains, relative tasks, durations and step sizes, including runs that
-diverge or end early, in blocks that are not full, on one thread or two.
+Both compose the same primitives in the same order; only the barrier laws' exp/log1p differ
+(call-free in the lanes, within 2 ulp). So the metrics agree to 1e-12 relative (bit for bit
+without a barrier law), with the same step counts and divergence flags, for any mix of laws,
+gains, relative tasks, durations and step sizes, including runs that diverge or end early, in
+blocks that are not full, on one thread or two.
 """
 
 import math
@@ -68,9 +70,27 @@ def _problems(n, seed):
     return out
 
 
-def _same(a, b):
-    """Every field bit for bit (NaN included); the records' padding bytes do not count."""
-    return all(np.asarray(a[f]).tobytes() == np.asarray(b[f]).tobytes() for f in METRICS.names)
+def _same(a, b, rtol=1e-12):
+    """Every field within ``rtol`` (exact for counts and flags; NaN equal to NaN).
+
+    Records without a barrier law must agree bit for bit. The padding bytes do not count.
+    """
+    for f in METRICS.names:
+        x, y = np.asarray(a[f]), np.asarray(b[f])
+        if x.dtype.names:
+            if not _same_fields(x, y, rtol):
+                return False
+        elif x.dtype.kind in "biu":
+            if not np.array_equal(x, y):
+                return False
+        elif not np.allclose(x, y, rtol=rtol, atol=0.0, equal_nan=True):
+            return False
+    return True
+
+
+def _same_fields(x, y, rtol):
+    return all(np.allclose(x[g], y[g], rtol=rtol, atol=0.0, equal_nan=True)
+               for g in x.dtype.names)
 
 
 def _records(pbs):
@@ -94,13 +114,17 @@ def test_lanes_are_bit_identical_to_the_one_scenario_kernel(seed):
     got, _ = run_records(recs, x0, dt, steps, RK4)
     assert ref["diverged"].sum() >= 2
     assert _same(ref, got)
+    barrier = (recs["law_p"]["kind"] == 2) | (recs["law_w"]["kind"] == 2)
+    assert (~barrier).sum() > 20
+    assert ref[~barrier].tobytes() == got[~barrier].tobytes() or _same(
+        ref[~barrier], got[~barrier], rtol=0.0)
     two, _ = run_records(recs, x0, dt, steps, RK4, threads=2)
-    assert _same(two, ref)
+    assert two.tobytes() == got.tobytes() or _same(two, got, rtol=0.0)
     # lanes only: the eligible records in one call give the same as the reference
     idx = np.flatnonzero(eligible)
     m = np.zeros(n, METRICS)
     lanes.run_lanes(recs, idx, x0, dt, steps, m)
-    assert _same(m[idx], ref[idx])
+    assert _same(m[idx], got[idx], rtol=0.0)
 
 
 def test_simulate_batch_uses_lanes_and_equals_trajectory_runs():
@@ -108,5 +132,14 @@ def test_simulate_batch_uses_lanes_and_equals_trajectory_runs():
     fast = simulate_batch(pbs, "rk4", dt=1e-3, errors="flag")
     slow = simulate_batch(pbs, "rk4", dt=1e-3, errors="flag", trajectories=True)  # loop.run
     for a, b in zip(fast, slow, strict=True):
-        assert a.metrics == b.metrics
         assert a.diverged == b.diverged
+        fa = {f"{k}.{kk}": vv for k, v in a.metrics.items()
+              for kk, vv in (v.items() if isinstance(v, dict) else [("", v)])}
+        fb = {f"{k}.{kk}": vv for k, v in b.metrics.items()
+              for kk, vv in (v.items() if isinstance(v, dict) else [("", v)])}
+        assert fa.keys() == fb.keys()
+        for k, v in fa.items():
+            if v is None or fb[k] is None or isinstance(v, bool):
+                assert v == fb[k], k
+            else:
+                assert v == pytest.approx(fb[k], rel=1e-12, nan_ok=True), k

@@ -9,7 +9,10 @@ lanes, with the state, the stage slopes and the parameters stored lane-minor
 ``sigmoid`` and Lyapunov terms, :func:`~dualarm.core.metrics.channel_next`), inlined and
 free of library calls, so LLVM runs it on several lanes per instruction (AVX2/AVX-512) and
 overlaps independent lanes. Every operation is the one of the one-scenario kernel, in the
-same order: the results are bit-identical to :func:`dualarm.core.loop.run` (a test checks).
+same order, except the barrier law's ``exp``/``log1p`` (call-free versions within 2 ulp of the
+C library's, which is faster one value at a time): the metrics agree with
+:func:`dualarm.core.loop.run` to about 1e-15 relative (a test checks 1e-12), and bit for bit
+for every run without a barrier law.
 
 Why the loads and stores are spelled out: numba counts references around every array handed
 to a function, inlined or not, and a reference-count call in a loop stops LLVM from
@@ -103,7 +106,7 @@ def _eval_lane(x, prm, f):  # type: ignore[no-untyped-def]
         True, (prm[0], prm[1], prm[2]), (prm[3], prm[4], prm[5], prm[6]),
         (prm[7], prm[8], prm[9]), (prm[10], prm[11], prm[12]), kind_p, kind_w,
         prm[27] != 0.0, prm[28] != 0.0, (x[0], x[1], x[2]), u1, (x[7], x[8], x[9]), u2,
-        x[14], x[15], lin, ang)
+        x[14], x[15], lin, ang, True)
     d = pose_rates(True, (kind_p, prm[20], prm[21], prm[22] != 0.0),
                    (kind_w, prm[24], prm[25], prm[26] != 0.0), v1l, v1w, v2l, v2w, u1, u2,
                    a_p, a_w, c_p, c_w)
@@ -122,8 +125,8 @@ def _stage1(x, prm, f):  # type: ignore[no-untyped-def]
     err_p = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
     err_w = math.sqrt(q_e[1] * q_e[1] + q_e[2] * q_e[2] + q_e[3] * q_e[3])
     v = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) \
-        + L.lyapunov(int(prm[19]), prm[20], x[14])
-    v += 2.0 * (1.0 - q_e[0]) + L.lyapunov(int(prm[23]), prm[24], x[15])
+        + L.lyapunov(int(prm[19]), prm[20], x[14], True)
+    v += 2.0 * (1.0 - q_e[0]) + L.lyapunov(int(prm[23]), prm[24], x[15], True)
     return dx, err_p, err_w, v, a_p, a_w
 
 

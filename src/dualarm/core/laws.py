@@ -30,12 +30,25 @@ from dualarm.core.elementary import exp_neg, log1p_unit
 from dualarm.core.jit import jit
 
 FIXED, ASYMMETRIC, BARRIER = 0, 1, 2
-_LN2 = math.log(2.0)
 
 
 @jit(inline="always")
 def sigmoid(z):  # type: ignore[no-untyped-def]
-    """``1 / (1 + exp(-z))`` without overflow or library calls (:func:`exp_neg`)."""
+    """``1 / (1 + exp(-z))`` without overflow."""
+    if z >= 0.0:
+        return 1.0 / (1.0 + math.exp(-z))
+    e = math.exp(z)
+    return e / (1.0 + e)
+
+
+@jit(inline="always")
+def sigmoid_callfree(z):  # type: ignore[no-untyped-def]
+    """:func:`sigmoid` without library calls (:func:`~dualarm.core.elementary.exp_neg`).
+
+    For the vectorised lane kernel (:mod:`dualarm.core.lanes`); within 2 ulp of
+    :func:`sigmoid`, which stays the one-scenario kernel's (the C library's ``exp`` is
+    faster one value at a time).
+    """
     e = exp_neg(abs(z))
     if z >= 0.0:
         return 1.0 / (1.0 + e)
@@ -49,9 +62,11 @@ def logit(a):  # type: ignore[no-untyped-def]
 
 
 @jit(inline="always")
-def alpha_of(kind, z):  # type: ignore[no-untyped-def]
-    """Cooperation parameter from the law state ``z``."""
-    return sigmoid(z) if kind == BARRIER else z
+def alpha_of(kind, z, callfree=False):  # type: ignore[no-untyped-def]
+    """Cooperation parameter from the law state ``z`` (``callfree``: the lane kernel's form)."""
+    if kind == BARRIER:
+        return sigmoid_callfree(z) if callfree else sigmoid(z)
+    return z
 
 
 @jit
@@ -94,15 +109,23 @@ def alpha_rate(kind, gamma, k, use_abs, z, c):  # type: ignore[no-untyped-def]
 
 
 @jit(inline="always")
-def lyapunov(kind, gamma, z):  # type: ignore[no-untyped-def]
-    """The law's Lyapunov term, divided by gamma (0 for fixed laws)."""
+def lyapunov(kind, gamma, z, callfree=False):  # type: ignore[no-untyped-def]
+    """The law's Lyapunov term, divided by gamma (0 for fixed laws).
+
+    Barrier: ``1/2 (softplus(z) + softplus(-z)) - log 2 = |z|/2 + log((1 + exp(-|z|)) / 2)``,
+    which is 0 at ``z = 0`` with an error of order ``eps |z|`` (``log1p``/``expm1``: no
+    cancellation against ``log 2``); rounding below 0 is clipped (``V >= 0``). ``callfree``:
+    the same without library calls, for the lane kernel.
+    """
     if kind == ASYMMETRIC:
         return 0.5 * (z - 0.5) ** 2 / gamma
-    if kind == BARRIER:  # 1/2 (softplus(z) + softplus(-z)) - log 2
+    if kind == BARRIER:
         az = abs(z)
-        # = (|z|/2 + log((1 + exp(-|z|)) / 2)) / gamma: 0 at z = 0, error ~ eps |z| (the
-        # z^2/8 near 0 cancels in |z|/2 - z/2; rounding below 0 is clipped: V >= 0)
-        return max(0.5 * az + log1p_unit(0.5 * (exp_neg(az) - 1.0)), 0.0) / gamma
+        if callfree:
+            t = log1p_unit(0.5 * (exp_neg(az) - 1.0))
+        else:
+            t = math.log1p(0.5 * math.expm1(-az))
+        return max(0.5 * az + t, 0.0) / gamma
     return 0.0
 
 
