@@ -53,6 +53,8 @@ def test_batch_equals_one_at_a_time_in_input_order(integrator, opts):
             for k, v in a.items():
                 if v is None or b[k] is None or isinstance(v, bool):
                     assert v == b[k], k
+                elif k.startswith("V_max_increase"):  # a difference of nearly equal values
+                    assert v == pytest.approx(b[k], rel=1e-12, abs=1e-14), k
                 else:
                     assert v == pytest.approx(b[k], rel=1e-12, nan_ok=True), k
         else:

@@ -75,9 +75,14 @@ def _same(a, b, rtol=1e-12):
 
     Records without a barrier law must agree bit for bit. The padding bytes do not count.
     """
+    v_scale = max(1.0, float(np.max(np.abs(np.asarray(a["V_initial"])))))
     for f in METRICS.names:
         x, y = np.asarray(a[f]), np.asarray(b[f])
-        if x.dtype.names:
+        if f == "V_max_increase":  # a difference of nearly equal V values: absolute
+            if not np.allclose(x, y, rtol=rtol, atol=1e-14 * v_scale if rtol else 0.0,
+                               equal_nan=True):
+                return False
+        elif x.dtype.names:
             if not _same_fields(x, y, rtol):
                 return False
         elif x.dtype.kind in "biu":
@@ -99,13 +104,14 @@ def _records(pbs):
     return recs, x0
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_lanes_are_bit_identical_to_the_one_scenario_kernel(seed):
-    pbs = _problems(150, seed)  # 152 records: blocks of 64, 64 and a partial one
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_lanes_agree_with_the_one_scenario_kernel(seed):
+    pbs = _problems(150, seed)  # about 110 lane records: a full block of 64 and a partial one
     recs, x0 = _records(pbs)
     n = len(pbs)
     dt = np.random.default_rng(seed).choice([2e-4, 5e-4, 1e-3], n)
     steps = np.array([int(round(p.duration / d)) for p, d in zip(pbs, dt, strict=True)])
+    steps[0] = 0  # a run of no step: only the initial metrics
     eligible = lanes.lane_eligible(recs)
     assert 60 < eligible.sum() < n  # both kernels are exercised
     ref = np.zeros(n, METRICS)
@@ -127,9 +133,20 @@ def test_lanes_are_bit_identical_to_the_one_scenario_kernel(seed):
     assert _same(m[idx], got[idx], rtol=0.0)
 
 
-def test_simulate_batch_uses_lanes_and_equals_trajectory_runs():
+def test_simulate_batch_uses_lanes_and_equals_trajectory_runs(monkeypatch):
     pbs = [p for p in _problems(40, 7)[:40] if p.plant == "frames"]
+    lanes.compiled(lanes.run_lanes)
+    calls = []
+    real = lanes.run_lanes
+
+    def counted(*args):  # type: ignore[no-untyped-def]
+        calls.append(args[1].size)
+        return real(*args)
+
+    monkeypatch.setattr(lanes, "run_lanes", counted)
+    monkeypatch.setattr(lanes, "compiled", lambda kernel: kernel)
     fast = simulate_batch(pbs, "rk4", dt=1e-3, errors="flag")
+    assert calls and calls[0] > 10  # the lane kernel ran the frame records
     slow = simulate_batch(pbs, "rk4", dt=1e-3, errors="flag", trajectories=True)  # loop.run
     for a, b in zip(fast, slow, strict=True):
         assert a.diverged == b.diverged
@@ -141,5 +158,7 @@ def test_simulate_batch_uses_lanes_and_equals_trajectory_runs():
         for k, v in fa.items():
             if v is None or fb[k] is None or isinstance(v, bool):
                 assert v == fb[k], k
+            elif k.startswith("V_max_increase"):
+                assert v == pytest.approx(fb[k], rel=1e-12, abs=1e-14), k
             else:
                 assert v == pytest.approx(fb[k], rel=1e-12, nan_ok=True), k

@@ -1,4 +1,9 @@
-"""Task-space closed loops: one scenario or many, through the same compiled kernel.
+"""Task-space closed loops: one scenario or many, through the compiled core.
+
+One scenario runs in :mod:`dualarm.core.loop`; metrics-only RK4 batches of frame plants in
+:mod:`dualarm.core.lanes`, the same composition of the same primitives on 64 scenarios in
+lockstep (metrics equal to about 1e-13 relative; bit for bit without a barrier law, whose
+exp/log1p there are call-free versions within a few ulp).
 
 The closed loop at each instant is :func:`dualarm.core.loop.controls` (CTS frame, errors,
 relative task, couplings, absolute command, resolution, law rates); see
@@ -250,11 +255,15 @@ def run_records(
     mets = np.zeros(n, METRICS)
     trajs = np.zeros((n, max(0, int(samples))), SAMPLE)
     nt = _check_threads(threads)
-    # RK4 metrics-only runs of frame plants go through the lockstep kernel (bit-identical)
+    # RK4 metrics-only runs of frame plants go through the lockstep kernel (core/lanes.py:
+    # the same metrics to about 1e-13, bit for bit without a barrier law), in blocks of
+    # similar length (a block runs until its longest run ends; the order does not matter)
     lanes = np.zeros(n, np.bool_)
     if method == RK4 and not samples:
         lanes = _lanes.lane_eligible(scenarios)
     rest = np.flatnonzero(~lanes)
+    lane_idx = np.flatnonzero(lanes)
+    lane_idx = lane_idx[np.argsort(nst[lane_idx], kind="stable")]
     if nt > 1 and n > 1:
         import numba
 
@@ -262,8 +271,8 @@ def run_records(
         numba.set_num_threads(nt)
         try:
             if lanes.any():
-                _lanes.compiled(_lanes.run_lanes_parallel)(
-                    scenarios, np.flatnonzero(lanes), x0, dts, nst, mets)
+                _lanes.compiled(_lanes.run_lanes_parallel)(scenarios, lane_idx, x0, dts, nst,
+                                                           mets)
             if rest.size:
                 _run_subset(_loop.run_batch_parallel, rest, scenarios, x0, dts, nst, ev, method,
                             trajs, mets)
@@ -271,8 +280,7 @@ def run_records(
             numba.set_num_threads(old)
     else:
         if lanes.any():
-            _lanes.compiled(_lanes.run_lanes)(scenarios, np.flatnonzero(lanes), x0, dts, nst,
-                                              mets)
+            _lanes.compiled(_lanes.run_lanes)(scenarios, lane_idx, x0, dts, nst, mets)
         if rest.size:
             _run_subset(_loop.run_batch, rest, scenarios, x0, dts, nst, ev, method, trajs, mets)
     return mets, trajs

@@ -9,10 +9,11 @@ lanes, with the state, the stage slopes and the parameters stored lane-minor
 ``sigmoid`` and Lyapunov terms, :func:`~dualarm.core.metrics.channel_next`), inlined and
 free of library calls, so LLVM runs it on several lanes per instruction (AVX2/AVX-512) and
 overlaps independent lanes. Every operation is the one of the one-scenario kernel, in the
-same order, except the barrier law's ``exp``/``log1p`` (call-free versions within 2 ulp of the
-C library's, which is faster one value at a time): the metrics agree with
-:func:`dualarm.core.loop.run` to about 1e-15 relative (a test checks 1e-12), and bit for bit
-for every run without a barrier law.
+same order, except the barrier law's ``exp``/``log1p`` (call-free versions within 2 and 5 ulp
+of the C library's, which is faster one value at a time): the metrics agree with
+:func:`dualarm.core.loop.run` to about 1e-13 relative (``V_max_increase``, a difference of
+nearly equal values, to about 1e-14 of ``V``; a test checks both), and bit for bit for every
+run without a barrier law.
 
 Why the loads and stores are spelled out: numba counts references around every array handed
 to a function, inlined or not, and a reference-count call in a loop stops LLVM from
@@ -461,13 +462,17 @@ def compiled(kernel: Any) -> Any:
     """
     if kernel.signatures:
         return kernel
-    if not _has_avx512():
-        _warm_up(kernel)
-        return kernel
     import os
     import sys
     import tempfile
 
+    try:
+        usable = sys.stderr is not None and os.fstat(2) is not None
+    except OSError:
+        usable = False
+    if not (_has_avx512() and usable):
+        _warm_up(kernel)
+        return kernel
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as tmp:
@@ -482,6 +487,6 @@ def compiled(kernel: Any) -> Any:
             tmp.seek(0)
             rest = [ln for ln in tmp.read().decode(errors="replace").splitlines()
                     if "loop not vectorized" not in ln]
-    if rest:
-        print("\n".join(rest), file=sys.stderr)
+            if rest:  # anything else written meanwhile (also when compiling failed)
+                print("\n".join(rest), file=sys.stderr)
     return kernel

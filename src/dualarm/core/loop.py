@@ -46,16 +46,17 @@ ALPHA_BOUND = 1e6  # and so does |alpha| (or |z|) beyond this
 
 @jit(inline="always")
 def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # type: ignore[no-untyped-def]
-                 p1, u1, p2, u2, z_p, z_w, lin, ang):
+                 p1, u1, p2, u2, z_p, z_w, lin, ang, callfree=False):
     """Steps 1, 2, 4, 5 at one state, given ``v_rd = (lin, ang)`` (step 3).
 
     ``u1``/``u2`` are the unit orientations (unused for points). Returns
     ``(v1 lin, v1 ang, v2 lin, v2 ang, e_p, Q_e, c_p, c_w, alpha_p, alpha_w)``. The one
     composition of the primitives, shared by the one-scenario kernel (:func:`controls`) and
-    the many-lane kernel (:mod:`dualarm.core.lanes`).
+    the many-lane kernel (:mod:`dualarm.core.lanes`), which passes ``callfree=True`` (the
+    barrier's sigmoid without library calls, so that its loops vectorise).
     """
-    a_p = L.alpha_of(kind_p, z_p)
-    a_w = L.alpha_of(kind_w, z_w)
+    a_p = L.alpha_of(kind_p, z_p, callfree)
+    a_w = L.alpha_of(kind_w, z_w, callfree)
     p_a = (0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1]), 0.5 * (p1[2] + p2[2]))
     e_p = position_error(p_d, p_a)
     v1l, v2l = resolve_channel(command_channel(e_p, kp, a_p, lin, comp_p), lin, a_p)
