@@ -49,7 +49,9 @@ def _problems(n, seed):
         if kind == 0:
             rel = None
         elif kind == 1:
-            rel = RelativeFeedback(kr=float(rng.uniform(0.5, 3)))  # one-scenario kernel
+            rel = RelativeFeedback(
+                kr=tuple(rng.uniform(0.5, 3.0, m)), offset=tuple(rng.uniform(-0.3, 0.3, 3)),
+                q_rd=_rotation(rng, 2.0) if plant == "frames" else (1.0, 0.0, 0.0, 0.0))
         else:
             rel = PeriodicRelative(tuple(rng.uniform(-0.2, 0.2, m)),
                                    float(rng.uniform(0.1, 2.0)),
@@ -113,7 +115,9 @@ def test_lanes_agree_with_the_one_scenario_kernel(seed):
     steps = np.array([int(round(p.duration / d)) for p, d in zip(pbs, dt, strict=True)])
     steps[0] = 0  # a run of no step: only the initial metrics
     eligible = lanes.lane_eligible(recs)
-    assert 60 < eligible.sum() < n  # both kernels are exercised
+    assert 100 < eligible.sum() < n  # both kernels are exercised
+    feedback = eligible & (recs["relative"] == 0)
+    assert feedback.sum() > 20  # and feedback tasks in the lanes
     ref = np.zeros(n, METRICS)
     _loop.run_batch(recs, x0, dt, steps, np.ones(n, np.int64), RK4, np.zeros((n, 0), SAMPLE),
                     ref)

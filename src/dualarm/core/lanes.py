@@ -20,10 +20,10 @@ to a function, inlined or not, and a reference-count call in a loop stops LLVM f
 vectorising it. So the lane loops index the arrays themselves and hand the inlined functions
 plain tuples of numbers only.
 
-Scope: RK4, metrics only (no trajectory), the frame plant, and relative tasks ``PERIODIC``
-or ``GIVEN`` (zero ``v_rd``); :func:`dualarm.sim.run_records` sends the other records to the
-one-scenario kernel. A lane whose run diverges or ends is frozen (masked), where the
-one-scenario kernel stops.
+Scope: RK4, metrics only (no trajectory), the frame plant, and every relative task
+(``FEEDBACK``, ``PERIODIC``, or ``GIVEN`` with zero ``v_rd``, as in the one-scenario kernel);
+:func:`dualarm.sim.run_records` sends the other records to the one-scenario kernel. A lane
+whose run diverges or ends is frozen (masked), where the one-scenario kernel stops.
 """
 
 from __future__ import annotations
@@ -40,74 +40,104 @@ from dualarm.core.jit import jit
 from dualarm.core.loop import ALPHA_BOUND, DIVERGENCE_FACTOR, pose_command, pose_rates
 from dualarm.core.metrics import SETTLING_FRACTION, channel_next
 from dualarm.core.quat import qnormalize
+from dualarm.core.relative import feedback_frames_twist
 from dualarm.core.types import FEEDBACK, FRAMES, PERIODIC, STATE_SIZE
 
 LANES = 64
 """Scenarios advanced together by one call of :func:`run_block`."""
 
+NPAR = 43
+"""Per-lane parameters, rows ``P`` of the work array: ``p_d`` (0-2), ``Q_d`` (3-6), ``Kp``
+(7-9), ``Kw`` (10-12), periodic amplitude (13-18), then per law (translation 19-22, rotation
+23-26) kind, gamma, k, use_abs, then compensate_p, compensate_w (27-28; flags as 0/1), the
+relative task's kind (29), feedback gain ``Kr`` (30-35), offset (36-38) and ``Q_rd`` (39-42)."""
+
 ROWS = {
-    "X": (0, 16),
-    "XT": (16, 16),
-    "K1": (32, 16),
+    "X": (0, 16),  # state x(t)
+    "XT": (16, 16),  # the stage's state
+    "K1": (32, 16),  # RK4 slopes
     "K2": (48, 16),
     "K3": (64, 16),
-    "P": (80, 30),
-    "IAE": (110, 2),
-    "SET": (112, 2),
-    "PREV": (114, 2),
-    "THR": (116, 2),
-    "AMIN": (118, 2),
-    "AMAX": (120, 2),
-    "AFIN": (122, 2),
-    "V0": (124, 1),
-    "VF": (125, 1),
-    "VPREV": (126, 1),
-    "VMAX": (127, 1),
-    "BOUND": (128, 1),
-    "DONE": (129, 1),
-    "ALIVE": (130, 1),
-    "DIV": (131, 1),
-    "W": (132, 1),
-    "CH": (133, 1),
-    "SH": (134, 1),
-    "PH": (135, 1),
-    "CS": (136, 1),
-    "SN": (137, 1),
-    "DT": (138, 1),
-    "NS": (139, 1),
+    "P": (80, NPAR),  # parameters
+    "IAE": (123, 2),  # metric accumulators, position and orientation
+    "SET": (125, 2),
+    "PREV": (127, 2),
+    "THR": (129, 2),
+    "AMIN": (131, 2),  # alpha_p, alpha_w
+    "AMAX": (133, 2),
+    "AFIN": (135, 2),
+    "V0": (137, 1),
+    "VF": (138, 1),
+    "VPREV": (139, 1),
+    "VMAX": (140, 1),
+    "BOUND": (141, 1),  # divergence bound on |e_p|
+    "DONE": (142, 1),  # steps taken
+    "ALIVE": (143, 1),  # 1 while the run goes on
+    "DIV": (144, 1),  # 1 if the run diverged
+    "W": (145, 1),  # periodic task: 2 pi f
+    "CH": (146, 1),  # cos, sin of w dt / 2
+    "SH": (147, 1),
+    "PH": (148, 1),  # phase
+    "CS": (149, 1),  # cos, sin of w t + phase
+    "SN": (150, 1),
+    "DT": (151, 1),
+    "NS": (152, 1),  # steps asked
 }
 """Rows of the lane-minor work array: name -> (first row, count)."""
 
-NROWS = 140
+NROWS = 153
 
-NPAR = 30
-"""Per-lane parameters, rows of ``P``: ``p_d`` (0-2), ``Q_d`` (3-6), ``Kp`` (7-9), ``Kw``
-(10-12), periodic amplitude (13-18), then per law (translation 19-22, rotation 23-26) kind,
-gamma, k, use_abs, then compensate_p, compensate_w, periodic (27-29); flags as 0/1."""
+# the first row of each block, as constants the compiler folds into the addresses
+_X, _XT, _K1, _K2, _K3, _P = (ROWS[k][0] for k in ("X", "XT", "K1", "K2", "K3", "P"))
+_IAE, _SET, _PREV, _THR, _AMIN, _AMAX, _AFIN = (
+    ROWS[k][0] for k in ("IAE", "SET", "PREV", "THR", "AMIN", "AMAX", "AFIN"))
+_V0, _VF, _VPREV, _VMAX, _BOUND, _DONE, _ALIVE, _DIV = (
+    ROWS[k][0] for k in ("V0", "VF", "VPREV", "VMAX", "BOUND", "DONE", "ALIVE", "DIV"))
+_W, _CH, _SH, _PH, _CS, _SN, _DT, _NS = (
+    ROWS[k][0] for k in ("W", "CH", "SH", "PH", "CS", "SN", "DT", "NS"))
+_REL = _P + 29  # the relative task's kind
+_R = _P + 30  # the feedback task's parameters
 
 
 @jit(inline="always")
-def _eval_lane(x, prm, f):  # type: ignore[no-untyped-def]
-    """Controller and ``x_dot`` at the state tuple ``x`` (16) with parameters ``prm`` (NPAR).
+def _relative_twist(prm, rp, f, p1, u1, p2, u2):  # type: ignore[no-untyped-def]
+    """``v_rd`` of the lane's relative task (:func:`dualarm.core.relative.desired_twist`).
 
+    ``rp``: the feedback task's ``Kr`` (0-5), offset (6-8) and ``Q_rd`` (9-12).
+    """
+    rel = prm[29]
+    lin = (0.0, 0.0, 0.0)
+    ang = (0.0, 0.0, 0.0)
+    if rel == PERIODIC:
+        lin = (prm[13] * f, prm[14] * f, prm[15] * f)
+        ang = (prm[16] * f, prm[17] * f, prm[18] * f)
+    elif rel == FEEDBACK:
+        lin, ang, _, _ = feedback_frames_twist(
+            p1, u1, p2, u2, (rp[0], rp[1], rp[2], rp[3], rp[4], rp[5]), (rp[6], rp[7], rp[8]),
+            (rp[9], rp[10], rp[11], rp[12]))
+    return lin, ang
+
+
+@jit(inline="always")
+def _eval_lane(x, prm, rp, f):  # type: ignore[no-untyped-def]
+    """Controller and ``x_dot`` at the state tuple ``x`` (16), parameters ``prm``, ``rp``.
+
+    ``prm``: the first 30 parameter rows, ``rp``: the feedback task's 13 (two tuples, as
+    numba builds tuples of more than 30 items through a list, which it cannot compile here);
     ``f``: the periodic factor ``2 pi f cos(2 pi f t + phase)``. Returns
     ``(dx (16), e_p, Q_e, alpha_p, alpha_w)``.
     """
     u1 = qnormalize((x[3], x[4], x[5], x[6]))
     u2 = qnormalize((x[10], x[11], x[12], x[13]))
-    if prm[29] != 0.0:
-        lin = (prm[13] * f, prm[14] * f, prm[15] * f)
-        ang = (prm[16] * f, prm[17] * f, prm[18] * f)
-    else:
-        lin = (0.0, 0.0, 0.0)
-        ang = (0.0, 0.0, 0.0)
+    p1 = (x[0], x[1], x[2])
+    p2 = (x[7], x[8], x[9])
+    lin, ang = _relative_twist(prm, rp, f, p1, u1, p2, u2)
     kind_p = int(prm[19])
     kind_w = int(prm[23])
     v1l, v1w, v2l, v2w, e_p, q_e, c_p, c_w, a_p, a_w = pose_command(
         True, (prm[0], prm[1], prm[2]), (prm[3], prm[4], prm[5], prm[6]),
         (prm[7], prm[8], prm[9]), (prm[10], prm[11], prm[12]), kind_p, kind_w,
-        prm[27] != 0.0, prm[28] != 0.0, (x[0], x[1], x[2]), u1, (x[7], x[8], x[9]), u2,
-        x[14], x[15], lin, ang, True)
+        prm[27] != 0.0, prm[28] != 0.0, p1, u1, p2, u2, x[14], x[15], lin, ang, True)
     d = pose_rates(True, (kind_p, prm[20], prm[21], prm[22] != 0.0),
                    (kind_w, prm[24], prm[25], prm[26] != 0.0), v1l, v1w, v2l, v2w, u1, u2,
                    a_p, a_w, c_p, c_w)
@@ -117,12 +147,12 @@ def _eval_lane(x, prm, f):  # type: ignore[no-untyped-def]
 
 
 @jit(inline="always")
-def _stage1(x, prm, f):  # type: ignore[no-untyped-def]
+def _stage1(x, prm, rp, f):  # type: ignore[no-untyped-def]
     """:func:`_eval_lane` plus the step's metric inputs ``(dx, |e_p|, |eps_e|, V, a_p, a_w)``.
 
     ``V = 1/2 |e_p|^2 + V_p(z_p) + 2 (1 - eta_e) + V_w(z_w)``, as in the one-scenario kernel.
     """
-    dx, e, q_e, a_p, a_w = _eval_lane(x, prm, f)
+    dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, f)
     err_p = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
     err_w = math.sqrt(q_e[1] * q_e[1] + q_e[2] * q_e[2] + q_e[3] * q_e[3])
     v = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) \
@@ -171,22 +201,25 @@ def _parameters(scs, idx, A):  # type: ignore[no-untyped-def]
     for j in range(idx.shape[0]):
         sc = scs[idx[j]]
         for i in range(3):
-            A[80 + i, j] = sc.p_d[i]
-            A[80 + 7 + i, j] = sc.kp[i]
-            A[80 + 10 + i, j] = sc.kw[i]
+            A[_P + i, j] = sc.p_d[i]
+            A[_P + 7 + i, j] = sc.kp[i]
+            A[_P + 10 + i, j] = sc.kw[i]
+            A[_P + 36 + i, j] = sc.offset[i]
         for i in range(4):
-            A[80 + 3 + i, j] = sc.q_d[i]
+            A[_P + 3 + i, j] = sc.q_d[i]
+            A[_P + 39 + i, j] = sc.q_rd[i]
         for i in range(6):
-            A[80 + 13 + i, j] = sc.amplitude[i]
+            A[_P + 13 + i, j] = sc.amplitude[i]
+            A[_P + 30 + i, j] = sc.kr[i]
         for c in range(2):
             law = sc.law_p if c == 0 else sc.law_w
-            A[80 + 19 + 4 * c, j] = law.kind
-            A[80 + 20 + 4 * c, j] = law.gamma
-            A[80 + 21 + 4 * c, j] = law.k
-            A[80 + 22 + 4 * c, j] = 1.0 if law.use_abs else 0.0
-        A[107, j] = 1.0 if sc.compensate_p else 0.0
-        A[108, j] = 1.0 if sc.compensate_w else 0.0
-        A[109, j] = 1.0 if sc.relative == PERIODIC else 0.0
+            A[_P + 19 + 4 * c, j] = law.kind
+            A[_P + 20 + 4 * c, j] = law.gamma
+            A[_P + 21 + 4 * c, j] = law.k
+            A[_P + 22 + 4 * c, j] = 1.0 if law.use_abs else 0.0
+        A[_P + 27, j] = 1.0 if sc.compensate_p else 0.0
+        A[_P + 28, j] = 1.0 if sc.compensate_w else 0.0
+        A[_REL, j] = sc.relative
 
 
 @jit
@@ -194,221 +227,227 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
     """RK4 runs of the records ``scs[idx]`` in lockstep; metrics into ``mets[idx]``.
 
     The metrics are those :func:`dualarm.core.loop.run` writes with no trajectory buffer.
+    The tuples of loads and stores below are spelled out (see the module's docstring).
     """
     B = idx.shape[0]
     # one lane-minor work array, rows laid out in :data:`ROWS`: a single base pointer and
     # constant row offsets let LLVM prove the lanes independent without run-time checks
     A = np.zeros((NROWS, LANES))
     _parameters(scs, idx, A)
-    for j in range(B):
-        A[127, j] = -math.inf
-        A[130, j] = 1.0
     smax = 0
     for j in range(B):
         sc = scs[idx[j]]
-        A[138, j] = dt[idx[j]]
-        A[139, j] = steps[idx[j]]
+        A[_VMAX, j] = -math.inf
+        A[_ALIVE, j] = 1.0
+        A[_DT, j] = dt[idx[j]]
+        A[_NS, j] = steps[idx[j]]
         smax = max(smax, steps[idx[j]])
-        A[132, j] = 2.0 * math.pi * sc.frequency
-        A[133, j] = math.cos(0.5 * A[132, j] * A[138, j])
-        A[134, j] = math.sin(0.5 * A[132, j] * A[138, j])
-        A[135, j] = sc.phase
+        A[_W, j] = 2.0 * math.pi * sc.frequency
+        A[_CH, j] = math.cos(0.5 * A[_W, j] * A[_DT, j])
+        A[_SH, j] = math.sin(0.5 * A[_W, j] * A[_DT, j])
+        A[_PH, j] = sc.phase
         for i in range(STATE_SIZE):
-            A[0 + i, j] = x0s[idx[j], i]
+            A[_X + i, j] = x0s[idx[j], i]
     for s in range(smax + 1):
         if s % 1000 == 0:  # re-seed cos, sin of the periodic task (as the one-lane kernel)
             for j in range(B):
-                if A[109, j] != 0.0:
-                    t = s * A[138, j]
-                    A[136, j] = math.cos(A[132, j] * t + A[135, j])
-                    A[137, j] = math.sin(A[132, j] * t + A[135, j])
-        # stage 1 at x(t): this step's metrics, then k1 and x + dt/2 k1
-        if s == 0:
-            for j in range(B):
-                x = (A[0, j], A[1, j], A[2, j], A[3, j], A[4, j], A[5, j], A[6, j], A[7, j],
-                    A[8, j], A[9, j], A[10, j], A[11, j], A[12, j], A[13, j], A[14, j], A[15, j])
-                prm = (A[80, j], A[81, j], A[82, j], A[83, j], A[84, j], A[85, j], A[86, j],
-                A[87, j],
-                    A[88, j], A[89, j], A[90, j], A[91, j], A[92, j], A[93, j], A[94, j], A[95, j],
-                    A[96, j], A[97, j], A[98, j], A[99, j], A[100, j], A[101, j], A[102, j],
-                    A[103, j],
-                    A[104, j], A[105, j], A[106, j], A[107, j], A[108, j], A[109, j])
-                dx, err_p, err_w, v, a_p, a_w = _stage1(x, prm, A[132, j] * A[136, j])
-                A[116, j] = SETTLING_FRACTION * err_p
-                A[117, j] = SETTLING_FRACTION * err_w
-                A[112, j] = 0.0 if err_p == 0.0 else -1.0
-                A[113, j] = 0.0 if err_w == 0.0 else -1.0
-                A[118, j] = a_p
-                A[120, j] = a_p
-                A[119, j] = a_w
-                A[121, j] = a_w
-                A[124, j] = v
-                A[128, j] = DIVERGENCE_FACTOR * max(1.0, err_p)
-                A[114, j] = err_p
-                A[115, j] = err_w
-                A[122, j] = a_p
-                A[123, j] = a_w
-                A[126, j] = v
-                A[125, j] = v
-                bad = not (math.isfinite(v) and err_p <= A[128, j] and abs(a_p) <= ALPHA_BOUND
-                           and abs(a_w) <= ALPHA_BOUND)
-                A[131, j] = 1.0 if bad else 0.0
-                A[130, j] = 0.0 if (bad or A[139, j] == 0.0) else 1.0
-                xt = _axpy(x, 0.5 * A[138, j], dx)
-                (A[32, j], A[33, j], A[34, j], A[35, j], A[36, j], A[37, j], A[38, j], A[39, j],
-                    A[40, j], A[41, j], A[42, j], A[43, j], A[44, j], A[45, j], A[46, j],
-                    A[47, j]) = dx
-                (A[16, j], A[17, j], A[18, j], A[19, j], A[20, j], A[21, j], A[22, j], A[23, j],
-                    A[24, j], A[25, j], A[26, j], A[27, j], A[28, j], A[29, j], A[30, j],
-                    A[31, j]) = xt
-        else:
-            for j in range(B):
-                x = (A[0, j], A[1, j], A[2, j], A[3, j], A[4, j], A[5, j], A[6, j], A[7, j],
-                    A[8, j], A[9, j], A[10, j], A[11, j], A[12, j], A[13, j], A[14, j], A[15, j])
-                prm = (A[80, j], A[81, j], A[82, j], A[83, j], A[84, j], A[85, j], A[86, j],
-                A[87, j],
-                    A[88, j], A[89, j], A[90, j], A[91, j], A[92, j], A[93, j], A[94, j], A[95, j],
-                    A[96, j], A[97, j], A[98, j], A[99, j], A[100, j], A[101, j], A[102, j],
-                    A[103, j],
-                    A[104, j], A[105, j], A[106, j], A[107, j], A[108, j], A[109, j])
-                dx, err_p, err_w, v, a_p, a_w = _stage1(x, prm, A[132, j] * A[136, j])
-                live = A[130, j] == 1.0
-                t = s * A[138, j]
-                i0, s0 = channel_next(A[110, j], A[112, j], A[114, j], A[116, j], t, A[138, j],
-                                      err_p)
-                i1, s1 = channel_next(A[111, j], A[113, j], A[115, j], A[117, j], t, A[138, j],
-                                      err_w)
-                A[110, j] = i0 if live else A[110, j]
-                A[112, j] = s0 if live else A[112, j]
-                A[111, j] = i1 if live else A[111, j]
-                A[113, j] = s1 if live else A[113, j]
-                A[118, j] = min(A[118, j], a_p) if live else A[118, j]
-                A[120, j] = max(A[120, j], a_p) if live else A[120, j]
-                A[119, j] = min(A[119, j], a_w) if live else A[119, j]
-                A[121, j] = max(A[121, j], a_w) if live else A[121, j]
-                A[127, j] = max(A[127, j], v - A[126, j]) if live else A[127, j]
-                A[114, j] = err_p if live else A[114, j]
-                A[115, j] = err_w if live else A[115, j]
-                A[122, j] = a_p if live else A[122, j]
-                A[123, j] = a_w if live else A[123, j]
-                A[126, j] = v if live else A[126, j]
-                A[125, j] = v if live else A[125, j]
-                A[129, j] = s if live else A[129, j]
-                bad = not (math.isfinite(v) and err_p <= A[128, j] and abs(a_p) <= ALPHA_BOUND
-                           and abs(a_w) <= ALPHA_BOUND)
-                A[131, j] = 1.0 if (live and bad) else A[131, j]
-                A[130, j] = 0.0 if (bad or s >= A[139, j]) else A[130, j]
-                xt = _axpy(x, 0.5 * A[138, j], dx)
-                (A[32, j], A[33, j], A[34, j], A[35, j], A[36, j], A[37, j], A[38, j], A[39, j],
-                    A[40, j], A[41, j], A[42, j], A[43, j], A[44, j], A[45, j], A[46, j],
-                    A[47, j]) = dx
-                (A[16, j], A[17, j], A[18, j], A[19, j], A[20, j], A[21, j], A[22, j], A[23, j],
-                    A[24, j], A[25, j], A[26, j], A[27, j], A[28, j], A[29, j], A[30, j],
-                    A[31, j]) = xt
+                if A[_REL, j] == PERIODIC:
+                    t = s * A[_DT, j]
+                    A[_CS, j] = math.cos(A[_W, j] * t + A[_PH, j])
+                    A[_SN, j] = math.sin(A[_W, j] * t + A[_PH, j])
+        # stage 1 at x(t): this step's metrics (the first step starts them), k1, x + dt/2 k1
+        first = s == 0
+        for j in range(B):
+            x = (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
+                A[_X + 6, j], A[_X + 7, j], A[_X + 8, j], A[_X + 9, j], A[_X + 10, j],
+                A[_X + 11, j], A[_X + 12, j], A[_X + 13, j], A[_X + 14, j], A[_X + 15, j])
+            prm = (A[_P, j], A[_P + 1, j], A[_P + 2, j], A[_P + 3, j], A[_P + 4, j], A[_P + 5, j],
+                A[_P + 6, j], A[_P + 7, j], A[_P + 8, j], A[_P + 9, j], A[_P + 10, j],
+                A[_P + 11, j], A[_P + 12, j], A[_P + 13, j], A[_P + 14, j], A[_P + 15, j],
+                A[_P + 16, j], A[_P + 17, j], A[_P + 18, j], A[_P + 19, j], A[_P + 20, j],
+                A[_P + 21, j], A[_P + 22, j], A[_P + 23, j], A[_P + 24, j], A[_P + 25, j],
+                A[_P + 26, j], A[_P + 27, j], A[_P + 28, j], A[_P + 29, j])
+            rp = (A[_R, j], A[_R + 1, j], A[_R + 2, j], A[_R + 3, j], A[_R + 4, j], A[_R + 5, j],
+                A[_R + 6, j], A[_R + 7, j], A[_R + 8, j], A[_R + 9, j], A[_R + 10, j],
+                A[_R + 11, j], A[_R + 12, j])
+            dx, err_p, err_w, v, a_p, a_w = _stage1(x, prm, rp, A[_W, j] * A[_CS, j])
+            live = A[_ALIVE, j] == 1.0  # at the first step every lane is
+            upd = live and not first
+            t = s * A[_DT, j]
+            i0, s0 = channel_next(A[_IAE, j], A[_SET, j], A[_PREV, j], A[_THR, j], t,
+                                  A[_DT, j], err_p)
+            i1, s1 = channel_next(A[_IAE + 1, j], A[_SET + 1, j], A[_PREV + 1, j],
+                                  A[_THR + 1, j], t, A[_DT, j], err_w)
+            A[_IAE, j] = i0 if upd else A[_IAE, j]
+            A[_IAE + 1, j] = i1 if upd else A[_IAE + 1, j]
+            A[_SET, j] = (0.0 if err_p == 0.0 else -1.0) if first else (
+                s0 if live else A[_SET, j])
+            A[_SET + 1, j] = (0.0 if err_w == 0.0 else -1.0) if first else (
+                s1 if live else A[_SET + 1, j])
+            A[_THR, j] = SETTLING_FRACTION * err_p if first else A[_THR, j]
+            A[_THR + 1, j] = SETTLING_FRACTION * err_w if first else A[_THR + 1, j]
+            A[_AMIN, j] = min(A[_AMIN, j], a_p) if upd else (a_p if first else A[_AMIN, j])
+            A[_AMAX, j] = max(A[_AMAX, j], a_p) if upd else (a_p if first else A[_AMAX, j])
+            A[_AMIN + 1, j] = min(A[_AMIN + 1, j], a_w) if upd else (
+                a_w if first else A[_AMIN + 1, j])
+            A[_AMAX + 1, j] = max(A[_AMAX + 1, j], a_w) if upd else (
+                a_w if first else A[_AMAX + 1, j])
+            A[_VMAX, j] = max(A[_VMAX, j], v - A[_VPREV, j]) if upd else A[_VMAX, j]
+            A[_V0, j] = v if first else A[_V0, j]
+            A[_BOUND, j] = DIVERGENCE_FACTOR * max(1.0, err_p) if first else A[_BOUND, j]
+            A[_PREV, j] = err_p if live else A[_PREV, j]
+            A[_PREV + 1, j] = err_w if live else A[_PREV + 1, j]
+            A[_AFIN, j] = a_p if live else A[_AFIN, j]
+            A[_AFIN + 1, j] = a_w if live else A[_AFIN + 1, j]
+            A[_VPREV, j] = v if live else A[_VPREV, j]
+            A[_VF, j] = v if live else A[_VF, j]
+            A[_DONE, j] = s if live else A[_DONE, j]
+            bad = not (math.isfinite(v) and err_p <= A[_BOUND, j] and abs(a_p) <= ALPHA_BOUND
+                       and abs(a_w) <= ALPHA_BOUND)
+            A[_DIV, j] = 1.0 if (live and bad) else A[_DIV, j]
+            A[_ALIVE, j] = 0.0 if (bad or s >= A[_NS, j]) else A[_ALIVE, j]
+            xt = _axpy(x, 0.5 * A[_DT, j], dx)
+            (A[_K1, j], A[_K1 + 1, j], A[_K1 + 2, j], A[_K1 + 3, j], A[_K1 + 4, j], A[_K1 + 5, j],
+                A[_K1 + 6, j], A[_K1 + 7, j], A[_K1 + 8, j], A[_K1 + 9, j], A[_K1 + 10, j],
+                A[_K1 + 11, j], A[_K1 + 12, j], A[_K1 + 13, j], A[_K1 + 14, j],
+                A[_K1 + 15, j]) = dx
+            (A[_XT, j], A[_XT + 1, j], A[_XT + 2, j], A[_XT + 3, j], A[_XT + 4, j], A[_XT + 5, j],
+                A[_XT + 6, j], A[_XT + 7, j], A[_XT + 8, j], A[_XT + 9, j], A[_XT + 10, j],
+                A[_XT + 11, j], A[_XT + 12, j], A[_XT + 13, j], A[_XT + 14, j],
+                A[_XT + 15, j]) = xt
         if s == smax:
             break
         # stages 2 and 3 at t + dt/2, stage 4 at t + dt
         for j in range(B):
-            cm = A[136, j] * A[133, j] - A[137, j] * A[134, j]
-            x = (A[16, j], A[17, j], A[18, j], A[19, j], A[20, j], A[21, j], A[22, j],
-                A[23, j], A[24, j], A[25, j], A[26, j], A[27, j], A[28, j], A[29, j],
-                A[30, j], A[31, j])
-            prm = (A[80, j], A[81, j], A[82, j], A[83, j], A[84, j], A[85, j], A[86, j], A[87, j],
-                A[88, j], A[89, j], A[90, j], A[91, j], A[92, j], A[93, j], A[94, j], A[95, j],
-                A[96, j], A[97, j], A[98, j], A[99, j], A[100, j], A[101, j], A[102, j], A[103, j],
-                A[104, j], A[105, j], A[106, j], A[107, j], A[108, j], A[109, j])
-            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, A[132, j] * cm)
-            x = (A[0, j], A[1, j], A[2, j], A[3, j], A[4, j], A[5, j], A[6, j], A[7, j],
-                A[8, j], A[9, j], A[10, j], A[11, j], A[12, j], A[13, j], A[14, j], A[15, j])
-            xt = _axpy(x, 0.5 * A[138, j], dx)
-            (A[48, j], A[49, j], A[50, j], A[51, j], A[52, j], A[53, j], A[54, j], A[55, j],
-                A[56, j], A[57, j], A[58, j], A[59, j], A[60, j], A[61, j], A[62, j],
-                A[63, j]) = dx
-            (A[16, j], A[17, j], A[18, j], A[19, j], A[20, j], A[21, j], A[22, j], A[23, j],
-                A[24, j], A[25, j], A[26, j], A[27, j], A[28, j], A[29, j], A[30, j],
-                A[31, j]) = xt
+            cm = A[_CS, j] * A[_CH, j] - A[_SN, j] * A[_SH, j]
+            x = (A[_XT, j], A[_XT + 1, j], A[_XT + 2, j], A[_XT + 3, j], A[_XT + 4, j],
+                A[_XT + 5, j], A[_XT + 6, j], A[_XT + 7, j], A[_XT + 8, j], A[_XT + 9, j],
+                A[_XT + 10, j], A[_XT + 11, j], A[_XT + 12, j], A[_XT + 13, j], A[_XT + 14, j],
+                A[_XT + 15, j])
+            prm = (A[_P, j], A[_P + 1, j], A[_P + 2, j], A[_P + 3, j], A[_P + 4, j], A[_P + 5, j],
+                A[_P + 6, j], A[_P + 7, j], A[_P + 8, j], A[_P + 9, j], A[_P + 10, j],
+                A[_P + 11, j], A[_P + 12, j], A[_P + 13, j], A[_P + 14, j], A[_P + 15, j],
+                A[_P + 16, j], A[_P + 17, j], A[_P + 18, j], A[_P + 19, j], A[_P + 20, j],
+                A[_P + 21, j], A[_P + 22, j], A[_P + 23, j], A[_P + 24, j], A[_P + 25, j],
+                A[_P + 26, j], A[_P + 27, j], A[_P + 28, j], A[_P + 29, j])
+            rp = (A[_R, j], A[_R + 1, j], A[_R + 2, j], A[_R + 3, j], A[_R + 4, j], A[_R + 5, j],
+                A[_R + 6, j], A[_R + 7, j], A[_R + 8, j], A[_R + 9, j], A[_R + 10, j],
+                A[_R + 11, j], A[_R + 12, j])
+            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, A[_W, j] * cm)
+            x = (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
+                A[_X + 6, j], A[_X + 7, j], A[_X + 8, j], A[_X + 9, j], A[_X + 10, j],
+                A[_X + 11, j], A[_X + 12, j], A[_X + 13, j], A[_X + 14, j], A[_X + 15, j])
+            xt = _axpy(x, 0.5 * A[_DT, j], dx)
+            (A[_K2, j], A[_K2 + 1, j], A[_K2 + 2, j], A[_K2 + 3, j], A[_K2 + 4, j], A[_K2 + 5, j],
+                A[_K2 + 6, j], A[_K2 + 7, j], A[_K2 + 8, j], A[_K2 + 9, j], A[_K2 + 10, j],
+                A[_K2 + 11, j], A[_K2 + 12, j], A[_K2 + 13, j], A[_K2 + 14, j],
+                A[_K2 + 15, j]) = dx
+            (A[_XT, j], A[_XT + 1, j], A[_XT + 2, j], A[_XT + 3, j], A[_XT + 4, j], A[_XT + 5, j],
+                A[_XT + 6, j], A[_XT + 7, j], A[_XT + 8, j], A[_XT + 9, j], A[_XT + 10, j],
+                A[_XT + 11, j], A[_XT + 12, j], A[_XT + 13, j], A[_XT + 14, j],
+                A[_XT + 15, j]) = xt
         for j in range(B):
-            cm = A[136, j] * A[133, j] - A[137, j] * A[134, j]
-            sm = A[137, j] * A[133, j] + A[136, j] * A[134, j]
-            x = (A[16, j], A[17, j], A[18, j], A[19, j], A[20, j], A[21, j], A[22, j],
-                A[23, j], A[24, j], A[25, j], A[26, j], A[27, j], A[28, j], A[29, j],
-                A[30, j], A[31, j])
-            prm = (A[80, j], A[81, j], A[82, j], A[83, j], A[84, j], A[85, j], A[86, j], A[87, j],
-                A[88, j], A[89, j], A[90, j], A[91, j], A[92, j], A[93, j], A[94, j], A[95, j],
-                A[96, j], A[97, j], A[98, j], A[99, j], A[100, j], A[101, j], A[102, j], A[103, j],
-                A[104, j], A[105, j], A[106, j], A[107, j], A[108, j], A[109, j])
-            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, A[132, j] * cm)
-            x = (A[0, j], A[1, j], A[2, j], A[3, j], A[4, j], A[5, j], A[6, j], A[7, j],
-                A[8, j], A[9, j], A[10, j], A[11, j], A[12, j], A[13, j], A[14, j], A[15, j])
-            xt = _axpy(x, A[138, j], dx)
-            (A[64, j], A[65, j], A[66, j], A[67, j], A[68, j], A[69, j], A[70, j], A[71, j],
-                A[72, j], A[73, j], A[74, j], A[75, j], A[76, j], A[77, j], A[78, j],
-                A[79, j]) = dx
-            (A[16, j], A[17, j], A[18, j], A[19, j], A[20, j], A[21, j], A[22, j], A[23, j],
-                A[24, j], A[25, j], A[26, j], A[27, j], A[28, j], A[29, j], A[30, j],
-                A[31, j]) = xt
-            A[136, j] = cm * A[133, j] - sm * A[134, j]
-            A[137, j] = sm * A[133, j] + cm * A[134, j]
+            cm = A[_CS, j] * A[_CH, j] - A[_SN, j] * A[_SH, j]
+            sm = A[_SN, j] * A[_CH, j] + A[_CS, j] * A[_SH, j]
+            x = (A[_XT, j], A[_XT + 1, j], A[_XT + 2, j], A[_XT + 3, j], A[_XT + 4, j],
+                A[_XT + 5, j], A[_XT + 6, j], A[_XT + 7, j], A[_XT + 8, j], A[_XT + 9, j],
+                A[_XT + 10, j], A[_XT + 11, j], A[_XT + 12, j], A[_XT + 13, j], A[_XT + 14, j],
+                A[_XT + 15, j])
+            prm = (A[_P, j], A[_P + 1, j], A[_P + 2, j], A[_P + 3, j], A[_P + 4, j], A[_P + 5, j],
+                A[_P + 6, j], A[_P + 7, j], A[_P + 8, j], A[_P + 9, j], A[_P + 10, j],
+                A[_P + 11, j], A[_P + 12, j], A[_P + 13, j], A[_P + 14, j], A[_P + 15, j],
+                A[_P + 16, j], A[_P + 17, j], A[_P + 18, j], A[_P + 19, j], A[_P + 20, j],
+                A[_P + 21, j], A[_P + 22, j], A[_P + 23, j], A[_P + 24, j], A[_P + 25, j],
+                A[_P + 26, j], A[_P + 27, j], A[_P + 28, j], A[_P + 29, j])
+            rp = (A[_R, j], A[_R + 1, j], A[_R + 2, j], A[_R + 3, j], A[_R + 4, j], A[_R + 5, j],
+                A[_R + 6, j], A[_R + 7, j], A[_R + 8, j], A[_R + 9, j], A[_R + 10, j],
+                A[_R + 11, j], A[_R + 12, j])
+            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, A[_W, j] * cm)
+            x = (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
+                A[_X + 6, j], A[_X + 7, j], A[_X + 8, j], A[_X + 9, j], A[_X + 10, j],
+                A[_X + 11, j], A[_X + 12, j], A[_X + 13, j], A[_X + 14, j], A[_X + 15, j])
+            xt = _axpy(x, A[_DT, j], dx)
+            (A[_K3, j], A[_K3 + 1, j], A[_K3 + 2, j], A[_K3 + 3, j], A[_K3 + 4, j], A[_K3 + 5, j],
+                A[_K3 + 6, j], A[_K3 + 7, j], A[_K3 + 8, j], A[_K3 + 9, j], A[_K3 + 10, j],
+                A[_K3 + 11, j], A[_K3 + 12, j], A[_K3 + 13, j], A[_K3 + 14, j],
+                A[_K3 + 15, j]) = dx
+            (A[_XT, j], A[_XT + 1, j], A[_XT + 2, j], A[_XT + 3, j], A[_XT + 4, j], A[_XT + 5, j],
+                A[_XT + 6, j], A[_XT + 7, j], A[_XT + 8, j], A[_XT + 9, j], A[_XT + 10, j],
+                A[_XT + 11, j], A[_XT + 12, j], A[_XT + 13, j], A[_XT + 14, j],
+                A[_XT + 15, j]) = xt
+            A[_CS, j] = cm * A[_CH, j] - sm * A[_SH, j]
+            A[_SN, j] = sm * A[_CH, j] + cm * A[_SH, j]
         for j in range(B):
-            x = (A[16, j], A[17, j], A[18, j], A[19, j], A[20, j], A[21, j], A[22, j],
-                A[23, j], A[24, j], A[25, j], A[26, j], A[27, j], A[28, j], A[29, j],
-                A[30, j], A[31, j])
-            prm = (A[80, j], A[81, j], A[82, j], A[83, j], A[84, j], A[85, j], A[86, j], A[87, j],
-                A[88, j], A[89, j], A[90, j], A[91, j], A[92, j], A[93, j], A[94, j], A[95, j],
-                A[96, j], A[97, j], A[98, j], A[99, j], A[100, j], A[101, j], A[102, j], A[103, j],
-                A[104, j], A[105, j], A[106, j], A[107, j], A[108, j], A[109, j])
-            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, A[132, j] * A[136, j])
-            x = (A[0, j], A[1, j], A[2, j], A[3, j], A[4, j], A[5, j], A[6, j], A[7, j],
-                A[8, j], A[9, j], A[10, j], A[11, j], A[12, j], A[13, j], A[14, j], A[15, j])
-            k1 = (A[32, j], A[33, j], A[34, j], A[35, j], A[36, j], A[37, j], A[38, j],
-                A[39, j], A[40, j], A[41, j], A[42, j], A[43, j], A[44, j], A[45, j],
-                A[46, j], A[47, j])
-            k2 = (A[48, j], A[49, j], A[50, j], A[51, j], A[52, j], A[53, j], A[54, j],
-                A[55, j], A[56, j], A[57, j], A[58, j], A[59, j], A[60, j], A[61, j],
-                A[62, j], A[63, j])
-            k3 = (A[64, j], A[65, j], A[66, j], A[67, j], A[68, j], A[69, j], A[70, j],
-                A[71, j], A[72, j], A[73, j], A[74, j], A[75, j], A[76, j], A[77, j],
-                A[78, j], A[79, j])
-            y = _rk4_combine(x, A[138, j] / 6.0, k1, k2, k3, dx)
-            live = A[130, j] == 1.0
+            x = (A[_XT, j], A[_XT + 1, j], A[_XT + 2, j], A[_XT + 3, j], A[_XT + 4, j],
+                A[_XT + 5, j], A[_XT + 6, j], A[_XT + 7, j], A[_XT + 8, j], A[_XT + 9, j],
+                A[_XT + 10, j], A[_XT + 11, j], A[_XT + 12, j], A[_XT + 13, j], A[_XT + 14, j],
+                A[_XT + 15, j])
+            prm = (A[_P, j], A[_P + 1, j], A[_P + 2, j], A[_P + 3, j], A[_P + 4, j], A[_P + 5, j],
+                A[_P + 6, j], A[_P + 7, j], A[_P + 8, j], A[_P + 9, j], A[_P + 10, j],
+                A[_P + 11, j], A[_P + 12, j], A[_P + 13, j], A[_P + 14, j], A[_P + 15, j],
+                A[_P + 16, j], A[_P + 17, j], A[_P + 18, j], A[_P + 19, j], A[_P + 20, j],
+                A[_P + 21, j], A[_P + 22, j], A[_P + 23, j], A[_P + 24, j], A[_P + 25, j],
+                A[_P + 26, j], A[_P + 27, j], A[_P + 28, j], A[_P + 29, j])
+            rp = (A[_R, j], A[_R + 1, j], A[_R + 2, j], A[_R + 3, j], A[_R + 4, j], A[_R + 5, j],
+                A[_R + 6, j], A[_R + 7, j], A[_R + 8, j], A[_R + 9, j], A[_R + 10, j],
+                A[_R + 11, j], A[_R + 12, j])
+            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, A[_W, j] * A[_CS, j])
+            x = (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
+                A[_X + 6, j], A[_X + 7, j], A[_X + 8, j], A[_X + 9, j], A[_X + 10, j],
+                A[_X + 11, j], A[_X + 12, j], A[_X + 13, j], A[_X + 14, j], A[_X + 15, j])
+            k1 = (A[_K1, j], A[_K1 + 1, j], A[_K1 + 2, j], A[_K1 + 3, j], A[_K1 + 4, j],
+                A[_K1 + 5, j], A[_K1 + 6, j], A[_K1 + 7, j], A[_K1 + 8, j], A[_K1 + 9, j],
+                A[_K1 + 10, j], A[_K1 + 11, j], A[_K1 + 12, j], A[_K1 + 13, j], A[_K1 + 14, j],
+                A[_K1 + 15, j])
+            k2 = (A[_K2, j], A[_K2 + 1, j], A[_K2 + 2, j], A[_K2 + 3, j], A[_K2 + 4, j],
+                A[_K2 + 5, j], A[_K2 + 6, j], A[_K2 + 7, j], A[_K2 + 8, j], A[_K2 + 9, j],
+                A[_K2 + 10, j], A[_K2 + 11, j], A[_K2 + 12, j], A[_K2 + 13, j], A[_K2 + 14, j],
+                A[_K2 + 15, j])
+            k3 = (A[_K3, j], A[_K3 + 1, j], A[_K3 + 2, j], A[_K3 + 3, j], A[_K3 + 4, j],
+                A[_K3 + 5, j], A[_K3 + 6, j], A[_K3 + 7, j], A[_K3 + 8, j], A[_K3 + 9, j],
+                A[_K3 + 10, j], A[_K3 + 11, j], A[_K3 + 12, j], A[_K3 + 13, j], A[_K3 + 14, j],
+                A[_K3 + 15, j])
+            y = _rk4_combine(x, A[_DT, j] / 6.0, k1, k2, k3, dx)
+            live = A[_ALIVE, j] == 1.0
             xn = (y[0] if live else x[0], y[1] if live else x[1], y[2] if live else x[2],
                   y[3] if live else x[3], y[4] if live else x[4], y[5] if live else x[5],
                   y[6] if live else x[6], y[7] if live else x[7], y[8] if live else x[8],
                   y[9] if live else x[9], y[10] if live else x[10], y[11] if live else x[11],
                   y[12] if live else x[12], y[13] if live else x[13],
                   y[14] if live else x[14], y[15] if live else x[15])
-            (A[0, j], A[1, j], A[2, j], A[3, j], A[4, j], A[5, j], A[6, j], A[7, j], A[8, j],
-                A[9, j], A[10, j], A[11, j], A[12, j], A[13, j], A[14, j], A[15, j]) = xn
+            (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
+                A[_X + 6, j], A[_X + 7, j], A[_X + 8, j], A[_X + 9, j], A[_X + 10, j],
+                A[_X + 11, j], A[_X + 12, j], A[_X + 13, j], A[_X + 14, j], A[_X + 15, j]) = xn
     for j in range(B):
         m = mets[idx[j]]
-        m.position.iae = A[110, j]
-        m.position.settling_time = A[112, j]
-        m.position.final_error = A[114, j]
-        m.position.threshold = A[116, j]
-        m.orientation.iae = A[111, j]
-        m.orientation.settling_time = A[113, j]
-        m.orientation.final_error = A[115, j]
-        m.orientation.threshold = A[117, j]
-        m.alpha_p_min = A[118, j]
-        m.alpha_p_max = A[120, j]
-        m.alpha_p_final = A[122, j]
-        m.alpha_w_min = A[119, j]
-        m.alpha_w_max = A[121, j]
-        m.alpha_w_final = A[123, j]
-        m.V_initial = A[124, j]
-        m.V_final = A[125, j]
-        m.V_max_increase = A[127, j]
-        m.steps = int(A[129, j])
+        m.position.iae = A[_IAE, j]
+        m.position.settling_time = A[_SET, j]
+        m.position.final_error = A[_PREV, j]
+        m.position.threshold = A[_THR, j]
+        m.orientation.iae = A[_IAE + 1, j]
+        m.orientation.settling_time = A[_SET + 1, j]
+        m.orientation.final_error = A[_PREV + 1, j]
+        m.orientation.threshold = A[_THR + 1, j]
+        m.alpha_p_min = A[_AMIN, j]
+        m.alpha_p_max = A[_AMAX, j]
+        m.alpha_p_final = A[_AFIN, j]
+        m.alpha_w_min = A[_AMIN + 1, j]
+        m.alpha_w_max = A[_AMAX + 1, j]
+        m.alpha_w_final = A[_AFIN + 1, j]
+        m.V_initial = A[_V0, j]
+        m.V_final = A[_VF, j]
+        m.V_max_increase = A[_VMAX, j]
+        m.steps = int(A[_DONE, j])
         m.samples = 0
-        m.diverged = A[131, j] == 1.0
+        m.diverged = A[_DIV, j] == 1.0
 
 
 @jit
 def lane_eligible(scs):  # type: ignore[no-untyped-def]
-    """``True`` for the records :func:`run_block` runs (frame plant, no feedback task)."""
+    """``True`` for the records :func:`run_block` runs (the frame plant)."""
     out = np.empty(scs.shape[0], np.bool_)
     for i in range(scs.shape[0]):
-        out[i] = scs[i].plant == FRAMES and scs[i].relative != FEEDBACK
+        out[i] = scs[i].plant == FRAMES
     return out
 
 

@@ -25,21 +25,32 @@ def feedback_points(p1, p2, kr, offset):  # type: ignore[no-untyped-def]
     return (kr[0] * e0, kr[1] * e1, kr[2] * e2), math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
 
 
+@jit(inline="always")
+def feedback_frames_twist(p1, q1, p2, q2, kr, offset, q_rd):  # type: ignore[no-untyped-def]
+    """``Kr [p1 + R1 offset - p2; eps_r]`` and the errors it is made of.
+
+    Returns ``(v_rd linear, v_rd angular, e, F)``: ``e = p1 + R1 offset - p2`` (m) and
+    ``F = Q1 (x) Q_rd (x) Q2^-1`` with ``eta >= 0`` (``eps_r`` is its vector part). Free of
+    library calls, so that the lane kernel (:mod:`dualarm.core.lanes`) vectorises it.
+    """
+    o = qrotate(q1, offset)
+    e = (p1[0] + o[0] - p2[0], p1[1] + o[1] - p2[1], p1[2] + o[2] - p2[2])
+    f = qpositive(qmul(qmul(q1, q_rd), qconj(q2)))
+    lin = (kr[0] * e[0], kr[1] * e[1], kr[2] * e[2])
+    ang = (kr[3] * f[1], kr[4] * f[2], kr[5] * f[3])
+    return lin, ang, e, f
+
+
 @jit
 def feedback_frames(p1, q1, p2, q2, kr, offset, q_rd):  # type: ignore[no-untyped-def]
-    """``Kr [p1 + R1 offset - p2; eps_r]``.
+    """:func:`feedback_frames_twist` with the sizes of its errors.
 
     Returns ``(v_rd linear, v_rd angular, |position error| (m), error angle (rad))``.
     """
-    o = qrotate(q1, offset)
-    e0 = p1[0] + o[0] - p2[0]
-    e1 = p1[1] + o[1] - p2[1]
-    e2 = p1[2] + o[2] - p2[2]
-    f = qpositive(qmul(qmul(q1, q_rd), qconj(q2)))
-    lin = (kr[0] * e0, kr[1] * e1, kr[2] * e2)
-    ang = (kr[3] * f[1], kr[4] * f[2], kr[5] * f[3])
+    lin, ang, e, f = feedback_frames_twist(p1, q1, p2, q2, kr, offset, q_rd)
     nf = math.sqrt(f[1] * f[1] + f[2] * f[2] + f[3] * f[3])
-    return lin, ang, math.sqrt(e0 * e0 + e1 * e1 + e2 * e2), 2.0 * math.atan2(nf, f[0])
+    return lin, ang, math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), \
+        2.0 * math.atan2(nf, f[0])
 
 
 @jit
