@@ -13,18 +13,21 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def cholesky(H, L):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """``H = L L^T`` into the lower triangle of ``L``.
+def cholesky(H, L, n, rtol):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``H[:n, :n] = L L^T`` into the lower triangle of ``L[:n, :n]`` (``L is H``: in place).
 
-    ``False`` if ``H`` is not numerically positive definite (a pivot ``<= 1e-300``) or not
-    finite.
+    Pivot test: with ``rtol > 0`` pivot ``j`` must exceed ``rtol (1 + H_jj)`` (relative, for
+    a matrix of unknown scale such as a Schur complement); with ``rtol = 0`` it must exceed
+    ``1e-300`` (absolute). ``False`` if some pivot fails its test (a NaN pivot always does).
+    In place, ``H_jj`` is still the input's diagonal when pivot ``j`` is tested (it is
+    overwritten just after), so both modes read the same numbers either way.
     """
-    n = H.shape[0]
     for j in range(n):
         s = H[j, j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
-        if not s > 1e-300:  # also catches NaN
+        tiny = rtol * (1.0 + H[j, j]) if rtol > 0.0 else 1e-300
+        if not s > tiny:  # also catches NaN
             return False
         d = math.sqrt(s)
         L[j, j] = d
@@ -45,7 +48,7 @@ def cholesky_solve(H, c, lower, upper, L, x):  # type: ignore[no-untyped-def]  #
     positive definite or not finite.
     """
     n = H.shape[0]
-    if not cholesky(H, L):
+    if not cholesky(H, L, n, 0.0):
         return False
     for i in range(n):
         t = -c[i]
@@ -74,7 +77,7 @@ def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no
     ``S`` is not numerically positive definite (e.g. dependent rows) or ``x`` leaves the box.
     """
     n = H.shape[0]
-    if not cholesky(H, L):  # H = L L^T
+    if not cholesky(H, L, n, 0.0):  # H = L L^T
         return False
     for r in range(m):  # Y[:, r] = L^-1 E[r]
         for i in range(n):
@@ -99,19 +102,8 @@ def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no
             for i in range(n):
                 t += Y[i, a] * Y[i, b]
             S[a, b] = t
-    for j in range(m):
-        t = S[j, j]
-        for k in range(j):
-            t -= S[j, k] * S[j, k]
-        if not t > 1e-12 * (1.0 + S[j, j]):
-            return False
-        d = math.sqrt(t)
-        S[j, j] = d
-        for i in range(j + 1, m):
-            t = S[i, j]
-            for k in range(j):
-                t -= S[i, k] * S[j, k]
-            S[i, j] = t / d
+    if not cholesky(S, S, m, 1e-12):  # pivots relative to S's scale
+        return False
     for i in range(m):  # forward, then backward: S lam = rhs
         t = lam[i]
         for k in range(i):
