@@ -110,6 +110,58 @@ def test_bad_inputs(backend: str, tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())
 
 
+def _renderers(dm):  # type: ignore[no-untyped-def]
+    from dualarm.robot.camera import CameraView
+    from dualarm.robot.grid import GridRenderer
+    from dualarm.robot.overlay import Rect
+
+    view = CameraView((0.4, 0.0, 0.4), 2.0, 90.0, -20.0)
+    return [
+        (lambda: rr.FrameRenderer(dm, 96, 64), lambda r: r.render(dm.q_home)),
+        (lambda: GridRenderer(dm, 96, 64, [Rect(0, 0, 48, 64), Rect(48, 0, 48, 64)], view,
+                              shadows=False),
+         lambda r: r.render([dm.q_home, dm.q_home])),
+    ]
+
+
+def test_renderers_free_their_gl_context_once(backend: str) -> None:
+    """FrameRenderer and GridRenderer share one lifecycle (OffscreenSurface)."""
+    dm = load_default()
+    for make, render in _renderers(dm):
+        with make() as r:
+            assert isinstance(r, rr.OffscreenSurface)
+            img = render(r)
+            assert img.shape == (64, 96, 3) and img.std() > 5
+        assert r._con is None and r._ctx is None  # freed on leaving the block
+        r.close()  # idempotent
+        with pytest.raises(RenderError, match=f"this {type(r).__name__} is closed"):
+            render(r)
+
+
+def test_gl_context_is_freed_if_the_render_context_fails(
+    backend: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    dm = load_default()
+    freed: list[int] = []
+
+    class FakeContext:
+        def make_current(self) -> None:
+            pass
+
+        def free(self) -> None:
+            freed.append(1)
+
+    def no_context(*args: object) -> None:
+        raise RuntimeError("no MjrContext")
+
+    monkeypatch.setattr(rr, "_gl_context", lambda w, h: FakeContext())
+    monkeypatch.setattr(rr.mujoco, "MjrContext", no_context)
+    for make, _ in _renderers(dm):
+        with pytest.raises(RuntimeError, match="no MjrContext"):
+            make()
+    assert freed == [1, 1]
+
+
 @pytest.mark.parametrize("name", ["panda_pair", "yumi"])
 def test_optional_models_render(backend: str, name: str) -> None:
     dm = load_or_skip(name)

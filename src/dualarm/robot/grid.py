@@ -11,18 +11,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from types import TracebackType
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from dualarm.errors import InvalidInputError, RenderError
+from dualarm.errors import InvalidInputError
 from dualarm.robot.camera import CameraView
 from dualarm.robot.model import DualArmModel
 from dualarm.robot.overlay import Rect
-from dualarm.robot.render import _gl_context
-from dualarm.robot.stage import dress, fill_sky, sky_image
+from dualarm.robot.render import OffscreenSurface
+from dualarm.robot.stage import dress
 
 #: ``decorate(panel, scene, data)``: append decoration geoms for ``panel`` to ``scene``.
 Decorate = Callable[[int, mujoco.MjvScene, mujoco.MjData], None]
@@ -66,7 +65,7 @@ def grid_rects(n: int, width: int, height: int, top: int = 0) -> list[Rect]:
     return rects
 
 
-class GridRenderer:
+class GridRenderer(OffscreenSurface):
     """Offscreen renderer of ``len(panels)`` views of ``dm`` in one ``width`` x ``height`` image.
 
     Use as a context manager. The model is copied and dressed (:func:`dress`), never modified.
@@ -114,34 +113,10 @@ class GridRenderer:
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = int(shadows)
         self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 0
-        self._ctx = _gl_context(self.width, self.height)
-        self._con: mujoco.MjrContext | None = mujoco.MjrContext(
-            self.model, mujoco.mjtFontScale.mjFONTSCALE_100
-        )
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
-        self._full = mujoco.MjrRect(0, 0, self.width, self.height)
-        self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
-        self._depth = np.empty((self.height, self.width), dtype=np.float32)
-        self._sky = sky_image(self.height, self.width)
+        super().__init__(self.model, self.width, self.height)
         #: GL cameras of the last render, one per panel: the mean of the two eyes, as MuJoCo
         #: renders a mono image (for :func:`dualarm.robot.camera.project`).
         self.gl_cameras: list[mujoco.MjvGLCamera] = [mujoco.MjvGLCamera() for _ in panels]
-
-    def __enter__(self) -> GridRenderer:
-        return self
-
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
-                 tb: TracebackType | None) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Free the OpenGL resources (idempotent)."""
-        if self._con is not None:
-            self._con.free()
-            self._con = None
-        if self._ctx is not None:
-            self._ctx.free()
-            self._ctx = None
 
     def render(self, qs: Sequence[ArrayLike], decorate: Decorate | None = None
                ) -> NDArray[np.uint8]:
@@ -149,12 +124,10 @@ class GridRenderer:
 
         Pixels outside every panel and the empty background inside them are sky.
         """
-        if self._con is None:
-            raise RenderError("this GridRenderer is closed")
+        con = self._current()  # raises RenderError once closed
         if len(qs) != len(self.panels):
             raise InvalidInputError(f"need {len(self.panels)} joint vectors, got {len(qs)}")
         m = self.model
-        self._ctx.make_current()
         mujoco.mjr_rectangle(self._full, 0.0, 0.0, 0.0, 1.0)
         for i, (rect, d, q) in enumerate(zip(self.panels, self.datas, qs, strict=True)):
             d.qpos[:] = self.dm.qpos(q)
@@ -166,13 +139,10 @@ class GridRenderer:
             if decorate is not None:
                 decorate(i, self.scene, d)
             viewport = mujoco.MjrRect(rect.x, self.height - rect.y - rect.h, rect.w, rect.h)
-            mujoco.mjr_render(viewport, self.scene, self._con)
+            mujoco.mjr_render(viewport, self.scene, con)
             self.gl_cameras[i] = mujoco.mjv_averageCamera(self.scene.camera[0],
                                                           self.scene.camera[1])
-        mujoco.mjr_readPixels(self._rgb, self._depth, self._full, self._con)
-        img = np.ascontiguousarray(self._rgb[::-1])
-        fill_sky(img, self._depth[::-1], self._sky)
-        return img
+        return self._read_image()
 
 
 __all__ = ["GridRenderer", "grid_rects", "grid_shape"]

@@ -27,7 +27,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, TypeVar
 
 import mujoco
 import numpy as np
@@ -128,6 +128,81 @@ def _gl_context(width: int, height: int) -> Any:
     return ctx
 
 
+_Surface = TypeVar("_Surface", bound="OffscreenSurface")
+
+
+class OffscreenSurface:
+    """An offscreen OpenGL context of ``width`` x ``height`` px with a MuJoCo render context.
+
+    The base of :class:`FrameRenderer` and :class:`dualarm.robot.grid.GridRenderer`: it owns
+    the two GL resources (freed by :meth:`close` or on leaving a ``with`` block) and the
+    read-back of the whole image, whose empty background (depth at the far plane) is painted
+    as sky (:func:`dualarm.robot.stage.fill_sky`).
+
+    Args:
+        model: The (dressed) model whose meshes and textures are uploaded.
+        width: Image width (px).
+        height: Image height (px).
+
+    Raises:
+        RenderError: No OpenGL backend works.
+
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int) -> None:
+        self._ctx: Any = _gl_context(width, height)
+        try:
+            self._con: mujoco.MjrContext | None = mujoco.MjrContext(
+                model, mujoco.mjtFontScale.mjFONTSCALE_100
+            )
+        except BaseException:
+            self._ctx.free()
+            self._ctx = None
+            raise
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+        self._full = mujoco.MjrRect(0, 0, width, height)
+        self._rgb = np.empty((height, width, 3), dtype=np.uint8)
+        self._depth = np.empty((height, width), dtype=np.float32)
+        self._sky = sky_image(height, width)
+
+    def __enter__(self: _Surface) -> _Surface:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Free the OpenGL resources (idempotent)."""
+        if self._con is not None:
+            self._con.free()
+            self._con = None
+        if self._ctx is not None:
+            self._ctx.free()
+            self._ctx = None
+
+    def _current(self) -> mujoco.MjrContext:
+        """The render context, its GL context made current.
+
+        Raises:
+            RenderError: The surface is closed.
+
+        """
+        if self._con is None:
+            raise RenderError(f"this {type(self).__name__} is closed")
+        self._ctx.make_current()
+        return self._con
+
+    def _read_image(self) -> NDArray[np.uint8]:
+        """The whole rendered image, ``(height, width, 3)`` uint8, top row first, sky behind."""
+        mujoco.mjr_readPixels(self._rgb, self._depth, self._full, self._con)
+        img = np.ascontiguousarray(self._rgb[::-1])
+        fill_sky(img, self._depth[::-1], self._sky)
+        return img
+
+
 # ----------------------------------------------------------------------------- drawing
 
 
@@ -149,7 +224,7 @@ def _default_frames(kin_data: mujoco.MjData, dm: DualArmModel) -> tuple[Array, A
     return rows[0], rows[1], _axes_rows(p_a, q_a)
 
 
-class FrameRenderer:
+class FrameRenderer(OffscreenSurface):
     """Offscreen renderer of a :class:`DualArmModel` at given joint positions.
 
     Use as a context manager (or call :meth:`close`). The model is copied and dressed
@@ -179,8 +254,6 @@ class FrameRenderer:
         self.width, self.height = int(width), int(height)
         m = dress(dm.model, self.width, self.height, shadows=False)  # a copy, lit, floor shown
         self._m = m
-        self._sky = sky_image(self.height, self.width)
-        self._depth = np.empty((self.height, self.width), dtype=np.float32)
         self._d = mujoco.MjData(m)
         self._d.qpos[:] = dm.qpos_home
         self.cam = mujoco.MjvCamera()
@@ -200,31 +273,7 @@ class FrameRenderer:
         self.scene = mujoco.MjvScene(m, maxgeom=m.ngeom + 200)
         self.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
         self.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
-        self._ctx = _gl_context(self.width, self.height)
-        self._con: mujoco.MjrContext | None = mujoco.MjrContext(
-            m, mujoco.mjtFontScale.mjFONTSCALE_100
-        )
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
-        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
-        self._rgb = np.empty((self.height, self.width, 3), dtype=np.uint8)
-
-    def __enter__(self) -> FrameRenderer:
-        return self
-
-    def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
-
-    def close(self) -> None:
-        """Free the OpenGL resources (idempotent)."""
-        if self._con is not None:
-            self._con.free()
-            self._con = None
-        if self._ctx is not None:
-            self._ctx.free()
-            self._ctx = None
+        super().__init__(m, self.width, self.height)
 
     def _add_capsule(self, a: Array, b: Array, radius: float, rgba: Sequence[float]) -> None:
         s = self.scene
@@ -263,8 +312,7 @@ class FrameRenderer:
             ``(height, width, 3)`` uint8 image (top row first).
 
         """
-        if self._con is None:
-            raise RenderError("this FrameRenderer is closed")
+        con = self._current()  # raises RenderError once closed
         m, d = self._m, self._d
         d.qpos[:] = self.dm.qpos(q)
         mujoco.mj_kinematics(m, d)
@@ -282,11 +330,8 @@ class FrameRenderer:
             rows = np.asarray(frames, dtype=np.float64).reshape(-1, 7)
             for row in rows:
                 self.draw_axes(row[:3], row[3:], axis_length)
-        self._ctx.make_current()
-        mujoco.mjr_render(self._rect, self.scene, self._con)
-        mujoco.mjr_readPixels(self._rgb, self._depth, self._rect, self._con)
-        img = np.ascontiguousarray(self._rgb[::-1])
-        fill_sky(img, self._depth[::-1], self._sky)
+        mujoco.mjr_render(self._full, self.scene, con)
+        img = self._read_image()
         if out is None:
             return img.copy()
         out[...] = img
