@@ -15,6 +15,41 @@ import numpy as np
 from dualarm.errors import InvalidInputError
 
 
+def _proc_umask() -> int | None:
+    """The umask from the ``Umask:`` line of ``/proc/self/status`` (Linux 4.7+), else ``None``."""
+    try:
+        with open("/proc/self/status", "rb") as f:
+            for line in f:
+                if line.startswith(b"Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+_umask_cache: list[int] = []
+
+
+def current_umask() -> int:
+    """The process umask (e.g. ``0o022``), without changing it where ``/proc`` tells it.
+
+    Elsewhere it is read once, at import, by setting it to ``0o077`` and back (the only
+    portable way): a file another thread created in that moment would be private, never
+    world-writable. A later ``os.umask`` change is then not seen.
+    """
+    m = _proc_umask()
+    if m is not None:
+        return m
+    if not _umask_cache:
+        old = os.umask(0o077)
+        os.umask(old)
+        _umask_cache.append(old)
+    return _umask_cache[0]
+
+
+current_umask()  # where /proc cannot tell: the one umask round trip, now, at import
+
+
 @contextmanager
 def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``, else vanishes.
@@ -25,10 +60,10 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.fchmod(fd, 0o666 & ~umask)
-    os.close(fd)
+    try:
+        os.fchmod(fd, 0o666 & ~current_umask())
+    finally:
+        os.close(fd)
     try:
         yield Path(tmp)
         os.replace(tmp, p)
@@ -39,12 +74,20 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
 
 
 def atomic_write(path: str | Path, write: Callable[[IO[bytes]], object]) -> Path:
-    """Write through ``write(file)`` into a temporary file beside ``path``, then rename."""
+    """Write through ``write(file)`` into a temporary file beside ``path``, then rename.
+
+    The data are flushed and ``fsync``-ed before the rename (:func:`atomic_path`).
+    """
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         write(f)
         f.flush()
         os.fsync(f.fileno())
     return Path(path)
+
+
+def write_bytes(path: str | Path, data: bytes) -> Path:
+    """Atomically write ``data`` to ``path`` (:func:`atomic_write`)."""
+    return atomic_write(path, lambda f: f.write(data))
 
 
 def json_safe(x: Any) -> Any:
@@ -62,8 +105,7 @@ def json_safe(x: Any) -> Any:
 
 def write_json(path: str | Path, data: Any) -> Path:
     """Atomically write ``data`` as indented JSON (non-finite floats become ``null``)."""
-    text = json.dumps(json_safe(data), indent=2) + "\n"
-    return atomic_write(path, lambda f: f.write(text.encode()))
+    return write_bytes(path, (json.dumps(json_safe(data), indent=2) + "\n").encode())
 
 
 def write_npz(path: str | Path, arrays: Mapping[str, Any]) -> Path:
@@ -72,8 +114,8 @@ def write_npz(path: str | Path, arrays: Mapping[str, Any]) -> Path:
 
 
 def write_text(path: str | Path, text: str) -> Path:
-    """Atomically write a text file."""
-    return atomic_write(path, lambda f: f.write(text.encode()))
+    """Atomically write a text file (UTF-8)."""
+    return write_bytes(path, text.encode())
 
 
 class OutputError(InvalidInputError):
@@ -83,9 +125,9 @@ class OutputError(InvalidInputError):
 def remove_temporaries(folder: str | Path) -> list[Path]:
     """Delete the temporary files of interrupted atomic writes in ``folder``; return them.
 
-    :func:`atomic_path` (and the sweep's chunk writer) name them ``.NAME.XXXXXXXX.tmp``; a
-    process killed while writing (SIGKILL, a power cut) leaves one behind. Any file of
-    that form is incomplete by construction, so a new run may delete it.
+    :func:`atomic_path` (behind every writer here and the sweep's store) names them
+    ``.NAME.XXXXXXXX.tmp``; a process killed while writing (SIGKILL, a power cut) leaves one
+    behind. Any file of that form is incomplete by construction, so a new run may delete it.
     """
     d = Path(folder)
     removed = []

@@ -11,40 +11,19 @@ and recomputed.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from dualarm.errors import ScenarioError
+from dualarm.io import write_bytes
 
 #: Manifest file name.
 MANIFEST = "sweep.json"
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 def chunk_path(out: Path, chunk: int) -> Path:
     """The Parquet file of chunk ``chunk``."""
     return out / "chunks" / f"chunk-{chunk:06d}.parquet"
-
-
-def _atomic_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual file mode
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 def write_table(path: Path, table: Any, metadata: dict[str, str] | None = None) -> Path:
@@ -58,7 +37,7 @@ def write_table(path: Path, table: Any, metadata: dict[str, str] | None = None) 
         table = table.replace_schema_metadata(meta)
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd")
-    _atomic_bytes(path, sink.getvalue().to_pybytes())
+    write_bytes(path, sink.getvalue().to_pybytes())
     return path
 
 
@@ -133,5 +112,5 @@ def check_manifest(out: Path, digest: str, info: dict[str, Any], fresh: bool) ->
             p.unlink()
         for name in ("results.parquet", "summary.json"):
             (out / name).unlink(missing_ok=True)
-    _atomic_bytes(path, json.dumps({"hash": digest, **info}, indent=2).encode())
+    write_bytes(path, json.dumps({"hash": digest, **info}, indent=2).encode())
     return note
