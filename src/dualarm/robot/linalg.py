@@ -40,6 +40,26 @@ def cholesky(H, L, n, rtol):  # type: ignore[no-untyped-def]  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
+def forward_solve(L, n, v):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``v[:n] <- L^-1 v[:n]`` in place, ``L[:n, :n]`` lower triangular (forward substitution)."""
+    for i in range(n):
+        t = v[i]
+        for k in range(i):
+            t -= L[i, k] * v[k]
+        v[i] = t / L[i, i]
+
+
+@njit(cache=True, nogil=True)
+def backward_solve(L, n, v):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``v[:n] <- L^-T v[:n]`` in place, ``L[:n, :n]`` lower triangular (back substitution)."""
+    for i in range(n - 1, -1, -1):
+        t = v[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * v[k]
+        v[i] = t / L[i, i]
+
+
+@njit(cache=True, nogil=True)
 def cholesky_solve(H, c, lower, upper, L, x):  # type: ignore[no-untyped-def]  # pragma: no cover
     """Solve ``H x = -c`` by Cholesky (``L`` scratch); ``True`` iff the box holds ``x``.
 
@@ -51,15 +71,9 @@ def cholesky_solve(H, c, lower, upper, L, x):  # type: ignore[no-untyped-def]  #
     if not cholesky(H, L, n, 0.0):
         return False
     for i in range(n):
-        t = -c[i]
-        for k in range(i):
-            t -= L[i, k] * x[k]
-        x[i] = t / L[i, i]
-    for i in range(n - 1, -1, -1):
-        t = x[i]
-        for k in range(i + 1, n):
-            t -= L[k, i] * x[k]
-        x[i] = t / L[i, i]
+        x[i] = -c[i]
+    forward_solve(L, n, x)  # x = -L^-T L^-1 c
+    backward_solve(L, n, x)
     for i in range(n):
         if not lower[i] <= x[i] <= upper[i]:
             return False
@@ -86,10 +100,8 @@ def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no
                 t -= L[i, k] * Y[k, r]
             Y[i, r] = t / L[i, i]
     for i in range(n):  # z = L^-1 c, kept in x
-        t = c[i]
-        for k in range(i):
-            t -= L[i, k] * x[k]
-        x[i] = t / L[i, i]
+        x[i] = c[i]
+    forward_solve(L, n, x)
     lam = np.empty(m)
     for r in range(m):  # rhs = -(e + Y^T z), e = E xp
         t = 0.0
@@ -104,26 +116,14 @@ def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no
             S[a, b] = t
     if not cholesky(S, S, m, 1e-12):  # pivots relative to S's scale
         return False
-    for i in range(m):  # forward, then backward: S lam = rhs
-        t = lam[i]
-        for k in range(i):
-            t -= S[i, k] * lam[k]
-        lam[i] = t / S[i, i]
-    for i in range(m - 1, -1, -1):
-        t = lam[i]
-        for k in range(i + 1, m):
-            t -= S[k, i] * lam[k]
-        lam[i] = t / S[i, i]
+    forward_solve(S, m, lam)  # S lam = rhs
+    backward_solve(S, m, lam)
     for i in range(n):  # w = z + Y lam
         t = x[i]
         for r in range(m):
             t += Y[i, r] * lam[r]
         x[i] = -t
-    for i in range(n - 1, -1, -1):  # x = L^-T w
-        t = x[i]
-        for k in range(i + 1, n):
-            t -= L[k, i] * x[k]
-        x[i] = t / L[i, i]
+    backward_solve(L, n, x)  # x = L^-T w
     for i in range(n):
         if not lower[i] <= x[i] <= upper[i]:
             return False
