@@ -68,6 +68,33 @@ def test_failed_render_leaves_old_file_untouched(backend: str, tmp_path: Path) -
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.mp4"]
 
 
+def test_video_frees_the_renderer_also_on_failure(
+    backend: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    dm = load_default()
+    closed: list[bool] = []
+    close = rr.FrameRenderer.close
+
+    def counting_close(self: rr.FrameRenderer) -> None:
+        closed.append(self._ctx is not None)  # True: this call frees the context
+        close(self)
+
+    monkeypatch.setattr(rr.FrameRenderer, "close", counting_close)
+
+    def boom(t: int, q: np.ndarray) -> np.ndarray:
+        if t == 2:
+            raise RuntimeError("boom")
+        return np.zeros((0, 7))
+
+    with pytest.raises(RenderError, match="boom"):
+        rr.render_video(dm, _trajectory(4), tmp_path / "a.mp4", width=64, height=48,
+                        frames_to_draw=boom)
+    assert closed == [True]
+    assert rr.render_video(dm, _trajectory(3), tmp_path / "b.mp4", width=64, height=48) == 3
+    assert closed == [True, True]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.mp4"]
+
+
 def test_frames_are_drawn(backend: str) -> None:
     dm = load_default()
     with rr.FrameRenderer(dm, 320, 240) as fr:

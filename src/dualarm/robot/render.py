@@ -24,8 +24,7 @@ import importlib
 import os
 import subprocess
 import sys
-from collections.abc import Callable, Sequence
-from pathlib import Path
+from collections.abc import Callable, Generator, Sequence
 from types import TracebackType
 from typing import Any, TypeVar
 
@@ -35,8 +34,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from dualarm.errors import InvalidInputError, ModelError, RenderError
 from dualarm.frames import absolute_frame
-from dualarm.io import atomic_path
 from dualarm.robot.model import DualArmModel
+from dualarm.robot.mp4 import write_mp4
 from dualarm.robot.stage import dress, fill_sky, sky_image
 from dualarm.rotations import quat_to_matrix
 
@@ -360,7 +359,7 @@ def render_video(
     camera: str | None = "overview",
     axis_length: float = 0.1,
 ) -> int:
-    """Render joint trajectories to an MP4 (H.264 through ``imageio-ffmpeg``), atomically.
+    """Render joint trajectories to an MP4 (:func:`dualarm.robot.mp4.write_mp4`), atomically.
 
     Args:
         dm: The two-arm model.
@@ -386,8 +385,6 @@ def render_video(
         RenderError: No OpenGL backend works, or the video cannot be written.
 
     """
-    import imageio.v2 as imageio
-
     q_arr = np.asarray(qs, dtype=np.float64)
     n = dm.n_joints
     if q_arr.ndim != 2 or q_arr.shape[1] != n or q_arr.shape[0] < 1:
@@ -405,26 +402,17 @@ def render_video(
                 f"rows, got shape {f_arr.shape}"
             )
         frames_to_draw = f_arr
-    target = Path(path)
-    directory = target.parent if str(target.parent) else Path(".")
-    if not directory.is_dir():
-        raise RenderError(f"output directory {str(directory)!r} does not exist")
-    written = 0
+
+    def frames() -> Generator[NDArray[np.uint8], None, None]:
+        """The video's frames; the renderer (GL context) lives while they are drawn."""
+        with FrameRenderer(dm, width, height, camera) as fr:
+            buf = np.empty((fr.height, fr.width, 3), dtype=np.uint8)
+            for t in range(count):
+                yield fr.render(q_arr[t], _frames_for(frames_to_draw, t, q_arr[t]),
+                                axis_length, out=buf)
+
+    gen = frames()
     try:
-        with atomic_path(target, suffix=".mp4") as tmp, FrameRenderer(dm, width, height,
-                                                                      camera) as fr:
-            writer = imageio.get_writer(str(tmp), format="FFMPEG", mode="I", fps=fps,
-                                        codec="libx264", macro_block_size=16, quality=7)
-            try:
-                buf = np.empty((fr.height, fr.width, 3), dtype=np.uint8)
-                for t in range(count):
-                    frames = _frames_for(frames_to_draw, t, q_arr[t])
-                    writer.append_data(fr.render(q_arr[t], frames, axis_length, out=buf))
-                    written += 1
-            finally:
-                writer.close()
-    except (RenderError, InvalidInputError, ModelError):
-        raise
-    except Exception as exc:
-        raise RenderError(f"could not write video {str(target)!r}: {exc}") from exc
-    return written
+        return write_mp4(path, gen, fps, quality=7)
+    finally:
+        gen.close()  # frees the GL context at once, also when writing failed
