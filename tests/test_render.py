@@ -68,6 +68,33 @@ def test_failed_render_leaves_old_file_untouched(backend: str, tmp_path: Path) -
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.mp4"]
 
 
+def test_video_frees_the_renderer_also_on_failure(
+    backend: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    dm = load_default()
+    closed: list[bool] = []
+    close = rr.FrameRenderer.close
+
+    def counting_close(self: rr.FrameRenderer) -> None:
+        closed.append(self._ctx is not None)  # True: this call frees the context
+        close(self)
+
+    monkeypatch.setattr(rr.FrameRenderer, "close", counting_close)
+
+    def boom(t: int, q: np.ndarray) -> np.ndarray:
+        if t == 2:
+            raise RuntimeError("boom")
+        return np.zeros((0, 7))
+
+    with pytest.raises(RenderError, match="boom"):
+        rr.render_video(dm, _trajectory(4), tmp_path / "a.mp4", width=64, height=48,
+                        frames_to_draw=boom)
+    assert closed == [True]
+    assert rr.render_video(dm, _trajectory(3), tmp_path / "b.mp4", width=64, height=48) == 3
+    assert closed == [True, True]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b.mp4"]
+
+
 def test_frames_are_drawn(backend: str) -> None:
     dm = load_default()
     with rr.FrameRenderer(dm, 320, 240) as fr:
@@ -108,6 +135,58 @@ def test_bad_inputs(backend: str, tmp_path: Path) -> None:
     with pytest.raises(RenderError, match="does not exist"):
         rr.render_video(dm, _trajectory(2), tmp_path / "no" / "x.mp4")
     assert not list(tmp_path.iterdir())
+
+
+def _renderers(dm):  # type: ignore[no-untyped-def]
+    from dualarm.robot.camera import CameraView
+    from dualarm.robot.grid import GridRenderer
+    from dualarm.robot.overlay import Rect
+
+    view = CameraView((0.4, 0.0, 0.4), 2.0, 90.0, -20.0)
+    return [
+        (lambda: rr.FrameRenderer(dm, 96, 64), lambda r: r.render(dm.q_home)),
+        (lambda: GridRenderer(dm, 96, 64, [Rect(0, 0, 48, 64), Rect(48, 0, 48, 64)], view,
+                              shadows=False),
+         lambda r: r.render([dm.q_home, dm.q_home])),
+    ]
+
+
+def test_renderers_free_their_gl_context_once(backend: str) -> None:
+    """FrameRenderer and GridRenderer share one lifecycle (OffscreenSurface)."""
+    dm = load_default()
+    for make, render in _renderers(dm):
+        with make() as r:
+            assert isinstance(r, rr.OffscreenSurface)
+            img = render(r)
+            assert img.shape == (64, 96, 3) and img.std() > 5
+        assert r._con is None and r._ctx is None  # freed on leaving the block
+        r.close()  # idempotent
+        with pytest.raises(RenderError, match=f"this {type(r).__name__} is closed"):
+            render(r)
+
+
+def test_gl_context_is_freed_if_the_render_context_fails(
+    backend: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    dm = load_default()
+    freed: list[int] = []
+
+    class FakeContext:
+        def make_current(self) -> None:
+            pass
+
+        def free(self) -> None:
+            freed.append(1)
+
+    def no_context(*args: object) -> None:
+        raise RuntimeError("no MjrContext")
+
+    monkeypatch.setattr(rr, "_gl_context", lambda w, h: FakeContext())
+    monkeypatch.setattr(rr.mujoco, "MjrContext", no_context)
+    for make, _ in _renderers(dm):
+        with pytest.raises(RuntimeError, match="no MjrContext"):
+            make()
+    assert freed == [1, 1]
 
 
 @pytest.mark.parametrize("name", ["panda_pair", "yumi"])

@@ -13,18 +13,21 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
-def cholesky(H, L):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """``H = L L^T`` into the lower triangle of ``L``.
+def cholesky(H, L, n, rtol):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``H[:n, :n] = L L^T`` into the lower triangle of ``L[:n, :n]`` (``L is H``: in place).
 
-    ``False`` if ``H`` is not numerically positive definite (a pivot ``<= 1e-300``) or not
-    finite.
+    Pivot test: with ``rtol > 0`` pivot ``j`` must exceed ``rtol (1 + H_jj)`` (relative, for
+    a matrix of unknown scale such as a Schur complement); with ``rtol = 0`` it must exceed
+    ``1e-300`` (absolute). ``False`` if some pivot fails its test (a NaN pivot always does).
+    In place, ``H_jj`` is still the input's diagonal when pivot ``j`` is tested (it is
+    overwritten just after), so both modes read the same numbers either way.
     """
-    n = H.shape[0]
     for j in range(n):
         s = H[j, j]
         for k in range(j):
             s -= L[j, k] * L[j, k]
-        if not s > 1e-300:  # also catches NaN
+        tiny = rtol * (1.0 + H[j, j]) if rtol > 0.0 else 1e-300
+        if not s > tiny:  # also catches NaN
             return False
         d = math.sqrt(s)
         L[j, j] = d
@@ -37,6 +40,26 @@ def cholesky(H, L):  # type: ignore[no-untyped-def]  # pragma: no cover - compil
 
 
 @njit(cache=True, nogil=True)
+def forward_solve(L, n, v):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``v[:n] <- L^-1 v[:n]`` in place, ``L[:n, :n]`` lower triangular (forward substitution)."""
+    for i in range(n):
+        t = v[i]
+        for k in range(i):
+            t -= L[i, k] * v[k]
+        v[i] = t / L[i, i]
+
+
+@njit(cache=True, nogil=True)
+def backward_solve(L, n, v):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``v[:n] <- L^-T v[:n]`` in place, ``L[:n, :n]`` lower triangular (back substitution)."""
+    for i in range(n - 1, -1, -1):
+        t = v[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * v[k]
+        v[i] = t / L[i, i]
+
+
+@njit(cache=True, nogil=True)
 def cholesky_solve(H, c, lower, upper, L, x):  # type: ignore[no-untyped-def]  # pragma: no cover
     """Solve ``H x = -c`` by Cholesky (``L`` scratch); ``True`` iff the box holds ``x``.
 
@@ -45,18 +68,12 @@ def cholesky_solve(H, c, lower, upper, L, x):  # type: ignore[no-untyped-def]  #
     positive definite or not finite.
     """
     n = H.shape[0]
-    if not cholesky(H, L):
+    if not cholesky(H, L, n, 0.0):
         return False
     for i in range(n):
-        t = -c[i]
-        for k in range(i):
-            t -= L[i, k] * x[k]
-        x[i] = t / L[i, i]
-    for i in range(n - 1, -1, -1):
-        t = x[i]
-        for k in range(i + 1, n):
-            t -= L[k, i] * x[k]
-        x[i] = t / L[i, i]
+        x[i] = -c[i]
+    forward_solve(L, n, x)  # x = -L^-T L^-1 c
+    backward_solve(L, n, x)
     for i in range(n):
         if not lower[i] <= x[i] <= upper[i]:
             return False
@@ -74,7 +91,7 @@ def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no
     ``S`` is not numerically positive definite (e.g. dependent rows) or ``x`` leaves the box.
     """
     n = H.shape[0]
-    if not cholesky(H, L):  # H = L L^T
+    if not cholesky(H, L, n, 0.0):  # H = L L^T
         return False
     for r in range(m):  # Y[:, r] = L^-1 E[r]
         for i in range(n):
@@ -83,10 +100,8 @@ def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no
                 t -= L[i, k] * Y[k, r]
             Y[i, r] = t / L[i, i]
     for i in range(n):  # z = L^-1 c, kept in x
-        t = c[i]
-        for k in range(i):
-            t -= L[i, k] * x[k]
-        x[i] = t / L[i, i]
+        x[i] = c[i]
+    forward_solve(L, n, x)
     lam = np.empty(m)
     for r in range(m):  # rhs = -(e + Y^T z), e = E xp
         t = 0.0
@@ -99,39 +114,16 @@ def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no
             for i in range(n):
                 t += Y[i, a] * Y[i, b]
             S[a, b] = t
-    for j in range(m):
-        t = S[j, j]
-        for k in range(j):
-            t -= S[j, k] * S[j, k]
-        if not t > 1e-12 * (1.0 + S[j, j]):
-            return False
-        d = math.sqrt(t)
-        S[j, j] = d
-        for i in range(j + 1, m):
-            t = S[i, j]
-            for k in range(j):
-                t -= S[i, k] * S[j, k]
-            S[i, j] = t / d
-    for i in range(m):  # forward, then backward: S lam = rhs
-        t = lam[i]
-        for k in range(i):
-            t -= S[i, k] * lam[k]
-        lam[i] = t / S[i, i]
-    for i in range(m - 1, -1, -1):
-        t = lam[i]
-        for k in range(i + 1, m):
-            t -= S[k, i] * lam[k]
-        lam[i] = t / S[i, i]
+    if not cholesky(S, S, m, 1e-12):  # pivots relative to S's scale
+        return False
+    forward_solve(S, m, lam)  # S lam = rhs
+    backward_solve(S, m, lam)
     for i in range(n):  # w = z + Y lam
         t = x[i]
         for r in range(m):
             t += Y[i, r] * lam[r]
         x[i] = -t
-    for i in range(n - 1, -1, -1):  # x = L^-T w
-        t = x[i]
-        for k in range(i + 1, n):
-            t -= L[k, i] * x[k]
-        x[i] = t / L[i, i]
+    backward_solve(L, n, x)  # x = L^-T w
     for i in range(n):
         if not lower[i] <= x[i] <= upper[i]:
             return False
