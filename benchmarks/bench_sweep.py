@@ -149,6 +149,16 @@ def main(argv: list[str] | None = None) -> None:
     out: dict[str, Any] = {"tasks": args.tasks, "chunk_size": args.chunk_size,
                            "steps_per_run": steps_per_run, "cpus": os.cpu_count(),
                            "load_before": round(load, 2)}
+    # compile the kernels (or load them from numba's cache) here first: the workers then load
+    # them from the cache, as on any machine after the first use, and their peak memory is
+    # the sweep's, not LLVM's (compiling the lane kernel once needs about 1.3 GB)
+    tspec, tbase = parse_sweep(tiny)
+    t0 = time.perf_counter()
+    _warm(tspec.model_dump_json(), tbase)
+    t_compile = time.perf_counter() - t0
+    print(f"  kernels compiled or loaded from the cache in the driver: {t_compile:.1f} s "
+          f"(driver peak RSS so far {_peak_rss_mb():.0f} MB)")
+    out["driver_warm_s"] = round(t_compile, 1)
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as d:
         tmp = Path(d)
         r: dict[int, dict[str, Any]] = {}
