@@ -43,9 +43,10 @@ def floats(x: Any, name: str, n: int | None = None, positive: bool = False,
             raise InvalidInputError(f"{name} must be a scalar or {want}{kind} numbers, "
                                     f"got {x!r}")
         raise InvalidInputError(f"{name} must be {want}{kind} numbers, got {x!r}")
-    if not np.all(np.isfinite(a)) or (positive and np.any(a <= 0)):
+    vals = tuple(a.tolist())  # plain floats: the checks below are cheaper than numpy's here
+    if not all(math.isfinite(v) for v in vals) or (positive and any(v <= 0 for v in vals)):
         raise InvalidInputError(f"{name} must be {want}{kind} numbers, got {x!r}")
-    return tuple(float(v) for v in a)
+    return vals
 
 
 def unit_quaternion(q: Any, name: str) -> tuple[float, float, float, float]:

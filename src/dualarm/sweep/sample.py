@@ -142,6 +142,18 @@ def draw(rng: np.random.Generator, dist: Distribution, base_value: Any) -> Any:
     return _qmul(r, [x / n for x in q])
 
 
+def _copy_tree(value: Any) -> Any:
+    """A copy of nested tables and arrays (TOML values; the leaves are immutable).
+
+    What ``copy.deepcopy`` does for these values, several times faster (it runs per run).
+    """
+    if isinstance(value, Mapping):
+        return {k: _copy_tree(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_copy_tree(v) for v in value]
+    return value
+
+
 def grid_points(spec: SweepSpec) -> list[dict[str, Any]]:
     """The grid's points in order (one empty point without a grid)."""
     keys = list(spec.grid)
@@ -165,7 +177,7 @@ def chunk_runs(spec: SweepSpec, base: Mapping[str, Any], chunk: int) -> list[Run
     for task in chunk_tasks(spec, chunk):
         sampled = {k: draw(rng, spec.random[k], _get(base, k)) for k in keys}
         for g, point in enumerate(points):
-            cfg = copy.deepcopy(dict(base))
+            cfg = _copy_tree(base)
             for k, v in sampled.items():
                 assign(cfg, k, v, spec.kind)
             for k, v in point.items():

@@ -19,15 +19,10 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numpy as np
-
 from dualarm.config import parse_scenario
-from dualarm.control import orientation_error
 from dualarm.errors import InvalidInputError
-from dualarm.frames import absolute_frame
 from dualarm.problem import TaskSpaceProblem
-from dualarm.relative import PairState
-from dualarm.sim import simulate_batch
+from dualarm.sim import commands, simulate_batch
 from dualarm.sweep.sample import Run
 from dualarm.sweep.spec import SweepSpec
 
@@ -42,17 +37,9 @@ def flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
 
 
 def initial_couplings(pb: TaskSpaceProblem) -> tuple[float, float]:
-    """``(c_p0, c_w0)`` at ``t = 0`` (``c_w0 = 0`` for points)."""
-    st: PairState = pb.initial
-    v = np.asarray(pb.relative(0.0, st), dtype=np.float64)
-    if pb.plant == "frames":
-        assert st.q1 is not None and st.q2 is not None and pb.q_d is not None
-        p_a, q_a = absolute_frame(st.p1, st.q1, st.p2, st.q2)
-        e_p = pb.p_d - p_a
-        eps = orientation_error(pb.q_d, q_a)[1:]
-        return float(e_p @ v[:3]), float(eps @ v[3:6])
-    e_p = pb.p_d - 0.5 * (np.asarray(st.p1) + np.asarray(st.p2))
-    return float(e_p @ v[: e_p.size]), 0.0
+    """``(c_p0, c_w0)`` at ``t = 0`` (``c_w0 = 0`` for points), from the compiled controller."""
+    ctl = commands(pb, 0.0, pb.initial_vector())
+    return float(ctl["c_p"]), float(ctl["c_w"])
 
 
 def _nan(v: float | None) -> float:
