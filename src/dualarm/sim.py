@@ -271,8 +271,7 @@ def run_records(
         numba.set_num_threads(nt)
         try:
             if lanes.any():
-                _lanes.compiled(_lanes.run_lanes_parallel)(scenarios, lane_idx, x0, dts, nst,
-                                                           mets)
+                _lanes.run_lanes_threads(scenarios, lane_idx, x0, dts, nst, mets, nt)
             if rest.size:
                 _run_subset(_loop.run_batch_parallel, rest, scenarios, x0, dts, nst, ev, method,
                             trajs, mets)

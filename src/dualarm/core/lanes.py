@@ -33,7 +33,6 @@ from typing import Any
 
 import llvmlite.binding as llvm
 import numpy as np
-from numba import prange
 
 from dualarm.core import laws as L
 from dualarm.core.jit import jit
@@ -458,13 +457,26 @@ def run_lanes(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
         run_block(scs, idx[b:b + LANES], x0s, dt, steps, mets)
 
 
-@jit(parallel=True)
-def run_lanes_parallel(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
-    """:func:`run_lanes` with the blocks spread over numba's thread pool; same results."""
-    nb = (idx.shape[0] + LANES - 1) // LANES
-    for j in prange(nb):
-        b = j * LANES
-        run_block(scs, idx[b:min(b + LANES, idx.shape[0])], x0s, dt, steps, mets)
+def run_lanes_threads(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
+                      threads: int) -> None:
+    """:func:`run_lanes` with its blocks dealt round-robin to ``threads`` Python threads.
+
+    The kernel releases the GIL, so the threads run side by side; every block is the one
+    :func:`run_lanes` would run (same records, same order), so the results are the same. One
+    kernel to compile instead of a second, ``prange`` version of it (which LLVM would
+    optimise again in full: about two minutes of compilation per install).
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    kernel = compiled(run_lanes)
+    blocks = [idx[b:b + LANES] for b in range(0, idx.shape[0], LANES)]
+    parts = [np.concatenate(blocks[t::threads]) for t in range(min(threads, len(blocks)))]
+    if len(parts) < 2:
+        kernel(scs, idx, x0s, dt, steps, mets)
+        return
+    with ThreadPoolExecutor(len(parts)) as pool:
+        for f in [pool.submit(kernel, scs, p, x0s, dt, steps, mets) for p in parts]:
+            f.result()
 
 
 def _has_avx512() -> bool:
@@ -488,7 +500,7 @@ def _warm_up(kernel: Any) -> None:
 
 
 def compiled(kernel: Any) -> Any:
-    """``kernel`` (:func:`run_lanes` or :func:`run_lanes_parallel`), compiled for this process.
+    """``kernel`` (:func:`run_lanes`), compiled for this process.
 
     The first time in a process, the kernel is compiled (or loaded from numba's cache) on a
     one-record batch. Where the processor has AVX-512 it is compiled with 8 lanes a vector:
