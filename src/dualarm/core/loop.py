@@ -107,18 +107,28 @@ def controls(sc, f, x, v_rd_given, out):  # type: ignore[no-untyped-def]
     (:func:`dualarm.core.relative.periodic_factor`; unused by the other tasks);
     ``v_rd_given`` (6) is used when ``sc.relative == GIVEN``.
     """
-    frames = sc.plant == FRAMES
+    # Every entry of the arrays x and v_rd_given is read here, in one block, so that numba's
+    # reference-count pruning drops their incref/decref pairs. Reading x[14], x[15] after
+    # the (then not inlined) desired_twist call left one atomic NRT_incref/NRT_decref pair
+    # per array and call: +10 % a point step (issue 6).
     p1 = (x[0], x[1], x[2])
     p2 = (x[7], x[8], x[9])
+    q1 = (x[3], x[4], x[5], x[6])
+    q2 = (x[10], x[11], x[12], x[13])
+    z_p = x[14]
+    z_w = x[15]
+    given = (v_rd_given[0], v_rd_given[1], v_rd_given[2], v_rd_given[3], v_rd_given[4],
+             v_rd_given[5])
+    frames = sc.plant == FRAMES
     u1 = (1.0, 0.0, 0.0, 0.0)
     u2 = (1.0, 0.0, 0.0, 0.0)
     if frames:
-        u1 = qnormalize((x[3], x[4], x[5], x[6]))
-        u2 = qnormalize((x[10], x[11], x[12], x[13]))
-    lin, ang, rel_pos, rel_rot = desired_twist(sc, frames, f, p1, u1, p2, u2, v_rd_given)
+        u1 = qnormalize(q1)
+        u2 = qnormalize(q2)
+    lin, ang, rel_pos, rel_rot = desired_twist(sc, frames, f, p1, u1, p2, u2, given)
     v1l, v1w, v2l, v2w, e_p, q_e, c_p, c_w, a_p, a_w = pose_command(
         frames, sc.p_d, sc.q_d, sc.kp, sc.kw, sc.law_p.kind, sc.law_w.kind, sc.compensate_p,
-        sc.compensate_w, p1, u1, p2, u2, x[14], x[15], lin, ang)
+        sc.compensate_w, p1, u1, p2, u2, z_p, z_w, lin, ang)
     out.rel_pos = rel_pos
     out.rel_rot = rel_rot
     for i in range(3):
@@ -188,6 +198,10 @@ def zoh_step(sc, ctl, x, dt, out):  # type: ignore[no-untyped-def]
     for i in range(3):
         out[i] = x[i] + dt * ctl.v1[i]
         out[7 + i] = x[7 + i] + dt * ctl.v2[i]
+    a = (x[3], x[4], x[5], x[6])
+    b = (x[10], x[11], x[12], x[13])
+    z_p = x[14]
+    z_w = x[15]
     if sc.plant == FRAMES:
         w1 = ctl.v1
         w2 = ctl.v2
@@ -197,18 +211,15 @@ def zoh_step(sc, ctl, x, dt, out):  # type: ignore[no-untyped-def]
                             (q1[0], q1[1], q1[2], q1[3])))
         b = qnormalize(qmul(qexp((dt * w2[3], dt * w2[4], dt * w2[5])),
                             (q2[0], q2[1], q2[2], q2[3])))
-        for i in range(4):
-            out[3 + i] = a[i]
-            out[10 + i] = b[i]
         lw = sc.law_w
-        out[15] = L.step(lw.kind, lw.gamma, lw.k, lw.use_abs, x[15], ctl.c_w, dt)
-    else:
-        for i in range(4):
-            out[3 + i] = x[3 + i]
-            out[10 + i] = x[10 + i]
-        out[15] = x[15]
+        z_w = L.step(lw.kind, lw.gamma, lw.k, lw.use_abs, z_w, ctl.c_w, dt)
+    # no loop inside the branch: numba then prunes the arrays' reference counts
+    for i in range(4):
+        out[3 + i] = a[i]
+        out[10 + i] = b[i]
+    out[15] = z_w
     lp = sc.law_p
-    out[14] = L.step(lp.kind, lp.gamma, lp.k, lp.use_abs, x[14], ctl.c_p, dt)
+    out[14] = L.step(lp.kind, lp.gamma, lp.k, lp.use_abs, z_p, ctl.c_p, dt)
 
 
 @jit
@@ -219,30 +230,32 @@ def _normalize_quats(x):  # type: ignore[no-untyped-def]
             x[b + i] *= r
 
 
-@jit
+@jit(inline="always")
+def _live(i, frames):  # type: ignore[no-untyped-def]
+    """Whether state entry ``i`` moves (frames: all; points: positions and ``z_p`` only)."""
+    return frames or i < 3 or 7 <= i < 10 or i == 14
+
+
+@jit(inline="always")
 def _axpy(out, x, h, k, frames):  # type: ignore[no-untyped-def]
-    """``out = x + h k`` on the entries that move (points: positions and ``z_p`` only)."""
-    if frames:
-        for i in range(STATE_SIZE):
+    """``out = x + h k`` on the entries that move (:func:`_live`)."""
+    for i in range(STATE_SIZE):
+        if _live(i, frames):
             out[i] = x[i] + h * k[i]
-    else:
-        for i in range(3):
-            out[i] = x[i] + h * k[i]
-            out[7 + i] = x[7 + i] + h * k[7 + i]
-        out[14] = x[14] + h * k[14]
 
 
-@jit
+@jit(inline="always")
 def _rk4_update(x, dt, k1, k2, k3, k4, frames):  # type: ignore[no-untyped-def]
-    """``x += dt/6 (k1 + 2 k2 + 2 k3 + k4)``, then unit quaternions again (frames)."""
+    """``x += dt/6 (k1 + 2 k2 + 2 k3 + k4)`` on the entries that move (:func:`_live`).
+
+    Then unit quaternions again (frames).
+    """
     c = dt / 6.0
+    for i in range(STATE_SIZE):
+        if _live(i, frames):
+            x[i] += c * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     if frames:
-        for i in range(STATE_SIZE):
-            x[i] += c * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
         _normalize_quats(x)
-    else:
-        for i in (0, 1, 2, 7, 8, 9, 14):
-            x[i] += c * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
 
 
 @jit

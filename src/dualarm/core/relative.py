@@ -16,7 +16,7 @@ from dualarm.core.quat import qconj, qmul, qpositive, qrotate
 from dualarm.core.types import FEEDBACK, PERIODIC
 
 
-@jit
+@jit(inline="always")
 def feedback_points(p1, p2, kr, offset):  # type: ignore[no-untyped-def]
     """``Kr (p1 + offset - p2)`` (offset in the world frame); returns ``(v_rd, |error|)``."""
     e0 = p1[0] + offset[0] - p2[0]
@@ -25,7 +25,7 @@ def feedback_points(p1, p2, kr, offset):  # type: ignore[no-untyped-def]
     return (kr[0] * e0, kr[1] * e1, kr[2] * e2), math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
 
 
-@jit
+@jit(inline="always")
 def feedback_frames(p1, q1, p2, q2, kr, offset, q_rd):  # type: ignore[no-untyped-def]
     """``Kr [p1 + R1 offset - p2; eps_r]``.
 
@@ -49,12 +49,15 @@ def periodic_factor(t, frequency, phase):  # type: ignore[no-untyped-def]
     return w * math.cos(w * t + phase)
 
 
-@jit
+@jit(inline="always")
 def desired_twist(sc, frames, f, p1, q1, p2, q2, v_rd_given):  # type: ignore[no-untyped-def]
     """``v_rd`` of a :data:`~dualarm.core.types.SCENARIO` record's relative task.
 
     ``f`` is :func:`periodic_factor` at the current time (periodic task only); ``v_rd_given``
-    (6) is the task's value when it is a Python callable (``GIVEN``). Returns
+    (6: an array or a tuple) is the task's value when it is a Python callable (``GIVEN``).
+    Inlined (like the feedback tasks) into its callers, the one-scenario kernel's controls
+    and the robot tick, so that no array crosses a call there (numba's reference counts
+    around such calls cost atomic operations: issue 6). Returns
     ``(v_rd linear, v_rd angular, |position error|, error angle)``, the errors of a feedback
     task (NaN otherwise; the angle is 0 for points).
     """
