@@ -7,8 +7,11 @@ no code with dualarm's integrators (only the scenario numbers and the metric def
 
 Both are timed side by side in this run (best of ``--repeat``), the metrics are compared
 (relative 1e-4, with an absolute floor of 1e-8 for quantities that are themselves ~0, such
-as final errors of 1e-9 or alpha minima of 1e-25), and the speed-up is printed. The last
-line is one JSON object with the figures.
+as final errors of 1e-9 or alpha minima of 1e-25), and the speed-up is printed. The one-scenario
+kernel alone (``dualarm.core.loop.run``, as ``simulate_rk4`` calls it: samples every
+``OUTPUT_DT``) is timed per step on the 17 point runs and the 4 pose runs (best of
+``--repeat`` for each run; issue 6: the paper run must not get slower). The last line is
+one JSON object with the figures.
 
 Run: ``python benchmarks/bench_paper.py``.
 """
@@ -24,6 +27,8 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from dualarm.core import loop
+from dualarm.core import types as T
 from dualarm.experiments import paper
 from dualarm.experiments import scenarios as S
 from dualarm.metrics import alpha_metrics, channel_metrics
@@ -156,6 +161,33 @@ def reference_all():
     return out
 
 
+# --------------------------------------------------------------- the kernel per step
+
+
+def kernel_ns_per_step(repeat):
+    """``{"points": ns, "pose": ns}``: the one-scenario RK4 kernel's time a step, best of
+    ``repeat`` for each of the paper's runs (total time / total steps per plant)."""
+    every = int(round(paper.OUTPUT_DT / paper.DT))
+    runs = []
+    for items in S.all_problems().values():
+        for pb in items.values():
+            for p in pb.values() if isinstance(pb, dict) else [pb]:
+                steps = int(round(p.duration / paper.DT))
+                runs.append((p.plant, p.record(), np.ascontiguousarray(p.initial_vector()),
+                             steps, np.zeros(steps // every + 1, T.SAMPLE), np.zeros(1, T.METRICS)))
+    best = [math.inf] * len(runs)
+    for _ in range(repeat):
+        for i, (_, rec, x0, steps, traj, met) in enumerate(runs):
+            t0 = time.perf_counter()
+            loop.run(rec, x0, paper.DT, steps, every, T.RK4, traj, met[0])
+            best[i] = min(best[i], time.perf_counter() - t0)
+    out = {}
+    for plant, key in (("points", "points"), ("frames", "pose")):
+        idx = [i for i, r in enumerate(runs) if r[0] == plant]
+        out[key] = sum(best[i] for i in idx) / sum(runs[i][3] for i in idx) * 1e9
+    return out
+
+
 # ------------------------------------------------------------------------- comparison
 
 
@@ -184,6 +216,7 @@ def main():
         t0 = time.perf_counter()
         ours = paper.metrics_of(paper.run_all())
         ours_t = min(ours_t, time.perf_counter() - t0)
+    kernel = kernel_ns_per_step(args.repeat)
     for _ in range(max(1, args.repeat - 1)):
         t0 = time.perf_counter()
         ref = reference_all()
@@ -212,7 +245,11 @@ def main():
     print(f"21 runs of the paper: dualarm rk4 {ours_t:.3f} s, solve_ivp DOP853 {ref_t:.3f} s,"
           f" speed-up {speedup:.1f}x; metrics agree: {not bad} (worst relative difference "
           f"{worst_rel:.2e})")
+    print(f"one-scenario RK4 kernel: {kernel['points']:.0f} ns a step (17 point runs), "
+          f"{kernel['pose']:.0f} ns a step (4 pose runs)")
     print(json.dumps({"benchmark": "paper", "ours_s": round(ours_t, 4),
+                      "kernel_points_ns_per_step": round(kernel["points"], 1),
+                      "kernel_pose_ns_per_step": round(kernel["pose"], 1),
                       "reference_s": round(ref_t, 4), "speedup": round(speedup, 2),
                       "metrics_agree": not bad, "worst_relative_difference": worst_rel,
                       "disagreements": len(bad),
