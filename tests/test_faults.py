@@ -5,10 +5,13 @@ unreachable target in [0.5, 0.75) s). For every
 fault: the true joints never leave their limits, every value stays finite, the applied speeds
 stay within v_max, the record says on which ticks the fault acted and what the guard did,
 and once the fault clears the errors come back to within 2x the fault-free run's (or 5 mm /
-5e-3). The figures of benchmarks/bench_faults.py are in docs/RELIABILITY.md.
+5e-3); after a 2 s excursion towards the unreachable target they decay at the controller's
+nominal rate (with the default null-space posture task; without it, not). The figures of benchmarks/bench_faults.py are in docs/RELIABILITY.md.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 import pytest
@@ -20,7 +23,7 @@ from dualarm.errors import InvalidInputError
 from dualarm.frames import absolute_frame
 from dualarm.relative import RelativeFeedback
 from dualarm.robot import faults as F
-from dualarm.robot.ik import make_limits
+from dualarm.robot.ik import IKConfig, make_limits
 from dualarm.robot.loop import Controller, ControlTick
 from dualarm.robot.model import load_default
 from dualarm.rotations import quat_conj, quat_mul, quat_rotate
@@ -187,14 +190,32 @@ def test_unreachable_target_is_bounded(dm, ctrl) -> None:
     assert np.all(np.isfinite(rec.V)) and np.max(rec.V) < 10.0
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known limitation (docs/RELIABILITY.md): after 2 s towards a target 2 m out of reach a "
-    "joint is pinned at its limit and the weighted QP stays in a local minimum "
-    "(|e_p| ~ 0.25 m 5 s after the target returns); it recovers after 0.5 s"))
 def test_long_unreachable_target_recovers(dm, ctrl) -> None:
-    rec = F.run_guarded(dm, ctrl, [F.UnreachableTarget(0.5, 2.5)], rate_hz=RATE, duration=6.0)
+    # 2 s towards a target 2 m out of reach stretch both arms (their elbows straight: the
+    # folding direction is singular). When the target returns, the null-space posture task
+    # (IKConfig.null_posture_weight, on by default) picks the fold of home and the errors
+    # then decay at the controller's nominal rates: |e_p| as exp(-Kp t) (measured at most
+    # 1.12x that; 0.44 m -> 10 mm in 3.90 s, exp(-Kp t) alone 3.79 s), |eps_e| as
+    # exp(-Kw t / 2)
+    stop = 2.5
+    fault = F.UnreachableTarget(0.5, stop)
+    rec = F.run_guarded(dm, ctrl, [fault], rate_hz=RATE, duration=stop + 5.0)
     _safe(dm, rec)
-    assert rec.error_p[-1] <= 1e-2
+    after = rec.t >= stop
+    t, e, ew = rec.t[after] - stop, rec.error_p[after], rec.error_w[after]
+    kp, kw = float(ctrl.kp[0]), float(ctrl.kw[0])
+    assert e[0] > 0.3  # the arms really were far out
+    assert np.max(e / (e[0] * np.exp(-kp * t))) <= 1.25
+    late = np.flatnonzero(e > 1e-2)
+    assert t[late[-1] + 1] <= 4.5
+    assert ew[-1] <= 1.5 * ew[0] * np.exp(-0.5 * kw * t[-1])
+    # without it the second arm folds the other way into its elbow limit (joint 4,
+    # q_max = -0.07 rad) and stays in that local minimum
+    stuck = F.run_guarded(dm, dataclasses.replace(ctrl, ik=IKConfig(null_posture_weight=0.0)),
+                          [fault], rate_hz=RATE, duration=stop + 2.0)
+    _safe(dm, stuck)
+    assert stuck.error_p[-1] > 0.2
+    assert np.asarray(dm.q_max)[10] - stuck.q[-1, 10] < 2e-3
 
 
 def test_all_faults_at_once(dm, ctrl, base) -> None:

@@ -137,12 +137,18 @@ def test_weights_within_a_hierarchy_level_act_as_in_the_weighted_qp(dm):
     levels = [[RelativeTask(), AbsoluteTask()]]  # weights 1e3 and 1 in one level
     one = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=True), tasks=levels),
                       0.002).command(st)
-    weighted = ControlTick(dm, _controller(dm), 0.002).command(st)
+    weighted = ControlTick(dm, _controller(dm, ik=IKConfig(null_posture_weight=0.0)),
+                           0.002).command(st)
     assert one.n_at_bound == 0
     # both tasks are compatible here (14 joints, 12 rows): both residuals are ~0
     assert one.residual_relative < 1e-6 and one.residual_absolute < 1e-6
     # (the weighted QP's damping is 1e-6, the exact level's 1e-9 x the smallest weight)
     np.testing.assert_allclose(one.qdot, weighted.qdot, atol=5e-4)
+    # the default null-space posture changes the self-motion (0.12 rad/s here), not the
+    # tasks: residuals 3e-9 and 2e-6 (without it 2e-9 and 1.3e-6)
+    post = ControlTick(dm, _controller(dm), 0.002).command(st)
+    assert post.residual_relative < 1e-7 and post.residual_absolute < 1e-5
+    assert np.max(np.abs(post.qdot - weighted.qdot)) > 1e-2
 
 
 def test_alpha_choices_refuse_compensation(dm):

@@ -7,7 +7,8 @@ user's own task levels and limits and a robot-only way of choosing alpha
 the :class:`~dualarm.robot.qp.Assembler` takes.
 
 Defaults (from ``IKConfig``): weighted QP ``[[RelativeTask(w_r), AbsoluteTask(w_a),
-PostureTask(k_q, w_q)]]``, or with ``hierarchical=True`` the levels ``[[RelativeTask],
+PostureTask(k_q, w_q), NullSpacePostureTask(k_q, null_posture_weight)]]`` (each posture
+task only if its weight is > 0; by default the null-space one, weight 1e-3), or with ``hierarchical=True`` the levels ``[[RelativeTask],
 [AbsoluteTask], [PostureTask]]`` (the posture level only if ``w_q > 0``); limits: joint
 position (gain ``g``) and velocity, acceleration if ``acceleration_limit`` is set, and
 collision avoidance on the model's default geom pairs if ``collision`` is on.
@@ -30,7 +31,13 @@ from dualarm.robot.limits import (
     JointVelocityLimit,
     Limit,
 )
-from dualarm.robot.tasks import AbsoluteTask, PostureTask, RelativeTask, Task
+from dualarm.robot.tasks import (
+    AbsoluteTask,
+    NullSpacePostureTask,
+    PostureTask,
+    RelativeTask,
+    Task,
+)
 
 Levels = tuple[tuple[Task, ...], ...]
 
@@ -128,7 +135,10 @@ def task_levels(controller: TaskController) -> Levels:
         if post is not None:
             levels.append((post,))
         return tuple(levels)
-    return ((rel, ab) + ((post,) if post is not None else ()),)
+    extra: tuple[Task, ...] = (post,) if post is not None else ()
+    if ik.null_posture_weight > 0:
+        extra += (NullSpacePostureTask(gain=ik.posture_gain, weight=ik.null_posture_weight),)
+    return ((rel, ab) + extra,)
 
 
 def limit_list(controller: TaskController, joint_limits: Any = None) -> tuple[Limit, ...]:

@@ -155,7 +155,15 @@ class IKConfig:
         absolute_weight: ``w_a`` of the absolute task.
         damping: Levenberg-Marquardt damping ``lambda`` (> 0 keeps ``H`` definite).
         posture_weight: ``w_q`` of the posture task (0 disables it).
-        posture_gain: ``k_q`` (1/s), posture velocity ``k_q (q_home - q)``.
+        posture_gain: ``k_q`` (1/s), posture velocity ``k_q (q_home - q)`` (also of the
+            null-space posture task).
+        null_posture_weight: weight of the null-space posture task of the weighted QP
+            (:class:`~dualarm.robot.tasks.NullSpacePostureTask`: ``k_q (q_home - q)``
+            projected onto the null space of ``[J_r; J_a]``, so it does not bias the
+            cooperative tasks); 0 disables it. On by default: without it an arm that was
+            stretched toward an unreachable target can fold into a joint limit and stay
+            there (docs/RELIABILITY.md, faults). Ignored by ``hierarchical`` (whose posture
+            level is ``posture_weight``) and by :func:`solve_velocity`.
         limit_gain: ``g`` in ``(0, 1]``: fraction of the distance to a position limit that
             may be covered in one tick.
         hard_relative: make the relative task an equality constraint instead of a cost.
@@ -184,6 +192,7 @@ class IKConfig:
     damping: float = 1e-6
     posture_weight: float = 0.0
     posture_gain: float = 1.0
+    null_posture_weight: float = 1e-3
     limit_gain: float = 0.95
     hard_relative: bool = False
     hierarchical: bool = False
@@ -197,7 +206,7 @@ class IKConfig:
 
     def __post_init__(self) -> None:
         for name in ("relative_weight", "absolute_weight", "damping", "posture_weight",
-                     "posture_gain"):
+                     "posture_gain", "null_posture_weight"):
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v >= 0.0):
                 raise InvalidInputError(f"{name} must be finite and >= 0, got {v!r}")

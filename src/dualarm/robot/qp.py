@@ -14,7 +14,9 @@ bounds ``lower <= x <= upper`` and rows ``G x <= h``; a regularisation ``1/2 x^T
     s.t.     lower <= x <= upper,  G x <= h
 
 i.e. ``H = sum_t w_t A_t^T A_t + R``, ``c = -sum_t w_t A_t^T v_t + r``; a joint task
-(``A = I``) adds ``w I`` without forming rows. Solved by DAQP directly (``daqp.solve``), after
+(``A = I``) adds ``w I`` without forming rows, and a task that overrides
+:meth:`~dualarm.robot.tasks.Task.add_weighted` adds its own terms (the block-diagonal
+:class:`~dualarm.robot.tasks.NullSpacePostureTask`). Solved by DAQP directly (``daqp.solve``), after
 trying the unconstrained minimiser (Cholesky) when no inequality row is present: if the box
 holds it, it is the optimum. Any other ``qpsolvers`` backend can be named.
 
@@ -52,6 +54,8 @@ from numba import njit
 from dualarm.errors import InvalidInputError, SolverError
 from dualarm.robot.ik import daqp_reason
 from dualarm.robot.limits.base import Limit
+from dualarm.robot.limits.joint_position import JointPositionLimit
+from dualarm.robot.limits.joint_velocity import JointVelocityLimit
 from dualarm.robot.linalg import cholesky_solve, equality_solve
 from dualarm.robot.tasks.base import JointTask, Task, TickContext
 from dualarm.rotations import Array
@@ -194,6 +198,24 @@ def open_box(lower, upper, n, lo_extra, hi_extra):  # type: ignore[no-untyped-de
     for j in range(n):
         lower[j] = -1e30
         upper[j] = 1e30
+    for j in range(n, lower.shape[0]):
+        lower[j] = lo_extra
+        upper[j] = hi_extra
+
+
+@njit(cache=True, nogil=True)
+def joint_box(q, q_min, q_max, k, v_max, lower, upper, lo_extra, hi_extra):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """:func:`open_box`, then the position and velocity limits in one pass (in place).
+
+    ``lower = max(k (q_min - q), -v_max)``, ``upper = min(k (q_max - q), v_max)`` on the ``n``
+    joints (what :class:`JointPositionLimit` and :class:`JointVelocityLimit` give), the extra
+    variables' bounds after them.
+    """
+    n = q.shape[0]
+    for j in range(n):
+        # the same operations in the same order as the three steps (also for a NaN q)
+        lower[j] = max(max(-1e30, k * (q_min[j] - q[j])), -v_max[j])
+        upper[j] = min(min(1e30, k * (q_max[j] - q[j])), v_max[j])
     for j in range(n, lower.shape[0]):
         lower[j] = lo_extra
         upper[j] = hi_extra
@@ -354,11 +376,31 @@ class Assembler:
                     hard[sl] = True
         self.wacc[hard] = 0.0
         self.hard = np.flatnonzero(hard)
+        # tasks that add their weighted cost themselves (Task.add_weighted overridden)
+        self._fused: list[tuple[Task, slice]] = []
+        if not self.hierarchical:
+            for t, sl in self._row_tasks:
+                if type(t).add_weighted is not Task.add_weighted and not hard[sl].any():
+                    self._fused.append((t, sl))
+                    self.wacc[sl] = 0.0
+        fused = {id(t) for t, _ in self._fused}
+        self._filled = [(t, sl) for t, sl in self._row_tasks if id(t) not in fused]
+        self._fused_rows = [(t, self.A[sl], self.v[sl]) for t, sl in self._fused]
+        # rows past the last weighted one add nothing: the dense sum stops there
+        nz = np.flatnonzero(self.wacc)
+        self.m_acc = int(nz[-1]) + 1 if nz.size else 0
         self.starts = np.asarray(starts, dtype=np.int64)
         self.break_rows = tuple(break_rows)
         self.residuals = np.zeros(len(self.tasks))
         self.box_limits = sorted((lim for lim in limits if type(lim).box is not Limit.box),
                                  key=lambda lim: lim.order)
+        # the default pair (position and velocity limits, applied first) in one compiled pass
+        first = {type(lim): lim for lim in self.box_limits[:2]}
+        self._joint_pair = (
+            (first[JointPositionLimit], first[JointVelocityLimit])
+            if len(self.box_limits) >= 2 and set(first) == {JointPositionLimit,
+                                                            JointVelocityLimit} else None)
+        self._joint_box: tuple[Array, Array, float, Array] | None = None
         self.row_limits = [lim for lim in limits if lim.max_rows(ctx) > 0]
         self.max_g = sum(int(lim.max_rows(ctx)) for lim in self.row_limits)
         self.G = np.zeros((self.max_g, nv))
@@ -406,13 +448,24 @@ class Assembler:
         """Evaluate every task and limit at the context's tick."""
         ctx = self.ctx
         A, v = self.A, self.v
-        for t, sl in self._row_tasks:
+        for t, sl in self._filled:
             t.fill(ctx, A[sl], v[sl])
         lo, hi = self.lower, self.upper
         n = self.n
-        open_box(lo, hi, n, self.alpha_bounds[0], self.alpha_bounds[1])
         lo_q, hi_q = self._lo_q, self._hi_q
-        for lim in self.box_limits:
+        if self._joint_pair is not None:
+            jb = self._joint_box
+            if jb is None:
+                pos, vel = self._joint_pair
+                q_min, q_max = pos._limits(ctx)
+                jb = self._joint_box = (q_min, q_max, pos.gain / ctx.dt, vel._limits(ctx))
+            joint_box(ctx.q, jb[0], jb[1], jb[2], jb[3], lo, hi, self.alpha_bounds[0],
+                      self.alpha_bounds[1])
+            rest = self.box_limits[2:]
+        else:
+            open_box(lo, hi, n, self.alpha_bounds[0], self.alpha_bounds[1])
+            rest = self.box_limits
+        for lim in rest:
             lim.box(ctx, lo_q, hi_q)
         j = empty_joint(lo_q, hi_q, n)
         if j >= 0:
@@ -437,7 +490,10 @@ class Assembler:
                 wt = float(t.weight)
                 dw[:n] += wt
                 dv[:n] += wt * jt
-        accumulate(self.A, self.v, self.wacc, self.m, dw, dv, self.R, self.r, self.H, self.c)
+        accumulate(self.A, self.v, self.wacc, self.m_acc, dw, dv, self.R, self.r, self.H,
+                   self.c)
+        for t, a, b in self._fused_rows:
+            t.add_weighted(self.ctx, a, b, self.H, self.c)
 
     def problem(self) -> QPProblem:
         """The assembled QP (copies), for inspection or another solver."""

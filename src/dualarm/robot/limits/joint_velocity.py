@@ -30,6 +30,10 @@ class JointVelocityLimit(Limit):
 
     def box(self, ctx: TickContext, lower: Array, upper: Array) -> None:
         """Intersect with ``[-v_max, v_max]``."""
+        symmetric_box(self._limits(ctx), lower, upper)
+
+    def _limits(self, ctx: TickContext) -> Array:
+        """``v_max`` (rad/s) for ``ctx``'s model (validated, cached)."""
         v = self._cache.get(id(ctx.dm))
         if v is None:
             v = np.array(ctx.dm.v_max if self.v_max is None else self.v_max, dtype=np.float64)
@@ -38,4 +42,4 @@ class JointVelocityLimit(Limit):
                     f"JointVelocityLimit has {len(v)} values; the model has {ctx.n} joints")
             self._cache.clear()
             self._cache[id(ctx.dm)] = v
-        symmetric_box(v, lower, upper)
+        return v

@@ -1,4 +1,5 @@
-"""Composable joint-velocity tasks (one per file): relative, absolute, frame, posture, damping.
+"""Composable joint-velocity tasks (one per file): relative, absolute, frame, posture (plain and
+in the null space of the cooperative tasks), damping.
 
 A user task subclasses :class:`Task` (or :class:`JointTask`) and implements ``size`` and
 ``fill``; see ``examples/robot_custom_task.py``.
@@ -7,8 +8,9 @@ A user task subclasses :class:`Task` (or :class:`JointTask`) and implements ``si
 from dualarm.robot.tasks.absolute import AbsoluteTask
 from dualarm.robot.tasks.base import JointTask, Task, TickContext
 from dualarm.robot.tasks.frame import FrameTask
+from dualarm.robot.tasks.null_posture import NullSpacePostureTask
 from dualarm.robot.tasks.posture import DampingTask, PostureTask
 from dualarm.robot.tasks.relative import RelativeTask
 
-__all__ = ["AbsoluteTask", "DampingTask", "FrameTask", "JointTask", "PostureTask",
-           "RelativeTask", "Task", "TickContext"]
+__all__ = ["AbsoluteTask", "DampingTask", "FrameTask", "JointTask", "NullSpacePostureTask",
+           "PostureTask", "RelativeTask", "Task", "TickContext"]

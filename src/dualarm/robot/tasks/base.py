@@ -126,6 +126,16 @@ class Task(ABC):
         write every entry the task uses, each tick.
         """
 
+    def add_weighted(self, ctx: TickContext, J: Array, v: Array, H: Array, c: Array) -> None:
+        """Optional, weighted QP: write the rows (as :meth:`fill`), then add ``w J^T J`` to
+        ``H`` and ``-w J^T v`` to ``c``.
+
+        For a task whose rows have a structure that makes this cheaper than the weighted
+        QP's dense sum over rows; the weighted QP then calls this instead of :meth:`fill`.
+        Not overridden (the default), the assembler fills and sums the rows itself.
+        """
+        raise NotImplementedError
+
 
 class JointTask(Task):
     """A task on the joint velocities themselves: ``qdot ~ v`` (``J = [I 0]``)."""

@@ -1,0 +1,278 @@
+"""Posture in the null space of the cooperative tasks (on by default in the weighted QP).
+
+:class:`NullSpacePostureTask` asks for ``N qdot ~ N k (q_t - q)`` (rad/s), ``N`` the damped
+null-space projector of the relative and absolute rows ``A = [J_r; J_a]``. Since
+``(J_r, J_a)`` is an invertible linear map of the two tool Jacobians ``(J1, J2)``
+(``J_r = J2 - J1``, ``J_a = [(J1_v + J2_v)/2; J1_w + M (J2_w - J1_w)]``) and each tool
+Jacobian acts on its own arm's joints only, the null space of ``A`` is that of
+``diag(J1, J2)``::
+
+    N = diag(N_1, N_2),   N_i = I - J_i^T (J_i J_i^T + mu I)^-1 J_i = mu (J_i^T J_i + mu I)^-1
+
+with ``J_i`` tool ``i``'s 6 x 7 Jacobian on its arm (world frame; the arm's columns of
+``J_r``, up to sign) and ``mu`` in the units of ``J_i J_i^T`` (m^2 for the translation rows).
+Along a right singular vector of ``J_i`` with singular value ``sigma``, ``N_i`` has the
+eigenvalue ``mu / (sigma^2 + mu)``: 1 on the arm's self-motion, about 0 on the task
+directions, and close to 1 on a direction in which the arm is singular to within
+``sqrt(mu)``. The cost ``1/2 w |N (qdot - k (q_t - q))|^2`` therefore acts on the
+redundancy of the pair only: unlike :class:`~dualarm.robot.tasks.PostureTask` (``N = I``)
+it does not pull the cooperative tasks off their targets.
+
+Why it is on by default (``IKConfig.null_posture_weight = 1e-3``): at the boundary of the
+workspace (an arm stretched, its elbow straight) the elbow's folding direction is singular;
+the weighted QP alone prefers neither fold, and an arm that folds the wrong way (a Panda's
+joint 4 towards its limit -0.07 rad) stays in a local minimum at that limit. The pull toward
+``q_t`` along the singular direction picks the fold of the nominal configuration
+(docs/RELIABILITY.md, faults).
+
+In the weighted QP the task fills its rows and adds ``w N`` (block diagonal) to the Hessian
+and ``-w N k (q_t - q)`` to the gradient in one compiled call
+(:meth:`NullSpacePostureTask.add_weighted`): the cost
+``1/2 w (qdot - k (q_t - q))^T N (qdot - k (q_t - q))``, the rows' least squares
+``1/2 w |N (qdot - k (q_t - q))|^2`` for an exact projector (``N^2 = N``; the damped ``N``
+has its eigenvalues in ``(0, 1]``, so the cost is convex). A dense sum over its 14 rows would
+cost more than the projector.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from dualarm.errors import InvalidInputError
+from dualarm.robot.tasks.base import Task, TickContext, check_weight
+from dualarm.rotations import Array
+
+
+@njit(cache=True, nogil=True)
+def _arm_block(J_r, lo, hi, mu, gain, q_t, q, N, v, W):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Block ``lo:hi`` of ``N`` and ``v`` (one arm); ``W`` (6 x (6 + hi - lo)) is scratch."""
+    na = hi - lo
+    for i in range(6):  # G = J_i J_i^T + mu I (lower triangle) in W[:, :6]
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(lo, hi):
+                s += J_r[i, k] * J_r[j, k]
+            W[i, j] = s
+        W[i, i] += mu
+    for j in range(6):  # Cholesky G = L L^T in place
+        s = W[j, j]
+        for k in range(j):
+            s -= W[j, k] * W[j, k]
+        if not s > 1e-300:  # also catches NaN
+            return False
+        d = math.sqrt(s)
+        W[j, j] = d
+        for i in range(j + 1, 6):
+            t = W[i, j]
+            for k in range(j):
+                t -= W[i, k] * W[j, k]
+            W[i, j] = t / d
+    for c in range(na):  # Y = L^-1 J_i in W[:, 6:]: J_i^T G^-1 J_i = Y^T Y
+        for i in range(6):
+            t = J_r[i, lo + c]
+            for k in range(i):
+                t -= W[i, k] * W[k, 6 + c]
+            W[i, 6 + c] = t / W[i, i]
+    for i in range(na):
+        for j in range(i, na):
+            s = 0.0
+            for k in range(6):
+                s += W[k, 6 + i] * W[k, 6 + j]
+            e = (1.0 if i == j else 0.0) - s
+            N[lo + i, lo + j] = e
+            N[lo + j, lo + i] = e
+    for i in range(lo, hi):
+        s = 0.0
+        for j in range(lo, hi):
+            s += N[i, j] * (q_t[j] - q[j])
+        v[i] = gain * s
+    return True
+
+
+@njit(cache=True, nogil=True)
+def _twin_blocks(J_r, a0, b0, na, mu, gain, q_t, q, N, v, W, V):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """:func:`_arm_block` for two arms of ``na`` joints each at once (``W``, ``V`` scratch).
+
+    The same arithmetic, the two arms' sums interleaved (two independent dependency chains
+    per loop: about 1.5x faster than one arm after the other).
+    """
+    for i in range(6):
+        for j in range(i + 1):
+            s = 0.0
+            t = 0.0
+            for k in range(na):
+                s += J_r[i, a0 + k] * J_r[j, a0 + k]
+                t += J_r[i, b0 + k] * J_r[j, b0 + k]
+            W[i, j] = s
+            V[i, j] = t
+        W[i, i] += mu
+        V[i, i] += mu
+    for j in range(6):
+        s = W[j, j]
+        t = V[j, j]
+        for k in range(j):
+            s -= W[j, k] * W[j, k]
+            t -= V[j, k] * V[j, k]
+        if not (s > 1e-300 and t > 1e-300):  # also catches NaN
+            return False
+        d = math.sqrt(s)
+        e = math.sqrt(t)
+        W[j, j] = d
+        V[j, j] = e
+        for i in range(j + 1, 6):
+            s = W[i, j]
+            t = V[i, j]
+            for k in range(j):
+                s -= W[i, k] * W[j, k]
+                t -= V[i, k] * V[j, k]
+            W[i, j] = s / d
+            V[i, j] = t / e
+    for c in range(na):
+        for i in range(6):
+            s = J_r[i, a0 + c]
+            t = J_r[i, b0 + c]
+            for k in range(i):
+                s -= W[i, k] * W[k, 6 + c]
+                t -= V[i, k] * V[k, 6 + c]
+            W[i, 6 + c] = s / W[i, i]
+            V[i, 6 + c] = t / V[i, i]
+    for i in range(na):
+        for j in range(i, na):
+            s = 0.0
+            t = 0.0
+            for k in range(6):
+                s += W[k, 6 + i] * W[k, 6 + j]
+                t += V[k, 6 + i] * V[k, 6 + j]
+            d = 1.0 if i == j else 0.0
+            N[a0 + i, a0 + j] = d - s
+            N[a0 + j, a0 + i] = d - s
+            N[b0 + i, b0 + j] = d - t
+            N[b0 + j, b0 + i] = d - t
+    for i in range(na):
+        s = 0.0
+        t = 0.0
+        for j in range(na):
+            s += N[a0 + i, a0 + j] * (q_t[a0 + j] - q[a0 + j])
+            t += N[b0 + i, b0 + j] * (q_t[b0 + j] - q[b0 + j])
+        v[a0 + i] = gain * s
+        v[b0 + i] = gain * t
+    return True
+
+
+@njit(cache=True, nogil=True)
+def null_rows(J_r, idx, prm, q_t, q, N, v):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Rows ``N`` and target ``v = N k (q_t - q)`` in place (see the module docstring).
+
+    ``idx = [a0, a1, b0, b1]``: the arms' joints ``a0:a1`` and ``b0:b1``; ``prm = [mu, k,
+    w]``. ``N`` is zero outside the two blocks (also in the columns past ``n``). ``False``
+    (``N = 0``, ``v = 0``) if a ``J_i J_i^T + mu I`` is not numerically positive definite
+    (a non-finite Jacobian).
+    """
+    for i in range(N.shape[0]):
+        for j in range(N.shape[1]):
+            N[i, j] = 0.0
+        v[i] = 0.0
+    na = idx[1] - idx[0]
+    W = np.empty((6, 6 + max(na, idx[3] - idx[2])))
+    if na == idx[3] - idx[2]:
+        V = np.empty_like(W)
+        ok = _twin_blocks(J_r, idx[0], idx[2], na, prm[0], prm[1], q_t, q, N, v, W, V)
+    else:
+        ok = _arm_block(J_r, idx[0], idx[1], prm[0], prm[1], q_t, q, N, v, W) and _arm_block(
+            J_r, idx[2], idx[3], prm[0], prm[1], q_t, q, N, v, W)
+    if not ok:
+        for i in range(N.shape[0]):
+            for j in range(N.shape[1]):
+                N[i, j] = 0.0
+            v[i] = 0.0
+    return ok
+
+
+@njit(cache=True, nogil=True)
+def null_weighted(J_r, idx, prm, q_t, q, N, v, H, c):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """:func:`null_rows`, then ``H += w N`` and ``c -= w N k (q_t - q)`` on the two blocks.
+
+    That is the cost ``1/2 w (qdot - k (q_t - q))^T N (qdot - k (q_t - q))``, equal to the
+    rows' ``1/2 w |N qdot - v|^2`` for an exact projector (``N^2 = N``); the damped ``N``
+    has its eigenvalues in ``(0, 1]``, so the cost is convex.
+    """
+    if not null_rows(J_r, idx, prm, q_t, q, N, v):
+        return False
+    w = prm[2]
+    for blk in range(2):
+        lo = idx[2 * blk]
+        hi = idx[2 * blk + 1]
+        for i in range(lo, hi):
+            for j in range(lo, hi):
+                H[i, j] += w * N[i, j]
+            c[i] -= w * v[i]
+    return True
+
+
+@dataclass(frozen=True)
+class NullSpacePostureTask(Task):
+    """``N qdot ~ N k (q_t - q)``: posture in the null space of ``[J_r; J_a]`` (module doc).
+
+    Attributes:
+        gain: ``k`` (1/s).
+        weight: cost weight ``w`` (small: it only uses what the tasks leave).
+        damping: ``mu`` (> 0) of the projector (m^2).
+        target_q: ``q_t`` (rad), ``n`` values, or ``None`` for the model's home.
+    """
+
+    gain: float = 1.0
+    weight: float = 1e-3
+    damping: float = 1e-4
+    target_q: tuple[float, ...] | None = None
+    name: str = "null_posture"
+    _setup: dict[int, tuple[Array, Array, Array]] = field(
+        default_factory=dict, init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        check_weight(self.gain, "gain")
+        check_weight(self.weight)
+        if not (math.isfinite(float(self.damping)) and float(self.damping) > 0.0):
+            raise InvalidInputError(
+                f"NullSpacePostureTask.damping must be a finite number > 0 (m^2), got "
+                f"{self.damping!r}")
+        if self.target_q is not None and not np.all(np.isfinite(self.target_q)):
+            raise InvalidInputError(
+                f"NullSpacePostureTask.target_q must be finite, got {self.target_q!r}")
+
+    def size(self, ctx: TickContext) -> int:
+        """One row per controlled joint."""
+        return ctx.n
+
+    def _model(self, ctx: TickContext) -> tuple[Array, Array, Array]:
+        """``(q_t, idx, prm)`` for ``ctx``'s model (cached per model)."""
+        st = self._setup.get(id(ctx.dm))
+        if st is None:
+            n = ctx.n
+            qt = np.array(ctx.dm.q_home if self.target_q is None else self.target_q,
+                          dtype=np.float64)
+            if qt.shape != (n,):
+                raise InvalidInputError(
+                    f"NullSpacePostureTask.target_q has {qt.size} values; the model has "
+                    f"{n} joints")
+            s1, s2 = getattr(ctx.dm, "arm_slices", (slice(0, n // 2), slice(n // 2, n)))
+            a0, a1, _ = s1.indices(n)
+            b0, b1, _ = s2.indices(n)
+            idx = np.array([a0, a1, b0, b1], dtype=np.int64)
+            prm = np.array([self.damping, self.gain, self.weight], dtype=np.float64)
+            self._setup.clear()
+            st = self._setup[id(ctx.dm)] = (qt, idx, prm)
+        return st
+
+    def fill(self, ctx: TickContext, J: Array, v: Array) -> None:
+        """``J = [N 0]``, ``v = N k (q_t - q)`` (zero if the Jacobian is not finite)."""
+        qt, idx, prm = self._model(ctx)
+        null_rows(ctx.J_r, idx, prm, qt, ctx.q, J, v)
+
+    def add_weighted(self, ctx: TickContext, J: Array, v: Array, H: Array, c: Array) -> None:
+        """:meth:`fill`, then ``H += w N``, ``c -= w v`` (see the module docstring)."""
+        qt, idx, prm = self._model(ctx)
+        null_weighted(ctx.J_r, idx, prm, qt, ctx.q, J, v, H, c)
