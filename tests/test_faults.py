@@ -6,7 +6,8 @@ fault: the true joints never leave their limits, every value stays finite, the a
 stay within v_max, the record says on which ticks the fault acted and what the guard did,
 and once the fault clears the errors come back to within 2x the fault-free run's (or 5 mm /
 5e-3); after a 2 s excursion towards the unreachable target they decay at the controller's
-nominal rate (with the default null-space posture task; without it, not). The figures of benchmarks/bench_faults.py are in docs/RELIABILITY.md.
+nominal rate (with the default null-space posture task; without it, not). The figures of
+benchmarks/bench_faults.py are in docs/RELIABILITY.md.
 """
 
 from __future__ import annotations

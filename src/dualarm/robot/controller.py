@@ -8,7 +8,8 @@ the :class:`~dualarm.robot.qp.Assembler` takes.
 
 Defaults (from ``IKConfig``): weighted QP ``[[RelativeTask(w_r), AbsoluteTask(w_a),
 PostureTask(k_q, w_q), NullSpacePostureTask(k_q, null_posture_weight)]]`` (each posture
-task only if its weight is > 0; by default the null-space one, weight 1e-3), or with ``hierarchical=True`` the levels ``[[RelativeTask],
+task only if its weight is > 0; by default the null-space one, weight 1e-4), or with
+``hierarchical=True`` the levels ``[[RelativeTask],
 [AbsoluteTask], [PostureTask]]`` (the posture level only if ``w_q > 0``); limits: joint
 position (gain ``g``) and velocity, acceleration if ``acceleration_limit`` is set, and
 collision avoidance on the model's default geom pairs if ``collision`` is on.

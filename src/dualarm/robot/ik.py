@@ -192,7 +192,7 @@ class IKConfig:
     damping: float = 1e-6
     posture_weight: float = 0.0
     posture_gain: float = 1.0
-    null_posture_weight: float = 1e-3
+    null_posture_weight: float = 1e-4
     limit_gain: float = 0.95
     hard_relative: bool = False
     hierarchical: bool = False

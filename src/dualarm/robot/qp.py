@@ -396,10 +396,10 @@ class Assembler:
                                  key=lambda lim: lim.order)
         # the default pair (position and velocity limits, applied first) in one compiled pass
         first = {type(lim): lim for lim in self.box_limits[:2]}
-        self._joint_pair = (
-            (first[JointPositionLimit], first[JointVelocityLimit])
-            if len(self.box_limits) >= 2 and set(first) == {JointPositionLimit,
-                                                            JointVelocityLimit} else None)
+        pos, vel = first.get(JointPositionLimit), first.get(JointVelocityLimit)
+        self._joint_pair: tuple[JointPositionLimit, JointVelocityLimit] | None = (
+            (pos, vel) if isinstance(pos, JointPositionLimit)
+            and isinstance(vel, JointVelocityLimit) and len(first) == 2 else None)
         self._joint_box: tuple[Array, Array, float, Array] | None = None
         self.row_limits = [lim for lim in limits if lim.max_rows(ctx) > 0]
         self.max_g = sum(int(lim.max_rows(ctx)) for lim in self.row_limits)
@@ -492,8 +492,8 @@ class Assembler:
                 dv[:n] += wt * jt
         accumulate(self.A, self.v, self.wacc, self.m_acc, dw, dv, self.R, self.r, self.H,
                    self.c)
-        for t, a, b in self._fused_rows:
-            t.add_weighted(self.ctx, a, b, self.H, self.c)
+        for ft, a, b in self._fused_rows:
+            ft.add_weighted(self.ctx, a, b, self.H, self.c)
 
     def problem(self) -> QPProblem:
         """The assembled QP (copies), for inspection or another solver."""

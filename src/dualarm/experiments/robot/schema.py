@@ -155,6 +155,8 @@ class IKSpec(BaseModel):
     damping: float = Field(1e-6, ge=0)
     posture_weight: float = Field(0.0, ge=0)
     posture_gain: float = Field(1.0, ge=0)
+    null_posture_weight: float = Field(
+        1e-4, ge=0, description="posture in the null space of the cooperative tasks")
     limit_gain: float = Field(0.95, gt=0, le=1)
     hard_relative: bool = False
     hierarchical: bool = Field(False, description="strict priorities (else weighted)")

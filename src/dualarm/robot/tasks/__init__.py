@@ -1,5 +1,7 @@
-"""Composable joint-velocity tasks (one per file): relative, absolute, frame, posture (plain and
-in the null space of the cooperative tasks), damping.
+"""Composable joint-velocity tasks (one per file): relative, absolute, frame, posture, damping.
+
+Posture comes plain (:class:`PostureTask`) and in the null space of the cooperative tasks
+(:class:`NullSpacePostureTask`, on by default in the weighted QP).
 
 A user task subclasses :class:`Task` (or :class:`JointTask`) and implements ``size`` and
 ``fill``; see ``examples/robot_custom_task.py``.

@@ -127,8 +127,10 @@ class Task(ABC):
         """
 
     def add_weighted(self, ctx: TickContext, J: Array, v: Array, H: Array, c: Array) -> None:
-        """Optional, weighted QP: write the rows (as :meth:`fill`), then add ``w J^T J`` to
-        ``H`` and ``-w J^T v`` to ``c``.
+        """Optional, weighted QP: write the rows (as :meth:`fill`) and add the cost to ``H``, ``c``.
+
+        The cost is ``w J^T J`` on ``H`` and ``-w J^T v`` on ``c`` (or an equivalent one the
+        task documents).
 
         For a task whose rows have a structure that makes this cheaper than the weighted
         QP's dense sum over rows; the weighted QP then calls this instead of :meth:`fill`.

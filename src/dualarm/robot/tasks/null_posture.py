@@ -18,12 +18,22 @@ directions, and close to 1 on a direction in which the arm is singular to within
 redundancy of the pair only: unlike :class:`~dualarm.robot.tasks.PostureTask` (``N = I``)
 it does not pull the cooperative tasks off their targets.
 
-Why it is on by default (``IKConfig.null_posture_weight = 1e-3``): at the boundary of the
+Why it is on by default (``IKConfig.null_posture_weight = 1e-4``): at the boundary of the
 workspace (an arm stretched, its elbow straight) the elbow's folding direction is singular;
 the weighted QP alone prefers neither fold, and an arm that folds the wrong way (a Panda's
 joint 4 towards its limit -0.07 rad) stays in a local minimum at that limit. The pull toward
 ``q_t`` along the singular direction picks the fold of the nominal configuration
 (docs/RELIABILITY.md, faults).
+
+The weight, 1e-4 (100 x the QP's damping): measured on 12 excursions (2 m in x, y, z, -x,
+-y and diagonally, 2 s and 4 s, then 5 s back on the demo target), without the task 11 stay
+0.19-0.23 m off; with it (1e-4 as 1e-3) all decay at the nominal rate, 10 mm reached
+3.9-4.9 s after the return (the one 1.27 m return: 14 mm after 5 s). The fault-free demo
+controller's final ``|e_p|`` is unchanged (7.51e-4 against 7.50e-4 m at 5 s; a
+:class:`~dualarm.robot.tasks.PostureTask` of weight 1e-3 leaves 2.9e-3 m). Where joints
+sit at their limits the projector no longer spans what the free joints leave, and the task
+then costs some task error: on the unreachable far goal (``far_goal_experiment``) 1e-3
+doubles the final error (25 -> 51 mm), 1e-4 leaves it at 25 mm.
 
 In the weighted QP the task fills its rows and adds ``w N`` (block diagonal) to the Hessian
 and ``-w N k (q_t - q)`` to the gradient in one compiled call
@@ -38,6 +48,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -225,11 +236,11 @@ class NullSpacePostureTask(Task):
     """
 
     gain: float = 1.0
-    weight: float = 1e-3
+    weight: float = 1e-4
     damping: float = 1e-4
     target_q: tuple[float, ...] | None = None
     name: str = "null_posture"
-    _setup: dict[int, tuple[Array, Array, Array]] = field(
+    _setup: dict[int, tuple[Array, Any, Array]] = field(
         default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -247,7 +258,7 @@ class NullSpacePostureTask(Task):
         """One row per controlled joint."""
         return ctx.n
 
-    def _model(self, ctx: TickContext) -> tuple[Array, Array, Array]:
+    def _model(self, ctx: TickContext) -> tuple[Array, Any, Array]:
         """``(q_t, idx, prm)`` for ``ctx``'s model (cached per model)."""
         st = self._setup.get(id(ctx.dm))
         if st is None:
