@@ -261,7 +261,7 @@ def test_default_weighted_tick_matches_the_former_fused_qp(dm):
     from dualarm.robot.ik import JointLimits, build_problem
 
     st = _state(dm, np.random.default_rng(11))
-    tick = ControlTick(dm, _controller(dm), 0.002)
+    tick = ControlTick(dm, _controller(dm, ik=IKConfig(null_posture_weight=0.0)), 0.002)
     prob = tick.problem(st)
     ref = build_problem(tick.J[:6], tick.b[:6], tick.J[6:], tick.b[6:], st.q,
                         JointLimits.from_model(dm), 0.002)
@@ -270,6 +270,21 @@ def test_default_weighted_tick_matches_the_former_fused_qp(dm):
     np.testing.assert_allclose(prob.lower, ref.lower, atol=1e-12)
     np.testing.assert_allclose(prob.upper, ref.upper, atol=1e-12)
     assert dataclasses.is_dataclass(tick.controller)
+    # the default adds the null-space posture: w N to H and -w N k (q_home - q) to c, N the
+    # damped null-space projector of each tool's Jacobian on its arm (numpy reference)
+    w, mu = IKConfig().null_posture_weight, 1e-4
+    dflt = ControlTick(dm, _controller(dm), 0.002).problem(st)
+    n = dm.n_joints
+    N = np.zeros((n, n))
+    for sl in dm.arm_slices:
+        J = tick.J[:6, sl]
+        N[sl, sl] = np.eye(J.shape[1]) - J.T @ np.linalg.solve(J @ J.T + mu * np.eye(6), J)
+    A = np.vstack([tick.J[:6], tick.J[6:]])
+    assert np.abs(A @ N).max() < 1e-3 and np.abs(A).max() > 0.1  # (damped: not exactly 0)
+    np.testing.assert_allclose(dflt.H - prob.H, w * N, rtol=0, atol=1e-10)
+    post = N @ (np.asarray(dm.q_home) - st.q)  # gain 1/s
+    np.testing.assert_allclose(dflt.c - prob.c, -w * post, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(dflt.A[12:12 + n, :n], N, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["robot_mating", "robot_far_goal", "robot_yumi"])

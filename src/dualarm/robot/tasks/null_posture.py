@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 from numba import njit
@@ -174,27 +173,35 @@ def _twin_blocks(J_r, a0, b0, na, mu, gain, q_t, q, N, v, W, V):  # type: ignore
     return True
 
 
+#: Layout of the setup vector ``S`` of :func:`null_rows`: ``[mu, k, w, a0, a1, b0, b1, q_t...]``.
+SETUP_HEAD = 7
+
+
 @njit(cache=True, nogil=True)
-def null_rows(J_r, idx, prm, q_t, q, N, v):  # type: ignore[no-untyped-def]  # pragma: no cover
+def null_rows(J_r, S, q, N, v):  # type: ignore[no-untyped-def]  # pragma: no cover
     """Rows ``N`` and target ``v = N k (q_t - q)`` in place (see the module docstring).
 
-    ``idx = [a0, a1, b0, b1]``: the arms' joints ``a0:a1`` and ``b0:b1``; ``prm = [mu, k,
-    w]``. ``N`` is zero outside the two blocks (also in the columns past ``n``). ``False``
-    (``N = 0``, ``v = 0``) if a ``J_i J_i^T + mu I`` is not numerically positive definite
-    (a non-finite Jacobian).
+    ``S = [mu, k, w, a0, a1, b0, b1, q_t (n values)]`` (one vector: each argument of a compiled
+    call costs time): the damping, the gain, the weight, the arms' joints ``a0:a1`` and
+    ``b0:b1`` and the target. ``N`` is zero outside the two blocks (also in the columns past
+    ``n``). ``False`` (``N = 0``, ``v = 0``) if a ``J_i J_i^T + mu I`` is not numerically
+    positive definite (a non-finite Jacobian).
     """
     for i in range(N.shape[0]):
         for j in range(N.shape[1]):
             N[i, j] = 0.0
         v[i] = 0.0
-    na = idx[1] - idx[0]
-    W = np.empty((6, 6 + max(na, idx[3] - idx[2])))
-    if na == idx[3] - idx[2]:
+    mu, gain = S[0], S[1]
+    a0, a1, b0, b1 = int(S[3]), int(S[4]), int(S[5]), int(S[6])
+    q_t = S[SETUP_HEAD:]
+    na = a1 - a0
+    W = np.empty((6, 6 + max(na, b1 - b0)))
+    if na == b1 - b0:
         V = np.empty_like(W)
-        ok = _twin_blocks(J_r, idx[0], idx[2], na, prm[0], prm[1], q_t, q, N, v, W, V)
+        ok = _twin_blocks(J_r, a0, b0, na, mu, gain, q_t, q, N, v, W, V)
     else:
-        ok = _arm_block(J_r, idx[0], idx[1], prm[0], prm[1], q_t, q, N, v, W) and _arm_block(
-            J_r, idx[2], idx[3], prm[0], prm[1], q_t, q, N, v, W)
+        ok = _arm_block(J_r, a0, a1, mu, gain, q_t, q, N, v, W) and _arm_block(
+            J_r, b0, b1, mu, gain, q_t, q, N, v, W)
     if not ok:
         for i in range(N.shape[0]):
             for j in range(N.shape[1]):
@@ -204,19 +211,19 @@ def null_rows(J_r, idx, prm, q_t, q, N, v):  # type: ignore[no-untyped-def]  # p
 
 
 @njit(cache=True, nogil=True)
-def null_weighted(J_r, idx, prm, q_t, q, N, v, H, c):  # type: ignore[no-untyped-def]  # pragma: no cover
+def null_weighted(J_r, S, q, N, v, H, c):  # type: ignore[no-untyped-def]  # pragma: no cover
     """:func:`null_rows`, then ``H += w N`` and ``c -= w N k (q_t - q)`` on the two blocks.
 
     That is the cost ``1/2 w (qdot - k (q_t - q))^T N (qdot - k (q_t - q))``, equal to the
     rows' ``1/2 w |N qdot - v|^2`` for an exact projector (``N^2 = N``); the damped ``N``
     has its eigenvalues in ``(0, 1]``, so the cost is convex.
     """
-    if not null_rows(J_r, idx, prm, q_t, q, N, v):
+    if not null_rows(J_r, S, q, N, v):
         return False
-    w = prm[2]
+    w = S[2]
     for blk in range(2):
-        lo = idx[2 * blk]
-        hi = idx[2 * blk + 1]
+        lo = int(S[3 + 2 * blk])
+        hi = int(S[4 + 2 * blk])
         for i in range(lo, hi):
             for j in range(lo, hi):
                 H[i, j] += w * N[i, j]
@@ -240,7 +247,7 @@ class NullSpacePostureTask(Task):
     damping: float = 1e-4
     target_q: tuple[float, ...] | None = None
     name: str = "null_posture"
-    _setup: dict[int, tuple[Array, Any, Array]] = field(
+    _setup: dict[int, Array] = field(
         default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -258,13 +265,13 @@ class NullSpacePostureTask(Task):
         """One row per controlled joint."""
         return ctx.n
 
-    def _model(self, ctx: TickContext) -> tuple[Array, Any, Array]:
-        """``(q_t, idx, prm)`` for ``ctx``'s model (cached per model)."""
-        st = self._setup.get(id(ctx.dm))
-        if st is None:
+    def _model(self, ctx: TickContext) -> Array:
+        """The setup vector ``S`` of :func:`null_rows` for ``ctx``'s model (cached per model)."""
+        S = self._setup.get(id(ctx.dm))
+        if S is None:
             n = ctx.n
             qt = np.array(ctx.dm.q_home if self.target_q is None else self.target_q,
-                          dtype=np.float64)
+                          dtype=np.float64).ravel()
             if qt.shape != (n,):
                 raise InvalidInputError(
                     f"NullSpacePostureTask.target_q has {qt.size} values; the model has "
@@ -272,18 +279,15 @@ class NullSpacePostureTask(Task):
             s1, s2 = getattr(ctx.dm, "arm_slices", (slice(0, n // 2), slice(n // 2, n)))
             a0, a1, _ = s1.indices(n)
             b0, b1, _ = s2.indices(n)
-            idx = np.array([a0, a1, b0, b1], dtype=np.int64)
-            prm = np.array([self.damping, self.gain, self.weight], dtype=np.float64)
+            S = np.concatenate([[self.damping, self.gain, self.weight, a0, a1, b0, b1], qt])
             self._setup.clear()
-            st = self._setup[id(ctx.dm)] = (qt, idx, prm)
-        return st
+            self._setup[id(ctx.dm)] = S
+        return S
 
     def fill(self, ctx: TickContext, J: Array, v: Array) -> None:
         """``J = [N 0]``, ``v = N k (q_t - q)`` (zero if the Jacobian is not finite)."""
-        qt, idx, prm = self._model(ctx)
-        null_rows(ctx.J_r, idx, prm, qt, ctx.q, J, v)
+        null_rows(ctx.J_r, self._model(ctx), ctx.q, J, v)
 
     def add_weighted(self, ctx: TickContext, J: Array, v: Array, H: Array, c: Array) -> None:
         """:meth:`fill`, then ``H += w N``, ``c -= w v`` (see the module docstring)."""
-        qt, idx, prm = self._model(ctx)
-        null_weighted(ctx.J_r, idx, prm, qt, ctx.q, J, v, H, c)
+        null_weighted(ctx.J_r, self._model(ctx), ctx.q, J, v, H, c)
