@@ -18,9 +18,11 @@ jitter allowance 50 %). Columns:
   ``|eps_e| <= 2 max(base |eps_e|, 1e-3)`` hold for the rest of the run ("no" if never);
 * ``e_p@T``: the final error (m) against the fault-free run's.
 
-Extra rows: the huge relative velocity without the guard's alpha bound, every fault in one
-run (each in its own window), and what the guard's margin is for: joint limits shrunk to a
-box of +-0.02 rad around home (the arms press against them at once) with encoder noise and
+Extra rows: the huge relative velocity without the guard's alpha bound, the 2 s excursion
+towards the unreachable target without the null-space posture task
+(``IKConfig(null_posture_weight=0)``: it ends in a local minimum at a joint limit), every
+fault in one run (each in its own window), and what the guard's margin is for: joint limits
+shrunk to a box of +-0.02 rad around home (the arms press against them at once) with encoder noise and
 jitter over the whole run, with the default guard and with ``Guard(margin=0, jitter=0)``
 (recovery there is against the fault-free run in the same box).
 
@@ -31,6 +33,7 @@ printed is a JSON object with every figure.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 
@@ -40,7 +43,7 @@ from dualarm import laws
 from dualarm.frames import absolute_frame
 from dualarm.relative import RelativeFeedback
 from dualarm.robot import faults as F
-from dualarm.robot.ik import make_limits
+from dualarm.robot.ik import IKConfig, make_limits
 from dualarm.robot.loop import Controller, ControlTick
 from dualarm.robot.model import load_default
 from dualarm.rotations import quat_conj, quat_mul, quat_rotate
@@ -144,6 +147,12 @@ def main() -> None:
     rec = F.run_guarded(dm, ctrl, [F.HugeRelative(START, STOP)], rate_hz=RATE,
                         duration=a.duration, guard=F.Guard(alpha_bound=1e308))
     rows.append(row("  same, Guard(alpha_bound=1e308)", rec, base, v_max,
+                    time.perf_counter() - t))
+    t = time.perf_counter()
+    bare = dataclasses.replace(ctrl, ik=IKConfig(null_posture_weight=0.0))
+    rec = F.run_guarded(dm, bare, [F.UnreachableTarget(**{"start": START, "stop": STOP})],
+                        rate_hz=RATE, duration=a.duration)
+    rows.append(row("out of reach 2 s, null_posture_weight=0", rec, base, v_max,
                     time.perf_counter() - t))
     for name, g in (("+-0.02 rad box, noise + jitter, Guard()", F.Guard()),
                     ("  same, Guard(margin=0, jitter=0)", F.Guard(margin=0.0, jitter=0.0))):
