@@ -21,9 +21,10 @@ jitter allowance 50 %). Columns:
 Extra rows: the huge relative velocity without the guard's alpha bound, the 2 s excursion
 towards the unreachable target without the null-space posture task
 (``IKConfig(null_posture_weight=0)``: it ends in a local minimum at a joint limit), every
-fault in one run (each in its own window), and what the guard's margin is for: joint limits
-shrunk to a box of +-0.02 rad around home (the arms press against them at once) with encoder noise and
-jitter over the whole run, with the default guard and with ``Guard(margin=0, jitter=0)``
+fault in one run (each in its own window), and what the guard's margin is for: joint
+limits shrunk to a box of +-0.02 rad around home (the arms press against them at once)
+with encoder noise and jitter over the whole run, with the default guard and with
+``Guard(margin=0, jitter=0)``
 (recovery there is against the fault-free run in the same box).
 
 Run: PYTHONPATH=src .venv/bin/python benchmarks/bench_faults.py [--duration 10]. The last line
