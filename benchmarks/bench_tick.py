@@ -5,7 +5,8 @@ Five variants, timed side by side in one run (interleaved repeats, best median k
 * ``weighted``: our default weighted QP (``IKConfig()``): kinematics (mj_kinematics,
   mj_comPos, 2x mj_jacSite) + CTS frames and exact Jacobians + errors + relative task +
   cooperation laws (law 1 + law 3) + QP (box, DAQP; the unconstrained minimiser first) +
-  integration ``q += qdot dt``: ``ControlTick.step``;
+  integration ``q += qdot dt``: ``ControlTick.step``; with the null-space posture task,
+  on by default (``IKConfig.null_posture_weight``; mink's task set below has no posture);
 * ``hierarchy``: ``IKConfig(hierarchical=True)``: strict priorities (limits, relative,
   absolute) as a cascade of DAQP solves (dualarm.robot.qp);
 * ``hierarchy_collision``: ``IKConfig(hierarchical=True, collision=True)``: plus the
