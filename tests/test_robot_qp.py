@@ -20,7 +20,13 @@ from dualarm.robot.kinematics import Kinematics
 from dualarm.robot.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
 from dualarm.robot.loop import Controller, ControlTick, LoopState, run_kinematic
 from dualarm.robot.model import load_default
-from dualarm.robot.tasks import AbsoluteTask, FrameTask, PostureTask, RelativeTask
+from dualarm.robot.tasks import (
+    AbsoluteTask,
+    FrameTask,
+    NullSpacePostureTask,
+    PostureTask,
+    RelativeTask,
+)
 from dualarm.rotations import quat_conj, quat_from_rotvec, quat_mul, quat_rotate
 
 
@@ -335,3 +341,26 @@ def test_frame_task_drives_a_tool_to_its_pose(dm):
     assert 2 * np.arccos(min(1.0, abs(err[0]))) < 0.01 * 0.2
     with pytest.raises(InvalidInputError, match="arm"):
         FrameTask(arm=3, position=(0.0, 0.0, 0.0))
+
+
+def test_null_space_posture_bad_input_and_hierarchy(dm):
+    with pytest.raises(InvalidInputError, match="damping"):
+        NullSpacePostureTask(damping=0.0)
+    with pytest.raises(InvalidInputError, match="null_posture_weight"):
+        IKConfig(null_posture_weight=-1.0)
+    st = _state(dm, np.random.default_rng(3))
+    bad = [RelativeTask(weight=1e3), AbsoluteTask(), NullSpacePostureTask(target_q=(0.0,) * 3)]
+    with pytest.raises(InvalidInputError, match="target_q has 3 values"):
+        ControlTick(dm, _controller(dm, tasks=bad), 0.002).command(st)
+    # as a hierarchy level below the cooperative tasks (rows from fill, not add_weighted) it
+    # leaves them exactly as they are and moves the joints like the weighted default
+    lv = [[RelativeTask()], [AbsoluteTask()], [NullSpacePostureTask()]]
+    hier = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=True), tasks=lv), 0.002)
+    two = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=True)), 0.002)
+    a, b = hier.command(st), two.command(st)
+    # (measured: residuals 2e-9 and 4e-9; 0.14 rad/s from the hierarchy without it, 1.4e-3
+    # from the weighted default)
+    assert a.residual_relative < 1e-6 and a.residual_absolute < 1e-6
+    assert np.max(np.abs(a.qdot - b.qdot)) > 1e-2
+    w = ControlTick(dm, _controller(dm), 0.002).command(st)
+    np.testing.assert_allclose(a.qdot, w.qdot, atol=5e-3)
