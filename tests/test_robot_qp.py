@@ -20,7 +20,13 @@ from dualarm.robot.kinematics import Kinematics
 from dualarm.robot.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
 from dualarm.robot.loop import Controller, ControlTick, LoopState, run_kinematic
 from dualarm.robot.model import load_default
-from dualarm.robot.tasks import AbsoluteTask, FrameTask, PostureTask, RelativeTask
+from dualarm.robot.tasks import (
+    AbsoluteTask,
+    FrameTask,
+    NullSpacePostureTask,
+    PostureTask,
+    RelativeTask,
+)
 from dualarm.rotations import quat_conj, quat_from_rotvec, quat_mul, quat_rotate
 
 
@@ -137,12 +143,18 @@ def test_weights_within_a_hierarchy_level_act_as_in_the_weighted_qp(dm):
     levels = [[RelativeTask(), AbsoluteTask()]]  # weights 1e3 and 1 in one level
     one = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=True), tasks=levels),
                       0.002).command(st)
-    weighted = ControlTick(dm, _controller(dm), 0.002).command(st)
+    weighted = ControlTick(dm, _controller(dm, ik=IKConfig(null_posture_weight=0.0)),
+                           0.002).command(st)
     assert one.n_at_bound == 0
     # both tasks are compatible here (14 joints, 12 rows): both residuals are ~0
     assert one.residual_relative < 1e-6 and one.residual_absolute < 1e-6
     # (the weighted QP's damping is 1e-6, the exact level's 1e-9 x the smallest weight)
     np.testing.assert_allclose(one.qdot, weighted.qdot, atol=5e-4)
+    # the default null-space posture changes the self-motion (0.12 rad/s here), not the
+    # tasks: residuals 3e-9 and 2e-6 (without it 2e-9 and 1.3e-6)
+    post = ControlTick(dm, _controller(dm), 0.002).command(st)
+    assert post.residual_relative < 1e-7 and post.residual_absolute < 1e-5
+    assert np.max(np.abs(post.qdot - weighted.qdot)) > 1e-2
 
 
 def test_alpha_choices_refuse_compensation(dm):
@@ -255,7 +267,7 @@ def test_default_weighted_tick_matches_the_former_fused_qp(dm):
     from dualarm.robot.ik import JointLimits, build_problem
 
     st = _state(dm, np.random.default_rng(11))
-    tick = ControlTick(dm, _controller(dm), 0.002)
+    tick = ControlTick(dm, _controller(dm, ik=IKConfig(null_posture_weight=0.0)), 0.002)
     prob = tick.problem(st)
     ref = build_problem(tick.J[:6], tick.b[:6], tick.J[6:], tick.b[6:], st.q,
                         JointLimits.from_model(dm), 0.002)
@@ -264,6 +276,21 @@ def test_default_weighted_tick_matches_the_former_fused_qp(dm):
     np.testing.assert_allclose(prob.lower, ref.lower, atol=1e-12)
     np.testing.assert_allclose(prob.upper, ref.upper, atol=1e-12)
     assert dataclasses.is_dataclass(tick.controller)
+    # the default adds the null-space posture: w N to H and -w N k (q_home - q) to c, N the
+    # damped null-space projector of each tool's Jacobian on its arm (numpy reference)
+    w, mu = IKConfig().null_posture_weight, 1e-4
+    dflt = ControlTick(dm, _controller(dm), 0.002).problem(st)
+    n = dm.n_joints
+    N = np.zeros((n, n))
+    for sl in dm.arm_slices:
+        J = tick.J[:6, sl]
+        N[sl, sl] = np.eye(J.shape[1]) - J.T @ np.linalg.solve(J @ J.T + mu * np.eye(6), J)
+    A = np.vstack([tick.J[:6], tick.J[6:]])
+    assert np.abs(A @ N).max() < 1e-3 and np.abs(A).max() > 0.1  # (damped: not exactly 0)
+    np.testing.assert_allclose(dflt.H - prob.H, w * N, rtol=0, atol=1e-10)
+    post = N @ (np.asarray(dm.q_home) - st.q)  # gain 1/s
+    np.testing.assert_allclose(dflt.c - prob.c, -w * post, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(dflt.A[12:12 + n, :n], N, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["robot_mating", "robot_far_goal", "robot_yumi"])
@@ -314,3 +341,26 @@ def test_frame_task_drives_a_tool_to_its_pose(dm):
     assert 2 * np.arccos(min(1.0, abs(err[0]))) < 0.01 * 0.2
     with pytest.raises(InvalidInputError, match="arm"):
         FrameTask(arm=3, position=(0.0, 0.0, 0.0))
+
+
+def test_null_space_posture_bad_input_and_hierarchy(dm):
+    with pytest.raises(InvalidInputError, match="damping"):
+        NullSpacePostureTask(damping=0.0)
+    with pytest.raises(InvalidInputError, match="null_posture_weight"):
+        IKConfig(null_posture_weight=-1.0)
+    st = _state(dm, np.random.default_rng(3))
+    bad = [RelativeTask(weight=1e3), AbsoluteTask(), NullSpacePostureTask(target_q=(0.0,) * 3)]
+    with pytest.raises(InvalidInputError, match="target_q has 3 values"):
+        ControlTick(dm, _controller(dm, tasks=bad), 0.002).command(st)
+    # as a hierarchy level below the cooperative tasks (rows from fill, not add_weighted) it
+    # leaves them exactly as they are and moves the joints like the weighted default
+    lv = [[RelativeTask()], [AbsoluteTask()], [NullSpacePostureTask()]]
+    hier = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=True), tasks=lv), 0.002)
+    two = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=True)), 0.002)
+    a, b = hier.command(st), two.command(st)
+    # (measured: residuals 2e-9 and 4e-9; 0.14 rad/s from the hierarchy without it, 1.4e-3
+    # from the weighted default)
+    assert a.residual_relative < 1e-6 and a.residual_absolute < 1e-6
+    assert np.max(np.abs(a.qdot - b.qdot)) > 1e-2
+    w = ControlTick(dm, _controller(dm), 0.002).command(st)
+    np.testing.assert_allclose(a.qdot, w.qdot, atol=5e-3)
