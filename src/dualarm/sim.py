@@ -210,7 +210,9 @@ def run_records(
         method: :data:`~dualarm.core.types.RK4` or :data:`~dualarm.core.types.ZOH`.
         every: store every ``every``-th step (if ``samples > 0``), scalar or ``(N,)``.
         samples: samples to store per run (0: metrics only, memory flat in N).
-        threads: 1 runs on the calling thread; more uses numba's thread pool.
+        threads: 1 runs on the calling thread; more runs the lane blocks on that many
+            Python threads (the kernel releases the GIL) and the other records on numba's
+            thread pool. A KeyboardInterrupt waits for the running kernels to return.
 
     Returns:
         ``(metrics, trajectories)``: ``(N,)`` :data:`~dualarm.core.types.METRICS` records and

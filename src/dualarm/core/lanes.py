@@ -29,6 +29,7 @@ whose run diverges or ends is frozen (masked), where the one-scenario kernel sto
 from __future__ import annotations
 
 import math
+import threading
 from typing import Any
 
 import llvmlite.binding as llvm
@@ -513,6 +514,17 @@ def compiled(kernel: Any) -> Any:
     """
     if kernel.signatures:
         return kernel
+    with _COMPILING:  # one thread compiles; the others wait and then find it compiled
+        if not kernel.signatures:
+            _compile(kernel)
+    return kernel
+
+
+_COMPILING = threading.Lock()
+
+
+def _compile(kernel: Any) -> None:
+    """:func:`compiled`'s work: the warm-up call, with the forced width on AVX-512 hosts."""
     import os
     import sys
     import tempfile
@@ -523,7 +535,7 @@ def compiled(kernel: Any) -> Any:
         usable = False
     if not (_has_avx512() and usable):
         _warm_up(kernel)
-        return kernel
+        return
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as tmp:
@@ -540,4 +552,3 @@ def compiled(kernel: Any) -> Any:
                     if "loop not vectorized" not in ln]
             if rest:  # anything else written meanwhile (also when compiling failed)
                 print("\n".join(rest), file=sys.stderr)
-    return kernel

@@ -217,6 +217,15 @@ def run_sweep(
         for c in todo:
             finish(c, compute_chunk(spec_json, base, c))
     elif todo:
+        if scheduler is None and spec.kind == "taskspace" and spec.integrator == "rk4":
+            # compile the lane kernel here (or load it from numba's cache) before the local
+            # workers start: they then load it from the cache instead of each compiling it
+            # (once per install, but about 100 s and 1.3 GB of LLVM each)
+            if progress:
+                progress(done, total, "compiling the lane kernel (once per install)")
+            from dualarm.core import lanes
+
+            lanes.compiled(lanes.run_lanes)
         client, cluster = _client(workers, scheduler, connect_timeout)
         try:
             res.dashboard = client.dashboard_link
