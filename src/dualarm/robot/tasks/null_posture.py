@@ -9,11 +9,11 @@ Jacobian acts on its own arm's joints only, the null space of ``A`` is that of
 
     N = diag(N_1, N_2),   N_i = I - J_i^T (J_i J_i^T + mu I)^-1 J_i = mu (J_i^T J_i + mu I)^-1
 
-with ``J_i`` tool ``i``'s 6 x 7 Jacobian on its arm (world frame; the arm's columns of
-``J_r``, up to sign) and ``mu`` in the units of ``J_i J_i^T`` (m^2 for the translation rows).
-Along a right singular vector of ``J_i`` with singular value ``sigma``, ``N_i`` has the
-eigenvalue ``mu / (sigma^2 + mu)``: 1 on the arm's self-motion, about 0 on the task
-directions, and close to 1 on a direction in which the arm is singular to within
+with ``J_i`` tool ``i``'s 6 x n_i Jacobian on its arm's ``n_i`` joints (world frame; the
+arm's columns of ``J_r``, up to sign) and ``mu`` in the units of ``J_i J_i^T`` (m^2 for the
+translation rows). Along a right singular vector of ``J_i`` with singular value ``sigma``,
+``N_i`` has the eigenvalue ``mu / (sigma^2 + mu)``: 1 on the arm's self-motion, about 0 on
+the task directions, and close to 1 on a direction in which the arm is singular to within
 ``sqrt(mu)``. The cost ``1/2 w |N (qdot - k (q_t - q))|^2`` therefore acts on the
 redundancy of the pair only: unlike :class:`~dualarm.robot.tasks.PostureTask` (``N = I``)
 it does not pull the cooperative tasks off their targets.
@@ -53,45 +53,41 @@ import numpy as np
 from numba import njit
 
 from dualarm.errors import InvalidInputError
+from dualarm.robot.linalg import cholesky, forward_solve
 from dualarm.robot.tasks.base import Task, TickContext, check_weight
 from dualarm.rotations import Array
 
 
 @njit(cache=True, nogil=True)
 def _arm_block(J_r, lo, hi, mu, gain, q_t, q, N, v, W):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """Block ``lo:hi`` of ``N`` and ``v`` (one arm); ``W`` (6 x (6 + hi - lo)) is scratch."""
+    """Block ``lo:hi`` of ``N`` and ``v`` (one arm); ``W`` (``(6 + hi - lo) x 6``) is scratch.
+
+    ``G = J_i J_i^T + mu I = L L^T`` (:func:`~dualarm.robot.linalg.cholesky`, lower
+    triangle of ``W[:6]``), ``Y = L^-1 J_i`` (:func:`~dualarm.robot.linalg.forward_solve`;
+    row ``6 + c`` of ``W`` holds column ``c`` of ``Y``, one contiguous right-hand side per
+    joint), then ``N_i = I - J_i^T G^-1 J_i = I - Y^T Y`` and ``v_i = k N_i (q_t - q)``.
+    ``False`` if ``G`` is not numerically positive definite (pivot <= 1e-300 or NaN).
+    """
     na = hi - lo
-    for i in range(6):  # G = J_i J_i^T + mu I (lower triangle) in W[:, :6]
+    for i in range(6):  # G = J_i J_i^T + mu I (lower triangle) in W[:6]
         for j in range(i + 1):
             s = 0.0
             for k in range(lo, hi):
                 s += J_r[i, k] * J_r[j, k]
             W[i, j] = s
         W[i, i] += mu
-    for j in range(6):  # Cholesky G = L L^T in place
-        s = W[j, j]
-        for k in range(j):
-            s -= W[j, k] * W[j, k]
-        if not s > 1e-300:  # also catches NaN
-            return False
-        d = math.sqrt(s)
-        W[j, j] = d
-        for i in range(j + 1, 6):
-            t = W[i, j]
-            for k in range(j):
-                t -= W[i, k] * W[j, k]
-            W[i, j] = t / d
-    for c in range(na):  # Y = L^-1 J_i in W[:, 6:]: J_i^T G^-1 J_i = Y^T Y
+    if not cholesky(W, W, 6, 0.0):  # G = L L^T in place; absolute pivot test (catches NaN)
+        return False
+    for c in range(na):  # Y = L^-1 J_i, by rows of W[6:]: J_i^T G^-1 J_i = Y^T Y
+        y = W[6 + c]
         for i in range(6):
-            t = J_r[i, lo + c]
-            for k in range(i):
-                t -= W[i, k] * W[k, 6 + c]
-            W[i, 6 + c] = t / W[i, i]
+            y[i] = J_r[i, lo + c]
+        forward_solve(W, 6, y)
     for i in range(na):
         for j in range(i, na):
             s = 0.0
             for k in range(6):
-                s += W[k, 6 + i] * W[k, 6 + j]
+                s += W[6 + i, k] * W[6 + j, k]
             e = (1.0 if i == j else 0.0) - s
             N[lo + i, lo + j] = e
             N[lo + j, lo + i] = e
@@ -100,76 +96,6 @@ def _arm_block(J_r, lo, hi, mu, gain, q_t, q, N, v, W):  # type: ignore[no-untyp
         for j in range(lo, hi):
             s += N[i, j] * (q_t[j] - q[j])
         v[i] = gain * s
-    return True
-
-
-@njit(cache=True, nogil=True)
-def _twin_blocks(J_r, a0, b0, na, mu, gain, q_t, q, N, v, W, V):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """:func:`_arm_block` for two arms of ``na`` joints each at once (``W``, ``V`` scratch).
-
-    The same arithmetic, the two arms' sums interleaved (two independent dependency chains
-    per loop: about 1.5x faster than one arm after the other).
-    """
-    for i in range(6):
-        for j in range(i + 1):
-            s = 0.0
-            t = 0.0
-            for k in range(na):
-                s += J_r[i, a0 + k] * J_r[j, a0 + k]
-                t += J_r[i, b0 + k] * J_r[j, b0 + k]
-            W[i, j] = s
-            V[i, j] = t
-        W[i, i] += mu
-        V[i, i] += mu
-    for j in range(6):
-        s = W[j, j]
-        t = V[j, j]
-        for k in range(j):
-            s -= W[j, k] * W[j, k]
-            t -= V[j, k] * V[j, k]
-        if not (s > 1e-300 and t > 1e-300):  # also catches NaN
-            return False
-        d = math.sqrt(s)
-        e = math.sqrt(t)
-        W[j, j] = d
-        V[j, j] = e
-        for i in range(j + 1, 6):
-            s = W[i, j]
-            t = V[i, j]
-            for k in range(j):
-                s -= W[i, k] * W[j, k]
-                t -= V[i, k] * V[j, k]
-            W[i, j] = s / d
-            V[i, j] = t / e
-    for c in range(na):
-        for i in range(6):
-            s = J_r[i, a0 + c]
-            t = J_r[i, b0 + c]
-            for k in range(i):
-                s -= W[i, k] * W[k, 6 + c]
-                t -= V[i, k] * V[k, 6 + c]
-            W[i, 6 + c] = s / W[i, i]
-            V[i, 6 + c] = t / V[i, i]
-    for i in range(na):
-        for j in range(i, na):
-            s = 0.0
-            t = 0.0
-            for k in range(6):
-                s += W[k, 6 + i] * W[k, 6 + j]
-                t += V[k, 6 + i] * V[k, 6 + j]
-            d = 1.0 if i == j else 0.0
-            N[a0 + i, a0 + j] = d - s
-            N[a0 + j, a0 + i] = d - s
-            N[b0 + i, b0 + j] = d - t
-            N[b0 + j, b0 + i] = d - t
-    for i in range(na):
-        s = 0.0
-        t = 0.0
-        for j in range(na):
-            s += N[a0 + i, a0 + j] * (q_t[a0 + j] - q[a0 + j])
-            t += N[b0 + i, b0 + j] * (q_t[b0 + j] - q[b0 + j])
-        v[a0 + i] = gain * s
-        v[b0 + i] = gain * t
     return True
 
 
@@ -194,14 +120,9 @@ def null_rows(J_r, S, q, N, v):  # type: ignore[no-untyped-def]  # pragma: no co
     mu, gain = S[0], S[1]
     a0, a1, b0, b1 = int(S[3]), int(S[4]), int(S[5]), int(S[6])
     q_t = S[SETUP_HEAD:]
-    na = a1 - a0
-    W = np.empty((6, 6 + max(na, b1 - b0)))
-    if na == b1 - b0:
-        V = np.empty_like(W)
-        ok = _twin_blocks(J_r, a0, b0, na, mu, gain, q_t, q, N, v, W, V)
-    else:
-        ok = _arm_block(J_r, a0, a1, mu, gain, q_t, q, N, v, W) and _arm_block(
-            J_r, b0, b1, mu, gain, q_t, q, N, v, W)
+    W = np.empty((6 + max(a1 - a0, b1 - b0), 6))
+    ok = _arm_block(J_r, a0, a1, mu, gain, q_t, q, N, v, W) and _arm_block(
+        J_r, b0, b1, mu, gain, q_t, q, N, v, W)
     if not ok:
         for i in range(N.shape[0]):
             for j in range(N.shape[1]):
