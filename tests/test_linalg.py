@@ -39,7 +39,7 @@ def test_solvers_match_the_kkt_system() -> None:
     E[:m] = rng.standard_normal((m, n))
     xp = rng.standard_normal(n)
     box = np.full(n, 1e9)
-    L, Y, S, x = np.zeros((n, n)), np.zeros((n, 5)), np.zeros((5, 5)), np.zeros(n)
+    L, Y, S, x = np.zeros((n, n)), np.zeros((5, n)), np.zeros((5, 5)), np.zeros(n)
     assert cholesky_solve(H, c, -box, box, L, x)
     np.testing.assert_allclose(x, np.linalg.solve(H, -c), rtol=1e-9, atol=1e-12)
     assert equality_solve(H, c, E, m, -box, box, xp, L, Y, S, x)

@@ -86,19 +86,20 @@ def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no
 
     Range-space method: ``H = L L^T``, ``Y = L^-1 E^T``, ``z = L^-1 c``, the Schur
     complement ``S = Y^T Y`` (Cholesky, in place), ``S lam = -(e + Y^T z)``,
-    ``x = -L^-T (z + Y lam)``. For a strictly convex QP whose only other constraints are the
+    ``x = -L^-T (z + Y lam)``. The scratch ``Y`` (at least ``m x n``) holds ``Y^T`` by
+    rows: ``Y[r, :n] = L^-1 E[r]``, each a contiguous right-hand side of
+    :func:`forward_solve`. For a strictly convex QP whose only other constraints are the
     box, a feasible equality-constrained minimiser is the optimum. ``False`` if ``H`` or
     ``S`` is not numerically positive definite (e.g. dependent rows) or ``x`` leaves the box.
     """
     n = H.shape[0]
     if not cholesky(H, L, n, 0.0):  # H = L L^T
         return False
-    for r in range(m):  # Y[:, r] = L^-1 E[r]
+    for r in range(m):  # Y[r] = L^-1 E[r] (row r of Y^T = L^-1 E^T)
+        y = Y[r]
         for i in range(n):
-            t = E[r, i]
-            for k in range(i):
-                t -= L[i, k] * Y[k, r]
-            Y[i, r] = t / L[i, i]
+            y[i] = E[r, i]
+        forward_solve(L, n, y)
     for i in range(n):  # z = L^-1 c, kept in x
         x[i] = c[i]
     forward_solve(L, n, x)
@@ -106,13 +107,13 @@ def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no
     for r in range(m):  # rhs = -(e + Y^T z), e = E xp
         t = 0.0
         for i in range(n):
-            t += E[r, i] * xp[i] + Y[i, r] * x[i]
+            t += E[r, i] * xp[i] + Y[r, i] * x[i]
         lam[r] = -t
     for a in range(m):  # S = Y^T Y = C C^T, in place (lower)
         for b in range(a + 1):
             t = 0.0
             for i in range(n):
-                t += Y[i, a] * Y[i, b]
+                t += Y[a, i] * Y[b, i]
             S[a, b] = t
     if not cholesky(S, S, m, 1e-12):  # pivots relative to S's scale
         return False
@@ -121,7 +122,7 @@ def equality_solve(H, c, E, m, lower, upper, xp, L, Y, S, x):  # type: ignore[no
     for i in range(n):  # w = z + Y lam
         t = x[i]
         for r in range(m):
-            t += Y[i, r] * lam[r]
+            t += Y[r, i] * lam[r]
         x[i] = -t
     backward_solve(L, n, x)  # x = L^-T w
     for i in range(n):

@@ -58,6 +58,7 @@ from dualarm.robot.limits.joint_position import JointPositionLimit
 from dualarm.robot.limits.joint_velocity import JointVelocityLimit
 from dualarm.robot.linalg import cholesky_solve, equality_solve
 from dualarm.robot.tasks.base import JointTask, Task, TickContext
+from dualarm.robot.tasks.kernels import position_box, symmetric_box
 from dualarm.rotations import Array
 
 #: DAQP exit flags that mean a solution was found: 1 optimal, 2 soft optimal, 3 (hierarchy)
@@ -205,20 +206,17 @@ def open_box(lower, upper, n, lo_extra, hi_extra):  # type: ignore[no-untyped-de
 
 @njit(cache=True, nogil=True)
 def joint_box(q, q_min, q_max, k, v_max, lower, upper, lo_extra, hi_extra):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """:func:`open_box`, then the position and velocity limits in one pass (in place).
+    """:func:`open_box`, then the position and velocity limits, in one compiled call (in place).
 
     ``lower = max(k (q_min - q), -v_max)``, ``upper = min(k (q_max - q), v_max)`` on the ``n``
-    joints (what :class:`JointPositionLimit` and :class:`JointVelocityLimit` give), the extra
-    variables' bounds after them.
+    joints (what :class:`JointPositionLimit` and :class:`JointVelocityLimit` give, by
+    :func:`~dualarm.robot.tasks.kernels.position_box` and
+    :func:`~dualarm.robot.tasks.kernels.symmetric_box`), the extra variables' bounds after
+    them.
     """
-    n = q.shape[0]
-    for j in range(n):
-        # the same operations in the same order as the three steps (also for a NaN q)
-        lower[j] = max(max(-1e30, k * (q_min[j] - q[j])), -v_max[j])
-        upper[j] = min(min(1e30, k * (q_max[j] - q[j])), v_max[j])
-    for j in range(n, lower.shape[0]):
-        lower[j] = lo_extra
-        upper[j] = hi_extra
+    open_box(lower, upper, q.shape[0], lo_extra, hi_extra)
+    position_box(q, q_min, q_max, k, lower, upper)
+    symmetric_box(v_max, lower, upper)
 
 
 @njit(cache=True, nogil=True)
@@ -430,7 +428,7 @@ class Assembler:
         self._bl = np.zeros(nv + self.max_g + row)
         self._sense = np.zeros(nv + self.max_g + row, dtype=c_int)
         self._x0 = np.zeros(nv)
-        self._Y = np.zeros((nv, max(row, 1)))
+        self._Y = np.zeros((max(row, 1), nv))  # by rows (linalg.equality_solve)
         self._S = np.zeros((max(row, 1), max(row, 1)))
         self.R[np.arange(n), np.arange(n)] += damping
         self.dw = np.zeros(nv)
