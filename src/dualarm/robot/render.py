@@ -150,19 +150,17 @@ class OffscreenSurface:
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int) -> None:
         self._ctx: Any = _gl_context(width, height)
-        try:
-            self._con: mujoco.MjrContext | None = mujoco.MjrContext(
-                model, mujoco.mjtFontScale.mjFONTSCALE_100
-            )
+        self._con: mujoco.MjrContext | None = None
+        try:  # whatever fails after the GL context exists frees both contexts
+            self._con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_100)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
+            self._full = mujoco.MjrRect(0, 0, width, height)
+            self._rgb = np.empty((height, width, 3), dtype=np.uint8)
+            self._depth = np.empty((height, width), dtype=np.float32)
+            self._sky = sky_image(height, width)
         except BaseException:
-            self._ctx.free()
-            self._ctx = None
+            self.close()
             raise
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN, self._con)
-        self._full = mujoco.MjrRect(0, 0, width, height)
-        self._rgb = np.empty((height, width, 3), dtype=np.uint8)
-        self._depth = np.empty((height, width), dtype=np.float32)
-        self._sky = sky_image(height, width)
 
     def __enter__(self: _Surface) -> _Surface:
         return self
