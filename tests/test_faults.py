@@ -12,8 +12,6 @@ benchmarks/bench_faults.py are in docs/RELIABILITY.md.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -24,7 +22,7 @@ from dualarm.errors import InvalidInputError
 from dualarm.frames import absolute_frame
 from dualarm.relative import RelativeFeedback
 from dualarm.robot import faults as F
-from dualarm.robot.ik import IKConfig, make_limits
+from dualarm.robot.ik import make_limits
 from dualarm.robot.loop import Controller, ControlTick
 from dualarm.robot.model import load_default
 from dualarm.rotations import quat_conj, quat_mul, quat_rotate
@@ -210,13 +208,9 @@ def test_long_unreachable_target_recovers(dm, ctrl) -> None:
     late = np.flatnonzero(e > 1e-2)
     assert t[late[-1] + 1] <= 4.5
     assert ew[-1] <= 1.5 * ew[0] * np.exp(-0.5 * kw * t[-1])
-    # without it the second arm folds the other way into its elbow limit (joint 4,
-    # q_max = -0.07 rad) and stays in that local minimum
-    stuck = F.run_guarded(dm, dataclasses.replace(ctrl, ik=IKConfig(null_posture_weight=0.0)),
-                          [fault], rate_hz=RATE, duration=stop + 2.0)
-    _safe(dm, stuck)
-    assert stuck.error_p[-1] > 0.2
-    assert np.asarray(dm.q_max)[10] - stuck.q[-1, 10] < 2e-3
+    # (without the task the second arm used to fold into its joint-4 limit and stay there:
+    # documented in benchmarks/bench_faults.py and docs/RELIABILITY.md, not pinned here, so
+    # that a better IK does not fail this test)
 
 
 def test_all_faults_at_once(dm, ctrl, base) -> None:
