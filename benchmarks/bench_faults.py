@@ -34,34 +34,20 @@ import argparse
 import json
 import time
 
+import bench_tick  # benchmarks/ is on sys.path when this file is run as a script
 import numpy as np
 
-from dualarm import laws
-from dualarm.frames import absolute_frame
-from dualarm.relative import RelativeFeedback
 from dualarm.robot import faults as F
 from dualarm.robot.ik import make_limits
-from dualarm.robot.loop import Controller, ControlTick
 from dualarm.robot.model import load_default
-from dualarm.rotations import quat_conj, quat_mul, quat_rotate
 
 RATE = 500.0
 START, STOP = 1.0, 3.0
 
 
 def make_controller(dm):  # type: ignore[no-untyped-def]
-    """The controller of bench_tick.py (relative target 0.9 x the home offset)."""
-    tick = ControlTick(dm, Controller(p_d=(0.4, 0.0, 0.5)), 0.002)
-    tick.command(tick.initial_state())
-    info = tick.info
-    p1, q1, p2, q2 = info["p1"], info["q1"], info["p2"], info["q2"]
-    off = quat_rotate(quat_conj(q1), p2 - p1)
-    q_rd = quat_mul(quat_conj(q1), q2)
-    p_a, q_a = absolute_frame(p1, q1, p2, q2)
-    return Controller(p_d=tuple(p_a + np.array((0.08, 0.05, -0.06))), q_d=tuple(q_a),
-                      law_p=laws.law1(), law_w=laws.law3(),
-                      relative=RelativeFeedback(kr=2.0, offset=tuple(off * 0.9),
-                                                q_rd=tuple(q_rd)))
+    """The controller of bench_tick.py (relative target 0.9 x the home offset), kr = 2/s."""
+    return bench_tick.make_controller(dm, scale=0.9, kr=2.0)
 
 
 def faults_table() -> dict[str, list[F.Fault]]:

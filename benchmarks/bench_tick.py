@@ -109,10 +109,15 @@ def home_relative(dm):  # type: ignore[no-untyped-def]
     return off, q_rd, p_a, q_a
 
 
-def make_controller(dm, ik: IKConfig | None = None, scale: float = 0.9):  # type: ignore[no-untyped-def]
-    """The benchmark's controller: relative target ``scale`` x the home offset, law 1 + law 3."""
+def make_controller(dm, ik: IKConfig | None = None, scale: float = 0.9,  # type: ignore[no-untyped-def]
+                    kr: float = KR):
+    """The benchmark's controller: relative target ``scale`` x the home offset, law 1 + law 3.
+
+    ``kr`` (1/s) is the relative feedback gain; the absolute target is the home absolute frame
+    displaced by ``DISPLACEMENT`` (m). Also the controller of benchmarks/bench_faults.py.
+    """
     off, q_rd, p_a, q_a = home_relative(dm)
-    rel = RelativeFeedback(kr=KR, offset=tuple(off * scale), q_rd=tuple(q_rd))
+    rel = RelativeFeedback(kr=kr, offset=tuple(off * scale), q_rd=tuple(q_rd))
     return Controller(
         p_d=tuple(p_a + np.array(DISPLACEMENT)), q_d=tuple(q_a),
         law_p=laws.law1(), law_w=laws.law3(), relative=rel, ik=ik or IKConfig(),

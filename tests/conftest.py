@@ -12,3 +12,56 @@ def rng() -> np.random.Generator:
 def random_quat(rng: np.random.Generator, n: int | None = None) -> np.ndarray:
     shape = (4,) if n is None else (n, 4)
     return quat_normalize(rng.normal(size=shape))
+
+
+#: The paper's pose scenario as a sweep's inline ``[base]`` (``duration`` filled in); the
+#: law and relative sections state the defaults (symmetric law, feedback with kr = 1/s).
+SWEEP_BASE = """
+[base]
+plant = "frames"
+duration = {duration}
+[base.initial]
+p1 = [1.0, 0.0, -0.2]
+p2 = [0.0, 0.2, 0.25]
+q1 = [0.9, 0.261, 0.0, 0.348]
+q2 = [0.9, -0.195, -0.389, 0.0]
+[base.target]
+p = [0.0, 0.0, 0.0]
+q = [0.921, 0.275, 0.0, 0.275]
+[base.law.translation]
+kind = "symmetric"
+[base.law.rotation]
+kind = "symmetric"
+[base.relative]
+kind = "feedback"
+kr = 1.0
+"""
+
+#: Random start, relative rotation, target (m) and relative gain of each task.
+SWEEP_RANDOM = """
+[random]
+"initial.p1" = {uniform = [[0.7, -0.3, -0.5], [1.3, 0.3, 0.1]]}
+"initial.q2" = {rotation = 1.0}
+"target.p" = {uniform = [[-0.3, -0.3, -0.3], [0.3, 0.3, 0.3]]}
+"relative.kr" = {choice = [0.5, 1.0, 2.0]}
+"""
+
+#: Only the target position (m) random.
+SWEEP_RANDOM_TARGET = """
+[random]
+"target.p" = {uniform = [[-0.3, -0.3, -0.3], [0.3, 0.3, 0.3]]}
+"""
+
+
+def sweep_toml(*, tasks: int = 12, chunk_size: int = 4, seed: int = 1, duration: float = 2.0,
+               dt: float = 1e-3, laws: str = '["symmetric", "barrier"]', name: str = "t",
+               random: str = SWEEP_RANDOM) -> str:
+    """A task-space sweep file over the pose scenario: ``tasks`` x ``laws``, ``dt`` (s) RK4.
+
+    ``duration`` (s) is each run's horizon, ``chunk_size`` tasks go in one chunk file;
+    ``random`` is the ``[random]`` table (:data:`SWEEP_RANDOM`, :data:`SWEEP_RANDOM_TARGET`).
+    Shared by tests/test_sweep.py, tests/test_damaged.py and tests/test_interrupts.py.
+    """
+    return (f'name = "{name}"\nkind = "taskspace"\ntasks = {tasks}\nseed = {seed}\n'
+            f"chunk_size = {chunk_size}\ndt = {dt}\n\n[grid]\nlaw = {laws}\n{random}"
+            + SWEEP_BASE.format(duration=duration))

@@ -3,26 +3,25 @@
 ``signal_cli`` starts ``python -m dualarm.cli ...`` in its own session, waits for a point in
 time given by a predicate on what the command printed and wrote, sends SIGINT to the whole
 process group (as Ctrl-C in a terminal does) or SIGTERM to the process alone (as a
-supervisor's ``kill`` does), and returns what happened. ``assert_complete`` opens every file
-of an output folder completely.
+supervisor's ``kill`` does), and returns what happened. ``assert_complete`` checks that every
+file of an output folder reads completely (with dualarm.io's own check, plus videos).
 """
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
 import sys
 import threading
 import time
-import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import psutil
+
+from dualarm.io import file_damage
 
 #: Seconds a command may take to reach the signal point, and to exit after the signal.
 REACH_S = 240.0
@@ -150,41 +149,30 @@ def assert_one_line(res: Signalled, sig: int) -> None:
     assert res.returncode == code, res.stderr
 
 
-def _check_png(data: bytes) -> None:
-    assert data.startswith(b"\x89PNG\r\n\x1a\n") and data[-12:-4] == b"\x00\x00\x00\x00IEND"
-
-
 def _check_mp4(data: bytes) -> None:
     assert data[4:8] == b"ftyp" and b"moov" in data and b"mdat" in data
 
 
-def assert_complete(folder: Path) -> list[Path]:
-    """Every file under ``folder`` reads completely (npz, json, png, svg, md, parquet, mp4).
+#: Suffixes that :func:`dualarm.io.file_damage` reads completely.
+CHECKED = (".npz", ".json", ".png", ".svg", ".md", ".parquet")
 
-    No temporary file of an unfinished atomic write may be left. Returns the files.
+
+def assert_complete(folder: Path) -> list[Path]:
+    """Every file under ``folder`` (recursively, hidden ones too) reads completely.
+
+    The content check is dualarm's own :func:`dualarm.io.file_damage` (the one a resumed
+    run trusts; tests/test_damaged.py checks it on truncated and random files of every
+    suffix). Stricter here: no temporary file of an unfinished atomic write may be left, an
+    ``.mp4`` must have its ``ftyp``, ``moov`` and ``mdat`` boxes (dualarm does not check
+    videos), and a file of any other suffix is an error. Returns the files.
     """
     files = sorted(p for p in folder.rglob("*") if p.is_file()) if folder.exists() else []
     for p in files:
         assert not p.name.endswith(".tmp"), f"temporary file left: {p}"
-        data = p.read_bytes()
-        if p.suffix == ".npz":
-            with np.load(p, allow_pickle=False) as f:
-                for k in f.files:
-                    f[k]
-        elif p.suffix == ".json":
-            json.loads(data)
-        elif p.suffix == ".png":
-            _check_png(data)
-        elif p.suffix == ".svg":
-            ET.fromstring(data)
-        elif p.suffix == ".md":
-            assert data.endswith(b"\n")
-        elif p.suffix == ".parquet":
-            import pyarrow.parquet as pq
-
-            pq.read_table(p)
-        elif p.suffix == ".mp4":
-            _check_mp4(data)
-        else:
-            raise AssertionError(f"unexpected file {p}")
+        if p.suffix == ".mp4":
+            _check_mp4(p.read_bytes())
+            continue
+        assert p.suffix in CHECKED, f"unexpected file {p}"
+        why = file_damage(p)
+        assert why is None, f"{p}: {why}"
     return files

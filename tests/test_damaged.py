@@ -18,6 +18,7 @@ import pytest
 
 from dualarm.cli import main as cli_main
 from dualarm.io import damaged_files, file_damage, write_json, write_npz
+from tests.conftest import SWEEP_RANDOM_TARGET, sweep_toml
 from tests.interrupt_tools import assert_complete
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -194,31 +195,10 @@ def test_paper_outputs(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> No
 
 # ----------------------------------------------------------------- sweep --out
 
-SWEEP = """name = "{name}"
-kind = "taskspace"
-tasks = 6
-seed = {seed}
-chunk_size = 2
-dt = 1e-3
-
-[grid]
-law = ["symmetric", "barrier"]
-
-[random]
-"target.p" = {{uniform = [[-0.3, -0.3, -0.3], [0.3, 0.3, 0.3]]}}
-
-[base]
-plant = "frames"
-duration = 1.0
-[base.initial]
-p1 = [1.0, 0.0, -0.2]
-p2 = [0.0, 0.2, 0.25]
-q1 = [0.9, 0.261, 0.0, 0.348]
-q2 = [0.9, -0.195, -0.389, 0.0]
-[base.target]
-p = [0.0, 0.0, 0.0]
-q = [0.921, 0.275, 0.0, 0.275]
-"""
+def sweep_file(name: str, seed: int) -> str:
+    """A 6-task x 2-law sweep (3 chunks of 2 tasks, 1 s runs) with a random target."""
+    return sweep_toml(name=name, seed=seed, tasks=6, chunk_size=2, dt=1e-3, duration=1.0,
+                      random=SWEEP_RANDOM_TARGET)
 
 
 @pytest.fixture(scope="module")
@@ -227,9 +207,9 @@ def sweeps(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
     pytest.importorskip("pyarrow")
     d = tmp_path_factory.mktemp("sweep")
     path = d / "a.toml"
-    path.write_text(SWEEP.format(name="a", seed=1))
+    path.write_text(sweep_file("a", 1))
     other = d / "b.toml"
-    other.write_text(SWEEP.format(name="b", seed=2))
+    other.write_text(sweep_file("b", 2))
     for f, out in ((path, d / "a"), (other, d / "b")):
         try:
             cli_main(["sweep", str(f), "--out", str(out), "--no-figure"])

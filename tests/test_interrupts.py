@@ -18,6 +18,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import SWEEP_RANDOM_TARGET, sweep_toml
 from tests.interrupt_tools import (
     Point,
     after,
@@ -129,31 +130,9 @@ def test_robot_video(tmp_path: Path, robot_toml: Path, sig: int) -> None:
 
 # --------------------------------------------------------------------------- sweep
 
-SWEEP = """name = "interrupt"
-kind = "taskspace"
-tasks = 40
-seed = 3
-chunk_size = 2
-dt = 5e-4
-
-[grid]
-law = ["symmetric", "barrier"]
-
-[random]
-"target.p" = {uniform = [[-0.3, -0.3, -0.3], [0.3, 0.3, 0.3]]}
-
-[base]
-plant = "frames"
-duration = 5.0
-[base.initial]
-p1 = [1.0, 0.0, -0.2]
-p2 = [0.0, 0.2, 0.25]
-q1 = [0.9, 0.261, 0.0, 0.348]
-q2 = [0.9, -0.195, -0.389, 0.0]
-[base.target]
-p = [0.0, 0.0, 0.0]
-q = [0.921, 0.275, 0.0, 0.275]
-"""
+#: 40 tasks x 2 laws, 20 chunks of 2 tasks, 5 s runs at dt = 0.5 ms (the target random).
+SWEEP = sweep_toml(name="interrupt", tasks=40, seed=3, chunk_size=2, dt=5e-4, duration=5.0,
+                   random=SWEEP_RANDOM_TARGET)
 
 
 @pytest.mark.parametrize(("workers", "sig"), [(None, INT), (2, INT), (2, TERM)])

@@ -22,46 +22,9 @@ from dualarm import cli  # noqa: E402
 from dualarm.errors import ScenarioError  # noqa: E402
 from dualarm.sweep import SweepError, compute_chunk, load_sweep, run_sweep  # noqa: E402
 from dualarm.sweep.store import chunk_path  # noqa: E402
+from tests.conftest import sweep_toml as sweep_text  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-
-#: The paper's pose scenario as an inline base (``duration`` is filled in).
-BASE = """
-[base]
-plant = "frames"
-duration = {duration}
-[base.initial]
-p1 = [1.0, 0.0, -0.2]
-p2 = [0.0, 0.2, 0.25]
-q1 = [0.9, 0.261, 0.0, 0.348]
-q2 = [0.9, -0.195, -0.389, 0.0]
-[base.target]
-p = [0.0, 0.0, 0.0]
-q = [0.921, 0.275, 0.0, 0.275]
-[base.law.translation]
-kind = "symmetric"
-[base.law.rotation]
-kind = "symmetric"
-[base.relative]
-kind = "feedback"
-kr = 1.0
-"""
-
-RANDOM = """
-[random]
-"initial.p1" = {uniform = [[0.7, -0.3, -0.5], [1.3, 0.3, 0.1]]}
-"initial.q2" = {rotation = 1.0}
-"target.p" = {uniform = [[-0.3, -0.3, -0.3], [0.3, 0.3, 0.3]]}
-"relative.kr" = {choice = [0.5, 1.0, 2.0]}
-"""
-
-
-def sweep_text(*, tasks: int = 12, chunk_size: int = 4, seed: int = 1, duration: float = 2.0,
-               dt: float = 1e-3, laws: str = '["symmetric", "barrier"]', name: str = "t",
-               random: str = RANDOM) -> str:
-    return (f'name = "{name}"\nkind = "taskspace"\ntasks = {tasks}\nseed = {seed}\n'
-            f"chunk_size = {chunk_size}\ndt = {dt}\n\n[grid]\nlaw = {laws}\n{random}"
-            + BASE.format(duration=duration))
 
 
 def write(path: Path, text: str) -> Path:
