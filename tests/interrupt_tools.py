@@ -48,10 +48,21 @@ def cli(*args: str) -> list[str]:
 
 
 def env() -> dict[str, str]:
-    """The environment of the child: this test's ``sys.path`` first (the worktree's src)."""
+    """The environment of the child: the folder of the ``dualarm`` this test imported first.
+
+    So the child runs the same code as the test process (the worktree's ``src`` under
+    ``PYTHONPATH=src``, the installed package in CI) and shares its numba cache: a kernel
+    compiled in one is not compiled again in the other (the lane kernel takes minutes).
+    """
+    import site
+
+    import dualarm
+
     e = dict(os.environ)
-    src = str(Path(__file__).resolve().parents[1] / "src")
-    e["PYTHONPATH"] = os.pathsep.join([src, e.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    home = Path(dualarm.__file__).resolve().parents[1]
+    if home in {Path(p).resolve() for p in site.getsitepackages()}:
+        return e  # installed: the child finds it there too
+    e["PYTHONPATH"] = os.pathsep.join([str(home), e.get("PYTHONPATH", "")]).rstrip(os.pathsep)
     return e
 
 
