@@ -300,7 +300,10 @@ def test_unreachable_scheduler(small: tuple[Path, pa.Table], tmp_path: Path) -> 
     assert done.returncode == 2, done.stderr
     line = one_line(done.stderr)
     assert "tcp://127.0.0.1:9" in line and "scheduler" in line
-    assert seconds < 10, seconds
+    # the 5 s connect timeout plus interpreter start and imports (several seconds on a
+    # loaded machine or beside another pytest-xdist worker); a hang, or Dask's own 30 s
+    # connect timeout, would exceed this
+    assert seconds < 20, seconds
 
 
 def test_engine_options(small: tuple[Path, pa.Table], capsys: pytest.CaptureFixture[str],
