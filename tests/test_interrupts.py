@@ -31,7 +31,9 @@ from tests.interrupt_tools import (
 )
 
 INT, TERM = signal.SIGINT, signal.SIGTERM
-pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
+pytestmark = [pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals"),
+              # one pytest-xdist worker runs all of them, one at a time (--dist loadgroup)
+              pytest.mark.xdist_group("signals")]
 
 #: A task-space scenario whose RK4 integration takes seconds (4 million steps).
 LONG_SCENARIO = Path(__file__).resolve().parents[1] / "examples" / "pose_barrier.toml"
