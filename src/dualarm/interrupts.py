@@ -20,13 +20,11 @@ refinements make that hold *anywhere* in a command:
 
 from __future__ import annotations
 
-import contextlib
 import re
 import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
 
 
 class Terminated(BaseException):
@@ -73,21 +71,37 @@ def exit_at_once(signum: int, frame: object) -> None:
 _critical: list[bool] = []  # the critical() blocks being run
 
 
-@contextlib.contextmanager
-def critical() -> Iterator[None]:
+class _Critical:
+    """The context manager of :func:`critical`.
+
+    A class, not a generator: cheap enough (about 0.2 us) to wrap every QP solve of the tick.
+    """
+
+    __slots__ = ()
+
+    def __enter__(self) -> None:
+        _critical.append(True)
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        _critical.pop()
+        if (exc_type is None and not _critical and _pending
+                and threading.current_thread() is threading.main_thread()):
+            _on_signal(_pending[0], None)
+
+
+_CRITICAL = _Critical()
+
+
+def critical() -> _Critical:
     """Defer SIGINT / SIGTERM while the block runs; act on one that came, after it.
 
     For work that cannot be undone if cut in the middle, such as starting a Dask
     ``LocalCluster`` (an interrupted constructor leaves worker processes and semaphores
-    nobody can close). Only has an effect under :func:`install_handlers`.
+    nobody can close), or a call into a compiled solver that turns an exception raised
+    inside it into a different error (DAQP reports a ``KeyboardInterrupt`` raised while it
+    reads its arrays as a ``ValueError``). Only has an effect under :func:`install_handlers`.
     """
-    _critical.append(True)
-    try:
-        yield
-    finally:
-        _critical.pop()
-    if not _critical and _pending and threading.current_thread() is threading.main_thread():
-        _on_signal(_pending[0], None)
+    return _CRITICAL
 
 
 def _unsafe(frame: object) -> bool:

@@ -55,6 +55,7 @@ from numba import njit
 from numpy.typing import ArrayLike
 
 from dualarm.errors import InvalidInputError, SolverError
+from dualarm.interrupts import critical
 from dualarm.robot.linalg import cholesky_solve
 from dualarm.rotations import Array
 
@@ -481,7 +482,8 @@ def solve_problem(
         bu = problem.upper
         bl = problem.lower
         sense = workspace.sense if workspace is not None else np.zeros(n, dtype=c_int)
-    x, _, flag, info = daqp.solve(problem.H, problem.c, problem.A, bu, bl, sense)
+    with critical():  # a Ctrl-C inside DAQP would come out as a ValueError
+        x, _, flag, info = daqp.solve(problem.H, problem.c, problem.A, bu, bl, sense)
     if flag not in DAQP_OK:
         raise SolverError(f"joint-velocity QP failed: DAQP {daqp_reason(flag)}",
                           problem.copy())

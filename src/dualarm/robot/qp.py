@@ -52,6 +52,7 @@ import numpy as np
 from numba import njit
 
 from dualarm.errors import InvalidInputError, SolverError
+from dualarm.interrupts import critical
 from dualarm.robot.ik import daqp_reason
 from dualarm.robot.limits.base import Limit
 from dualarm.robot.limits.joint_position import JointPositionLimit
@@ -539,7 +540,8 @@ class Assembler:
                 bu, bl = self.upper, self.lower
             sense = np.zeros(nv + k + ne, dtype=c_int)
             sense[nv + k:] = 5  # equality
-            x, _, flag, info = daqp.solve(self.H, self.c, A, bu, bl, sense)
+            with critical():  # a Ctrl-C inside DAQP would come out as a ValueError
+                x, _, flag, info = daqp.solve(self.H, self.c, A, bu, bl, sense)
             if flag not in DAQP_FOUND:
                 raise _failed(f"joint-velocity QP failed: DAQP {daqp_reason(flag)}",
                               self.problem(), int(flag))

@@ -17,6 +17,7 @@ tasks and their tables come back to this process, so workers need no shared file
 from __future__ import annotations
 
 import json
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -121,7 +122,8 @@ def _client(workers: int | None, scheduler: str | None, connect_timeout: float) 
     try:
         with critical():
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address="127.0.0.1:0", silence_logs=40,
+                                   dashboard_address="127.0.0.1:0",
+                                   silence_logs=logging.CRITICAL,
                                    preload=["dualarm.sweep.worker_init"])
         return Client(cluster), cluster
     except BaseException:
