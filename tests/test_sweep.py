@@ -380,3 +380,23 @@ def test_api_errors(tmp_path: Path) -> None:
     with pytest.raises(ScenarioError, match="both"):
         parse_sweep({"base_file": "x.toml", "grid": {"law": ["barrier"]},
                      "random": {"law": {"choice": ["symmetric"]}}})
+
+
+def test_refused_runs_recorded_and_the_others_batched(tmp_path: Path) -> None:
+    """A chunk in which RK4 refuses some runs (gamma too large for dt) records the refusal in
+    those rows and gives the other runs the metrics they have in a chunk without them."""
+    def table(laws: str, name: str) -> list[dict[str, object]]:
+        f = tmp_path / f"{name}.toml"
+        f.write_text(sweep_text(tasks=6, chunk_size=6, duration=0.5, laws=laws, name=name))
+        spec, base = load_sweep(f)
+        return run_sweep(spec, base, tmp_path / name).table.to_pylist()
+
+    bad = '["symmetric", {kind = "barrier", gamma = 1e7, name = "stiff"}]'
+    mixed = table(bad, "mixed")
+    good = table('["symmetric"]', "good")
+    stiff = [r for r in mixed if r["law"] == "stiff"]
+    assert len(stiff) == 6 and all("too large for RK4" in r["error"] for r in stiff)
+    assert all(r["position_iae"] != r["position_iae"] for r in stiff)
+    sym = [r for r in mixed if r["law"] == "symmetric"]
+    assert [r["position_iae"] for r in sym] == [r["position_iae"] for r in good]
+    assert all(r["error"] == "" for r in sym)

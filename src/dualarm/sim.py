@@ -143,6 +143,18 @@ def _check_rk4_step(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float) ->
                 "'adaptive' or 'discrete'")
 
 
+def check_rk4(pb: TaskSpaceProblem, dt: float, output_dt: float = 1e-3) -> None:
+    """Raise the error with which ``simulate_batch([pb], "rk4", dt=dt)`` would refuse ``pb``.
+
+    :class:`InvalidInputError`: too many steps or samples, or an RK4 step too large for the
+    laws at the start. For callers that must sort out the refused problems of a batch
+    without running them one by one (a sweep chunk).
+    """
+    _check_sizes(pb, dt, max(output_dt, dt))
+    rec = pb.record()
+    _check_rk4_step(pb, rec, pb.initial_vector(), dt)
+
+
 _NO_VRD = np.zeros(6)
 
 

@@ -22,7 +22,7 @@ from typing import Any
 from dualarm.config import parse_scenario
 from dualarm.errors import InvalidInputError
 from dualarm.problem import TaskSpaceProblem
-from dualarm.sim import commands, simulate_batch
+from dualarm.sim import check_rk4, commands, simulate_batch
 from dualarm.sweep.sample import Run
 from dualarm.sweep.spec import SweepSpec
 
@@ -54,15 +54,20 @@ def run_chunk(spec: SweepSpec, runs: Sequence[Run]) -> dict[str, list[Any]]:
         try:
             results = simulate_batch(problems, "rk4", errors="flag", dt=spec.dt)
         except InvalidInputError:
-            # a run the integrator refuses (e.g. dt too large for its gamma): run one by one
-            # and record the refusal in that run's row instead of stopping the sweep
-            results = []
+            # runs the integrator refuses (e.g. dt too large for their gamma): recorded in
+            # their rows, the others still in one batch (not one by one: a batch of one
+            # fills one lane of the 64 of a lane block)
+            ok = []
             for i, pb in enumerate(problems):
                 try:
-                    results.extend(simulate_batch([pb], "rk4", errors="flag", dt=spec.dt))
+                    check_rk4(pb, spec.dt)
+                    ok.append(i)
                 except InvalidInputError as exc:
                     errors[i] = " ".join(str(exc).split())
-                    results.append(None)  # type: ignore[arg-type]
+            results = [None] * len(runs)  # type: ignore[list-item]
+            out = simulate_batch([problems[i] for i in ok], "rk4", errors="flag", dt=spec.dt)
+            for i, res in zip(ok, out, strict=True):
+                results[i] = res
     else:
         # the control rate may itself be swept ("integrator.rate_hz"): one batch per rate
         swept = "integrator.rate_hz" in spec.grid or "integrator.rate_hz" in spec.random
