@@ -1,7 +1,23 @@
-import numpy as np
-import pytest
+"""Shared fixtures and helpers of the test suite.
 
-from dualarm.rotations import quat_normalize
+Under pytest-xdist each worker process gets its own numba cache folder (set here, before
+numba is imported): numba's cache index is not safe against two processes compiling
+different signatures of one function at the same time (one entry can end up naming the
+other's machine code: a worker crashed loading it, and again after a restart). A worker's
+CLI children inherit the folder, so they share that worker's compiled kernels.
+"""
+
+import os
+from pathlib import Path
+
+if os.environ.get("PYTEST_XDIST_WORKER") and "NUMBA_CACHE_DIR" not in os.environ:
+    os.environ["NUMBA_CACHE_DIR"] = str(Path(__file__).resolve().parents[1] / ".pytest_cache"
+                                        / "numba" / os.environ["PYTEST_XDIST_WORKER"])
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from dualarm.rotations import quat_normalize  # noqa: E402
 
 
 @pytest.fixture
