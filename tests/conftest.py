@@ -81,3 +81,33 @@ def sweep_toml(*, tasks: int = 12, chunk_size: int = 4, seed: int = 1, duration:
     return (f'name = "{name}"\nkind = "taskspace"\ntasks = {tasks}\nseed = {seed}\n'
             f"chunk_size = {chunk_size}\ndt = {dt}\n\n[grid]\nlaw = {laws}\n{random}"
             + SWEEP_BASE.format(duration=duration))
+
+
+def run_cli(capsys: pytest.CaptureFixture[str], *args: str,
+            joined: bool = False) -> tuple[int, str, str]:
+    """``dualarm ARGS`` in this process: (exit code, stdout, stderr).
+
+    ``joined``: stdout with its runs of whitespace as single spaces (rich wraps long lines).
+    """
+    from dualarm import cli
+
+    code = 0
+    try:
+        cli.main(list(args))
+    except SystemExit as e:
+        code = int(e.code or 0)
+    cap = capsys.readouterr()
+    return code, " ".join(cap.out.split()) if joined else cap.out, cap.err
+
+
+@pytest.fixture(scope="module")
+def backend() -> str:
+    """The offscreen OpenGL backend (EGL or OSMesa); the module's tests skip without one."""
+    from dualarm.errors import RenderError
+    from dualarm.robot.render import gl_backend
+
+    try:
+        return gl_backend()
+    except RenderError as exc:
+        pytest.skip(f"no offscreen OpenGL backend: {exc}")
+

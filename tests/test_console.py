@@ -15,21 +15,11 @@ from rich.console import Console
 
 from dualarm import cli, tables
 from dualarm.experiments import paper
+from tests.conftest import run_cli as run
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Headers that name a row rather than a quantity.
 LABEL_COLUMNS = {"experiment", "law", "QP", "V↓"}
-
-
-def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
-    """``dualarm ARGS`` in this process: (exit code, stdout, stderr), output unjoined."""
-    code = 0
-    try:
-        cli.main(list(args))
-    except SystemExit as e:
-        code = int(e.code or 0)
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
 
 
 BOX = re.compile("[┃│┏┗┡└━]")

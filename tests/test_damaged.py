@@ -18,7 +18,7 @@ import pytest
 
 from dualarm.cli import main as cli_main
 from dualarm.io import damaged_files, file_damage, write_json, write_npz
-from tests.conftest import SWEEP_RANDOM_TARGET, sweep_toml
+from tests.conftest import SWEEP_RANDOM_TARGET, run_cli, sweep_toml
 from tests.interrupt_tools import assert_complete
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,14 +26,8 @@ RNG = np.random.default_rng(9)
 
 
 def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
-    """``dualarm ARGS`` in process: (exit code, stdout, stderr)."""
-    code = 0
-    try:
-        cli_main(list(args))
-    except SystemExit as e:
-        code = int(e.code or 0)
-    cap = capsys.readouterr()
-    return code, " ".join(cap.out.split()), cap.err
+    """:func:`tests.conftest.run_cli`, stdout's whitespace joined."""
+    return run_cli(capsys, *args, joined=True)
 
 
 def truncate(p: Path) -> None:

@@ -13,22 +13,12 @@ from pathlib import Path
 
 import pytest
 
-from dualarm.cli import main as cli_main
 from dualarm.io import OutputError, check_writable, output_dir
+from tests.conftest import run_cli as run
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = str(ROOT / "examples" / "one_d_barrier.toml")
 SHORT_ROBOT = 'name = "o"\nduration = 0.2\nrate_hz = 250.0\nvariants = ["symmetric"]\n'
-
-
-def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
-    code = 0
-    try:
-        cli_main(list(args))
-    except SystemExit as e:
-        code = int(e.code or 0)
-    cap = capsys.readouterr()
-    return code, cap.out, cap.err
 
 
 def _sys_unwritable() -> Path:

@@ -17,14 +17,6 @@ from dualarm.robot import render as rr
 from tests.test_robot_model import load_or_skip
 
 
-@pytest.fixture(scope="module")
-def backend() -> str:
-    try:
-        return rr.gl_backend()
-    except RenderError as exc:
-        pytest.skip(f"no offscreen OpenGL backend: {exc}")
-
-
 def _trajectory(t: int = 12) -> np.ndarray:
     dm = load_default()
     s = np.sin(np.linspace(0.0, np.pi, t))[:, None]

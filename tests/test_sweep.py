@@ -18,10 +18,10 @@ pa = pytest.importorskip("pyarrow")
 pq = pytest.importorskip("pyarrow.parquet")
 pytest.importorskip("distributed")
 
-from dualarm import cli  # noqa: E402
 from dualarm.errors import ScenarioError  # noqa: E402
 from dualarm.sweep import SweepError, compute_chunk, load_sweep, run_sweep  # noqa: E402
 from dualarm.sweep.store import chunk_path  # noqa: E402
+from tests.conftest import run_cli  # noqa: E402
 from tests.conftest import sweep_toml as sweep_text  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,14 +51,8 @@ def table_of(out: Path) -> pa.Table:
 
 
 def main(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
-    """``dualarm ARGS`` in this process: (exit code, stdout, stderr)."""
-    code = 0
-    try:
-        cli.main(list(args))
-    except SystemExit as e:
-        code = int(e.code or 0)
-    cap = capsys.readouterr()
-    return code, " ".join(cap.out.split()), cap.err  # rich wraps long lines
+    """:func:`tests.conftest.run_cli`, stdout's whitespace joined (rich wraps long lines)."""
+    return run_cli(capsys, *args, joined=True)
 
 
 def one_line(err: str) -> str:

@@ -10,23 +10,14 @@ import numpy as np
 import pytest
 
 from dualarm.cli import main
-from dualarm.errors import InvalidInputError, RenderError
+from dualarm.errors import InvalidInputError
 from dualarm.experiments import robot as rx
 from dualarm.robot import decor, load_default
-from dualarm.robot import render as rr
 from dualarm.robot.camera import CameraView, frame_points, project
 from dualarm.robot.grid import GridRenderer, grid_rects, grid_shape
 from dualarm.robot.overlay import Rect
 from dualarm.robot.stage import dress, fill_sky, meshed_stand_in, table_under
 from tests.test_robot_model import load_or_skip
-
-
-@pytest.fixture(scope="module")
-def backend() -> str:
-    try:
-        return rr.gl_backend()
-    except RenderError as exc:
-        pytest.skip(f"no offscreen OpenGL backend: {exc}")
 
 
 @pytest.fixture(scope="module")
