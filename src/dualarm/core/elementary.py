@@ -9,9 +9,10 @@ library's, which is faster one value at a time.
 
 * :func:`exp_neg`: ``exp(-x) = 2^-n exp(-r)`` with ``x = n ln 2 + r``, ``|r| <= ln 2 / 2``
   (Cody-Waite: ``ln 2`` split in two parts), ``exp(-r)`` by its Taylor polynomial of degree 13
-  (truncation below 5e-18 relative; Estrin's scheme) and ``2^-n`` as an exact product of the powers
-  ``2^-(2^i)`` selected by the bits of ``n``. Within 2 ulp of the correctly rounded value in the
-  normal range; ``exp(-x) = 0`` beyond ``x = 745.2``.
+  (truncation below 5e-18 relative; Estrin's scheme) and ``2^-n`` as the exact product of two
+  normal powers of two, each written straight into the exponent bits of a float (a bit cast,
+  which vectorises; ``2^-n`` alone is subnormal beyond ``n = 1022``). Within 2 ulp of the
+  correctly rounded value in the normal range; ``exp(-x) = 0`` beyond ``x = 745.2``.
 * :func:`log1p_unit`: ``log(1 + u) = 2 atanh(s)``, ``|s| = |u / (2 + u)| <= 1/3`` for
   ``-1/2 <= u <= 1``, by its odd series to ``s^37`` (truncation below 1e-19 relative).
 """
@@ -19,6 +20,9 @@ library's, which is faster one value at a time.
 from __future__ import annotations
 
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from dualarm.core.jit import jit
 
@@ -26,16 +30,25 @@ _LN2_HI = 6.93147180369123816490e-01  # ln 2 to 32 bits: n * _LN2_HI is exact fo
 _LN2_LO = 1.90821492927058770002e-10  # ln 2 - _LN2_HI
 _INV_LN2 = 1.44269504088896338700e00
 _X_MAX = 746.0  # exp(-746) underflows to 0
-_TWO_M1024 = 2.0**-1024  # subnormal, exact
+
+
+@intrinsic
+def _f64_of_bits(typingctx, bits):  # type: ignore[no-untyped-def]
+    """The float64 whose IEEE-754 bit pattern is the int64 ``bits`` (a bit cast)."""
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(types.int64), codegen
 
 
 @jit(inline="always")
 def exp_neg(x):  # type: ignore[no-untyped-def]
     """``exp(-x)`` for ``x >= 0`` (``+inf`` gives 0, NaN gives NaN), without library calls.
 
-    Straight-line code (no inner loop, no integer conversion), so that a loop over lanes
-    that calls it stays innermost and vectorisable; the polynomial by Estrin's scheme and the
-    bits of ``n`` each straight from ``n``, so that one call is a short dependency chain too.
+    Straight-line code (no inner loop, no library call), so that a loop over lanes that calls
+    it stays innermost and vectorisable; the polynomial by Estrin's scheme, so that one call
+    is a short dependency chain too. ``2^-n`` costs a conversion, two shifts and two bit
+    casts (it was a product of eleven powers selected by the bits of ``n``, extracted with
+    22 floors: a fifth of the lane kernel's arithmetic).
     """
     xx = _X_MAX if x > _X_MAX else x  # NaN stays NaN (the comparison is false)
     n = np.floor(xx * _INV_LN2 + 0.5)
@@ -57,32 +70,12 @@ def exp_neg(x):  # type: ignore[no-untyped-def]
     f8 = e8 + e10 * y2
     f12 = e12
     p = (f0 + f4 * y4) + (f8 + f12 * y4) * y8
-    # 2^-n for 0 <= n <= 1077: the product of 2^-(2^i) over the set bits i of n (exact in
-    # any order: every partial product is >= the whole); bit i = floor(n/2^i) - 2 floor(n/2^(i+1))
+    # 2^-n for 0 <= n <= 1077 as the exact product 2^-h 2^-(n - h), h = floor(n / 2) (both
+    # normal numbers), each built from its exponent bits
     m = n if n == n else 0.0  # NaN: any scale will do
-    b0 = np.floor(m * 1.0) - 2.0 * np.floor(m * 0.5)
-    b1 = np.floor(m * 0.5) - 2.0 * np.floor(m * 0.25)
-    b2 = np.floor(m * 0.25) - 2.0 * np.floor(m * 0.125)
-    b3 = np.floor(m * 0.125) - 2.0 * np.floor(m * 0.0625)
-    b4 = np.floor(m * 0.0625) - 2.0 * np.floor(m * 0.03125)
-    b5 = np.floor(m * 0.03125) - 2.0 * np.floor(m * 0.015625)
-    b6 = np.floor(m * 0.015625) - 2.0 * np.floor(m * 0.0078125)
-    b7 = np.floor(m * 0.0078125) - 2.0 * np.floor(m * 0.00390625)
-    b8 = np.floor(m * 0.00390625) - 2.0 * np.floor(m * 0.001953125)
-    b9 = np.floor(m * 0.001953125) - 2.0 * np.floor(m * 0.0009765625)
-    b10 = np.floor(m * 0.0009765625) - 2.0 * np.floor(m * 0.00048828125)
-    s0 = 0.5 if b0 > 0.5 else 1.0
-    s1 = 0.25 if b1 > 0.5 else 1.0
-    s2 = 0.0625 if b2 > 0.5 else 1.0
-    s3 = 0.00390625 if b3 > 0.5 else 1.0
-    s4 = 1.52587890625e-05 if b4 > 0.5 else 1.0
-    s5 = 2.3283064365386963e-10 if b5 > 0.5 else 1.0
-    s6 = 5.421010862427522e-20 if b6 > 0.5 else 1.0
-    s7 = 2.938735877055719e-39 if b7 > 0.5 else 1.0
-    s8 = 8.636168555094445e-78 if b8 > 0.5 else 1.0
-    s9 = 7.458340731200207e-155 if b9 > 0.5 else 1.0
-    s10 = _TWO_M1024 if b10 > 0.5 else 1.0
-    scale = ((s0 * s1) * (s2 * s3)) * ((s4 * s5) * (s6 * s7)) * ((s8 * s9) * s10)
+    k = np.int64(m)
+    h = k >> 1
+    scale = _f64_of_bits((1023 - h) << 52) * _f64_of_bits((1023 - (k - h)) << 52)
     return p * scale
 
 

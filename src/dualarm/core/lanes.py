@@ -10,10 +10,11 @@ lanes, with the state, the stage slopes and the parameters stored lane-minor
 free of library calls, so LLVM runs it on several lanes per instruction (AVX2/AVX-512) and
 overlaps independent lanes. Every operation is the one of the one-scenario kernel, in the
 same order, except the barrier law's ``exp``/``log1p`` (call-free versions within 2 and 5 ulp
-of the C library's, which is faster one value at a time): the metrics agree with
-:func:`dualarm.core.loop.run` to about 1e-13 relative (``V_max_increase``, a difference of
-nearly equal values, to about 1e-14 of ``V``; a test checks both), and bit for bit for every
-run without a barrier law.
+of the C library's, which is faster one value at a time), and LLVM fuses products and sums
+into FMAs (:mod:`dualarm.core.jit`) in other places in this vector code than in the scalar
+kernel: the metrics agree with :func:`dualarm.core.loop.run` to about 1e-13 relative
+(``V_max_increase``, a difference of nearly equal values, to about 1e-14 of ``V``; a test
+checks both).
 
 Why the loads and stores are spelled out: numba counts references around every array handed
 to a function, inlined or not, and a reference-count call in a loop stops LLVM from
@@ -82,10 +83,11 @@ ROWS = {
     "SN": (150, 1),
     "DT": (151, 1),
     "NS": (152, 1),  # steps asked
+    "DT6": (153, 1),  # dt / 6, the RK4 weight (divided once, not at every step)
 }
 """Rows of the lane-minor work array: name -> (first row, count)."""
 
-NROWS = 153
+NROWS = 154
 
 # the first row of each block, as constants the compiler folds into the addresses
 _X, _XT, _K1, _K2, _K3, _P = (ROWS[k][0] for k in ("X", "XT", "K1", "K2", "K3", "P"))
@@ -93,8 +95,8 @@ _IAE, _SET, _PREV, _THR, _AMIN, _AMAX, _AFIN = (
     ROWS[k][0] for k in ("IAE", "SET", "PREV", "THR", "AMIN", "AMAX", "AFIN"))
 _V0, _VF, _VPREV, _VMAX, _BOUND, _DONE, _ALIVE, _DIV = (
     ROWS[k][0] for k in ("V0", "VF", "VPREV", "VMAX", "BOUND", "DONE", "ALIVE", "DIV"))
-_W, _CH, _SH, _PH, _CS, _SN, _DT, _NS = (
-    ROWS[k][0] for k in ("W", "CH", "SH", "PH", "CS", "SN", "DT", "NS"))
+_W, _CH, _SH, _PH, _CS, _SN, _DT, _NS, _DT6 = (
+    ROWS[k][0] for k in ("W", "CH", "SH", "PH", "CS", "SN", "DT", "NS", "DT6"))
 _REL = _P + 29  # the relative task's kind
 _R = _P + 30  # the feedback task's parameters
 
@@ -240,6 +242,7 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
         A[_VMAX, j] = -math.inf
         A[_ALIVE, j] = 1.0
         A[_DT, j] = dt[idx[j]]
+        A[_DT6, j] = dt[idx[j]] / 6.0
         A[_NS, j] = steps[idx[j]]
         smax = max(smax, steps[idx[j]])
         A[_W, j] = 2.0 * math.pi * sc.frequency
@@ -407,7 +410,7 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
                 A[_K3 + 5, j], A[_K3 + 6, j], A[_K3 + 7, j], A[_K3 + 8, j], A[_K3 + 9, j],
                 A[_K3 + 10, j], A[_K3 + 11, j], A[_K3 + 12, j], A[_K3 + 13, j], A[_K3 + 14, j],
                 A[_K3 + 15, j])
-            y = _rk4_combine(x, A[_DT, j] / 6.0, k1, k2, k3, dx)
+            y = _rk4_combine(x, A[_DT6, j], k1, k2, k3, dx)
             live = A[_ALIVE, j] == 1.0
             xn = (y[0] if live else x[0], y[1] if live else x[1], y[2] if live else x[2],
                   y[3] if live else x[3], y[4] if live else x[4], y[5] if live else x[5],
