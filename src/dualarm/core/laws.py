@@ -50,9 +50,8 @@ def sigmoid_callfree(z):  # type: ignore[no-untyped-def]
     faster one value at a time).
     """
     e = exp_neg(abs(z))
-    if z >= 0.0:
-        return 1.0 / (1.0 + e)
-    return e / (1.0 + e)
+    # the numerator chosen first: one division per lane, not one per branch
+    return (1.0 if z >= 0.0 else e) / (1.0 + e)
 
 
 @jit
