@@ -164,3 +164,25 @@ def test_a_subclassed_task_with_its_own_call_runs_its_call():
     a = simulate(base.replace(relative=Slower(1.0)), dt=1e-3)
     b = simulate(base.replace(relative=RelativeFeedback(0.5)), dt=1e-3)
     assert a.metrics["iae"] == pytest.approx(b.metrics["iae"], rel=1e-10)
+
+
+def test_batch_records_are_simulate_batch_as_arrays():
+    from dualarm.sim import commands, initial_couplings, simulate_batch_records
+
+    pbs = _mix()
+    for integrator, opts in (("rk4", {"dt": 5e-4}), ("discrete", {"rate_hz": 500.0})):
+        got = simulate_batch_records(pbs, integrator, **opts)
+        ref = simulate_batch(pbs, integrator, **opts)
+        assert got.metrics.shape == (len(pbs),) and got.trajectories.shape == (len(pbs), 0)
+        for met, res, pb in zip(got.metrics, ref, pbs, strict=True):
+            frames = pb.plant == "frames"
+            pos = res.metrics["position"] if frames else res.metrics
+            assert float(met["position"]["iae"]) == pos["iae"]
+            assert float(met["V_max_increase"]) == res.V_max_increase
+        c0 = np.array([[float(commands(pb, 0.0, pb.initial_vector())[k]) for k in ("c_p", "c_w")]
+                       for pb in pbs])
+        assert np.array_equal(got.couplings, c0)
+        assert np.array_equal(initial_couplings(pbs), c0)
+        assert np.all(c0[[0, 3, 5], 1] == 0.0) and np.any(c0[:, 0] != 0.0)  # points: c_w = 0
+    with pytest.raises(DualArmError, match="'rk4' or 'discrete'"):
+        simulate_batch_records(pbs, "adaptive")

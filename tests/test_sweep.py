@@ -3,6 +3,7 @@ damaged chunks, Dask equals local, engine errors and bad sweep files."""
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import signal
@@ -394,3 +395,25 @@ def test_refused_runs_recorded_and_the_others_batched(tmp_path: Path) -> None:
     sym = [r for r in mixed if r["law"] == "symmetric"]
     assert [r["position_iae"] for r in sym] == [r["position_iae"] for r in good]
     assert all(r["error"] == "" for r in sym)
+
+
+def test_uniform_draws_are_numpys() -> None:
+    """The sampler's cheap uniform path draws exactly what ``Generator.uniform`` draws (so
+    a sweep's table does not depend on which path ran), and hands odd bounds to numpy."""
+    import numpy as np
+
+    from dualarm.sweep.sample import draw
+    from dualarm.sweep.spec import Distribution
+
+    cases = [Distribution(uniform=[[0.7, -0.3, -0.5], [1.3, 0.3, 0.1]]),
+             Distribution(uniform=[0.25, 4]), Distribution(uniform=[-2, -1]),
+             Distribution(uniform=[[-1e10, 3], [1e10, 3.4000001]])]
+    for seed in range(20):
+        ours, ref = np.random.default_rng([seed, 1]), np.random.default_rng([seed, 1])
+        for k in range(200):
+            lo, hi = cases[k % len(cases)].uniform  # type: ignore[misc]
+            v = ref.uniform(np.asarray(lo, float), np.asarray(hi, float))
+            want = v.tolist() if isinstance(lo, list) else float(v)
+            assert draw(ours, cases[k % len(cases)], None) == want
+    with pytest.raises(OverflowError):  # numpy's own check of an infinite range
+        draw(np.random.default_rng(0), Distribution(uniform=[0.0, math.inf]), None)

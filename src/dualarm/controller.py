@@ -30,23 +30,41 @@ from dualarm.relative import PeriodicRelative, RelativeFeedback, RelativeTask
 def floats(x: Any, name: str, n: int | None = None, positive: bool = False,
            scalar_ok: bool = False) -> tuple[float, ...]:
     """``x`` as a tuple of finite floats (``n`` of them; a scalar is repeated if allowed)."""
-    try:
-        a = np.atleast_1d(np.asarray(x, dtype=np.float64))
-    except (TypeError, ValueError):
-        raise InvalidInputError(f"{name} must be numbers, got {x!r}") from None
-    if scalar_ok and a.size == 1 and n is not None:
-        a = np.full(n, a[0])
+    vals = _plain_floats(x)
+    if vals is None:  # anything else (arrays, numpy scalars, bools, nested lists): numpy
+        try:
+            a = np.atleast_1d(np.asarray(x, dtype=np.float64))
+        except (TypeError, ValueError):
+            raise InvalidInputError(f"{name} must be numbers, got {x!r}") from None
+        if a.ndim != 1:
+            vals = ()  # refused below
+        else:
+            vals = tuple(a.tolist())
+    if scalar_ok and len(vals) == 1 and n is not None:
+        vals = vals * n
     want = f"{n} " if n is not None else ""
     kind = "positive" if positive else "finite"
-    if a.ndim != 1 or (n is not None and a.size != n) or a.size == 0:
+    if (n is not None and len(vals) != n) or not vals:
         if scalar_ok:
             raise InvalidInputError(f"{name} must be a scalar or {want}{kind} numbers, "
                                     f"got {x!r}")
         raise InvalidInputError(f"{name} must be {want}{kind} numbers, got {x!r}")
-    vals = tuple(a.tolist())  # plain floats: the checks below are cheaper than numpy's here
     if not all(math.isfinite(v) for v in vals) or (positive and any(v <= 0 for v in vals)):
         raise InvalidInputError(f"{name} must be {want}{kind} numbers, got {x!r}")
     return vals
+
+
+def _plain_floats(x: Any) -> tuple[float, ...] | None:
+    """``x`` as floats if it is a Python number or a flat list/tuple of them, else ``None``.
+
+    The configurations of a sweep arrive as plain lists: converting them through numpy cost
+    more than the rest of building a problem.
+    """
+    if type(x) in (float, int):
+        return (float(x),)
+    if type(x) in (list, tuple) and all(type(v) in (float, int) for v in x):
+        return tuple(float(v) for v in x)
+    return None
 
 
 def unit_quaternion(q: Any, name: str) -> tuple[float, float, float, float]:

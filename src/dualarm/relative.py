@@ -43,6 +43,12 @@ RelativeTask = Callable[[float, PairState], Array]
 
 
 def _floats(x: Any, name: str) -> tuple[float, ...]:
+    if type(x) in (float, int):  # the common plain values without numpy (sweeps build many)
+        x = (x,)
+    if type(x) in (list, tuple) and all(type(v) in (float, int) for v in x):
+        vals = tuple(float(v) for v in x)
+        if all(math.isfinite(v) for v in vals):
+            return vals
     try:
         a = np.atleast_1d(np.asarray(x, dtype=np.float64))
     except (TypeError, ValueError):

@@ -47,9 +47,10 @@ MAX_STEPS = 200_000_000  # integration steps of one run
 MAX_SAMPLES = 5_000_000  # recorded samples of one run (about 0.8 GB for frames)
 RK4_STIFFNESS = 2.5  # RK4 is stable for gamma d dt < 2.78 on the law's linear part
 
-__all__ = ["INTEGRATORS", "RunResult", "TaskSpaceProblem", "Trajectory", "commands",
-           "run_records", "simulate", "simulate_adaptive", "simulate_batch", "simulate_discrete",
-           "simulate_rk4", "state_vector"]
+__all__ = ["INTEGRATORS", "BatchRecords", "RunResult", "TaskSpaceProblem", "Trajectory",
+           "commands", "initial_couplings", "run_records", "simulate", "simulate_adaptive",
+           "simulate_batch", "simulate_batch_records", "simulate_discrete", "simulate_rk4",
+           "state_vector"]
 
 
 @dataclass(frozen=True)
@@ -128,9 +129,11 @@ def _couplings(pb: TaskSpaceProblem, rec: np.void, x: Array, t: float = 0.0) -> 
     return float(ctl[0]["c_p"]), float(ctl[0]["c_w"])
 
 
-def _check_rk4_step(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float) -> None:
-    """Reject a step at which RK4 is unstable on the law's dynamics at the start."""
-    c_p, c_w = _couplings(pb, rec, x0)
+def _check_rk4_step(pb: TaskSpaceProblem, c_p: float, c_w: float, dt: float) -> None:
+    """Reject a step at which RK4 is unstable on the law's dynamics at the start.
+
+    ``c_p``, ``c_w``: the couplings at ``t = 0`` (:func:`initial_couplings`).
+    """
     for law, c, name in ((pb.law_p, c_p, "translation"), (pb.law_w, c_w, "rotation")):
         if not law.adaptive:
             continue
@@ -151,8 +154,8 @@ def check_rk4(pb: TaskSpaceProblem, dt: float, output_dt: float = 1e-3) -> None:
     without running them one by one (a sweep chunk).
     """
     _check_sizes(pb, dt, max(output_dt, dt))
-    rec = pb.record()
-    _check_rk4_step(pb, rec, pb.initial_vector(), dt)
+    c_p, c_w = _couplings(pb, pb.record(), pb.initial_vector())
+    _check_rk4_step(pb, c_p, c_w, dt)
 
 
 _NO_VRD = np.zeros(6)
@@ -313,6 +316,141 @@ def _run_subset(kernel: Any, rest: np.ndarray, scenarios: np.ndarray, x0: np.nda
     trajs[rest] = sub_t
 
 
+@dataclass(frozen=True)
+class BatchRecords:
+    """What a compiled batch computed, as arrays (:func:`simulate_batch_records`).
+
+    Attributes:
+        metrics: ``(N,)`` :data:`~dualarm.core.types.METRICS` records, in input order.
+        couplings: ``(N, 2)`` initial couplings ``c_p = e_p . p_rd`` and ``c_w = eps_e .
+            w_rd`` at ``t = 0`` (``c_w = 0`` for points).
+        trajectories: ``(N, samples)`` :data:`~dualarm.core.types.SAMPLE` records (no
+            column without ``trajectories``).
+    """
+
+    metrics: np.ndarray
+    couplings: np.ndarray
+    trajectories: np.ndarray
+
+
+def _problem_list(problems: Sequence[TaskSpaceProblem]) -> list[TaskSpaceProblem]:
+    problems = list(problems)
+    for i, pb in enumerate(problems):
+        if not isinstance(pb, TaskSpaceProblem):
+            raise InvalidInputError(f"problems[{i}] must be a TaskSpaceProblem, got {pb!r}")
+    return problems
+
+
+def _couplings_of(problems: Sequence[TaskSpaceProblem], recs: np.ndarray,
+                  x0: np.ndarray) -> np.ndarray:
+    """``(N, 2)`` couplings at ``t = 0``: one compiled call, Python tasks one by one."""
+    out = np.zeros((len(problems), 2))
+    _loop.couplings_batch(recs, x0, out)
+    for i, pb in enumerate(problems):
+        if not pb.controller.compiled_relative:
+            out[i] = _couplings(pb, recs[i], x0[i])
+    return out
+
+
+def _batch_arrays(problems: list[TaskSpaceProblem], integrator: str, dt: float | None,
+                  output_dt: float, rate_hz: float, trajectories: bool, threads: int,
+                  couplings: bool = False) -> BatchRecords:
+    """The compiled work of :func:`simulate_batch` (``"rk4"`` or ``"discrete"``).
+
+    The initial couplings are computed for RK4 (its step check needs them) or if asked for
+    (a Python relative task is then called once more, at ``t = 0``); NaN otherwise.
+    """
+    if integrator == "rk4":
+        step = 5e-4 if dt is None else dt
+        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+            raise InvalidInputError(f"dt must be a finite number > 0 s, got {dt!r}")
+        step = float(step)
+        if not (isinstance(output_dt, (int, float)) and math.isfinite(output_dt)
+                and output_dt > 0):
+            raise InvalidInputError(f"output_dt must be a finite number > 0 s, got "
+                                    f"{output_dt!r}")
+        method = RK4
+    else:
+        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise InvalidInputError(f"control rate must be > 0 Hz, got {rate_hz!r}")
+        step = 1.0 / rate_hz
+        output_dt = step
+        method = ZOH
+    n = len(problems)
+    recs = np.zeros(n, SCENARIO)
+    x0 = np.zeros((n, STATE_SIZE))
+    nsteps = np.zeros(n, np.int64)
+    every = max(1, int(round(output_dt / step)))
+    python: list[int] = []
+    for i, pb in enumerate(problems):
+        _check_sizes(pb, step, max(output_dt, step))
+        recs[i] = pb.record()
+        x0[i] = pb.initial_vector()
+        nsteps[i] = _grid_steps(pb.duration, step)
+        if not pb.controller.compiled_relative:
+            python.append(i)
+    c0 = (_couplings_of(problems, recs, x0) if (couplings or method == RK4)
+          else np.full((n, 2), math.nan))
+    if method == RK4:
+        for i, pb in enumerate(problems):
+            _check_rk4_step(pb, float(c0[i, 0]), float(c0[i, 1]), step)
+    samples = int(nsteps.max()) // every + 1 if (trajectories and n) else 0
+    if not python:  # the usual case: one compiled call, its arrays used as they are
+        mets, trajs = run_records(recs, x0, step, nsteps, method, every, samples, threads)
+    else:
+        compiled = np.setdiff1d(np.arange(n), python)
+        mets = np.zeros(n, METRICS)
+        trajs = np.zeros((n, samples), SAMPLE)
+        if compiled.size:
+            m, recorded = run_records(recs[compiled], x0[compiled], step, nsteps[compiled],
+                                      method, every, samples, threads)
+            mets[compiled] = m
+            trajs[compiled] = recorded
+        for i in python:
+            mets[i], trajs[i] = _run_python(problems[i], recs[i], x0[i], step,
+                                            int(nsteps[i]), method, every, samples)
+    return BatchRecords(mets, c0, trajs)
+
+
+def simulate_batch_records(
+    problems: Sequence[TaskSpaceProblem],
+    integrator: str = "rk4",
+    *,
+    dt: float | None = None,
+    rate_hz: float = 1000.0,
+    threads: int = 1,
+) -> BatchRecords:
+    """:func:`simulate_batch` without the Python result objects: the metrics as records.
+
+    The same runs, checks and kernels (``"rk4"`` or ``"discrete"``, metrics only; a diverged
+    run has ``diverged`` set, as with ``errors="flag"``), and the initial couplings. For
+    callers that turn thousands of runs into table columns (:mod:`dualarm.sweep`): reading
+    the fields of an array is much cheaper than building a dictionary per run.
+
+    Raises:
+        InvalidInputError: as :func:`simulate_batch` (e.g. an RK4 step too large for a law).
+    """
+    if integrator not in ("rk4", "discrete"):
+        raise InvalidInputError(f"integrator must be 'rk4' or 'discrete', got {integrator!r}")
+    return _batch_arrays(_problem_list(problems), integrator, dt, 1e-3, rate_hz, False,
+                         threads, couplings=True)
+
+
+def initial_couplings(problems: Sequence[TaskSpaceProblem]) -> np.ndarray:
+    """``(N, 2)``: ``c_p = e_p . p_rd`` and ``c_w = eps_e . w_rd`` of each problem at ``t = 0``.
+
+    The couplings whose sign decides whether an asymmetric split helps at the start (the
+    paper's update laws raise alpha when ``c > 0``); ``c_w = 0`` for points.
+    """
+    problems = _problem_list(problems)
+    recs = np.zeros(len(problems), SCENARIO)
+    x0 = np.zeros((len(problems), STATE_SIZE))
+    for i, pb in enumerate(problems):
+        recs[i] = pb.record()
+        x0[i] = pb.initial_vector()
+    return _couplings_of(problems, recs, x0)
+
+
 def simulate_batch(
     problems: Sequence[TaskSpaceProblem],
     integrator: str = "rk4",
@@ -348,10 +486,7 @@ def simulate_batch(
         raise InvalidInputError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
     if errors not in ("raise", "flag"):
         raise InvalidInputError(f"errors must be 'raise' or 'flag', got {errors!r}")
-    problems = list(problems)
-    for i, pb in enumerate(problems):
-        if not isinstance(pb, TaskSpaceProblem):
-            raise InvalidInputError(f"problems[{i}] must be a TaskSpaceProblem, got {pb!r}")
+    problems = _problem_list(problems)
     if integrator == "adaptive":
         res = []
         for i, pb in enumerate(problems):
@@ -365,52 +500,9 @@ def simulate_batch(
             dv = float(np.max(np.diff(tr.V))) if tr.V.size > 1 else 0.0
             res.append(RunResult(tr.metrics, tr if trajectories else None, dv, False))
         return res
-    if integrator == "rk4":
-        step = 5e-4 if dt is None else dt
-        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-            raise InvalidInputError(f"dt must be a finite number > 0 s, got {dt!r}")
-        step = float(step)
-        if not (isinstance(output_dt, (int, float)) and math.isfinite(output_dt)
-                and output_dt > 0):
-            raise InvalidInputError(f"output_dt must be a finite number > 0 s, got "
-                                    f"{output_dt!r}")
-        method = RK4
-    else:
-        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
-            raise InvalidInputError(f"control rate must be > 0 Hz, got {rate_hz!r}")
-        step = 1.0 / rate_hz
-        output_dt = step
-        method = ZOH
+    arr = _batch_arrays(problems, integrator, dt, output_dt, rate_hz, trajectories, threads)
+    mets, trajs = arr.metrics, arr.trajectories
     n = len(problems)
-    recs = np.zeros(n, SCENARIO)
-    x0 = np.zeros((n, STATE_SIZE))
-    nsteps = np.zeros(n, np.int64)
-    every = max(1, int(round(output_dt / step)))
-    python: list[int] = []
-    for i, pb in enumerate(problems):
-        _check_sizes(pb, step, max(output_dt, step))
-        recs[i] = pb.record()
-        x0[i] = pb.initial_vector()
-        nsteps[i] = _grid_steps(pb.duration, step)
-        if method == RK4:
-            _check_rk4_step(pb, recs[i], x0[i], step)
-        if not pb.controller.compiled_relative:
-            python.append(i)
-    samples = int(nsteps.max()) // every + 1 if (trajectories and n) else 0
-    if not python:  # the usual case: one compiled call, its arrays used as they are
-        mets, trajs = run_records(recs, x0, step, nsteps, method, every, samples, threads)
-    else:
-        compiled = np.setdiff1d(np.arange(n), python)
-        mets = np.zeros(n, METRICS)
-        trajs = np.zeros((n, samples), SAMPLE)
-        if compiled.size:
-            m, recorded = run_records(recs[compiled], x0[compiled], step, nsteps[compiled],
-                                      method, every, samples, threads)
-            mets[compiled] = m
-            trajs[compiled] = recorded
-        for i in python:
-            mets[i], trajs[i] = _run_python(problems[i], recs[i], x0[i], step,
-                                            int(nsteps[i]), method, every, samples)
     out = []
     for i, pb in enumerate(problems):
         met = mets[i]

@@ -430,6 +430,22 @@ def zoh_step_at(sc, t, x, v_rd_given, dt, out):  # type: ignore[no-untyped-def]
 
 
 @jit
+def couplings_batch(scs, xs, out):  # type: ignore[no-untyped-def]
+    """``(c_p, c_w)`` of each record ``scs[i]`` at ``t = 0`` and state ``xs[i]`` into ``out[i]``.
+
+    A ``GIVEN`` (Python) relative task counts as ``v_rd = 0`` here: its caller evaluates it.
+    """
+    work = np.zeros(1, CONTROL)
+    nothing = np.zeros(6)
+    for i in range(scs.shape[0]):
+        sc = scs[i]
+        f = periodic_factor(0.0, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
+        controls(sc, f, xs[i], nothing, work[0])
+        out[i, 0] = work[0].c_p
+        out[i, 1] = work[0].c_w
+
+
+@jit
 def controls_at(sc, t, x, v_rd_given, out):  # type: ignore[no-untyped-def]
     """:func:`controls` at time ``t`` into the :data:`CONTROL` array ``out`` (length 1)."""
     f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0

@@ -24,7 +24,12 @@ from dualarm.sweep.spec import BOTH_CHANNELS, Distribution, SweepSpec
 
 @dataclass(frozen=True)
 class Run:
-    """One run: ids, the values set by the grid and by the samples, the full configuration."""
+    """One run: ids, the values set by the grid and by the samples, the full configuration.
+
+    ``config`` shares the tables and arrays no key changed with the base and the other runs
+    of the chunk: read it, do not change it in place (copy it first, as the robot engine
+    does).
+    """
 
     run_id: int
     task_id: int
@@ -43,15 +48,24 @@ def _get(d: Mapping[str, Any], path: str) -> Any:
 
 
 def _set(d: dict[str, Any], path: str, value: Any) -> None:
+    """Set ``path`` in ``d``, copying the tables on the way (copy on write).
+
+    ``d`` is a shallow copy of the base (:func:`chunk_runs`): the tables along ``path`` are
+    copied before they change, so the base and the other runs never see the change, and
+    what no key touches stays shared (a copy of the whole tree per run cost more than
+    parsing it).
+    """
     parts = path.split(".")
     cur = d
     for part in parts[:-1]:
         nxt = cur.get(part)
         if nxt is None:
             nxt = {}
-            cur[part] = nxt
-        elif not isinstance(nxt, dict):
+        elif isinstance(nxt, dict):
+            nxt = dict(nxt)
+        else:
             raise ScenarioError(f"sweep key {path!r}: {part!r} is a value, not a table")
+        cur[part] = nxt
         cur = nxt
     cur[parts[-1]] = value
 
@@ -121,10 +135,35 @@ def _qmul(a: list[float], b: list[float]) -> list[float]:
             w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2]
 
 
+def _uniform(rng: np.random.Generator, lo: Any, hi: Any) -> Any:
+    """``rng.uniform(lo, hi)`` for finite scalars or lists: the same numbers, ~10x cheaper.
+
+    numpy computes ``lo + (hi - lo) u`` from the generator's next doubles ``u`` (the ones
+    ``rng.random`` returns); with arrays its argument checks cost ten times the draw. Returns
+    ``None`` for anything else (numpy's own path then checks and draws).
+    """
+    if isinstance(lo, list):
+        if not all(type(x) in (float, int) for x in lo + hi):
+            return None
+        los = [float(x) for x in lo]
+        his = [float(x) for x in hi]
+        if not all(math.isfinite(x) for x in los + his):
+            return None
+        u = rng.random(len(los)).tolist()
+        return [a + (b - a) * t for a, b, t in zip(los, his, u, strict=True)]
+    if type(lo) in (float, int) and type(hi) in (float, int) and math.isfinite(lo) \
+            and math.isfinite(hi):
+        return float(lo) + (float(hi) - float(lo)) * float(rng.random())
+    return None
+
+
 def draw(rng: np.random.Generator, dist: Distribution, base_value: Any) -> Any:
     """One sample of ``dist`` (plain Python values, ready for the schema)."""
     if dist.uniform is not None:
         lo, hi = dist.uniform
+        fast = _uniform(rng, lo, hi)
+        if fast is not None:
+            return fast
         v = rng.uniform(np.asarray(lo, float), np.asarray(hi, float))
         return v.tolist() if isinstance(lo, list) else float(v)
     if dist.normal is not None:
@@ -140,18 +179,6 @@ def draw(rng: np.random.Generator, dist: Distribution, base_value: Any) -> Any:
     q = [float(x) for x in base_value]
     n = math.sqrt(sum(x * x for x in q)) or 1.0
     return _qmul(r, [x / n for x in q])
-
-
-def _copy_tree(value: Any) -> Any:
-    """A copy of nested tables and arrays (TOML values; the leaves are immutable).
-
-    What ``copy.deepcopy`` does for these values, several times faster (it runs per run).
-    """
-    if isinstance(value, Mapping):
-        return {k: _copy_tree(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_copy_tree(v) for v in value]
-    return value
 
 
 def grid_points(spec: SweepSpec) -> list[dict[str, Any]]:
@@ -177,7 +204,7 @@ def chunk_runs(spec: SweepSpec, base: Mapping[str, Any], chunk: int) -> list[Run
     for task in chunk_tasks(spec, chunk):
         sampled = {k: draw(rng, spec.random[k], _get(base, k)) for k in keys}
         for g, point in enumerate(points):
-            cfg = _copy_tree(base)
+            cfg = dict(base)  # the tables a key changes are copied by _set
             for k, v in sampled.items():
                 assign(cfg, k, v, spec.kind)
             for k, v in point.items():

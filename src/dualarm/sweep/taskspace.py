@@ -15,14 +15,16 @@ With ``integrator = "discrete"`` the control rate is ``rate_hz`` of the sweep, o
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
+
 from dualarm.config import parse_scenario
+from dualarm.core.types import METRICS
 from dualarm.errors import InvalidInputError
 from dualarm.problem import TaskSpaceProblem
-from dualarm.sim import check_rk4, commands, simulate_batch
+from dualarm.sim import BatchRecords, check_rk4, initial_couplings, simulate_batch_records
 from dualarm.sweep.sample import Run
 from dualarm.sweep.spec import SweepSpec
 
@@ -36,84 +38,90 @@ def flatten(prefix: str, value: Any, out: dict[str, Any]) -> None:
         out[prefix] = value
 
 
-def initial_couplings(pb: TaskSpaceProblem) -> tuple[float, float]:
-    """``(c_p0, c_w0)`` at ``t = 0`` (``c_w0 = 0`` for points), from the compiled controller."""
-    ctl = commands(pb, 0.0, pb.initial_vector())
-    return float(ctl["c_p"]), float(ctl["c_w"])
+def _metric_columns(recs: BatchRecords, frames: np.ndarray, done: np.ndarray,
+                    cols: dict[str, Any]) -> None:
+    """The metric columns of the module docstring from the records (NaN where not run)."""
+    m = recs.metrics
+    for ch, sel in (("position", done), ("orientation", done & frames)):
+        c = m[ch]
+        cols[f"{ch}_iae"] = np.where(sel, c["iae"], np.nan)
+        settling = c["settling_time"]
+        cols[f"{ch}_settling"] = np.where(sel & (settling >= 0.0), settling, np.nan)
+        cols[f"{ch}_final"] = np.where(sel, c["final_error"], np.nan)
+    for a, sel in (("alpha_p", done), ("alpha_w", done & frames)):
+        for s in ("min", "max", "final"):
+            cols[f"{a}_{s}"] = np.where(sel, m[f"{a}_{s}"], np.nan)
+    cols["V_max_increase"] = np.where(done, m["V_max_increase"], np.nan)
+    cols["diverged"] = done & m["diverged"]
 
 
-def _nan(v: float | None) -> float:
-    return math.nan if v is None else float(v)
+def _simulate(spec: SweepSpec, runs: Sequence[Run], problems: list[TaskSpaceProblem],
+              errors: list[str]) -> tuple[BatchRecords, np.ndarray]:
+    """Every run in as few compiled batches as possible; ``(records, ran)`` in run order.
 
-
-def run_chunk(spec: SweepSpec, runs: Sequence[Run]) -> dict[str, list[Any]]:
-    """Simulate ``runs`` in one batch; the rows as a column mapping (see module docstring)."""
-    problems = [parse_scenario(r.config).problem() for r in runs]
-    errors = [""] * len(runs)
+    RK4 runs the integrator refuses (e.g. dt too large for their gamma) get their reason in
+    ``errors`` and ``ran = False``; the others still run in one batch (not one by one: a
+    batch of one fills one lane of the 64 of a lane block).
+    """
+    n = len(problems)
+    out = BatchRecords(np.zeros(n, METRICS), np.full((n, 2), np.nan), np.zeros((n, 0)))
+    ran = np.ones(n, np.bool_)
     if spec.integrator == "rk4":
         try:
-            results = simulate_batch(problems, "rk4", errors="flag", dt=spec.dt)
+            return simulate_batch_records(problems, "rk4", dt=spec.dt), ran
         except InvalidInputError:
-            # runs the integrator refuses (e.g. dt too large for their gamma): recorded in
-            # their rows, the others still in one batch (not one by one: a batch of one
-            # fills one lane of the 64 of a lane block)
-            ok = []
-            for i, pb in enumerate(problems):
-                try:
-                    check_rk4(pb, spec.dt)
-                    ok.append(i)
-                except InvalidInputError as exc:
-                    errors[i] = " ".join(str(exc).split())
-            results = [None] * len(runs)  # type: ignore[list-item]
-            out = simulate_batch([problems[i] for i in ok], "rk4", errors="flag", dt=spec.dt)
-            for i, res in zip(ok, out, strict=True):
-                results[i] = res
+            pass
+        ok = []
+        for i, pb in enumerate(problems):
+            try:
+                check_rk4(pb, spec.dt)
+                ok.append(i)
+            except InvalidInputError as exc:
+                errors[i] = " ".join(str(exc).split())
+                ran[i] = False
+        groups: list[tuple[list[int], float]] = [(ok, spec.rate_hz)]
+        kind = "rk4"
     else:
         # the control rate may itself be swept ("integrator.rate_hz"): one batch per rate
         swept = "integrator.rate_hz" in spec.grid or "integrator.rate_hz" in spec.random
         rates = [float(r.config["integrator"]["rate_hz"]) if swept else spec.rate_hz
                  for r in runs]
-        results = [None] * len(runs)  # type: ignore[list-item]
-        for rate in dict.fromkeys(rates):
-            members = [i for i, x in enumerate(rates) if x == rate]
-            out = simulate_batch([problems[i] for i in members], "discrete", errors="flag",
-                                 rate_hz=rate)
-            for i, res in zip(members, out, strict=True):
-                results[i] = res
-    rows: list[dict[str, Any]] = []
-    for idx, (r, pb, res) in enumerate(zip(runs, problems, results, strict=True)):
+        groups = [([i for i, x in enumerate(rates) if x == rate], rate)
+                  for rate in dict.fromkeys(rates)]
+        kind = "discrete"
+    for members, rate in groups:
+        if not members:
+            continue
+        got = simulate_batch_records([problems[i] for i in members], kind, dt=spec.dt,
+                                     rate_hz=rate)
+        out.metrics[members] = got.metrics
+        out.couplings[members] = got.couplings
+    refused = np.flatnonzero(~ran)
+    if refused.size:  # their couplings at the start are still a row's inputs
+        out.couplings[refused] = initial_couplings([problems[i] for i in refused])
+    return out, ran
+
+
+def run_chunk(spec: SweepSpec, runs: Sequence[Run]) -> dict[str, Any]:
+    """Simulate ``runs`` in one batch; the rows as a column mapping (see module docstring)."""
+    problems = [parse_scenario(r.config).problem() for r in runs]
+    errors = [""] * len(runs)
+    recs, ran = _simulate(spec, runs, problems, errors)
+    frames = np.array([pb.plant == "frames" for pb in problems], np.bool_)
+    inputs = []
+    for r in runs:
         row: dict[str, Any] = {"run_id": r.run_id, "task_id": r.task_id}
         for k, v in r.grid.items():
             flatten(k, v, row)
         for k, v in r.sampled.items():
             flatten(k, v, row)
-        row["c_p0"], row["c_w0"] = initial_couplings(pb)
-        row["error"] = errors[idx]
-        if res is None:
-            for ch in ("position", "orientation"):
-                for s in ("iae", "settling", "final"):
-                    row[f"{ch}_{s}"] = math.nan
-            for a in ("alpha_p", "alpha_w"):
-                for s in ("min", "max", "final"):
-                    row[f"{a}_{s}"] = math.nan
-            row["V_max_increase"] = math.nan
-            row["diverged"] = False
-            rows.append(row)
-            continue
-        m: Mapping[str, Any] = res.metrics
-        channels = ("position", "orientation") if pb.plant == "frames" else ("position",)
-        for ch in ("position", "orientation"):
-            mc = (m[ch] if pb.plant == "frames" else m) if ch in channels else {}
-            row[f"{ch}_iae"] = _nan(mc.get("iae"))
-            row[f"{ch}_settling"] = _nan(mc.get("settling_time"))
-            row[f"{ch}_final"] = _nan(mc.get("final_error"))
-        for a in ("alpha_p", "alpha_w"):
-            for s in ("min", "max", "final"):
-                row[f"{a}_{s}"] = _nan(m.get(f"{a}_{s}"))
-        row["V_max_increase"] = float(res.V_max_increase)
-        row["diverged"] = bool(res.diverged)
-        rows.append(row)
-    return to_columns(rows)
+        inputs.append(row)
+    cols: dict[str, Any] = to_columns(inputs)
+    cols["c_p0"] = recs.couplings[:, 0]
+    cols["c_w0"] = recs.couplings[:, 1]  # 0 for points
+    cols["error"] = errors
+    _metric_columns(recs, frames, ran, cols)
+    return cols
 
 
 def to_columns(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[Any]]:
