@@ -1,7 +1,8 @@
 """Throughput of `dualarm sweep`: a 10,000-task pose sweep on a Dask LocalCluster of 1 and of 2
 workers, and a robot sweep in one process.
 
-    python benchmarks/bench_sweep.py [--tasks 10000] [--chunk-size 250] [--robot-tasks 25]
+    python benchmarks/bench_sweep.py [--tasks 10000] [--chunk-size 250] [--repeat 2]
+                                     [--robot-tasks 25]
 
 Each task is a random dual-arm pose task like examples/sweep_quick.toml (both tools displaced,
 turned by up to 1 rad, a random target and relative gain) run with one law (barrier) for
@@ -11,6 +12,10 @@ the default 10,000 tasks). Each cluster is started and its workers' numba kernel
 that cluster (``scheduler=`` its address) into a fresh directory: sampling, validation,
 simulation, the tables' trip back, the atomic chunk files and results.parquet. Peak RSS is
 each worker's ``ru_maxrss`` after the sweep (so it includes its start-up and the warm-up).
+The 1- and 2-worker sweeps run alternately ``--repeat`` times; the fastest of each counts
+(the machine this was written on is shared, and its speed drifts by tens of percent over
+minutes), every attempt is printed. The same sweep then runs once without Dask, in this
+process, to show what the cluster costs; the three tables must be identical.
 
 The robot sweep uses examples/sweep_robot.toml (``tasks`` set to ``--robot-tasks``; its grid
 has 4 variants, so the default 25 tasks are 100 runs, ~1 s each with mink among them: 200
@@ -103,6 +108,14 @@ def on_cluster(n_workers: int, data: dict[str, Any], tiny: dict[str, Any],
             "chunks_per_worker": spec.n_chunks / n_workers}
 
 
+def _identical(a: Any, b: Any) -> bool:
+    """Two tables with the same columns, bit for bit (NaN equal to NaN)."""
+    return bool(a.num_rows == b.num_rows and a.column_names == b.column_names and all(
+        x.combine_chunks().view("int64").equals(y.combine_chunks().view("int64"))
+        if x.type == "double" else x.equals(y)
+        for x, y in zip(a.columns, b.columns, strict=True)))
+
+
 def robot_sweep(tasks: int, tmp: Path) -> dict[str, Any] | None:
     path = EXAMPLES / "sweep_robot.toml"
     if tasks < 1 or not path.exists():
@@ -131,6 +144,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--chunk-size", type=int, default=250, help="tasks per chunk")
     ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds a run")
     ap.add_argument("--dt", type=float, default=1e-3, help="RK4 step (s)")
+    ap.add_argument("--repeat", type=int, default=2,
+                    help="attempts of each cluster size (the fastest counts)")
     ap.add_argument("--robot-tasks", type=int, default=25,
                     help="robot sweep tasks (x the file's grid points; 0: skip)")
     args = ap.parse_args(argv)
@@ -162,26 +177,38 @@ def main(argv: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as d:
         tmp = Path(d)
         r: dict[int, dict[str, Any]] = {}
-        for n in (1, 2):
-            r[n] = on_cluster(n, data, tiny, tmp / f"w{n}")
-            rate = r[n]["runs"] / r[n]["seconds"]
-            print(f"  {n} worker{'s' if n > 1 else ' '}: {r[n]['seconds']:7.1f} s  "
-                  f"{rate:7.1f} runs/s  {total_steps / r[n]['seconds'] / n:.3g} "
-                  f"scenario-steps/s per worker  (cluster start {r[n]['start_s']:.1f} s, "
-                  f"warm-up {r[n]['warm_s']:.1f} s, not timed)  peak RSS per worker "
-                  + ", ".join(f"{m:.0f}" for m in r[n]["rss_mb"]) + " MB")
-        same = r[1]["table"].num_rows == r[2]["table"].num_rows and all(
-            a.combine_chunks().view("int64").equals(b.combine_chunks().view("int64"))
-            if a.type == "double" else a.equals(b)
-            for a, b in zip(r[1]["table"].columns, r[2]["table"].columns, strict=True))
-        print(f"  1- and 2-worker tables identical: {same}")
+        peaks: list[float] = []  # every worker's peak RSS, every attempt
+        # 1 and 2 workers alternately, --repeat times; the fastest attempt of each counts
+        # (this shared machine's speed drifts by +-30 % over minutes: see the README)
+        for attempt in range(args.repeat):
+            for n in (1, 2):
+                got = on_cluster(n, data, tiny, tmp / f"w{n}-{attempt}")
+                rate = got["runs"] / got["seconds"]
+                print(f"  {n} worker{'s' if n > 1 else ' '}: {got['seconds']:7.1f} s  "
+                      f"{rate:7.1f} runs/s  {total_steps / got['seconds'] / n:.3g} "
+                      f"scenario-steps/s per worker  (cluster start {got['start_s']:.1f} s, "
+                      f"warm-up {got['warm_s']:.1f} s, not timed)  peak RSS per worker "
+                      + ", ".join(f"{m:.0f}" for m in got["rss_mb"]) + " MB")
+                peaks.extend(got["rss_mb"])
+                if n not in r or got["seconds"] < r[n]["seconds"]:
+                    r[n] = got
+        # the same sweep without Dask, in this process (where the time goes)
+        spec, base = parse_sweep(data)
+        t0 = time.perf_counter()
+        local = run_sweep(spec, base, tmp / "local")
+        t_local = time.perf_counter() - t0
+        print(f"  no Dask, in this process: {t_local:7.1f} s  {spec.n_runs / t_local:7.1f} "
+              f"runs/s  {total_steps / t_local:.3g} scenario-steps/s")
+        out["scenario_steps_per_s_in_process"] = round(total_steps / t_local)
+        same = all(_identical(r[1]["table"], t) for t in (r[2]["table"], local.table))
+        print(f"  1- and 2-worker and in-process tables identical: {same}")
         robot = robot_sweep(args.robot_tasks, tmp)
     rps1 = r[1]["runs"] / r[1]["seconds"]
     rps2 = r[2]["runs"] / r[2]["seconds"]
     scaling = rps2 / rps1
     steps1 = total_steps / r[1]["seconds"]
     steps2 = total_steps / r[2]["seconds"] / 2
-    peak = max(r[1]["rss_mb"] + r[2]["rss_mb"])
+    peak = max(peaks)
     print(f"  scaling 2 over 1 worker: {scaling:.2f}x")
     print(f"  driver peak RSS: {_peak_rss_mb():.0f} MB")
     if robot is None:
