@@ -299,8 +299,9 @@ def test_periodic_relative_task_is_compiled_and_matches_python(dm):
     assert ControlTick(dm, wrapped, 0.004).params["controller"]["relative"] == GIVEN
     a = run_kinematic(dm, ctrl, rate_hz=250.0, duration=0.5)
     b = run_kinematic(dm, wrapped, rate_hz=250.0, duration=0.5)
-    np.testing.assert_allclose(b.q, a.q, atol=1e-12)
-    np.testing.assert_allclose(b.c_p, a.c_p, atol=1e-12)
+    # FMAs in the compiled task, none in numpy's (see the test above)
+    np.testing.assert_allclose(b.q, a.q, atol=1e-10)
+    np.testing.assert_allclose(b.c_p, a.c_p, atol=1e-10)
 
 
 def test_tick_info_record_and_aliases(dm):

@@ -41,8 +41,8 @@ from dualarm.core.jit import jit
 from dualarm.core.loop import ALPHA_BOUND, DIVERGENCE_FACTOR, pose_command, pose_rates
 from dualarm.core.metrics import SETTLING_FRACTION, channel_next
 from dualarm.core.quat import qnormalize
-from dualarm.core.relative import feedback_frames_twist
-from dualarm.core.types import FEEDBACK, FRAMES, PERIODIC, STATE_SIZE
+from dualarm.core.relative import relative_twist
+from dualarm.core.types import FRAMES, PERIODIC, STATE_SIZE
 
 LANES = 64
 """Scenarios advanced together by one call of :func:`run_block`."""
@@ -103,20 +103,16 @@ _R = _P + 30  # the feedback task's parameters
 
 @jit(inline="always")
 def _relative_twist(prm, rp, f, p1, u1, p2, u2):  # type: ignore[no-untyped-def]
-    """``v_rd`` of the lane's relative task (:func:`dualarm.core.relative.desired_twist`).
+    """``v_rd`` of the lane's relative task (:func:`dualarm.core.relative.relative_twist`).
 
-    ``rp``: the feedback task's ``Kr`` (0-5), offset (6-8) and ``Q_rd`` (9-12).
+    ``prm[13:19]``: the periodic amplitude, ``prm[29]`` the task's kind; ``rp``: the feedback
+    task's ``Kr`` (0-5), offset (6-8) and ``Q_rd`` (9-12). A ``GIVEN`` task has ``v_rd = 0``
+    here, as in the one-scenario kernel's metrics-only batches.
     """
-    rel = prm[29]
-    lin = (0.0, 0.0, 0.0)
-    ang = (0.0, 0.0, 0.0)
-    if rel == PERIODIC:
-        lin = (prm[13] * f, prm[14] * f, prm[15] * f)
-        ang = (prm[16] * f, prm[17] * f, prm[18] * f)
-    elif rel == FEEDBACK:
-        lin, ang, _, _ = feedback_frames_twist(
-            p1, u1, p2, u2, (rp[0], rp[1], rp[2], rp[3], rp[4], rp[5]), (rp[6], rp[7], rp[8]),
-            (rp[9], rp[10], rp[11], rp[12]))
+    lin, ang, _, _ = relative_twist(
+        prm[29], True, f, (prm[13], prm[14], prm[15], prm[16], prm[17], prm[18]),
+        (rp[0], rp[1], rp[2], rp[3], rp[4], rp[5]), (rp[6], rp[7], rp[8]),
+        (rp[9], rp[10], rp[11], rp[12]), p1, u1, p2, u2, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
     return lin, ang
 
 

@@ -17,12 +17,17 @@ from dualarm.core.types import FEEDBACK, PERIODIC
 
 
 @jit(inline="always")
+def feedback_points_twist(p1, p2, kr, offset):  # type: ignore[no-untyped-def]
+    """``Kr (p1 + offset - p2)`` (offset in the world frame); returns ``(v_rd, error)``."""
+    e = (p1[0] + offset[0] - p2[0], p1[1] + offset[1] - p2[1], p1[2] + offset[2] - p2[2])
+    return (kr[0] * e[0], kr[1] * e[1], kr[2] * e[2]), e
+
+
+@jit(inline="always")
 def feedback_points(p1, p2, kr, offset):  # type: ignore[no-untyped-def]
-    """``Kr (p1 + offset - p2)`` (offset in the world frame); returns ``(v_rd, |error|)``."""
-    e0 = p1[0] + offset[0] - p2[0]
-    e1 = p1[1] + offset[1] - p2[1]
-    e2 = p1[2] + offset[2] - p2[2]
-    return (kr[0] * e0, kr[1] * e1, kr[2] * e2), math.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    """:func:`feedback_points_twist` with the size of its error: ``(v_rd, |error|)``."""
+    v, e = feedback_points_twist(p1, p2, kr, offset)
+    return v, math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
 
 
 @jit(inline="always")
@@ -61,6 +66,37 @@ def periodic_factor(t, frequency, phase):  # type: ignore[no-untyped-def]
 
 
 @jit(inline="always")
+def relative_twist(kind, frames, f, amplitude, kr, offset, q_rd,  # type: ignore[no-untyped-def]
+                   p1, q1, p2, q2, given):
+    """``v_rd`` of a relative task given by its kind and parameters; the one dispatch on it.
+
+    ``amplitude`` (6), ``kr`` (6), ``offset`` (3), ``q_rd`` (4): the task's parameters
+    (record fields or tuples); ``f``: :func:`periodic_factor` (periodic task); ``given`` (6):
+    the value of a ``GIVEN`` task. Returns ``(v_rd linear, v_rd angular, e, F)``, with the
+    feedback task's errors ``e`` and ``F`` (:func:`feedback_frames_twist`; for points
+    ``F`` is the identity) and zero and the identity for the other tasks. Free of library
+    calls: the lane kernel (:mod:`dualarm.core.lanes`) calls it with its parameter rows, the
+    one-scenario kernel and the robot tick through :func:`desired_twist`.
+    """
+    zero = (0.0, 0.0, 0.0)
+    e = zero
+    err_q = (1.0, 0.0, 0.0, 0.0)
+    if kind == FEEDBACK:
+        if frames:
+            lin, ang, e, err_q = feedback_frames_twist(p1, q1, p2, q2, kr, offset, q_rd)
+        else:
+            lin, e = feedback_points_twist(p1, p2, kr, offset)
+            ang = zero
+    elif kind == PERIODIC:
+        lin = (amplitude[0] * f, amplitude[1] * f, amplitude[2] * f)
+        ang = (amplitude[3] * f, amplitude[4] * f, amplitude[5] * f)
+    else:
+        lin = (given[0], given[1], given[2])
+        ang = (given[3], given[4], given[5])
+    return lin, ang, e, err_q
+
+
+@jit(inline="always")
 def desired_twist(sc, frames, f, p1, q1, p2, q2, v_rd_given):  # type: ignore[no-untyped-def]
     """``v_rd`` of a :data:`~dualarm.core.types.SCENARIO` record's relative task.
 
@@ -70,22 +106,15 @@ def desired_twist(sc, frames, f, p1, q1, p2, q2, v_rd_given):  # type: ignore[no
     and the robot tick, so that no array crosses a call there (numba's reference counts
     around such calls cost atomic operations: issue 6). Returns
     ``(v_rd linear, v_rd angular, |position error|, error angle)``, the errors of a feedback
-    task (NaN otherwise; the angle is 0 for points).
+    task (NaN otherwise; the angle is NaN for points too).
     """
+    lin, ang, e, err_q = relative_twist(sc.relative, frames, f, sc.amplitude, sc.kr, sc.offset,
+                                        sc.q_rd, p1, q1, p2, q2, v_rd_given)
     rel_pos = math.nan
     rel_rot = math.nan
     if sc.relative == FEEDBACK:
+        rel_pos = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
         if frames:
-            lin, ang, rel_pos, rel_rot = feedback_frames(p1, q1, p2, q2, sc.kr, sc.offset,
-                                                         sc.q_rd)
-        else:
-            lin, rel_pos = feedback_points(p1, p2, sc.kr, sc.offset)
-            ang = (0.0, 0.0, 0.0)
-    elif sc.relative == PERIODIC:
-        a = sc.amplitude
-        lin = (a[0] * f, a[1] * f, a[2] * f)
-        ang = (a[3] * f, a[4] * f, a[5] * f)
-    else:
-        lin = (v_rd_given[0], v_rd_given[1], v_rd_given[2])
-        ang = (v_rd_given[3], v_rd_given[4], v_rd_given[5])
+            nf = math.sqrt(err_q[1] * err_q[1] + err_q[2] * err_q[2] + err_q[3] * err_q[3])
+            rel_rot = 2.0 * math.atan2(nf, err_q[0])
     return lin, ang, rel_pos, rel_rot
