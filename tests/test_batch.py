@@ -45,7 +45,9 @@ def test_batch_equals_one_at_a_time_in_input_order(integrator, opts):
     batch = simulate_batch(pbs, integrator, **opts)
     for pb, res in zip(pbs, batch, strict=True):
         one = simulate(pb, integrator, **opts).metrics
-        if integrator == "rk4" and pb.plant == "frames":  # the lane kernel: 1e-12 (test_lanes.py)
+        barrier_lanes = (integrator == "rk4" and pb.plant == "frames"
+                         and "barrier" in (pb.controller.law_p.kind, pb.controller.law_w.kind))
+        if barrier_lanes:  # the lane kernel's call-free exp: within 2 ulp (test_lanes.py)
             a, b = _flat(res.metrics), _flat(one)
             assert a.keys() == b.keys()
             for k, v in a.items():
@@ -125,8 +127,8 @@ def test_records_api_metrics_only():
     x0 = np.stack([pb.initial_vector() for pb in pbs])
     mets, trajs = run_records(recs, x0, 5e-4, 20000)
     assert mets.dtype == METRICS and trajs.shape == (2, 0)
-    ref = simulate(pbs[0]).metrics  # the one-scenario kernel; the lanes to 1e-12
-    assert float(mets[0]["position"]["iae"]) == pytest.approx(ref["position"]["iae"], rel=1e-12)
+    ref = simulate(pbs[0]).metrics
+    assert float(mets[0]["position"]["iae"]) == ref["position"]["iae"]
 
 
 def test_records_api_rejects_bad_sizes_and_states():

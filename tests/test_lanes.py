@@ -1,9 +1,8 @@
 """The lockstep lane kernel (core/lanes.py) against the one-scenario kernel (core/loop.py).
 
-Both compose the same primitives in the same order; the barrier laws' exp/log1p differ
-(call-free in the lanes, within 2 ulp) and LLVM fuses products and sums into FMAs in other
-places in the vectorised code than in the scalar one (``core/jit.py``). So the metrics agree
-to 1e-12 relative, with the same step counts and divergence flags, for any mix of laws,
+Both compose the same primitives in the same order; only the barrier laws' exp/log1p differ
+(call-free in the lanes, within 2 ulp). So the metrics agree to 1e-12 relative (bit for bit
+without a barrier law), with the same step counts and divergence flags, for any mix of laws,
 gains, relative tasks, durations and step sizes, including runs that diverge or end early, in
 blocks that are not full, on one thread or two.
 """
@@ -76,7 +75,7 @@ def _problems(n, seed):
 def _same(a, b, rtol=1e-12):
     """Every field within ``rtol`` (exact for counts and flags; NaN equal to NaN).
 
-    ``rtol = 0``: bit for bit. The padding bytes do not count.
+    Records without a barrier law must agree bit for bit. The padding bytes do not count.
     """
     v_scale = max(1.0, float(np.max(np.abs(np.asarray(a["V_initial"])))))
     for f in METRICS.names:
@@ -125,6 +124,10 @@ def test_lanes_agree_with_the_one_scenario_kernel(seed):
     got, _ = run_records(recs, x0, dt, steps, RK4)
     assert ref["diverged"].sum() >= 2
     assert _same(ref, got)
+    barrier = (recs["law_p"]["kind"] == 2) | (recs["law_w"]["kind"] == 2)
+    assert (~barrier).sum() > 20
+    assert ref[~barrier].tobytes() == got[~barrier].tobytes() or _same(
+        ref[~barrier], got[~barrier], rtol=0.0)
     two, _ = run_records(recs, x0, dt, steps, RK4, threads=2)
     assert two.tobytes() == got.tobytes() or _same(two, got, rtol=0.0)
     # lanes only: the eligible records in one call give the same as the reference

@@ -2,8 +2,8 @@
 
 One scenario runs in :mod:`dualarm.core.loop`; metrics-only RK4 batches of frame plants in
 :mod:`dualarm.core.lanes`, the same composition of the same primitives on 64 scenarios in
-lockstep (metrics equal to about 1e-13 relative: the barrier laws' exp/log1p there are
-call-free versions within 2 ulp, and LLVM fuses multiply-adds in other places in vector code).
+lockstep (metrics equal to about 1e-13 relative; bit for bit without a barrier law, whose
+exp/log1p there are call-free versions within 2 and 5 ulp).
 
 The closed loop at each instant is :func:`dualarm.core.loop.controls` (CTS frame, errors,
 relative task, couplings, absolute command, resolution, law rates); see
@@ -273,7 +273,7 @@ def run_records(
     trajs = np.zeros((n, max(0, int(samples))), SAMPLE)
     nt = _check_threads(threads)
     # RK4 metrics-only runs of frame plants go through the lockstep kernel (core/lanes.py:
-    # the same metrics to about 1e-13), in blocks of
+    # the same metrics to about 1e-13, bit for bit without a barrier law), in blocks of
     # similar length (a block runs until its longest run ends; the order does not matter)
     lanes = np.zeros(n, np.bool_)
     if method == RK4 and not samples:

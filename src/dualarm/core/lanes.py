@@ -10,11 +10,10 @@ lanes, with the state, the stage slopes and the parameters stored lane-minor
 free of library calls, so LLVM runs it on several lanes per instruction (AVX2/AVX-512) and
 overlaps independent lanes. Every operation is the one of the one-scenario kernel, in the
 same order, except the barrier law's ``exp``/``log1p`` (call-free versions within 2 and 5 ulp
-of the C library's, which is faster one value at a time), and LLVM fuses products and sums
-into FMAs (:mod:`dualarm.core.jit`) in other places in this vector code than in the scalar
-kernel: the metrics agree with :func:`dualarm.core.loop.run` to about 1e-13 relative
-(``V_max_increase``, a difference of nearly equal values, to about 1e-14 of ``V``; a test
-checks both).
+of the C library's, which is faster one value at a time): the metrics agree with
+:func:`dualarm.core.loop.run` to about 1e-13 relative (``V_max_increase``, a difference of
+nearly equal values, to about 1e-14 of ``V``; a test checks both), and bit for bit for every
+run without a barrier law.
 
 Why the loads and stores are spelled out: numba counts references around every array handed
 to a function, inlined or not, and a reference-count call in a loop stops LLVM from
