@@ -43,10 +43,11 @@ RelativeTask = Callable[[float, PairState], Array]
 
 
 def _floats(x: Any, name: str) -> tuple[float, ...]:
-    if type(x) in (float, int):  # the common plain values without numpy (sweeps build many)
-        x = (x,)
-    if type(x) in (list, tuple) and all(type(v) in (float, int) for v in x):
-        vals = tuple(float(v) for v in x)
+    # the common plain values without numpy (sweeps build many); anything else, or a
+    # non-finite value, goes on to numpy and the error below (which shows ``x`` as given)
+    plain = (x,) if type(x) in (float, int) else x
+    if type(plain) in (list, tuple) and all(type(v) in (float, int) for v in plain):
+        vals = tuple(float(v) for v in plain)
         if all(math.isfinite(v) for v in vals):
             return vals
     try:
