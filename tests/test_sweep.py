@@ -415,5 +415,6 @@ def test_uniform_draws_are_numpys() -> None:
             v = ref.uniform(np.asarray(lo, float), np.asarray(hi, float))
             want = v.tolist() if isinstance(lo, list) else float(v)
             assert draw(ours, cases[k % len(cases)], None) == want
-    with pytest.raises(OverflowError):  # numpy's own check of an infinite range
-        draw(np.random.default_rng(0), Distribution(uniform=[0.0, math.inf]), None)
+    for bounds in ([0.0, math.inf], [-1e308, 1e308], [[0.0, -1e308], [1.0, 1e308]]):
+        with pytest.raises(OverflowError):  # numpy's own check of an infinite range
+            draw(np.random.default_rng(0), Distribution(uniform=bounds), None)

@@ -140,19 +140,20 @@ def _uniform(rng: np.random.Generator, lo: Any, hi: Any) -> Any:
 
     numpy computes ``lo + (hi - lo) u`` from the generator's next doubles ``u`` (the ones
     ``rng.random`` returns); with arrays its argument checks cost ten times the draw. Returns
-    ``None`` for anything else (numpy's own path then checks and draws).
+    ``None`` for anything else, including a range ``hi - lo`` that overflows (numpy's own
+    path then checks and draws, or refuses).
     """
     if isinstance(lo, list):
         if not all(type(x) in (float, int) for x in lo + hi):
             return None
         los = [float(x) for x in lo]
         his = [float(x) for x in hi]
-        if not all(math.isfinite(x) for x in los + his):
-            return None
+        if not all(math.isfinite(b - a) for a, b in zip(los, his, strict=True)):
+            return None  # also a non-finite bound
         u = rng.random(len(los)).tolist()
         return [a + (b - a) * t for a, b, t in zip(los, his, u, strict=True)]
-    if type(lo) in (float, int) and type(hi) in (float, int) and math.isfinite(lo) \
-            and math.isfinite(hi):
+    if type(lo) in (float, int) and type(hi) in (float, int) \
+            and math.isfinite(float(hi) - float(lo)):  # also a non-finite bound
         return float(lo) + (float(hi) - float(lo)) * float(rng.random())
     return None
 
