@@ -282,8 +282,9 @@ def test_python_relative_task_matches_the_compiled_one(dm):
     wrapped = dataclasses.replace(ctrl, relative=lambda t, s: task(t, s))  # a Python callable
     a = run_kinematic(dm, ctrl, rate_hz=250.0, duration=0.5)
     b = run_kinematic(dm, wrapped, rate_hz=250.0, duration=0.5)
-    # the compiled task fuses products and sums into FMAs (core/jit.py), numpy does not:
-    # 2e-12 rad apart after 76 QP ticks
+    # the Python callable calls the stand-alone compiled feedback_frames (core/jit.py: FMAs
+    # allowed); the tick (plain njit) inlines the task under its own flags: about 3e-12 rad
+    # apart after 125 QP ticks
     np.testing.assert_allclose(b.q, a.q, atol=1e-10)
     np.testing.assert_allclose(b.alpha_p, a.alpha_p, atol=1e-10)
     assert np.all(np.isnan(b.rel_pos)) and np.all(np.isfinite(a.rel_pos))
@@ -299,9 +300,9 @@ def test_periodic_relative_task_is_compiled_and_matches_python(dm):
     assert ControlTick(dm, wrapped, 0.004).params["controller"]["relative"] == GIVEN
     a = run_kinematic(dm, ctrl, rate_hz=250.0, duration=0.5)
     b = run_kinematic(dm, wrapped, rate_hz=250.0, duration=0.5)
-    # FMAs in the compiled task, none in numpy's (see the test above)
-    np.testing.assert_allclose(b.q, a.q, atol=1e-10)
-    np.testing.assert_allclose(b.c_p, a.c_p, atol=1e-10)
+    # both evaluate the compiled periodic_factor; amplitude * factor is one product
+    np.testing.assert_allclose(b.q, a.q, atol=1e-12)
+    np.testing.assert_allclose(b.c_p, a.c_p, atol=1e-12)
 
 
 def test_tick_info_record_and_aliases(dm):
