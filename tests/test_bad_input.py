@@ -26,6 +26,7 @@ from dualarm.problem import TaskSpaceProblem
 from dualarm.robot import ik
 from dualarm.robot.limits import JointAccelerationLimit
 from dualarm.robot.tasks import FrameTask
+from dualarm.sim import initial_couplings
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -161,6 +162,11 @@ API_CASES = [
      InvalidInputError, r"integrator must be one of .*'rk4'.*got 'euler'"),
     ("batch-errors-bogus", lambda: da.simulate_batch([points()], errors="bogus"),
      InvalidInputError, r"errors must be 'raise' or 'flag', got 'bogus'"),
+    ("batch-one-problem", lambda: da.simulate_batch(points()), InvalidInputError,
+     r"problems must be a sequence of TaskSpaceProblem \(a list, even of one\), got a "
+     r"value of type TaskSpaceProblem"),
+    ("couplings-not-a-list", lambda: initial_couplings(3), InvalidInputError,
+     r"problems must be a sequence of TaskSpaceProblem .*got a value of type int"),
 ]
 
 

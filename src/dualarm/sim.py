@@ -28,7 +28,7 @@ the same compiled functions). :func:`simulate` is :func:`simulate_batch` of one 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -334,6 +334,9 @@ class BatchRecords:
 
 
 def _problem_list(problems: Sequence[TaskSpaceProblem]) -> list[TaskSpaceProblem]:
+    if isinstance(problems, TaskSpaceProblem) or not isinstance(problems, Iterable):
+        raise InvalidInputError("problems must be a sequence of TaskSpaceProblem (a list, "
+                                f"even of one), got a value of type {type(problems).__name__}")
     problems = list(problems)
     for i, pb in enumerate(problems):
         if not isinstance(pb, TaskSpaceProblem):
