@@ -3,7 +3,8 @@
 One scenario runs in :mod:`dualarm.core.loop`; metrics-only RK4 batches of frame plants in
 :mod:`dualarm.core.lanes`, the same composition of the same primitives on 64 scenarios in
 lockstep (metrics equal to about 1e-13 relative: the barrier laws' exp/log1p there are
-call-free versions within 2 ulp, and LLVM fuses multiply-adds in other places in vector code).
+call-free versions within 2 and 5 ulp, and LLVM fuses multiply-adds in other places in vector
+code).
 
 The closed loop at each instant is :func:`dualarm.core.loop.controls` (CTS frame, errors,
 relative task, couplings, absolute command, resolution, law rates); see
@@ -426,7 +427,8 @@ def simulate_batch_records(
     """:func:`simulate_batch` without the Python result objects: the metrics as records.
 
     The same runs, checks and kernels (``"rk4"`` or ``"discrete"``, metrics only; a diverged
-    run has ``diverged`` set, as with ``errors="flag"``), and the initial couplings. For
+    run has ``diverged`` set, as with ``errors="flag"``), and the initial couplings (for
+    them a Python relative task is called once more, at ``t = 0``, with ``"discrete"``). For
     callers that turn thousands of runs into table columns (:mod:`dualarm.sweep`): reading
     the fields of an array is much cheaper than building a dictionary per run.
 
