@@ -416,5 +416,5 @@ def test_uniform_draws_are_numpys() -> None:
             want = v.tolist() if isinstance(lo, list) else float(v)
             assert draw(ours, cases[k % len(cases)], None) == want
     for bounds in ([0.0, math.inf], [-1e308, 1e308], [[0.0, -1e308], [1.0, 1e308]]):
-        with pytest.raises(OverflowError):  # numpy's own check of an infinite range
+        with pytest.raises(OverflowError), np.errstate(over="ignore"):  # numpy's own check
             draw(np.random.default_rng(0), Distribution(uniform=bounds), None)
