@@ -420,6 +420,11 @@ def sweep_file(tmp_path: Path, random: str, tasks: int = 2) -> Path:
      "normal = [mean, std], choice = [...], rotation = max_angle; got ['uniform', 'normal']"),
     ('"relative.kr" = {uniform = [2.0, 1.0]}',
      "invalid 'random.relative.kr': uniform needs lo <= hi, got [2.0, 1.0]"),
+    ('"relative.kr" = {uniform = [0.5, inf]}',
+     "invalid 'random.relative.kr': uniform needs finite numbers with a finite range hi - lo, "
+     "got [0.5, inf]"),
+    ('"initial.p1" = {normal = [[1.0, nan], [0.1, 0.1]]}',
+     "invalid 'random.initial.p1': normal needs finite numbers, got [[1.0, nan], [0.1, 0.1]]"),
     ('"relative.kr" = {unifrom = [1.0, 2.0]}',
      "unknown key 'random.relative.kr.unifrom'; did you mean 'uniform'? (valid keys here: "
      "uniform, normal, choice, rotation)"),

@@ -415,6 +415,11 @@ def test_uniform_draws_are_numpys() -> None:
             v = ref.uniform(np.asarray(lo, float), np.asarray(hi, float))
             want = v.tolist() if isinstance(lo, list) else float(v)
             assert draw(ours, cases[k % len(cases)], None) == want
-    for bounds in ([0.0, math.inf], [-1e308, 1e308], [[0.0, -1e308], [1.0, 1e308]]):
-        with pytest.raises(OverflowError), np.errstate(over="ignore"):  # numpy's own check
-            draw(np.random.default_rng(0), Distribution(uniform=bounds), None)
+    from pydantic import ValidationError
+
+    from dualarm.sweep.sample import _uniform
+
+    for lo, hi in ((0.0, math.inf), (-1e308, 1e308), ([0.0, -1e308], [1.0, 1e308])):
+        assert _uniform(np.random.default_rng(0), lo, hi) is None  # left to numpy's checks
+        with pytest.raises(ValidationError, match="finite range"):  # refused in the file
+            Distribution(uniform=[lo, hi])

@@ -52,6 +52,16 @@ FORMAT_VERSION = "sweep-1"
 BOTH_CHANNELS = ("law.gamma", "law.k", "law.alpha0")
 
 
+def _finite(x: Any) -> bool:
+    """``x`` is a finite real number (not a bool, not an int beyond the float range)."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
+
+
 class Distribution(BaseModel):
     """One of ``uniform``, ``normal``, ``choice``, ``rotation`` (exactly one)."""
 
@@ -82,6 +92,11 @@ class Distribution(BaseModel):
                                      f"vectors, got {v!r}")
                 lo = a if isinstance(a, list) else [a]
                 hi = b if isinstance(b, list) else [b]
+                if not all(_finite(x) for x in lo + hi) or (k == "uniform" and not all(
+                        math.isfinite(float(y) - float(x)) for x, y in zip(lo, hi, strict=True))):
+                    need = ("finite numbers with a finite range hi - lo" if k == "uniform"
+                            else "finite numbers")
+                    raise ValueError(f"{k} needs {need}, got {v!r}")
                 if k == "uniform" and any(x > y for x, y in zip(lo, hi, strict=True)):
                     raise ValueError(f"uniform needs lo <= hi, got {v!r}")
                 if k == "normal" and any(s < 0 for s in hi):
