@@ -26,6 +26,7 @@ from dualarm.problem import TaskSpaceProblem
 from dualarm.robot import ik
 from dualarm.robot.limits import JointAccelerationLimit
 from dualarm.robot.tasks import FrameTask
+from dualarm.sim import initial_couplings
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -121,6 +122,10 @@ API_CASES = [
      r"kw must be 3 positive numbers, got -1\.0"),
     ("kr-zero", lambda: da.RelativeFeedback(0.0), InvalidInputError,
      r"kr must be > 0.*got 0\.0"),
+    ("kr-inf", lambda: da.RelativeFeedback(INF), InvalidInputError,
+     r"relative gain kr must be a finite number or vector, got inf$"),
+    ("amplitude-nan", lambda: da.PeriodicRelative(NAN), InvalidInputError,
+     r"amplitude must be a finite number or vector, got nan$"),
     ("gamma-zero", lambda: da.law1(gamma=0.0), InvalidInputError,
      r"gamma must be a finite number > 0, got 0\.0"),
     ("gamma-negative", lambda: da.make_law("asymmetric", gamma=-5.0), InvalidInputError,
@@ -157,6 +162,11 @@ API_CASES = [
      InvalidInputError, r"integrator must be one of .*'rk4'.*got 'euler'"),
     ("batch-errors-bogus", lambda: da.simulate_batch([points()], errors="bogus"),
      InvalidInputError, r"errors must be 'raise' or 'flag', got 'bogus'"),
+    ("batch-one-problem", lambda: da.simulate_batch(points()), InvalidInputError,
+     r"problems must be a sequence of TaskSpaceProblem \(a list, even of one\), got a "
+     r"value of type TaskSpaceProblem"),
+    ("couplings-not-a-list", lambda: initial_couplings(3), InvalidInputError,
+     r"problems must be a sequence of TaskSpaceProblem .*got a value of type int"),
 ]
 
 
@@ -410,6 +420,11 @@ def sweep_file(tmp_path: Path, random: str, tasks: int = 2) -> Path:
      "normal = [mean, std], choice = [...], rotation = max_angle; got ['uniform', 'normal']"),
     ('"relative.kr" = {uniform = [2.0, 1.0]}',
      "invalid 'random.relative.kr': uniform needs lo <= hi, got [2.0, 1.0]"),
+    ('"relative.kr" = {uniform = [0.5, inf]}',
+     "invalid 'random.relative.kr': uniform needs finite numbers with a finite range hi - lo, "
+     "got [0.5, inf]"),
+    ('"initial.p1" = {normal = [[1.0, nan], [0.1, 0.1]]}',
+     "invalid 'random.initial.p1': normal needs finite numbers, got [[1.0, nan], [0.1, 0.1]]"),
     ('"relative.kr" = {unifrom = [1.0, 2.0]}',
      "unknown key 'random.relative.kr.unifrom'; did you mean 'uniform'? (valid keys here: "
      "uniform, normal, choice, rotation)"),

@@ -28,7 +28,7 @@ the same compiled functions). :func:`simulate` is :func:`simulate_batch` of one 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -334,6 +334,9 @@ class BatchRecords:
 
 
 def _problem_list(problems: Sequence[TaskSpaceProblem]) -> list[TaskSpaceProblem]:
+    if isinstance(problems, TaskSpaceProblem) or not isinstance(problems, Iterable):
+        raise InvalidInputError("problems must be a sequence of TaskSpaceProblem (a list, "
+                                f"even of one), got a value of type {type(problems).__name__}")
     problems = list(problems)
     for i, pb in enumerate(problems):
         if not isinstance(pb, TaskSpaceProblem):
@@ -423,7 +426,8 @@ def simulate_batch_records(
     """:func:`simulate_batch` without the Python result objects: the metrics as records.
 
     The same runs, checks and kernels (``"rk4"`` or ``"discrete"``, metrics only; a diverged
-    run has ``diverged`` set, as with ``errors="flag"``), and the initial couplings. For
+    run has ``diverged`` set, as with ``errors="flag"``), and the initial couplings (for
+    them a Python relative task is called once more, at ``t = 0``, with ``"discrete"``). For
     callers that turn thousands of runs into table columns (:mod:`dualarm.sweep`): reading
     the fields of an array is much cheaper than building a dictionary per run.
 
