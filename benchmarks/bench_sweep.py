@@ -149,6 +149,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--robot-tasks", type=int, default=25,
                     help="robot sweep tasks (x the file's grid points; 0: skip)")
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error(f"--repeat must be >= 1, got {args.repeat}")
 
     data = pose_sweep(args.tasks, args.chunk_size, args.duration, args.dt)
     tiny = pose_sweep(2, 2, 0.05, args.dt)
