@@ -33,6 +33,22 @@ _X_MAX = 746.0  # exp(-746) underflows to 0
 
 
 @intrinsic
+def fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]
+    """``a b + c`` with one rounding (``llvm.fma``: one instruction on processors with FMA).
+
+    Written out where it is used, so every compiled copy of the code (scalar or vector,
+    compiled in the process or loaded from numba's cache) rounds the same way; letting LLVM
+    fuse products and sums itself (fast-math ``contract``) did not: code compiled in a
+    process and the same code loaded from the cache gave results 1 ulp apart.
+    """
+    sig = types.float64(types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.fma(*args)
+    return sig, codegen
+
+
+@intrinsic
 def _f64_of_bits(typingctx, bits):  # type: ignore[no-untyped-def]
     """The float64 whose IEEE-754 bit pattern is the int64 ``bits`` (a bit cast)."""
     def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
@@ -58,18 +74,18 @@ def exp_neg(x):  # type: ignore[no-untyped-def]
     y2 = y * y
     y4 = y2 * y2
     y8 = y4 * y4
-    e0 = 1.0 + 1.0 * y
-    e2 = 0.5 + 0.16666666666666666 * y
-    e4 = 0.041666666666666664 + 0.008333333333333333 * y
-    e6 = 0.001388888888888889 + 0.0001984126984126984 * y
-    e8 = 2.48015873015873e-05 + 2.7557319223985893e-06 * y
-    e10 = 2.755731922398589e-07 + 2.505210838544172e-08 * y
-    e12 = 2.08767569878681e-09 + 1.6059043836821613e-10 * y
-    f0 = e0 + e2 * y2
-    f4 = e4 + e6 * y2
-    f8 = e8 + e10 * y2
+    e0 = 1.0 + y
+    e2 = fma(0.16666666666666666, y, 0.5)
+    e4 = fma(0.008333333333333333, y, 0.041666666666666664)
+    e6 = fma(0.0001984126984126984, y, 0.001388888888888889)
+    e8 = fma(2.7557319223985893e-06, y, 2.48015873015873e-05)
+    e10 = fma(2.505210838544172e-08, y, 2.755731922398589e-07)
+    e12 = fma(1.6059043836821613e-10, y, 2.08767569878681e-09)
+    f0 = fma(e2, y2, e0)
+    f4 = fma(e6, y2, e4)
+    f8 = fma(e10, y2, e8)
     f12 = e12
-    p = (f0 + f4 * y4) + (f8 + f12 * y4) * y8
+    p = fma(fma(f12, y4, f8), y8, fma(f4, y4, f0))
     # 2^-n for 0 <= n <= 1077 as the exact product 2^-h 2^-(n - h), h = floor(n / 2) (both
     # normal numbers), each built from its exponent bits
     m = n if n == n else 0.0  # NaN: any scale will do
@@ -91,18 +107,18 @@ def log1p_unit(u):  # type: ignore[no-untyped-def]
     w4 = w2 * w2
     w8 = w4 * w4
     w16 = w8 * w8
-    g0 = 1.0 + 0.3333333333333333 * w
-    g2 = 0.2 + 0.14285714285714285 * w
-    g4 = 0.1111111111111111 + 0.09090909090909091 * w
-    g6 = 0.07692307692307693 + 0.06666666666666667 * w
-    g8 = 0.058823529411764705 + 0.05263157894736842 * w
-    g10 = 0.047619047619047616 + 0.043478260869565216 * w
-    g12 = 0.04 + 0.037037037037037035 * w
-    g14 = 0.034482758620689655 + 0.03225806451612903 * w
-    g16 = 0.030303030303030304 + 0.02857142857142857 * w
-    h0 = g0 + g2 * w2
-    h4 = g4 + g6 * w2
-    h8 = g8 + g10 * w2
-    h12 = g12 + g14 * w2
-    p = ((h0 + h4 * w4) + (h8 + h12 * w4) * w8) + g16 * w16
+    g0 = fma(0.3333333333333333, w, 1.0)
+    g2 = fma(0.14285714285714285, w, 0.2)
+    g4 = fma(0.09090909090909091, w, 0.1111111111111111)
+    g6 = fma(0.06666666666666667, w, 0.07692307692307693)
+    g8 = fma(0.05263157894736842, w, 0.058823529411764705)
+    g10 = fma(0.043478260869565216, w, 0.047619047619047616)
+    g12 = fma(0.037037037037037035, w, 0.04)
+    g14 = fma(0.03225806451612903, w, 0.034482758620689655)
+    g16 = fma(0.02857142857142857, w, 0.030303030303030304)
+    h0 = fma(g2, w2, g0)
+    h4 = fma(g6, w2, g4)
+    h8 = fma(g10, w2, g8)
+    h12 = fma(g14, w2, g12)
+    p = fma(g16, w16, fma(fma(h12, w4, h8), w8, fma(h4, w4, h0)))
     return 2.0 * s * p

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 
+from dualarm.core.elementary import fma
 from dualarm.core.jit import jit
 
 SMALL = 1e-4  # rad; below it, series replace the closed forms
@@ -27,11 +28,12 @@ def qmul(a, b):  # type: ignore[no-untyped-def]
     """Hamilton product ``a (x) b``."""
     a0, a1, a2, a3 = a
     b0, b1, b2, b3 = b
+    # each component a sum of four products: one product and three fused multiply-adds
     return (
-        a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
-        a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
-        a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
-        a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0,
+        fma(a0, b0, fma(-a1, b1, fma(-a2, b2, -(a3 * b3)))),
+        fma(a0, b1, fma(a1, b0, fma(a2, b3, -(a3 * b2)))),
+        fma(a0, b2, fma(-a1, b3, fma(a2, b0, a3 * b1))),
+        fma(a0, b3, fma(a1, b2, fma(-a2, b1, a3 * b0))),
     )
 
 
