@@ -57,18 +57,25 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     For writers that need a file name (e.g. ffmpeg). The file gets the permissions a plain
     ``open()`` would give it (``mkstemp`` alone makes it 0600).
     """
+    from dualarm.interrupts import critical
+
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
+    tmp: str | None = None
     try:
-        os.fchmod(fd, 0o666 & ~current_umask())
-    finally:
-        os.close(fd)
-    try:
+        # a Ctrl-C / SIGTERM between creating the file and knowing its name would leave it
+        # behind (seen once in the interrupt tests: an empty .mp4): the dualarm command
+        # defers it to the end of this block, where the name is known and removed below
+        with critical():
+            fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=suffix, dir=p.parent)
+            try:
+                os.fchmod(fd, 0o666 & ~current_umask())
+            finally:
+                os.close(fd)
         yield Path(tmp)
         os.replace(tmp, p)
     except BaseException:
-        if os.path.exists(tmp):
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
         raise
 
