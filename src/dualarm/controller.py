@@ -24,13 +24,13 @@ import numpy as np
 from dualarm.core.types import FRAMES, GIVEN, SCENARIO
 from dualarm.errors import InvalidInputError
 from dualarm.laws import CooperationLaw, symmetric
-from dualarm.relative import PeriodicRelative, RelativeFeedback, RelativeTask
+from dualarm.relative import PeriodicRelative, RelativeFeedback, RelativeTask, plain_floats
 
 
 def floats(x: Any, name: str, n: int | None = None, positive: bool = False,
            scalar_ok: bool = False) -> tuple[float, ...]:
     """``x`` as a tuple of finite floats (``n`` of them; a scalar is repeated if allowed)."""
-    vals = _plain_floats(x)
+    vals = plain_floats(x)
     if vals is None:  # anything else (arrays, numpy scalars, bools, nested lists): numpy
         try:
             a = np.atleast_1d(np.asarray(x, dtype=np.float64))
@@ -52,19 +52,6 @@ def floats(x: Any, name: str, n: int | None = None, positive: bool = False,
     if not all(math.isfinite(v) for v in vals) or (positive and any(v <= 0 for v in vals)):
         raise InvalidInputError(f"{name} must be {want}{kind} numbers, got {x!r}")
     return vals
-
-
-def _plain_floats(x: Any) -> tuple[float, ...] | None:
-    """``x`` as floats if it is a Python number or a flat list/tuple of them, else ``None``.
-
-    The configurations of a sweep arrive as plain lists: converting them through numpy cost
-    more than the rest of building a problem.
-    """
-    if type(x) in (float, int):
-        return (float(x),)
-    if type(x) in (list, tuple) and all(type(v) in (float, int) for v in x):
-        return tuple(float(v) for v in x)
-    return None
 
 
 def unit_quaternion(q: Any, name: str) -> tuple[float, float, float, float]:

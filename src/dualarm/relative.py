@@ -42,14 +42,25 @@ class PairState:
 RelativeTask = Callable[[float, PairState], Array]
 
 
+def plain_floats(x: Any) -> tuple[float, ...] | None:
+    """``x`` as floats if it is a Python number or a flat list/tuple of them, else ``None``.
+
+    The configurations of a sweep arrive as plain lists: converting them through numpy cost
+    more than the rest of building a problem. Callers send anything else (arrays, numpy
+    scalars, bools, nested lists) through numpy. No value check here.
+    """
+    if type(x) in (float, int):
+        return (float(x),)
+    if type(x) in (list, tuple) and all(type(v) in (float, int) for v in x):
+        return tuple(float(v) for v in x)
+    return None
+
+
 def _floats(x: Any, name: str) -> tuple[float, ...]:
-    # the common plain values without numpy (sweeps build many); anything else, or a
-    # non-finite value, goes on to numpy and the error below (which shows ``x`` as given)
-    plain = (x,) if type(x) in (float, int) else x
-    if type(plain) in (list, tuple) and all(type(v) in (float, int) for v in plain):
-        vals = tuple(float(v) for v in plain)
-        if all(math.isfinite(v) for v in vals):
-            return vals
+    # a non-finite plain value goes on to numpy and the error below (showing ``x`` as given)
+    vals = plain_floats(x)
+    if vals is not None and all(math.isfinite(v) for v in vals):
+        return vals
     try:
         a = np.atleast_1d(np.asarray(x, dtype=np.float64))
     except (TypeError, ValueError):

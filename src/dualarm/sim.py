@@ -344,6 +344,16 @@ def _problem_list(problems: Sequence[TaskSpaceProblem]) -> list[TaskSpaceProblem
     return problems
 
 
+def _records_of(problems: Sequence[TaskSpaceProblem]) -> tuple[np.ndarray, np.ndarray]:
+    """The problems' :data:`SCENARIO` records and initial states ``(N, 16)``."""
+    recs = np.zeros(len(problems), SCENARIO)
+    x0 = np.zeros((len(problems), STATE_SIZE))
+    for i, pb in enumerate(problems):
+        recs[i] = pb.record()
+        x0[i] = pb.initial_vector()
+    return recs, x0
+
+
 def _couplings_of(problems: Sequence[TaskSpaceProblem], recs: np.ndarray,
                   x0: np.ndarray) -> np.ndarray:
     """``(N, 2)`` couplings at ``t = 0``: one compiled call, Python tasks one by one."""
@@ -380,18 +390,12 @@ def _batch_arrays(problems: list[TaskSpaceProblem], integrator: str, dt: float |
         output_dt = step
         method = ZOH
     n = len(problems)
-    recs = np.zeros(n, SCENARIO)
-    x0 = np.zeros((n, STATE_SIZE))
-    nsteps = np.zeros(n, np.int64)
-    every = max(1, int(round(output_dt / step)))
-    python: list[int] = []
-    for i, pb in enumerate(problems):
+    for pb in problems:
         _check_sizes(pb, step, max(output_dt, step))
-        recs[i] = pb.record()
-        x0[i] = pb.initial_vector()
-        nsteps[i] = _grid_steps(pb.duration, step)
-        if not pb.controller.compiled_relative:
-            python.append(i)
+    recs, x0 = _records_of(problems)
+    nsteps = np.array([_grid_steps(pb.duration, step) for pb in problems], np.int64)
+    every = max(1, int(round(output_dt / step)))
+    python = [i for i, pb in enumerate(problems) if not pb.controller.compiled_relative]
     c0 = (_couplings_of(problems, recs, x0) if (couplings or method == RK4)
           else np.full((n, 2), math.nan))
     if method == RK4:
@@ -447,12 +451,7 @@ def initial_couplings(problems: Sequence[TaskSpaceProblem]) -> np.ndarray:
     paper's update laws raise alpha when ``c > 0``); ``c_w = 0`` for points.
     """
     problems = _problem_list(problems)
-    recs = np.zeros(len(problems), SCENARIO)
-    x0 = np.zeros((len(problems), STATE_SIZE))
-    for i, pb in enumerate(problems):
-        recs[i] = pb.record()
-        x0[i] = pb.initial_vector()
-    return _couplings_of(problems, recs, x0)
+    return _couplings_of(problems, *_records_of(problems))
 
 
 def simulate_batch(

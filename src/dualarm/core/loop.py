@@ -438,9 +438,7 @@ def couplings_batch(scs, xs, out):  # type: ignore[no-untyped-def]
     work = np.zeros(1, CONTROL)
     nothing = np.zeros(6)
     for i in range(scs.shape[0]):
-        sc = scs[i]
-        f = periodic_factor(0.0, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
-        controls(sc, f, xs[i], nothing, work[0])
+        controls_at(scs[i], 0.0, xs[i], nothing, work)
         out[i, 0] = work[0].c_p
         out[i, 1] = work[0].c_w
 

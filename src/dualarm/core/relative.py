@@ -47,15 +47,21 @@ def feedback_frames_twist(p1, q1, p2, q2, kr, offset, q_rd):  # type: ignore[no-
 
 
 @jit(inline="always")
+def error_sizes(e, f):  # type: ignore[no-untyped-def]
+    """``(|e| (m), 2 atan2(|eps_F|, eta_F) (rad))`` of a feedback task's errors ``e``, ``F``."""
+    nf = math.sqrt(f[1] * f[1] + f[2] * f[2] + f[3] * f[3])
+    return math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), 2.0 * math.atan2(nf, f[0])
+
+
+@jit(inline="always")
 def feedback_frames(p1, q1, p2, q2, kr, offset, q_rd):  # type: ignore[no-untyped-def]
-    """:func:`feedback_frames_twist` with the sizes of its errors.
+    """:func:`feedback_frames_twist` with the sizes of its errors (:func:`error_sizes`).
 
     Returns ``(v_rd linear, v_rd angular, |position error| (m), error angle (rad))``.
     """
     lin, ang, e, f = feedback_frames_twist(p1, q1, p2, q2, kr, offset, q_rd)
-    nf = math.sqrt(f[1] * f[1] + f[2] * f[2] + f[3] * f[3])
-    return lin, ang, math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2]), \
-        2.0 * math.atan2(nf, f[0])
+    size, angle = error_sizes(e, f)
+    return lin, ang, size, angle
 
 
 @jit
@@ -113,8 +119,7 @@ def desired_twist(sc, frames, f, p1, q1, p2, q2, v_rd_given):  # type: ignore[no
     rel_pos = math.nan
     rel_rot = math.nan
     if sc.relative == FEEDBACK:
-        rel_pos = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        rel_pos, angle = error_sizes(e, err_q)
         if frames:
-            nf = math.sqrt(err_q[1] * err_q[1] + err_q[2] * err_q[2] + err_q[3] * err_q[3])
-            rel_rot = 2.0 * math.atan2(nf, err_q[0])
+            rel_rot = angle
     return lin, ang, rel_pos, rel_rot
