@@ -46,6 +46,13 @@ from dualarm.core.types import FRAMES, PERIODIC, STATE_SIZE
 LANES = 64
 """Scenarios advanced together by one call of :func:`run_block`."""
 
+ALIGN = 64
+"""Bytes: the lanes of every row start on a boundary of a 512-bit vector (and cache line)."""
+
+COLUMNS = LANES + ALIGN // 8
+"""Columns of the work array: room to start lane 0 on an aligned column (rows are
+``8 COLUMNS = 576`` bytes apart, a multiple of :data:`ALIGN`)."""
+
 NPAR = 43
 """Per-lane parameters, rows ``P`` of the work array: ``p_d`` (0-2), ``Q_d`` (3-6), ``Kp``
 (7-9), ``Kw`` (10-12), periodic amplitude (13-18), then per law (translation 19-22, rotation
@@ -193,10 +200,11 @@ def _rk4_combine(x, c, k1, k2, k3, k4):  # type: ignore[no-untyped-def]
 
 
 @jit
-def _parameters(scs, idx, A):  # type: ignore[no-untyped-def]
-    """Fill the parameter rows of the work array ``A`` from the records ``scs[idx[j]]``."""
-    for j in range(idx.shape[0]):
-        sc = scs[idx[j]]
+def _parameters(scs, idx, A, o):  # type: ignore[no-untyped-def]
+    """Fill the parameter rows of the work array ``A`` (lane ``j`` in column ``o + j``)."""
+    for lane in range(idx.shape[0]):
+        sc = scs[idx[lane]]
+        j = o + np.uintp(lane)
         for i in range(3):
             A[_P + i, j] = sc.p_d[i]
             A[_P + 7 + i, j] = sc.kp[i]
@@ -229,33 +237,44 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
     B = idx.shape[0]
     # one lane-minor work array, rows laid out in :data:`ROWS`: a single base pointer and
     # constant row offsets let LLVM prove the lanes independent without run-time checks
-    A = np.zeros((NROWS, LANES))
-    _parameters(scs, idx, A)
+    A = np.zeros((NROWS, COLUMNS))
+    # lane j in column o + j, o (0-7) such that column o starts on a 64-byte boundary: every
+    # 8 lanes of a row are then one aligned 512-bit vector. numba aligns its arrays to 32
+    # bytes only, and on half of the allocations every vector load and store of the lane
+    # loops straddled two cache lines: the same kernel ran at 1.1e7 or at 1.5e7
+    # scenario-steps/s depending on where its work array landed (measured). The column is
+    # unsigned, so numba emits no negative-index wraparound, which would stop LLVM from
+    # vectorising the loops.
+    o = np.uintp((-(np.int64(A.ctypes.data) >> 3)) & (ALIGN // 8 - 1))
+    _parameters(scs, idx, A, o)
     smax = 0
-    for j in range(B):
-        sc = scs[idx[j]]
+    for lane in range(B):
+        sc = scs[idx[lane]]
+        j = o + np.uintp(lane)
         A[_VMAX, j] = -math.inf
         A[_ALIVE, j] = 1.0
-        A[_DT, j] = dt[idx[j]]
-        A[_DT6, j] = dt[idx[j]] / 6.0
-        A[_NS, j] = steps[idx[j]]
-        smax = max(smax, steps[idx[j]])
+        A[_DT, j] = dt[idx[lane]]
+        A[_DT6, j] = dt[idx[lane]] / 6.0
+        A[_NS, j] = steps[idx[lane]]
+        smax = max(smax, steps[idx[lane]])
         A[_W, j] = 2.0 * math.pi * sc.frequency
         A[_CH, j] = math.cos(0.5 * A[_W, j] * A[_DT, j])
         A[_SH, j] = math.sin(0.5 * A[_W, j] * A[_DT, j])
         A[_PH, j] = sc.phase
         for i in range(STATE_SIZE):
-            A[_X + i, j] = x0s[idx[j], i]
+            A[_X + i, j] = x0s[idx[lane], i]
     for s in range(smax + 1):
         if s % 1000 == 0:  # re-seed cos, sin of the periodic task (as the one-lane kernel)
-            for j in range(B):
+            for lane in range(B):
+                j = o + np.uintp(lane)
                 if A[_REL, j] == PERIODIC:
                     t = s * A[_DT, j]
                     A[_CS, j] = math.cos(A[_W, j] * t + A[_PH, j])
                     A[_SN, j] = math.sin(A[_W, j] * t + A[_PH, j])
         # stage 1 at x(t): this step's metrics (the first step starts them), k1, x + dt/2 k1
         first = s == 0
-        for j in range(B):
+        for lane in range(B):
+            j = o + np.uintp(lane)
             x = (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
                 A[_X + 6, j], A[_X + 7, j], A[_X + 8, j], A[_X + 9, j], A[_X + 10, j],
                 A[_X + 11, j], A[_X + 12, j], A[_X + 13, j], A[_X + 14, j], A[_X + 15, j])
@@ -316,7 +335,8 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
         if s == smax:
             break
         # stages 2 and 3 at t + dt/2, stage 4 at t + dt
-        for j in range(B):
+        for lane in range(B):
+            j = o + np.uintp(lane)
             cm = A[_CS, j] * A[_CH, j] - A[_SN, j] * A[_SH, j]
             x = (A[_XT, j], A[_XT + 1, j], A[_XT + 2, j], A[_XT + 3, j], A[_XT + 4, j],
                 A[_XT + 5, j], A[_XT + 6, j], A[_XT + 7, j], A[_XT + 8, j], A[_XT + 9, j],
@@ -344,7 +364,8 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
                 A[_XT + 6, j], A[_XT + 7, j], A[_XT + 8, j], A[_XT + 9, j], A[_XT + 10, j],
                 A[_XT + 11, j], A[_XT + 12, j], A[_XT + 13, j], A[_XT + 14, j],
                 A[_XT + 15, j]) = xt
-        for j in range(B):
+        for lane in range(B):
+            j = o + np.uintp(lane)
             cm = A[_CS, j] * A[_CH, j] - A[_SN, j] * A[_SH, j]
             sm = A[_SN, j] * A[_CH, j] + A[_CS, j] * A[_SH, j]
             x = (A[_XT, j], A[_XT + 1, j], A[_XT + 2, j], A[_XT + 3, j], A[_XT + 4, j],
@@ -375,7 +396,8 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
                 A[_XT + 15, j]) = xt
             A[_CS, j] = cm * A[_CH, j] - sm * A[_SH, j]
             A[_SN, j] = sm * A[_CH, j] + cm * A[_SH, j]
-        for j in range(B):
+        for lane in range(B):
+            j = o + np.uintp(lane)
             x = (A[_XT, j], A[_XT + 1, j], A[_XT + 2, j], A[_XT + 3, j], A[_XT + 4, j],
                 A[_XT + 5, j], A[_XT + 6, j], A[_XT + 7, j], A[_XT + 8, j], A[_XT + 9, j],
                 A[_XT + 10, j], A[_XT + 11, j], A[_XT + 12, j], A[_XT + 13, j], A[_XT + 14, j],
@@ -416,8 +438,9 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
             (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
                 A[_X + 6, j], A[_X + 7, j], A[_X + 8, j], A[_X + 9, j], A[_X + 10, j],
                 A[_X + 11, j], A[_X + 12, j], A[_X + 13, j], A[_X + 14, j], A[_X + 15, j]) = xn
-    for j in range(B):
-        m = mets[idx[j]]
+    for lane in range(B):
+        m = mets[idx[lane]]
+        j = o + np.uintp(lane)
         m.position.iae = A[_IAE, j]
         m.position.settling_time = A[_SET, j]
         m.position.final_error = A[_PREV, j]
