@@ -33,6 +33,7 @@ def test_exp_neg_within_two_ulp_over_its_whole_range() -> None:
 def test_exp_neg_subnormal_results_underflow_and_specials() -> None:
     for x in (709.0, 720.0, 740.0, 745.0):  # subnormal results: within 2 of their spacing
         assert abs(exp_neg(x) - math.exp(-x)) <= 2.0 * 5e-324, x
+    assert exp_neg(744.79) == 0.0 and exp_neg(744.78) > 0.0  # the docstring's threshold
     assert exp_neg(745.2) == 0.0
     assert exp_neg(746.0) == 0.0
     assert exp_neg(1e308) == 0.0

@@ -423,3 +423,45 @@ def test_uniform_draws_are_numpys() -> None:
         assert _uniform(np.random.default_rng(0), lo, hi) is None  # left to numpy's checks
         with pytest.raises(ValidationError, match="finite range"):  # refused in the file
             Distribution(uniform=[lo, hi])
+
+
+def test_drawer_draws_what_draw_draws() -> None:
+    """The chunk's per-key drawers (checks done once) give draw's numbers for every kind of
+    distribution, and the rotation's axis is normalised with numpy's own norm."""
+    import numpy as np
+
+    from dualarm.sweep.sample import draw, drawer, random_rotation
+    from dualarm.sweep.spec import Distribution
+
+    cases = [(Distribution(uniform=[[0.7, -0.3, -0.5], [1.3, 0.3, 0.1]]), None),
+             (Distribution(uniform=[0.25, 4]), None),
+             (Distribution(rotation=1.0), None),
+             (Distribution(rotation=0.3), [0.0, 2.0, 0.0, 0.0]),  # a base scaled by 2
+             (Distribution(choice=[0.5, {"kind": "barrier"}, 2.0]), None),
+             (Distribution(normal=[[0.0, 1.0], [0.1, 0.2]]), None)]
+    for seed in range(5):
+        ours, ref = np.random.default_rng([seed, 3]), np.random.default_rng([seed, 3])
+        fs = [drawer(d, b) for d, b in cases]
+        for k in range(300):
+            d, b = cases[k % len(cases)]
+            assert fs[k % len(cases)](ours) == draw(ref, d, b)
+    def numpy_rotation(rng: np.random.Generator, m: float) -> list[float]:
+        """random_rotation as written before (numpy's norm and array arithmetic)."""
+        u = float(rng.random()) * (m - math.sin(m))
+        t = min(m, (6.0 * u) ** (1.0 / 3.0))
+        for _ in range(50):
+            f, dd = t - math.sin(t) - u, 1.0 - math.cos(t)
+            if dd <= 1e-300:
+                break
+            step = f / dd
+            t = min(max(t - step, 0.0), m)
+            if abs(step) < 1e-15:
+                break
+        axis = rng.normal(size=3)
+        axis /= max(float(np.linalg.norm(axis)), 1e-300)
+        s = math.sin(t / 2.0)
+        return [math.cos(t / 2.0), float(axis[0] * s), float(axis[1] * s), float(axis[2] * s)]
+
+    rng, ref = np.random.default_rng(11), np.random.default_rng(11)
+    for m in (1e-3, 0.5, 1.0, math.pi) * 200:
+        assert random_rotation(rng, m) == numpy_rotation(ref, m)

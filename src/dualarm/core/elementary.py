@@ -12,7 +12,9 @@ library's, which is faster one value at a time.
   (truncation below 5e-18 relative; Estrin's scheme) and ``2^-n`` as the exact product of two
   normal powers of two, each written straight into the exponent bits of a float (a bit cast,
   which vectorises; ``2^-n`` alone is subnormal beyond ``n = 1022``). Within 2 ulp of the
-  correctly rounded value in the normal range; ``exp(-x) = 0`` beyond ``x = 745.2``.
+  correctly rounded value in the normal range, within 2 of the spacing of subnormal results;
+  ``exp(-x) = 0`` from ``x = 744.79`` (the C library's from 745.13: the results in between
+  are the smallest subnormal, 5e-324).
 * :func:`log1p_unit`: ``log(1 + u) = 2 atanh(s)``, ``|s| = |u / (2 + u)| <= 1/3`` for
   ``-1/2 <= u <= 1``, by its odd series to ``s^37`` (truncation below 1e-19 relative).
 """

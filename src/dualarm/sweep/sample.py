@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 import itertools
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -123,9 +123,10 @@ def random_rotation(rng: np.random.Generator, max_angle: float) -> list[float]:
         if abs(step) < 1e-15:
             break
     axis = rng.normal(size=3)
-    axis /= max(float(np.linalg.norm(axis)), 1e-300)
+    n = max(math.sqrt(float(axis.dot(axis))), 1e-300)  # numpy.linalg.norm's own formula
+    a0, a1, a2 = axis.tolist()
     s = math.sin(t / 2.0)
-    return [math.cos(t / 2.0), float(axis[0] * s), float(axis[1] * s), float(axis[2] * s)]
+    return [math.cos(t / 2.0), a0 / n * s, a1 / n * s, a2 / n * s]
 
 
 def _qmul(a: list[float], b: list[float]) -> list[float]:
@@ -143,19 +144,32 @@ def _uniform(rng: np.random.Generator, lo: Any, hi: Any) -> Any:
     ``None`` for anything else, including a range ``hi - lo`` that overflows (numpy's own
     path then checks and draws, or refuses).
     """
+    bounds = _uniform_bounds(lo, hi)
+    return None if bounds is None else _uniform_draw(rng, *bounds)
+
+
+def _uniform_bounds(lo: Any, hi: Any) -> tuple[Any, Any] | None:
+    """``(lo, hi - lo)`` as floats (or lists of floats) for :func:`_uniform`, else ``None``."""
     if isinstance(lo, list):
         if not all(type(x) in (float, int) for x in lo + hi):
             return None
         los = [float(x) for x in lo]
-        his = [float(x) for x in hi]
-        if not all(math.isfinite(b - a) for a, b in zip(los, his, strict=True)):
+        widths = [float(b) - a for a, b in zip(los, hi, strict=True)]
+        if not all(math.isfinite(w) for w in widths):
             return None  # also a non-finite bound
-        u = rng.random(len(los)).tolist()
-        return [a + (b - a) * t for a, b, t in zip(los, his, u, strict=True)]
+        return los, widths
     if type(lo) in (float, int) and type(hi) in (float, int) \
             and math.isfinite(float(hi) - float(lo)):  # also a non-finite bound
-        return float(lo) + (float(hi) - float(lo)) * float(rng.random())
+        return float(lo), float(hi) - float(lo)
     return None
+
+
+def _uniform_draw(rng: np.random.Generator, lo: Any, width: Any) -> Any:
+    """``lo + width u`` with ``u`` the generator's next double(s) (``numpy``'s formula)."""
+    if isinstance(lo, list):
+        u = rng.random(len(lo)).tolist()
+        return [a + w * t for a, w, t in zip(lo, width, u, strict=True)]
+    return lo + width * float(rng.random())
 
 
 def draw(rng: np.random.Generator, dist: Distribution, base_value: Any) -> Any:
@@ -182,6 +196,26 @@ def draw(rng: np.random.Generator, dist: Distribution, base_value: Any) -> Any:
     return _qmul(r, [x / n for x in q])
 
 
+def drawer(dist: Distribution, base_value: Any) -> Callable[[np.random.Generator], Any]:
+    """``lambda rng: draw(rng, dist, base_value)``: the same numbers, fewer checks per draw.
+
+    The checks that do not depend on the draw (bounds, the base orientation's norm) are done
+    once: a chunk draws each key once per task.
+    """
+    if dist.uniform is not None:
+        bounds = _uniform_bounds(*dist.uniform)
+        if bounds is not None:
+            lo, width = bounds
+            return lambda rng: _uniform_draw(rng, lo, width)
+    elif dist.rotation is not None and base_value is not None:
+        m = dist.rotation
+        q = [float(x) for x in base_value]
+        n = math.sqrt(sum(x * x for x in q)) or 1.0
+        unit = [x / n for x in q]
+        return lambda rng: _qmul(random_rotation(rng, m), unit)
+    return lambda rng: draw(rng, dist, base_value)
+
+
 def grid_points(spec: SweepSpec) -> list[dict[str, Any]]:
     """The grid's points in order (one empty point without a grid)."""
     keys = list(spec.grid)
@@ -200,10 +234,10 @@ def chunk_runs(spec: SweepSpec, base: Mapping[str, Any], chunk: int) -> list[Run
     """Every run of chunk ``chunk`` (deterministic, see the module docstring)."""
     rng = np.random.default_rng([spec.seed, chunk])
     points = grid_points(spec)
-    keys = sorted(spec.random)
+    draws = [(k, drawer(spec.random[k], _get(base, k))) for k in sorted(spec.random)]
     runs = []
     for task in chunk_tasks(spec, chunk):
-        sampled = {k: draw(rng, spec.random[k], _get(base, k)) for k in keys}
+        sampled = {k: f(rng) for k, f in draws}
         for g, point in enumerate(points):
             cfg = dict(base)  # the tables a key changes are copied by _set
             for k, v in sampled.items():
