@@ -11,7 +11,9 @@ the default 10,000 tasks). Each cluster is started and its workers' numba kernel
 (a tiny chunk on every worker) before the clock starts; the timed part is ``run_sweep`` on
 that cluster (``scheduler=`` its address) into a fresh directory: sampling, validation,
 simulation, the tables' trip back, the atomic chunk files and results.parquet. Peak RSS is
-each worker's ``ru_maxrss`` after the sweep (so it includes its start-up and the warm-up).
+each worker's high-water resident set after the sweep (``VmHWM`` of ``/proc/self/status``, so it
+includes its start-up and the warm-up; not ``ru_maxrss``, which a spawned worker inherits from
+the driver: after the driver compiled the lane kernel, 864 MB for every worker).
 The 1- and 2-worker sweeps run alternately ``--repeat`` times; the fastest of each counts
 (the machine this was written on is shared, and its speed drifts by tens of percent over
 minutes), every attempt is printed. The same sweep then runs once without Dask, in this
@@ -73,7 +75,19 @@ def _warm(spec_json: str, base: dict[str, Any]) -> int:
 
 
 def _peak_rss_mb() -> float:
-    """This process's peak resident set (MB; Linux reports KiB)."""
+    """This process's peak resident set (MB).
+
+    Linux: ``VmHWM``, the high-water mark of this process's own memory. ``ru_maxrss`` is
+    carried over ``fork`` and ``exec``, so a Dask worker (spawned: forked, then exec'd)
+    reports at least the driver's peak at the time it started. Elsewhere: ``ru_maxrss``.
+    """
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
