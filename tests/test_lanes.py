@@ -166,3 +166,38 @@ def test_simulate_batch_uses_lanes_and_equals_trajectory_runs(monkeypatch):
                 assert v == pytest.approx(fb[k], rel=1e-12, abs=1e-14), k
             else:
                 assert v == pytest.approx(fb[k], rel=1e-12, nan_ok=True), k
+
+
+def test_lanes_agree_at_both_work_array_alignments():
+    """Lane ``j`` lives in column ``o + j`` of the work array, ``o`` (0-7) chosen from where
+    the array landed; numba aligns it to 32 bytes, so ``o`` is 0 or 4 by the heap's state,
+    and at 0 a column used for a lane (or the reverse) would go unnoticed. Fillers held
+    between the calls move the next allocation; a probe of the same size shows that both
+    alignments come up, and the kernel must give the same metrics at every one."""
+    import numba
+
+    @numba.njit
+    def probe():  # type: ignore[no-untyped-def]
+        return np.zeros((lanes.NROWS, lanes.COLUMNS)).ctypes.data % 64
+
+    pbs = _problems(90, 5)
+    recs, x0 = _records(pbs)
+    n = len(pbs)
+    dt = np.full(n, 1e-3)
+    steps = np.array([int(round(p.duration / 1e-3)) for p in pbs])
+    idx = np.flatnonzero(lanes.lane_eligible(recs))[:lanes.LANES]  # one full block
+    assert idx.size == lanes.LANES
+    ref = np.zeros(n, METRICS)
+    _loop.run_batch(recs, x0, dt, steps, np.ones(n, np.int64), RK4, np.zeros((n, 0), SAMPLE),
+                    ref)
+    kernel = lanes.compiled(lanes.run_lanes)
+    seen, first, fillers = set(), None, []
+    for k in range(8):
+        m = np.zeros(n, METRICS)
+        seen.add(int(probe()))  # the kernel's work array takes the block the probe freed
+        kernel(recs, idx, x0, dt, steps, m)
+        assert _same(ref[idx], m[idx])
+        first = m[idx].tobytes() if first is None else first
+        assert m[idx].tobytes() == first, k
+        fillers.append(np.empty(lanes.NROWS * lanes.COLUMNS + 2 * k))
+    assert seen == {0, 32}
