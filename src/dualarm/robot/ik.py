@@ -56,26 +56,9 @@ from numpy.typing import ArrayLike
 
 from dualarm.errors import InvalidInputError, SolverError
 from dualarm.interrupts import critical
+from dualarm.robot.daqp_flags import DAQP_OK, daqp_reason
 from dualarm.robot.linalg import cholesky_solve
 from dualarm.rotations import Array
-
-#: DAQP exit flags that mean an optimal solution was found (1 optimal, 2 soft optimal).
-DAQP_OK = (1, 2)
-#: What DAQP's failure exit flags mean.
-DAQP_FLAGS = {
-    -1: "infeasible",
-    -2: "cycling detected",
-    -3: "unbounded",
-    -4: "iteration limit reached",
-    -5: "non-convex problem",
-    -6: "initial working set overdetermined",
-    -7: "time limit reached",
-}
-
-
-def daqp_reason(flag: int) -> str:
-    """Human-readable meaning of a DAQP exit flag (``exit flag N`` if unknown)."""
-    return DAQP_FLAGS.get(int(flag), f"exit flag {flag}")
 
 
 class Objective(NamedTuple):

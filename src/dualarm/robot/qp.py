@@ -53,7 +53,7 @@ from numba import njit
 
 from dualarm.errors import InvalidInputError, SolverError
 from dualarm.interrupts import critical
-from dualarm.robot.ik import daqp_reason
+from dualarm.robot.daqp_flags import daqp_reason
 from dualarm.robot.limits.base import Limit
 from dualarm.robot.limits.joint_position import JointPositionLimit
 from dualarm.robot.limits.joint_velocity import JointVelocityLimit
