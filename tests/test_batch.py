@@ -188,3 +188,53 @@ def test_batch_records_are_simulate_batch_as_arrays():
         assert np.all(c0[[0, 3, 5], 1] == 0.0) and np.any(c0[:, 0] != 0.0)  # points: c_w = 0
     with pytest.raises(DualArmError, match="'rk4' or 'discrete'"):
         simulate_batch_records(pbs, "adaptive")
+
+
+BIG_BATCH = r"""
+import sys, time
+from dualarm import TaskSpaceProblem, simulate_batch, laws as L
+threads = int(sys.argv[1])
+pbs = [TaskSpaceProblem("frames", [0, 0, 0], [0.2 + 1e-4 * i, 0, 0], [0.3, 0.1, 0],
+                        q_d=(0.9, 0.1, 0.3, 0.2), law_p=L.law4(20.0, 0.5, 0.5),
+                        law_w=L.law4(20.0, 0.5, 0.5), duration=100.0) for i in range(2048)]
+warm = TaskSpaceProblem("frames", [0, 0, 0], [0.2, 0, 0], [0.3, 0.1, 0], duration=0.01)
+simulate_batch([warm, warm], "rk4", dt=1e-3)  # the kernels compiled or loaded first
+print("started", flush=True)
+t = time.perf_counter()
+try:
+    simulate_batch(pbs, "rk4", dt=1e-3, threads=threads)  # 2e8 scenario-steps: >= 6 s
+except KeyboardInterrupt:
+    print(f"interrupted after {time.perf_counter() - t:.2f} s", flush=True)
+    sys.exit(130)
+print("finished", flush=True)
+"""
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_ctrl_c_stops_a_long_batch_within_about_a_second(threads):
+    """A batch runs as compiled calls of about 1e7 scenario-steps (a compiled call cannot be
+    interrupted): Ctrl-C during a 2e8-step batch raises KeyboardInterrupt after the running
+    call(s), not at the end of the batch."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-c", BIG_BATCH, str(threads)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()  # after the kernels are compiled or loaded
+        assert line.strip() == "started", line
+        time.sleep(1.0)
+        t = time.perf_counter()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        exit_s = time.perf_counter() - t
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, out + err[-2000:]
+    assert out.startswith("interrupted after"), out
+    # one call of 1e7 scenario-steps is about 0.7 s here (2 s on a busy machine); the
+    # whole batch would take 6-20 s more
+    assert exit_s < 4.0, (exit_s, out)

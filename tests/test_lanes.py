@@ -201,3 +201,54 @@ def test_lanes_agree_at_both_work_array_alignments():
         assert m[idx].tobytes() == first, k
         fillers.append(np.empty(lanes.NROWS * lanes.COLUMNS + 2 * k))
     assert seen == {0, 32}
+
+
+def test_slices_cut_whole_blocks_by_work():
+    """The compiled calls of a batch hold whole blocks of 64 (those of one call on all of
+    idx), about ``work`` scenario-steps each, a block counted at its longest run."""
+    idx = np.arange(300) * 2 + 1
+    steps = np.zeros(601, np.int64)
+    steps[idx] = 100
+    steps[idx[70]] = 1000  # the second block runs 1000 steps
+    parts = lanes.slices(idx, steps, 64 * 100 * 2)
+    assert [p.size for p in parts] == [128, 128, 44]
+    assert np.array_equal(np.concatenate(parts), idx)
+    parts = lanes.slices(idx, steps, 64 * 1000)  # block 1 alone reaches the work
+    assert [p.size for p in parts] == [128, 172]
+    assert [p.size for p in lanes.slices(idx, steps, 1)] == [64, 64, 64, 64, 44]
+    assert [p.size for p in lanes.slices(idx, steps, 10**12)] == [300]
+    assert lanes.slices(idx[:0], steps, 1) == []
+
+
+def test_sliced_calls_give_the_one_call_results(monkeypatch):
+    """Cut into one call per block, on one thread or two, the lanes give bit for bit what
+    one call on all records gives; so does the one-scenario kernel cut into one call per
+    record (consecutive records as views, the others gathered). Padding bytes aside: the
+    records' fields are compared."""
+    from dualarm import sim
+
+    pbs = _problems(200, 4)
+    recs, x0 = _records(pbs)
+    n = len(pbs)
+    dt = np.full(n, 1e-3)
+    steps = np.array([int(round(p.duration / 1e-3)) for p in pbs])
+    idx = np.flatnonzero(lanes.lane_eligible(recs))
+    assert idx.size > 2 * lanes.LANES
+    one = np.zeros(n, METRICS)
+    lanes.compiled(lanes.run_lanes)(recs, idx, x0, dt, steps, one)
+    monkeypatch.setattr(lanes, "SLICE_WORK", 1)
+    for threads in (1, 2):
+        m = np.zeros(n, METRICS)
+        lanes.run_sliced(recs, idx, x0, dt, steps, m, threads)
+        assert _same(m[idx], one[idx], rtol=0.0), threads  # bit for bit, padding aside
+    # the one-scenario kernel: all records (trajectories), and the points records only
+    # (not consecutive) in a lane batch
+    samples = int(steps.max()) + 1
+    ref_m, ref_t = run_records(recs, x0, dt, steps, RK4, 1, samples)
+    ref_l, _ = run_records(recs, x0, dt, steps, RK4)
+    monkeypatch.setattr(sim, "SCALAR_SLICE_WORK", 1)
+    got_m, got_t = run_records(recs, x0, dt, steps, RK4, 1, samples)
+    assert _same(got_m, ref_m, rtol=0.0)
+    assert all(np.array_equal(got_t[f], ref_t[f], equal_nan=True) for f in SAMPLE.names)
+    got_l, _ = run_records(recs, x0, dt, steps, RK4)
+    assert _same(got_l, ref_l, rtol=0.0)

@@ -45,6 +45,9 @@ from dualarm.rotations import Array
 INTEGRATORS: tuple[str, ...] = ("rk4", "adaptive", "discrete")
 MAX_STEPS = 200_000_000  # integration steps of one run
 MAX_SAMPLES = 5_000_000  # recorded samples of one run (about 0.8 GB for frames)
+#: Scenario-steps per compiled call of the one-scenario kernel in a batch (0.4-1 s at its
+#: 200-500 ns a step): a KeyboardInterrupt is raised between two calls.
+SCALAR_SLICE_WORK = 2_000_000
 RK4_STIFFNESS = 2.5  # RK4 is stable for gamma d dt < 2.78 on the law's linear part
 
 __all__ = ["INTEGRATORS", "BatchRecords", "RunResult", "TaskSpaceProblem", "Trajectory",
@@ -227,7 +230,9 @@ def run_records(
         samples: samples to store per run (0: metrics only, memory flat in N).
         threads: 1 runs on the calling thread; more runs the lane blocks on that many
             Python threads (the kernel releases the GIL) and the other records on numba's
-            thread pool. A KeyboardInterrupt waits for the running kernels to return.
+            thread pool. The batch runs as compiled calls of about a second each (a
+            compiled call cannot be interrupted): a KeyboardInterrupt comes within about a
+            second (plus one block of 64 runs for very long runs).
 
     Returns:
         ``(metrics, trajectories)``: ``(N,)`` :data:`~dualarm.core.types.METRICS` records and
@@ -288,7 +293,7 @@ def run_records(
         numba.set_num_threads(nt)
         try:
             if lanes.any():
-                _lanes.run_lanes_threads(scenarios, lane_idx, x0, dts, nst, mets, nt)
+                _lanes.run_sliced(scenarios, lane_idx, x0, dts, nst, mets, nt)
             if rest.size:
                 _run_subset(_loop.run_batch_parallel, rest, scenarios, x0, dts, nst, ev, method,
                             trajs, mets)
@@ -296,7 +301,7 @@ def run_records(
             numba.set_num_threads(old)
     else:
         if lanes.any():
-            _lanes.compiled(_lanes.run_lanes)(scenarios, lane_idx, x0, dts, nst, mets)
+            _lanes.run_sliced(scenarios, lane_idx, x0, dts, nst, mets)
         if rest.size:
             _run_subset(_loop.run_batch, rest, scenarios, x0, dts, nst, ev, method, trajs, mets)
     return mets, trajs
@@ -305,15 +310,24 @@ def run_records(
 def _run_subset(kernel: Any, rest: np.ndarray, scenarios: np.ndarray, x0: np.ndarray,
                 dts: np.ndarray, nst: np.ndarray, ev: np.ndarray, method: int,
                 trajs: np.ndarray, mets: np.ndarray) -> None:
-    """``kernel`` (one-scenario batch) on the records ``rest``; results written in place."""
-    if rest.size == scenarios.shape[0]:
-        kernel(scenarios, x0, dts, nst, ev, method, trajs, mets)
-        return
-    sub_m = mets[rest]
-    sub_t = trajs[rest]
-    kernel(scenarios[rest], x0[rest], dts[rest], nst[rest], ev[rest], method, sub_t, sub_m)
-    mets[rest] = sub_m
-    trajs[rest] = sub_t
+    """``kernel`` (one-scenario batch) on the records ``rest``; results written in place.
+
+    As compiled calls of about :data:`SCALAR_SLICE_WORK` scenario-steps each (a compiled call
+    cannot be interrupted: a KeyboardInterrupt is raised between two).
+    """
+    cuts = np.cumsum(nst[rest] + 1) // SCALAR_SLICE_WORK
+    for part in np.split(rest, np.flatnonzero(np.diff(cuts)) + 1):
+        a, b = int(part[0]), int(part[-1]) + 1
+        if b - a == part.size:  # consecutive records: views, written in place
+            kernel(scenarios[a:b], x0[a:b], dts[a:b], nst[a:b], ev[a:b], method,
+                   trajs[a:b], mets[a:b])
+            continue
+        sub_m = mets[part]
+        sub_t = trajs[part]
+        kernel(scenarios[part], x0[part], dts[part], nst[part], ev[part], method, sub_t,
+               sub_m)
+        mets[part] = sub_m
+        trajs[part] = sub_t
 
 
 @dataclass(frozen=True)

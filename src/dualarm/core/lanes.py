@@ -479,26 +479,65 @@ def run_lanes(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
         run_block(scs, idx[b:b + LANES], x0s, dt, steps, mets)
 
 
-def run_lanes_threads(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
-                      threads: int) -> None:
-    """:func:`run_lanes` with its blocks dealt round-robin to ``threads`` Python threads.
+SLICE_WORK = 10_000_000
+"""Scenario-steps (lanes x steps of their blocks) per compiled call of :func:`run_sliced`:
+about 0.7 s on one core of the machine this was written on. A compiled call cannot be
+interrupted; between two calls a KeyboardInterrupt is raised."""
 
-    The kernel releases the GIL, so the threads run side by side; every block is the one
-    :func:`run_lanes` would run (same records, same order), so the results are the same. One
-    kernel to compile instead of a second, ``prange`` version of it (which LLVM would
-    optimise again in full: about two minutes of compilation per install).
+
+def slices(idx: Any, steps: Any, work: int = SLICE_WORK) -> list[Any]:
+    """``idx`` cut into consecutive runs of whole blocks of :data:`LANES` records.
+
+    Each run holds about ``work`` scenario-steps (a block counts its lanes times its longest
+    run, as it runs until that one ends), at least one block. The blocks are those
+    :func:`run_lanes` forms on ``idx`` itself, so the results do not depend on the cut.
+    """
+    out = []
+    start = acc = 0
+    for b in range(0, len(idx), LANES):
+        block = idx[b:b + LANES]
+        acc += len(block) * int(steps[block].max())
+        if acc >= work:
+            out.append(idx[start:b + LANES])
+            start, acc = b + LANES, 0
+    if start < len(idx):
+        out.append(idx[start:])
+    return out
+
+
+def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
+               threads: int = 1) -> None:
+    """:func:`run_lanes` on ``idx`` as compiled calls of about :data:`SLICE_WORK` each.
+
+    ``threads = 1``: the calls one after another on this thread. More: on that many Python
+    threads (the kernel releases the GIL), each taking the next call when it is done (at
+    least 4 calls a thread, smaller ones if need be), so the threads stay busy. Every block
+    is the one :func:`run_lanes` would run (same records, same order), so the results are
+    the same for any ``threads``. A KeyboardInterrupt drops the calls not started and waits
+    only for the running ones (one each thread). One kernel to compile instead of a second,
+    ``prange`` version of it (which LLVM would optimise again in full: about two minutes of
+    compilation per install).
     """
     from concurrent.futures import ThreadPoolExecutor
 
     kernel = compiled(run_lanes)
-    blocks = [idx[b:b + LANES] for b in range(0, idx.shape[0], LANES)]
-    parts = [np.concatenate(blocks[t::threads]) for t in range(min(threads, len(blocks)))]
-    if len(parts) < 2:
-        kernel(scs, idx, x0s, dt, steps, mets)
+    work = SLICE_WORK  # read at the call (tests cut finer)
+    if threads > 1:  # at least 4 calls a thread, so that none waits long for the last one
+        work = max(1, min(work, int(steps[idx].sum()) // (4 * threads)))
+    parts = slices(idx, steps, work)
+    if threads < 2 or len(parts) < 2:
+        for part in parts:
+            kernel(scs, part, x0s, dt, steps, mets)
         return
-    with ThreadPoolExecutor(len(parts)) as pool:
-        for f in [pool.submit(kernel, scs, p, x0s, dt, steps, mets) for p in parts]:
-            f.result()
+    with ThreadPoolExecutor(min(threads, len(parts))) as pool:
+        futures = [pool.submit(kernel, scs, part, x0s, dt, steps, mets) for part in parts]
+        try:
+            for f in futures:
+                f.result()
+        except BaseException:
+            for f in futures:
+                f.cancel()
+            raise
 
 
 def _has_avx512() -> bool:
