@@ -4,8 +4,8 @@ Run the sweeps first (commands in docs/STUDY.md), then:
 
     python examples/study_report.py [--root out] [--figures out/study]
 
-It looks for ROOT/study_taskspace, study_gamma_k, study_rate, study_robot and
-study_robot_mink (each the
+It looks for ROOT/study_taskspace, study_gamma_k, study_rate, study_robot,
+study_robot_mink and study_robot_posture (each the
 --out of a `dualarm sweep`), falls back to out/examples/study_* (the small versions CI
 runs), prints markdown tables and writes the figures. Missing sweeps are skipped.
 """
@@ -126,6 +126,34 @@ def robot_table(t: dict[str, np.ndarray]) -> list[str]:
     return lines
 
 
+def posture_effect(off: dict[str, np.ndarray], on: dict[str, np.ndarray]) -> list[str]:
+    """Each law's runs with the null-space posture task against the same law and task without."""
+    lines = ["| law | tasks | median IAE p ratio, posture on / off | median IAE θ ratio |"
+             " joint limit hit, off -> on | reached the goal, off -> on |",
+             "|---|---|---|---|---|---|"]
+    for law in [x for x in dict.fromkeys(on["law"].tolist()) if x in set(off["law"].tolist())]:
+        i_off = {off["task_id"][i]: i for i in np.flatnonzero(off["law"] == law)}
+        a, b = [], []
+        for i in np.flatnonzero(on["law"] == law):
+            j = i_off.get(on["task_id"][i])
+            if j is not None:
+                a.append(i)
+                b.append(j)
+        if not a:
+            continue
+        ia, ib = np.asarray(a), np.asarray(b)
+        r = _f(on, "position_iae")[ia] / _f(off, "position_iae")[ib]
+        rw = _f(on, "orientation_iae")[ia] / _f(off, "orientation_iae")[ib]
+        hit_off = np.mean(np.asarray(off["limit_hit"][ib], dtype=bool))
+        hit_on = np.mean(np.asarray(on["limit_hit"][ia], dtype=bool))
+        reach_off = np.mean(np.asarray(off["reached"][ib], dtype=bool))
+        reach_on = np.mean(np.asarray(on["reached"][ia], dtype=bool))
+        lines.append(f"| {law} | {ia.size} | {np.median(r):.3f} ({np.percentile(r, 5):.3f}-"
+                     f"{np.percentile(r, 95):.3f}) | {np.median(rw):.3f} | {hit_off:.1%} -> "
+                     f"{hit_on:.1%} | {reach_off:.1%} -> {reach_on:.1%} |")
+    return lines
+
+
 def figure(t: dict[str, np.ndarray], keys: list[str], path: Path) -> None:
     """The sweep figure of ``dualarm sweep`` (IAE-ratio histogram, ratio against c_p0)."""
     import pyarrow as pa
@@ -171,11 +199,17 @@ def main() -> None:
     if t is not None:
         print("\n".join(by_key(t, ["integrator.rate_hz"], ["integrator.rate_hz"])))
         print()
-    for name in ("study_robot", "study_robot_mink"):
+    robot = {}
+    for name in ("study_robot", "study_robot_mink", "study_robot_posture"):
         t = find(name)
         if t is not None:
+            robot[name] = t
             print("\n".join(robot_table(t)))
             print()
+    if "study_robot" in robot and "study_robot_posture" in robot:
+        print("The same tasks with the null-space posture task (posture) against without:\n")
+        print("\n".join(posture_effect(robot["study_robot"], robot["study_robot_posture"])))
+        print()
     print(f"\nfigures in {figs}")
 
 
