@@ -52,7 +52,6 @@ The last line printed is a JSON object with the figures.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 import os
 import platform
@@ -69,6 +68,7 @@ from dualarm.robot.ik import IKConfig
 from dualarm.robot.loop import Controller, ControlTick
 from dualarm.robot.model import load_default
 from dualarm.rotations import quat_conj, quat_mul, quat_rotate
+from dualarm.sweep.mink_baseline import mink_cost, mink_model
 
 #: Relative target as a fraction of the home tool distance, per scenario.
 SCENARIOS = {"far": 0.9, "close": 0.5}
@@ -153,15 +153,6 @@ def ours(dm, dt: float, ik: IKConfig, scale: float) -> Runner:  # type: ignore[n
     return r
 
 
-def mink_model(dm):  # type: ignore[no-untyped-def]
-    """A copy of the MjModel with contype = conaffinity = 1 on the default pairs' geoms."""
-    model = copy.copy(dm.model)
-    geoms = np.unique(default_pairs(dm).ids.ravel())
-    model.geom_contype[geoms] = 1
-    model.geom_conaffinity[geoms] = 1
-    return model
-
-
 def mink_runner(dm, dt: float, scale: float, collision: bool, ik: IKConfig) -> Runner:  # type: ignore[no-untyped-def]
     import mink
 
@@ -172,8 +163,10 @@ def mink_runner(dm, dt: float, scale: float, collision: bool, ik: IKConfig) -> R
     off, q_rd, _, _ = home_relative(dm)
     # gain = kr dt: the relative error decays at our RelativeFeedback's rate kr = 1/s (with
     # mink's default gain 1 the whole error is asked for in one tick and DAQP fails)
-    rel = mink.RelativeFrameTask(s2, "site", s1, "site", position_cost=1e3,
-                                 orientation_cost=1e3, gain=KR * dt)
+    # mink's cost multiplies the residual (its QP term is cost^2 |.|^2), ours is a weight on
+    # the square (1e3): the same QP needs cost = sqrt(1e3) (sweep.mink_baseline.mink_cost)
+    rel = mink.RelativeFrameTask(s2, "site", s1, "site", position_cost=mink_cost(1e3),
+                                 orientation_cost=mink_cost(1e3), gain=KR * dt)
     rel.set_target(mink.SE3(np.r_[q_rd, off * scale]))
     ft = mink.FrameTask(s1, "site", position_cost=1.0, orientation_cost=1.0)
     t1 = cfg.get_transform_frame_to_world(s1, "site")

@@ -179,3 +179,39 @@ def test_example_sweep_is_valid() -> None:
     assert spec.kind == "robot" and spec.n_runs == 20
     for r in chunk_runs(spec, base, 0)[: spec.grid_size]:
         check_config(r.config)
+
+
+def test_mink_costs_weigh_as_our_weights() -> None:
+    """mink's QP term of a task is cost^2 |J qdot - v|^2: cost sqrt(w) is our weight w."""
+    mink = pytest.importorskip("mink")
+    from dualarm.robot.model import load_default
+    from dualarm.sweep.mink_baseline import mink_cost
+
+    dm = load_default()
+    conf = mink.Configuration(dm.model, q=np.array(dm.qpos_home))
+    s1, s2 = dm.site_names
+    for w in (1.0, 1e3):
+        task = mink.RelativeFrameTask(s2, "site", s1, "site", position_cost=mink_cost(w),
+                                      orientation_cost=mink_cost(w))
+        task.set_target(mink.SE3.identity())
+        jac = task.compute_jacobian(conf)
+        np.testing.assert_allclose(task.compute_qp_objective(conf).H, w * jac.T @ jac,
+                                   rtol=1e-12, atol=1e-9 * w)
+
+
+def test_mink_reaches_the_goal_as_our_symmetric_split_does() -> None:
+    """With our weights (relative 1e3 : absolute 1) mink ends as close to the goal as ours.
+
+    With mink's cost set to the weight itself (1e6 : 1 in its QP) the absolute position
+    stopped 1-5 mm short of the goal while ours converged (the mink baseline of the robot
+    studies until 2026-12-15).
+    """
+    pytest.importorskip("mink")
+    spec, base = _sweep(["symmetric", "mink"], duration=5.0)
+    rows = _rows(compute_chunk(spec.model_dump_json(), base, 0))
+    for i in range(0, len(rows), 2):
+        sym, mk = rows[i], rows[i + 1]
+        assert (sym["law"], mk["law"]) == ("symmetric", "mink")
+        assert mk["reached"], mk
+        assert mk["position_final"] < 1.5 * sym["position_final"], (mk, sym)
+        assert 0.8 < mk["position_iae"] / sym["position_iae"] < 1.25

@@ -14,15 +14,20 @@ split symmetrically, are::
 symmetric variant):
 
 * the mating as mink's ``RelativeFrameTask`` (tool 2 in tool 1's frame, target
-  ``(Q_rd, o)``), cost ``ik.relative_weight`` (1e3: the relative task dominates, as in our
+  ``(Q_rd, o)``), weight ``ik.relative_weight`` (1e3: the relative task dominates, as in our
   weighted QP);
 * the absolute goal as FrameTasks of both tools toward ``p1*, Q1*`` and ``p2*, Q2*``,
-  cost ``ik.absolute_weight``. For positions the least-squares common motion
+  weight ``ik.absolute_weight``. For positions the least-squares common motion
   ``(v1 + v2)/2`` then follows ``Kp ((p1* - p1) + (p2* - p2))/2 = Kp (p_d - p_a)``, our
   absolute command; for orientations it does so to first order. (A single FrameTask on
   tool 1 would be master-slave: tool 2 would do the whole mating);
-* a ``PostureTask`` toward home (cost ``ik.posture_weight``, gain ``posture_gain dt``) when
+* a ``PostureTask`` toward home (weight ``ik.posture_weight``, gain ``posture_gain dt``) when
   the experiment has one;
+* weights as ours: mink's ``cost`` multiplies the residual, so a task's term in its QP is
+  ``cost^2 |J qdot - gain e / dt|^2``, while ours is ``w |J qdot - v|^2`` (:mod:`dualarm.robot.ik`);
+  every mink cost is therefore ``sqrt(w)`` (:func:`mink_cost`). With ``cost = w`` the mating
+  weighed 1e6 against the absolute goal instead of 1e3, and the absolute position stalled
+  1-5 mm short of the goal (the QP's absolute part below DAQP's tolerances);
 * limits: ``ConfigurationLimit`` (gain ``ik.limit_gain``, the same box
   ``g (q_max - q)/dt``), ``VelocityLimit`` (the model's ``v_max``) and, when
   ``ik.collision`` is on (the schema's default), ``CollisionAvoidanceLimit`` on the same
@@ -103,6 +108,11 @@ def tool_goals(p_d: Array, q_d: Array, offset: Array, q_rd: Array) -> tuple[Arra
     return p_d - half, q1, p_d + half, q2
 
 
+def mink_cost(weight: float) -> float:
+    """The mink ``cost`` of a task of our weight ``w``: ``sqrt(w)`` (module docstring)."""
+    return math.sqrt(float(weight))
+
+
 def mink_model(dm: DualArmModel) -> Any:
     """A copy of the MjModel with ``contype = conaffinity = 1`` on the default pairs' geoms."""
     from dualarm.robot.collision import default_pairs
@@ -142,7 +152,7 @@ def run_mink(setup: Setup) -> Record:
 
     model = mink_model(dm) if ik.collision else dm.model
     conf = mink.Configuration(model, q=np.array(dm.qpos_home))
-    wr, w = ik.relative_weight, ik.absolute_weight
+    wr, w = mink_cost(ik.relative_weight), mink_cost(ik.absolute_weight)
     tasks: list[Any] = []
     for pc, oc, gain in ((wr, 0.0, kr * dt), (0.0, wr, 0.5 * kr * dt)):
         rel = mink.RelativeFrameTask(s2, "site", s1, "site", position_cost=pc,
@@ -156,7 +166,7 @@ def run_mink(setup: Setup) -> Record:
             ft.set_target(_se3(mink, p, q))
             tasks.append(ft)
     if ik.posture_weight > 0:
-        post = mink.PostureTask(model, cost=ik.posture_weight, gain=ik.posture_gain * dt)
+        post = mink.PostureTask(model, cost=mink_cost(ik.posture_weight), gain=ik.posture_gain * dt)
         post.set_target(np.array(dm.qpos_home))
         tasks.append(post)
     names = [j for arm in dm.joint_names for j in arm]
@@ -235,4 +245,4 @@ def _put(rec: Record, k: int, t: float, q: Array, qdot: Array, status: int, ks: 
     rec.status[k] = status
 
 
-__all__ = ["MISSING", "mink_model", "require_mink", "run_mink", "tool_goals"]
+__all__ = ["MISSING", "mink_cost", "mink_model", "require_mink", "run_mink", "tool_goals"]
