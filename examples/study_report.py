@@ -5,7 +5,7 @@ Run the sweeps first (commands in docs/STUDY.md), then:
     python examples/study_report.py [--root out] [--figures out/study]
 
 It looks for ROOT/study_taskspace, study_gamma_k, study_rate, study_robot,
-study_robot_mink and study_robot_posture (each the
+study_robot_mink, study_robot_posture and study_robot_yumi (each the
 --out of a `dualarm sweep`), falls back to out/examples/study_* (the small versions CI
 runs), prints markdown tables and writes the figures. Missing sweeps are skipped.
 """
@@ -32,10 +32,11 @@ def _f(t: dict[str, np.ndarray], k: str) -> np.ndarray:
     return np.asarray(t[k], dtype=float)
 
 
-def pairs(t: dict[str, np.ndarray], law: str, keys: list[str]) -> tuple[np.ndarray, np.ndarray]:
-    """Row indices of ``law`` and of the symmetric run of the same task and other keys."""
+def pairs(t: dict[str, np.ndarray], law: str, keys: list[str],
+          ref: str = "symmetric") -> tuple[np.ndarray, np.ndarray]:
+    """Row indices of ``law`` and of the ``ref`` run of the same task and other keys."""
     idx = {}
-    for i in np.flatnonzero(t["law"] == "symmetric"):
+    for i in np.flatnonzero(t["law"] == ref):
         idx[(t["task_id"][i],) + tuple(t[k][i] for k in keys)] = i
     a, b = [], []
     for i in np.flatnonzero(t["law"] == law):
@@ -126,6 +127,26 @@ def robot_table(t: dict[str, np.ndarray]) -> list[str]:
     return lines
 
 
+def against_mink(t: dict[str, np.ndarray]) -> list[str]:
+    """Each of our variants against the mink run of the same task (ratio < 1: ours better)."""
+    if "mink" not in set(t["law"].tolist()):
+        return []
+    lines = ["| ours | tasks | lower IAE p than mink | median IAE p ratio to mink |"
+             " lower IAE θ | median IAE θ ratio | reached: ours / mink |",
+             "|---|---|---|---|---|---|---|"]
+    for law in [x for x in dict.fromkeys(t["law"].tolist()) if x != "mink"]:
+        a, b = pairs(t, law, [], ref="mink")
+        if not a.size:
+            continue
+        r = _f(t, "position_iae")[a] / _f(t, "position_iae")[b]
+        rw = _f(t, "orientation_iae")[a] / _f(t, "orientation_iae")[b]
+        ra = np.mean(np.asarray(t["reached"][a], dtype=bool))
+        rb = np.mean(np.asarray(t["reached"][b], dtype=bool))
+        lines.append(f"| {law} | {a.size} | {np.mean(r < 1):.1%} | {np.median(r):.3f} | "
+                     f"{np.mean(rw < 1):.1%} | {np.median(rw):.3f} | {ra:.1%} / {rb:.1%} |")
+    return lines
+
+
 def posture_effect(off: dict[str, np.ndarray], on: dict[str, np.ndarray]) -> list[str]:
     """Each law's runs with the null-space posture task against the same law and task without."""
     lines = ["| law | tasks | median IAE p ratio, posture on / off | median IAE θ ratio |"
@@ -200,12 +221,27 @@ def main() -> None:
         print("\n".join(by_key(t, ["integrator.rate_hz"], ["integrator.rate_hz"])))
         print()
     robot = {}
-    for name in ("study_robot", "study_robot_mink", "study_robot_posture"):
+    for name in ("study_robot", "study_robot_mink", "study_robot_posture", "study_robot_yumi"):
         t = find(name)
         if t is not None:
             robot[name] = t
             print("\n".join(robot_table(t)))
             print()
+            if "mink" in set(t["law"].tolist()):
+                print("Against mink on the same tasks:\n")
+                print("\n".join(against_mink(t)))
+                print()
+    if "study_robot" in robot and "study_robot_mink" in robot:
+        # the mink file's tasks are the first 300 of study_robot (same seed and chunks)
+        a, m = robot["study_robot"], robot["study_robot_mink"]
+        ids = set(m["task_id"].tolist())
+        keep = np.array([x in ids and law != "symmetric"
+                         for x, law in zip(a["task_id"], a["law"], strict=True)])
+        cols = ("law", "task_id", "position_iae", "orientation_iae", "reached")
+        both = {k: np.concatenate([m[k], a[k][keep]]) for k in cols}
+        print("Laws 1 + 3 and 2 + 4 (study_robot) against mink on the same tasks:\n")
+        print("\n".join(against_mink(both)))
+        print()
     if "study_robot" in robot and "study_robot_posture" in robot:
         print("The same tasks with the null-space posture task (posture) against without:\n")
         print("\n".join(posture_effect(robot["study_robot"], robot["study_robot_posture"])))
