@@ -13,11 +13,12 @@ Five variants, timed side by side in one run (interleaved repeats, best median k
   velocity-damper ``CollisionLimit`` on ``default_pairs(dm)`` (132 pairs: arm-arm and
   arm-table), margin 0.01 m, detection 0.10 m, gain 0.05;
 * ``mink``: mink 1.3 (benchmark-only extra), closest task set: a RelativeFrameTask (tool 2
-  in tool 1, cost 1e3 like our relative weight, same relative target as ours, task gain
-  ``kr dt`` so that its error decays at our ``kr = 1/s``; with mink's default gain 1 the
-  whole error is asked for in one tick and DAQP reports no solution) + a FrameTask (tool 1,
-  cost 1, gain 1, target displaced like ours) + ConfigurationLimit + VelocityLimit, solver
-  "daqp"; one tick = configuration.update(q) + solve_ik + integrate_inplace;
+  in tool 1, cost sqrt(1e3): mink squares its costs, so this is our relative weight 1e3;
+  same relative target as ours, task gain ``kr dt`` so that its error decays at our
+  ``kr = 1/s``; with mink's default gain 1 the whole error is asked for in one tick and
+  DAQP reports no solution) + a FrameTask (tool 1, cost 1, gain 1, target displaced like
+  ours) + ConfigurationLimit + VelocityLimit, solver "daqp"; one tick =
+  configuration.update(q) + solve_ik + integrate_inplace;
 * ``mink_collision``: the same plus ``mink.CollisionAvoidanceLimit`` on the SAME 132 geom
   pairs (passed as ``([g1], [g2])`` id pairs), ``minimum_distance_from_collisions=0.01``,
   ``collision_detection_distance=0.10`` and ``gain=0.05`` (our damper gain; mink's default

@@ -187,16 +187,21 @@ def test_mink_costs_weigh_as_our_weights() -> None:
     from dualarm.robot.model import load_default
     from dualarm.sweep.mink_baseline import mink_cost
 
+    from dualarm.robot.ik import task_objective
+
     dm = load_default()
     conf = mink.Configuration(dm.model, q=np.array(dm.qpos_home))
     s1, s2 = dm.site_names
     for w in (1.0, 1e3):
         task = mink.RelativeFrameTask(s2, "site", s1, "site", position_cost=mink_cost(w),
-                                      orientation_cost=mink_cost(w))
+                                      orientation_cost=mink_cost(w), gain=0.5)
         task.set_target(mink.SE3.identity())
         jac = task.compute_jacobian(conf)
-        np.testing.assert_allclose(task.compute_qp_objective(conf).H, w * jac.T @ jac,
-                                   rtol=1e-12, atol=1e-9 * w)
+        ours = task_objective(jac, -0.5 * task.compute_error(conf), w)  # v = -gain e
+        theirs = task.compute_qp_objective(conf)
+        np.testing.assert_allclose(theirs.H, ours.H, rtol=1e-12, atol=1e-9 * w)
+        np.testing.assert_allclose(theirs.c, ours.c, rtol=1e-12, atol=1e-9 * w)
+        assert np.abs(ours.c).max() > 1e-3 * w  # a real error, not a zero target
 
 
 def test_mink_reaches_the_goal_as_our_symmetric_split_does() -> None:

@@ -17,7 +17,10 @@ symmetric variant):
   ``(Q_rd, o)``), weight ``ik.relative_weight`` (1e3: the relative task dominates, as in our
   weighted QP);
 * the absolute goal as FrameTasks of both tools toward ``p1*, Q1*`` and ``p2*, Q2*``,
-  weight ``ik.absolute_weight``. For positions the least-squares common motion
+  weight ``ik.absolute_weight / 2`` each: with ``J1 = J_a - J_r/2``, ``J2 = J_a + J_r/2``
+  (positions) the two terms sum to ``w_a |J_a qdot - (v1* + v2*)/2|^2 + (w_a/4) |J_r qdot -
+  (v2* - v1*)|^2``, our absolute term plus a relative one 4000 times lighter than the mating's.
+  For positions the least-squares common motion
   ``(v1 + v2)/2`` then follows ``Kp ((p1* - p1) + (p2* - p2))/2 = Kp (p_d - p_a)``, our
   absolute command; for orientations it does so to first order. (A single FrameTask on
   tool 1 would be master-slave: tool 2 would do the whole mating);
@@ -25,9 +28,10 @@ symmetric variant):
   the experiment has one;
 * weights as ours: mink's ``cost`` multiplies the residual, so a task's term in its QP is
   ``cost^2 |J qdot - gain e / dt|^2``, while ours is ``w |J qdot - v|^2`` (:mod:`dualarm.robot.ik`);
-  every mink cost is therefore ``sqrt(w)`` (:func:`mink_cost`). With ``cost = w`` the mating
-  weighed 1e6 against the absolute goal instead of 1e3, and the absolute position stalled
-  1-5 mm short of the goal (the QP's absolute part below DAQP's tolerances);
+  every mink cost is therefore ``sqrt(w)`` (:func:`mink_cost`). Until 2026-12-15 the
+  baseline passed the weights themselves (and ``w_a`` to each FrameTask): the mating weighed
+  1e6 against 2 instead of 1e3 against 1, and mink's absolute position stalled 1-5 mm short
+  of the goal;
 * limits: ``ConfigurationLimit`` (gain ``ik.limit_gain``, the same box
   ``g (q_max - q)/dt``), ``VelocityLimit`` (the model's ``v_max``) and, when
   ``ik.collision`` is on (the schema's default), ``CollisionAvoidanceLimit`` on the same
@@ -152,7 +156,9 @@ def run_mink(setup: Setup) -> Record:
 
     model = mink_model(dm) if ik.collision else dm.model
     conf = mink.Configuration(model, q=np.array(dm.qpos_home))
-    wr, w = mink_cost(ik.relative_weight), mink_cost(ik.absolute_weight)
+    # two FrameTasks of weight w_a / 2: with J1, J2 = J_a -/+ J_r / 2 their sum is
+    # w_a |J_a qdot - mean|^2 + (w_a / 4) |J_r qdot - diff|^2, our absolute term (module doc)
+    wr, w = mink_cost(ik.relative_weight), mink_cost(0.5 * ik.absolute_weight)
     tasks: list[Any] = []
     for pc, oc, gain in ((wr, 0.0, kr * dt), (0.0, wr, 0.5 * kr * dt)):
         rel = mink.RelativeFrameTask(s2, "site", s1, "site", position_cost=pc,
