@@ -147,6 +147,22 @@ def against_mink(t: dict[str, np.ndarray]) -> list[str]:
     return lines
 
 
+#: Column prefixes of a robot task's sampled parameters (the [random] keys of the study files).
+TASK_KEYS = ("duration", "goal.", "mating.", "start.")
+
+
+def check_same_tasks(a: dict[str, np.ndarray], ia: np.ndarray, b: dict[str, np.ndarray],
+                     ib: np.ndarray) -> None:
+    """Rows ``ia`` of ``a`` and ``ib`` of ``b`` are the same tasks (every sampled parameter)."""
+    cols = [k for k in a if k.startswith(TASK_KEYS) and k in b]
+    if not cols:
+        raise SystemExit("study_report: no task parameter columns to pair the sweeps by")
+    for k in cols:
+        if not np.array_equal(_f(a, k)[ia], _f(b, k)[ib]):
+            raise SystemExit(f"study_report: the paired sweeps' tasks differ in {k!r}: "
+                             "were they run with the same seed, chunk size and distributions?")
+
+
 def posture_effect(off: dict[str, np.ndarray], on: dict[str, np.ndarray]) -> list[str]:
     """Each law's runs with the null-space posture task against the same law and task without."""
     lines = ["| law | tasks | median IAE p ratio, posture on / off | median IAE θ ratio |"
@@ -154,6 +170,8 @@ def posture_effect(off: dict[str, np.ndarray], on: dict[str, np.ndarray]) -> lis
              "|---|---|---|---|---|---|"]
     for law in [x for x in dict.fromkeys(on["law"].tolist()) if x in set(off["law"].tolist())]:
         i_off = {off["task_id"][i]: i for i in np.flatnonzero(off["law"] == law)}
+        if len(i_off) != np.count_nonzero(off["law"] == law):
+            raise SystemExit(f"study_report: several {law} runs of one task without posture")
         a, b = [], []
         for i in np.flatnonzero(on["law"] == law):
             j = i_off.get(on["task_id"][i])
@@ -163,6 +181,7 @@ def posture_effect(off: dict[str, np.ndarray], on: dict[str, np.ndarray]) -> lis
         if not a:
             continue
         ia, ib = np.asarray(a), np.asarray(b)
+        check_same_tasks(on, ia, off, ib)
         r = _f(on, "position_iae")[ia] / _f(off, "position_iae")[ib]
         rw = _f(on, "orientation_iae")[ia] / _f(off, "orientation_iae")[ib]
         hit_off = np.mean(np.asarray(off["limit_hit"][ib], dtype=bool))
@@ -234,11 +253,16 @@ def main() -> None:
     if "study_robot" in robot and "study_robot_mink" in robot:
         # the mink file's tasks are the first 300 of study_robot (same seed and chunks)
         a, m = robot["study_robot"], robot["study_robot_mink"]
+        sym_a = {a["task_id"][i]: i for i in np.flatnonzero(a["law"] == "symmetric")}
+        ib = np.flatnonzero(m["law"] == "symmetric")
+        ib = ib[[x in sym_a for x in m["task_id"][ib]]]  # tasks both files ran
+        check_same_tasks(a, np.array([sym_a[x] for x in m["task_id"][ib]]), m, ib)
         ids = set(m["task_id"].tolist())
-        keep = np.array([x in ids and law != "symmetric"
+        keep = np.array([x in ids and law in ("asymmetric", "barrier")
                          for x, law in zip(a["task_id"], a["law"], strict=True)])
+        mink_rows = m["law"] == "mink"
         cols = ("law", "task_id", "position_iae", "orientation_iae", "reached")
-        both = {k: np.concatenate([m[k], a[k][keep]]) for k in cols}
+        both = {k: np.concatenate([m[k][mink_rows], a[k][keep]]) for k in cols}
         print("Laws 1 + 3 and 2 + 4 (study_robot) against mink on the same tasks:\n")
         print("\n".join(against_mink(both)))
         print()
