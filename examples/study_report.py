@@ -32,19 +32,26 @@ def _f(t: dict[str, np.ndarray], k: str) -> np.ndarray:
     return np.asarray(t[k], dtype=float)
 
 
+def match(a: dict[str, np.ndarray], law_a: str, b: dict[str, np.ndarray], law_b: str,
+          keys: list[str] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``law_a`` in ``a`` and of ``law_b`` in ``b``: the same task (and ``keys``)."""
+    keys = keys or []
+    idx = {}
+    for i in np.flatnonzero(b["law"] == law_b):
+        idx[(b["task_id"][i],) + tuple(b[k][i] for k in keys)] = i
+    ia, ib = [], []
+    for i in np.flatnonzero(a["law"] == law_a):
+        j = idx.get((a["task_id"][i],) + tuple(a[k][i] for k in keys))
+        if j is not None:
+            ia.append(i)
+            ib.append(j)
+    return np.asarray(ia, dtype=int), np.asarray(ib, dtype=int)
+
+
 def pairs(t: dict[str, np.ndarray], law: str, keys: list[str],
           ref: str = "symmetric") -> tuple[np.ndarray, np.ndarray]:
     """Row indices of ``law`` and of the ``ref`` run of the same task and other keys."""
-    idx = {}
-    for i in np.flatnonzero(t["law"] == ref):
-        idx[(t["task_id"][i],) + tuple(t[k][i] for k in keys)] = i
-    a, b = [], []
-    for i in np.flatnonzero(t["law"] == law):
-        j = idx.get((t["task_id"][i],) + tuple(t[k][i] for k in keys))
-        if j is not None:
-            a.append(i)
-            b.append(j)
-    return np.asarray(a, dtype=int), np.asarray(b, dtype=int)
+    return match(t, law, t, ref, keys)
 
 
 def headline(t: dict[str, np.ndarray], keys: list[str], title: str) -> list[str]:
@@ -169,18 +176,12 @@ def posture_effect(off: dict[str, np.ndarray], on: dict[str, np.ndarray]) -> lis
              " joint limit hit, off -> on | reached the goal, off -> on |",
              "|---|---|---|---|---|---|"]
     for law in [x for x in dict.fromkeys(on["law"].tolist()) if x in set(off["law"].tolist())]:
-        i_off = {off["task_id"][i]: i for i in np.flatnonzero(off["law"] == law)}
-        if len(i_off) != np.count_nonzero(off["law"] == law):
+        runs_off = off["task_id"][off["law"] == law]
+        if len(set(runs_off.tolist())) != runs_off.size:
             raise SystemExit(f"study_report: several {law} runs of one task without posture")
-        a, b = [], []
-        for i in np.flatnonzero(on["law"] == law):
-            j = i_off.get(on["task_id"][i])
-            if j is not None:
-                a.append(i)
-                b.append(j)
-        if not a:
+        ia, ib = match(on, law, off, law)
+        if not ia.size:
             continue
-        ia, ib = np.asarray(a), np.asarray(b)
         check_same_tasks(on, ia, off, ib)
         r = _f(on, "position_iae")[ia] / _f(off, "position_iae")[ib]
         rw = _f(on, "orientation_iae")[ia] / _f(off, "orientation_iae")[ib]
@@ -253,10 +254,8 @@ def main() -> None:
     if "study_robot" in robot and "study_robot_mink" in robot:
         # the mink file's tasks are the first 300 of study_robot (same seed and chunks)
         a, m = robot["study_robot"], robot["study_robot_mink"]
-        sym_a = {a["task_id"][i]: i for i in np.flatnonzero(a["law"] == "symmetric")}
-        ib = np.flatnonzero(m["law"] == "symmetric")
-        ib = ib[[x in sym_a for x in m["task_id"][ib]]]  # tasks both files ran
-        check_same_tasks(a, np.array([sym_a[x] for x in m["task_id"][ib]]), m, ib)
+        ia, ib = match(a, "symmetric", m, "symmetric")
+        check_same_tasks(a, ia, m, ib)
         ids = set(m["task_id"].tolist())
         keep = np.array([x in ids and law in ("asymmetric", "barrier")
                          for x, law in zip(a["task_id"], a["law"], strict=True)])
