@@ -20,7 +20,7 @@ grid period below the first unsafe one and that first unsafe one. ``h_max`` is t
 at every grid period up to ``h_max``". ``non-monotone`` flags a scenario that is safe again at
 some grid period above the first failure (so the threshold is not a clean one).
 
-Scenarios: the paper's (1-D, planar, dual-arm pose; MATH.md "Experiments"; translation laws
+Scenarios: the paper's (1-D, planar, dual-arm pose; ``docs/math.md#experiments``; translation laws
 on all three, rotation laws on the pose with a symmetric translation law) and ``--random``
 random frames problems per law (seeded): random positions in ``[-1, 1]^3``, targets, unit
 quaternions, ``alpha0`` in ``[0.1, 0.9]``, first with the paper's gains (``gamma = 100,

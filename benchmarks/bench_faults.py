@@ -3,8 +3,8 @@
 The default two-Panda model, law 1 + law 3, the relative task holding 0.9 of the home tool
 offset and the absolute frame displaced by (0.08, 0.05, -0.06) m (the controller of
 ``benchmarks/bench_tick.py``), 500 Hz, ``T`` s (default 10). Each fault of
-:mod:`dualarm.robot.faults` is active in ``[1, 3)`` s; the loop runs through
-:func:`dualarm.robot.faults.run_guarded` with the default :class:`Guard` (margin 1 mm rad,
+:mod:`dualarm.control.faults` is active in ``[1, 3)`` s; the loop runs through
+:func:`dualarm.control.faults.run_guarded` with the default :class:`Guard` (margin 1 mm rad,
 jitter allowance 50 %). Columns:
 
 * ``ticks``: ticks with the fault active; ``guard``: the guard's actions over the run;
@@ -41,8 +41,8 @@ import time
 import bench_tick  # benchmarks/ is on sys.path when this file is run as a script
 import numpy as np
 
-from dualarm.robot import faults as F
-from dualarm.robot.ik import IKConfig, make_limits
+from dualarm.control import faults as F
+from dualarm.control.config import IKConfig, make_limits
 from dualarm.robot.model import load_default
 
 RATE = 500.0

@@ -1,6 +1,6 @@
 """One simulated hour at 1 kHz (3.6 million ticks) of the task-space pose loop, periodic task.
 
-The paper's dual-arm pose scenario (MATH.md "Experiments": ``p1, p2, Q1, Q2, Q_d``, ``Kp = Kw
+The paper's dual-arm pose scenario (``docs/math.md#experiments``: ``p1, p2, Q1, Q2, Q_d``, ``Kp = Kw
 = I``, ``gamma = 100``, ``k = 0.25``) with a periodic relative task instead of the feedback
 one: ``v_rd(t) = A 2 pi f cos(2 pi f t)``, ``A = (0.05, 0, 0.02, 0, 0.1, 0)`` (m, rad),
 ``f = 0.5 Hz`` (shears opening and closing), for each pair of laws (law 1 + law 3, law 2 +

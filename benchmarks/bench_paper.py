@@ -65,7 +65,7 @@ DIRECT = False  # integrate the barrier's alpha directly (as printed) instead of
 
 
 def to_alpha(kind, x):
-    """The barrier state is z = logit(alpha) unless DIRECT (MATH.md, numerics)."""
+    """The barrier state is z = logit(alpha) unless DIRECT (docs/math.md#numerics)."""
     return 1 / (1 + np.exp(-x)) if kind == "barrier" and not DIRECT else x
 
 

@@ -14,13 +14,25 @@ from __future__ import annotations
 import json
 import platform
 import time
+from ctypes import c_int
 
+import daqp
 import numpy as np
 import qpsolvers
 
+from dualarm.control import ControlTick, LoopState
 from dualarm.experiments import robot as rx
-from dualarm.robot.ik import solve_problem
-from dualarm.robot.loop import ControlTick, LoopState
+
+
+def daqp_direct(p):
+    """The weighted QP (box bounds and rows ``G x <= h``) by ``daqp.solve`` directly."""
+    m = p.G.shape[0]
+    upper = np.concatenate([p.upper, p.h])
+    lower = np.concatenate([p.lower, np.full(m, -1e30)])
+    sense = np.zeros(p.c.shape[0] + m, dtype=c_int)
+    x, _, flag, _ = daqp.solve(p.H, p.c, p.G, upper, lower, sense)
+    assert flag >= 1, flag
+    return x
 
 
 def problems(cfg: rx.RobotExperiment, every: int = 25) -> list:
@@ -57,10 +69,10 @@ def main() -> None:
                if s in qpsolvers.available_solvers]
     result: dict[str, dict[str, float]] = {}
     for name, probs in sets.items():
-        ref = [solve_problem(p, unconstrained=False).qdot for p in probs]
+        ref = [daqp_direct(p) for p in probs]
         active = np.mean([np.any((np.abs(x - p.lower) < 1e-9) | (np.abs(x - p.upper) < 1e-9))
                           for x, p in zip(ref, probs, strict=True)])
-        row = {"daqp_direct": median_us(lambda p: solve_problem(p, unconstrained=False), probs)}
+        row = {"daqp_direct": median_us(daqp_direct, probs)}
         qps = [p.to_qpsolvers() for p in probs]
         for s in solvers:
             opts = {"eps_abs": 1e-9, "eps_rel": 1e-9} if s == "osqp" else {}

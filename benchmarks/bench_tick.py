@@ -8,7 +8,7 @@ Five variants, timed side by side in one run (interleaved repeats, best median k
   integration ``q += qdot dt``: ``ControlTick.step``; with the null-space posture task,
   on by default (``IKConfig.null_posture_weight``; mink's task set below has no posture);
 * ``hierarchy``: ``IKConfig(hierarchical=True)``: strict priorities (limits, relative,
-  absolute) as a cascade of DAQP solves (dualarm.robot.qp);
+  absolute) as a cascade of DAQP solves (dualarm.control.qp);
 * ``hierarchy_collision``: ``IKConfig(hierarchical=True, collision=True)``: plus the
   velocity-damper ``CollisionLimit`` on ``default_pairs(dm)`` (132 pairs: arm-arm and
   arm-table), margin 0.01 m, detection 0.10 m, gain 0.05;
@@ -62,11 +62,11 @@ from collections.abc import Callable
 import numpy as np
 
 from dualarm import laws
+from dualarm.control import Controller, ControlTick
+from dualarm.control.config import IKConfig
 from dualarm.frames import absolute_frame
 from dualarm.relative import RelativeFeedback
 from dualarm.robot.collision import default_pairs, trajectory_clearance
-from dualarm.robot.ik import IKConfig
-from dualarm.robot.loop import Controller, ControlTick
 from dualarm.robot.model import load_default
 from dualarm.rotations import quat_conj, quat_mul, quat_rotate
 from dualarm.sweep.mink_baseline import mink_cost, mink_model

@@ -19,14 +19,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualarm import laws
+from dualarm.control import Controller, run_kinematic
+from dualarm.control.config import IKConfig
+from dualarm.control.limits import JointPositionLimit, JointVelocityLimit, Limit
+from dualarm.control.tasks import AbsoluteTask, RelativeTask, Task, TickContext
 from dualarm.frames import absolute_frame
 from dualarm.relative import RelativeFeedback
-from dualarm.robot.ik import IKConfig
 from dualarm.robot.kinematics import Kinematics
-from dualarm.robot.limits import JointPositionLimit, JointVelocityLimit, Limit
-from dualarm.robot.loop import Controller, run_kinematic
 from dualarm.robot.model import load_default
-from dualarm.robot.tasks import AbsoluteTask, RelativeTask, Task, TickContext
 from dualarm.rotations import quat_conj, quat_mul, quat_rotate
 
 

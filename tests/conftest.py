@@ -104,7 +104,7 @@ def run_cli(capsys: pytest.CaptureFixture[str], *args: str,
 def backend() -> str:
     """The offscreen OpenGL backend (EGL or OSMesa); the module's tests skip without one."""
     from dualarm.errors import RenderError
-    from dualarm.robot.render import gl_backend
+    from dualarm.render.offscreen import gl_backend
 
     try:
         return gl_backend()

@@ -1,12 +1,12 @@
 """Independent reference implementation of the task-space closed loop (numpy / scipy only).
 
-Written from ``/work/shared/design/MATH.md``, not from the package: nothing here imports
+Written from the equations of ``docs/math.md``, not from the package: nothing here imports
 ``dualarm``. It is deliberately plain and slow (small numpy arrays, trigonometric Exp/Log,
 ``scipy.integrate.solve_ivp``), so that an agreement with the compiled core is evidence that
 both implement the same mathematics.
 
-Conventions (MATH.md): quaternions ``(w, x, y, z)``, Hamilton product, world-frame twists
-``[p_dot; omega]``, ``Q_dot = 1/2 [0, omega] (x) Q``.
+Conventions (docs/math.md#conventions): quaternions ``(w, x, y, z)``, Hamilton product,
+world-frame twists ``[p_dot; omega]``, ``Q_dot = 1/2 [0, omega] (x) Q``.
 
 Closed loop at one instant:
 

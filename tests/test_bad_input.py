@@ -21,11 +21,11 @@ import pytest
 import dualarm as da
 from dualarm.cli import main
 from dualarm.config import parse_scenario
+from dualarm.control import config as ik
+from dualarm.control.limits import JointAccelerationLimit
+from dualarm.control.tasks import FrameTask
 from dualarm.errors import DualArmError, InvalidInputError, ModelError, ScenarioError
 from dualarm.problem import TaskSpaceProblem
-from dualarm.robot import ik
-from dualarm.robot.limits import JointAccelerationLimit
-from dualarm.robot.tasks import FrameTask
 from dualarm.sim import initial_couplings
 
 ROOT = Path(__file__).resolve().parents[1]

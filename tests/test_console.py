@@ -142,7 +142,7 @@ def test_paper_table_at_80_columns(tmp_path, capsys, cols80):
     assert_rows_whole(out, rows, 2)
     assert "(continued)" in out  # ten columns do not fit in 80
     assert "integrating the runs" in out  # the progress bar
-    assert (tmp_path / "table.md").read_text() in (ROOT / "README.md").read_text()
+    assert (tmp_path / "table.md").read_text() in (ROOT / "docs/guide/taskspace.md").read_text()
 
 
 def test_paper_table_on_a_wide_console_is_one_table(tmp_path, capsys, monkeypatch):

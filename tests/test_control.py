@@ -1,6 +1,6 @@
 import numpy as np
 
-from dualarm import control as C
+from dualarm import feedback as C
 from dualarm import rotations as R
 
 from .conftest import random_quat

@@ -1,4 +1,4 @@
-"""Faults injected into the kinematic robot loop (dualarm.robot.faults): safe, reported, recovered.
+"""Faults injected into the kinematic robot loop (dualarm.control.faults): safe, reported.
 
 The default two-Panda model at 500 Hz for 5 s, each fault active in [0.5, 1.0) s (the
 unreachable target in [0.5, 0.75) s). For every
@@ -18,12 +18,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from dualarm import laws
+from dualarm.control import Controller, ControlTick
+from dualarm.control import faults as F
+from dualarm.control.config import make_limits
 from dualarm.errors import InvalidInputError
 from dualarm.frames import absolute_frame
 from dualarm.relative import RelativeFeedback
-from dualarm.robot import faults as F
-from dualarm.robot.ik import make_limits
-from dualarm.robot.loop import Controller, ControlTick
 from dualarm.robot.model import load_default
 from dualarm.rotations import quat_conj, quat_mul, quat_rotate
 

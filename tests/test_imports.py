@@ -1,6 +1,6 @@
 """Every module of the package can be the first one a user imports (no circular imports).
 
-``import dualarm.robot.qp`` on its own was an ``ImportError`` (it imported ``robot.ik``, whose
+``import dualarm.control.qp`` on its own was an ``ImportError`` (it imported ``robot.ik``, whose
 default ``IKConfig()`` imported ``robot.qp`` back while it was half initialised); a test that
 imports the package first cannot see that. Here each module is imported first in a fresh
 interpreter; one interpreter for all of them (the package's modules are dropped from
@@ -42,10 +42,10 @@ def _modules() -> list[str]:
 
 def test_every_module_imports_first() -> None:
     names = _modules()
-    assert "dualarm.robot.qp" in names and "dualarm.sweep.engine" in names
+    assert "dualarm.control.qp" in names and "dualarm.sweep.engine" in names
     # the one that was broken goes first: before anything else has loaded the package
-    names.remove("dualarm.robot.qp")
-    names.insert(0, "dualarm.robot.qp")
+    names.remove("dualarm.control.qp")
+    names.insert(0, "dualarm.control.qp")
     got = subprocess.run([sys.executable, "-c", SCRIPT, *names], capture_output=True,
                          text=True, timeout=600)
     assert got.returncode == 0, got.stdout + got.stderr[-2000:]

@@ -116,7 +116,7 @@ def test_robot(tmp_path: Path, robot_toml: Path, where: str, sig: int) -> None:
 @pytest.mark.parametrize("sig", [INT, TERM])
 def test_robot_video(tmp_path: Path, robot_toml: Path, sig: int) -> None:
     from dualarm.errors import RenderError
-    from dualarm.robot.render import gl_backend
+    from dualarm.render.offscreen import gl_backend
 
     try:
         gl_backend()

@@ -1,10 +1,10 @@
-"""The compiled dense solvers of the joint-velocity QP (dualarm.robot.linalg)."""
+"""The compiled dense solvers of the joint-velocity QP (dualarm.control.linalg)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from dualarm.robot.linalg import cholesky, cholesky_solve, equality_solve
+from dualarm.control.linalg import cholesky, cholesky_solve, equality_solve
 
 
 def _spd(rng: np.random.Generator, n: int) -> np.ndarray:

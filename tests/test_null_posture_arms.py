@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from dualarm.robot.tasks import NullSpacePostureTask
+from dualarm.control.tasks import NullSpacePostureTask
 
 
 def _ctx(na: int, nb: int, rng: np.random.Generator, rank_a: int = 6) -> Any:

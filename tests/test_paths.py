@@ -12,7 +12,8 @@ c. the digital controller at 100 Hz - 1 kHz on the proven laws: bounded alphas (
    in (0, 1)), unit quaternions, no divergence; ``V`` non-increasing with the paper's
    gains. With other gains ``V`` can increase under zero-order hold: the counterexamples
    hypothesis found are kept as ``xfail(strict=True)`` tests (a gap between the design
-   requirement in MATH.md and the discrete scheme, not a disagreement with the oracle);
+   requirement in docs/math.md#discrete and the discrete scheme, not a disagreement with the
+   oracle);
 d. the former ``q_rd`` normalisation bug.
 
 Frames runs compare against the oracle only where the closed loop is continuous: the
@@ -530,14 +531,14 @@ def test_discrete_v_never_increases_with_the_papers_gains(spec: Spec, rate: floa
     # 2000 drawn scenarios (DUALARM_PATHS_SCALE=10) nor in 6000 of a wider search with
     # the same gains; with other gains it can increase, see below. (Kr scalar and
     # Q_rd = 1 also keep the relative rotation axis constant, which the rotation proof
-    # needs (MATH.md erratum 2): with Kr = diag(1, 1, 1, 1, 1, 2) and Q_rd = Exp(1 rad z)
+    # needs (docs/math.md#erratum-2): with Kr = diag(1, 1, 1, 1, 1, 2) and Q_rd = Exp(1 rad z)
     # V increases in continuous time too, by 1.05e-9 per ms under rk4 and the oracle.)
     r = simulate_batch([spec.problem()], "discrete", rate_hz=rate)[0]
     assert r.V_max_increase <= 1e-13
 
 
 # Counterexamples hypothesis found to "V non-increasing at any rate from 100 Hz to 1 kHz"
-# (MATH.md, numerics) for the proven laws with gains other than the paper's. Expected
+# (docs/math.md#numerics) for the proven laws with gains other than the paper's. Expected
 # V(k+1) <= V(k) + round-off; got (V_max_increase):
 _BASE = Spec(plant="points", p1=(0.0,), p2=(1.0,), p_d=(0.0,), kp=(1.0,), kw=(1.0,) * 3,
              law_p=LawSpec("symmetric", 0.5, 100.0, 0.25),
@@ -582,7 +583,7 @@ COUNTEREXAMPLES = {
     "design gap, not an implementation error: under zero-order hold the exact frozen-c "
     "law step can raise V_asym by more than the held command lowers V_a in the same tick "
     "(gamma (k + |c|) dt of order 1), so V increases at 100-500 Hz for some gains "
-    "(Kr = 2, alpha0 = 0.25: +9.3e-4); MATH.md requires V non-increasing"))
+    "(Kr = 2, alpha0 = 0.25: +9.3e-4); docs/math.md#discrete asks for V non-increasing"))
 @settings(max_examples=1, deadline=None, derandomize=True, phases=[Phase.explicit])
 @given(spec=specs(kinds=PROVEN, relatives=("feedback",), scalar_rotation_kr=True,
                   unit_q_rd=True), rate=st.floats(100.0, 1000.0))

@@ -7,8 +7,8 @@ b. one law step (:meth:`CooperationLaw.step`) at any step ``dt``: the asymmetric
    keeps ``alpha`` in ``(0, 1]``;
 c. the controller (:func:`dualarm.sim.commands`) at random states: finite, resolution holds;
 d. continuous time (``"rk4"`` at 0.1 ms, ``"adaptive"``): ``V`` non-increasing for the proven
-   laws wherever the proofs apply (``k > 0`` not needed, scalar ``Kr``, ``Q_rd = 1``; MATH.md
-   erratum 2), unit quaternions, barrier alpha in ``(0, 1)``;
+   laws wherever the proofs apply (``k > 0`` not needed, scalar ``Kr``, ``Q_rd = 1``;
+   docs/math.md#erratum-2), unit quaternions, barrier alpha in ``(0, 1)``;
 e. discrete time (``"discrete"``, 100 Hz - 1 kHz): what holds for ANY gains (bounded alpha,
    unit quaternions, no divergence) and the sufficient condition under which ``V`` is
    non-increasing (found and checked with hypothesis; see docs/RELIABILITY.md); the
@@ -233,7 +233,7 @@ def test_controller_is_finite_and_resolves_exactly(pb, t, data) -> None:
 @given(pb=problems())
 def test_continuous_v_never_increases(pb) -> None:
     # RK4 at 0.1 ms; scalar Kr and Q_rd = 1 keep the relative rotation axis constant, which
-    # the rotation proof needs (MATH.md erratum 2)
+    # the rotation proof needs (docs/math.md#erratum-2)
     r = simulate_batch([pb], "rk4", dt=1e-4, output_dt=1e-4, trajectories=True)[0]
     tr = r.trajectory
     _check_bounded(pb, tr)

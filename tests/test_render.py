@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from dualarm.errors import InvalidInputError, ModelError, RenderError
+from dualarm.render import offscreen as rr
 from dualarm.robot import load_default
-from dualarm.robot import render as rr
 from tests.test_robot_model import load_or_skip
 
 
@@ -130,9 +130,9 @@ def test_bad_inputs(backend: str, tmp_path: Path) -> None:
 
 
 def _renderers(dm):  # type: ignore[no-untyped-def]
-    from dualarm.robot.camera import CameraView
-    from dualarm.robot.grid import GridRenderer
-    from dualarm.robot.overlay import Rect
+    from dualarm.render.camera import CameraView
+    from dualarm.render.grid import GridRenderer
+    from dualarm.render.overlay import Rect
 
     view = CameraView((0.4, 0.0, 0.4), 2.0, 90.0, -20.0)
     return [
@@ -208,7 +208,7 @@ def test_backend_is_chosen_and_exported_in_a_fresh_process(backend: str) -> None
     code = textwrap.dedent(
         """
         import os
-        from dualarm.robot.render import gl_backend
+        from dualarm.render.offscreen import gl_backend
         b = gl_backend()
         assert os.environ["MUJOCO_GL"] == b, os.environ.get("MUJOCO_GL")
         print(b)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from dualarm.render import offscreen as rr
 from dualarm.robot import load_default
-from dualarm.robot import render as rr
 
 
 class _Freed:

@@ -15,6 +15,7 @@ from dualarm.cli import main
 from dualarm.errors import DualArmError, ScenarioError
 from dualarm.experiments import robot as rx
 from dualarm.experiments.robot import runs as rx_runs
+from dualarm.render.panels import video_indices
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 VARIANT_KEYS = {"position", "orientation", "relative", "alpha", "lyapunov", "limits",
@@ -210,7 +211,7 @@ def test_dynamic_mode_smoke(tmp_path: Path) -> None:
 
 def test_cli_video_decodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from dualarm.errors import RenderError
-    from dualarm.robot import render as rr
+    from dualarm.render import offscreen as rr
 
     try:
         rr.gl_backend()
@@ -228,7 +229,7 @@ def test_cli_video_decodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
         assert exc.code in (0, None)
     stored = rx.load_run(tmp_path / "o" / "asymmetric.npz")
     assert stored is not None
-    expected = len(rx.video_indices(stored[0]))
+    expected = len(video_indices(stored[0]))
     assert expected == 31  # 1 s at 30 fps, both ends included
     reader = imageio.get_reader(video)
     frames = [f for f in reader]
@@ -250,7 +251,7 @@ def test_reading_a_robot_toml_does_not_load_the_integrators() -> None:
         "import sys\n"
         "from dualarm.experiments import robot as rx\n"
         f"rx.load_experiment({str(EXAMPLES / 'robot_mating.toml')!r})\n"
-        "heavy = ['dualarm.sim', 'dualarm.problem', 'dualarm.core.loop', 'dualarm.robot.loop',\n"
+        "heavy = ['dualarm.sim', 'dualarm.problem', 'dualarm.core.loop', 'dualarm.control',\n"
         "         'dualarm.config']\n"
         "print(' '.join(m for m in heavy if m in sys.modules))\n"
     )
@@ -263,7 +264,7 @@ def test_package_reexports_every_public_name() -> None:
     import importlib
 
     defined = {}
-    for module in ("schema", "setup", "runs", "metrics", "figure", "video"):
+    for module in ("schema", "setup", "runs", "metrics", "figure"):
         mod = importlib.import_module(f"dualarm.experiments.robot.{module}")
         assert set(mod.__all__) <= set(rx.__all__), module
         defined.update({name: getattr(mod, name) for name in mod.__all__})

@@ -1,4 +1,4 @@
-"""The joint-velocity QP (dualarm.robot.ik)."""
+"""The former fused joint-velocity QP (tests/fused_qp.py, a test oracle) and IKConfig."""
 
 from __future__ import annotations
 
@@ -6,22 +6,21 @@ import numpy as np
 import pytest
 import qpsolvers
 
+from dualarm.control.config import IKConfig, make_limits
 from dualarm.errors import InvalidInputError, SolverError
-from dualarm.robot.ik import (
-    IKConfig,
+from dualarm.robot.kinematics import Kinematics, cooperative_state
+from dualarm.robot.model import load_default
+from tests.fused_qp import (
     IKProblem,
     IKWorkspace,
     build_problem,
     damping_objective,
-    make_limits,
     posture_objective,
     solve_problem,
     solve_velocity,
     task_objective,
     velocity_box,
 )
-from dualarm.robot.kinematics import Kinematics, cooperative_state
-from dualarm.robot.model import load_default
 
 N = 14
 

@@ -1,4 +1,4 @@
-"""Closed loops of the ECTS controller on the default two-Panda model (dualarm.robot.loop)."""
+"""Closed loops of the ECTS controller on the default two-Panda model (dualarm.control)."""
 
 from __future__ import annotations
 
@@ -11,14 +11,7 @@ import numpy as np
 import pytest
 
 from dualarm import laws
-from dualarm.control import absolute_command, orientation_error
-from dualarm.core.types import GIVEN, PERIODIC
-from dualarm.errors import InvalidInputError, SolverError
-from dualarm.frames import absolute_frame, absolute_twist_matrices, disturbance
-from dualarm.relative import PairState, RelativeFeedback
-from dualarm.robot.ik import IKConfig, make_limits
-from dualarm.robot.kinematics import Kinematics, cooperative_state
-from dualarm.robot.loop import (
+from dualarm.control import (
     Controller,
     ControlTick,
     LoopState,
@@ -26,8 +19,15 @@ from dualarm.robot.loop import (
     run_kinematic,
     save_npz,
 )
+from dualarm.control.config import IKConfig, make_limits
+from dualarm.control.qp import QPProblem
+from dualarm.core.types import GIVEN, PERIODIC
+from dualarm.errors import InvalidInputError, SolverError
+from dualarm.feedback import absolute_command, orientation_error
+from dualarm.frames import absolute_frame, absolute_twist_matrices, disturbance
+from dualarm.relative import PairState, RelativeFeedback
+from dualarm.robot.kinematics import Kinematics, cooperative_state
 from dualarm.robot.model import load_default
-from dualarm.robot.qp import QPProblem
 from dualarm.rotations import quat_conj, quat_from_rotvec, quat_mul, quat_rotate
 
 # (law_p, law_w, compensate): "compensated" is constant laws with the command compensating

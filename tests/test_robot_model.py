@@ -62,7 +62,7 @@ def test_default_has_panda_limits() -> None:
 
 
 def test_default_file_is_small_and_velocity_limits_round_trip() -> None:
-    path = Path(rm.__file__).parent.parent / "assets" / "two_panda.xml"
+    path = Path(rm.__file__).parent / "assets" / "two_panda.xml"
     assert path.stat().st_size < 12_000
     d = from_file(path, ("left_tcp", "right_tcp"), load_default().joint_names)
     # no velocity_limits given: taken from the limited velocity actuators

@@ -8,25 +8,25 @@ import numpy as np
 import pytest
 
 from dualarm import laws
-from dualarm.errors import InvalidInputError
-from dualarm.experiments import robot as rx
-from dualarm.experiments.robot.schema import parse_experiment
-from dualarm.frames import absolute_frame
-from dualarm.relative import RelativeFeedback
-from dualarm.robot.alpha import ManipulabilityRatio, QPAlpha
-from dualarm.robot.collision import trajectory_clearance
-from dualarm.robot.ik import IKConfig
-from dualarm.robot.kinematics import Kinematics
-from dualarm.robot.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
-from dualarm.robot.loop import Controller, ControlTick, LoopState, run_kinematic
-from dualarm.robot.model import load_default
-from dualarm.robot.tasks import (
+from dualarm.control import Controller, ControlTick, LoopState, run_kinematic
+from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
+from dualarm.control.config import IKConfig
+from dualarm.control.limits import JointAccelerationLimit, JointPositionLimit, JointVelocityLimit
+from dualarm.control.tasks import (
     AbsoluteTask,
     FrameTask,
     NullSpacePostureTask,
     PostureTask,
     RelativeTask,
 )
+from dualarm.errors import InvalidInputError
+from dualarm.experiments import robot as rx
+from dualarm.experiments.robot.schema import parse_experiment
+from dualarm.frames import absolute_frame
+from dualarm.relative import RelativeFeedback
+from dualarm.robot.collision import trajectory_clearance
+from dualarm.robot.kinematics import Kinematics
+from dualarm.robot.model import load_default
 from dualarm.rotations import quat_conj, quat_from_rotvec, quat_mul, quat_rotate
 
 
@@ -264,7 +264,8 @@ def test_manipulability_ratio(dm):
 
 def test_default_weighted_tick_matches_the_former_fused_qp(dm):
     # the assembler reproduces H = w_r J_r^T J_r + w_a J_a^T J_a + lambda I of robot.ik
-    from dualarm.robot.ik import JointLimits, build_problem
+    from dualarm.control.config import JointLimits
+    from tests.fused_qp import build_problem
 
     st = _state(dm, np.random.default_rng(11))
     tick = ControlTick(dm, _controller(dm, ik=IKConfig(null_posture_weight=0.0)), 0.002)
@@ -326,7 +327,7 @@ def test_arm_table_collision_avoidance():
 
 
 def test_frame_task_drives_a_tool_to_its_pose(dm):
-    from dualarm.robot.tasks import DampingTask
+    from dualarm.control.tasks import DampingTask
 
     ks = Kinematics(dm).update(dm.q_home)
     target_p = ks.p1 + np.array([0.05, 0.03, -0.04])

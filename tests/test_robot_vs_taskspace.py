@@ -5,10 +5,10 @@ import pytest
 
 from dualarm import PeriodicRelative, RelativeFeedback, TaskSpaceProblem
 from dualarm import laws as L
+from dualarm.control import Controller, ControlTick, LoopState, run_kinematic
 from dualarm.frames import absolute_frame
 from dualarm.robot import load_model
 from dualarm.robot.kinematics import Kinematics
-from dualarm.robot.loop import Controller, ControlTick, LoopState, run_kinematic
 from dualarm.sim import commands, simulate, state_vector
 
 LAWS = {

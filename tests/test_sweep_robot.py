@@ -184,9 +184,9 @@ def test_example_sweep_is_valid() -> None:
 def test_mink_costs_weigh_as_our_weights() -> None:
     """mink's QP term of a task is cost^2 |J qdot - v|^2: cost sqrt(w) is our weight w."""
     mink = pytest.importorskip("mink")
-    from dualarm.robot.ik import task_objective
     from dualarm.robot.model import load_default
     from dualarm.sweep.mink_baseline import mink_cost
+    from tests.fused_qp import task_objective
 
     dm = load_default()
     conf = mink.Configuration(dm.model, q=np.array(dm.qpos_home))

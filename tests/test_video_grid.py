@@ -12,11 +12,14 @@ import pytest
 from dualarm.cli import main
 from dualarm.errors import InvalidInputError
 from dualarm.experiments import robot as rx
-from dualarm.robot import decor, load_default
-from dualarm.robot.camera import CameraView, frame_points, project
-from dualarm.robot.grid import GridRenderer, grid_rects, grid_shape
-from dualarm.robot.overlay import Rect
-from dualarm.robot.stage import dress, fill_sky, meshed_stand_in, table_under
+from dualarm.render import decor
+from dualarm.render.camera import CameraView, frame_points, project
+from dualarm.render.grid import GridRenderer, grid_rects, grid_shape
+from dualarm.render.overlay import Rect
+from dualarm.render.panels import video_indices
+from dualarm.render.stage import dress, fill_sky, meshed_stand_in, table_under
+from dualarm.render.video import render_grid_video
+from dualarm.robot import load_default
 from tests.test_robot_model import load_or_skip
 
 
@@ -169,12 +172,12 @@ def test_meshed_stand_in_has_the_same_kinematics() -> None:
 
 def test_grid_video_panels_camera_and_text(backend: str, short_run: rx.ExperimentResult
                                            ) -> None:
-    from dualarm.experiments.robot.grid_video import GridVideo
+    from dualarm.render.grid_video import GridVideo
 
     before = {v: r.q.copy() for v, r in short_run.records.items()}
     with GridVideo(short_run.setup, short_run.records, meshes=False) as gv:
         assert len(gv.rects) == len(rx.VARIANTS) == 6
-        assert gv.count == len(rx.video_indices(short_run.records["symmetric"]))
+        assert gv.count == len(video_indices(short_run.records["symmetric"]))
         last = gv.count - 1
         scene = gv.scene_image(last)
         framed = gv.frame(last)
@@ -213,10 +216,10 @@ def test_grid_video_file(backend: str, short_run: rx.ExperimentResult, tmp_path:
 
     calls: list[tuple[int, int]] = []
     out = tmp_path / "v" / "grid.mp4"
-    n = rx.render_grid_video(short_run.setup, short_run.records, out, ["symmetric", "qp"],
+    n = render_grid_video(short_run.setup, short_run.records, out, ["symmetric", "qp"],
                              width=640, height=368, meshes=False,
                              progress=lambda d, t: calls.append((d, t)))
-    assert n == len(rx.video_indices(short_run.records["qp"]))
+    assert n == len(video_indices(short_run.records["qp"]))
     assert calls[-1] == (n, n) and len(calls) == n
     reader = imageio.get_reader(out)
     frames = [f for f in reader]  # not list(): the reader reports an infinite length
@@ -224,9 +227,9 @@ def test_grid_video_file(backend: str, short_run: rx.ExperimentResult, tmp_path:
     assert len(frames) == n and frames[0].shape == (368, 640, 3)
     assert sorted(p.name for p in out.parent.iterdir()) == ["grid.mp4"]
     with pytest.raises(InvalidInputError, match="have no run"):
-        rx.render_grid_video(short_run.setup, short_run.records, out, ["nope"])
+        render_grid_video(short_run.setup, short_run.records, out, ["nope"])
     with pytest.raises(InvalidInputError, match="at least 320x240"):
-        rx.render_grid_video(short_run.setup, short_run.records, out, width=100, height=100)
+        render_grid_video(short_run.setup, short_run.records, out, width=100, height=100)
 
 
 def test_cli_video_size_is_checked_before_the_runs(tmp_path: Path,

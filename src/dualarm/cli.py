@@ -385,7 +385,9 @@ def robot(
         video_wh = _video_size(video_size)
         if video.suffix.lower() != ".mp4" or video.is_dir():
             raise InvalidInputError(f"--video must name an .mp4 file, got {str(video)!r}")
-        from dualarm.robot.render import gl_backend
+        from dualarm.render.offscreen import gl_backend
+        from dualarm.render.panels import video_indices
+        from dualarm.render.video import render_grid_video
 
         gl_backend()  # no GL: fail now, not after the runs (the folder is checked already)
     with _progress() as bar:
@@ -436,8 +438,8 @@ def robot(
         with Progress(TextColumn("  rendering video"), BarColumn(),
                       TextColumn("{task.completed}/{task.total} frames"),
                       TimeRemainingColumn(), console=console, transient=True) as bar:
-            job = bar.add_task("video", total=len(rx.video_indices(res.records[shown[0]])))
-            n = rx.render_grid_video(
+            job = bar.add_task("video", total=len(video_indices(res.records[shown[0]])))
+            n = render_grid_video(
                 res.setup, res.records, video, shown, width=video_wh[0], height=video_wh[1],
                 meshes=video_meshes,
                 progress=lambda done, total: bar.update(job, completed=done, total=total))

@@ -13,7 +13,8 @@ quaternions ``(w, x, y, z)``. Functions broadcast over leading axes.
 * disturbance (paper ``vr_disturbance``): ``(v1 + v2)/2 = (Lambda - I/2) v_r + v_aE``.
 
 The CTS average ``omega_a = (omega1 + omega2)/2`` is exact only when the relative rotation
-axis is constant (erratum 2 in ``MATH.md``). The exact angular velocity of ``R_aE`` is
+axis is constant (erratum 2, ``docs/math.md#erratum-2``). The exact angular velocity of
+``R_aE`` is
 ``omega_aE = omega1 + R1 J_l(b phi) (b phi_dot + b_dot phi)`` with ``b = 1 - a_w`` and
 ``phi_dot = J_r(phi)^-1 R2^T (omega2 - omega1)``; for fixed alphas it is
 ``(I - M) omega1 + M omega2`` with ``M = b J_l(b psi) J_l(psi)^-1``, ``psi = R1 phi``

@@ -25,24 +25,25 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 
 
 class Terminated(BaseException):
     """Raised in the main thread by SIGTERM, so that ``finally`` blocks run (pools close)."""
 
 
-#: Code in which a signal handler must not raise: numba's Python code called from its C
-#: dispatcher (the exception comes out as ``SystemError: CPUDispatcher(...) returned a
-#: result with an exception set``), the import machinery (a C extension being initialised,
-#: e.g. MuJoCo's, turns it into ``ImportError: initialization failed``), finalisers
-#: (``__del__``, ``weakref``) and at-fork hooks (``logging``'s, run while
-#: ``multiprocessing`` forks), where the exception is printed and swallowed, and PyOpenGL's
-#: argument converters, called by ``ctypes``, which turns the exception into
-#: ``ArgumentError: argument 1: KeyboardInterrupt``. Also matplotlib and Pillow (their C
-#: code turns it into e.g. ``ValueError: Invalid affine transformation matrix``) and
-#: ``zipfile`` (``np.savez``: a ZipFile cut while closing a member complains in ``__del__``).
 _UNSAFE_MODULES = ("numba", "llvmlite", "weakref", "importlib", "logging",
                    "multiprocessing.popen_fork", "OpenGL", "matplotlib", "PIL", "zipfile")
+"""Code in which a signal handler must not raise: numba's Python code called from its C
+dispatcher (the exception comes out as ``SystemError: CPUDispatcher(...) returned a result
+with an exception set``), the import machinery (a C extension being initialised, e.g.
+MuJoCo's, turns it into ``ImportError: initialization failed``), finalisers (``__del__``,
+``weakref``) and at-fork hooks (``logging``'s, run while ``multiprocessing`` forks), where the
+exception is printed and swallowed, and PyOpenGL's argument converters, called by ``ctypes``,
+which turns the exception into ``ArgumentError: argument 1: KeyboardInterrupt``. Also
+matplotlib and Pillow (their C code turns it into e.g. ``ValueError: Invalid affine
+transformation matrix``) and ``zipfile`` (``np.savez``: a ZipFile cut while closing a member
+complains in ``__del__``)."""
 _RETRY_S = 0.02  # how often a deferred signal is looked at again (s)
 _WATCH_S = 0.2  # how often a raised one is checked for having been swallowed (s)
 _pending: list[int] = []  # a signal deferred out of unsafe code
@@ -156,6 +157,18 @@ _GRACE_S = 1.0  # a signal not acted on within this time finds the main thread i
 _reported: list[bool] = []  # main() has reported the signal
 
 
+_ON_ABANDON: list[Callable[[], None]] = []
+"""Cleanups run before an immediate exit (:func:`_abandon`), registered by the modules that own
+what must be cleaned (:mod:`dualarm.io` registers its output folders), so that this module
+imports none of them."""
+
+
+def on_abandon(cleanup: Callable[[], None]) -> None:
+    """Run ``cleanup()`` if the process must exit at once on a signal (registered once)."""
+    if cleanup not in _ON_ABANDON:
+        _ON_ABANDON.append(cleanup)
+
+
 def _abandon(signum: int) -> None:
     """Exit now: the main thread is inside a compiled kernel that runs no signal handler.
 
@@ -165,9 +178,8 @@ def _abandon(signum: int) -> None:
     """
     import os
 
-    from dualarm.io import abandon_outputs
-
-    abandon_outputs()
+    for cleanup in _ON_ABANDON:
+        cleanup()
     mp = sys.modules.get("multiprocessing")
     for child in mp.active_children() if mp is not None else ():
         child.terminate()

@@ -13,6 +13,7 @@ from typing import IO, Any
 import numpy as np
 
 from dualarm.errors import InvalidInputError
+from dualarm.interrupts import critical, on_abandon
 
 
 def _proc_umask() -> int | None:
@@ -57,8 +58,6 @@ def atomic_path(path: str | Path, suffix: str = ".tmp") -> Iterator[Path]:
     For writers that need a file name (e.g. ffmpeg). The file gets the permissions a plain
     ``open()`` would give it (``mkstemp`` alone makes it 0600).
     """
-    from dualarm.interrupts import critical
-
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     tmp: str | None = None
@@ -216,8 +215,8 @@ def output_dir(path: str | Path, option: str = "--out") -> Iterator[Path]:
         _IN_USE.remove(entry)
 
 
-#: The folders of the :func:`output_dir` blocks running now, with the folders each created.
 _IN_USE: list[tuple[Path, list[Path]]] = []
+"""The folders of the :func:`output_dir` blocks running now, with the folders each created."""
 
 
 def abandon_outputs() -> None:
@@ -230,6 +229,9 @@ def abandon_outputs() -> None:
         if path.is_dir():
             remove_temporaries(path)
         _remove_if_empty(created)
+
+
+on_abandon(abandon_outputs)
 
 
 def file_damage(path: str | Path) -> str | None:

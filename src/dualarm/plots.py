@@ -36,9 +36,9 @@ from dualarm.style import (  # noqa: E402
 
 # (attribute or callable, y label with unit, log scale)
 Panel = tuple[str, str, bool]
-#: An x-y panel: (x label, y label, {run: (x, y)}, a point to mark (the goal) or None).
 PathPanel = tuple[str, str, Mapping[str, tuple[np.ndarray, np.ndarray]],
                   tuple[float, float] | None]
+"""An x-y panel: (x label, y label, {run: (x, y)}, a point to mark (the goal) or None)."""
 
 MAX_POINTS = 800  # per plotted line; the runs are sampled every millisecond
 TIME_LABEL = "time (s)"

@@ -17,7 +17,7 @@ Every function here is the compiled core (:mod:`dualarm.core.quat`) broadcast ov
 axes by ``numba.guvectorize`` (built on first call, cached on disk); this module only
 validates shapes and values. The small ``_v3``/``_v4``/``_m9``/``_put*`` helpers move
 tuples in and out of the gufunc arrays (also used by :mod:`dualarm.frames` and
-:mod:`dualarm.control`); the constant ``_D*`` arrays only give gufunc outputs their core
+:mod:`dualarm.feedback`); the constant ``_D*`` arrays only give gufunc outputs their core
 shape (numba needs every output dimension to appear among the inputs).
 """
 

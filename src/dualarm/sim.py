@@ -45,9 +45,9 @@ from dualarm.rotations import Array
 INTEGRATORS: tuple[str, ...] = ("rk4", "adaptive", "discrete")
 MAX_STEPS = 200_000_000  # integration steps of one run
 MAX_SAMPLES = 5_000_000  # recorded samples of one run (about 0.8 GB for frames)
-#: Scenario-steps per compiled call of the one-scenario kernel in a batch (0.4-1 s at its
-#: 200-500 ns a step): a KeyboardInterrupt is raised between two calls.
 SCALAR_SLICE_WORK = 2_000_000
+"""Scenario-steps per compiled call of the one-scenario kernel in a batch (0.4-1 s at its 200-500
+ns a step): a KeyboardInterrupt is raised between two calls."""
 RK4_STIFFNESS = 2.5  # RK4 is stable for gamma d dt < 2.78 on the law's linear part
 
 __all__ = ["INTEGRATORS", "BatchRecords", "RunResult", "TaskSpaceProblem", "Trajectory",

@@ -36,13 +36,13 @@ VERMILLION = "#D55E00"
 REDDISH_PURPLE = "#CC79A7"
 GREY = "#999999"
 
-#: Colours for names that are not a known law (chosen by a stable hash of the name).
 FALLBACK_COLORS = (REDDISH_PURPLE, ORANGE, SKY_BLUE, BLUISH_GREEN, GREY, YELLOW)
+"""Colours for names that are not a known law (chosen by a stable hash of the name)."""
 
 
-#: A matplotlib line style: a name ("-", "--", "-.", ":") or ``(offset, (on, off, ...))``
-#: in points.
 LineStyle = str | tuple[float, tuple[float, ...]]
+"""A matplotlib line style: a name ("-", "--", "-.", ":") or ``(offset, (on, off, ...))`` in
+points."""
 DASH_DOT_DOT: LineStyle = (0.0, (5.0, 1.5, 1.5, 1.5, 1.5, 1.5))
 
 
@@ -55,7 +55,6 @@ class LawStyle(NamedTuple):
     label: str
 
 
-#: The laws and variants of the package (task space, robot experiment, sweeps).
 LAW_STYLES: dict[str, LawStyle] = {
     "symmetric": LawStyle(BLACK, "-", "o", "symmetric (CTS, α = 1/2)"),
     "constant": LawStyle(SKY_BLUE, "--", "s", "constant α (master-slave)"),
@@ -66,19 +65,20 @@ LAW_STYLES: dict[str, LawStyle] = {
     "manipulability": LawStyle(ORANGE, ":", "P", "manipulability ratio"),
     "mink": LawStyle(REDDISH_PURPLE, "--", "X", "mink (frame tasks)"),
 }
+"""The laws and variants of the package (task space, robot experiment, sweeps)."""
 
-#: Other names of a law (a sweep's ``{kind = "constant", name = "master-slave"}``).
 ALIASES: dict[str, str] = {"master-slave": "constant", "cts": "symmetric", "law1": "asymmetric",
                            "law2": "barrier"}
+"""Other names of a law (a sweep's ``{kind = "constant", name = "master-slave"}``)."""
 
-#: Figure file formats written by default; ``"pdf"`` is added on request.
 FORMATS: tuple[str, ...] = ("png", "svg")
-#: Every format a figure may be written in.
+"""Figure file formats written by default; ``"pdf"`` is added on request."""
 ALL_FORMATS: tuple[str, ...] = ("png", "svg", "pdf")
+"""Every format a figure may be written in."""
 
-#: Joint colours of the robot figure's joint panel (arm 1 solid, arm 2 dashed): a
-#: sequential map, so that they are not read as laws.
 JOINT_CMAP = "viridis"
+"""Joint colours of the robot figure's joint panel (arm 1 solid, arm 2 dashed): a sequential map,
+so that they are not read as laws."""
 ARM_LINESTYLES = ("-", "--")
 ARM_LABELS = ("arm 1", "arm 2")
 

@@ -20,8 +20,8 @@ from rich.table import Table
 
 from dualarm.errors import InvalidInputError
 
-#: Characters a column adds besides its content (padding and border).
 COLUMN_OVERHEAD = 3
+"""Characters a column adds besides its content (padding and border)."""
 EMPTY = "-"
 
 

@@ -1,7 +1,7 @@
 """Build numpy (g)ufuncs from the compiled core, lazily.
 
 The public, vectorised functions (:mod:`dualarm.rotations`, :mod:`dualarm.frames`,
-:mod:`dualarm.control`, :mod:`dualarm.laws`, :mod:`dualarm.metrics`) are the core's
+:mod:`dualarm.feedback`, :mod:`dualarm.laws`, :mod:`dualarm.metrics`) are the core's
 functions broadcast over leading axes with ``numba.vectorize`` / ``numba.guvectorize``: no
 second implementation. Each is compiled (or loaded from numba's cache) on its first call, so
 importing the package stays cheap.

@@ -94,14 +94,14 @@ def validate(model: type[M], data: Mapping[str, Any]) -> M:
         raise ScenarioError(_describe(err, model)) from None
 
 
-#: Top-level keys only a sweep file or only a robot experiment has (a task-space scenario
-#: has ``plant``): they tell which command a file given to the wrong one is for.
 _FILE_KINDS = (
     ("sweep", "dualarm sweep", ("tasks", "seed", "chunk_size", "base", "base_file", "grid",
                                 "random")),
     ("robot experiment", "dualarm robot", ("model", "variants", "mating", "rate_hz", "mode",
                                            "physics_dt", "start", "goal", "laws", "ik")),
 )
+"""Top-level keys only a sweep file or only a robot experiment has (a task-space scenario has
+``plant``): they tell which command a file given to the wrong one is for."""
 
 
 def check_file_kind(data: Mapping[str, Any], path: str | Path, expected: str) -> None:

@@ -13,6 +13,6 @@ Small numba functions on tuples and typed records, in modules of one concept eac
 
 The task-space integrators, :func:`dualarm.simulate_batch`, the robot control tick and the
 public numpy functions (:mod:`dualarm.rotations`, :mod:`dualarm.frames`,
-:mod:`dualarm.control`, :mod:`dualarm.laws`, :mod:`dualarm.metrics`) all call these; nothing
+:mod:`dualarm.feedback`, :mod:`dualarm.laws`, :mod:`dualarm.metrics`) all call these; nothing
 else computes them. The tests check them against an independent numpy/scipy oracle.
 """

@@ -8,7 +8,7 @@ quaternions ``(w, x, y, z)``.
 * ECTS absolute frame ``p_aE = a_p p1 + (1 - a_p) p2``,
   ``Q_aE = Q1 (x) Exp((1 - a_w) phi) = Exp((1 - a_w) psi) (x) Q1``; CTS: ``a = 1/2``, where the
   half power needs no trigonometry (:func:`dualarm.core.quat.qsqrt`);
-* exact ECTS angular velocity (erratum 2 of ``MATH.md``) for fixed alphas,
+* exact ECTS angular velocity (erratum 2 of ``docs/math.md#erratum-2``) for fixed alphas,
   ``omega_aE = (I - M) omega1 + M omega2`` with ``M = b J_l(b psi) J_l(psi)^-1``,
   ``b = 1 - a_w``. ``M`` is a polynomial in ``S(psi)``: ``M = b ((1 - k2 t^2) I + k1 S + k2
   psi psi^T)`` (:func:`ects_block`). The alpha rates add ``(p1 - p2) a_p_dot`` and

@@ -24,8 +24,8 @@ DT = 5e-4
 OUTPUT_DT = 1e-3
 
 
-#: ``progress(stage, done, total)``: called as the work advances (for a progress bar).
 Progress = Callable[[str, int, int], None]
+"""``progress(stage, done, total)``: called as the work advances (for a progress bar)."""
 
 
 def run_all(dt: float = DT, output_dt: float = OUTPUT_DT,
@@ -89,8 +89,8 @@ def decimated(tr: Trajectory, max_points: int = FIGURE_POINTS) -> Trajectory:
     return Trajectory(**fields)
 
 
-#: ``(file stem, title, labelled runs, keyword arguments of plots.figure)``
 FigureJob = tuple[str, str, dict[str, Trajectory], dict[str, Any]]
+"""``(file stem, title, labelled runs, keyword arguments of plots.figure)``"""
 
 DAMPING_TITLES = {"asymmetric": "law 1 (asymmetric)", "barrier": "law 2 (barrier)"}
 
@@ -307,16 +307,16 @@ def make_figures(runs: dict[str, Any], out: Path, pool: FigurePool | None = None
     return sorted(Path(p) for files in done for p in files)
 
 
-#: Columns of the metrics table: ``p`` is the position error ``|p_d - p_a|`` (m), ``ε`` the
-#: orientation error ``|eps_e|`` of ``Q_d Q_a^-1`` (dimensionless, ``sin(theta/2)``), so
-#: its IAE is in s; settling at 2 % of the initial error (``never``: not by the end).
 TABLE_HEADER = ["experiment", "law", "settling p (s)", "IAE p (m·s)", "final p (m)",
                 "α_p range (-)", "settling ε (s)", "IAE ε (s)", "final ε (-)",
                 "α_ω range (-)"]
-#: A caption for :data:`TABLE_HEADER`.
+"""Columns of the metrics table: ``p`` is the position error ``|p_d - p_a|`` (m), ``ε`` the
+orientation error ``|eps_e|`` of ``Q_d Q_a^-1`` (dimensionless, ``sin(theta/2)``), so its IAE
+is in s; settling at 2 % of the initial error (``never``: not by the end)."""
 TABLE_CAPTION = ("p: position error |p_d - p_a| (m); ε: orientation error |ε_e| of "
                  "Q_d Q_a^-1 (-, = sin(θ/2)); settling at 2 % of the initial error; "
                  "-: no such channel")
+"""A caption for :data:`TABLE_HEADER`."""
 
 
 def _range(m: dict[str, Any], key: str) -> str:

@@ -1,4 +1,4 @@
-"""The paper's scenarios (MATH.md, "Experiments") as :class:`TaskSpaceProblem` objects.
+"""The paper's scenarios (``docs/math.md#experiments``) as :class:`TaskSpaceProblem` objects.
 
 Gains throughout: ``gamma = 100``, ``k = 0.25``, ``Kp = Kw = I``, ``Kr = I``; relative task
 ``v_rd = p1 - p2`` (points) or ``Kr [p1 - p2; eps_r]`` (frames); ``T = 10 s`` (damping

@@ -60,18 +60,18 @@ from dualarm.robot.model import DualArmModel
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-#: A geom set specification: a geom name, a body name (that body's own geoms), an unnamed
-#: geom as ``"body/#i"`` (the i-th geom of that body), or a sequence of these.
 GeomSpec = str | Sequence[str]
+"""A geom set specification: a geom name, a body name (that body's own geoms), an unnamed geom as
+``"body/#i"`` (the i-th geom of that body), or a sequence of these."""
 
-#: ``|x2 - x1|`` (m) below which the nearest points do not define a normal and the
-#: geom-centre direction is used instead.
 DEGENERATE_FROMTO = 1e-9
-#: Default ``distmax`` (m) of :meth:`CollisionModel.distances` and
-#: :func:`trajectory_clearance`: pairs farther than this report exactly this value.
+"""``|x2 - x1|`` (m) below which the nearest points do not define a normal and the geom-centre
+direction is used instead."""
 FAR_DISTANCE = 10.0
-#: Geom groups that the MuJoCo Menagerie uses for visual (2) and collision (3) geoms.
+"""Default ``distmax`` (m) of :meth:`CollisionModel.distances` and :func:`trajectory_clearance`:
+pairs farther than this report exactly this value."""
 _MENAGERIE_VISUAL, _MENAGERIE_COLLISION = 2, 3
+"""Geom groups that the MuJoCo Menagerie uses for visual (2) and collision (3) geoms."""
 
 _OBJ_GEOM = mujoco.mjtObj.mjOBJ_GEOM
 _OBJ_BODY = mujoco.mjtObj.mjOBJ_BODY

@@ -7,7 +7,7 @@ column per controlled joint (arm 1 first, :attr:`DualArmModel.dof_idx`), so that
 ``v_i = J_i q_dot``; ``J1`` is zero in arm-2 columns whenever the tool site of arm 1 does not
 move with arm-2 joints (the usual case) and vice versa.
 
-Cooperative Jacobians (exact, erratum 2 of ``MATH.md``):
+Cooperative Jacobians (exact, erratum 2 of ``docs/math.md#erratum-2``):
 
 * relative: ``v_r = v2 - v1 = J_r q_dot`` with ``J_r = J2 - J1``;
 * ECTS absolute: ``v_aE = A1 v1 + A2 v2 = J_aE q_dot`` with ``J_aE = A1 J1 + A2 J2``, the

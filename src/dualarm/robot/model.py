@@ -41,31 +41,31 @@ from dualarm.errors import InvalidInputError, ModelError
 Array = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-#: Franka Panda joint position limits (rad), data sheet, joints 1..7.
 PANDA_Q_MIN = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
+"""Franka Panda joint position limits (rad), data sheet, joints 1..7."""
 PANDA_Q_MAX = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
-#: Franka Panda joint velocity limits (rad/s), data sheet, joints 1..7.
 PANDA_V_MAX = (2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61)
-#: Home of one Panda arm in the shipped models (rad): elbow up, hand pointing down.
+"""Franka Panda joint velocity limits (rad/s), data sheet, joints 1..7."""
 PANDA_HOME_LEFT = (-0.35, -0.5, 0.0, -2.2, 0.0, 1.7, 0.435)
+"""Home of one Panda arm in the shipped models (rad): elbow up, hand pointing down."""
 PANDA_HOME_RIGHT = (0.35, -0.5, 0.0, -2.2, 0.0, 1.7, 1.135)
-#: Distance (m) from the Panda flange to the Panda hand's TCP, along the flange z axis.
 PANDA_HAND_TCP = 0.1034
-#: ABB YuMi (IRB 14000) maximum axis speeds (rad/s) in kinematic-chain order of the MJCF
-#: joints ``1, 2, 7, 3, 4, 5, 6``: 180 deg/s for axes 1, 2, 7, 3 and 400 deg/s for 4, 5, 6
-#: (ABB product specification; the MJCF has none).
+"""Distance (m) from the Panda flange to the Panda hand's TCP, along the flange z axis."""
 YUMI_V_MAX = (math.pi,) * 4 + (math.radians(400.0),) * 3
-#: YuMi joint suffix order along each arm's chain (the MJCF's joint 7 is the third axis).
+"""ABB YuMi (IRB 14000) maximum axis speeds (rad/s) in kinematic-chain order of the MJCF joints
+``1, 2, 7, 3, 4, 5, 6``: 180 deg/s for axes 1, 2, 7, 3 and 400 deg/s for 4, 5, 6 (ABB product
+specification; the MJCF has none)."""
 YUMI_CHAIN = (1, 2, 7, 3, 4, 5, 6)
-#: Velocity limit (rad/s or m/s) used when a file gives none and no velocity actuator bounds it.
+"""YuMi joint suffix order along each arm's chain (the MJCF's joint 7 is the third axis)."""
 DEFAULT_VELOCITY_LIMIT = 1.0
-#: Half range (rad or m) used for a joint that MuJoCo marks as unlimited.
+"""Velocity limit (rad/s or m/s) used when a file gives none and no velocity actuator bounds it."""
 UNLIMITED_RANGE = math.pi
+"""Half range (rad or m) used for a joint that MuJoCo marks as unlimited."""
 
-#: Directory of the model files shipped with the package.
-ASSETS_DIR = Path(__file__).resolve().parent.parent / "assets"
-#: The built-in two-Panda MJCF of :func:`load_default`.
+ASSETS_DIR = Path(__file__).resolve().parent / "assets"
+"""Directory of the model files shipped with the package."""
 DEFAULT_MODEL_FILE = ASSETS_DIR / "two_panda.xml"
+"""The built-in two-Panda MJCF of :func:`load_default`."""
 _ARM_NAMES = ("arm 1", "arm 2")
 
 
@@ -582,13 +582,13 @@ def load_panda_pair() -> DualArmModel:
     )
 
 
-#: YuMi home (rad): robosuite's "arms half extended" pose, per arm in chain order.
 _YUMI_HOME = {
     "r": (-0.67643, -0.432233, -0.35292, 0.11764, -0.25305, 0.831, 0.99925),
     "l": (0.79407, -0.432233, 0.14705, 0.312945, 3.34026, -0.608925, -1.23907),
 }
-#: Distance (m) from YuMi's flange to the grip site of robosuite's YuMi gripper.
+"""YuMi home (rad): robosuite's "arms half extended" pose, per arm in chain order."""
 YUMI_TCP = 0.097
+"""Distance (m) from YuMi's flange to the grip site of robosuite's YuMi gripper."""
 
 
 def load_yumi() -> DualArmModel:
@@ -649,12 +649,12 @@ def load_yumi() -> DualArmModel:
     )
 
 
-#: Registry of the shipped models: name -> loader.
 MODELS: dict[str, Callable[[], DualArmModel]] = {
     "default": load_default,
     "panda_pair": load_panda_pair,
     "yumi": load_yumi,
 }
+"""Registry of the shipped models: name -> loader."""
 
 
 def available_models() -> tuple[str, ...]:

@@ -27,7 +27,8 @@ symmetric variant):
 * a ``PostureTask`` toward home (weight ``ik.posture_weight``, gain ``posture_gain dt``) when
   the experiment has one;
 * weights as ours: mink's ``cost`` multiplies the residual, so a task's term in its QP is
-  ``cost^2 |J qdot - gain e / dt|^2``, while ours is ``w |J qdot - v|^2`` (:mod:`dualarm.robot.ik`);
+  ``cost^2 |J qdot - gain e / dt|^2``, while ours is ``w |J qdot - v|^2``
+  (:mod:`dualarm.control.qp`);
   every mink cost is therefore ``sqrt(w)`` (:func:`mink_cost`). Until 2026-12-15 the
   baseline passed the weights themselves (and ``w_a`` to each FrameTask): the mating weighed
   1e6 against 2 instead of 1e3 against 1, and mink's absolute position stalled 1-5 mm short
@@ -55,9 +56,9 @@ The loop is kinematic at ``rate_hz``: ``q <- q + qdot dt`` (the same exact integ
 our kinematic loop); a QP without solution applies ``qdot = 0`` and is counted as a
 fallback, as ours does.
 
-The run is recorded as a :class:`~dualarm.robot.record.Record` with our definitions (CTS
+The run is recorded as a :class:`~dualarm.control.record.Record` with our definitions (CTS
 absolute frame of the tool poses, :func:`dualarm.frames.absolute_frame`, errors against
-``(p_d, Q_d)`` with :func:`dualarm.control.orientation_error`, the relative errors of the
+``(p_d, Q_d)`` with :func:`dualarm.feedback.orientation_error`, the relative errors of the
 mating task, ``V = |e_p|^2/2 + 2 (1 - eta_e)``, couplings ``c_p``, ``c_w`` of the mating
 task's ``v_rd``), so :func:`dualarm.experiments.robot.variant_metrics` applies unchanged.
 ``alpha_p`` and ``alpha_w`` are NaN (mink has no cooperation parameter).
@@ -71,11 +72,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from dualarm.control import orientation_error
+from dualarm.control.record import Record
 from dualarm.errors import InvalidInputError
+from dualarm.feedback import orientation_error
 from dualarm.frames import absolute_frame
 from dualarm.robot.kinematics import Kinematics
-from dualarm.robot.record import Record
 from dualarm.rotations import Array, quat_conj, quat_mul, quat_positive, quat_pow, quat_rotate
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -53,12 +53,12 @@ from dualarm.sweep.sample import Run
 from dualarm.sweep.spec import SweepSpec
 from dualarm.sweep.taskspace import flatten, to_columns
 
-#: The baseline variant name (not one of the experiment schema's variants).
 MINK = "mink"
-#: Mating tolerances of ``reached`` (m, rad).
+"""The baseline variant name (not one of the experiment schema's variants)."""
 REACHED_RELATIVE = (1e-3, 1e-2)
-#: Tolerance below the collision margin that still counts as collision-free (m).
+"""Mating tolerances of ``reached`` (m, rad)."""
 CLEARANCE_TOLERANCE = 1e-3
+"""Tolerance below the collision margin that still counts as collision-free (m)."""
 
 _FLOAT_COLUMNS = (
     "position_iae", "position_settling", "position_final", "position_initial",
@@ -71,9 +71,9 @@ _FLOAT_COLUMNS = (
 )
 
 
-#: The clearance is checked on every CLEARANCE_EVERY-th tick (10 ms at 500 Hz): the distance
-#: calls cost more than the closed loop itself.
 CLEARANCE_EVERY = 5
+"""The clearance is checked on every CLEARANCE_EVERY-th tick (10 ms at 500 Hz): the distance
+calls cost more than the closed loop itself."""
 
 def _nan(v: Any) -> float:
     return math.nan if v is None else float(v)

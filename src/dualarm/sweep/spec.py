@@ -46,10 +46,10 @@ from dualarm.errors import ScenarioError
 from dualarm.validation import read_toml, validate
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-#: Bump when the meaning of a stored chunk changes (part of the sweep hash).
 FORMAT_VERSION = "sweep-1"
-#: Shorthand grid/random keys that set both channels of the task-space laws.
+"""Bump when the meaning of a stored chunk changes (part of the sweep hash)."""
 BOTH_CHANNELS = ("law.gamma", "law.k", "law.alpha0")
+"""Shorthand grid/random keys that set both channels of the task-space laws."""
 
 
 def _finite(x: Any) -> bool:

@@ -17,8 +17,8 @@ from typing import Any
 from dualarm.errors import ScenarioError
 from dualarm.io import write_bytes
 
-#: Manifest file name.
 MANIFEST = "sweep.json"
+"""Manifest file name."""
 
 
 def chunk_path(out: Path, chunk: int) -> Path:

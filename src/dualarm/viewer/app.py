@@ -42,14 +42,14 @@ from dualarm.viewer.plot import TimePlot
 from dualarm.viewer.replay import Replay, replay
 from dualarm.viewer.style import BRAND_RGB, GOAL_RGB, hex_rgb, variant_styles
 
-#: Entry of the ``show`` menu that puts every variant side by side.
 ALL = "all, side by side"
-#: Playback speeds offered (simulated seconds per wall-clock second).
+"""Entry of the ``show`` menu that puts every variant side by side."""
 SPEEDS = ("0.25x", "0.5x", "1x", "2x")
-#: Wall-clock period (s) of the playback thread.
+"""Playback speeds offered (simulated seconds per wall-clock second)."""
 _FRAME_PERIOD = 1.0 / 20.0
-#: Local hosts: listening on anything else exposes the run to the network.
+"""Wall-clock period (s) of the playback thread."""
 LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+"""Local hosts: listening on anything else exposes the run to the network."""
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """A finished robot run read back from its output folder, for the viewer.
 
 ``dualarm robot --out DIR`` leaves ``DIR/metrics.json`` (with the whole experiment under
-``"config"``) and one ``DIR/<variant>.npz`` per variant (a :class:`~dualarm.robot.loop.Record`).
+``"config"``) and one ``DIR/<variant>.npz`` per variant (a :class:`~dualarm.control.Record`).
 :func:`load_run_dir` reads exactly those files and nothing else: variant names must be the
 package's own (:data:`~dualarm.experiments.robot.schema.VARIANTS`), so a doctored
 ``metrics.json`` cannot name a file outside ``DIR``, and an npz that resolves (through a link)
@@ -20,9 +20,9 @@ import numpy as np
 from dualarm.errors import DualArmError
 
 if TYPE_CHECKING:  # pragma: no cover
+    from dualarm.control.record import Record
     from dualarm.experiments.robot.schema import RobotExperiment
     from dualarm.robot.model import DualArmModel
-    from dualarm.robot.record import Record
 
 
 class RunDataError(DualArmError):
@@ -42,7 +42,7 @@ class RunData:
         metrics: the content of ``metrics.json``.
         cfg: the experiment (:class:`~dualarm.experiments.robot.schema.RobotExperiment`).
         dm: the two-arm model (:class:`~dualarm.robot.model.DualArmModel`).
-        records: one :class:`~dualarm.robot.loop.Record` per variant, in run order.
+        records: one :class:`~dualarm.control.Record` per variant, in run order.
         goal: ``(p_d, Q_d)`` of the absolute task (m, ``(w, x, y, z)``, world frame).
 
     """

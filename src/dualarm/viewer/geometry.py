@@ -21,7 +21,6 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-#: Geom types drawn as meshes (planes and height fields are left out).
 _PRIMITIVES = {
     int(mujoco.mjtGeom.mjGEOM_SPHERE): "sphere",
     int(mujoco.mjtGeom.mjGEOM_CAPSULE): "capsule",
@@ -30,6 +29,7 @@ _PRIMITIVES = {
     int(mujoco.mjtGeom.mjGEOM_ELLIPSOID): "ellipsoid",
     int(mujoco.mjtGeom.mjGEOM_MESH): "mesh",
 }
+"""Geom types drawn as meshes (planes and height fields are left out)."""
 
 
 @dataclass(frozen=True)

@@ -19,24 +19,25 @@ from numpy.typing import NDArray
 from dualarm.style import LawStyle
 from dualarm.viewer.style import RGB, hex_rgb, variant_styles
 
-#: (Record field, axis label) of the panels, top to bottom.
 PANELS: tuple[tuple[str, str], ...] = (
     ("alpha_p", "α_p (–)"),
     ("alpha_w", "α_w (–)"),
     ("error_p", "|e_p| (m)"),
     ("angle", "orientation error (rad)"),
 )
+"""(Record field, axis label) of the panels, top to bottom."""
 
 
 class TimePlot:
     """Curves of several variants with a movable time cursor.
 
     Args:
-        records: variant -> :class:`~dualarm.robot.loop.Record` (``t`` and the fields of
+        records: variant -> :class:`~dualarm.control.Record` (``t`` and the fields of
             :data:`PANELS`).
         styles: variant -> :class:`~dualarm.style.LawStyle` (colour, dash, label); by
             default :func:`~dualarm.viewer.style.variant_styles` of the records' variants.
-        width, height: image size (pixels).
+        width: image width (pixels).
+        height: image height (pixels).
 
     """
 

@@ -1,6 +1,6 @@
 """Replaying a recorded run through MuJoCo's forward kinematics.
 
-For every tick ``k`` of a :class:`~dualarm.robot.loop.Record`, ``qpos = dm.qpos(q[k])`` (the
+For every tick ``k`` of a :class:`~dualarm.control.Record`, ``qpos = dm.qpos(q[k])`` (the
 uncontrolled coordinates keep their home values) and ``mj_kinematics`` give the world poses of
 the drawn geoms, of the two tool sites and of the CTS absolute frame
 ``p_a = (p1 + p2)/2``, ``Q_a = Q1 (x) Exp(Log(Q1^-1 (x) Q2)/2)``

@@ -14,8 +14,8 @@ from dualarm import style
 from dualarm.errors import InvalidInputError
 from dualarm.style import LawStyle
 
-#: An RGB colour, each channel 0-255.
 RGB = tuple[int, int, int]
+"""An RGB colour, each channel 0-255."""
 
 
 def hex_rgb(color: str) -> RGB:
@@ -40,11 +40,11 @@ def variant_rgb(name: str) -> RGB:
     return hex_rgb(style.law_style(name).color)
 
 
-#: Colour of the goal marker (a translucent ball): Okabe-Ito yellow, the one colour of the
-#: palette that no law uses (not the laws' orange, so the goal is not read as a variant).
 GOAL_RGB: RGB = hex_rgb(style.YELLOW)
-#: Accent colour of the page's controls (viser's "brand colour"): Okabe-Ito blue.
+"""Colour of the goal marker (a translucent ball): Okabe-Ito yellow, the one colour of the
+palette that no law uses (not the laws' orange, so the goal is not read as a variant)."""
 BRAND_RGB: RGB = hex_rgb(style.BLUE)
+"""Accent colour of the page's controls (viser's "brand colour"): Okabe-Ito blue."""
 
 
 __all__ = ["BRAND_RGB", "GOAL_RGB", "RGB", "hex_rgb", "variant_rgb", "variant_styles"]

@@ -1,7 +1,7 @@
 """The robot experiment: two hands mate two parts while the pair moves to a goal pose.
 
 Four cooperation variants run side by side on a two-arm MuJoCo model through the joint-space
-QP of :mod:`dualarm.robot.loop`:
+QP of :mod:`dualarm.control`:
 
 * ``symmetric``: CTS, ``alpha_p = alpha_w = 1/2`` fixed;
 * ``constant``: master-slave, ``alpha_p = alpha_w = 1`` fixed (arm 1 leads, arm 2 performs
@@ -30,8 +30,8 @@ Modules, one job each:
   :func:`run_experiment` (outputs and caching are described there);
 * :mod:`~dualarm.experiments.robot.metrics`: metrics and the comparison table;
 * :mod:`~dualarm.experiments.robot.figure`: the figure;
-* :mod:`~dualarm.experiments.robot.video`: the video (its frames:
-  :mod:`~dualarm.experiments.robot.grid_video`).
+* the video is drawn by :mod:`dualarm.render.video` (its frames:
+  :mod:`~dualarm.render.grid_video`).
 
 Every public name of those modules is available here, imported on first use (PEP 562), so
 reading an experiment file does not load the robot control loop.
@@ -50,11 +50,10 @@ _RUNS = ("ExperimentResult", "config_hash", "load_run", "model_digest", "qp_comp
 _METRICS = ("TABLE_HEADER", "TABLE_UNITS", "comparison", "limit_activity", "table_rows",
             "variant_metrics")
 _FIGURE = ("build_figure", "make_figure", "normalised_joints")
-_VIDEO = ("render_grid_video", "render_run_video", "video_frames", "video_indices")
 _LAZY = {
     name: f"{__name__}.{module}"
     for module, names in (("schema", _SCHEMA), ("setup", _SETUP), ("runs", _RUNS),
-                          ("metrics", _METRICS), ("figure", _FIGURE), ("video", _VIDEO))
+                          ("metrics", _METRICS), ("figure", _FIGURE))
     for name in names
 }
 
@@ -100,12 +99,6 @@ if TYPE_CHECKING:  # pragma: no cover
         load_experiment_model,
         start_configuration,
     )
-    from dualarm.experiments.robot.video import (
-        render_grid_video,
-        render_run_video,
-        video_frames,
-        video_indices,
-    )
 
 
 def __getattr__(name: str) -> Any:
@@ -128,8 +121,8 @@ __all__ = [
     "VariantName", "Vector", "build", "builtin_experiment", "comparison", "config_hash",
     "far_goal_experiment", "limit_activity", "load_experiment", "load_experiment_model",
     "load_run", "make_figure", "model_digest", "normalised_joints", "parse_experiment",
-    "qp_comparison", "render_grid_video", "render_run_video", "run_experiment", "run_variant",
+    "qp_comparison", "run_experiment", "run_variant",
     "save_run",
     "start_configuration",
-    "table_rows", "variant_metrics", "video_frames", "video_indices",
+    "table_rows", "variant_metrics",
 ]

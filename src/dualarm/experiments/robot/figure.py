@@ -12,8 +12,8 @@ from dualarm.rotations import Array
 from dualarm.style import ARM_LABELS, ARM_LINESTYLES, FORMATS, JOINT_CMAP, law_style
 
 if TYPE_CHECKING:  # pragma: no cover
+    from dualarm.control import Record
     from dualarm.experiments.robot.setup import Setup
-    from dualarm.robot.loop import Record
     from dualarm.robot.model import DualArmModel
 
 _MAX_POINTS = 1000

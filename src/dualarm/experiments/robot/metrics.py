@@ -16,7 +16,7 @@ import numpy as np
 from dualarm.metrics import alpha_metrics, channel_metrics, format_value, iae
 
 if TYPE_CHECKING:  # pragma: no cover
-    from dualarm.robot.loop import Record
+    from dualarm.control import Record
     from dualarm.robot.model import DualArmModel
 
 
@@ -141,13 +141,14 @@ TABLE_HEADER = [
     "law", "IAE p (m·s)", "ts p (s)", "IAE θ (rad·s)", "ts θ (s)", "rel p (m)", "rel θ (rad)",
     "α_p ext (-)", "α_ω ext (-)", "bound (%)", "margin (rad)", "clear (mm)", "V↓", "fb (count)",
 ]
-#: A caption of :data:`TABLE_HEADER` (the units are in the headers).
+"""The columns of the robot demo's comparison table, each with its unit."""
 TABLE_UNITS = (
     "ts: settling at 2 % of the initial error; rel p, rel θ: final relative errors; α ext: "
     "the alpha farthest from 1/2; bound: ticks with an active QP bound; margin: closest "
     "approach to a joint limit; clear: closest approach of two monitored geoms (< 0: they "
     "interpenetrate); V↓: V non-increasing (else its largest rise); fb: QP fallbacks"
 )
+"""A caption of :data:`TABLE_HEADER` (the units are in the headers)."""
 
 
 def _extreme(a: Mapping[str, float], name: str) -> float:

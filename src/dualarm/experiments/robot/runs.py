@@ -1,7 +1,7 @@
 """Runs of the robot experiment and their cache.
 
 Outputs of :func:`run_experiment` under ``DIR``: ``<variant>.npz`` (the
-:class:`~dualarm.robot.loop.Record` plus ``config_hash``), ``metrics.json``, ``robot.png``
+:class:`~dualarm.control.Record` plus ``config_hash``), ``metrics.json``, ``robot.png``
 and ``robot.svg``, all written atomically. A variant whose npz exists with the same
 ``config_hash`` (:func:`config_hash`) is loaded instead of re-run (``fresh=True`` forces
 the run).
@@ -20,15 +20,15 @@ from typing import Any
 
 import numpy as np
 
+from dualarm.control import Record, run_dynamic, run_kinematic
 from dualarm.experiments.robot.figure import make_figure
 from dualarm.experiments.robot.metrics import comparison, variant_metrics
 from dualarm.experiments.robot.schema import ModelSpec, RobotExperiment
 from dualarm.experiments.robot.setup import Setup, build
 from dualarm.io import remove_temporaries, write_json
-from dualarm.robot.loop import Record, run_dynamic, run_kinematic
 
-#: Bump when the meaning of a stored run changes (part of every config hash).
 _HASH_VERSION = "robot-experiment-1"
+"""Bump when the meaning of a stored run changes (part of every config hash)."""
 
 
 def _file_digest(path: str | None) -> str | None:

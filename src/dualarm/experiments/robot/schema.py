@@ -24,15 +24,17 @@ from dualarm.errors import ScenarioError
 from dualarm.validation import check_file_kind, check_quaternion, read_toml, validate
 
 if TYPE_CHECKING:  # pragma: no cover
-    from dualarm.robot.ik import IKConfig
+    from dualarm.control.config import IKConfig
 
 VariantName = Literal["symmetric", "constant", "asymmetric", "barrier", "qp", "manipulability"]
-#: The cooperation variants, in display order: the paper's four (symmetric, master-slave,
-#: laws 1+3, laws 2+4), alpha chosen by the QP, and the manipulability-ratio baseline.
+"""The name of a cooperation variant (how alpha is chosen), as experiment files spell it."""
 VARIANTS: tuple[VariantName, ...] = ("symmetric", "constant", "asymmetric", "barrier", "qp",
                                      "manipulability")
+"""The cooperation variants, in display order: the paper's four (symmetric, master-slave, laws
+1+3, laws 2+4), alpha chosen by the QP, and the manipulability-ratio baseline."""
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 Vector = list[float]
+"""A vector as an experiment file gives it: a list of floats (m, rad or rad/s by field)."""
 
 
 def _available_models() -> tuple[str, ...]:
@@ -143,7 +145,7 @@ class LawSpec(BaseModel):
 
 
 class IKSpec(BaseModel):
-    """The joint-velocity QP (:class:`dualarm.robot.ik.IKConfig`).
+    """The joint-velocity QP (:class:`dualarm.control.config.IKConfig`).
 
     Unlike the API's ``IKConfig``, collision avoidance is on by default here (the demo and
     every robot experiment).
@@ -171,8 +173,8 @@ class IKSpec(BaseModel):
 
     def build(self) -> IKConfig:
         """The :class:`IKConfig`."""
+        from dualarm.control.config import IKConfig
         from dualarm.errors import InvalidInputError
-        from dualarm.robot.ik import IKConfig
 
         try:
             return IKConfig(**self.model_dump())

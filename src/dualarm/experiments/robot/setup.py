@@ -11,7 +11,7 @@
 * absolute: ``p_d = p_a0 + dp``, ``Q_d = Exp(dr) (x) Q_a0`` (an offset of the CTS absolute
   pose at the start) or given absolute values.
 
-:meth:`Setup.controller` builds the :class:`~dualarm.robot.loop.Controller` of a variant.
+:meth:`Setup.controller` builds the :class:`~dualarm.control.Controller` of a variant.
 """
 
 from __future__ import annotations
@@ -22,12 +22,12 @@ from functools import lru_cache
 import numpy as np
 
 from dualarm import laws
+from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
+from dualarm.control.controller import Controller
 from dualarm.errors import InvalidInputError, ScenarioError
 from dualarm.experiments.robot.schema import VARIANTS, ModelSpec, RobotExperiment, Vector
 from dualarm.frames import absolute_frame
 from dualarm.relative import RelativeFeedback
-from dualarm.robot.alpha import ManipulabilityRatio, QPAlpha
-from dualarm.robot.controller import Controller
 from dualarm.robot.kinematics import Kinematics
 from dualarm.robot.model import DualArmModel, from_file, load_model
 from dualarm.rotations import (

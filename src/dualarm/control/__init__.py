@@ -1,0 +1,40 @@
+"""The cooperative controller on a robot: tasks, limits, one QP per tick, alpha, the loops.
+
+* :mod:`dualarm.control.controller`: :class:`Controller`, the task-space controller
+  (:class:`dualarm.Controller`) plus the QP's configuration (:class:`IKConfig`, in
+  :mod:`dualarm.control.config`) and optional user task levels, limits and alpha choice;
+* :mod:`dualarm.control.tasks` and :mod:`dualarm.control.limits`: one class per task
+  (rows ``J qdot ~ v``) and per limit (bounds, or rows ``G qdot <= h``);
+* :mod:`dualarm.control.qp`: the assembler, weighted or strictly prioritised;
+* :mod:`dualarm.control.alpha`: alpha chosen by the QP or by a manipulability ratio;
+* :mod:`dualarm.control.tick`: one control tick (:class:`ControlTick`);
+* :mod:`dualarm.control.loops`: :func:`run_kinematic` and :func:`run_dynamic` (MuJoCo
+  physics); :mod:`dualarm.control.record`: what a run records (:class:`Record`);
+* :mod:`dualarm.control.faults`: injected faults and the guarded loop.
+
+The plant it drives is :mod:`dualarm.robot`; nothing here imports :mod:`dualarm.render`.
+"""
+
+from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
+from dualarm.control.config import IKConfig, JointLimits, make_limits
+from dualarm.control.controller import Controller
+from dualarm.control.loops import run_dynamic, run_kinematic
+from dualarm.control.record import Record, save_npz
+from dualarm.control.tick import ControlTick, LoopState, TickInfo, control_kernel
+
+__all__ = [
+    "ControlTick",
+    "Controller",
+    "IKConfig",
+    "JointLimits",
+    "LoopState",
+    "ManipulabilityRatio",
+    "QPAlpha",
+    "Record",
+    "TickInfo",
+    "control_kernel",
+    "make_limits",
+    "run_dynamic",
+    "run_kinematic",
+    "save_npz",
+]

@@ -1,0 +1,135 @@
+"""Closed loops of the ECTS controller on a two-arm model: kinematic and dynamic (MuJoCo)."""
+
+from __future__ import annotations
+
+import copy
+import math
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike
+
+from dualarm.control.config import JointLimits
+from dualarm.control.record import Record
+from dualarm.control.tick import ControlTick, LoopState
+from dualarm.controller import Controller as TaskController
+from dualarm.errors import InvalidInputError, ModelError
+
+
+def _n_ticks(rate_hz: float, duration: float) -> int:
+    if not (math.isfinite(rate_hz) and rate_hz > 0):
+        raise InvalidInputError(f"rate_hz must be > 0, got {rate_hz!r}")
+    if not (math.isfinite(duration) and duration > 0):
+        raise InvalidInputError(f"duration must be > 0 s, got {duration!r}")
+    return max(1, int(round(duration * rate_hz)))
+
+
+def run_kinematic(
+    dm: Any,
+    controller: TaskController,
+    q0: ArrayLike | None = None,
+    rate_hz: float = 500.0,
+    duration: float = 5.0,
+    limits: JointLimits | None = None,
+) -> Record:
+    """Kinematic closed loop: ``q <- q + qdot dt`` exactly, ``dt = 1/rate_hz``.
+
+    Args:
+        dm: the two-arm model.
+        controller: controller configuration.
+        q0: initial joints (rad); default the model's home.
+        rate_hz: control rate (Hz).
+        duration: simulated time (s).
+        limits: joint limits (default the model's).
+
+    Returns:
+        The :class:`Record` of ``round(duration * rate_hz)`` ticks.
+
+    """
+    n_ticks = _n_ticks(rate_hz, duration)
+    tick = ControlTick(dm, controller, 1.0 / rate_hz, limits)
+    state = tick.initial_state(q0)
+    rec = Record.allocate(n_ticks, tick.n, rate_hz, "kinematic")
+    for k in range(n_ticks):
+        new, info = tick.step(state)
+        rec.put(k, state.t, state.q, info)
+        state = new
+    rec.q_final = state.q.copy()
+    return rec
+
+
+def run_dynamic(
+    dm: Any,
+    controller: TaskController,
+    q0: ArrayLike | None = None,
+    rate_hz: float = 250.0,
+    duration: float = 5.0,
+    physics_dt: float = 1e-3,
+    limits: JointLimits | None = None,
+) -> Record:
+    """Dynamic closed loop: MuJoCo ``mj_step`` at ``physics_dt``, control at ``rate_hz``.
+
+    The joint-velocity command is held for ``round(1 / (rate_hz physics_dt))`` physics steps.
+    Velocity actuators receive ``ctrl = qdot``; position actuators receive
+    ``q_cmd <- q_cmd + qdot dt`` (``q_cmd`` starts at ``q0``). The controller reads the
+    measured joint positions each tick; the law states are advanced by the controller.
+
+    Raises:
+        ModelError: the model has no actuator per controlled joint, or actuators that are
+            neither velocity nor position servos.
+
+    """
+    _n_ticks(rate_hz, duration)  # validates both
+    if not (math.isfinite(physics_dt) and 0 < physics_dt <= 1.0 / rate_hz):
+        raise InvalidInputError(
+            f"physics_dt must be in (0, 1/rate_hz = {1.0 / rate_hz}] s, got {physics_dt!r}"
+        )
+    ratio = 1.0 / (rate_hz * physics_dt)
+    if abs(ratio - round(ratio)) > 1e-6 * ratio:
+        raise InvalidInputError(
+            f"the control period 1/rate_hz = {1.0 / rate_hz:g} s must be a whole number of "
+            f"physics steps of {physics_dt:g} s (e.g. rate_hz = "
+            f"{1.0 / (max(1, round(ratio)) * physics_dt):g})"
+        )
+    act = getattr(dm, "actuator_ids", None)
+    kind = getattr(dm, "actuator_kind", None)
+    if act is None or kind not in ("velocity", "position"):
+        raise ModelError(
+            f"run_dynamic needs one velocity or position actuator per controlled joint; "
+            f"model {getattr(dm, 'name', '?')!r} has actuator kind {kind!r}"
+        )
+    substeps = max(1, int(round(ratio)))
+    dt = substeps * physics_dt
+    n_ticks = _n_ticks(1.0 / dt, duration)  # the real control period
+    tick = ControlTick(dm, controller, dt, limits)
+    state = tick.initial_state(q0)
+    model = _copy_model(dm.model)
+    model.opt.timestep = physics_dt
+    data = mujoco.MjData(model)
+    data.qpos[:] = getattr(dm, "qpos_home", model.qpos0)
+    qidx = np.asarray(dm.qpos_idx)
+    act = np.asarray(act)
+    data.qpos[qidx] = state.q
+    mujoco.mj_forward(model, data)
+    q_cmd = state.q.copy()
+    rec = Record.allocate(n_ticks, tick.n, 1.0 / dt, "dynamic")
+    for k in range(n_ticks):
+        q_meas = data.qpos[qidx].copy()
+        state = LoopState(state.t, q_meas, state.z_p, state.z_w, state.qdot)
+        info = tick.command(state)
+        rec.put(k, state.t, q_meas, info)
+        if kind == "velocity":
+            data.ctrl[act] = info.qdot
+        else:
+            q_cmd = q_cmd + info.qdot * dt
+            data.ctrl[act] = q_cmd
+        for _ in range(substeps):
+            mujoco.mj_step(model, data)
+        state = LoopState(state.t + dt, q_meas, info.z_p, info.z_w, info.qdot)
+    rec.q_final = data.qpos[qidx].copy()
+    return rec
+
+
+def _copy_model(model: mujoco.MjModel) -> mujoco.MjModel:
+    return copy.deepcopy(model)

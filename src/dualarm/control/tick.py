@@ -1,0 +1,451 @@
+"""One control tick of the ECTS controller on a two-arm MuJoCo model.
+
+One tick (period ``dt``, joints ``q`` (rad), law states ``z_p``, ``z_w``), all in the **world**
+frame, twists ``[p_dot; omega]`` (m/s, rad/s), quaternions ``(w, x, y, z)``:
+
+1. kinematics: tool poses ``p_i, Q_i`` (``Q_i`` with the branches of MuJoCo's
+   ``mju_mat2Quat``) and ``6 x n`` Jacobians ``J_i`` (``mj_kinematics``, ``mj_comPos``,
+   ``mj_jacSite``); CTS absolute frame ``p_a = (p1 + p2)/2``,
+   ``Q_a = Q1 (x) sqrt(Q1^-1 (x) Q2)``; ``J_r = J2 - J1``, exact
+   ``J_a = [(J1_v + J2_v)/2; J1_w + M (J2_w - J1_w)]`` (erratum 2,
+   :mod:`dualarm.robot.kinematics`);
+2. errors ``e_p = p_d - p_a``, ``Q_e = Q_d (x) Q_a^-1 = {eta_e, eps_e}`` with ``eta_e >= 0``;
+3. relative task ``v_rd`` (:class:`~dualarm.relative.RelativeFeedback` and
+   :class:`~dualarm.relative.PeriodicRelative` compiled, any other task called in Python);
+   couplings ``c_p = e_p . v_rd[:3]``, ``c_w = eps_e . v_rd[3:]``;
+4. ``alpha`` from the laws' states (or :mod:`dualarm.control.alpha`), absolute command
+   ``v_ad = [Kp e_p; Kw eps_e]`` (``- (alpha - 1/2) v_rd`` on a compensated channel) and
+   ``v_a* = (Lambda(a_p, a_w) - I/2) v_rd + v_ad``;
+5. the joint-velocity QP of the controller's tasks and limits (:mod:`dualarm.control.qp`),
+   weighted or hierarchical; a failed QP falls back to ``qdot = 0`` and is counted;
+6. law step ``z <- step(z, c, dt)`` (zero-order hold); the kinematic loop integrates
+   ``q <- q + qdot dt`` exactly.
+
+``V = 1/2 |e_p|^2 + 2 (1 - eta_e) + V_p(z_p) + V_w(z_w)`` is recorded.
+
+Steps 1-4, the law steps and ``V`` run in one compiled kernel, :func:`control_kernel`, made
+only of the compiled core's functions (:mod:`dualarm.core`), the ones the task-space
+integrators run too. It reads a :data:`~dualarm.control.tick_types.TICK` record and writes a
+:data:`~dualarm.control.tick_types.TICK_INFO` record (:attr:`ControlTick.info`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import mujoco
+import numpy as np
+from numba import njit
+from numpy.typing import ArrayLike
+
+from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
+from dualarm.control.config import IKConfig, JointLimits
+from dualarm.control.controller import limit_list, task_levels
+from dualarm.control.qp import Assembler, QPProblem, QPSolver
+from dualarm.control.tasks.absolute import AbsoluteTask
+from dualarm.control.tasks.base import TickContext
+from dualarm.control.tasks.relative import RelativeTask
+from dualarm.control.tick_types import TICK, TICK_INFO
+from dualarm.controller import Controller as TaskController
+from dualarm.core import laws as core_laws
+from dualarm.core.control import command_channel, dot3, orientation_error, position_error
+from dualarm.core.frames import (
+    absolute_target_channel,
+    cts_orientation,
+    ects_block,
+    ects_position,
+)
+from dualarm.core.loop import lyapunov
+from dualarm.core.quat import from_matrix, qangle
+from dualarm.core.relative import desired_twist, periodic_factor
+from dualarm.core.types import GIVEN, PERIODIC
+from dualarm.errors import InvalidInputError, SolverError
+from dualarm.relative import PairState
+from dualarm.robot.kinematics import cooperative_jacobians_into
+from dualarm.rotations import Array
+
+
+class LoopState(NamedTuple):
+    """Explicit state of the closed loop.
+
+    Attributes:
+        t: time (s).
+        q: joints (rad).
+        z_p, z_w: law states.
+        qdot: joint velocities commanded at the previous tick (rad/s), read by an
+            acceleration limit; ``None`` for rest.
+    """
+
+    t: float
+    q: Array
+    z_p: float
+    z_w: float
+    qdot: Array | None = None
+
+
+class TickInfo(NamedTuple):
+    """What one tick computed (all at the tick's pre-step state).
+
+    Attributes:
+        qdot: commanded joint velocities (rad/s); zeros after a QP failure.
+        z_p, z_w: next law states.
+        alpha_p, alpha_w: the tick's cooperation parameters.
+        error_p: ``|e_p|`` (m); error_w: ``|eps_e|``; angle: ``2 atan2(|eps_e|, eta_e)`` (rad).
+        rel_pos, rel_rot: relative position (m) and angle (rad) errors of a
+            :class:`RelativeFeedback` task, else NaN.
+        V: Lyapunov function value.
+        c_p, c_w: couplings ``e_p . v_rd[:3]``, ``eps_e . v_rd[3:]``.
+        status: solver flag (1 optimal, 2 soft optimal, 3 a lower hierarchy level could not
+            be solved and the levels above were kept; negative: failed, fallback used).
+        n_at_bound: joints held at a bound of the QP (position or velocity limit).
+        residual_relative, residual_absolute: ``|J_r qdot - v_rd|``, ``|J_a qdot - v_a*|``
+            (NaN without such a task).
+        n_rows: inequality rows in the QP (e.g. collision pairs within detection).
+    """
+
+    qdot: Array
+    z_p: float
+    z_w: float
+    alpha_p: float
+    alpha_w: float
+    error_p: float
+    error_w: float
+    angle: float
+    rel_pos: float
+    rel_rot: float
+    V: float
+    c_p: float
+    c_w: float
+    status: int
+    n_at_bound: int
+    residual_relative: float = math.nan
+    residual_absolute: float = math.nan
+    n_rows: int = 0
+
+    @property
+    def a_p(self) -> float:
+        """Former name of :attr:`alpha_p`."""
+        return self.alpha_p
+
+    @property
+    def a_w(self) -> float:
+        """Former name of :attr:`alpha_w`."""
+        return self.alpha_w
+
+    @property
+    def e_p(self) -> float:
+        """Former name of :attr:`error_p`."""
+        return self.error_p
+
+    @property
+    def eps_e(self) -> float:
+        """Former name of :attr:`error_w`."""
+        return self.error_w
+
+
+# ----------------------------------------------------------------------------- kernel
+@njit(cache=True, nogil=True)
+def _put(dst, src):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    for i in range(len(src)):
+        dst[i] = src[i]
+
+
+@njit(cache=True, nogil=True)
+def control_kernel(  # type: ignore[no-untyped-def]
+    prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, v_rd_in, J, b, info,
+):  # pragma: no cover - compiled
+    """Steps 1-4 and 6 of the module docstring and ``V``, in place.
+
+    ``prm``: a :data:`~dualarm.control.tick_types.TICK` array (1 record); ``z_p``, ``z_w``: the
+    law states; ``t``: time (s); ``jac``: ``2 x 6 x nv`` site Jacobians ``[jacp; jacr]``;
+    ``dof``: the ``n`` dof addresses; ``site_xpos``/``site_xmat``: MuJoCo's site poses;
+    ``v_rd_in``: ``v_rd`` of a Python relative task (``GIVEN``). Writes ``J = [J_r; J_a]``,
+    ``b = [v_rd; v_a*]`` and the :data:`~dualarm.control.tick_types.TICK_INFO` record
+    ``info[0]``.
+
+    Returns ``(z_p_next, z_w_next, alpha_p, alpha_w, error_p, error_w, angle, rel_pos,
+    rel_rot, V, c_p, c_w)``.
+    """
+    p = prm[0]
+    sc = p.controller
+    out = info[0]
+    lp = sc.law_p
+    lw = sc.law_w
+    a_p = core_laws.alpha_of(lp.kind, z_p)
+    a_w = core_laws.alpha_of(lw.kind, z_w)
+    x1 = site_xpos[p.site1]
+    x2 = site_xpos[p.site2]
+    p1 = (x1[0], x1[1], x1[2])
+    p2 = (x2[0], x2[1], x2[2])
+    q1 = from_matrix(site_xmat[p.site1])
+    q2 = from_matrix(site_xmat[p.site2])
+    m, _ = ects_block(q1, q2, 0.5)
+    cooperative_jacobians_into(jac[0], jac[1], dof, 0.5, m, J[:6], J[6:])
+    p_a = ects_position(p1, p2, 0.5)
+    q_a = cts_orientation(q1, q2)
+    e_p = position_error(sc.p_d, p_a)
+    q_e = orientation_error(sc.q_d, q_a)
+    eps = (q_e[1], q_e[2], q_e[3])
+    f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
+    lin, ang, rel_pos, rel_rot = desired_twist(sc, True, f, p1, q1, p2, q2, v_rd_in)
+    c_p = dot3(e_p, lin)
+    c_w = dot3(eps, ang)
+    v_dp = command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p)
+    v_dw = command_channel(eps, sc.kw, a_w, ang, sc.compensate_w)
+    v_ap = absolute_target_channel(v_dp, lin, a_p)
+    v_aw = absolute_target_channel(v_dw, ang, a_w)
+    for i in range(3):
+        b[i] = lin[i]
+        b[3 + i] = ang[i]
+        b[6 + i] = v_ap[i]
+        b[9 + i] = v_aw[i]
+        out.v_ad[i] = v_dp[i]
+        out.v_ad[3 + i] = v_dw[i]
+    z_p_next = core_laws.step(lp.kind, lp.gamma, lp.k, lp.use_abs, z_p, c_p, p.dt)
+    z_w_next = core_laws.step(lw.kind, lw.gamma, lw.k, lw.use_abs, z_w, c_w, p.dt)
+    _put(out.p1, p1)
+    _put(out.q1, q1)
+    _put(out.p2, p2)
+    _put(out.q2, q2)
+    _put(out.p_a, p_a)
+    _put(out.q_a, q_a)
+    _put(out.e_p, e_p)
+    _put(out.q_e, q_e)
+    for i in range(6):
+        out.v_rd[i] = b[i]
+        out.v_a[i] = b[6 + i]
+    v = lyapunov(sc, out, z_p, z_w)
+    error_p = math.sqrt(dot3(e_p, e_p))
+    error_w = math.sqrt(dot3(eps, eps))
+    angle = qangle(q_e)
+    out.c_p = c_p
+    out.c_w = c_w
+    out.rel_pos = rel_pos
+    out.rel_rot = rel_rot
+    out.alpha_p = a_p
+    out.alpha_w = a_w
+    out.error_p = error_p
+    out.error_w = error_w
+    out.angle = angle
+    out.V = v
+    out.z_p = z_p_next
+    out.z_w = z_w_next
+    return (z_p_next, z_w_next, a_p, a_w, error_p, error_w, angle, rel_pos, rel_rot, v,
+            c_p, c_w)
+
+
+# ----------------------------------------------------------------------------- the tick
+def _find(tasks: list[Any], cls: type) -> int:
+    for i, t in enumerate(tasks):
+        if type(t) is cls:
+            return i
+    return -1
+
+
+class ControlTick:
+    """One control tick of a :class:`~dualarm.control.controller.Controller` on a model.
+
+    Holds its own ``MjData`` for kinematics and scratch buffers only; the loop state is
+    passed in and returned (:meth:`command`, :meth:`step`), never kept.
+
+    Args:
+        dm: a :class:`dualarm.robot.model.DualArmModel`.
+        controller: the controller (a task-space :class:`dualarm.controller.Controller` with a
+            3-D ``p_d`` is accepted too, with the default :class:`IKConfig`).
+        dt: control period (s).
+        limits: joint position/velocity limits replacing the model's in the default limits.
+        unconstrained_first: in the weighted QP, try the unconstrained minimiser first (exact:
+            it is the optimum whenever the box holds it and no inequality row is present).
+    """
+
+    def __init__(
+        self,
+        dm: Any,
+        controller: TaskController,
+        dt: float,
+        limits: JointLimits | None = None,
+        unconstrained_first: bool = True,
+    ) -> None:
+        if not (math.isfinite(dt) and dt > 0.0):
+            raise InvalidInputError(f"dt must be a finite number > 0 s, got {dt!r}")
+        if not isinstance(controller, TaskController):
+            raise InvalidInputError(
+                f"controller must be a dualarm.robot.Controller, got {controller!r}")
+        if controller.dim != 3:
+            raise InvalidInputError(
+                f"a robot controller needs a 3-D p_d (m, world frame), got {controller.p_d!r}")
+        self.dm = dm
+        self.controller = controller
+        self.dt = float(dt)
+        m = dm.model
+        self._m = m
+        self.data = mujoco.MjData(m)
+        self.data.qpos[:] = getattr(dm, "qpos_home", m.qpos0)
+        self._sid = (int(dm.site_ids[0]), int(dm.site_ids[1]))
+        self._qidx = np.asarray(dm.qpos_idx, dtype=np.intp)
+        qs = self._qidx
+        self._qslice = (slice(int(qs[0]), int(qs[-1]) + 1)
+                        if qs.size and np.all(np.diff(qs) == 1) else None)
+        self._dof = np.asarray(dm.dof_idx, dtype=np.int64)
+        self._qpos = self.data.qpos
+        self._qpos_ctrl = self._qpos[self._qslice] if self._qslice is not None else None
+        self._site_xpos = self.data.site_xpos
+        self._site_xmat = self.data.site_xmat
+        self.n = int(self._qidx.shape[0])
+        self._jac = np.zeros((2, 6, m.nv))
+        self._jviews = (self._jac[0, :3], self._jac[0, 3:], self._jac[1, :3], self._jac[1, 3:])
+        self._q_home = np.array(dm.q_home, dtype=np.float64)
+        self._info = np.zeros(1, TICK_INFO)
+        self._vrd = np.zeros(6)
+        self.J = np.zeros((12, self.n))  # [J_r; J_a]
+        self.b = np.zeros(12)  # [v_rd; v_a*]
+        cfg: IKConfig = getattr(controller, "ik", None) or IKConfig()
+        self.cooperation = getattr(controller, "cooperation", None)
+        qp_alpha = isinstance(self.cooperation, QPAlpha)
+        n_var = self.n + (2 if qp_alpha else 0)
+        self.ctx = TickContext(dm, self.data, n_var, self._jac, self._dof, self.J, self.b,
+                               self._info[0]["v_ad"], self._info[0], self.dt)
+        levels = [list(lvl) for lvl in task_levels(controller)]
+        R = np.zeros((n_var, n_var))
+        if qp_alpha:
+            assert isinstance(self.cooperation, QPAlpha)
+            R[self.n, self.n] = self.cooperation.rho_p
+            R[self.n + 1, self.n + 1] = self.cooperation.rho_w
+        self.qp = Assembler(
+            self.ctx, levels, list(limit_list(controller, limits)), cfg.damping, R, None,
+            QPSolver(hierarchical=cfg.hierarchical, solver=cfg.solver,
+                     unconstrained_first=unconstrained_first),
+            level_damping=cfg.level_damping,
+        )
+        tasks = self.qp.tasks
+        self._i_rel = _find(tasks, RelativeTask)
+        self._i_abs = _find(tasks, AbsoluteTask)
+        prm = np.zeros(1, TICK)
+        prm["controller"] = controller.record(frames=True)
+        prm["site1"], prm["site2"] = self._sid
+        prm["dt"] = self.dt
+        self._prm = prm
+        self._given = bool(prm["controller"]["relative"][0] == GIVEN)
+        self._zero = np.zeros(self.n)
+        self._arms = getattr(dm, "arm_slices", (slice(0, self.n // 2), slice(self.n // 2,
+                                                                               self.n)))
+
+    @property
+    def params(self) -> np.void:
+        """The :data:`~dualarm.control.tick_types.TICK` record the kernel reads."""
+        return self._prm[0]
+
+    @property
+    def info(self) -> np.void:
+        """The :data:`~dualarm.control.tick_types.TICK_INFO` record of the last tick (a view)."""
+        return self._info[0]
+
+    def initial_state(self, q0: ArrayLike | None = None, t0: float = 0.0) -> LoopState:
+        """``LoopState`` at ``q0`` (default: the model's home), the laws' initial states, rest."""
+        q = self._q_home.copy() if q0 is None else np.array(q0, dtype=np.float64)
+        if q.shape != (self.n,) or not np.all(np.isfinite(q)):
+            raise InvalidInputError(f"q0 must be {self.n} finite joint positions, got {q0!r}")
+        c = self.controller
+        return LoopState(float(t0), q, c.law_p.initial_state(), c.law_w.initial_state(),
+                         np.zeros(self.n))
+
+    def _kinematics(self, q: Array) -> None:
+        d = self.data
+        if self._qpos_ctrl is not None:
+            self._qpos_ctrl[:] = q
+        else:
+            self._qpos[self._qidx] = q
+        m = self._m
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        jp1, jr1, jp2, jr2 = self._jviews
+        mujoco.mj_jacSite(m, d, jp1, jr1, self._sid[0])
+        mujoco.mj_jacSite(m, d, jp2, jr2, self._sid[1])
+
+    def _assemble(self, state: LoopState) -> tuple[Any, ...]:
+        q = state.q
+        self._kinematics(q)
+        if self._given:
+            self._relative_velocity(state)
+        z_p, z_w = float(state.z_p), float(state.z_w)
+        coop = self.cooperation
+        self.ctx.begin(float(state.t), q, self._zero if state.qdot is None else state.qdot)
+        if isinstance(coop, ManipulabilityRatio):
+            z_p, z_w = coop.alphas(self.ctx.arm_jacobian(1), self.ctx.arm_jacobian(2),
+                                   *self._arms)
+        out = control_kernel(
+            self._prm, z_p, z_w, float(state.t), self._jac, self._dof, self._site_xpos,
+            self._site_xmat, self._vrd, self.J, self.b, self._info,
+        )
+        if isinstance(coop, QPAlpha):
+            r = self.qp.r
+            r[self.n] = -out[10]
+            r[self.n + 1] = -out[11]
+        return out  # type: ignore[no-any-return]
+
+    def problem(self, state: LoopState) -> QPProblem:
+        """Assemble (without solving) the QP of the tick at ``state`` (copies)."""
+        self._assemble(state)
+        self.qp.fill()
+        return self.qp.problem()
+
+    def _relative_velocity(self, state: LoopState) -> None:
+        d = self.data
+        s1, s2 = self._sid
+        ps = PairState(d.site_xpos[s1].copy(), np.array(from_matrix(d.site_xmat[s1])),
+                       d.site_xpos[s2].copy(), np.array(from_matrix(d.site_xmat[s2])))
+        v = np.asarray(self.controller.relative(state.t, ps), dtype=np.float64)
+        if v.shape != (6,) or not np.all(np.isfinite(v)):
+            raise InvalidInputError(f"the relative task must return 6 finite values, got {v!r}")
+        self._vrd[:] = v
+
+    def command(self, state: LoopState) -> TickInfo:
+        """Joint-velocity command and next law states at ``state`` (``state`` is unchanged).
+
+        A failed QP gives ``qdot = 0`` and ``status < 0`` (no exception); :meth:`solve`
+        raises the :class:`SolverError` instead.
+        """
+        (z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v, c_p,
+         c_w) = self._assemble(state)
+        n = self.n
+        nb = 0
+        res_r = res_a = math.nan
+        try:
+            res = self.qp.solve()
+            x = res.x
+            qdot = x[:n].copy() if x.shape[0] > n else x
+            status, nb = res.status, res.n_active
+            resid = self.qp.residuals
+            if self._i_rel >= 0:
+                res_r = float(resid[self._i_rel])
+            if self._i_abs >= 0:
+                res_a = float(resid[self._i_abs])
+            if x.shape[0] > n:
+                a_p, a_w = 0.5 + float(x[n]), 0.5 + float(x[n + 1])
+                info = self._info[0]
+                info["alpha_p"], info["alpha_w"] = a_p, a_w
+                # the absolute twist to track at the chosen alphas
+                info["v_a"][:3] = info["v_ad"][:3] + (a_p - 0.5) * info["v_rd"][:3]
+                info["v_a"][3:] = info["v_ad"][3:] + (a_w - 0.5) * info["v_rd"][3:]
+                z_p, z_w = a_p, a_w
+        except SolverError as exc:
+            qdot = self._zero.copy()
+            status = int(getattr(exc, "flag", -1))
+        return TickInfo(qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v,
+                        c_p, c_w, status, nb, res_r, res_a, self.qp.k)
+
+    def solve(self, state: LoopState) -> Array:
+        """Joint velocities (rad/s) at ``state``.
+
+        Raises:
+            SolverError: the QP failed; ``.problem`` is the :class:`QPProblem` (copies).
+        """
+        self._assemble(state)
+        return self.qp.solve().x[: self.n].copy()
+
+    def step(self, state: LoopState) -> tuple[LoopState, TickInfo]:
+        """One kinematic tick: command, then ``q + qdot dt``, ``t + dt`` and the law steps."""
+        info = self.command(state)
+        q = state.q + info.qdot * self.dt
+        return LoopState(state.t + self.dt, q, info.z_p, info.z_w, info.qdot), info
