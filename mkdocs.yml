@@ -84,3 +84,5 @@ nav:
       - Viewer: reference/viewer.md
       - Compiled core: reference/core.md
       - Support modules: reference/support.md
+extra:
+  generator: false

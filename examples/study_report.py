@@ -1,6 +1,6 @@
-"""The tables and figures of docs/STUDY.md, from the study sweeps' results.parquet files.
+"""The tables and figures of docs/guide/study.md, from the study sweeps' results.parquet files.
 
-Run the sweeps first (commands in docs/STUDY.md), then:
+Run the sweeps first (commands in docs/guide/study.md), then:
 
     python examples/study_report.py [--root out] [--figures out/study]
 

@@ -7,7 +7,7 @@ stay within v_max, the record says on which ticks the fault acted and what the g
 and once the fault clears the errors come back to within 2x the fault-free run's (or 5 mm /
 5e-3); after a 2 s excursion towards the unreachable target they decay at the controller's
 nominal rate (with the default null-space posture task; without it, not). The figures of
-benchmarks/bench_faults.py are in docs/RELIABILITY.md.
+benchmarks/bench_faults.py are in docs/guide/reliability.md.
 """
 
 from __future__ import annotations
@@ -209,7 +209,7 @@ def test_long_unreachable_target_recovers(dm, ctrl) -> None:
     assert t[late[-1] + 1] <= 4.5
     assert ew[-1] <= 1.5 * ew[0] * np.exp(-0.5 * kw * t[-1])
     # (without the task the second arm used to fold into its joint-4 limit and stay there:
-    # documented in benchmarks/bench_faults.py and docs/RELIABILITY.md, not pinned here, so
+    # documented in benchmarks/bench_faults.py and docs/guide/reliability.md, not pinned here, so
     # that a better IK does not fail this test)
 
 

@@ -2,7 +2,8 @@
 
 The digital controller (``"discrete"``, compiled, metrics at every tick, one sample per
 second) on the paper's pose scenario with a periodic relative motion (shears); the same as
-``benchmarks/bench_long.py``, which also runs RK4 and prints the figures (docs/RELIABILITY.md).
+``benchmarks/bench_long.py``, which also runs RK4 and prints the figures
+(docs/guide/reliability.md).
 About 2 s (law 1 + law 3) and 5 s (law 2 + law 4) on the CI machine.
 """
 

@@ -11,7 +11,7 @@ d. continuous time (``"rk4"`` at 0.1 ms, ``"adaptive"``): ``V`` non-increasing f
    docs/math.md#erratum-2), unit quaternions, barrier alpha in ``(0, 1)``;
 e. discrete time (``"discrete"``, 100 Hz - 1 kHz): what holds for ANY gains (bounded alpha,
    unit quaternions, no divergence) and the sufficient condition under which ``V`` is
-   non-increasing (found and checked with hypothesis; see docs/RELIABILITY.md); the
+   non-increasing (found and checked with hypothesis; see docs/guide/reliability.md); the
    counterexamples found outside it are explicit regression tests;
 f. the default discrete step is safe at 100 Hz on the paper's scenarios.
 """
@@ -293,7 +293,7 @@ def stiffness(pb: TaskSpaceProblem, rate: float) -> float:
 @_settings(200)
 @given(pb=problems(k_min=0.05, duration=2.0), rate=RATES)
 def test_discrete_v_never_increases_when_sampled_fast_enough(pb, rate) -> None:
-    # Sufficient condition (empirical, docs/RELIABILITY.md): k >= 0.05, N <= 1 and
+    # Sufficient condition (empirical, docs/guide/reliability.md): k >= 0.05, N <= 1 and
     # Kp h, Kw h, Kr h <= 0.1. Under ZOH the law moves alpha within the tick while e is held,
     # so V_asym can grow by ~ gamma h s^2 / 2 per tick before the -(alpha - 1/2) c term of V_a
     # pays for it at the next one; N bounds that against the decrease -h e^T K e.
@@ -378,7 +378,7 @@ def test_default_discrete_step_is_safe_at_100_hz(label: str, pb: TaskSpaceProble
 def test_master_slave_is_not_a_lyapunov_law() -> None:
     # the constant law (alpha = 1) on the planar scenario: V = 1/2 |e_p|^2 grows in continuous
     # time too (V' = -e^T Kp e - (alpha - 1/2) c, c > 0), by ~2e-3 V' per ms at any step: no
-    # control period makes it "safe" in the V sense (docs/RELIABILITY.md)
+    # control period makes it "safe" in the V sense (docs/guide/reliability.md)
     pb = S.planar("constant")
     incs = [simulate_batch([pb], "discrete", rate_hz=rate)[0].V_max_increase
             for rate in (1000.0, 10000.0)]

@@ -86,7 +86,7 @@ class IKConfig:
             projected onto the null space of ``[J_r; J_a]``, so it does not bias the
             cooperative tasks); 0 disables it. On by default: without it an arm that was
             stretched toward an unreachable target can fold into a joint limit and stay
-            there (docs/RELIABILITY.md, faults). Ignored by ``hierarchical`` (whose posture
+            there (docs/guide/reliability.md, faults). Ignored by ``hierarchical`` (whose posture
             level is ``posture_weight``).
         limit_gain: ``g`` in ``(0, 1]``: fraction of the distance to a position limit that
             may be covered in one tick.

@@ -23,7 +23,7 @@ workspace (an arm stretched, its elbow straight) the elbow's folding direction i
 the weighted QP alone prefers neither fold, and an arm that folds the wrong way (a Panda's
 joint 4 towards its limit -0.07 rad) stays in a local minimum at that limit. The pull toward
 ``q_t`` along the singular direction picks the fold of the nominal configuration
-(docs/RELIABILITY.md, faults).
+(docs/guide/reliability.md, faults).
 
 The weight, 1e-4 (100 x the QP's damping): measured on 12 excursions (2 m in x, y, z, -x,
 -y and diagonally, 2 s and 4 s, then 5 s back on the demo target), without the task 11 stay
