@@ -38,6 +38,8 @@ plugins:
         python:
           paths: [src]
           options:
+            extensions:
+              - docs/hooks/griffe_roles.py:SphinxRoles
             docstring_style: google
             show_source: false
             show_root_heading: true

@@ -25,7 +25,12 @@ from dualarm.experiments import robot as rx
 
 
 def daqp_direct(p):
-    """The weighted QP (box bounds and rows ``G x <= h``) by ``daqp.solve`` directly."""
+    """The weighted QP (box bounds and rows ``G x <= h``) by ``daqp.solve`` directly.
+
+    The same call the package's weighted path makes (``Assembler`` in
+    :mod:`dualarm.control.qp`), here on the stored problems so that every solver below gets
+    exactly the same QP, without the assembly.
+    """
     m = p.G.shape[0]
     upper = np.concatenate([p.upper, p.h])
     lower = np.concatenate([p.lower, np.full(m, -1e30)])

@@ -113,11 +113,6 @@ def test_shell_commands_exist() -> None:
     assert not bad, "\n".join(bad)
 
 
-def _reference_rows() -> dict[str, str]:
-    text = (DOCS / "reference" / "index.md").read_text()
-    return dict(re.findall(r"\[`(\w+)`\]\[([\w.]+)\]", text))
-
-
 def _documented_modules() -> set[str]:
     mods = set()
     for page in (DOCS / "reference").glob("*.md"):
@@ -143,14 +138,12 @@ def _attribute_docstring(module: str, name: str) -> str | None:
 def test_public_names_have_docstrings_and_reference_rows(package: str) -> None:
     mod = importlib.import_module(package)
     assert mod.__doc__, f"{package} has no docstring"
-    rows = _reference_rows()
     documented = _documented_modules()
     assert package in documented, f"no reference page documents {package}"
     problems = []
     for name in [n for n in mod.__all__ if not n.startswith("__")]:
         obj = getattr(mod, name)
-        ident = rows.get(name) if package == "dualarm" else None
-        ident = ident or next((i for n, i in _rows_of(package) if n == name), None)
+        ident = next((i for n, i in _rows_of(package) if n == name), None)
         if ident is None:
             problems.append(f"{package}.{name}: no row in docs/reference/index.md")
             continue
@@ -247,3 +240,24 @@ def test_math_hook_refuses_unreadable_formulas() -> None:
     pytest.importorskip("latex2mathml")
     with pytest.raises(ValueError, match="cannot convert"):
         _hook().render_math(r"$$ \frac{1}{ $$")
+
+
+def test_sphinx_roles_become_optional_links() -> None:
+    pytest.importorskip("griffe")
+    spec = importlib.util.spec_from_file_location("roles", DOCS / "hooks" / "griffe_roles.py")
+    assert spec is not None and spec.loader is not None
+    roles = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(roles)
+
+    class Obj:  # what the extension reads of a griffe object: a method of ControlTick
+        module = types.SimpleNamespace(path="dualarm.control.tick")
+        parent = types.SimpleNamespace(path="dualarm.control.tick.ControlTick", is_class=True)
+        is_class = False
+
+    got = roles.convert("see :class:`~dualarm.control.record.Record` and :func:`run_kinematic`"
+                        ", :meth:`solve`", Obj())
+    assert ('<autoref identifier="dualarm.control.record.Record" optional><code>Record</code>'
+            in got)
+    assert 'identifier="dualarm.control.tick.run_kinematic" optional' in got
+    assert 'identifier="dualarm.control.tick.ControlTick.solve" optional' in got
+    assert ":class:" not in got and ":func:" not in got and ":meth:" not in got

@@ -1,7 +1,8 @@
 """Every module of the package can be the first one a user imports (no circular imports).
 
-``import dualarm.control.qp`` on its own was an ``ImportError`` (it imported ``robot.ik``, whose
-default ``IKConfig()`` imported ``robot.qp`` back while it was half initialised); a test that
+``import dualarm.robot.qp`` on its own was an ``ImportError`` (before the QP moved to
+``dualarm.control``: it imported ``robot.ik``, whose default ``IKConfig()`` imported
+``robot.qp`` back while it was half initialised); a test that
 imports the package first cannot see that. Here each module is imported first in a fresh
 interpreter; one interpreter for all of them (the package's modules are dropped from
 ``sys.modules`` between imports, the third-party ones stay loaded: seconds, not minutes).

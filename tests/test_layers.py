@@ -87,13 +87,18 @@ def test_no_import_circles() -> None:
     assert not circles, "\n".join(" -> ".join(c) for c in circles.values())
 
 
-def _reaches(name: str, prefixes: tuple[str, ...]) -> set[str]:
-    return {d for d in GRAPH[name] if d.startswith(prefixes)}
+def _within(name: str, packages: tuple[str, ...]) -> bool:
+    """``name`` is one of ``packages`` or inside one (``dualarm.controller`` is not inside
+    ``dualarm.control``)."""
+    return any(name == p or name.startswith(p + ".") for p in packages)
+
+
+def _reaches(name: str, packages: tuple[str, ...]) -> set[str]:
+    return {d for d in GRAPH[name] if _within(d, packages)}
 
 
 #: (layer, what it must not import): the plant knows no controller or renderer; the
-#: controller no renderer, experiment, study or viewer; the renderer no experiment or study;
-#: the compiled core nothing of the package above it.
+#: controller no renderer, experiment, study or viewer; the renderer no experiment or study.
 RULES = [
     ("dualarm.robot", ("dualarm.control", "dualarm.render", "dualarm.experiments",
                        "dualarm.sweep", "dualarm.viewer", "dualarm.cli")),
@@ -101,17 +106,29 @@ RULES = [
                          "dualarm.viewer", "dualarm.cli")),
     ("dualarm.render", ("dualarm.experiments", "dualarm.sweep", "dualarm.viewer",
                         "dualarm.cli")),
-    ("dualarm.core", ("dualarm.robot", "dualarm.control", "dualarm.render", "dualarm.sim",
-                      "dualarm.experiments", "dualarm.sweep", "dualarm.viewer", "dualarm.cli")),
+] + [  # the task-space layer knows nothing of robots, rendering, experiments or studies
+    (m, ("dualarm.robot", "dualarm.control", "dualarm.render", "dualarm.experiments",
+         "dualarm.sweep", "dualarm.viewer", "dualarm.cli"))
+    for m in ("dualarm.frames", "dualarm.rotations", "dualarm.feedback", "dualarm.laws",
+              "dualarm.relative", "dualarm.controller", "dualarm.problem", "dualarm.sim",
+              "dualarm.metrics", "dualarm.plants", "dualarm.config", "dualarm.ufuncs")
 ]
 
 
 @pytest.mark.parametrize(("layer", "forbidden"), RULES, ids=[r[0] for r in RULES])
 def test_layers_do_not_import_upward(layer: str, forbidden: tuple[str, ...]) -> None:
+    assert _within(layer, tuple(MODULES)) or any(_within(m, (layer,)) for m in MODULES)
     bad = {name: sorted(_reaches(name, forbidden)) for name in MODULES
-           if name == layer or name.startswith(layer + ".")}
+           if _within(name, (layer,))}
     bad = {k: v for k, v in bad.items() if v}
     assert not bad, bad
+
+
+def test_the_core_imports_only_itself() -> None:
+    # the compiled core: nothing of the package but its own modules and the error types
+    bad = {name: sorted(d for d in deps if not _within(d, ("dualarm.core", "dualarm.errors")))
+           for name, deps in GRAPH.items() if _within(name, ("dualarm.core",))}
+    assert not {k: v for k, v in bad.items() if v}, bad
 
 
 def test_no_private_names_across_modules() -> None:

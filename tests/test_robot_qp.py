@@ -263,7 +263,7 @@ def test_manipulability_ratio(dm):
 
 
 def test_default_weighted_tick_matches_the_former_fused_qp(dm):
-    # the assembler reproduces H = w_r J_r^T J_r + w_a J_a^T J_a + lambda I of robot.ik
+    # the assembler reproduces H = w_r J_r^T J_r + w_a J_a^T J_a + lambda I of the former fused QP
     from dualarm.control.config import JointLimits
     from tests.fused_qp import build_problem
 

@@ -30,8 +30,8 @@ def _digest() -> str:
     """Digest of everything the figures depend on: the package and the example files."""
     h = hashlib.sha256()
     files = sorted((ROOT / "src" / "dualarm").rglob("*.py"))
-    files += [ROOT / "src" / "dualarm" / "robot" / "assets" / "two_panda.xml",
-              ROOT / "examples" / "sweep_quick.toml", Path(__file__)]
+    files += [ROOT / "src" / "dualarm" / "robot" / "assets" / "two_panda.xml", Path(__file__)]
+    files += sorted((ROOT / "examples").glob("*.toml"))  # sweep_quick.toml and its base file
     for f in files:
         h.update(str(f.relative_to(ROOT)).encode())
         h.update(f.read_bytes())

@@ -271,7 +271,7 @@ class ControlTick:
             raise InvalidInputError(f"dt must be a finite number > 0 s, got {dt!r}")
         if not isinstance(controller, TaskController):
             raise InvalidInputError(
-                f"controller must be a dualarm.robot.Controller, got {controller!r}")
+                f"controller must be a dualarm.control.Controller, got {controller!r}")
         if controller.dim != 3:
             raise InvalidInputError(
                 f"a robot controller needs a 3-D p_d (m, world frame), got {controller.p_d!r}")

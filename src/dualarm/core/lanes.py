@@ -483,7 +483,7 @@ SLICE_WORK = 2_500_000
 """Scenario-steps (lanes x steps of their blocks) per compiled call of :func:`run_sliced`:
 about 1 s on one core of a 2-core AVX2 EPYC (2.5e6 scenario-steps/s there), 0.2 s on the
 AVX-512 machines. A compiled call cannot be interrupted; between two calls a
-KeyboardInterrupt is raised. Was 1e7 (4 s a call on that EPYC, so Ctrl-C took 4-8 s)."""
+KeyboardInterrupt is raised."""
 
 
 def slices(idx: Any, steps: Any, work: int = SLICE_WORK) -> list[Any]:
