@@ -199,7 +199,9 @@ pbs = [TaskSpaceProblem("frames", [0, 0, 0], [0.2 + 1e-4 * i, 0, 0], [0.3, 0.1, 
                         law_w=L.law4(20.0, 0.5, 0.5), duration=100.0) for i in range(2048)]
 warm = TaskSpaceProblem("frames", [0, 0, 0], [0.2, 0, 0], [0.3, 0.1, 0], duration=0.01)
 simulate_batch([warm, warm], "rk4", dt=1e-3)  # the kernels compiled or loaded first
-print("started", flush=True)
+t = time.perf_counter()
+simulate_batch(pbs[:64], "rk4", dt=1e-3)  # one block of 64 lanes: the shortest call here
+print(f"started {time.perf_counter() - t:.3f}", flush=True)
 t = time.perf_counter()
 try:
     simulate_batch(pbs, "rk4", dt=1e-3, threads=threads)  # 2e8 scenario-steps: >= 6 s
@@ -212,9 +214,13 @@ print("finished", flush=True)
 
 @pytest.mark.parametrize("threads", [1, 2])
 def test_ctrl_c_stops_a_long_batch_within_about_a_second(threads):
-    """A batch runs as compiled calls of about 1e7 scenario-steps (a compiled call cannot be
-    interrupted): Ctrl-C during a 2e8-step batch raises KeyboardInterrupt after the running
-    call(s), not at the end of the batch."""
+    """A batch runs as compiled calls of about 2.5e6 scenario-steps and at least one block of
+    64 lanes (a compiled call cannot be interrupted): Ctrl-C during a 2e8-step batch raises
+    KeyboardInterrupt after the running call(s), not at the end of the batch.
+
+    The bound is relative to the time of one block, measured in the same process: here a
+    block is 64 x 1e5 steps (0.4 s on an AVX-512 core, 2.5 s on a loaded AVX2 core), and the
+    batch is 32 blocks."""
     import signal
     import subprocess
     import sys
@@ -225,7 +231,8 @@ def test_ctrl_c_stops_a_long_batch_within_about_a_second(threads):
     try:
         assert proc.stdout is not None
         line = proc.stdout.readline()  # after the kernels are compiled or loaded
-        assert line.strip() == "started", line
+        assert line.startswith("started "), line
+        block_s = float(line.split()[1])
         time.sleep(1.0)
         t = time.perf_counter()
         proc.send_signal(signal.SIGINT)
@@ -235,6 +242,7 @@ def test_ctrl_c_stops_a_long_batch_within_about_a_second(threads):
         proc.kill()
     assert proc.returncode == 130, out + err[-2000:]
     assert out.startswith("interrupted after"), out
-    # one call of 1e7 scenario-steps is about 0.7 s here (2 s on a busy machine); the
-    # whole batch would take 6-20 s more
-    assert exit_s < 4.0, (exit_s, out)
+    # the running call of each thread (one block, slower when the threads share a busy
+    # machine) plus the interpreter's exit; the rest of the batch would take 32 blocks / threads
+    assert exit_s < 3.0 * block_s + 2.0, (exit_s, block_s, out)
+    assert exit_s < 0.3 * 32 * block_s / threads, (exit_s, block_s, out)

@@ -20,9 +20,11 @@ ROLE = re.compile(r":(?:py:)?(mod|class|func|meth|data|attr|exc|obj|const):`(~?)
 
 
 def _identifier(role: str, name: str, obj: Any) -> str:
-    """The full name a role points to: as written if it starts at ``dualarm``; a method or
-    attribute of the object's class (``:meth:``, ``:attr:``) beside that class; else a name
-    of the object's module."""
+    """The full name a role points to.
+
+    As written if it starts at ``dualarm``; a method or attribute (``:meth:``, ``:attr:``) of
+    the object's class; else a name of the object's module.
+    """
     if name.startswith("dualarm"):
         return name
     if role in ("meth", "attr"):
