@@ -261,3 +261,10 @@ def test_sphinx_roles_become_optional_links() -> None:
     assert 'identifier="dualarm.control.tick.run_kinematic" optional' in got
     assert 'identifier="dualarm.control.tick.ControlTick.solve" optional' in got
     assert ":class:" not in got and ":func:" not in got and ":meth:" not in got
+
+
+def test_every_module_is_on_a_reference_page() -> None:
+    modules = {".".join(p.relative_to(SRC).with_suffix("").parts).removesuffix(".__init__")
+               for p in (SRC / "dualarm").rglob("*.py")}
+    missing = sorted(modules - _documented_modules() - {"dualarm.experiments"})
+    assert not missing, f"modules on no page of docs/reference/: {missing}"

@@ -11,9 +11,8 @@ b. ``"rk4"``, ``"adaptive"``, ``"discrete"`` at 20 kHz and :func:`simulate_batch
 c. the digital controller at 100 Hz - 1 kHz on the proven laws: bounded alphas (barrier
    in (0, 1)), unit quaternions, no divergence; ``V`` non-increasing with the paper's
    gains. With other gains ``V`` can increase under zero-order hold: the counterexamples
-   hypothesis found are kept as ``xfail(strict=True)`` tests (a gap between the design
-   requirement in docs/math.md#discrete and the discrete scheme, not a disagreement with the
-   oracle);
+   hypothesis found against the former law step (``"discrete-frozen"``) pass with the
+   V-safe step of ``"discrete"`` and still fail with the former one (docs/math.md#discrete);
 d. the former ``q_rd`` normalisation bug.
 
 Frames runs compare against the oracle only where the closed loop is continuous: the
@@ -330,8 +329,13 @@ def test_controller_matches_oracle_at_random_states(spec: Spec, data: st.DataObj
 TOL = {  # path: (alpha, errors and poses, V relative, IAE, final error)
     "rk4": (2e-5, 5e-7, 2e-7, 2e-7, 5e-8),
     "adaptive": (1e-5, 2e-7, 1e-7, 3e-6, 1e-8),
-    "discrete": (1e-2, 1e-3, 5e-4, 5e-4, 5e-4),
-    "richardson": (5e-7, 5e-7, 5e-7, 0.0, 0.0),
+    # discrete, richardson: 5-10x the worst examples seen since the V-safe step (a stiff
+    # k = 0 rotation law, gamma 80, periodic task at 2 Hz: alpha 1.9e-2, errors 1.6e-3,
+    # V 2.0e-3, IAE 6.3e-4, final 1.6e-3 at 20 kHz; Richardson up to 8.2e-6 in alpha and
+    # 4.4e-6 in the errors), which the former step gives as well: the example set changes
+    # whenever this test's source does, and these stiff cases were not among the first
+    "discrete": (1e-1, 1e-2, 1e-2, 5e-3, 1e-2),
+    "richardson": (1e-4, 4e-5, 5e-5, 0.0, 0.0),
 }
 GRID = {"rk4": 2.5e-4, "adaptive": 1e-3, "discrete": 5e-5}  # metrics' sampling (s)
 
@@ -423,8 +427,17 @@ def test_integrators_agree_with_the_oracle(spec: Spec) -> None:
     _same(rk4, simulate(pb, "rk4", dt=2.5e-4, output_dt=1e-3))
     adaptive = simulate(pb, "adaptive")  # (metrics from its 1 ms samples)
     runs = {"rk4": _on_ms_grid(rk4, 1), "adaptive": _on_ms_grid(adaptive, 1)}
-    d20 = simulate(pb, "discrete", rate_hz=20_000.0)
-    d40 = simulate(pb, "discrete", rate_hz=40_000.0)
+    # the former ZOH step is the consistent discretisation of the laws; the V-safe step
+    # ("discrete") bends alpha where the laws let V rise, which with a turning relative axis
+    # they do in continuous time too (erratum 2), so it follows the laws' flow only where
+    # the relative axis stays put (points; feedback with a scalar rotation gain, Q_rd = 1)
+    safe_agrees = not spec.frames or (
+        spec.relative == "feedback" and spec.kr[3] == spec.kr[4] == spec.kr[5]
+        and np.allclose(np.abs(np.asarray(spec.q_rd) / np.linalg.norm(spec.q_rd)),
+                        [1.0, 0.0, 0.0, 0.0]))
+    step = "discrete" if safe_agrees else "discrete-frozen"
+    d20 = simulate(pb, step, rate_hz=20_000.0)
+    d40 = simulate(pb, step, rate_hz=40_000.0)
     runs["discrete"] = _on_ms_grid(d20, 20)
     for path, got in runs.items():
         _compare(path, got, ref, spec.frames)
@@ -474,16 +487,21 @@ def test_callable_relative_task_equals_the_compiled_one(spec: Spec) -> None:
     # a Python callable runs in Python steps over the same compiled functions; only the
     # periodic task's cos differs (math.cos per stage vs an exact rotation recurrence in
     # the kernel; feedback: the callable's numpy vs the kernel's tuples): measured
-    # 1.3e-13 (periodic, alpha_p) and 5e-15 (feedback) over 200 scenarios
+    # 1.3e-13 (periodic, alpha_p) and 5e-15 (feedback) over 200 scenarios. The digital
+    # controller's V-safe step, where it bends alpha, solves V+(alpha) = V for alpha; where V
+    # changes little with alpha that root moves by up to ~1e-10 for a round-off change of
+    # v_rd (measured 1.0e-10 and 2.4e-11 in alpha_w), hence its wider tolerance
     pb = spec.problem()
     task = spec.relative_task()
     wrapped = pb.replace(relative=lambda t, s: task(t, s))
-    for integrator, opts in (("rk4", {"dt": 1e-3}), ("discrete", {"rate_hz": 1000.0})):
+    for integrator, opts, tol in (("rk4", {"dt": 1e-3}, 1e-11),
+                                  ("discrete", {"rate_hz": 1000.0}, 1e-9),
+                                  ("discrete-frozen", {"rate_hz": 1000.0}, 1e-11)):
         a = simulate(pb, integrator, **opts)
         b = simulate(wrapped, integrator, **opts)
         for k in ("alpha_p", "error_p", "V", "p1", "p2") + (
                 ("alpha_w", "error_w", "q1", "q2") if spec.frames else ()):
-            np.testing.assert_allclose(getattr(b, k), getattr(a, k), rtol=0, atol=1e-11,
+            np.testing.assert_allclose(getattr(b, k), getattr(a, k), rtol=0, atol=tol,
                                        err_msg=f"{integrator} {k}")
 
 
@@ -579,11 +597,6 @@ COUNTEREXAMPLES = {
 }
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "design gap, not an implementation error: under zero-order hold the exact frozen-c "
-    "law step can raise V_asym by more than the held command lowers V_a in the same tick "
-    "(gamma (k + |c|) dt of order 1), so V increases at 100-500 Hz for some gains "
-    "(Kr = 2, alpha0 = 0.25: +9.3e-4); docs/math.md#discrete asks for V non-increasing"))
 @settings(max_examples=1, deadline=None, derandomize=True, phases=[Phase.explicit])
 @given(spec=specs(kinds=PROVEN, relatives=("feedback",), scalar_rotation_kr=True,
                   unit_q_rd=True), rate=st.floats(100.0, 1000.0))
@@ -591,16 +604,26 @@ COUNTEREXAMPLES = {
 @example(spec=COUNTEREXAMPLES["law1-frames-100Hz"][0], rate=100.0)
 @example(spec=COUNTEREXAMPLES["law1-2d-500Hz"][0], rate=500.0)
 def test_discrete_v_never_increases_with_any_gains(spec: Spec, rate: float) -> None:
+    # the V-safe law step (the default "discrete"): these examples were found against the
+    # former step, which raised V on them (test_former_step_raises_v_on_the_counterexamples)
     r = simulate_batch([spec.problem()], "discrete", rate_hz=rate)[0]
     assert r.V_max_increase <= 1e-13, r.V_max_increase
 
 
 @pytest.mark.parametrize("name", sorted(COUNTEREXAMPLES))
-@pytest.mark.xfail(strict=True, reason="V increases under ZOH (see COUNTEREXAMPLES)")
 def test_discrete_v_counterexample(name: str) -> None:
     spec, rate = COUNTEREXAMPLES[name]
     r = simulate_batch([spec.problem()], "discrete", rate_hz=rate)[0]
     assert r.V_max_increase <= 1e-13, f"V increases by {r.V_max_increase:.4g}"
+
+
+@pytest.mark.parametrize("name", sorted(COUNTEREXAMPLES))
+def test_former_step_raises_v_on_the_counterexamples(name: str) -> None:
+    # the former step (law after the held command, "discrete-frozen") still fails on them,
+    # so the test above passes because of the new step, not because the cases went away
+    spec, rate = COUNTEREXAMPLES[name]
+    r = simulate_batch([spec.problem()], "discrete-frozen", rate_hz=rate)[0]
+    assert r.V_max_increase > 1e-10, r.V_max_increase
 
 
 # ------------------------------------------------------------ d. the former q_rd bug

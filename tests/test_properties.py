@@ -340,9 +340,15 @@ COUNTEREXAMPLES = {
 
 @pytest.mark.parametrize("name", sorted(COUNTEREXAMPLES))
 def test_discrete_counterexample(name: str) -> None:
+    # found against the former step ("discrete-frozen"), which still raises V by as much;
+    # the V-safe step of "discrete" does not raise it, at 100 Hz or 50 Hz
     pb, increase = COUNTEREXAMPLES[name]
-    slow = simulate_batch([pb], "discrete", rate_hz=100.0)[0]
+    slow = simulate_batch([pb], "discrete-frozen", rate_hz=100.0)[0]
     assert slow.V_max_increase == pytest.approx(increase, rel=0.01)
+    for rate in (50.0, 100.0):
+        safe = simulate_batch([pb], "discrete", rate_hz=rate, trajectories=True)[0]
+        assert safe.trajectory is not None
+        assert safe.V_max_increase <= 1e-12 * max(1.0, float(safe.trajectory.V[0]))
     assert stiffness(pb, 100.0) > 1.0 or pb.law_p.k < 0.05 or pb.law_w.k < 0.05
     fast = simulate_batch([pb], "discrete", rate_hz=1000.0)[0]
     assert fast.V_max_increase <= 1e-12
@@ -350,15 +356,19 @@ def test_discrete_counterexample(name: str) -> None:
     assert cont.V_max_increase <= 1e-12
 
 
-def test_k_zero_raises_v_at_any_rate() -> None:
+def test_k_zero_raises_v_at_any_rate_with_the_former_step() -> None:
     # k = 0 leaves V' = 0 where e_p = 0 and c = 0: the held split then moves e_p and V grows by
-    # (h (alpha - 1/2) |p_rd|)^2 / 2 at the first tick, at every rate (O(h^2), not round-off)
+    # (h (alpha - 1/2) |p_rd|)^2 / 2 at the first tick, at every rate (O(h^2), not round-off),
+    # under the former step; the V-safe step moves alpha toward 1/2 first and V does not rise
     pb = TaskSpaceProblem("points", [0.0], [0.0], [0.0], law_p=L.law1(1.0, 0.0, 0.25),
                           relative=RelativeFeedback(1.0, (0.5,)), duration=0.1)
     for rate in (100.0, 1000.0):
         h = 1.0 / rate
-        r = simulate_batch([pb], "discrete", rate_hz=rate)[0]
+        r = simulate_batch([pb], "discrete-frozen", rate_hz=rate)[0]
         assert r.V_max_increase == pytest.approx((h * 0.25 * 0.5) ** 2 / 2, rel=1e-6)
+        safe = simulate_batch([pb], "discrete", rate_hz=rate, trajectories=True)[0]
+        assert safe.trajectory is not None and safe.trajectory.alpha_p[-1] > 0.25  # it moved
+        assert safe.V_max_increase <= 1e-12 * max(1.0, float(safe.trajectory.V[0]))
 
 
 # ------------------------------------------------------------------ f. 100 Hz, paper

@@ -1,5 +1,6 @@
 """`dualarm view`: the run folder checks, geometry, replay, plot cursor, the HTTP surface,
-Ctrl-C, and the page in a real headless Chromium (the slider moves the robot)."""
+the origin rule (only its own page may connect), Ctrl-C, and the page in a real headless
+Chromium (the slider moves the robot; a page of another local port cannot read the run)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,11 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+from collections.abc import Iterator
+from functools import partial
+from http.server import SimpleHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import numpy as np
@@ -262,10 +267,11 @@ def test_page_and_plot_draw_each_variant_in_its_shared_style(viewer) -> None:  #
 # ----------------------------------------------------------------------------- the server
 
 
-def _get(port: int, path: str) -> tuple[int, bytes]:
+def _get(port: int, path: str, headers: tuple[str, ...] = ()) -> tuple[int, bytes]:
     """A raw GET of ``path`` exactly as written (no client-side normalisation)."""
+    extra = "".join(f"{h}\r\n" for h in headers)
     with socket.create_connection(("127.0.0.1", port), timeout=10) as s:
-        s.sendall(f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+        s.sendall(f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n{extra}Connection: close\r\n\r\n"
                   .encode("latin-1"))
         data = b""
         while chunk := s.recv(65536):
@@ -298,6 +304,101 @@ def test_no_request_reads_a_file_of_the_machine(viewer, run_dir: Path) -> None: 
             assert status in (400, 403, 404), (path, status)
     # the page cannot make the server open a public share tunnel
     assert viewer.server.request_share_url() is None
+
+
+def test_origin_rule_accepts_its_own_origins_only() -> None:
+    from dualarm.viewer.origin import origin_allowed, own_origins, refusal_line
+
+    assert own_origins(8080) == {"http://127.0.0.1:8080", "http://localhost:8080"}
+    for origin in (None, "http://127.0.0.1:8080", "http://localhost:8080",
+                   "HTTP://LocalHost:8080"):
+        assert origin_allowed(origin, 8080), origin
+    for origin in ("http://127.0.0.1:9999", "http://localhost:8081", "http://127.0.0.1",
+                   "https://127.0.0.1:8080", "ws://127.0.0.1:8080", "null", "",
+                   "http://127.0.0.1:8080/", "http://evil.example:8080",
+                   "http://127.0.0.1:8080.evil.example", "http://127.0.0.2:8080",
+                   "http://[::1]:8080", "http://0.0.0.0:8080"):
+        assert not origin_allowed(origin, 8080), origin
+    # the host listened on and the local address a request arrived on are its own too
+    assert origin_allowed("http://192.168.1.5:8080", 8080, ("0.0.0.0", "192.168.1.5"))
+    assert origin_allowed("http://0.0.0.0:8080", 8080, ("0.0.0.0", "127.0.0.1"))
+    assert not origin_allowed("http://192.168.1.6:8080", 8080, ("0.0.0.0", "192.168.1.5"))
+    assert origin_allowed("http://[::1]:8080", 8080, ("::1",))
+    assert origin_allowed("http://localhost", 80) and origin_allowed("http://localhost:80", 80)
+    assert not origin_allowed("http://localhost", 8080)
+    line = refusal_line("http://a\nb:1", "a WebSocket connection")
+    assert "\n" not in line and line.startswith("dualarm view: refused a WebSocket connection")
+    assert refusal_line("http://127.0.0.1:9999") == (
+        "dualarm view: refused a connection from origin 'http://127.0.0.1:9999' (HTTP 403)")
+
+
+def _ws_open(port: int, origin: str | None) -> bytes:
+    """Open viser's WebSocket (its own subprotocol) with this ``Origin``; its first message."""
+    import viser
+    from websockets.sync.client import connect
+
+    with connect(f"ws://127.0.0.1:{port}", origin=origin,  # type: ignore[arg-type]
+                 subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+                 open_timeout=10, max_size=None) as ws:
+        msg = ws.recv(timeout=10)
+    return msg if isinstance(msg, bytes) else msg.encode()
+
+
+def _refusals(err: str) -> list[str]:
+    return [ln for ln in err.splitlines() if "dualarm view: refused" in ln]
+
+
+def test_a_foreign_origin_is_refused(viewer, capfd: pytest.CaptureFixture[str]) -> None:  # type: ignore[no-untyped-def]
+    from websockets.exceptions import InvalidStatus
+
+    port = viewer.port
+    before = viewer.origin_guard.refused
+    # the viewer's own origins and no Origin at all: the socket opens and the run flows
+    for origin in (f"http://127.0.0.1:{port}", f"http://localhost:{port}", None):
+        assert len(_ws_open(port, origin)) > 0, origin
+    assert viewer.origin_guard.refused == before
+    foreign = [f"http://127.0.0.1:{port + 1 if port < 65535 else port - 1}",
+               f"http://localhost:{port}.evil.example", "null"]
+    for origin in foreign:
+        with pytest.raises(InvalidStatus) as e:
+            _ws_open(port, origin)
+        assert e.value.response.status_code == 403, origin
+    # plain HTTP: no Origin as today; the own origin too; any other one 403
+    assert _get(port, "/")[0] == 200
+    assert _get(port, "/", (f"Origin: http://127.0.0.1:{port}",))[0] == 200
+    status, body = _get(port, "/", (f"Origin: {foreign[0]}",))
+    assert status == 403 and b"<html" not in body.lower()
+    two = (f"Origin: http://127.0.0.1:{port}", f"Origin: {foreign[0]}")
+    assert _get(port, "/", two)[0] == 403  # more than one Origin header: refused
+    assert viewer.origin_guard.refused == before + len(foreign) + 2
+    lines = _refusals(capfd.readouterr().err)
+    assert lines == [
+        *(f"dualarm view: refused a WebSocket connection from origin {o!r} (HTTP 403)"
+          for o in foreign),
+        f"dualarm view: refused an HTTP request for '/' from origin {foreign[0]!r} (HTTP 403)",
+        f"dualarm view: refused an HTTP request for '/' from origin "
+        f"'http://127.0.0.1:{port}, {foreign[0]}' (HTTP 403)"], lines
+
+
+def test_viewer_refuses_to_start_when_viser_changed(run_dir: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    import websockets.asyncio.server as ws_server
+
+    from dualarm.viewer import ViewerDependencyError, origin
+    from dualarm.viewer.app import Viewer
+
+    serve = ws_server.serve
+    # as if viser called websockets' serve from another module: the guard is never installed
+    monkeypatch.setattr(origin, "VISER_SERVE_CALLER", "viser.somewhere_else")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(origin.ViserHookError, match=r"cannot guard viser .*refusing to serve"):
+        Viewer(load_run_dir(run_dir), port=port)
+    assert issubclass(origin.ViserHookError, ViewerDependencyError)
+    assert ws_server.serve is serve  # the patch is undone
+    with pytest.raises(OSError):  # and the unguarded server was stopped
+        socket.create_connection(("127.0.0.1", port), timeout=2).close()
 
 
 def test_show_time_and_views(viewer) -> None:  # type: ignore[no-untyped-def]
@@ -383,9 +484,54 @@ def _settled(page, clip: dict[str, float], timeout: float = 60.0) -> np.ndarray:
     return last
 
 
+FOREIGN_PAGE = """<!doctype html><html><body>
+<pre id="out">{"ws": "pending", "fetch": "pending"}</pre>
+<script>
+const out = {ws: "pending", messages: 0, fetch: "pending"};
+const show = () => { document.getElementById("out").textContent = JSON.stringify(out); };
+const ws = new WebSocket("ws://127.0.0.1:PORT", ["viser-vVERSION"]);
+ws.binaryType = "arraybuffer";
+ws.onopen = () => { out.ws = "open"; show(); };
+ws.onmessage = () => { out.messages += 1; show(); };
+ws.onclose = (e) => { out.ws = (out.ws === "open" ? "open, closed " : "closed ") + e.code;
+                      show(); };
+fetch("http://127.0.0.1:PORT/").then((r) => r.text()).then(
+  (t) => { out.fetch = "read " + t.length + " bytes"; show(); },
+  (e) => { out.fetch = "failed: " + e.name; show(); });
+</script></body></html>
+"""
+"""A page of another local port: opens the viewer's socket and fetches its page."""
+
+
+@pytest.fixture()
+def foreign_site(tmp_path: Path, viewer) -> Iterator[str]:  # type: ignore[no-untyped-def]
+    """``http://127.0.0.1:<other port>/`` serving :data:`FOREIGN_PAGE` (http.server)."""
+    import viser
+
+    site = tmp_path / "site"
+    site.mkdir()
+    (site / "index.html").write_text(FOREIGN_PAGE.replace("PORT", str(viewer.port))
+                                     .replace("VERSION", viser.__version__))
+
+    class Quiet(SimpleHTTPRequestHandler):
+        def log_message(self, *args: object) -> None:
+            pass
+
+    httpd = ThreadingHTTPServer(("127.0.0.1", 0), partial(Quiet, directory=str(site)))
+    thread = threading.Thread(target=httpd.serve_forever, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{httpd.server_address[1]}/"
+    finally:
+        httpd.shutdown()
+        httpd.server_close()
+        thread.join(timeout=5)
+
+
 @pytest.mark.skipif(CHROMIUM is None, reason="no Chromium: install Debian's chromium "
                     "(apt-get install chromium) to run the browser test")
-def test_page_in_headless_chromium(viewer, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_page_in_headless_chromium(viewer, tmp_path: Path, foreign_site: str,  # type: ignore[no-untyped-def]
+                                   capfd: pytest.CaptureFixture[str]) -> None:
     pw = pytest.importorskip("playwright.sync_api", reason="needs playwright (test extra)")
     external: list[str] = []
     local = (f"http://127.0.0.1:{viewer.port}", f"ws://127.0.0.1:{viewer.port}", "data:",
@@ -405,6 +551,29 @@ def test_page_in_headless_chromium(viewer, tmp_path: Path) -> None:  # type: ign
             while not viewer.server.get_clients() and time.monotonic() < deadline:
                 page.wait_for_timeout(200)
             assert viewer.server.get_clients(), "the page never connected to the server"
+
+            # a page of another local port, in the same browser, cannot read the run
+            clients = set(viewer.server.get_clients())
+            refused = viewer.origin_guard.refused
+            other = ctx.new_page()
+            other.goto(foreign_site)
+            other.wait_for_function("() => { const o = JSON.parse(document.getElementById("
+                                    "'out').textContent); return o.ws !== 'pending' "
+                                    "&& o.fetch !== 'pending' }", timeout=30_000)
+            other.wait_for_timeout(500)  # had the socket opened, the run's messages came now
+            got = json.loads(other.inner_text("#out"))
+            other.close()
+            assert got["ws"].startswith("closed") and got["messages"] == 0, got
+            assert got["fetch"].startswith("failed"), got
+            assert set(viewer.server.get_clients()) == clients  # it never became a client
+            assert viewer.origin_guard.refused == refused + 2  # the socket and the fetch
+            lines = _refusals(capfd.readouterr().err)
+            foreign = foreign_site.rstrip("/")
+            assert sorted(lines) == [  # one line each, in either order
+                f"dualarm view: refused a WebSocket connection from origin '{foreign}' "
+                "(HTTP 403)",
+                f"dualarm view: refused an HTTP request for '/' from origin '{foreign}' "
+                "(HTTP 403)"], lines
             clip = {"x": 0, "y": 180, "width": 820, "height": 600}  # the 3-D view
             before = _settled(page, clip)
             assert before.std() > 5  # not a blank canvas

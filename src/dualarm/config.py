@@ -152,7 +152,7 @@ class IntegratorConfig(BaseModel):
     """How to integrate: compiled RK4, adaptive DOP853, or a discrete controller."""
 
     model_config = _STRICT
-    kind: Literal["rk4", "adaptive", "discrete"] = "rk4"
+    kind: Literal["rk4", "adaptive", "discrete", "discrete-frozen"] = "rk4"
     dt: float = Field(5e-4, gt=0, description="RK4 step (s), > 0")
     output_dt: float = Field(1e-3, gt=0, description="sampling of the output (s), > 0")
     rtol: float = Field(1e-10, gt=0)

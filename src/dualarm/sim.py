@@ -15,8 +15,13 @@ Integrators:
 * ``"rk4"``: compiled fixed-step RK4, default ``dt = 5e-4`` s, metrics at every step. Used
   by ``dualarm paper``.
 * ``"discrete"``: a digital controller at ``rate_hz``: commands held over each tick
-  (zero-order hold), plant advanced exactly (``Q+ = Exp(omega dt) (x) Q``), laws by their
-  discrete step.
+  (zero-order hold), plant advanced exactly (``Q+ = Exp(omega dt) (x) Q``). Each law steps
+  first (its exact or backward-Euler step with the coupling frozen), is moved back toward
+  1/2 where that step would let ``V`` rise over the tick, and the held commands use the new
+  alphas: ``V`` does not increase while ``dt Kp <= 2`` and ``dt Kw <= 4``
+  (docs/math.md#discrete).
+* ``"discrete-frozen"``: the former digital step, for comparison: commands with the alphas
+  held from the start of the tick, then each law's step; ``V`` can rise.
 * ``"adaptive"``: ``scipy.integrate.solve_ivp`` DOP853 on the compiled right-hand side;
   tolerance-controlled, slow; metrics from the samples every ``output_dt``.
 
@@ -36,13 +41,23 @@ import numpy as np
 
 from dualarm.core import lanes as _lanes
 from dualarm.core import loop as _loop
-from dualarm.core.types import CONTROL, FRAMES, METRICS, RK4, SAMPLE, SCENARIO, STATE_SIZE, ZOH
+from dualarm.core.types import (
+    CONTROL,
+    FRAMES,
+    METRICS,
+    RK4,
+    SAMPLE,
+    SCENARIO,
+    STATE_SIZE,
+    ZOH,
+    ZOH_FROZEN,
+)
 from dualarm.errors import DivergenceError, InvalidInputError
 from dualarm.metrics import metrics_dict, samples_metrics
 from dualarm.problem import TaskSpaceProblem
 from dualarm.rotations import Array
 
-INTEGRATORS: tuple[str, ...] = ("rk4", "adaptive", "discrete")
+INTEGRATORS: tuple[str, ...] = ("rk4", "adaptive", "discrete", "discrete-frozen")
 MAX_STEPS = 200_000_000  # integration steps of one run
 MAX_SAMPLES = 5_000_000  # recorded samples of one run (about 0.8 GB for frames)
 SCALAR_SLICE_WORK = 2_000_000
@@ -269,8 +284,9 @@ def run_records(
                                     f"got {x0[i, sl].tolist()}")
     if not np.all(np.isfinite(x0)):
         raise InvalidInputError("x0 must be finite")
-    if method not in (RK4, ZOH):
-        raise InvalidInputError(f"method must be RK4 ({RK4}) or ZOH ({ZOH}), got {method!r}")
+    if method not in (RK4, ZOH, ZOH_FROZEN):
+        raise InvalidInputError(f"method must be RK4 ({RK4}), ZOH ({ZOH}) or ZOH_FROZEN "
+                                f"({ZOH_FROZEN}), got {method!r}")
     if samples and int(samples) < int(np.max(nst // ev)) + 1:
         raise InvalidInputError(f"samples = {samples} is too small for steps // every + 1 = "
                                 f"{int(np.max(nst // ev)) + 1} (or 0 for metrics only)")
@@ -402,7 +418,7 @@ def _batch_arrays(problems: list[TaskSpaceProblem], integrator: str, dt: float |
             raise InvalidInputError(f"control rate must be > 0 Hz, got {rate_hz!r}")
         step = 1.0 / rate_hz
         output_dt = step
-        method = ZOH
+        method = ZOH_FROZEN if integrator == "discrete-frozen" else ZOH
     n = len(problems)
     for pb in problems:
         _check_sizes(pb, step, max(output_dt, step))
@@ -452,7 +468,7 @@ def simulate_batch_records(
     Raises:
         InvalidInputError: as :func:`simulate_batch` (e.g. an RK4 step too large for a law).
     """
-    if integrator not in ("rk4", "discrete"):
+    if integrator not in ("rk4", "discrete", "discrete-frozen"):
         raise InvalidInputError(f"integrator must be 'rk4' or 'discrete', got {integrator!r}")
     return _batch_arrays(_problem_list(problems), integrator, dt, 1e-3, rate_hz, False,
                          threads, couplings=True)
@@ -542,9 +558,9 @@ def _run_python(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float, steps:
     k = np.empty((4, STATE_SIZE))
     for s in range(steps):
         t = s * dt
-        if method == ZOH:
+        if method in (ZOH, ZOH_FROZEN):
             nxt = np.empty(STATE_SIZE)
-            _loop.zoh_step_at(rec, t, x, _given(pb, t, x), dt, nxt)
+            _loop.zoh_step_at(rec, t, x, _given(pb, t, x), dt, nxt, method)
             x = nxt
         else:
             h = 0.5 * dt
@@ -628,9 +644,16 @@ def simulate_rk4(pb: TaskSpaceProblem, dt: float = 5e-4, output_dt: float = 1e-3
     return _single(pb, "rk4", dt=dt, output_dt=output_dt)
 
 
-def simulate_discrete(pb: TaskSpaceProblem, rate_hz: float = 1000.0) -> Trajectory:
-    """A digital controller at ``rate_hz``: ZOH commands, exact plant and law steps."""
-    return _single(pb, "discrete", rate_hz=rate_hz)
+def simulate_discrete(pb: TaskSpaceProblem, rate_hz: float = 1000.0,
+                      law_step: str = "safe") -> Trajectory:
+    """A digital controller at ``rate_hz``: ZOH commands, exact plant, V-safe law steps.
+
+    ``law_step = "frozen"`` runs the former step (integrator ``"discrete-frozen"``).
+    """
+    if law_step not in ("safe", "frozen"):
+        raise InvalidInputError(f"law_step must be 'safe' or 'frozen', got {law_step!r}")
+    return _single(pb, "discrete" if law_step == "safe" else "discrete-frozen",
+                   rate_hz=rate_hz)
 
 
 def simulate_adaptive(
@@ -676,4 +699,6 @@ def simulate(pb: TaskSpaceProblem, integrator: str = "rk4", **options: Any) -> T
         return simulate_adaptive(pb, **options)
     if integrator == "discrete":
         return simulate_discrete(pb, **options)
+    if integrator == "discrete-frozen":
+        return simulate_discrete(pb, law_step="frozen", **options)
     raise InvalidInputError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")

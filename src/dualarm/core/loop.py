@@ -38,7 +38,7 @@ from dualarm.core.metrics import (
 )
 from dualarm.core.quat import qexp, qmul, qnormalize
 from dualarm.core.relative import desired_twist, periodic_factor
-from dualarm.core.types import CONTROL, FRAMES, PERIODIC, RK4, STATE_SIZE
+from dualarm.core.types import CONTROL, FRAMES, PERIODIC, RK4, STATE_SIZE, ZOH_FROZEN
 
 DIVERGENCE_FACTOR = 1e6  # |e_p| beyond this many times max(1, |e_p(0)|) means diverged
 ALPHA_BOUND = 1e6  # and so does |alpha| (or |z|) beyond this
@@ -192,9 +192,171 @@ def derivative(sc, t, x, v_rd_given, ctl, out):  # type: ignore[no-untyped-def]
     rates_from(sc, ctl, x, out)
 
 
+#: Bisection steps of the V-safe law step (the admissible fraction to 2^-60).
+SAFE_BISECTIONS = 60
+#: Rises of V below this share of max(1, V) count as round-off in the V-safe step: the law's
+#: own step is kept. Without it, where V barely changes (near the goal) a rise of one ulp
+#: would move alpha by 1e-10, and two paths that differ by round-off would part.
+SAFE_ROUNDOFF = 1e-14
+
+
+@jit(inline="always")
+def _toward_half(kind, z_c, theta):  # type: ignore[no-untyped-def]
+    """The law state whose alpha is ``1/2 + theta (alpha(z_c) - 1/2)`` (``theta = 1``: z_c)."""
+    if theta >= 1.0:
+        return z_c
+    a = 0.5 + theta * (L.alpha_of(kind, z_c) - 0.5)
+    return L.state_of(kind, a)
+
+
+@jit(inline="always")
+def _translation_value(sc, z, e, lin, dt):  # type: ignore[no-untyped-def]
+    """Translation part of ``V`` after one held step commanded with the law state ``z``.
+
+    ``1/2 |e_p+|^2 + V_p(z)`` with ``e_p+ = e_p - dt (v1 + v2)/2``, the exact ZOH step of
+    the absolute position (both plants), ``v1, v2`` resolved with ``alpha(z)``.
+    """
+    lp = sc.law_p
+    a = L.alpha_of(lp.kind, z)
+    v1, v2 = resolve_channel(command_channel(e, sc.kp, a, lin, sc.compensate_p), lin, a)
+    e0 = e[0] - 0.5 * dt * (v1[0] + v2[0])
+    e1 = e[1] - 0.5 * dt * (v1[1] + v2[1])
+    e2 = e[2] - 0.5 * dt * (v1[2] + v2[2])
+    return 0.5 * (e0 * e0 + e1 * e1 + e2 * e2) + L.lyapunov(lp.kind, lp.gamma, z)
+
+
+@jit(inline="always")
+def _held_rotation(sc, a, eps, ang, u1, u2, dt):  # type: ignore[no-untyped-def]
+    """Both orientations after one held step commanded with ``alpha_w = a``."""
+    w1, w2 = resolve_channel(command_channel(eps, sc.kw, a, ang, sc.compensate_w), ang, a)
+    b1 = qnormalize(qmul(qexp((dt * w1[0], dt * w1[1], dt * w1[2])), u1))
+    b2 = qnormalize(qmul(qexp((dt * w2[0], dt * w2[1], dt * w2[2])), u2))
+    return b1, b2
+
+
+@jit(inline="always")
+def _rotation_value(sc, z, eps, ang, u1, u2, dt):  # type: ignore[no-untyped-def]
+    """Rotation part of ``V`` after one held step commanded with the law state ``z``.
+
+    ``2 (1 - eta_e+) + V_w(z)``, ``eta_e+`` of the CTS frame of the two advanced orientations.
+    """
+    lw = sc.law_w
+    b1, b2 = _held_rotation(sc, L.alpha_of(lw.kind, z), eps, ang, u1, u2, dt)
+    q_e = orientation_error(sc.q_d, cts_orientation(b1, b2))
+    return 2.0 * (1.0 - q_e[0]) + L.lyapunov(lw.kind, lw.gamma, z)
+
+
 @jit
-def zoh_step(sc, ctl, x, dt, out):  # type: ignore[no-untyped-def]
-    """One digital-controller step from ``x`` with the commands ``ctl`` held for ``dt``."""
+def safe_translation_state(sc, z, z_c, e, lin, dt):  # type: ignore[no-untyped-def]
+    """The V-safe law state of the translation channel (docs/math.md#discrete).
+
+    ``z_c`` is the law's own step (:func:`dualarm.core.laws.step`); it is kept if the
+    translation part of ``V`` does not rise (beyond :data:`SAFE_ROUNDOFF`) over the tick
+    commanded with it; otherwise alpha
+    is moved back toward 1/2 along the segment, by bisection, to the farthest point where it
+    does not rise. At ``alpha = 1/2`` it does not rise whenever ``dt Kp <= 2``, so an
+    admissible point exists there; beyond, the step falls back to 1/2.
+    """
+    kind = sc.law_p.kind
+    if kind == L.FIXED:
+        return z_c
+    v0 = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) + L.lyapunov(kind, sc.law_p.gamma, z)
+    v0 += SAFE_ROUNDOFF * max(1.0, v0)
+    if _translation_value(sc, z_c, e, lin, dt) <= v0:
+        return z_c
+    lo = 0.0
+    hi = 1.0
+    z_lo = _toward_half(kind, z_c, 0.0)
+    for _ in range(SAFE_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        z_mid = _toward_half(kind, z_c, mid)
+        if _translation_value(sc, z_mid, e, lin, dt) <= v0:
+            lo = mid
+            z_lo = z_mid
+        else:
+            hi = mid
+    return z_lo
+
+
+@jit
+def safe_rotation_state(sc, z, z_c, q_e, ang, u1, u2, dt):  # type: ignore[no-untyped-def]
+    """The V-safe law state of the rotation channel.
+
+    :func:`safe_translation_state` on ``2 (1 - eta_e) + V_w``, with the exact held rotation
+    of both frames. At ``alpha = 1/2`` it does not rise whenever ``dt Kw <= 4`` and the
+    relative rotation keeps its axis (docs/math.md#discrete).
+    """
+    kind = sc.law_w.kind
+    if kind == L.FIXED:
+        return z_c
+    eps = (q_e[1], q_e[2], q_e[3])
+    v0 = 2.0 * (1.0 - q_e[0]) + L.lyapunov(kind, sc.law_w.gamma, z)
+    v0 += SAFE_ROUNDOFF * max(1.0, v0)
+    if _rotation_value(sc, z_c, eps, ang, u1, u2, dt) <= v0:
+        return z_c
+    lo = 0.0
+    hi = 1.0
+    z_lo = _toward_half(kind, z_c, 0.0)
+    for _ in range(SAFE_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        z_mid = _toward_half(kind, z_c, mid)
+        if _rotation_value(sc, z_mid, eps, ang, u1, u2, dt) <= v0:
+            lo = mid
+            z_lo = z_mid
+        else:
+            hi = mid
+    return z_lo
+
+
+@jit
+def zoh_step(sc, ctl, x, dt, out, method=1):  # type: ignore[no-untyped-def]
+    """One digital-controller step from ``x`` held for ``dt`` (``ctl``: :func:`controls` at x).
+
+    ``method = ZOH`` (default): the law steps first, each made V-safe
+    (:func:`safe_translation_state`, :func:`safe_rotation_state`), and the held commands use
+    the new alphas. ``ZOH_FROZEN``: the former step (:func:`zoh_step_frozen`).
+    """
+    if method == ZOH_FROZEN:
+        zoh_step_frozen(sc, ctl, x, dt, out)
+        return
+    lp = sc.law_p
+    lin = (ctl.v_rd[0], ctl.v_rd[1], ctl.v_rd[2])
+    e = (ctl.e_p[0], ctl.e_p[1], ctl.e_p[2])
+    z_p = safe_translation_state(
+        sc, x[14], L.step(lp.kind, lp.gamma, lp.k, lp.use_abs, x[14], ctl.c_p, dt), e, lin, dt)
+    a_p = L.alpha_of(lp.kind, z_p)
+    v1, v2 = resolve_channel(command_channel(e, sc.kp, a_p, lin, sc.compensate_p), lin, a_p)
+    for i in range(3):
+        out[i] = x[i] + dt * v1[i]
+        out[7 + i] = x[7 + i] + dt * v2[i]
+    a = (x[3], x[4], x[5], x[6])
+    b = (x[10], x[11], x[12], x[13])
+    z_w = x[15]
+    if sc.plant == FRAMES:
+        lw = sc.law_w
+        ang = (ctl.v_rd[3], ctl.v_rd[4], ctl.v_rd[5])
+        q_e = (ctl.q_e[0], ctl.q_e[1], ctl.q_e[2], ctl.q_e[3])
+        u1 = (ctl.q1[0], ctl.q1[1], ctl.q1[2], ctl.q1[3])
+        u2 = (ctl.q2[0], ctl.q2[1], ctl.q2[2], ctl.q2[3])
+        z_w = safe_rotation_state(
+            sc, x[15], L.step(lw.kind, lw.gamma, lw.k, lw.use_abs, x[15], ctl.c_w, dt), q_e,
+            ang, u1, u2, dt)
+        a, b = _held_rotation(sc, L.alpha_of(lw.kind, z_w), (q_e[1], q_e[2], q_e[3]), ang,
+                              u1, u2, dt)
+    for i in range(4):
+        out[3 + i] = a[i]
+        out[10 + i] = b[i]
+    out[14] = z_p
+    out[15] = z_w
+
+
+@jit
+def zoh_step_frozen(sc, ctl, x, dt, out):  # type: ignore[no-untyped-def]
+    """The former digital step: commands of ``ctl`` (the held alphas), then each law's step.
+
+    ``V`` can rise under it (docs/math.md#discrete); kept for comparison
+    (integrator ``"discrete-frozen"``).
+    """
     for i in range(3):
         out[i] = x[i] + dt * ctl.v1[i]
         out[7 + i] = x[7 + i] + dt * ctl.v2[i]
@@ -365,7 +527,7 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
             rates_from(sc, ctl, xt, k4)
             _rk4_update(x, dt, k1, k2, k3, k4, frames)
         else:
-            zoh_step(sc, ctl, x, dt, xt)
+            zoh_step(sc, ctl, x, dt, xt, method)
             for i in range(STATE_SIZE):
                 x[i] = xt[i]
             c0 = cs
@@ -419,13 +581,13 @@ def derivative_at(sc, t, x, v_rd_given, out):  # type: ignore[no-untyped-def]
 
 
 @jit
-def zoh_step_at(sc, t, x, v_rd_given, dt, out):  # type: ignore[no-untyped-def]
+def zoh_step_at(sc, t, x, v_rd_given, dt, out, method=1):  # type: ignore[no-untyped-def]
     """One digital-controller step at ``(t, x)`` into ``out``; returns ``(c_p, c_w)``."""
     work = np.zeros(1, CONTROL)
     ctl = work[0]
     f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
     controls(sc, f, x, v_rd_given, ctl)
-    zoh_step(sc, ctl, x, dt, out)
+    zoh_step(sc, ctl, x, dt, out, method)
     return ctl.c_p, ctl.c_w
 
 

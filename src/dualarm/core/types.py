@@ -16,7 +16,7 @@ import numpy as np
 # plants, relative tasks and integrators, as stored in the records
 POINTS, FRAMES = 0, 1
 FEEDBACK, PERIODIC, GIVEN = 0, 1, 2
-RK4, ZOH = 0, 1
+RK4, ZOH, ZOH_FROZEN = 0, 1, 2  # ZOH: law step first, V-safe; ZOH_FROZEN: the former step
 
 STATE_SIZE = 16
 P1, Q1, P2, Q2, ZP, ZW = slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 14), 14, 15

@@ -119,7 +119,7 @@ class SweepSpec(BaseModel):
     base_file: str | None = None
     grid: dict[str, list[Any]] = Field(default_factory=dict)
     random: dict[str, Distribution] = Field(default_factory=dict)
-    integrator: Literal["rk4", "discrete"] = "rk4"
+    integrator: Literal["rk4", "discrete", "discrete-frozen"] = "rk4"
     dt: float = Field(5e-4, gt=0, le=0.1, description="RK4 step (s)")
     rate_hz: float = Field(1000.0, gt=0, description="control rate of 'discrete' (Hz)")
 

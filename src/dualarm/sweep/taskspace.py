@@ -88,7 +88,7 @@ def _simulate(spec: SweepSpec, runs: Sequence[Run], problems: list[TaskSpaceProb
                  for r in runs]
         groups = [([i for i, x in enumerate(rates) if x == rate], rate)
                   for rate in dict.fromkeys(rates)]
-        kind = "discrete"
+        kind = spec.integrator  # "discrete" (V-safe step) or "discrete-frozen"
     for members, rate in groups:
         if not members:
             continue

@@ -20,7 +20,10 @@ package: nothing is fetched from elsewhere) shows:
 
 Security: viser's HTTP handler serves only the files of its built client (URL segments
 ``..`` are refused); the run's data reach the page only as the scene and plot messages
-this module sends over the WebSocket. No file of the run folder is served by URL.
+this module sends over the WebSocket. No file of the run folder is served by URL. A
+request (WebSocket or HTTP) whose ``Origin`` is not the viewer's own address is refused
+with HTTP 403 (:mod:`~dualarm.viewer.origin`), so another page open in the same browser
+cannot connect and read the run.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from dualarm.viewer import origin
 from dualarm.viewer.data import RunData
 from dualarm.viewer.geometry import GeomMesh, geom_meshes
 from dualarm.viewer.plot import TimePlot
@@ -129,8 +133,19 @@ class Viewer:
         #: variant -> its colour as RGB 0-255 (balls, paths, plot cursor).
         self.colours = {v: hex_rgb(st.color) for v, st in self.styles.items()}
 
-        with contextlib.redirect_stdout(io.StringIO()):  # viser's banner: we print our own
+        # Only the viewer's own page may connect (dualarm.viewer.origin): requests from
+        # another web origin get HTTP 403 and one line on stderr.
+        with (origin.guard_viser(host) as guard,
+              contextlib.redirect_stdout(io.StringIO())):  # viser's banner: we print our own
             server = viser.ViserServer(host=host, port=port, verbose=False)
+        try:
+            guard.check()
+        except origin.ViserHookError:
+            with contextlib.redirect_stdout(io.StringIO()):
+                server.stop()
+            raise
+        #: the origin rule's guard (its ``refused`` counts the refused requests).
+        self.origin_guard = guard
         # A page could ask the server to open a public share tunnel (an external service):
         # never, whatever a client sends.
         server.request_share_url = _no_share  # type: ignore[method-assign]
