@@ -157,7 +157,8 @@ API_CASES = [
     ("rate-zero", lambda: da.simulate(points(), "discrete", rate_hz=0.0), InvalidInputError,
      r"control rate must be > 0 Hz, got 0\.0"),
     ("unknown-integrator", lambda: da.simulate(points(), "rk5"), InvalidInputError,
-     r"integrator must be one of \('rk4', 'adaptive', 'discrete'\), got 'rk5'"),
+     r"integrator must be one of \('rk4', 'adaptive', 'discrete', 'discrete-frozen'\), "
+     r"got 'rk5'"),
     ("batch-unknown-integrator", lambda: da.simulate_batch([points()], integrator="euler"),
      InvalidInputError, r"integrator must be one of .*'rk4'.*got 'euler'"),
     ("batch-errors-bogus", lambda: da.simulate_batch([points()], errors="bogus"),

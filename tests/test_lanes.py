@@ -197,8 +197,10 @@ def test_lanes_agree_at_both_work_array_alignments():
         seen.add(int(probe()))  # the kernel's work array takes the block the probe freed
         kernel(recs, idx, x0, dt, steps, m)
         assert _same(ref[idx], m[idx])
-        first = m[idx].tobytes() if first is None else first
-        assert m[idx].tobytes() == first, k
+        # field by field: the record's padding bytes (after "diverged") are not results
+        got = {f: m[idx][f].tobytes() for f in METRICS.names}
+        first = got if first is None else first
+        assert got == first, k
         fillers.append(np.empty(lanes.NROWS * lanes.COLUMNS + 2 * k))
     assert seen == {0, 32}
 

@@ -78,7 +78,7 @@ def test_kinematic_loop_follows_the_task_space_model(dm):
     rec = run_kinematic(dm, ctrl, rate_hz=1000.0, duration=2.0)
     pb = TaskSpaceProblem("frames", home.p1, home.p2, ctrl.p_d, q1=home.q1, q2=home.q2,
                           controller=ctrl, duration=2.0)
-    tr = simulate(pb, "discrete", rate_hz=1000.0)
+    tr = simulate(pb, "discrete-frozen", rate_hz=1000.0)  # the robot tick's ordering
     n = rec.error_p.size
     # measured over 2 s from |e_p| = 0.058 m (tools 0.33 m apart, mated to 6 mm): |e_p|
     # within 3.9e-6 m, alpha_p within 4.0e-6, alpha_w within 2.1e-9, V within 1.0e-7
