@@ -246,6 +246,38 @@ def _rotation_value(sc, z, eps, ang, u1, u2, dt):  # type: ignore[no-untyped-def
     return 2.0 * (1.0 - q_e[0]) + L.lyapunov(lw.kind, lw.gamma, z)
 
 
+@jit(inline="always")
+def _bend_toward_half(sc, rotation, kind, v0, z_c, e, v, u1, u2, dt):  # type: ignore[no-untyped-def]
+    """The V-safe law state of one channel, given its bound ``v0`` on ``V``'s part.
+
+    ``z_c`` if the channel's part of ``V`` stays <= ``v0`` with it, else the law state
+    farthest along the segment from alpha = 1/2 to ``alpha(z_c)`` where it does (bisection).
+
+    ``rotation``: the channel (:func:`_rotation_value` with ``e`` = ``eps_e``, ``v`` =
+    ``w_rd``; else :func:`_translation_value` with ``e`` = ``e_p``, ``v`` = ``p_rd``).
+    """
+
+    def value(z):  # type: ignore[no-untyped-def]
+        if rotation:
+            return _rotation_value(sc, z, e, v, u1, u2, dt)
+        return _translation_value(sc, z, e, v, dt)
+
+    if value(z_c) <= v0:
+        return z_c
+    lo = 0.0
+    hi = 1.0
+    z_lo = _toward_half(kind, z_c, 0.0)
+    for _ in range(SAFE_BISECTIONS):
+        mid = 0.5 * (lo + hi)
+        z_mid = _toward_half(kind, z_c, mid)
+        if value(z_mid) <= v0:
+            lo = mid
+            z_lo = z_mid
+        else:
+            hi = mid
+    return z_lo
+
+
 @jit
 def safe_translation_state(sc, z, z_c, e, lin, dt):  # type: ignore[no-untyped-def]
     """The V-safe law state of the translation channel (docs/math.md#discrete).
@@ -262,20 +294,8 @@ def safe_translation_state(sc, z, z_c, e, lin, dt):  # type: ignore[no-untyped-d
         return z_c
     v0 = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) + L.lyapunov(kind, sc.law_p.gamma, z)
     v0 += SAFE_ROUNDOFF * max(1.0, v0)
-    if _translation_value(sc, z_c, e, lin, dt) <= v0:
-        return z_c
-    lo = 0.0
-    hi = 1.0
-    z_lo = _toward_half(kind, z_c, 0.0)
-    for _ in range(SAFE_BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        z_mid = _toward_half(kind, z_c, mid)
-        if _translation_value(sc, z_mid, e, lin, dt) <= v0:
-            lo = mid
-            z_lo = z_mid
-        else:
-            hi = mid
-    return z_lo
+    one = (1.0, 0.0, 0.0, 0.0)
+    return _bend_toward_half(sc, False, kind, v0, z_c, e, lin, one, one, dt)
 
 
 @jit
@@ -289,23 +309,10 @@ def safe_rotation_state(sc, z, z_c, q_e, ang, u1, u2, dt):  # type: ignore[no-un
     kind = sc.law_w.kind
     if kind == L.FIXED:
         return z_c
-    eps = (q_e[1], q_e[2], q_e[3])
     v0 = 2.0 * (1.0 - q_e[0]) + L.lyapunov(kind, sc.law_w.gamma, z)
     v0 += SAFE_ROUNDOFF * max(1.0, v0)
-    if _rotation_value(sc, z_c, eps, ang, u1, u2, dt) <= v0:
-        return z_c
-    lo = 0.0
-    hi = 1.0
-    z_lo = _toward_half(kind, z_c, 0.0)
-    for _ in range(SAFE_BISECTIONS):
-        mid = 0.5 * (lo + hi)
-        z_mid = _toward_half(kind, z_c, mid)
-        if _rotation_value(sc, z_mid, eps, ang, u1, u2, dt) <= v0:
-            lo = mid
-            z_lo = z_mid
-        else:
-            hi = mid
-    return z_lo
+    return _bend_toward_half(sc, True, kind, v0, z_c, (q_e[1], q_e[2], q_e[3]), ang, u1, u2,
+                             dt)
 
 
 @jit
