@@ -169,15 +169,23 @@ def test_huge_relative_velocity_cannot_poison_alpha(dm, ctrl) -> None:
     # velocity), and law 3 would take alpha_w to ~1e300 (alpha -> 1/2 + c / k, no a-priori
     # bound), which keeps every later QP failing long after the fault clears; the guard holds
     # such a law state instead
+    # such a law state instead. Shown with the former law step: the V-safe step (default)
+    # already refuses such a law state (V would rise with it), see below.
     f = F.HugeRelative(**W)
-    rec = F.run_guarded(dm, ctrl, [f], rate_hz=RATE, duration=2.0)
+    rec = F.run_guarded(dm, ctrl, [f], rate_hz=RATE, duration=2.0, law_step="frozen")
     w = rec.fault != 0
     assert rec.count(F.LAW_HELD) == int(w.sum()) == rec.count(F.QP_FALLBACK)
     assert np.all(rec.status[~w] > 0) and np.all(np.abs(rec.alpha_w[~w] - 0.5) < 1.0)
     raw = F.run_guarded(dm, ctrl, [f], rate_hz=RATE, duration=2.0,
-                        guard=F.Guard(alpha_bound=1e308))
+                        guard=F.Guard(alpha_bound=1e308), law_step="frozen")
     assert np.all(raw.status[raw.t >= STOP] < 0)  # without the bound: no recovery
     assert np.max(np.abs(raw.alpha_w)) > 1e100
+    # the V-safe step bends the law's step back toward 1/2: alpha stays bounded and the
+    # loop recovers after the fault even without the guard's bound
+    safe = F.run_guarded(dm, ctrl, [f], rate_hz=RATE, duration=2.0,
+                         guard=F.Guard(alpha_bound=1e308))
+    assert np.max(np.abs(safe.alpha_w[np.isfinite(safe.alpha_w)] - 0.5)) < 1.0
+    assert np.all(safe.status[safe.t >= STOP] > 0)
 
 
 def test_unreachable_target_is_bounded(dm, ctrl) -> None:

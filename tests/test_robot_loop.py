@@ -104,8 +104,12 @@ def test_kernel_matches_reference_functions(dm, seed):
 
 
 # ------------------------------------------------------------------ (a) task-space equivalence
-def _task_space_reference(ctrl, p1, q1, p2, q2, dt, n):
+def _task_space_reference(ctrl, p1, q1, p2, q2, dt, n, law_first=True):
     """The paper's task-space model: the two tool frames move with the resolved twists.
+
+    ``law_first``: the robot tick's V-safe ordering (each law steps first and the command
+    uses the new alphas; where these gains are, the V-safe step never has to bend the
+    law's step back, which the test checks); else the former step's ordering.
 
     ``v_a* = (Lambda - I/2) v_rd + v_ad``; with the exact CTS map ``v_a = A1 v1 + A2 v2``
     (A1 + A2 = I, commuting), ``v2 - v1 = v_rd`` and ``A1 v1 + A2 v2 = v_a*`` give
@@ -121,7 +125,13 @@ def _task_space_reference(ctrl, p1, q1, p2, q2, dt, n):
         e_p = np.asarray(ctrl.p_d) - p_a
         q_e = orientation_error(ctrl.q_d, q_a)
         v_rd = ctrl.relative(k * dt, PairState(p1, q1, p2, q2))
+        c_p, c_w = float(e_p @ v_rd[:3]), float(q_e[1:] @ v_rd[3:])
         a_p, a_w = float(lp.alpha(z_p)), float(lw.alpha(z_w))
+        # the alphas at the tick's law states (the robot records those)
+        out[k] = a_p, a_w, np.linalg.norm(e_p), 2 * math.atan2(np.linalg.norm(q_e[1:]), q_e[0])
+        z_p, z_w = float(lp.step(z_p, c_p, dt)), float(lw.step(z_w, c_w, dt))
+        if law_first:  # the command's alphas
+            a_p, a_w = float(lp.alpha(z_p)), float(lw.alpha(z_w))
         v_ad = np.concatenate([
             absolute_command(e_p, ctrl.kp, a_p, v_rd[:3], ctrl.compensate_p),
             absolute_command(q_e[1:], ctrl.kw, a_w, v_rd[3:], ctrl.compensate_w),
@@ -130,13 +140,10 @@ def _task_space_reference(ctrl, p1, q1, p2, q2, dt, n):
         a1, a2 = absolute_twist_matrices(q1, q2)
         v1 = v_a - a2 @ v_rd
         v2 = v_a + a1 @ v_rd
-        out[k] = a_p, a_w, np.linalg.norm(e_p), 2 * math.atan2(np.linalg.norm(q_e[1:]), q_e[0])
-        c_p, c_w = float(e_p @ v_rd[:3]), float(q_e[1:] @ v_rd[3:])
         p1 = p1 + v1[:3] * dt
         p2 = p2 + v2[:3] * dt
         q1 = quat_mul(quat_from_rotvec(v1[3:] * dt), q1)
         q2 = quat_mul(quat_from_rotvec(v2[3:] * dt), q2)
-        z_p, z_w = float(lp.step(z_p, c_p, dt)), float(lw.step(z_w, c_w, dt))
     return out
 
 

@@ -9,7 +9,22 @@ from dualarm.control import Controller, ControlTick, LoopState, run_kinematic
 from dualarm.frames import absolute_frame
 from dualarm.robot import load_model
 from dualarm.robot.kinematics import Kinematics
+from dualarm.core.loop import zoh_step_at
+from dualarm.core.types import ZOH
 from dualarm.sim import commands, simulate, state_vector
+
+
+def safe_tick_target(ctrl, cmd, a_p):
+    """``v_a*`` (translation) of the V-safe tick: ``v_ad(a_p) + (a_p - 1/2) p_rd``."""
+    e = np.asarray(cmd["e_p"])
+    p_rd = np.asarray(cmd["v_rd"][:3])
+    v_ad = np.asarray(ctrl.kp) * e - ((a_p - 0.5) * p_rd if ctrl.compensate_p else 0.0)
+    return v_ad + (a_p - 0.5) * p_rd
+
+
+def _given_twist(pb, t, x):
+    """``v_rd`` for a GIVEN task (unused by the compiled tasks of these tests)."""
+    return np.zeros(6)
 
 LAWS = {
     "law1+law3": (L.law1(), L.law3()),
@@ -46,7 +61,8 @@ def test_tick_equals_the_task_space_controller(dm, pair, rel):
         t = 0.37 * trial
         z_p = lp.initial_state() + (0.1 * trial if lp.adaptive else 0.0)
         z_w = lw.initial_state() - (0.1 * trial if lw.adaptive else 0.0)
-        tick = ControlTick(dm, ctrl, 2e-3)
+        # the former step commands with the held alphas: the controller at this instant
+        tick = ControlTick(dm, ctrl, 2e-3, law_step="frozen")
         info = tick.command(LoopState(t, q, z_p, z_w))
         rec = tick.info
         pb = TaskSpaceProblem("frames", ks.p1, ks.p2, ctrl.p_d, q1=ks.q1, q2=ks.q2,
@@ -62,6 +78,21 @@ def test_tick_equals_the_task_space_controller(dm, pair, rel):
                                          abs=1e-14)
         assert info.z_w == pytest.approx(lw.step_scalar(z_w, float(cmd["c_w"]), 2e-3),
                                          abs=1e-14)
+        # the V-safe step (default): the next law states are those of the task-space
+        # digital step with the exact rotation map (which the QP's exact Jacobian realises),
+        # and the command uses their alphas
+        safe_tick = ControlTick(dm, ctrl, 2e-3)
+        safe = safe_tick.command(LoopState(t, q, z_p, z_w))
+        pbx = pb.replace(exact_rotation=True)
+        x = state_vector(pbx, ks.p1, ks.q1, ks.p2, ks.q2, z_p, z_w)
+        nxt = np.empty(16)
+        zoh_step_at(pbx.record(), t, x, _given_twist(pbx, t, x), 2e-3, nxt, ZOH)
+        assert safe.z_p == pytest.approx(nxt[14], abs=1e-14)
+        assert safe.z_w == pytest.approx(nxt[15], abs=1e-14)
+        # ... and the command uses their alphas: the absolute target is that of alpha(z+)
+        a_p = float(lp.alpha(nxt[14]))
+        want = safe_tick_target(ctrl, cmd, a_p)
+        np.testing.assert_allclose(safe_tick.info["v_a"][:3], want, atol=1e-12)
 
 
 def test_kinematic_loop_follows_the_task_space_model(dm):
@@ -78,7 +109,8 @@ def test_kinematic_loop_follows_the_task_space_model(dm):
     rec = run_kinematic(dm, ctrl, rate_hz=1000.0, duration=2.0)
     pb = TaskSpaceProblem("frames", home.p1, home.p2, ctrl.p_d, q1=home.q1, q2=home.q2,
                           controller=ctrl, duration=2.0)
-    tr = simulate(pb, "discrete-frozen", rate_hz=1000.0)  # the robot tick's ordering
+    # the robot tick's step: V-safe, with the exact rotation map its Jacobian realises
+    tr = simulate(pb.replace(exact_rotation=True), "discrete", rate_hz=1000.0)
     n = rec.error_p.size
     # measured over 2 s from |e_p| = 0.058 m (tools 0.33 m apart, mated to 6 mm): |e_p|
     # within 3.9e-6 m, alpha_p within 4.0e-6, alpha_w within 2.1e-9, V within 1.0e-7

@@ -173,6 +173,9 @@ class Scenario(BaseModel):
     law: LawsConfig = LawsConfig()
     relative: RelativeConfig = RelativeConfig()
     integrator: IntegratorConfig = IntegratorConfig()
+    exact_rotation: bool = Field(
+        False, description="resolve the rotation channel through the exact CTS map "
+        "(docs/math.md#erratum-2): V non-increasing for any relative rotation (frames)")
 
     @model_validator(mode="after")
     def _dims(self) -> Scenario:
@@ -217,7 +220,8 @@ class Scenario(BaseModel):
             q1=self.initial.q1 if frames else None, q2=self.initial.q2 if frames else None,
             q_d=self.target.q if frames else None, duration=self.duration,
             compensate_p=self.law.translation.compensates,
-            compensate_w=self.law.rotation.compensates)
+            compensate_w=self.law.rotation.compensates,
+            exact_rotation=self.exact_rotation and frames)
 
     def integrator_options(self) -> dict[str, float]:
         """Keyword options for :func:`dualarm.sim.simulate`."""

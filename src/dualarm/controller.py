@@ -79,6 +79,10 @@ class Controller:
         relative: relative task ``(t, PairState) -> v_rd`` (world-frame ``v2 - v1``).
         compensate_p: the translation command cancels the split (paper ``trivial``).
         compensate_w: the same for rotation.
+        exact_rotation: resolve the rotation channel through the exact CTS map
+            (``docs/math.md#erratum-2``), so that the absolute frame turns at
+            ``(alpha_w - 1/2) w_rd + v_ad`` for any relative motion, not only about a fixed
+            axis; ``False`` (default) is the paper's split.
 
     """
 
@@ -91,6 +95,7 @@ class Controller:
     relative: RelativeTask = field(default_factory=RelativeFeedback)
     compensate_p: bool = False
     compensate_w: bool = False
+    exact_rotation: bool = False
 
     def __post_init__(self) -> None:
         p = floats(self.p_d, "p_d")
@@ -109,6 +114,7 @@ class Controller:
             raise InvalidInputError("relative must be a callable (t, PairState) -> v_rd")
         object.__setattr__(self, "compensate_p", bool(self.compensate_p))
         object.__setattr__(self, "compensate_w", bool(self.compensate_w))
+        object.__setattr__(self, "exact_rotation", bool(self.exact_rotation))
 
     @property
     def dim(self) -> int:
@@ -147,6 +153,7 @@ class Controller:
         r["law_w"] = self.law_w.record()
         r["compensate_p"] = self.compensate_p
         r["compensate_w"] = self.compensate_w
+        r["exact_rotation"] = self.exact_rotation and frames
         r["kr"] = 1.0
         r["q_rd"] = (1.0, 0.0, 0.0, 0.0)
         rel = self.relative

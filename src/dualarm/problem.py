@@ -13,6 +13,7 @@ from typing import Any, Literal
 import numpy as np
 
 from dualarm.controller import Controller, floats, unit_quaternion
+from dualarm.core.frames import shortest_branch_rows
 from dualarm.core.types import STATE_SIZE
 from dualarm.errors import InvalidInputError
 from dualarm.laws import CooperationLaw, symmetric
@@ -66,6 +67,7 @@ class TaskSpaceProblem:
         initial: PairState | None = None,
         compensate_p: bool = False,
         compensate_w: bool = False,
+        exact_rotation: bool = False,
     ) -> None:
         if plant not in PLANTS:
             close = difflib.get_close_matches(str(plant), PLANTS, n=1)
@@ -80,7 +82,8 @@ class TaskSpaceProblem:
                 law_p=symmetric() if law_p is None else law_p,
                 law_w=symmetric() if law_w is None else law_w,
                 kp=kp, kw=kw, relative=RelativeFeedback() if relative is None else relative,
-                compensate_p=compensate_p, compensate_w=compensate_w)
+                compensate_p=compensate_p, compensate_w=compensate_w,
+                exact_rotation=exact_rotation)
         if initial is None:
             if p1 is None or p2 is None:
                 raise InvalidInputError("a problem needs p1 and p2 (or an initial PairState)")
@@ -115,7 +118,7 @@ class TaskSpaceProblem:
         """A copy with some flat fields (``p1``, ``law_p``, ``duration`` ...) changed."""
         fields = {k: getattr(self, k) for k in (
             "p1", "p2", "p_d", "law_p", "law_w", "relative", "kp", "kw", "q1", "q2", "q_d",
-            "duration", "compensate_p", "compensate_w")}
+            "duration", "compensate_p", "compensate_w", "exact_rotation")}
         unknown = set(changes) - set(fields)
         if unknown:
             raise InvalidInputError(f"unknown fields {sorted(unknown)}; valid: {sorted(fields)}")
@@ -193,6 +196,11 @@ class TaskSpaceProblem:
         """Whether the rotation command compensates the split."""
         return self.controller.compensate_w
 
+    @property
+    def exact_rotation(self) -> bool:
+        """Whether the rotation channel is resolved through the exact CTS map."""
+        return self.controller.exact_rotation
+
     # -- what the kernels read --------------------------------------------------------
     def record(self) -> np.void:
         """The :data:`dualarm.core.types.SCENARIO` record of this problem."""
@@ -212,6 +220,7 @@ class TaskSpaceProblem:
         if self.plant == "frames":
             x[3:7] = np.asarray(q1, dtype=np.float64)
             x[10:14] = np.asarray(q2, dtype=np.float64)
+            shortest_branch_rows(x[None, :])
         x[14] = z_p
         x[15] = z_w
         return x

@@ -356,7 +356,7 @@ class GuardedRecord:
 
 
 def _ticks(dm: Any, base: TaskController, faults: Sequence[Fault], dt: float,
-           limits: JointLimits | None) -> dict[int, ControlTick]:
+           limits: JointLimits | None, law_step: str) -> dict[int, ControlTick]:
     out: dict[int, ControlTick] = {}
     for i, f in enumerate(faults):
         alt = f.controller(base)
@@ -365,7 +365,8 @@ def _ticks(dm: Any, base: TaskController, faults: Sequence[Fault], dt: float,
         ctrl, lim = alt
         if isinstance(f, InfeasibleQP):
             lim = f.derated(limits or JointLimits.from_model(dm))
-        out[i] = ControlTick(dm, ctrl, dt, lim if lim is not None else limits)
+        out[i] = ControlTick(dm, ctrl, dt, lim if lim is not None else limits,
+                             law_step=law_step)
     return out
 
 
@@ -380,6 +381,7 @@ def run_guarded(
     guard: Guard | None = None,
     seed: int = 0,
     on_tick: Callable[[int, GuardedRecord], None] | None = None,
+    law_step: str = "safe",
 ) -> GuardedRecord:
     """The kinematic loop with faults injected and the :class:`Guard` in front of the drives.
 
@@ -394,6 +396,7 @@ def run_guarded(
         guard: the safety filter (default :class:`Guard()`).
         seed: seed of the faults' random numbers (noise, jitter): runs are reproducible.
         on_tick: called after every tick with its index and the record (for monitoring).
+        law_step: the tick's law step, ``"safe"`` or ``"frozen"`` (:class:`ControlTick`).
 
     Returns:
         The :class:`GuardedRecord` of ``round(duration * rate_hz)`` ticks.
@@ -409,8 +412,8 @@ def run_guarded(
     guard = guard or Guard()
     dt = 1.0 / rate_hz
     n_ticks = max(1, int(round(duration * rate_hz)))
-    tick = ControlTick(dm, controller, dt, limits)
-    alts = _ticks(dm, controller, faults, dt, limits)
+    tick = ControlTick(dm, controller, dt, limits, law_step=law_step)
+    alts = _ticks(dm, controller, faults, dt, limits, law_step)
     lim = limits or JointLimits.from_model(dm)
     state = tick.initial_state(q0)
     n = tick.n
@@ -431,6 +434,7 @@ def run_guarded(
     z_p, z_w = state.z_p, state.z_w
     law_p, law_w = controller.law_p, controller.law_w
     last = np.zeros(n)
+    branch = None  # the relative quaternion's branch, carried over the ticks that ran
     t_true = 0.0
     for k in range(n_ticks):
         t = k * dt
@@ -452,7 +456,8 @@ def run_guarded(
         else:
             q_ref = q_meas
             tk = next((alts[i] for i, _ in active if i in alts), tick)
-            info = tk.command(LoopState(t, q_meas, z_p, z_w, last))
+            info = tk.command(LoopState(t, q_meas, z_p, z_w, last, branch))
+            branch = info.branch
             status = int(info.status)
             if status < 0:
                 gbits |= QP_FALLBACK

@@ -116,7 +116,7 @@ def run_dynamic(
     rec = Record.allocate(n_ticks, tick.n, 1.0 / dt, "dynamic")
     for k in range(n_ticks):
         q_meas = data.qpos[qidx].copy()
-        state = LoopState(state.t, q_meas, state.z_p, state.z_w, state.qdot)
+        state = LoopState(state.t, q_meas, state.z_p, state.z_w, state.qdot, state.branch)
         info = tick.command(state)
         rec.put(k, state.t, q_meas, info)
         if kind == "velocity":
@@ -126,7 +126,7 @@ def run_dynamic(
             data.ctrl[act] = q_cmd
         for _ in range(substeps):
             mujoco.mj_step(model, data)
-        state = LoopState(state.t + dt, q_meas, info.z_p, info.z_w, info.qdot)
+        state = LoopState(state.t + dt, q_meas, info.z_p, info.z_w, info.qdot, info.branch)
     rec.q_final = data.qpos[qidx].copy()
     return rec
 

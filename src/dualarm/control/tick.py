@@ -52,14 +52,17 @@ from dualarm.core import laws as core_laws
 from dualarm.core.control import command_channel, dot3, orientation_error, position_error
 from dualarm.core.frames import (
     absolute_target_channel,
+    carried_branch,
+    cts_block,
     cts_orientation,
-    ects_block,
     ects_position,
+    relative_quat,
+    shortest_branch,
 )
-from dualarm.core.loop import lyapunov
+from dualarm.core.loop import lyapunov, safe_rotation_state, safe_translation_state
 from dualarm.core.quat import from_matrix, qangle
 from dualarm.core.relative import desired_twist, periodic_factor
-from dualarm.core.types import GIVEN, PERIODIC
+from dualarm.core.types import GIVEN, PERIODIC, ZOH, ZOH_FROZEN
 from dualarm.errors import InvalidInputError, SolverError
 from dualarm.relative import PairState
 from dualarm.robot.kinematics import cooperative_jacobians_into
@@ -75,6 +78,9 @@ class LoopState(NamedTuple):
         z_p, z_w: law states.
         qdot: joint velocities commanded at the previous tick (rad/s), read by an
             acceleration limit; ``None`` for rest.
+        branch: the previous tick's relative quaternion ``Q1^-1 (x) Q2`` on the branch the
+            loop carries (``docs/math.md#branch``); ``None`` at the first tick, which takes
+            the shortest path.
     """
 
     t: float
@@ -82,6 +88,7 @@ class LoopState(NamedTuple):
     z_p: float
     z_w: float
     qdot: Array | None = None
+    branch: Array | None = None
 
 
 class TickInfo(NamedTuple):
@@ -102,6 +109,8 @@ class TickInfo(NamedTuple):
         residual_relative, residual_absolute: ``|J_r qdot - v_rd|``, ``|J_a qdot - v_a*|``
             (NaN without such a task).
         n_rows: inequality rows in the QP (e.g. collision pairs within detection).
+        branch: the tick's relative quaternion on the carried branch (the next
+            :attr:`LoopState.branch`).
     """
 
     qdot: Array
@@ -122,6 +131,7 @@ class TickInfo(NamedTuple):
     residual_relative: float = math.nan
     residual_absolute: float = math.nan
     n_rows: int = 0
+    branch: Array | None = None
 
     @property
     def a_p(self) -> float:
@@ -153,14 +163,15 @@ def _put(dst, src):  # type: ignore[no-untyped-def]  # pragma: no cover - compil
 
 @njit(cache=True, nogil=True)
 def control_kernel(  # type: ignore[no-untyped-def]
-    prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, v_rd_in, J, b, info,
+    prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, v_rd_in, r_prev, J, b, info,
 ):  # pragma: no cover - compiled
     """Steps 1-4 and 6 of the module docstring and ``V``, in place.
 
     ``prm``: a :data:`~dualarm.control.tick_types.TICK` array (1 record); ``z_p``, ``z_w``: the
     law states; ``t``: time (s); ``jac``: ``2 x 6 x nv`` site Jacobians ``[jacp; jacr]``;
     ``dof``: the ``n`` dof addresses; ``site_xpos``/``site_xmat``: MuJoCo's site poses;
-    ``v_rd_in``: ``v_rd`` of a Python relative task (``GIVEN``). Writes ``J = [J_r; J_a]``,
+    ``v_rd_in``: ``v_rd`` of a Python relative task (``GIVEN``); ``r_prev``: the previous
+    tick's ``Q1^-1 (x) Q2`` on its carried branch (NaN at the first tick). Writes ``J = [J_r; J_a]``,
     ``b = [v_rd; v_a*]`` and the :data:`~dualarm.control.tick_types.TICK_INFO` record
     ``info[0]``.
 
@@ -172,15 +183,23 @@ def control_kernel(  # type: ignore[no-untyped-def]
     out = info[0]
     lp = sc.law_p
     lw = sc.law_w
-    a_p = core_laws.alpha_of(lp.kind, z_p)
-    a_w = core_laws.alpha_of(lw.kind, z_w)
+    a_p0 = core_laws.alpha_of(lp.kind, z_p)  # at the tick's law states (recorded)
+    a_w0 = core_laws.alpha_of(lw.kind, z_w)
+    a_p = a_p0  # the command's: the held alphas (former step) or the new ones (V-safe)
+    a_w = a_w0
     x1 = site_xpos[p.site1]
     x2 = site_xpos[p.site2]
     p1 = (x1[0], x1[1], x1[2])
     p2 = (x2[0], x2[1], x2[2])
     q1 = from_matrix(site_xmat[p.site1])
     q2 = from_matrix(site_xmat[p.site2])
-    m, _ = ects_block(q1, q2, 0.5)
+    # the branch of Q1^-1 Q2 carried from the previous tick (first tick: shortest path)
+    if math.isnan(r_prev[0]):
+        q2 = shortest_branch(q1, q2)
+        q_r = relative_quat(q1, q2)
+    else:
+        q2, q_r = carried_branch(q1, q2, (r_prev[0], r_prev[1], r_prev[2], r_prev[3]))
+    m, _ = cts_block(q1, q2)
     cooperative_jacobians_into(jac[0], jac[1], dof, 0.5, m, J[:6], J[6:])
     p_a = ects_position(p1, p2, 0.5)
     q_a = cts_orientation(q1, q2)
@@ -191,6 +210,16 @@ def control_kernel(  # type: ignore[no-untyped-def]
     lin, ang, rel_pos, rel_rot = desired_twist(sc, True, f, p1, q1, p2, q2, v_rd_in)
     c_p = dot3(e_p, lin)
     c_w = dot3(eps, ang)
+    z_p_next = core_laws.step(lp.kind, lp.gamma, lp.k, lp.use_abs, z_p, c_p, p.dt)
+    z_w_next = core_laws.step(lw.kind, lw.gamma, lw.k, lw.use_abs, z_w, c_w, p.dt)
+    if p.law_step == ZOH:
+        # V-safe step (docs/math.md#v-safe): the laws first, bent toward 1/2 where the
+        # predicted V part would rise over the tick, and the command uses the new alphas
+        # (the QP then tracks them: the prediction is the task-space one of a tracked tick)
+        z_p_next = safe_translation_state(sc, z_p, z_p_next, e_p, lin, p.dt)
+        z_w_next = safe_rotation_state(sc, z_w, z_w_next, q_e, ang, q1, q2, p.dt)
+        a_p = core_laws.alpha_of(lp.kind, z_p_next)
+        a_w = core_laws.alpha_of(lw.kind, z_w_next)
     v_dp = command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p)
     v_dw = command_channel(eps, sc.kw, a_w, ang, sc.compensate_w)
     v_ap = absolute_target_channel(v_dp, lin, a_p)
@@ -202,8 +231,7 @@ def control_kernel(  # type: ignore[no-untyped-def]
         b[9 + i] = v_aw[i]
         out.v_ad[i] = v_dp[i]
         out.v_ad[3 + i] = v_dw[i]
-    z_p_next = core_laws.step(lp.kind, lp.gamma, lp.k, lp.use_abs, z_p, c_p, p.dt)
-    z_w_next = core_laws.step(lw.kind, lw.gamma, lw.k, lw.use_abs, z_w, c_w, p.dt)
+    _put(out.q_r, q_r)
     _put(out.p1, p1)
     _put(out.q1, q1)
     _put(out.p2, p2)
@@ -223,19 +251,24 @@ def control_kernel(  # type: ignore[no-untyped-def]
     out.c_w = c_w
     out.rel_pos = rel_pos
     out.rel_rot = rel_rot
-    out.alpha_p = a_p
-    out.alpha_w = a_w
+    out.alpha_p = a_p0
+    out.alpha_w = a_w0
     out.error_p = error_p
     out.error_w = error_w
     out.angle = angle
     out.V = v
     out.z_p = z_p_next
     out.z_w = z_w_next
-    return (z_p_next, z_w_next, a_p, a_w, error_p, error_w, angle, rel_pos, rel_rot, v,
+    return (z_p_next, z_w_next, a_p0, a_w0, error_p, error_w, angle, rel_pos, rel_rot, v,
             c_p, c_w)
 
 
 # ----------------------------------------------------------------------------- the tick
+#: Law steps of the robot tick, by name (the task-space integrators' ``discrete`` and
+#: ``discrete-frozen``).
+LAW_STEPS = {"safe": ZOH, "frozen": ZOH_FROZEN}
+
+
 def _find(tasks: list[Any], cls: type) -> int:
     for i, t in enumerate(tasks):
         if type(t) is cls:
@@ -257,6 +290,9 @@ class ControlTick:
         limits: joint position/velocity limits replacing the model's in the default limits.
         unconstrained_first: in the weighted QP, try the unconstrained minimiser first (exact:
             it is the optimum whenever the box holds it and no inequality row is present).
+        law_step: ``"safe"`` (default): the V-safe law step, the laws first and the command
+            with the new alphas (``docs/math.md#v-safe``); ``"frozen"``: the former step
+            (command with the held alphas, then the laws' step).
     """
 
     def __init__(
@@ -266,6 +302,7 @@ class ControlTick:
         dt: float,
         limits: JointLimits | None = None,
         unconstrained_first: bool = True,
+        law_step: str = "safe",
     ) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise InvalidInputError(f"dt must be a finite number > 0 s, got {dt!r}")
@@ -321,8 +358,17 @@ class ControlTick:
         tasks = self.qp.tasks
         self._i_rel = _find(tasks, RelativeTask)
         self._i_abs = _find(tasks, AbsoluteTask)
+        if law_step not in LAW_STEPS:
+            raise InvalidInputError(f"law_step must be one of {sorted(LAW_STEPS)}, got "
+                                    f"{law_step!r}")
+        self.law_step = law_step
+        self._nan4 = np.full(4, np.nan)
         prm = np.zeros(1, TICK)
         prm["controller"] = controller.record(frames=True)
+        # the QP resolves the absolute task through the exact Jacobian: the V-safe step
+        # predicts the tick with the exact map too
+        prm["controller"]["exact_rotation"] = True
+        prm["law_step"] = LAW_STEPS[law_step]
         prm["site1"], prm["site2"] = self._sid
         prm["dt"] = self.dt
         self._prm = prm
@@ -374,9 +420,10 @@ class ControlTick:
         if isinstance(coop, ManipulabilityRatio):
             z_p, z_w = coop.alphas(self.ctx.arm_jacobian(1), self.ctx.arm_jacobian(2),
                                    *self._arms)
+        r_prev = self._nan4 if state.branch is None else state.branch
         out = control_kernel(
             self._prm, z_p, z_w, float(state.t), self._jac, self._dof, self._site_xpos,
-            self._site_xmat, self._vrd, self.J, self.b, self._info,
+            self._site_xmat, self._vrd, r_prev, self.J, self.b, self._info,
         )
         if isinstance(coop, QPAlpha):
             r = self.qp.r
@@ -433,7 +480,8 @@ class ControlTick:
             qdot = self._zero.copy()
             status = int(getattr(exc, "flag", -1))
         return TickInfo(qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v,
-                        c_p, c_w, status, nb, res_r, res_a, self.qp.k)
+                        c_p, c_w, status, nb, res_r, res_a, self.qp.k,
+                        self._info[0]["q_r"].copy())
 
     def solve(self, state: LoopState) -> Array:
         """Joint velocities (rad/s) at ``state``.
@@ -448,4 +496,5 @@ class ControlTick:
         """One kinematic tick: command, then ``q + qdot dt``, ``t + dt`` and the law steps."""
         info = self.command(state)
         q = state.q + info.qdot * self.dt
-        return LoopState(state.t + self.dt, q, info.z_p, info.z_w, info.qdot), info
+        return LoopState(state.t + self.dt, q, info.z_p, info.z_w, info.qdot,
+                         info.branch), info

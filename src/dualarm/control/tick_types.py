@@ -22,6 +22,7 @@ TICK = np.dtype(
         ("site1", np.int64),       # MuJoCo site id of tool 1
         ("site2", np.int64),       # MuJoCo site id of tool 2
         ("dt", np.float64),        # control period (s): the laws' zero-order-hold step
+        ("law_step", np.int64),    # ZOH (V-safe, laws first) or ZOH_FROZEN (former step)
     ],
     align=True,
 )
@@ -30,7 +31,7 @@ TICK = np.dtype(
 TICK_INFO = np.dtype(
     [
         ("p1", np.float64, 3), ("q1", np.float64, 4),    # tool 1 pose (q1: mju_mat2Quat sign)
-        ("p2", np.float64, 3), ("q2", np.float64, 4),    # tool 2 pose
+        ("p2", np.float64, 3), ("q2", np.float64, 4),    # tool 2 pose (sign: carried branch)
         ("p_a", np.float64, 3), ("q_a", np.float64, 4),  # CTS absolute frame
         ("e_p", np.float64, 3),                          # p_d - p_a (m)
         ("q_e", np.float64, 4),                          # Q_d (x) Q_a^-1, eta_e >= 0
@@ -45,6 +46,7 @@ TICK_INFO = np.dtype(
         ("angle", np.float64),                           # angle of Q_e (rad)
         ("V", np.float64),                               # Lyapunov function
         ("z_p", np.float64), ("z_w", np.float64),        # next law states (after the step)
+        ("q_r", np.float64, 4),                          # Q1^-1 Q2 on the carried branch
     ],
     align=True,
 )

@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from dualarm.core.jit import jit
 from dualarm.core.quat import (
     SMALL,
@@ -35,8 +37,10 @@ from dualarm.core.quat import (
     qconj,
     qexp,
     qlog,
+    qlog_branch,
     qmul,
     qsqrt,
+    qsqrt_branch,
 )
 
 
@@ -82,8 +86,41 @@ def ects_orientation(q1, q2, a_w):  # type: ignore[no-untyped-def]
 
 @jit(inline="always")
 def cts_orientation(q1, q2):  # type: ignore[no-untyped-def]
-    """CTS absolute orientation ``Q1 (x) sqrt(Q1^-1 (x) Q2)``."""
-    return qmul(q1, qsqrt(relative_quat(q1, q2)))
+    """CTS absolute orientation ``Q1 (x) sqrt(Q1^-1 (x) Q2)`` on the branch the signs give.
+
+    The square root is taken of ``Q1^-1 (x) Q2`` as it is (:func:`qsqrt_branch`), not of its
+    shortest-path representative: a loop whose ``Q1``, ``Q2`` move continuously (the
+    integrated states, or the tick's sign-carried tool quaternions) gets a continuous
+    absolute frame through a relative rotation of pi and beyond (``docs/math.md#branch``).
+    Callers that want the shortest path flip ``Q2`` first (:func:`shortest_branch`).
+    """
+    return qmul(q1, qsqrt_branch(relative_quat(q1, q2)))
+
+
+@jit(inline="always")
+def shortest_branch(q1, q2):  # type: ignore[no-untyped-def]
+    """``Q2`` or ``-Q2``, whichever makes ``Q1^-1 (x) Q2`` have ``w >= 0`` (kept at ``w = 0``).
+
+    The first-tick rule of the carried branch: a loop starts on the shortest path.
+    """
+    r = relative_quat(q1, q2)
+    if r[0] < 0.0:
+        return (-q2[0], -q2[1], -q2[2], -q2[3])
+    return q2
+
+
+@jit(inline="always")
+def carried_branch(q1, q2, r_prev):  # type: ignore[no-untyped-def]
+    """``Q2`` or ``-Q2``, whichever keeps ``Q1^-1 (x) Q2`` nearest the previous tick's ``r_prev``.
+
+    The sign of a quaternion read from a rotation matrix is arbitrary; choosing the one that
+    makes ``r . r_prev >= 0`` carries the branch of the relative quaternion from tick to tick
+    (the relative rotation turns by less than pi a tick). Returns ``(Q2, r)``.
+    """
+    r = relative_quat(q1, q2)
+    if r[0] * r_prev[0] + r[1] * r_prev[1] + r[2] * r_prev[2] + r[3] * r_prev[3] < 0.0:
+        return (-q2[0], -q2[1], -q2[2], -q2[3]), (-r[0], -r[1], -r[2], -r[3])
+    return q2, r
 
 
 @jit
@@ -93,8 +130,25 @@ def ects_block(q1, q2, a_w):  # type: ignore[no-untyped-def]
     ``M = b J_l(b psi) J_l(psi)^-1`` with ``b = 1 - a_w``; with ``J_l(u) = I + c1(u) S +
     c2(u) S^2`` and ``J_l(psi)^-1 = I - S/2 + d S^2`` (``S = S(psi)``, ``S^3 = -t^2 S``) the
     product is ``b ((1 - k2 t^2) I + k1 S + k2 psi psi^T)``. ``M`` is a row-major 9-tuple.
+    ``psi`` is the shortest path here; :func:`cts_block` takes it on the signs' branch.
     """
-    psi = relative_rotvec_world(q1, q2)
+    return block_of(relative_rotvec_world(q1, q2), a_w)
+
+
+@jit
+def cts_block(q1, q2):  # type: ignore[no-untyped-def]
+    """``(M, psi)`` of the CTS frame (``a_w = 1/2``) on the branch the signs of ``Q1``, ``Q2`` give.
+
+    ``psi = Log_b(Q2 (x) Q1^-1)`` of angle in ``[0, 2 pi)`` (:func:`qlog_branch`), the
+    rotation whose half :func:`cts_orientation` applies; ``J_l(psi)^-1`` is regular below
+    ``2 pi``.
+    """
+    return block_of(qlog_branch(qmul(q2, qconj(q1))), 0.5)
+
+
+@jit
+def block_of(psi, a_w):  # type: ignore[no-untyped-def]
+    """``(M, psi)`` of :func:`ects_block` for a given world-frame relative rotation ``psi``."""
     px, py, pz = psi
     t2 = px * px + py * py + pz * pz
     t = math.sqrt(t2)
@@ -147,6 +201,23 @@ def resolve_component(v_a, v_r, a):  # type: ignore[no-untyped-def]
 
 
 @jit(inline="always")
+def resolve_exact(v_a, v_r, a, m):  # type: ignore[no-untyped-def]
+    """Rotation resolution through the exact CTS map: ``omega_a = (a - 1/2) w_r + v_a`` exactly.
+
+    ``w1 = v_a + (a - 1/2) w_r - M w_r``, ``w2 = w1 + w_r`` with ``M`` of :func:`cts_block`;
+    then ``w1 + M (w2 - w1)``, the CTS frame's true angular velocity, is
+    ``v_a + (a - 1/2) w_r``. With ``M = I/2`` (a relative rotation about a fixed axis) it is
+    :func:`resolve_channel` (``docs/math.md#erratum-2``).
+    """
+    mv = matvec(m, v_r)
+    t0 = v_a[0] + (a - 0.5) * v_r[0]
+    t1 = v_a[1] + (a - 0.5) * v_r[1]
+    t2 = v_a[2] + (a - 0.5) * v_r[2]
+    w1 = (t0 - mv[0], t1 - mv[1], t2 - mv[2])
+    return w1, (w1[0] + v_r[0], w1[1] + v_r[1], w1[2] + v_r[2])
+
+
+@jit(inline="always")
 def resolve_channel(v_a, v_r, a):  # type: ignore[no-untyped-def]
     """One channel of the resolution: ``(v_a - (1 - a) v_r, v_a + a v_r)``."""
     x1, x2 = resolve_component(v_a[0], v_r[0], a)
@@ -178,3 +249,14 @@ def absolute_target_channel(v_ad, v_rd, a):  # type: ignore[no-untyped-def]
 
 
 SMALL_ANGLE = SMALL
+
+
+def shortest_branch_rows(x: np.ndarray) -> None:
+    """The first-tick rule on closed-loop states ``(N, 16)``, in place.
+
+    Flips ``q2`` (columns 10-13) where ``w`` of ``Q1^-1 (x) Q2``, which is ``q1 . q2``, is
+    negative, so that every run starts on the shortest branch (:func:`shortest_branch`);
+    the integrators then carry that branch continuously.
+    """
+    w = np.einsum("ij,ij->i", x[:, 3:7], x[:, 10:14])
+    x[w < 0.0, 10:14] *= -1.0

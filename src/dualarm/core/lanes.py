@@ -465,10 +465,15 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
 
 @jit
 def lane_eligible(scs):  # type: ignore[no-untyped-def]
-    """``True`` for the records :func:`run_block` runs (the frame plant)."""
+    """``True`` for the records :func:`run_block` runs (the frame plant, the paper's split).
+
+    A record with ``exact_rotation`` runs in the one-scenario kernel: the exact map's
+    ``J_l`` coefficients take trigonometric calls, which would stop the lane loops from
+    vectorising.
+    """
     out = np.empty(scs.shape[0], np.bool_)
     for i in range(scs.shape[0]):
-        out[i] = scs[i].plant == FRAMES
+        out[i] = scs[i].plant == FRAMES and not scs[i].exact_rotation
     return out
 
 

@@ -27,7 +27,7 @@ from numba import prange
 
 from dualarm.core import laws as L
 from dualarm.core.control import command_channel, dot3, orientation_error, position_error
-from dualarm.core.frames import cts_orientation, resolve_channel
+from dualarm.core.frames import cts_block, cts_orientation, resolve_channel, resolve_exact
 from dualarm.core.jit import jit
 from dualarm.core.metrics import (
     SETTLING_FRACTION,
@@ -46,10 +46,11 @@ ALPHA_BOUND = 1e6  # and so does |alpha| (or |z|) beyond this
 
 @jit(inline="always")
 def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # type: ignore[no-untyped-def]
-                 p1, u1, p2, u2, z_p, z_w, lin, ang, callfree=False):
+                 p1, u1, p2, u2, z_p, z_w, lin, ang, callfree=False, exact=False):
     """Steps 1, 2, 4, 5 at one state, given ``v_rd = (lin, ang)`` (step 3).
 
-    ``u1``/``u2`` are the unit orientations (unused for points). Returns
+    ``u1``/``u2`` are the unit orientations (unused for points); ``exact``: the rotation
+    channel is resolved through the exact CTS map (:func:`rotation_resolution`). Returns
     ``(v1 lin, v1 ang, v2 lin, v2 ang, e_p, Q_e, c_p, c_w, alpha_p, alpha_w)``. The one
     composition of the primitives, shared by the one-scenario kernel (:func:`controls`) and
     the many-lane kernel (:mod:`dualarm.core.lanes`), which passes ``callfree=True`` (the
@@ -68,8 +69,25 @@ def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # ty
         q_e = orientation_error(q_d, cts_orientation(u1, u2))
         eps = (q_e[1], q_e[2], q_e[3])
         c_w = dot3(eps, ang)
-        v1w, v2w = resolve_channel(command_channel(eps, kw, a_w, ang, comp_w), ang, a_w)
+        v1w, v2w = rotation_resolution(command_channel(eps, kw, a_w, ang, comp_w), ang, a_w,
+                                       u1, u2, exact)
     return v1l, v1w, v2l, v2w, e_p, q_e, dot3(e_p, lin), c_w, a_p, a_w
+
+
+@jit(inline="always")
+def rotation_resolution(v_a, w_r, a, u1, u2, exact):  # type: ignore[no-untyped-def]
+    """``(w1, w2)`` of the rotation channel: the paper's split, or through the exact map.
+
+    ``exact = False``: ``w1 = v_a - (1 - a) w_r``, ``w2 = v_a + a w_r`` (the paper's
+    resolution; the CTS frame then turns at ``v_a + (a - 1/2) w_r`` only while the relative
+    rotation keeps its axis, erratum 2). ``exact = True``: :func:`~dualarm.core.frames.
+    resolve_exact` with ``M`` of the frames ``u1``, ``u2`` (:func:`~dualarm.core.frames.
+    cts_block`), so that it turns at exactly that rate for any relative motion.
+    """
+    if exact:
+        m, _ = cts_block(u1, u2)
+        return resolve_exact(v_a, w_r, a, m)
+    return resolve_channel(v_a, w_r, a)
 
 
 @jit(inline="always")
@@ -128,7 +146,7 @@ def controls(sc, f, x, v_rd_given, out):  # type: ignore[no-untyped-def]
     lin, ang, rel_pos, rel_rot = desired_twist(sc, frames, f, p1, u1, p2, u2, given)
     v1l, v1w, v2l, v2w, e_p, q_e, c_p, c_w, a_p, a_w = pose_command(
         frames, sc.p_d, sc.q_d, sc.kp, sc.kw, sc.law_p.kind, sc.law_w.kind, sc.compensate_p,
-        sc.compensate_w, p1, u1, p2, u2, z_p, z_w, lin, ang)
+        sc.compensate_w, p1, u1, p2, u2, z_p, z_w, lin, ang, False, sc.exact_rotation)
     out.rel_pos = rel_pos
     out.rel_rot = rel_rot
     for i in range(3):
@@ -228,7 +246,8 @@ def _translation_value(sc, z, e, lin, dt):  # type: ignore[no-untyped-def]
 @jit(inline="always")
 def _held_rotation(sc, a, eps, ang, u1, u2, dt):  # type: ignore[no-untyped-def]
     """Both orientations after one held step commanded with ``alpha_w = a``."""
-    w1, w2 = resolve_channel(command_channel(eps, sc.kw, a, ang, sc.compensate_w), ang, a)
+    w1, w2 = rotation_resolution(command_channel(eps, sc.kw, a, ang, sc.compensate_w), ang, a,
+                                 u1, u2, sc.exact_rotation)
     b1 = qnormalize(qmul(qexp((dt * w1[0], dt * w1[1], dt * w1[2])), u1))
     b2 = qnormalize(qmul(qexp((dt * w2[0], dt * w2[1], dt * w2[2])), u2))
     return b1, b2

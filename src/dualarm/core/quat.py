@@ -111,6 +111,45 @@ def qsqrt(q):  # type: ignore[no-untyped-def]
     return (w * r, x * r, y * r, z * r)
 
 
+@jit(inline="always")
+def qsqrt_branch(q):  # type: ignore[no-untyped-def]
+    """Square root of ``q`` on its own branch: ``Exp(Log_b(q)/2)``, ``Log_b`` of angle in [0, 2 pi).
+
+    ``q`` is not flipped: for ``w >= 0`` this is :func:`qsqrt`; for ``w < 0`` (a rotation
+    beyond pi on the branch ``q`` is on) the root has ``w' = |eps| / sqrt(2 (1 - w))``, the
+    cancellation-free form of ``sqrt((1 + w)/2)``, and ``eps' = eps / (2 w')``. At ``q = -1``
+    (a full turn on the branch) the axis of the root is undefined; ``(0, 1, 0, 0)`` is returned.
+    """
+    w, x, y, z = q
+    if w >= 0.0:
+        w += 1.0
+        r = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+        return (w * r, x * r, y * r, z * r)
+    n = math.sqrt(x * x + y * y + z * z)
+    if n == 0.0:
+        return (0.0, 1.0, 0.0, 0.0)
+    c = n / math.sqrt(2.0 * (1.0 - w))
+    k = 0.5 / c
+    return (c, k * x, k * y, k * z)
+
+
+@jit
+def qlog_branch(q):  # type: ignore[no-untyped-def]
+    """``Log`` on the branch of ``q`` (not flipped): angle ``2 atan2(|eps|, w)`` in [0, 2 pi].
+
+    Equal to :func:`qlog` for ``w >= 0``; beyond, the rotation vector keeps growing past pi
+    instead of jumping to the other side. At ``q = -1`` the axis is undefined: ``(2 pi, 0, 0)``.
+    """
+    if q[0] >= 0.0:
+        return qlog(q)
+    w, x, y, z = q
+    n = math.sqrt(x * x + y * y + z * z)
+    if n == 0.0:
+        return (2.0 * math.pi, 0.0, 0.0)
+    k = 2.0 * math.atan2(n, w) / n
+    return (k * x, k * y, k * z)
+
+
 @jit
 def qpow(q, s):  # type: ignore[no-untyped-def]
     """Shortest-path power ``q^s = Exp(s Log(q))``."""

@@ -40,6 +40,7 @@ SCENARIO = np.dtype(
         ("law_w", LAW),
         ("compensate_p", np.bool_),     # absolute command cancels the split (paper trivial)
         ("compensate_w", np.bool_),
+        ("exact_rotation", np.bool_),   # rotation resolved through the exact CTS map
         ("relative", np.int64),         # FEEDBACK, PERIODIC or GIVEN (v_rd supplied per call)
         ("kr", np.float64, 6),          # feedback: diagonal relative gain (1/s)
         ("offset", np.float64, 3),      # feedback: desired p2 - p1 (frame 1 for frames) (m)

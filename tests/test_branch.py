@@ -1,0 +1,172 @@
+"""The carried branch: a continuous absolute frame through a relative rotation of pi.
+
+docs/math.md#branch: the CTS frame ``Q1 sqrt(Q1^-1 Q2)`` takes the square root of the
+relative quaternion on the branch its sign carries, and the loops keep that sign continuous
+(the integrated states; the robot tick by ``r . r_prev >= 0``). Before, the shortest path
+was taken at every instant, and the frame flipped by pi where the relative rotation crossed
+pi (V jumped by up to 2).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualarm import RelativeFeedback, TaskSpaceProblem, simulate
+from dualarm import laws as L
+from dualarm.core.frames import cts_orientation
+from dualarm.core.quat import qmul, qsqrt, qsqrt_branch
+from dualarm.feedback import orientation_error
+from dualarm.frames import absolute_frame, relative_rotvec
+from dualarm.rotations import quat_from_rotvec, quat_mul
+
+
+def _unit(v):
+    return v / np.linalg.norm(v)
+
+
+def test_branch_root_squares_to_the_quaternion_itself():
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        q = tuple(_unit(rng.normal(size=4)))
+        r = qsqrt_branch(q)
+        np.testing.assert_allclose(qmul(r, r), q, atol=1e-14)  # q, not -q
+        assert r[0] >= 0.0
+        if q[0] >= 0.0:
+            assert r == qsqrt(q)
+    # near a full turn (w -> -1) the cancellation-free form keeps its accuracy
+    for t in (1e-3, 1e-6, 1e-9):
+        q = (-math.cos(t), math.sin(t), 0.0, 0.0)
+        r = qsqrt_branch(q)
+        np.testing.assert_allclose(qmul(r, r), q, atol=1e-15)
+
+
+def test_the_frame_is_continuous_through_pi_and_the_shortest_path_is_not():
+    rng = np.random.default_rng(3)
+    q1 = _unit(rng.normal(size=4))
+    n = _unit(rng.normal(size=3))
+    thetas = np.linspace(0.0, 1.9 * math.pi, 2001)
+    # a continuous path of q2: the relative rotation turns about n from 0 to 1.9 pi
+    q2s = [quat_mul(q1, quat_from_rotvec(th * n)) for th in thetas]
+    carried = np.array([cts_orientation(tuple(q1), tuple(q2)) for q2 in q2s])
+    shortest = np.array([absolute_frame(np.zeros(3), q1, np.zeros(3), q2)[1] for q2 in q2s])
+
+    def steps(qs):  # rotation angle between successive frames (rad)
+        d = np.abs(np.einsum("ij,ij->i", qs[1:], qs[:-1]))
+        return 2.0 * np.arccos(np.minimum(d, 1.0))
+
+    dth = thetas[1] - thetas[0]
+    assert steps(carried).max() < 0.6 * dth  # the frame turns at half the relative rate
+    assert steps(shortest).max() > 3.0  # the shortest path flips by pi at theta = pi
+
+
+def _crossing_task(rng, exact):
+    """Start 150-175 deg from the goal's branch side; the relative goal lies beyond pi."""
+    n = _unit(rng.normal(size=3))
+    q1 = _unit(rng.normal(size=4))
+    th0 = rng.uniform(math.radians(150.0), math.radians(175.0))
+    q2 = quat_mul(q1, quat_from_rotvec(th0 * n))
+    m = _unit(n + 0.3 * rng.normal(size=3))  # the relative axis turns on the way
+    q_rd = quat_mul(quat_from_rotvec(th0 * n), quat_from_rotvec(rng.uniform(0.4, 0.8) * m))
+    lp = (L.law1, L.law2)[rng.integers(2)](10 ** rng.uniform(0, 3), rng.uniform(0, 2))
+    lw = (L.law3, L.law4)[rng.integers(2)](10 ** rng.uniform(0, 3), rng.uniform(0, 2))
+    kp, kw = rng.uniform(0.2, 5.0, 2)
+    kr = tuple(rng.uniform(0.2, 5.0, 6))
+    return TaskSpaceProblem(
+        "frames", 0.3 * rng.normal(size=3), 0.3 * rng.normal(size=3), 0.3 * rng.normal(size=3),
+        law_p=lp, law_w=lw, kp=kp, kw=kw, relative=RelativeFeedback(kr, (0.1, 0.0, 0.0), q_rd),
+        q1=q1, q2=q2, q_d=rng.normal(size=4), duration=6.0, exact_rotation=exact)
+
+
+def _shortest_path_v(pb, tr):
+    """V recomputed with the shortest-path absolute frame at each sample (the former frame)."""
+    _, q_a = absolute_frame(tr.p1, tr.q1, tr.p2, tr.q2)
+    q_e = orientation_error(np.asarray(pb.q_d), q_a)
+    return 2.0 * (1.0 - q_e[:, 0])
+
+
+@pytest.mark.parametrize("exact", [False, True], ids=["paper-map", "exact-map"])
+def test_v_is_continuous_through_pi_and_never_rises_with_the_exact_map(exact):
+    rng = np.random.default_rng(20261223)
+    crossed = 0
+    worst_rise = 0.0
+    for _ in range(16):
+        pb = _crossing_task(rng, exact)
+        tr = simulate(pb, "rk4", dt=2e-4, output_dt=2e-4)
+        w = np.einsum("ij,ij->i", tr.q1, tr.q2)  # w of Q1^-1 Q2 on the carried branch
+        assert w[0] >= 0.0  # the first-tick rule: the shortest path at t = 0
+        if w.min() < -0.05:
+            crossed += 1
+            # the former (shortest-path) frame jumps where the branch crosses pi; V does not
+            jumps = np.abs(np.diff(_shortest_path_v(pb, tr)))
+            assert jumps.max() > 1e-3
+        dv = np.diff(tr.V)
+        assert np.abs(dv).max() < 5e-3  # continuous: no step of the size of a flip
+        worst_rise = max(worst_rise, dv.max() / max(1.0, tr.V[0]))
+    assert crossed >= 12  # the tasks really go through pi
+    if exact:
+        # continuous-time promise, at round-off over an RK4 run (measured: 9e-16)
+        assert worst_rise <= 1e-12
+    else:
+        # erratum 2: the paper's split turns the frame at the CTS average, exact only about
+        # a fixed axis; the relative axis turns here (measured rises up to 2.6e-9)
+        assert worst_rise < 1e-6
+
+
+def _face_to_face_model(tmp_path: Path) -> Path:
+    """The default model with a tool site on arm 2 turned by 180 - 11.5 deg about x."""
+    from dualarm.robot.model import DEFAULT_MODEL_FILE
+
+    a = math.pi - math.radians(11.5)
+    site = '<site name="right_tcp" pos="0 0 0.1034"/>'
+    src = Path(DEFAULT_MODEL_FILE).read_text()
+    assert site in src
+    face = (f'<site name="right_face" pos="0 0 0.1034" '
+            f'quat="{math.cos(a / 2):.17g} {math.sin(a / 2):.17g} 0 0"/>')
+    path = tmp_path / "face_to_face.xml"
+    path.write_text(src.replace(site, site + face))
+    return path
+
+
+def test_robot_with_face_to_face_tools_settles_through_pi(tmp_path):
+    """The issue's case: home relative rotation 168.5 deg, the mating goal 0.4 rad beyond."""
+    from dualarm.experiments.robot.metrics import variant_metrics
+    from dualarm.experiments.robot.runs import run_variant
+    from dualarm.experiments.robot.schema import builtin_experiment, parse_experiment
+    from dualarm.experiments.robot.setup import build
+    from dualarm.robot.kinematics import Kinematics
+    from dualarm.rotations import quat_conj
+
+    cfg = builtin_experiment().model_dump()
+    cfg["model"] = {"path": str(_face_to_face_model(tmp_path)),
+                    "sites": ["left_tcp", "right_face"],
+                    "joints": [[f"left_joint{i}" for i in range(1, 8)],
+                               [f"right_joint{i}" for i in range(1, 8)]]}
+    cfg["start"]["wrist_twist"] = 0.0
+    cfg["duration"] = 4.5
+    cfg["variants"] = ["symmetric", "asymmetric"]
+    dm = build(parse_experiment(cfg)).dm
+    home = Kinematics(dm).update(dm.q_home)
+    r_home = quat_mul(quat_conj(home.q1), home.q2)
+    assert 2 * math.degrees(math.acos(abs(r_home[0]))) == pytest.approx(168.5, abs=0.5)
+    cfg["mating"]["q_rd"] = [float(v) for v in quat_mul(r_home, quat_from_rotvec([0.4, 0, 0]))]
+    setup = build(parse_experiment(cfg))
+    for variant in cfg["variants"]:
+        rec = run_variant(setup, variant)
+        m = variant_metrics(setup.dm, rec)
+        # the relative rotation passes pi: its shortest rotation vector turns to the other
+        # side (168.5 deg about +x at the start, about 168.6 deg about -x at the end)
+        kin = Kinematics(setup.dm)
+        ends = [kin.update(rec.q[i]) for i in (0, -1)]
+        phi = [relative_rotvec(k.q1, k.q2) for k in ends]
+        assert min(np.linalg.norm(phi[0]), np.linalg.norm(phi[1])) > math.radians(150.0)
+        assert float(phi[0] @ phi[1]) < 0.0
+        assert m["lyapunov"]["monotone"], (variant, m["lyapunov"])
+        # measured: settles in 2.7 s (asymmetric) and 3.9 s (symmetric), ends 0.1-0.4 mm away
+        assert m["position"]["settling_time"] is not None and \
+            m["position"]["settling_time"] < 4.5, (variant, m["position"])
+        assert m["qp"]["residual_absolute_max"] < 1e-3
+        assert m["relative"]["rotation_final"] < 1e-3
