@@ -29,7 +29,9 @@ k = 0.25, Kp = Kw = Kr = 1``), then with random gains (``gamma`` log-uniform in 
 the random problems and the failing criterion of the worst one. The three ZOH
 counterexamples of ``tests/test_paths.py`` (law 1 with ``alpha0 = 0.25`` and gains other than
 the paper's) are a group of their own. Columns ``@100Hz`` and ``@1kHz``: how many problems
-of the group are safe at every grid period up to 10 ms and 1 ms.
+of the group are safe at every grid period up to 10 ms and 1 ms. Every figure is given for
+both law steps, side by side: ``safe`` (the default ``discrete`` integrator, the V-safe step
+of ``docs/math.md#v-safe``) and ``frozen`` (the former step, ``discrete-frozen``).
 
 Run: PYTHONPATH=src .venv/bin/python benchmarks/bench_discrete.py [--random 20] [--seed 7]
 [--duration 10]. The last line printed is a JSON object with every figure.
@@ -149,9 +151,12 @@ def counterexample_cases() -> list[Case]:
             Case("law1", tag, one([0.0], [0.0], [0.0], L.law1(1.0, 0.0, 0.25), 1.0, (0.5,)))]
 
 
-def verdict(pb: TaskSpaceProblem, h: float) -> str:
+STEPS = {"safe": "discrete", "frozen": "discrete-frozen"}
+
+
+def verdict(pb: TaskSpaceProblem, h: float, integrator: str = "discrete") -> str:
     """``""`` if the digital controller at period ``h`` is safe on ``pb``, else the reason."""
-    r = simulate_batch([pb], "discrete", rate_hz=1.0 / h, trajectories=True, errors="flag")[0]
+    r = simulate_batch([pb], integrator, rate_hz=1.0 / h, trajectories=True, errors="flag")[0]
     tr = r.trajectory
     if r.diverged or tr is None or not np.all(np.isfinite(tr.V)):
         return "diverged"
@@ -176,11 +181,12 @@ def verdict(pb: TaskSpaceProblem, h: float) -> str:
     return ""
 
 
-def largest_period(case: Case, duration: float) -> dict[str, object]:
+def largest_period(case: Case, duration: float, integrator: str = "discrete"
+                   ) -> dict[str, object]:
     """Scan :data:`GRID`, then bisect between the last safe and the first unsafe period."""
     results = []
     for h in GRID:
-        results.append(verdict(case.build(max(duration, 20.0 * h)), float(h)))
+        results.append(verdict(case.build(max(duration, 20.0 * h)), float(h), integrator))
     bad = [i for i, r in enumerate(results) if r]
     if not bad:
         return {"h_max": float(GRID[-1]), "reason": f"safe up to {GRID[-1]:.3g} s (grid end)",
@@ -193,7 +199,7 @@ def largest_period(case: Case, duration: float) -> dict[str, object]:
     reason = results[i]
     for _ in range(20):
         mid = 0.5 * (lo + hi)
-        r = verdict(case.build(max(duration, 20.0 * math.exp(mid))), math.exp(mid))
+        r = verdict(case.build(max(duration, 20.0 * math.exp(mid))), math.exp(mid), integrator)
         if r:
             hi, reason = mid, r
         else:
@@ -210,28 +216,35 @@ def main() -> None:
     a = ap.parse_args()
     t0 = time.perf_counter()
     rows: list[dict[str, object]] = []
-    groups: dict[tuple[str, str], list[dict[str, object]]] = {}
+    groups: dict[tuple[str, str], dict[str, list[dict[str, object]]]] = {}
     cases = paper_cases() + counterexample_cases() + random_cases(a.random, a.seed, False) \
         + random_cases(a.random, a.seed, True)
     for c in cases:
-        res = largest_period(c, a.duration)
-        groups.setdefault((c.law, c.scenario), []).append(res)
-    print(f"{'law':<12}{'scenario':<22}{'n':>3}{'h_max (s)':>12}{'rate (Hz)':>11}"
-          f"{'@100Hz':>8}{'@1kHz':>7}  first failure above h_max (worst problem)")
-    for (law, sc), rs in groups.items():
-        worst = min(rs, key=lambda r: float(r["h_max"]))  # type: ignore[arg-type]
-        h = float(worst["h_max"])  # type: ignore[arg-type]
-        nm = sum(bool(r["non_monotone"]) for r in rs)
-        rate = f"{1.0 / h:.3g}" if h > 0 else "inf"
-        note = str(worst["reason"]) + (f" [non-monotone in {nm}]" if nm else "")
-        hs = [float(r["h_max"]) for r in rs]  # type: ignore[arg-type]
-        ok100 = sum(x >= 1e-2 for x in hs)
-        ok1k = sum(x >= 1e-3 for x in hs)
-        print(f"{law:<12}{sc:<22}{len(rs):>3}{h:>12.4g}{rate:>11}{ok100:>8}{ok1k:>7}  {note}")
-        rows.append({"law": law, "scenario": sc, "n": len(rs), "h_max": h,
-                     "reason": worst["reason"], "non_monotone": nm,
-                     "safe_100Hz": ok100, "safe_1kHz": ok1k,
-                     "h_all": [float(r["h_max"]) for r in rs]})  # type: ignore[arg-type]
+        g = groups.setdefault((c.law, c.scenario), {k: [] for k in STEPS})
+        for step, integrator in STEPS.items():
+            g[step].append(largest_period(c, a.duration, integrator))
+    head = "".join(f"{'h_max ' + k:>13}{'@100Hz':>7}{'@1kHz':>6}" for k in STEPS)
+    print(f"{'law':<12}{'scenario':<22}{'n':>3}{head}  first failure above h_max (worst "
+          "problem, safe step)")
+    for (law, sc), by_step in groups.items():
+        row: dict[str, object] = {"law": law, "scenario": sc, "n": len(by_step["safe"])}
+        cells = ""
+        for step, rs in by_step.items():
+            worst = min(rs, key=lambda r: float(r["h_max"]))  # type: ignore[arg-type]
+            h = float(worst["h_max"])  # type: ignore[arg-type]
+            nm = sum(bool(r["non_monotone"]) for r in rs)
+            hs = [float(r["h_max"]) for r in rs]  # type: ignore[arg-type]
+            ok100 = sum(x >= 1e-2 for x in hs)
+            ok1k = sum(x >= 1e-3 for x in hs)
+            cells += f"{h:>13.4g}{ok100:>7}{ok1k:>6}"
+            row[step] = {"h_max": h, "reason": worst["reason"], "non_monotone": nm,
+                         "safe_100Hz": ok100, "safe_1kHz": ok1k, "h_all": hs}
+        safe = row["safe"]
+        assert isinstance(safe, dict)
+        note = str(safe["reason"]) + (f" [non-monotone in {safe['non_monotone']}]"
+                                      if safe["non_monotone"] else "")
+        print(f"{law:<12}{sc:<22}{row['n']:>3}{cells}  {note}")
+        rows.append(row)
     print(f"({time.perf_counter() - t0:.1f} s; V tolerance {V_TOL:g} max(1, V0); grid "
           f"{GRID[0]:.0e}..{GRID[-1]:.3g} s)")
     print(json.dumps({"v_tol": V_TOL, "duration": a.duration, "seed": a.seed,

@@ -90,6 +90,33 @@ def test_master_slave_is_worse_than_symmetric(nominal: rx.ExperimentResult) -> N
     assert v["constant"]["position"]["iae"] > 1.5 * v["symmetric"]["position"]["iae"]
     assert v["constant"]["orientation"]["iae"] > 1.5 * v["symmetric"]["orientation"]["iae"]
     assert not v["constant"]["lyapunov"]["monotone"]
+    # ... and the table says why: a fixed asymmetric split has no promise of V
+    assert v["constant"]["lyapunov"]["rise_reason"] == "fixed split"
+
+
+def test_v_column_holds_or_says_why(nominal: rx.ExperimentResult,
+                                    far: rx.ExperimentResult) -> None:
+    """Robot tick with the V-safe step: V never rises unless something the step's prediction
+    leaves out (a joint bound, a collision row, a residual, a fixed split) acts in that tick."""
+    for res in (nominal, far):
+        for name, mv in res.metrics["variants"].items():
+            ly = mv["lyapunov"]
+            assert ly["rise_reasons"]["unexplained"] == 0, (name, ly)
+            if name != "constant":
+                assert ly["monotone"], (name, ly)
+    rows = rx.table_rows(nominal.metrics)
+    cells = {r[0]: r[-2] for r in rows}
+    assert cells["asymmetric"] == "yes" and cells["constant"].endswith("fixed split")
+
+
+def test_collision_rows_explain_the_rise_of_v(tmp_path: Path) -> None:
+    cfg = rx.load_experiment(EXAMPLES / "robot_collision.toml")
+    res = rx.run_experiment(_short(cfg, duration=2.0, variants=["asymmetric"]), tmp_path,
+                            figure=False)
+    ly = res.metrics["variants"]["asymmetric"]["lyapunov"]
+    # measured: V rises (by up to 3e-5 a tick) only on ticks with a collision row in the QP
+    assert not ly["monotone"]
+    assert ly["rise_reasons"]["collision"] == ly["rises"] > 0
 
 
 def test_joint_limits_never_exceeded(nominal: rx.ExperimentResult,

@@ -92,6 +92,7 @@ def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95,
     ori["initial_error"] = float(rec.angle[0])
     dv = np.diff(rec.V)
     max_inc = float(dv.max()) if dv.size else 0.0
+    why = rise_reasons(rec, dv)
     return {
         "position": pos,
         "orientation": ori,
@@ -106,7 +107,8 @@ def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95,
         "alpha": {**alpha_metrics(rec.alpha_p, "alpha_p"),
                   **alpha_metrics(rec.alpha_w, "alpha_w")},
         "lyapunov": {"V0": float(rec.V[0]), "V_final": float(rec.V[-1]),
-                     "max_increase": max_inc, "monotone": bool(max_inc <= 1e-12)},
+                     "max_increase": max_inc, "monotone": bool(max_inc <= V_ROUNDOFF),
+                     **why},
         "limits": limit_activity(dm, rec, limit_gain),
         "fallbacks": int(rec.fallbacks),
         "coupling0": {"c_p": float(rec.c_p[0]), "c_w": float(rec.c_w[0])},
@@ -116,6 +118,49 @@ def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95,
                "residual_absolute_max": _nanmax(rec.residual_absolute),
                "rows_max": int(np.max(rec.n_rows)) if rec.n_rows is not None else None},
     }
+
+
+#: A rise of V over one tick below this counts as round-off.
+V_ROUNDOFF = 1e-12
+#: An absolute-task QP residual above this (m/s, rad/s) means the QP did not realise the
+#: absolute twist the V-safe step predicted with.
+RESIDUAL_TOL = 1e-6
+
+
+def rise_reasons(rec: Record, dv: Any) -> dict[str, Any]:
+    """Why ``V`` rose where it did: the QP could not realise the tick the law step predicted.
+
+    The V-safe step (``docs/math.md#v-safe``) predicts the tick as the task-space model of a
+    QP that tracks both tasks; a tick where ``V`` rises beyond :data:`V_ROUNDOFF` is put down
+    to, in this order, a fixed asymmetric split (``fixed split``: alpha constant and not 1/2,
+    as master-slave; no law adapts it, and the paper's disturbance term ``-(alpha - 1/2) c``
+    has either sign, so there is no promise), a joint held at a QP bound (``limit``), an
+    inequality row in the QP (``collision``: a pair within detection distance), or an absolute
+    residual above :data:`RESIDUAL_TOL` (``residual``); else it is ``unexplained``, a broken
+    promise.
+
+    Returns ``rises`` (ticks where V rose), ``rise_reasons`` (count per reason) and
+    ``rise_reason`` (the most frequent, ``None`` without a rise).
+    """
+    ks = np.flatnonzero(np.asarray(dv) > V_ROUNDOFF)
+    counts = {"fixed split": 0, "limit": 0, "collision": 0, "residual": 0, "unexplained": 0}
+    rows = rec.n_rows if rec.n_rows is not None else np.zeros(len(rec.t), np.int64)
+    res = rec.residual_absolute
+    fixed = any(a is not None and np.ptp(a) == 0.0 and a[0] != 0.5
+                for a in (rec.alpha_p, rec.alpha_w))
+    for k in ks:
+        if fixed:
+            counts["fixed split"] += 1
+        elif rec.n_at_bound[k] > 0:
+            counts["limit"] += 1
+        elif rows[k] > 0:
+            counts["collision"] += 1
+        elif res is not None and np.isfinite(res[k]) and res[k] > RESIDUAL_TOL:
+            counts["residual"] += 1
+        else:
+            counts["unexplained"] += 1
+    top = max(counts, key=lambda c: counts[c]) if ks.size else None
+    return {"rises": int(ks.size), "rise_reasons": counts, "rise_reason": top}
 
 
 def _nanmax(a: Any) -> float | None:
@@ -146,7 +191,8 @@ TABLE_UNITS = (
     "ts: settling at 2 % of the initial error; rel p, rel θ: final relative errors; α ext: "
     "the alpha farthest from 1/2; bound: ticks with an active QP bound; margin: closest "
     "approach to a joint limit; clear: closest approach of two monitored geoms (< 0: they "
-    "interpenetrate); V↓: V non-increasing (else its largest rise); fb: QP fallbacks"
+    "interpenetrate); V↓: V non-increasing (else its largest rise and why: a joint at a QP "
+    "bound, a collision row, the absolute task's residual); fb: QP fallbacks"
 )
 """A caption of :data:`TABLE_HEADER` (the units are in the headers)."""
 
@@ -154,6 +200,13 @@ TABLE_UNITS = (
 def _extreme(a: Mapping[str, float], name: str) -> float:
     lo, hi = a[f"{name}_min"], a[f"{name}_max"]
     return lo if abs(lo - 0.5) > abs(hi - 0.5) else hi
+
+
+def _v_cell(ly: Mapping[str, Any]) -> str:
+    if ly["monotone"]:
+        return "yes"
+    why = ly.get("rise_reason")
+    return f"+{ly['max_increase']:.0e}" + (f" {why}" if why else "")
 
 
 def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
@@ -169,7 +222,7 @@ def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
             f"{_extreme(a, 'alpha_p'):.2f}", f"{_extreme(a, 'alpha_w'):.2f}",
             f"{100 * lim['active_fraction']:.0f}%", format_value(lim["closest_rad"], 2),
             f"{1000 * m['clearance']['min_distance']:.1f}" if "clearance" in m else "-",
-            "yes" if m["lyapunov"]["monotone"] else f"+{m['lyapunov']['max_increase']:.0e}",
+            _v_cell(m["lyapunov"]),
             str(m["fallbacks"]),
         ])
     return rows
