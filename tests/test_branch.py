@@ -170,3 +170,40 @@ def test_robot_with_face_to_face_tools_settles_through_pi(tmp_path):
             m["position"]["settling_time"] < 4.5, (variant, m["position"])
         assert m["qp"]["residual_absolute_max"] < 1e-3
         assert m["relative"]["rotation_final"] < 1e-3
+
+
+@pytest.mark.parametrize("rate", [50.0, 100.0, 1000.0])
+def test_v_safe_step_with_the_exact_map_never_raises_v_through_pi(rate):
+    """Sampled loop: the V-safe step with the exact map, relative axis turning through pi.
+
+    Measured over 60 such tasks per rate: no rise beyond -5e-16 (the paper's split: rises up
+    to 1e-7 in 3 of 60, its O(h) erratum-2 term).
+    """
+    rng = np.random.default_rng(int(rate))
+    for _ in range(12):
+        pb = _crossing_task(rng, True)
+        tr = simulate(pb, "discrete", rate_hz=rate)
+        assert np.diff(tr.V).max() <= 1e-12 * max(1.0, tr.V[0])
+
+
+def test_exact_map_from_a_scenario_file_and_in_a_batch():
+    from dualarm.config import parse_scenario
+    from dualarm.sim import simulate_batch
+
+    base = {"plant": "frames", "duration": 2.0,
+            "initial": {"p1": [0.3, 0.0, 0.0], "p2": [-0.3, 0.0, 0.0],
+                        "q1": [1.0, 0.0, 0.0, 0.0], "q2": [0.0, 0.0, 0.6, 0.8]},
+            "target": {"p": [0.1, 0.1, 0.0], "q": [1.0, 0.0, 0.0, 0.0]},
+            "law": {"translation": {"kind": "barrier"}, "rotation": {"kind": "barrier"}},
+            "relative": {"kr": 2.0, "q_rd": [0.2, 0.1, 0.6, 0.77]}}
+    paper = parse_scenario(base).problem()
+    exact = parse_scenario({**base, "exact_rotation": True}).problem()
+    assert not paper.exact_rotation and exact.exact_rotation
+    # a batch mixing both (the lanes take the paper's split, the one-scenario kernel the
+    # exact map) gives each problem's own single run
+    batch = simulate_batch([paper, exact, paper, exact], "rk4", dt=5e-4)
+    for pb, r in zip([paper, exact, paper, exact], batch, strict=True):
+        single = simulate(pb, "rk4", dt=5e-4)
+        assert r.metrics["position"]["iae"] == pytest.approx(single.metrics["position"]["iae"],
+                                                               rel=1e-12)
+    assert batch[0].metrics["orientation"]["iae"] != batch[1].metrics["orientation"]["iae"]

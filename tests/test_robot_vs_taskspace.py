@@ -6,11 +6,11 @@ import pytest
 from dualarm import PeriodicRelative, RelativeFeedback, TaskSpaceProblem
 from dualarm import laws as L
 from dualarm.control import Controller, ControlTick, LoopState, run_kinematic
+from dualarm.core.loop import zoh_step_at
+from dualarm.core.types import ZOH
 from dualarm.frames import absolute_frame
 from dualarm.robot import load_model
 from dualarm.robot.kinematics import Kinematics
-from dualarm.core.loop import zoh_step_at
-from dualarm.core.types import ZOH
 from dualarm.sim import commands, simulate, state_vector
 
 

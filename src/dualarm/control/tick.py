@@ -171,9 +171,9 @@ def control_kernel(  # type: ignore[no-untyped-def]
     law states; ``t``: time (s); ``jac``: ``2 x 6 x nv`` site Jacobians ``[jacp; jacr]``;
     ``dof``: the ``n`` dof addresses; ``site_xpos``/``site_xmat``: MuJoCo's site poses;
     ``v_rd_in``: ``v_rd`` of a Python relative task (``GIVEN``); ``r_prev``: the previous
-    tick's ``Q1^-1 (x) Q2`` on its carried branch (NaN at the first tick). Writes ``J = [J_r; J_a]``,
-    ``b = [v_rd; v_a*]`` and the :data:`~dualarm.control.tick_types.TICK_INFO` record
-    ``info[0]``.
+    tick's ``Q1^-1 (x) Q2`` on its carried branch (NaN at the first tick). Writes
+    ``J = [J_r; J_a]``, ``b = [v_rd; v_a*]`` and the
+    :data:`~dualarm.control.tick_types.TICK_INFO` record ``info[0]``.
 
     Returns ``(z_p_next, z_w_next, alpha_p, alpha_w, error_p, error_w, angle, rel_pos,
     rel_rot, V, c_p, c_w)``.
