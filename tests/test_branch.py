@@ -207,3 +207,17 @@ def test_exact_map_from_a_scenario_file_and_in_a_batch():
         assert r.metrics["position"]["iae"] == pytest.approx(single.metrics["position"]["iae"],
                                                                rel=1e-12)
     assert batch[0].metrics["orientation"]["iae"] != batch[1].metrics["orientation"]["iae"]
+
+
+def test_batch_lanes_carry_the_branch_like_the_one_scenario_kernel():
+    """The lane kernel (metrics only, the paper's split) through pi: the same metrics."""
+    from dualarm.sim import simulate_batch
+
+    rng = np.random.default_rng(11)
+    problems = [_crossing_task(rng, False) for _ in range(8)]
+    lanes = simulate_batch(problems, "rk4", dt=2e-4)
+    for pb, r in zip(problems, lanes, strict=True):
+        one = simulate(pb, "rk4", dt=2e-4)
+        for ch in ("position", "orientation"):
+            assert r.metrics[ch]["iae"] == pytest.approx(one.metrics[ch]["iae"], rel=1e-11)
+        assert r.V_max_increase < 1e-6  # no jump of the frame (a flip raises V by up to 2)
