@@ -17,6 +17,7 @@ import pytest
 
 from dualarm import RelativeFeedback, TaskSpaceProblem, simulate
 from dualarm import laws as L
+from dualarm.control import Controller
 from dualarm.core.frames import cts_orientation
 from dualarm.core.quat import qmul, qsqrt, qsqrt_branch
 from dualarm.feedback import orientation_error
@@ -88,32 +89,72 @@ def _shortest_path_v(pb, tr):
     return 2.0 * (1.0 - q_e[:, 0])
 
 
-@pytest.mark.parametrize("exact", [False, True], ids=["paper-map", "exact-map"])
-def test_v_is_continuous_through_pi_and_never_rises_with_the_exact_map(exact):
-    rng = np.random.default_rng(20261223)
+def test_v_is_continuous_through_pi_and_never_rises_with_the_exact_map():
+    """40 random crossings of pi with a turning relative axis, both maps, RK4 at 0.2 ms.
+
+    Measured (seed 1): the paper's split lets V rise in 2 of the 40 tasks, by up to 2.6e-9
+    a step (erratum 2, in continuous time); the exact map in none (at most 8.9e-16).
+    """
+    rng = np.random.default_rng(1)
     crossed = 0
-    worst_rise = 0.0
-    for _ in range(16):
-        pb = _crossing_task(rng, exact)
-        tr = simulate(pb, "rk4", dt=2e-4, output_dt=2e-4)
-        w = np.einsum("ij,ij->i", tr.q1, tr.q2)  # w of Q1^-1 Q2 on the carried branch
-        assert w[0] >= 0.0  # the first-tick rule: the shortest path at t = 0
-        if w.min() < -0.05:
-            crossed += 1
-            # the former (shortest-path) frame jumps where the branch crosses pi; V does not
-            jumps = np.abs(np.diff(_shortest_path_v(pb, tr)))
-            assert jumps.max() > 1e-3
-        dv = np.diff(tr.V)
-        assert np.abs(dv).max() < 5e-3  # continuous: no step of the size of a flip
-        worst_rise = max(worst_rise, dv.max() / max(1.0, tr.V[0]))
-    assert crossed >= 12  # the tasks really go through pi
-    if exact:
-        # continuous-time promise, at round-off over an RK4 run (measured: 9e-16)
-        assert worst_rise <= 1e-12
-    else:
-        # erratum 2: the paper's split turns the frame at the CTS average, exact only about
-        # a fixed axis; the relative axis turns here (measured rises up to 2.6e-9)
-        assert worst_rise < 1e-6
+    worst = {False: 0.0, True: 0.0}
+    for _ in range(40):
+        state = rng.bit_generator.state
+        for exact in (False, True):
+            rng.bit_generator.state = state  # the same task under both maps
+            pb = _crossing_task(rng, exact)
+            tr = simulate(pb, "rk4", dt=2e-4, output_dt=2e-4)
+            w = np.einsum("ij,ij->i", tr.q1, tr.q2)  # w of Q1^-1 Q2 on the carried branch
+            dv = np.diff(tr.V)
+            assert np.abs(dv).max() < 5e-3  # continuous: no step of the size of a flip
+            worst[exact] = max(worst[exact], dv.max() / max(1.0, tr.V[0]))
+            if exact and w.min() < -0.05:
+                crossed += 1
+                # the former (shortest-path) frame jumps on this very motion; V does not
+                assert np.abs(np.diff(_shortest_path_v(pb, tr))).max() > 1e-3
+    assert crossed >= 25  # the tasks really go through pi (measured: 29 of 40)
+    assert worst[True] <= 1e-12  # continuous-time promise, at round-off over an RK4 run
+    assert worst[False] > 1e-10  # erratum 2 is real: the paper's split lets V rise here
+
+
+def test_first_tick_rule_and_the_sign_of_the_inputs():
+    """A run starts on the shortest path whatever the sign of q2; inputs stay as given."""
+    from dualarm.sim import run_records
+
+    rng = np.random.default_rng(2)
+    pb = _crossing_task(rng, True).replace(duration=1.0)
+    flipped = pb.replace(q2=-np.asarray(pb.q2))
+    a = simulate(pb, "rk4", dt=5e-4)
+    b = simulate(flipped, "rk4", dt=5e-4)
+    np.testing.assert_allclose(a.V, b.V, rtol=1e-14)  # the same run, to round-off
+    c = flipped.controller
+    x0 = np.array([flipped.state_vector(flipped.p1, flipped.q1, flipped.p2, flipped.q2,
+                                        c.law_p.initial_state(), c.law_w.initial_state())])
+    assert x0[0, 3:7] @ x0[0, 10:14] < 0.0  # state_vector keeps the sign it is given
+    keep = x0.copy()
+    mets, _ = run_records(np.array([flipped.record()]), x0, 5e-4, 2000)
+    np.testing.assert_array_equal(x0, keep)  # the caller's array is not changed
+    assert mets[0]["V_initial"] == pytest.approx(a.V[0], rel=1e-14)
+
+
+def test_robot_tick_flips_tool_2_to_carry_the_branch():
+    from dualarm.control import ControlTick, LoopState
+    from dualarm.robot import load_model
+
+    dm = load_model("default")
+    ctrl = Controller(p_d=(0.4, 0.0, 0.4), relative=RelativeFeedback(1.0))
+    tick = ControlTick(dm, ctrl, 2e-3)
+    state = tick.initial_state()
+    first = tick.command(state)
+    assert first.branch is not None and first.branch[0] >= 0.0  # first tick: shortest path
+    # the same tick told that the previous relative quaternion had the other sign: it flips
+    # tool 2 to stay on that branch, and the absolute frame is the other root
+    other = tick.command(LoopState(state.t, state.q, state.z_p, state.z_w, state.qdot,
+                                   -first.branch))
+    np.testing.assert_allclose(other.branch, -first.branch, atol=1e-15)
+    q_a0 = tick.info["q_a"].copy()
+    tick.command(state)
+    assert abs(float(np.dot(tick.info["q_a"], q_a0))) < 0.999
 
 
 def _face_to_face_model(tmp_path: Path) -> Path:
@@ -202,11 +243,14 @@ def test_exact_map_from_a_scenario_file_and_in_a_batch():
     # a batch mixing both (the lanes take the paper's split, the one-scenario kernel the
     # exact map) gives each problem's own single run
     batch = simulate_batch([paper, exact, paper, exact], "rk4", dt=5e-4)
-    for pb, r in zip([paper, exact, paper, exact], batch, strict=True):
-        single = simulate(pb, "rk4", dt=5e-4)
-        assert r.metrics["position"]["iae"] == pytest.approx(single.metrics["position"]["iae"],
-                                                               rel=1e-12)
-    assert batch[0].metrics["orientation"]["iae"] != batch[1].metrics["orientation"]["iae"]
+    singles = simulate_batch([paper, exact], "rk4", dt=5e-4, trajectories=True)  # one kernel
+    for r, single in zip(batch, singles + singles, strict=True):
+        for ch in ("position", "orientation"):
+            assert r.metrics[ch]["iae"] == pytest.approx(single.metrics[ch]["iae"], rel=1e-12)
+        assert r.V_max_increase == pytest.approx(single.V_max_increase, rel=1e-9, abs=1e-15)
+    # the maps differ on this task (the relative axis turns)
+    assert batch[0].metrics["orientation"]["iae"] != pytest.approx(
+        batch[1].metrics["orientation"]["iae"], rel=1e-9)
 
 
 def test_batch_lanes_carry_the_branch_like_the_one_scenario_kernel():

@@ -287,6 +287,10 @@ def test_controller_matches_oracle_at_random_states(spec: Spec, data: st.DataObj
         margin = float(O.flip_margin(sc, q1, q2))
         if margin < 1e-9:
             return
+        # the oracle's frame is the shortest path; the kernels take the branch the state's
+        # signs give (docs/math.md#branch), so the state is put on the shortest one
+        if np.dot(q1, q2) < 0.0:
+            q2 = -np.asarray(q2)
     z_p, z_w = _z(pb.law_p, a_p), _z(pb.law_w, a_w)
     got = commands(pb, t, state_vector(pb, p1, q1, p2, q2, z_p, z_w))
     ref = O.controller(sc, t, p1, p2, a_p, a_w if spec.frames else 0.5, q1, q2)

@@ -82,7 +82,9 @@ class Controller:
         exact_rotation: resolve the rotation channel through the exact CTS map
             (``docs/math.md#erratum-2``), so that the absolute frame turns at
             ``(alpha_w - 1/2) w_rd + v_ad`` for any relative motion, not only about a fixed
-            axis; ``False`` (default) is the paper's split.
+            axis; ``False`` (default) is the paper's split. Task space only: the robot tick
+            resolves the absolute task through the exact Jacobian and always predicts its
+            V-safe step with the exact map.
 
     """
 

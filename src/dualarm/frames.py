@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike
 
 from dualarm.core import frames as _cf
 from dualarm.core.quat import qlog
+from dualarm.errors import InvalidInputError
 from dualarm.ufuncs import (
     SHAPE3,
     SHAPE66,
@@ -161,6 +162,48 @@ def absolute_frame(
 ) -> tuple[Array, Array]:
     """CTS absolute frame: ``p_a = (p1 + p2)/2``, ``Q_a = Q1 (x) Exp(Log(Q1^-1 (x) Q2)/2)``."""
     return extended_absolute_frame(p1, q1, p2, q2, 0.5, 0.5)
+
+
+def carry_branch(q1: ArrayLike, q2: ArrayLike, previous: ArrayLike | None = None) -> Array:
+    """``q2`` along a motion, each sign chosen to carry the branch of ``Q1^-1 (x) Q2``.
+
+    ``q1``, ``q2``: ``(N, 4)`` tool orientations in time order (or one pair, ``(4,)``);
+    ``previous``: the relative quaternion of the sample before the first (``None``: the
+    first sample takes the shortest path). Flips ``q2[k]`` where its relative quaternion
+    would point away from the previous sample's (``r_k . r_{k-1} < 0``), as the loops do
+    (``docs/math.md#branch``); the samples must be close enough that the relative rotation
+    turns by less than pi between two of them. Returns the sign-corrected ``q2``.
+    """
+    a = np.array(q1, dtype=np.float64, ndmin=2)
+    b = np.array(q2, dtype=np.float64, ndmin=2)
+    if a.shape != b.shape or a.shape[-1] != 4:
+        raise InvalidInputError(f"q1 and q2 must both have shape (N, 4), got {a.shape}, "
+                                f"{b.shape}")
+    r = np.asarray(relative_frame(np.zeros(3), a, np.zeros(3), b)[1])
+    step = np.einsum("ij,ij->i", r[1:], r[:-1])
+    first = (float(np.dot(r[0], np.asarray(previous, dtype=np.float64)))
+             if previous is not None else float(r[0, 0]))
+    signs = np.cumprod(np.concatenate([[-1.0 if first < 0.0 else 1.0],
+                                       np.where(step < 0.0, -1.0, 1.0)]))
+    out = b * signs[:, None]
+    return out if np.ndim(q2) > 1 else out[0]
+
+
+def carried_absolute_frame(p1: ArrayLike, q1: ArrayLike, p2: ArrayLike, q2: ArrayLike,
+                           previous: ArrayLike | None = None) -> tuple[Array, Array]:
+    """The CTS absolute frame along a motion, continuous through a relative rotation of pi.
+
+    :func:`absolute_frame` takes the shortest path at each sample, and flips by pi where the
+    relative rotation passes pi; this carries the branch over the samples instead
+    (:func:`carry_branch`) and takes the square root on it, the frame the controller uses.
+    Arrays ``(N, 3)``/``(N, 4)`` in time order.
+    """
+    a = np.array(q1, dtype=np.float64, ndmin=2)
+    b = carry_branch(a, q2, previous)
+    b = np.array(b, ndmin=2)
+    q_a = np.array([_cf.cts_orientation(tuple(x), tuple(y)) for x, y in zip(a, b, strict=True)])
+    p_a = 0.5 * (np.asarray(p1, dtype=np.float64) + np.asarray(p2, dtype=np.float64))
+    return p_a, (q_a if np.ndim(q1) > 1 else q_a[0])
 
 
 def cooperation_matrix(alpha_p: ArrayLike, alpha_w: ArrayLike) -> Array:

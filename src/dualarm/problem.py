@@ -220,16 +220,23 @@ class TaskSpaceProblem:
         if self.plant == "frames":
             x[3:7] = np.asarray(q1, dtype=np.float64)
             x[10:14] = np.asarray(q2, dtype=np.float64)
-            shortest_branch_rows(x[None, :])
         x[14] = z_p
         x[15] = z_w
         return x
 
     def initial_vector(self) -> np.ndarray:
-        """The state ``[p1, q1, p2, q2, z_p, z_w]`` (16) at ``t = 0``."""
+        """The state ``[p1, q1, p2, q2, z_p, z_w]`` (16) at ``t = 0``.
+
+        The first-tick rule of the carried branch (``docs/math.md#branch``): ``q2`` is
+        flipped if ``q1 . q2 < 0``, so that the run starts on the shortest path. (A state
+        built with :meth:`state_vector` is taken as given: a sample past pi stays there.)
+        """
         i = self.initial
-        return self.state_vector(i.p1, i.q1, i.p2, i.q2, self.controller.law_p.initial_state(),
-                                 self.controller.law_w.initial_state())
+        x = self.state_vector(i.p1, i.q1, i.p2, i.q2, self.controller.law_p.initial_state(),
+                              self.controller.law_w.initial_state())
+        if self.plant == "frames":
+            shortest_branch_rows(x[None, :])
+        return x
 
     def pair_state(self, x: np.ndarray) -> PairState:
         """The :class:`PairState` of a state vector (what a relative task receives)."""

@@ -97,7 +97,9 @@ class TickInfo(NamedTuple):
     Attributes:
         qdot: commanded joint velocities (rad/s); zeros after a QP failure.
         z_p, z_w: next law states.
-        alpha_p, alpha_w: the tick's cooperation parameters.
+        alpha_p, alpha_w: the cooperation parameters at the tick's law states (the V-safe
+            step commands with those of the next law states, ``z_p``/``z_w``); with
+            :class:`QPAlpha`, the alphas the QP chose.
         error_p: ``|e_p|`` (m); error_w: ``|eps_e|``; angle: ``2 atan2(|eps_e|, eta_e)`` (rad).
         rel_pos, rel_rot: relative position (m) and angle (rad) errors of a
             :class:`RelativeFeedback` task, else NaN.

@@ -14,13 +14,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from dualarm.errors import InvalidInputError
-from dualarm.frames import absolute_frame
+from dualarm.frames import carried_absolute_frame
 from dualarm.robot.kinematics import Kinematics
 from dualarm.rotations import Array, quat_conj, quat_mul, quat_rotate
 
@@ -99,6 +99,13 @@ def _video_q(rec: Record) -> Array:
     return np.vstack([rec.q, rec.q_final[None, :]])
 
 
+def _carried(poses: Sequence[Any]) -> tuple[Array, Array]:
+    """The CTS absolute frame along the poses, on the branch the controller carries."""
+    return carried_absolute_frame(
+        np.array([k.p1 for k in poses]), np.array([k.q1 for k in poses]),
+        np.array([k.p2 for k in poses]), np.array([k.q2 for k in poses]))
+
+
 def video_frames(setup: VideoTask, rec: Record, indices: Sequence[int] | NDArray[np.intp]) -> Array:
     """Frames drawn in the video, ``(T, 4, 7)`` rows ``[p (m), Q (w, x, y, z)]``.
 
@@ -112,10 +119,10 @@ def video_frames(setup: VideoTask, rec: Record, indices: Sequence[int] | NDArray
     q_rd = np.asarray(setup.relative.q_rd)
     goal = np.concatenate([setup.p_d, setup.q_d])
     out = np.empty((len(indices), 4, 7))
-    for i, k in enumerate(indices):
-        ks = kin.update(qs[k])
-        p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
-        out[i, 0] = np.concatenate([p_a, q_a])
+    poses = [kin.update(qs[k]) for k in indices]
+    _, q_as = _carried(poses)
+    for i, ks in enumerate(poses):
+        out[i, 0] = np.concatenate([0.5 * (ks.p1 + ks.p2), q_as[i]])
         out[i, 1] = goal
         out[i, 2] = np.concatenate([ks.p2, ks.q2])
         out[i, 3] = np.concatenate([ks.p1 + quat_rotate(ks.q1, off), quat_mul(ks.q1, q_rd)])
@@ -159,11 +166,12 @@ def panel_track(setup: VideoTask, variant: str, rec: Record, fps: float = 30.0) 
     err = np.empty(len(idx))
     ang = np.empty(len(idx))
     q_d_conj = quat_conj(setup.q_d)
-    for i, q in enumerate(qs):
-        ks = kin.update(q)
+    poses = [kin.update(q) for q in qs]
+    _, q_as = _carried(poses)
+    for i, ks in enumerate(poses):
         tools[i, 0, :3], tools[i, 0, 3:] = ks.p1, ks.q1
         tools[i, 1, :3], tools[i, 1, 3:] = ks.p2, ks.q2
-        p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
+        p_a, q_a = 0.5 * (ks.p1 + ks.p2), q_as[i]
         ab[i, :3], ab[i, 3:] = p_a, q_a
         err[i] = float(np.linalg.norm(p_a - setup.p_d))
         q_e = quat_mul(q_d_conj, q_a)

@@ -57,7 +57,7 @@ our kinematic loop); a QP without solution applies ``qdot = 0`` and is counted a
 fallback, as ours does.
 
 The run is recorded as a :class:`~dualarm.control.record.Record` with our definitions (CTS
-absolute frame of the tool poses, :func:`dualarm.frames.absolute_frame`, errors against
+absolute frame of the tool poses, :func:`dualarm.frames.carried_absolute_frame`, errors against
 ``(p_d, Q_d)`` with :func:`dualarm.feedback.orientation_error`, the relative errors of the
 mating task, ``V = |e_p|^2/2 + 2 (1 - eta_e)``, couplings ``c_p``, ``c_w`` of the mating
 task's ``v_rd``), so :func:`dualarm.experiments.robot.variant_metrics` applies unchanged.
@@ -75,7 +75,7 @@ import numpy as np
 from dualarm.control.record import Record
 from dualarm.errors import InvalidInputError
 from dualarm.feedback import orientation_error
-from dualarm.frames import absolute_frame
+from dualarm.frames import carried_absolute_frame, carry_branch
 from dualarm.robot.kinematics import Kinematics
 from dualarm.rotations import Array, quat_conj, quat_mul, quat_positive, quat_pow, quat_rotate
 
@@ -202,6 +202,7 @@ def run_mink(setup: Setup) -> Record:
     lo, hi, vmax = dm.q_min, dm.q_max, dm.v_max
     tol = 1e-9
     fallbacks = 0
+    branch = None  # the relative quaternion's branch, carried as the tick does
     for k in range(n_ticks):
         qpos[qidx] = q
         conf.update(qpos)
@@ -216,7 +217,7 @@ def run_mink(setup: Setup) -> Record:
             qdot = np.zeros(dm.n_joints)
             status = -1
             fallbacks += 1
-        _put(rec, k, k * dt, q, qdot, status, ks, setup, offset, q_rd, kr)
+        branch = _put(rec, k, k * dt, q, qdot, status, ks, setup, offset, q_rd, kr, branch)
         up = ik.limit_gain * (hi - q) / dt
         dn = ik.limit_gain * (lo - q) / dt
         at = (((up < vmax) & (np.abs(qdot - up) <= tol * (1 + np.abs(up))))
@@ -230,9 +231,14 @@ def run_mink(setup: Setup) -> Record:
 
 
 def _put(rec: Record, k: int, t: float, q: Array, qdot: Array, status: int, ks: Any,
-         setup: Setup, offset: Array, q_rd: Array, kr: float) -> None:
-    """Tick ``k``'s row, with the definitions of the ECTS tick (module docstring)."""
-    p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
+         setup: Setup, offset: Array, q_rd: Array, kr: float, branch: Array | None) -> Array:
+    """Tick ``k``'s row, with the definitions of the ECTS tick (module docstring).
+
+    ``branch``: the previous tick's relative quaternion (``None`` at the first); returns
+    this tick's, so that the absolute frame is the tick's, carried through pi.
+    """
+    q2 = carry_branch(ks.q1, ks.q2, branch)
+    p_a, q_a = carried_absolute_frame(ks.p1, ks.q1, ks.p2, q2, branch)
     e_p = setup.p_d - p_a
     q_e = orientation_error(setup.q_d, q_a)
     eps = q_e[1:]
@@ -250,6 +256,7 @@ def _put(rec: Record, k: int, t: float, q: Array, qdot: Array, status: int, ks: 
     rec.c_p[k] = float(e_p @ (kr * e_r))
     rec.c_w[k] = float(eps @ (kr * f[1:]))
     rec.status[k] = status
+    return np.asarray(quat_mul(quat_conj(ks.q1), q2))
 
 
 __all__ = ["MISSING", "mink_cost", "mink_model", "require_mink", "run_mink", "tool_goals"]

@@ -4,7 +4,7 @@ For every tick ``k`` of a :class:`~dualarm.control.Record`, ``qpos = dm.qpos(q[k
 uncontrolled coordinates keep their home values) and ``mj_kinematics`` give the world poses of
 the drawn geoms, of the two tool sites and of the CTS absolute frame
 ``p_a = (p1 + p2)/2``, ``Q_a = Q1 (x) Exp(Log(Q1^-1 (x) Q2)/2)``
-(:func:`dualarm.frames.absolute_frame`), the frame the absolute task drives to the goal.
+(:func:`dualarm.frames.carried_absolute_frame`), the frame the absolute task drives to the goal.
 Positions in m, quaternions ``(w, x, y, z)``, world frame.
 """
 
@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from dualarm.frames import absolute_frame
+from dualarm.frames import carried_absolute_frame
 from dualarm.rotations import matrix_to_quat
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -87,7 +87,8 @@ def replay(dm: DualArmModel, t: Array, q: Array, geom_ids: Sequence[int]) -> Rep
     gquat = matrix_to_quat(gmat.reshape(n, len(gids), 3, 3)) if len(gids) else \
         np.empty((n, 0, 4))
     squat = matrix_to_quat(smat.reshape(n, 2, 3, 3))
-    p_a, q_a = absolute_frame(spos[:, 0], squat[:, 0], spos[:, 1], squat[:, 1])
+    # the frame the controller used: the branch carried over the ticks (docs/math.md#branch)
+    p_a, q_a = carried_absolute_frame(spos[:, 0], squat[:, 0], spos[:, 1], squat[:, 1])
     return Replay(np.asarray(t, dtype=np.float64), gpos, np.asarray(gquat), spos,
                   np.asarray(squat), np.asarray(p_a), np.asarray(q_a))
 
