@@ -21,7 +21,7 @@ from dualarm.control import Controller
 from dualarm.core.frames import cts_orientation
 from dualarm.core.quat import qmul, qsqrt, qsqrt_branch
 from dualarm.feedback import orientation_error
-from dualarm.frames import absolute_frame, relative_rotvec
+from dualarm.frames import absolute_frame, carried_absolute_frame, relative_rotvec
 from dualarm.rotations import quat_from_rotvec, quat_mul
 
 
@@ -62,6 +62,12 @@ def test_the_frame_is_continuous_through_pi_and_the_shortest_path_is_not():
     dth = thetas[1] - thetas[0]
     assert steps(carried).max() < 0.6 * dth  # the frame turns at half the relative rate
     assert steps(shortest).max() > 3.0  # the shortest path flips by pi at theta = pi
+    # the public sequence form, given quaternions of arbitrary sign (as read from matrices)
+    signs = rng.choice([-1.0, 1.0], size=(len(q2s), 1))
+    _, seq = carried_absolute_frame(np.zeros((len(q2s), 3)), np.tile(q1, (len(q2s), 1)),
+                                    np.zeros((len(q2s), 3)), np.array(q2s) * signs)
+    np.testing.assert_allclose(np.abs(np.einsum("ij,ij->i", seq, carried)), 1.0, atol=1e-12)
+    assert steps(seq).max() < 0.6 * dth
 
 
 def _crossing_task(rng, exact):
@@ -178,6 +184,7 @@ def test_robot_with_face_to_face_tools_settles_through_pi(tmp_path):
     from dualarm.experiments.robot.runs import run_variant
     from dualarm.experiments.robot.schema import builtin_experiment, parse_experiment
     from dualarm.experiments.robot.setup import build
+    from dualarm.render.panels import panel_track
     from dualarm.robot.kinematics import Kinematics
     from dualarm.rotations import quat_conj
 
@@ -211,6 +218,10 @@ def test_robot_with_face_to_face_tools_settles_through_pi(tmp_path):
             m["position"]["settling_time"] < 4.5, (variant, m["position"])
         assert m["qp"]["residual_absolute_max"] < 1e-3
         assert m["relative"]["rotation_final"] < 1e-3
+        # the video panel draws and measures the frame the controller used (with the
+        # shortest path its error angle ended at pi)
+        track = panel_track(setup, variant, rec)
+        assert abs(track.angle[-1] - rec.angle[-1]) < 1e-3
 
 
 @pytest.mark.parametrize("rate", [50.0, 100.0, 1000.0])
