@@ -71,13 +71,18 @@ def test_adaptive_laws_beat_symmetric_in_nominal_scenario(nominal: rx.Experiment
         assert v[law]["orientation"]["iae"] < 0.8 * sym_w["iae"]
         assert v[law]["position"]["settling_time"] < sym_p["settling_time"]
         assert v[law]["lyapunov"]["monotone"]
-        assert v[law]["relative"]["position_final"] < 1e-3
         assert v[law]["relative"]["rotation_final"] < 1e-3
         # no position limit binds in the nominal run; the fast start of the mating (the hands
         # 0.56 m apart, Kr = 3) touches a velocity limit on a few ticks at most
         assert v[law]["limits"]["position_bound_fraction"] == 0.0
         assert v[law]["limits"]["active_fraction"] <= 0.01
     assert v["symmetric"]["lyapunov"]["monotone"]
+    # exact relative motion (the mating feeds forward tool 1's turning): every variant ends
+    # with the hands within 1e-6 m of their mating pose (measured 1.2e-7 - 6.1e-7 m), and
+    # no monitored pair closer than the collision margin
+    for name, mv in v.items():
+        assert mv["relative"]["position_final"] <= 1e-6, name
+        assert mv["clearance"]["min_distance"] >= 0.0099, name
     # alpha moves toward 0 (arm 1 does the mating) and returns to 1/2
     a = v["asymmetric"]["alpha"]
     assert a["alpha_p_min"] < 0.2 and a["alpha_w_min"] < 0.2

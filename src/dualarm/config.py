@@ -136,6 +136,8 @@ class RelativeConfig(BaseModel):
     kr: float = Field(1.0, gt=0, description="relative feedback gain (1/s), > 0")
     offset: Vector | None = None
     q_rd: Vector | None = None
+    feedforward: bool = Field(True, description="feedback on frames: feed forward frame 1's "
+                              "turning, p_rd += omega_1 x R1 offset (docs/math.md#feedforward)")
     amplitude: Vector | None = None
     frequency: float = Field(0.5, gt=0, description="periodic frequency (Hz), > 0")
     phase: float = 0.0
@@ -209,7 +211,8 @@ class Scenario(BaseModel):
         rel: RelativeFeedback | PeriodicRelative
         if r.kind == "feedback":
             rel = RelativeFeedback(r.kr, None if r.offset is None else tuple(r.offset),
-                                   tuple(r.q_rd) if r.q_rd else (1.0, 0.0, 0.0, 0.0))  # type: ignore[arg-type]
+                                   tuple(r.q_rd) if r.q_rd else (1.0, 0.0, 0.0, 0.0),  # type: ignore[arg-type]
+                                   feedforward=r.feedforward)
         else:
             rel = PeriodicRelative(tuple(r.amplitude or ()), r.frequency, r.phase)
         frames = self.plant == "frames"

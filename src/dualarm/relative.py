@@ -90,14 +90,23 @@ class RelativeFeedback:
         q_rd: desired relative orientation ``Q1^-1 (x) Q2`` (frames only); normalised here,
             once, so every path (integrators, robot tick, this call) uses the same unit
             quaternion. A zero or non-finite one is an error.
+        feedforward: frames only: the controller adds ``omega_1 x R1 offset`` to ``p_rd``
+            (``omega_1`` its command for frame 1), the motion of tool 2's target as frame 1
+            turns, so that the relative position error decays at ``Kr`` while the pair
+            turns instead of lagging by about ``omega_1 x R1 offset / Kr``
+            (``docs/math.md#feedforward``). ``False`` (default) is the paper's form; the
+            robot experiment files and scenario files turn it on. Calling the task
+            (:meth:`__call__`) gives the feedback part only: ``omega_1`` is the controller's.
 
     """
 
     kr: float | tuple[float, ...] = 1.0
     offset: tuple[float, ...] | None = None
     q_rd: tuple[float, float, float, float] = _IDENTITY
+    feedforward: bool = False
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "feedforward", bool(self.feedforward))
         g = _floats(self.kr, "relative gain kr")
         if len(g) not in (1, 2, 3, 6) or any(v <= 0 for v in g):
             raise InvalidInputError(
@@ -141,6 +150,7 @@ class RelativeFeedback:
         rec["kr"] = _pad(g, 6, 1.0)
         rec["offset"] = _pad(self.offset_for(3 if frames else n), 3)
         rec["q_rd"] = self.q_rd
+        rec["feedforward"] = self.feedforward and frames
 
     def __call__(self, t: float, state: PairState) -> Array:
         """Desired relative velocity at ``state``."""

@@ -59,10 +59,15 @@ from dualarm.core.frames import (
     relative_quat,
     shortest_branch,
 )
-from dualarm.core.loop import lyapunov, safe_rotation_state, safe_translation_state
-from dualarm.core.quat import from_matrix, qangle
+from dualarm.core.loop import (
+    feedforward_offset,
+    lyapunov,
+    safe_rotation_state,
+    safe_translation_state,
+)
+from dualarm.core.quat import from_matrix, qangle, qrotate
 from dualarm.core.relative import desired_twist, periodic_factor
-from dualarm.core.types import GIVEN, PERIODIC, ZOH, ZOH_FROZEN
+from dualarm.core.types import FEEDBACK, GIVEN, PERIODIC, ZOH, ZOH_FROZEN
 from dualarm.errors import InvalidInputError, SolverError
 from dualarm.relative import PairState
 from dualarm.robot.kinematics import cooperative_jacobians_into
@@ -164,8 +169,22 @@ def _put(dst, src):  # type: ignore[no-untyped-def]  # pragma: no cover - compil
 
 
 @njit(cache=True, nogil=True)
+def tool_rate(jac1, dof, qdot):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``J_w qdot``: a tool's angular velocity (rad/s, world) from its ``6 x nv`` Jacobian."""
+    wx = 0.0
+    wy = 0.0
+    wz = 0.0
+    for j in range(dof.shape[0]):
+        d = dof[j]
+        wx += jac1[3, d] * qdot[j]
+        wy += jac1[4, d] * qdot[j]
+        wz += jac1[5, d] * qdot[j]
+    return (wx, wy, wz)
+
+
+@njit(cache=True, nogil=True)
 def control_kernel(  # type: ignore[no-untyped-def]
-    prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, v_rd_in, r_prev, J, b, info,
+    prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, v_rd_in, r_prev, qdot_prev, J, b, info,
 ):  # pragma: no cover - compiled
     """Steps 1-4 and 6 of the module docstring and ``V``, in place.
 
@@ -173,7 +192,8 @@ def control_kernel(  # type: ignore[no-untyped-def]
     law states; ``t``: time (s); ``jac``: ``2 x 6 x nv`` site Jacobians ``[jacp; jacr]``;
     ``dof``: the ``n`` dof addresses; ``site_xpos``/``site_xmat``: MuJoCo's site poses;
     ``v_rd_in``: ``v_rd`` of a Python relative task (``GIVEN``); ``r_prev``: the previous
-    tick's ``Q1^-1 (x) Q2`` on its carried branch (NaN at the first tick). Writes
+    tick's ``Q1^-1 (x) Q2`` on its carried branch (NaN at the first tick); ``qdot_prev``: the
+    previous tick's joint velocities (the relative feed-forward's tool-1 rate). Writes
     ``J = [J_r; J_a]``, ``b = [v_rd; v_a*]`` and the
     :data:`~dualarm.control.tick_types.TICK_INFO` record ``info[0]``.
 
@@ -210,22 +230,33 @@ def control_kernel(  # type: ignore[no-untyped-def]
     eps = (q_e[1], q_e[2], q_e[3])
     f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
     lin, ang, rel_pos, rel_rot = desired_twist(sc, True, f, p1, q1, p2, q2, v_rd_in)
-    c_p = dot3(e_p, lin)
+    safe = p.law_step == ZOH
+    # rotation channel first: its command for tool 1 is what the relative feed-forward needs
     c_w = dot3(eps, ang)
-    z_p_next = core_laws.step(lp.kind, lp.gamma, lp.k, lp.use_abs, z_p, c_p, p.dt)
     z_w_next = core_laws.step(lw.kind, lw.gamma, lw.k, lw.use_abs, z_w, c_w, p.dt)
-    if p.law_step == ZOH:
+    if safe:
         # V-safe step (docs/math.md#v-safe): the laws first, bent toward 1/2 where the
         # predicted V part would rise over the tick, and the command uses the new alphas
         # (the QP then tracks them: the prediction is the task-space one of a tracked tick)
-        z_p_next = safe_translation_state(sc, z_p, z_p_next, e_p, lin, p.dt)
         z_w_next = safe_rotation_state(sc, z_w, z_w_next, q_e, ang, q1, q2, p.dt)
-        a_p = core_laws.alpha_of(lp.kind, z_p_next)
         a_w = core_laws.alpha_of(lw.kind, z_w_next)
-    v_dp = command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p)
     v_dw = command_channel(eps, sc.kw, a_w, ang, sc.compensate_w)
-    v_ap = absolute_target_channel(v_dp, lin, a_p)
     v_aw = absolute_target_channel(v_dw, ang, a_w)
+    if sc.feedforward and sc.relative == FEEDBACK:
+        # tool 2's target p1 + R1 o moves by w1 x R1 o as tool 1 turns; fed forward with tool
+        # 1's rate over the last tick, J1_w qdot_prev (what the QP allowed: where it cannot
+        # follow, e.g. at a collision row, this tick's commanded rate would feed forward a
+        # motion that does not happen, and the joints chatter; docs/math.md#feedforward)
+        w1 = tool_rate(jac[0], dof, qdot_prev)
+        ow = qrotate(q1, (sc.offset[0], sc.offset[1], sc.offset[2]))
+        lin = feedforward_offset(lin, w1, ow)
+    c_p = dot3(e_p, lin)
+    z_p_next = core_laws.step(lp.kind, lp.gamma, lp.k, lp.use_abs, z_p, c_p, p.dt)
+    if safe:
+        z_p_next = safe_translation_state(sc, z_p, z_p_next, e_p, lin, p.dt)
+        a_p = core_laws.alpha_of(lp.kind, z_p_next)
+    v_dp = command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p)
+    v_ap = absolute_target_channel(v_dp, lin, a_p)
     for i in range(3):
         b[i] = lin[i]
         b[3 + i] = ang[i]
@@ -423,9 +454,10 @@ class ControlTick:
             z_p, z_w = coop.alphas(self.ctx.arm_jacobian(1), self.ctx.arm_jacobian(2),
                                    *self._arms)
         r_prev = self._nan4 if state.branch is None else state.branch
+        qdot_prev = self._zero if state.qdot is None else state.qdot
         out = control_kernel(
             self._prm, z_p, z_w, float(state.t), self._jac, self._dof, self._site_xpos,
-            self._site_xmat, self._vrd, r_prev, self.J, self.b, self._info,
+            self._site_xmat, self._vrd, r_prev, qdot_prev, self.J, self.b, self._info,
         )
         if isinstance(coop, QPAlpha):
             r = self.qp.r

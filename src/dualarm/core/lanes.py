@@ -41,7 +41,7 @@ from dualarm.core.loop import ALPHA_BOUND, DIVERGENCE_FACTOR, pose_command, pose
 from dualarm.core.metrics import SETTLING_FRACTION, channel_next
 from dualarm.core.quat import qnormalize
 from dualarm.core.relative import relative_twist
-from dualarm.core.types import FRAMES, PERIODIC, STATE_SIZE
+from dualarm.core.types import FEEDBACK, FRAMES, PERIODIC, STATE_SIZE
 
 LANES = 64
 """Scenarios advanced together by one call of :func:`run_block`."""
@@ -138,7 +138,7 @@ def _eval_lane(x, prm, rp, f):  # type: ignore[no-untyped-def]
     lin, ang = _relative_twist(prm, rp, f, p1, u1, p2, u2)
     kind_p = int(prm[19])
     kind_w = int(prm[23])
-    v1l, v1w, v2l, v2w, e_p, q_e, c_p, c_w, a_p, a_w = pose_command(
+    v1l, v1w, v2l, v2w, e_p, q_e, c_p, c_w, a_p, a_w, _ = pose_command(
         True, (prm[0], prm[1], prm[2]), (prm[3], prm[4], prm[5], prm[6]),
         (prm[7], prm[8], prm[9]), (prm[10], prm[11], prm[12]), kind_p, kind_w,
         prm[27] != 0.0, prm[28] != 0.0, p1, u1, p2, u2, x[14], x[15], lin, ang, True)
@@ -469,11 +469,13 @@ def lane_eligible(scs):  # type: ignore[no-untyped-def]
 
     A record with ``exact_rotation`` runs in the one-scenario kernel: the exact map's
     ``J_l`` coefficients take trigonometric calls, which would stop the lane loops from
-    vectorising.
+    vectorising. So does a feedback task that feeds forward frame 1's motion (its offset
+    term is not in the lanes' parameter rows).
     """
     out = np.empty(scs.shape[0], np.bool_)
     for i in range(scs.shape[0]):
-        out[i] = scs[i].plant == FRAMES and not scs[i].exact_rotation
+        out[i] = scs[i].plant == FRAMES and not scs[i].exact_rotation and not (
+            scs[i].feedforward and scs[i].relative == FEEDBACK)
     return out
 
 

@@ -36,9 +36,9 @@ from dualarm.core.metrics import (
     channel_start,
     channel_update,
 )
-from dualarm.core.quat import qexp, qmul, qnormalize
+from dualarm.core.quat import qexp, qmul, qnormalize, qrotate
 from dualarm.core.relative import desired_twist, periodic_factor
-from dualarm.core.types import CONTROL, FRAMES, PERIODIC, RK4, STATE_SIZE, ZOH_FROZEN
+from dualarm.core.types import CONTROL, FEEDBACK, FRAMES, PERIODIC, RK4, STATE_SIZE, ZOH_FROZEN
 
 DIVERGENCE_FACTOR = 1e6  # |e_p| beyond this many times max(1, |e_p(0)|) means diverged
 ALPHA_BOUND = 1e6  # and so does |alpha| (or |z|) beyond this
@@ -46,21 +46,22 @@ ALPHA_BOUND = 1e6  # and so does |alpha| (or |z|) beyond this
 
 @jit(inline="always")
 def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # type: ignore[no-untyped-def]
-                 p1, u1, p2, u2, z_p, z_w, lin, ang, callfree=False, exact=False):
+                 p1, u1, p2, u2, z_p, z_w, lin, ang, callfree=False, exact=False,
+                 ow=(0.0, 0.0, 0.0)):
     """Steps 1, 2, 4, 5 at one state, given ``v_rd = (lin, ang)`` (step 3).
 
     ``u1``/``u2`` are the unit orientations (unused for points); ``exact``: the rotation
-    channel is resolved through the exact CTS map (:func:`rotation_resolution`). Returns
-    ``(v1 lin, v1 ang, v2 lin, v2 ang, e_p, Q_e, c_p, c_w, alpha_p, alpha_w)``. The one
-    composition of the primitives, shared by the one-scenario kernel (:func:`controls`) and
-    the many-lane kernel (:mod:`dualarm.core.lanes`), which passes ``callfree=True`` (the
-    barrier's sigmoid without library calls, so that its loops vectorise).
+    channel is resolved through the exact CTS map (:func:`rotation_resolution`); ``ow``: the
+    relative feedback's offset in the world frame, ``R1 o``, when it feeds forward frame 1's
+    motion (``p_rd += omega_1 x R1 o``, with ``omega_1`` the rotation channel's command;
+    zero otherwise). The rotation channel is resolved first for that. Returns
+    ``(v1 lin, v1 ang, v2 lin, v2 ang, e_p, Q_e, c_p, c_w, alpha_p, alpha_w, p_rd)``. The
+    one composition of the primitives, shared by the one-scenario kernel (:func:`controls`)
+    and the many-lane kernel (:mod:`dualarm.core.lanes`), which passes ``callfree=True``
+    (the barrier's sigmoid without library calls, so that its loops vectorise).
     """
     a_p = L.alpha_of(kind_p, z_p, callfree)
     a_w = L.alpha_of(kind_w, z_w, callfree)
-    p_a = (0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1]), 0.5 * (p1[2] + p2[2]))
-    e_p = position_error(p_d, p_a)
-    v1l, v2l = resolve_channel(command_channel(e_p, kp, a_p, lin, comp_p), lin, a_p)
     q_e = (1.0, 0.0, 0.0, 0.0)
     c_w = 0.0
     v1w = (0.0, 0.0, 0.0)
@@ -71,7 +72,24 @@ def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # ty
         c_w = dot3(eps, ang)
         v1w, v2w = rotation_resolution(command_channel(eps, kw, a_w, ang, comp_w), ang, a_w,
                                        u1, u2, exact)
-    return v1l, v1w, v2l, v2w, e_p, q_e, dot3(e_p, lin), c_w, a_p, a_w
+        lin = feedforward_offset(lin, v1w, ow)
+    p_a = (0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1]), 0.5 * (p1[2] + p2[2]))
+    e_p = position_error(p_d, p_a)
+    v1l, v2l = resolve_channel(command_channel(e_p, kp, a_p, lin, comp_p), lin, a_p)
+    return v1l, v1w, v2l, v2w, e_p, q_e, dot3(e_p, lin), c_w, a_p, a_w, lin
+
+
+@jit(inline="always")
+def feedforward_offset(lin, w1, ow):  # type: ignore[no-untyped-def]
+    """``p_rd + omega_1 x (R1 o)``: the relative feedback feeds forward frame 1's turning.
+
+    The target of tool 2, ``p1 + R1 o``, moves at ``v1 + omega_1 x R1 o``; without this term
+    the relative position lags by about ``omega_1 x R1 o / Kr`` while the pair turns
+    (``docs/math.md#feedforward``). ``ow = (0, 0, 0)`` leaves ``lin`` as it is.
+    """
+    return (lin[0] + (w1[1] * ow[2] - w1[2] * ow[1]),
+            lin[1] + (w1[2] * ow[0] - w1[0] * ow[2]),
+            lin[2] + (w1[0] * ow[1] - w1[1] * ow[0]))
 
 
 @jit(inline="always")
@@ -144,9 +162,12 @@ def controls(sc, f, x, v_rd_given, out):  # type: ignore[no-untyped-def]
         u1 = qnormalize(q1)
         u2 = qnormalize(q2)
     lin, ang, rel_pos, rel_rot = desired_twist(sc, frames, f, p1, u1, p2, u2, given)
-    v1l, v1w, v2l, v2w, e_p, q_e, c_p, c_w, a_p, a_w = pose_command(
+    ow = (0.0, 0.0, 0.0)
+    if frames and sc.feedforward and sc.relative == FEEDBACK:
+        ow = qrotate(u1, (sc.offset[0], sc.offset[1], sc.offset[2]))
+    v1l, v1w, v2l, v2w, e_p, q_e, c_p, c_w, a_p, a_w, lin = pose_command(
         frames, sc.p_d, sc.q_d, sc.kp, sc.kw, sc.law_p.kind, sc.law_w.kind, sc.compensate_p,
-        sc.compensate_w, p1, u1, p2, u2, z_p, z_w, lin, ang, False, sc.exact_rotation)
+        sc.compensate_w, p1, u1, p2, u2, z_p, z_w, lin, ang, False, sc.exact_rotation, ow)
     out.rel_pos = rel_pos
     out.rel_rot = rel_rot
     for i in range(3):

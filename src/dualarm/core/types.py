@@ -45,6 +45,7 @@ SCENARIO = np.dtype(
         ("kr", np.float64, 6),          # feedback: diagonal relative gain (1/s)
         ("offset", np.float64, 3),      # feedback: desired p2 - p1 (frame 1 for frames) (m)
         ("q_rd", np.float64, 4),        # feedback: desired Q1^-1 Q2 (unit)
+        ("feedforward", np.bool_),      # feedback: p_rd += omega_1 x R1 offset (frames)
         ("amplitude", np.float64, 6),   # periodic: relative displacement amplitude (m, rad)
         ("frequency", np.float64),      # periodic (Hz)
         ("phase", np.float64),          # periodic (rad)

@@ -114,6 +114,8 @@ class MatingSpec(BaseModel):
                                                      "overrides gap")
     q_rd: Vector | None = Field(None, description="desired Q1^-1 Q2 (w, x, y, z); "
                                                    "default: the home relative orientation")
+    feedforward: bool = Field(True, description="feed forward tool 1's turning: p_rd += "
+                              "omega_1 x R1 offset (docs/math.md#feedforward)")
 
     @model_validator(mode="after")
     def _check(self) -> MatingSpec:

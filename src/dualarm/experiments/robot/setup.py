@@ -170,7 +170,8 @@ def build(cfg: RobotExperiment, dm: DualArmModel | None = None) -> Setup:
             else quat_mul(quat_conj(home.q1), home.q2))
     q_rd = quat_positive(q_rd / np.linalg.norm(q_rd))
     rel = RelativeFeedback(kr=m.kr, offset=tuple(float(v) for v in offset),
-                           q_rd=(float(q_rd[0]), float(q_rd[1]), float(q_rd[2]), float(q_rd[3])))
+                           q_rd=(float(q_rd[0]), float(q_rd[1]), float(q_rd[2]), float(q_rd[3])),
+                           feedforward=m.feedforward)
     start = {"p1": ks.p1, "q1": ks.q1, "p2": ks.p2, "q2": ks.q2, "p_a": p_a, "q_a": q_a}
     return Setup(cfg, dm, q0, np.asarray(p_d, dtype=np.float64), q_d, rel, start)
 
