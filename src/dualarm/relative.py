@@ -150,7 +150,9 @@ class RelativeFeedback:
         rec["kr"] = _pad(g, 6, 1.0)
         rec["offset"] = _pad(self.offset_for(3 if frames else n), 3)
         rec["q_rd"] = self.q_rd
-        rec["feedforward"] = self.feedforward and frames
+        # with a zero offset the term vanishes: the record keeps the paper's form (and the
+        # lane kernel, which has no row for it)
+        rec["feedforward"] = self.feedforward and frames and any(rec["offset"] != 0.0)
 
     def __call__(self, t: float, state: PairState) -> Array:
         """Desired relative velocity at ``state``."""

@@ -231,7 +231,7 @@ def control_kernel(  # type: ignore[no-untyped-def]
     f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
     lin, ang, rel_pos, rel_rot = desired_twist(sc, True, f, p1, q1, p2, q2, v_rd_in)
     safe = p.law_step == ZOH
-    # rotation channel first: its command for tool 1 is what the relative feed-forward needs
+    # rotation channel, then translation (whose p_rd may carry the relative feed-forward)
     c_w = dot3(eps, ang)
     z_w_next = core_laws.step(lw.kind, lw.gamma, lw.k, lw.use_abs, z_w, c_w, p.dt)
     if safe:
@@ -244,9 +244,10 @@ def control_kernel(  # type: ignore[no-untyped-def]
     v_aw = absolute_target_channel(v_dw, ang, a_w)
     if sc.feedforward and sc.relative == FEEDBACK:
         # tool 2's target p1 + R1 o moves by w1 x R1 o as tool 1 turns; fed forward with tool
-        # 1's rate over the last tick, J1_w qdot_prev (what the QP allowed: where it cannot
-        # follow, e.g. at a collision row, this tick's commanded rate would feed forward a
-        # motion that does not happen, and the joints chatter; docs/math.md#feedforward)
+        # 1's rate under the last tick's command, J1_w qdot_prev (what the QP allowed: where
+        # it cannot follow, e.g. at a collision row, this tick's commanded rate would feed
+        # forward a motion that does not happen, and the joints chatter;
+        # docs/math.md#feedforward)
         w1 = tool_rate(jac[0], dof, qdot_prev)
         ow = qrotate(q1, (sc.offset[0], sc.offset[1], sc.offset[2]))
         lin = feedforward_offset(lin, w1, ow)
