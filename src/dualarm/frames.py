@@ -48,6 +48,7 @@ from dualarm.ufuncs import (
 )
 
 _F3 = ["float64(float64, float64, float64)"]
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 # ------------------------------------------------------------------------- kernels
@@ -84,6 +85,11 @@ def _relative_rotvec_world(q1, q2, shape3, out):  # type: ignore[no-untyped-def]
 @lazy_gufunc(["void(float64[:], float64[:], float64, float64[:])"], "(n),(n),()->(n)")
 def _ects_orientation(q1, q2, a_w, out):  # type: ignore[no-untyped-def]
     put4(out, _cf.ects_orientation(vec4(q1), vec4(q2), a_w))
+
+
+@lazy_gufunc(["void(float64[:], float64[:], float64[:])"], "(n),(n)->(n)")
+def _cts_orientation_branch(q1, q2, out):  # type: ignore[no-untyped-def]
+    put4(out, _cf.cts_orientation(vec4(q1), vec4(q2)))
 
 
 @lazy_gufunc(
@@ -169,8 +175,8 @@ def carry_branch(q1: ArrayLike, q2: ArrayLike, previous: ArrayLike | None = None
 
     ``q1``, ``q2``: ``(N, 4)`` tool orientations in time order (or one pair, ``(4,)``);
     ``previous``: the relative quaternion of the sample before the first (``None``: the
-    first sample takes the shortest path). Flips ``q2[k]`` where its relative quaternion
-    would point away from the previous sample's (``r_k . r_{k-1} < 0``), as the loops do
+    identity, so the first sample takes the shortest path). Flips ``q2[k]`` where its relative
+    quaternion would point away from the previous sample's (``r_k . r_{k-1} < 0``), as the loops do
     (``docs/math.md#branch``); the samples must be close enough that the relative rotation
     turns by less than pi between two of them. Returns the sign-corrected ``q2``.
     """
@@ -180,11 +186,9 @@ def carry_branch(q1: ArrayLike, q2: ArrayLike, previous: ArrayLike | None = None
         raise InvalidInputError(f"q1 and q2 must both have shape (N, 4), got {a.shape}, "
                                 f"{b.shape}")
     r = np.asarray(relative_frame(np.zeros(3), a, np.zeros(3), b)[1])
-    step = np.einsum("ij,ij->i", r[1:], r[:-1])
-    first = (float(np.dot(r[0], np.asarray(previous, dtype=np.float64)))
-             if previous is not None else float(r[0, 0]))
-    signs = np.cumprod(np.concatenate([[-1.0 if first < 0.0 else 1.0],
-                                       np.where(step < 0.0, -1.0, 1.0)]))
+    before = np.vstack([_IDENTITY if previous is None else
+                        np.asarray(previous, dtype=np.float64), r[:-1]])
+    signs = np.cumprod(np.where(np.einsum("ij,ij->i", r, before) < 0.0, -1.0, 1.0))
     out = b * signs[:, None]
     return out if np.ndim(q2) > 1 else out[0]
 
@@ -198,12 +202,10 @@ def carried_absolute_frame(p1: ArrayLike, q1: ArrayLike, p2: ArrayLike, q2: Arra
     (:func:`carry_branch`) and takes the square root on it, the frame the controller uses.
     Arrays ``(N, 3)``/``(N, 4)`` in time order.
     """
-    a = np.array(q1, dtype=np.float64, ndmin=2)
-    b = carry_branch(a, q2, previous)
-    b = np.array(b, ndmin=2)
-    q_a = np.array([_cf.cts_orientation(tuple(x), tuple(y)) for x, y in zip(a, b, strict=True)])
+    a = np.asarray(q1, dtype=np.float64)
+    q_a = _cts_orientation_branch(a, carry_branch(a, q2, previous))
     p_a = 0.5 * (np.asarray(p1, dtype=np.float64) + np.asarray(p2, dtype=np.float64))
-    return p_a, (q_a if np.ndim(q1) > 1 else q_a[0])
+    return p_a, q_a
 
 
 def cooperation_matrix(alpha_p: ArrayLike, alpha_w: ArrayLike) -> Array:

@@ -235,7 +235,7 @@ class TaskSpaceProblem:
         x = self.state_vector(i.p1, i.q1, i.p2, i.q2, self.controller.law_p.initial_state(),
                               self.controller.law_w.initial_state())
         if self.plant == "frames":
-            shortest_branch_rows(x[None, :])
+            x = shortest_branch_rows(x[None, :])[0]
         return x
 
     def pair_state(self, x: np.ndarray) -> PairState:

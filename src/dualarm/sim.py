@@ -285,11 +285,7 @@ def run_records(
                                     f"got {x0[i, sl].tolist()}")
     if not np.all(np.isfinite(x0)):
         raise InvalidInputError("x0 must be finite")
-    if np.any(frames & (np.einsum("ij,ij->i", x0[:, 3:7], x0[:, 10:14]) < 0.0)):
-        x0 = x0.copy()  # the caller's array stays as given
-        sub = x0[frames]
-        shortest_branch_rows(sub)
-        x0[frames] = sub
+    x0 = shortest_branch_rows(x0, frames)  # a copy if any flips: the caller's stays as given
     if method not in (RK4, ZOH, ZOH_FROZEN):
         raise InvalidInputError(f"method must be RK4 ({RK4}), ZOH ({ZOH}) or ZOH_FROZEN "
                                 f"({ZOH_FROZEN}), got {method!r}")

@@ -56,8 +56,6 @@ from dualarm.core.frames import (
     cts_block,
     cts_orientation,
     ects_position,
-    relative_quat,
-    shortest_branch,
 )
 from dualarm.core.loop import (
     feedforward_offset,
@@ -192,8 +190,9 @@ def control_kernel(  # type: ignore[no-untyped-def]
     law states; ``t``: time (s); ``jac``: ``2 x 6 x nv`` site Jacobians ``[jacp; jacr]``;
     ``dof``: the ``n`` dof addresses; ``site_xpos``/``site_xmat``: MuJoCo's site poses;
     ``v_rd_in``: ``v_rd`` of a Python relative task (``GIVEN``); ``r_prev``: the previous
-    tick's ``Q1^-1 (x) Q2`` on its carried branch (NaN at the first tick); ``qdot_prev``: the
-    previous tick's joint velocities (the relative feed-forward's tool-1 rate). Writes
+    tick's ``Q1^-1 (x) Q2`` on its carried branch (the identity at the first tick);
+    ``qdot_prev``: the previous tick's joint velocities (the relative feed-forward's tool-1
+    rate). Writes
     ``J = [J_r; J_a]``, ``b = [v_rd; v_a*]`` and the
     :data:`~dualarm.control.tick_types.TICK_INFO` record ``info[0]``.
 
@@ -215,12 +214,9 @@ def control_kernel(  # type: ignore[no-untyped-def]
     p2 = (x2[0], x2[1], x2[2])
     q1 = from_matrix(site_xmat[p.site1])
     q2 = from_matrix(site_xmat[p.site2])
-    # the branch of Q1^-1 Q2 carried from the previous tick (first tick: shortest path)
-    if math.isnan(r_prev[0]):
-        q2 = shortest_branch(q1, q2)
-        q_r = relative_quat(q1, q2)
-    else:
-        q2, q_r = carried_branch(q1, q2, (r_prev[0], r_prev[1], r_prev[2], r_prev[3]))
+    # the branch of Q1^-1 Q2 carried from the previous tick (first tick: from the identity,
+    # the shortest path)
+    q2, q_r = carried_branch(q1, q2, (r_prev[0], r_prev[1], r_prev[2], r_prev[3]))
     m, _ = cts_block(q1, q2)
     cooperative_jacobians_into(jac[0], jac[1], dof, 0.5, m, J[:6], J[6:])
     p_a = ects_position(p1, p2, 0.5)
@@ -396,7 +392,7 @@ class ControlTick:
             raise InvalidInputError(f"law_step must be one of {sorted(LAW_STEPS)}, got "
                                     f"{law_step!r}")
         self.law_step = law_step
-        self._nan4 = np.full(4, np.nan)
+        self._identity4 = np.array([1.0, 0.0, 0.0, 0.0])  # the first tick's "previous" branch
         prm = np.zeros(1, TICK)
         prm["controller"] = controller.record(frames=True)
         # the QP resolves the absolute task through the exact Jacobian: the V-safe step
@@ -454,7 +450,7 @@ class ControlTick:
         if isinstance(coop, ManipulabilityRatio):
             z_p, z_w = coop.alphas(self.ctx.arm_jacobian(1), self.ctx.arm_jacobian(2),
                                    *self._arms)
-        r_prev = self._nan4 if state.branch is None else state.branch
+        r_prev = self._identity4 if state.branch is None else state.branch
         qdot_prev = self._zero if state.qdot is None else state.qdot
         out = control_kernel(
             self._prm, z_p, z_w, float(state.t), self._jac, self._dof, self._site_xpos,

@@ -92,21 +92,10 @@ def cts_orientation(q1, q2):  # type: ignore[no-untyped-def]
     shortest-path representative: a loop whose ``Q1``, ``Q2`` move continuously (the
     integrated states, or the tick's sign-carried tool quaternions) gets a continuous
     absolute frame through a relative rotation of pi and beyond (``docs/math.md#branch``).
-    Callers that want the shortest path flip ``Q2`` first (:func:`shortest_branch`).
+    Callers that want the shortest path flip ``Q2`` first (:func:`carried_branch` from the
+    identity).
     """
     return qmul(q1, qsqrt_branch(relative_quat(q1, q2)))
-
-
-@jit(inline="always")
-def shortest_branch(q1, q2):  # type: ignore[no-untyped-def]
-    """``Q2`` or ``-Q2``, whichever makes ``Q1^-1 (x) Q2`` have ``w >= 0`` (kept at ``w = 0``).
-
-    The first-tick rule of the carried branch: a loop starts on the shortest path.
-    """
-    r = relative_quat(q1, q2)
-    if r[0] < 0.0:
-        return (-q2[0], -q2[1], -q2[2], -q2[3])
-    return q2
 
 
 @jit(inline="always")
@@ -116,6 +105,9 @@ def carried_branch(q1, q2, r_prev):  # type: ignore[no-untyped-def]
     The sign of a quaternion read from a rotation matrix is arbitrary; choosing the one that
     makes ``r . r_prev >= 0`` carries the branch of the relative quaternion from tick to tick
     (the relative rotation turns by less than pi a tick). Returns ``(Q2, r)``.
+
+    The first-tick rule is this from ``r_prev = 1`` (the identity): ``w >= 0``, the shortest
+    path (``Q2`` kept at ``w = 0``).
     """
     r = relative_quat(q1, q2)
     if r[0] * r_prev[0] + r[1] * r_prev[1] + r[2] * r_prev[2] + r[3] * r_prev[3] < 0.0:
@@ -251,12 +243,19 @@ def absolute_target_channel(v_ad, v_rd, a):  # type: ignore[no-untyped-def]
 SMALL_ANGLE = SMALL
 
 
-def shortest_branch_rows(x: np.ndarray) -> None:
-    """The first-tick rule on closed-loop states ``(N, 16)``, in place.
+def shortest_branch_rows(x: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+    """The first-tick rule on closed-loop states ``(N, 16)``: ``x``, or a copy with flips.
 
     Flips ``q2`` (columns 10-13) where ``w`` of ``Q1^-1 (x) Q2``, which is ``q1 . q2``, is
-    negative, so that every run starts on the shortest branch (:func:`shortest_branch`);
-    the integrators then carry that branch continuously.
+    negative (in the ``rows`` where that mask is true, if given), so that every run starts on
+    the shortest branch (:func:`carried_branch` from the identity); the integrators then
+    carry that branch continuously. ``x`` itself is never changed.
     """
-    w = np.einsum("ij,ij->i", x[:, 3:7], x[:, 10:14])
-    x[w < 0.0, 10:14] *= -1.0
+    flip = np.einsum("ij,ij->i", x[:, 3:7], x[:, 10:14]) < 0.0
+    if rows is not None:
+        flip &= rows
+    if not np.any(flip):
+        return x
+    out = x.copy()
+    out[flip, 10:14] *= -1.0
+    return out

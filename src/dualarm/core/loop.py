@@ -47,14 +47,15 @@ ALPHA_BOUND = 1e6  # and so does |alpha| (or |z|) beyond this
 @jit(inline="always")
 def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # type: ignore[no-untyped-def]
                  p1, u1, p2, u2, z_p, z_w, lin, ang, callfree=False, exact=False,
-                 ow=(0.0, 0.0, 0.0)):
+                 ow=None):
     """Steps 1, 2, 4, 5 at one state, given ``v_rd = (lin, ang)`` (step 3).
 
     ``u1``/``u2`` are the unit orientations (unused for points); ``exact``: the rotation
     channel is resolved through the exact CTS map (:func:`rotation_resolution`); ``ow``: the
     relative feedback's offset in the world frame, ``R1 o``, when it feeds forward frame 1's
     motion (``p_rd += omega_1 x R1 o``, with ``omega_1`` the rotation channel's command;
-    zero otherwise). The rotation channel is resolved first for that. Returns
+    ``None``, the lane kernel's, compiles the term away). The rotation channel is resolved
+    first for that. Returns
     ``(v1 lin, v1 ang, v2 lin, v2 ang, e_p, Q_e, c_p, c_w, alpha_p, alpha_w, p_rd)``. The
     one composition of the primitives, shared by the one-scenario kernel (:func:`controls`)
     and the many-lane kernel (:mod:`dualarm.core.lanes`), which passes ``callfree=True``
@@ -72,7 +73,8 @@ def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # ty
         c_w = dot3(eps, ang)
         v1w, v2w = rotation_resolution(command_channel(eps, kw, a_w, ang, comp_w), ang, a_w,
                                        u1, u2, exact)
-        lin = feedforward_offset(lin, v1w, ow)
+        if ow is not None:
+            lin = feedforward_offset(lin, v1w, ow)
     p_a = (0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1]), 0.5 * (p1[2] + p2[2]))
     e_p = position_error(p_d, p_a)
     v1l, v2l = resolve_channel(command_channel(e_p, kp, a_p, lin, comp_p), lin, a_p)

@@ -238,7 +238,7 @@ def _put(rec: Record, k: int, t: float, q: Array, qdot: Array, status: int, ks: 
     this tick's, so that the absolute frame is the tick's, carried through pi.
     """
     q2 = carry_branch(ks.q1, ks.q2, branch)
-    p_a, q_a = carried_absolute_frame(ks.p1, ks.q1, ks.p2, q2, branch)
+    p_a, q_a = carried_absolute_frame(ks.p1, ks.q1, ks.p2, q2, branch)  # q2 already carried
     e_p = setup.p_d - p_a
     q_e = orientation_error(setup.q_d, q_a)
     eps = q_e[1:]
