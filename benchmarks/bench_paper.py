@@ -32,10 +32,14 @@ from dualarm.core import types as T
 from dualarm.experiments import paper
 from dualarm.experiments import scenarios as S
 from dualarm.metrics import alpha_metrics, channel_metrics
+from dualarm.references import table as reference_table
 
 # ------------------------------------------------------------------ the plain reference
 
 SAMPLE = paper.DT  # sample the reference as finely as our step, for alpha min/max
+
+
+FIXED = reference_table([])  # the reference table of a fixed goal
 
 
 def qmul(a, b):
@@ -179,7 +183,7 @@ def kernel_ns_per_step(repeat):
     for _ in range(repeat):
         for i, (_, rec, x0, steps, traj, met) in enumerate(runs):
             t0 = time.perf_counter()
-            loop.run(rec, x0, paper.DT, steps, every, T.RK4, traj, met[0])
+            loop.run(rec, FIXED, x0, paper.DT, steps, every, T.RK4, traj, met[0])
             best[i] = min(best[i], time.perf_counter() - t0)
     out = {}
     for plant, key in (("points", "points"), ("frames", "pose")):

@@ -17,7 +17,10 @@ from dualarm import laws as L
 from dualarm.core import lanes
 from dualarm.core import loop as _loop
 from dualarm.core.types import METRICS, RK4, SAMPLE, SCENARIO
+from dualarm.references import table
 from dualarm.sim import run_records
+
+FIXED_TABLE = table([])
 
 
 def _rotation(rng, max_angle):
@@ -119,7 +122,8 @@ def test_lanes_agree_with_the_one_scenario_kernel(seed):
     feedback = eligible & (recs["relative"] == 0)
     assert feedback.sum() > 20  # and feedback tasks in the lanes
     ref = np.zeros(n, METRICS)
-    _loop.run_batch(recs, x0, dt, steps, np.ones(n, np.int64), RK4, np.zeros((n, 0), SAMPLE),
+    _loop.run_batch(recs, FIXED_TABLE, x0, dt, steps, np.ones(n, np.int64), RK4,
+                    np.zeros((n, 0), SAMPLE),
                     ref)
     got, _ = run_records(recs, x0, dt, steps, RK4)
     assert ref["diverged"].sum() >= 2
@@ -188,7 +192,8 @@ def test_lanes_agree_at_both_work_array_alignments():
     idx = np.flatnonzero(lanes.lane_eligible(recs))[:lanes.LANES]  # one full block
     assert idx.size == lanes.LANES
     ref = np.zeros(n, METRICS)
-    _loop.run_batch(recs, x0, dt, steps, np.ones(n, np.int64), RK4, np.zeros((n, 0), SAMPLE),
+    _loop.run_batch(recs, FIXED_TABLE, x0, dt, steps, np.ones(n, np.int64), RK4,
+                    np.zeros((n, 0), SAMPLE),
                     ref)
     kernel = lanes.compiled(lanes.run_lanes)
     seen, first, fillers = set(), None, []

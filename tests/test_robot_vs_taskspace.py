@@ -7,7 +7,7 @@ from dualarm import PeriodicRelative, RelativeFeedback, TaskSpaceProblem
 from dualarm import laws as L
 from dualarm.control import Controller, ControlTick, LoopState, run_kinematic
 from dualarm.core.loop import zoh_step_at
-from dualarm.core.types import ZOH
+from dualarm.core.types import GIVEN_SIZE, ZOH
 from dualarm.frames import absolute_frame
 from dualarm.robot import load_model
 from dualarm.robot.kinematics import Kinematics
@@ -24,7 +24,7 @@ def safe_tick_target(ctrl, cmd, a_p):
 
 def _given_twist(pb, t, x):
     """``v_rd`` for a GIVEN task (unused by the compiled tasks of these tests)."""
-    return np.zeros(6)
+    return np.zeros(GIVEN_SIZE)
 
 LAWS = {
     "law1+law3": (L.law1(), L.law3()),
@@ -86,7 +86,8 @@ def test_tick_equals_the_task_space_controller(dm, pair, rel):
         pbx = pb.replace(exact_rotation=True)
         x = state_vector(pbx, ks.p1, ks.q1, ks.p2, ks.q2, z_p, z_w)
         nxt = np.empty(16)
-        zoh_step_at(pbx.record(), t, x, _given_twist(pbx, t, x), 2e-3, nxt, ZOH)
+        zoh_step_at(pbx.record(), pbx.controller.references(), t, x, _given_twist(pbx, t, x),
+                    2e-3, nxt, ZOH)
         assert safe.z_p == pytest.approx(nxt[14], abs=1e-14)
         assert safe.z_w == pytest.approx(nxt[15], abs=1e-14)
         # ... and the command uses their alphas: the absolute target is that of alpha(z+)

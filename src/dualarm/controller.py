@@ -24,6 +24,8 @@ import numpy as np
 from dualarm.core.types import FRAMES, GIVEN, SCENARIO
 from dualarm.errors import InvalidInputError
 from dualarm.laws import CooperationLaw, symmetric
+from dualarm.references import Reference
+from dualarm.references import table as reference_table
 from dualarm.relative import PeriodicRelative, RelativeFeedback, RelativeTask, plain_floats
 
 
@@ -85,6 +87,12 @@ class Controller:
             axis; ``False`` (default) is the paper's split. Task space only: the robot tick
             resolves the absolute task through the exact Jacobian and always predicts its
             V-safe step with the exact map.
+        reference: a moving goal (:mod:`dualarm.references`): the goal is ``(p_d, Q_d)``
+            displaced by it, ``p_d + P(t)``, ``Q_m(t) (x) Q_d``; ``None`` (default) keeps it
+            fixed.
+        feedforward: with a reference, feed its twist forward (``v_ad = v_d + Kp e_p``,
+            ``omega_d + Kw eps_e``; ``docs/math.md#tracking``). ``False`` tracks with
+            feedback only and lags by about ``v_d / Kp``.
 
     """
 
@@ -98,6 +106,8 @@ class Controller:
     compensate_p: bool = False
     compensate_w: bool = False
     exact_rotation: bool = False
+    reference: Reference | None = None
+    feedforward: bool = True
 
     def __post_init__(self) -> None:
         p = floats(self.p_d, "p_d")
@@ -117,6 +127,11 @@ class Controller:
         object.__setattr__(self, "compensate_p", bool(self.compensate_p))
         object.__setattr__(self, "compensate_w", bool(self.compensate_w))
         object.__setattr__(self, "exact_rotation", bool(self.exact_rotation))
+        object.__setattr__(self, "feedforward", bool(self.feedforward))
+        if self.reference is not None and not isinstance(self.reference, Reference):
+            raise InvalidInputError(
+                f"reference must be a dualarm.references reference (Waypoints, PeriodicPath, "
+                f"FunctionReference) or None, got {self.reference!r}")
 
     @property
     def dim(self) -> int:
@@ -127,6 +142,26 @@ class Controller:
     def compiled_relative(self) -> bool:
         """Whether the relative task runs inside the compiled kernels (a shipped task)."""
         return type(self.relative) in (RelativeFeedback, PeriodicRelative)
+
+    @property
+    def relative_trajectory(self) -> Reference | None:
+        """The relative feedback's pose trajectory, if it has one."""
+        if type(self.relative) is RelativeFeedback:
+            return self.relative.trajectory
+        return None
+
+    @property
+    def compiled_references(self) -> bool:
+        """Whether the goal and relative pose run inside the compiled kernels."""
+        return all(r is None or r.compiled for r in (self.reference, self.relative_trajectory))
+
+    def references(self) -> np.ndarray:
+        """The :data:`~dualarm.core.reference.REFERENCE` table :meth:`record` indexes.
+
+        Row 0 fixed, row 1 the goal's reference, row 2 the relative trajectory (fixed
+        records where there is none or it is a Python function).
+        """
+        return reference_table([self.reference, self.relative_trajectory])
 
     def record(self, frames: bool = True) -> np.void:
         """This controller as a :data:`dualarm.core.types.SCENARIO` record.
@@ -163,5 +198,9 @@ class Controller:
             rel.fill(r, frames, n)  # type: ignore[attr-defined]
         else:
             r["relative"] = GIVEN
+        r["feedforward_goal"] = self.feedforward
+        for key, ref, row in (("reference", self.reference, 1),
+                              ("relative_reference", self.relative_trajectory, 2)):
+            r[key] = 0 if ref is None else row if ref.compiled else -1
         r.setflags(write=False)  # shared by every caller: read-only
         return r[()]  # type: ignore[no-any-return,return-value]

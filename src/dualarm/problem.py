@@ -68,6 +68,8 @@ class TaskSpaceProblem:
         compensate_p: bool = False,
         compensate_w: bool = False,
         exact_rotation: bool = False,
+        reference: Any = None,
+        feedforward: bool = True,
     ) -> None:
         if plant not in PLANTS:
             close = difflib.get_close_matches(str(plant), PLANTS, n=1)
@@ -83,7 +85,7 @@ class TaskSpaceProblem:
                 law_w=symmetric() if law_w is None else law_w,
                 kp=kp, kw=kw, relative=RelativeFeedback() if relative is None else relative,
                 compensate_p=compensate_p, compensate_w=compensate_w,
-                exact_rotation=exact_rotation)
+                exact_rotation=exact_rotation, reference=reference, feedforward=feedforward)
         if initial is None:
             if p1 is None or p2 is None:
                 raise InvalidInputError("a problem needs p1 and p2 (or an initial PairState)")
@@ -118,7 +120,8 @@ class TaskSpaceProblem:
         """A copy with some flat fields (``p1``, ``law_p``, ``duration`` ...) changed."""
         fields = {k: getattr(self, k) for k in (
             "p1", "p2", "p_d", "law_p", "law_w", "relative", "kp", "kw", "q1", "q2", "q_d",
-            "duration", "compensate_p", "compensate_w", "exact_rotation")}
+            "duration", "compensate_p", "compensate_w", "exact_rotation", "reference",
+            "feedforward")}
         unknown = set(changes) - set(fields)
         if unknown:
             raise InvalidInputError(f"unknown fields {sorted(unknown)}; valid: {sorted(fields)}")
@@ -195,6 +198,16 @@ class TaskSpaceProblem:
     def compensate_w(self) -> bool:
         """Whether the rotation command compensates the split."""
         return self.controller.compensate_w
+
+    @property
+    def reference(self) -> Any:
+        """The goal's reference trajectory (:mod:`dualarm.references`), or ``None``."""
+        return self.controller.reference
+
+    @property
+    def feedforward(self) -> bool:
+        """Whether the reference's twist is fed forward."""
+        return self.controller.feedforward
 
     @property
     def exact_rotation(self) -> bool:

@@ -97,6 +97,11 @@ class RelativeFeedback:
             (``docs/math.md#feedforward``). ``False`` (default) is the paper's form; the
             robot experiment files and scenario files turn it on. Calling the task
             (:meth:`__call__`) gives the feedback part only: ``omega_1`` is the controller's.
+        trajectory: a relative pose trajectory (:mod:`dualarm.references`, in frame 1):
+            ``offset(t) = offset + P(t)``, ``Q_rd(t) = Q_m(t) (x) Q_rd``, and its rates are
+            fed forward, ``v_rd += [R1 P_dot; R1 omega_m]`` (opening shears, screwing a
+            cap). ``None`` (default): the pose stands still in frame 1. Frames only for
+            the rotation; points use the position part in the world frame.
 
     """
 
@@ -104,9 +109,16 @@ class RelativeFeedback:
     offset: tuple[float, ...] | None = None
     q_rd: tuple[float, float, float, float] = _IDENTITY
     feedforward: bool = False
+    trajectory: Any = None
 
     def __post_init__(self) -> None:
+        from dualarm.references import Reference
+
         object.__setattr__(self, "feedforward", bool(self.feedforward))
+        if self.trajectory is not None and not isinstance(self.trajectory, Reference):
+            raise InvalidInputError(
+                f"trajectory must be a dualarm.references reference (Waypoints, PeriodicPath, "
+                f"FunctionReference) or None, got {self.trajectory!r}")
         g = _floats(self.kr, "relative gain kr")
         if len(g) not in (1, 2, 3, 6) or any(v <= 0 for v in g):
             raise InvalidInputError(
@@ -152,7 +164,8 @@ class RelativeFeedback:
         rec["q_rd"] = self.q_rd
         # with a zero offset the term vanishes: the record keeps the paper's form (and the
         # lane kernel, which has no row for it)
-        rec["feedforward"] = self.feedforward and frames and any(rec["offset"] != 0.0)
+        rec["feedforward"] = self.feedforward and frames and (
+            any(rec["offset"] != 0.0) or self.trajectory is not None)
 
     def __call__(self, t: float, state: PairState) -> Array:
         """Desired relative velocity at ``state``."""

@@ -42,9 +42,13 @@ import numpy as np
 from dualarm.core import lanes as _lanes
 from dualarm.core import loop as _loop
 from dualarm.core.frames import shortest_branch_rows
+from dualarm.core.reference import REFERENCE
 from dualarm.core.types import (
     CONTROL,
     FRAMES,
+    GIVEN_GOAL,
+    GIVEN_RELATIVE,
+    GIVEN_SIZE,
     METRICS,
     RK4,
     SAMPLE,
@@ -56,6 +60,7 @@ from dualarm.core.types import (
 from dualarm.errors import DivergenceError, InvalidInputError
 from dualarm.metrics import metrics_dict, samples_metrics
 from dualarm.problem import TaskSpaceProblem
+from dualarm.references import table as reference_table
 from dualarm.rotations import Array
 
 INTEGRATORS: tuple[str, ...] = ("rk4", "adaptive", "discrete", "discrete-frozen")
@@ -144,7 +149,7 @@ def _check_sizes(pb: TaskSpaceProblem, dt: float, output_dt: float) -> None:
 def _couplings(pb: TaskSpaceProblem, rec: np.void, x: Array, t: float = 0.0) -> tuple[float,
                                                                                     float]:
     ctl = np.zeros(1, CONTROL)
-    _loop.controls_at(rec, t, x, _given(pb, t, x), ctl)
+    _loop.controls_at(rec, pb.controller.references(), t, x, _given(pb, t, x), ctl)
     return float(ctl[0]["c_p"]), float(ctl[0]["c_w"])
 
 
@@ -177,13 +182,32 @@ def check_rk4(pb: TaskSpaceProblem, dt: float, output_dt: float = 1e-3) -> None:
     _check_rk4_step(pb, c_p, c_w, dt)
 
 
-_NO_VRD = np.zeros(6)
+_NO_VRD = np.zeros(GIVEN_SIZE)
 
 
 def _given(pb: TaskSpaceProblem, t: float, x: Array) -> Array:
-    """``v_rd`` of a user callable relative task at ``(t, x)`` as 6 numbers (else zeros)."""
-    if pb.controller.compiled_relative:
+    """What Python computes for the kernels at ``(t, x)``: the ``given`` array.
+
+    ``v_rd`` of a user callable relative task (entries 0-5) and the pose and twist of a
+    :class:`~dualarm.references.FunctionReference` goal or relative trajectory
+    (:data:`~dualarm.core.types.GIVEN_GOAL`, :data:`~dualarm.core.types.GIVEN_RELATIVE`);
+    zeros elsewhere.
+    """
+    c = pb.controller
+    if c.compiled_relative and c.compiled_references:
         return _NO_VRD
+    out = np.zeros(GIVEN_SIZE)
+    for ref, base, at, q0 in ((c.reference, c.p_d, GIVEN_GOAL, c.q_d),
+                              (c.relative_trajectory, None, GIVEN_RELATIVE, None)):
+        if ref is None or ref.compiled:
+            continue
+        if base is None:  # the relative pose's base: the feedback's offset and Q_rd
+            rel = c.relative
+            base = rel.offset_for(3 if pb.plant == "frames" else pb.dim)  # type: ignore[attr-defined]
+            q0 = rel.q_rd  # type: ignore[attr-defined]
+        out[at:at + 13] = ref.sample([t], tuple(base) + (0.0,) * (3 - len(base)), q0)[0]
+    if c.compiled_relative:
+        return out
     x = x.copy()
     if pb.plant == "frames":
         x[3:7] /= np.linalg.norm(x[3:7])
@@ -193,7 +217,6 @@ def _given(pb: TaskSpaceProblem, t: float, x: Array) -> Array:
     if v.shape != (m,) or not np.all(np.isfinite(v)):
         raise InvalidInputError(
             f"the relative task must return {m} finite numbers, got {v.tolist()!r}")
-    out = np.zeros(6)
     out[:m] = v
     return out
 
@@ -233,6 +256,7 @@ def run_records(
     every: Any = 1,
     samples: int = 0,
     threads: int = 1,
+    refs: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Run arrays of :data:`~dualarm.core.types.SCENARIO` records: the batch engine itself.
 
@@ -249,6 +273,8 @@ def run_records(
             thread pool. The batch runs as compiled calls of about a second each (a
             compiled call cannot be interrupted): a KeyboardInterrupt comes within about a
             second (plus one block of 64 runs for very long runs).
+        refs: the :data:`~dualarm.core.reference.REFERENCE` table the records'
+            ``reference`` and ``relative_reference`` index (default: row 0 only, fixed).
 
     Returns:
         ``(metrics, trajectories)``: ``(N,)`` :data:`~dualarm.core.types.METRICS` records and
@@ -275,6 +301,16 @@ def run_records(
         raise InvalidInputError(f"steps must be in [0, {MAX_STEPS:.0e}], got {steps!r}")
     if np.any(ev < 1):
         raise InvalidInputError(f"every must be a whole number >= 1, got {every!r}")
+    refs = reference_table([]) if refs is None else np.ascontiguousarray(refs)
+    if refs.dtype != REFERENCE or refs.ndim != 1 or refs.shape[0] < 1:
+        raise InvalidInputError("refs must be a 1-D array of dualarm.core.reference.REFERENCE")
+    for key in ("reference", "relative_reference"):
+        idx = scenarios[key]
+        if np.any(idx < 0) or np.any(idx >= refs.shape[0]):
+            raise InvalidInputError(
+                f"scenario {key} indices must be in [0, {refs.shape[0] - 1}] (rows of refs; "
+                f"a Python reference runs through simulate_batch), got "
+                f"{sorted(set(idx.tolist()))}")
     frames = scenarios["plant"] == FRAMES
     for name, sl in (("q1", slice(3, 7)), ("q2", slice(10, 14))):
         nq = np.linalg.norm(x0[:, sl], axis=1)
@@ -313,20 +349,21 @@ def run_records(
             if lanes.any():
                 _lanes.run_sliced(scenarios, lane_idx, x0, dts, nst, mets, nt)
             if rest.size:
-                _run_subset(_loop.run_batch_parallel, rest, scenarios, x0, dts, nst, ev, method,
-                            trajs, mets)
+                _run_subset(_loop.run_batch_parallel, rest, scenarios, refs, x0, dts, nst, ev,
+                            method, trajs, mets)
         finally:
             numba.set_num_threads(old)
     else:
         if lanes.any():
             _lanes.run_sliced(scenarios, lane_idx, x0, dts, nst, mets)
         if rest.size:
-            _run_subset(_loop.run_batch, rest, scenarios, x0, dts, nst, ev, method, trajs, mets)
+            _run_subset(_loop.run_batch, rest, scenarios, refs, x0, dts, nst, ev, method, trajs,
+                        mets)
     return mets, trajs
 
 
-def _run_subset(kernel: Any, rest: np.ndarray, scenarios: np.ndarray, x0: np.ndarray,
-                dts: np.ndarray, nst: np.ndarray, ev: np.ndarray, method: int,
+def _run_subset(kernel: Any, rest: np.ndarray, scenarios: np.ndarray, refs: np.ndarray,
+                x0: np.ndarray, dts: np.ndarray, nst: np.ndarray, ev: np.ndarray, method: int,
                 trajs: np.ndarray, mets: np.ndarray) -> None:
     """``kernel`` (one-scenario batch) on the records ``rest``; results written in place.
 
@@ -337,12 +374,12 @@ def _run_subset(kernel: Any, rest: np.ndarray, scenarios: np.ndarray, x0: np.nda
     for part in np.split(rest, np.flatnonzero(np.diff(cuts)) + 1):
         a, b = int(part[0]), int(part[-1]) + 1
         if b - a == part.size:  # consecutive records: views, written in place
-            kernel(scenarios[a:b], x0[a:b], dts[a:b], nst[a:b], ev[a:b], method,
+            kernel(scenarios[a:b], refs, x0[a:b], dts[a:b], nst[a:b], ev[a:b], method,
                    trajs[a:b], mets[a:b])
             continue
         sub_m = mets[part]
         sub_t = trajs[part]
-        kernel(scenarios[part], x0[part], dts[part], nst[part], ev[part], method, sub_t,
+        kernel(scenarios[part], refs, x0[part], dts[part], nst[part], ev[part], method, sub_t,
                sub_m)
         mets[part] = sub_m
         trajs[part] = sub_t
@@ -376,24 +413,40 @@ def _problem_list(problems: Sequence[TaskSpaceProblem]) -> list[TaskSpaceProblem
     return problems
 
 
-def _records_of(problems: Sequence[TaskSpaceProblem]) -> tuple[np.ndarray, np.ndarray]:
-    """The problems' :data:`SCENARIO` records and initial states ``(N, 16)``."""
+def _records_of(problems: Sequence[TaskSpaceProblem]
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The problems' :data:`SCENARIO` records, initial states ``(N, 16)`` and reference table.
+
+    Each compiled reference (the goal's, the relative trajectory) gets one row of the table,
+    once per reference object; the records index it.
+    """
     recs = np.zeros(len(problems), SCENARIO)
     x0 = np.zeros((len(problems), STATE_SIZE))
+    rows: dict[int, int] = {}
+    refs: list[Any] = []
     for i, pb in enumerate(problems):
         recs[i] = pb.record()
         x0[i] = pb.initial_vector()
-    return recs, x0
+        c = pb.controller
+        for key, ref in (("reference", c.reference),
+                         ("relative_reference", c.relative_trajectory)):
+            if ref is not None and ref.compiled:
+                if id(ref) not in rows:
+                    refs.append(ref)
+                    rows[id(ref)] = len(refs)
+                recs[i][key] = rows[id(ref)]
+    return recs, x0, reference_table(refs)
 
 
 def _couplings_of(problems: Sequence[TaskSpaceProblem], recs: np.ndarray,
-                  x0: np.ndarray) -> np.ndarray:
+                  x0: np.ndarray, refs: np.ndarray) -> np.ndarray:
     """``(N, 2)`` couplings at ``t = 0``: one compiled call, Python tasks one by one."""
     out = np.zeros((len(problems), 2))
-    _loop.couplings_batch(recs, x0, out)
+    _loop.couplings_batch(recs, refs, x0, out)
     for i, pb in enumerate(problems):
-        if not pb.controller.compiled_relative:
-            out[i] = _couplings(pb, recs[i], x0[i])
+        c = pb.controller
+        if not (c.compiled_relative and c.compiled_references):
+            out[i] = _couplings(pb, pb.record(), x0[i])
     return out
 
 
@@ -424,29 +477,31 @@ def _batch_arrays(problems: list[TaskSpaceProblem], integrator: str, dt: float |
     n = len(problems)
     for pb in problems:
         _check_sizes(pb, step, max(output_dt, step))
-    recs, x0 = _records_of(problems)
+    recs, x0, refs = _records_of(problems)
     nsteps = np.array([_grid_steps(pb.duration, step) for pb in problems], np.int64)
     every = max(1, int(round(output_dt / step)))
-    python = [i for i, pb in enumerate(problems) if not pb.controller.compiled_relative]
-    c0 = (_couplings_of(problems, recs, x0) if (couplings or method == RK4)
+    python = [i for i, pb in enumerate(problems)
+              if not (pb.controller.compiled_relative and pb.controller.compiled_references)]
+    c0 = (_couplings_of(problems, recs, x0, refs) if (couplings or method == RK4)
           else np.full((n, 2), math.nan))
     if method == RK4:
         for i, pb in enumerate(problems):
             _check_rk4_step(pb, float(c0[i, 0]), float(c0[i, 1]), step)
     samples = int(nsteps.max()) // every + 1 if (trajectories and n) else 0
     if not python:  # the usual case: one compiled call, its arrays used as they are
-        mets, trajs = run_records(recs, x0, step, nsteps, method, every, samples, threads)
+        mets, trajs = run_records(recs, x0, step, nsteps, method, every, samples, threads,
+                                  refs)
     else:
         compiled = np.setdiff1d(np.arange(n), python)
         mets = np.zeros(n, METRICS)
         trajs = np.zeros((n, samples), SAMPLE)
         if compiled.size:
             m, recorded = run_records(recs[compiled], x0[compiled], step, nsteps[compiled],
-                                      method, every, samples, threads)
+                                      method, every, samples, threads, refs)
             mets[compiled] = m
             trajs[compiled] = recorded
         for i in python:
-            mets[i], trajs[i] = _run_python(problems[i], recs[i], x0[i], step,
+            mets[i], trajs[i] = _run_python(problems[i], problems[i].record(), x0[i], step,
                                             int(nsteps[i]), method, every, samples)
     return BatchRecords(mets, c0, trajs)
 
@@ -558,26 +613,31 @@ def _run_python(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float, steps:
     xs[0] = x0
     x = x0.copy()
     k = np.empty((4, STATE_SIZE))
+    refs = pb.controller.references()
+    moving = not pb.controller.compiled_references  # the samples need the goal then
+    givens = [_given(pb, 0.0, x0) if moving else _NO_VRD]
     for s in range(steps):
         t = s * dt
         if method in (ZOH, ZOH_FROZEN):
             nxt = np.empty(STATE_SIZE)
-            _loop.zoh_step_at(rec, t, x, _given(pb, t, x), dt, nxt, method)
+            _loop.zoh_step_at(rec, refs, t, x, _given(pb, t, x), dt, nxt, method)
             x = nxt
         else:
             h = 0.5 * dt
-            _loop.derivative_at(rec, t, x, _given(pb, t, x), k[0])
+            _loop.derivative_at(rec, refs, t, x, _given(pb, t, x), k[0])
             xt = x + h * k[0]
-            _loop.derivative_at(rec, t + h, xt, _given(pb, t + h, xt), k[1])
+            _loop.derivative_at(rec, refs, t + h, xt, _given(pb, t + h, xt), k[1])
             xt = x + h * k[1]
-            _loop.derivative_at(rec, t + h, xt, _given(pb, t + h, xt), k[2])
+            _loop.derivative_at(rec, refs, t + h, xt, _given(pb, t + h, xt), k[2])
             xt = x + dt * k[2]
-            _loop.derivative_at(rec, t + dt, xt, _given(pb, t + dt, xt), k[3])
+            _loop.derivative_at(rec, refs, t + dt, xt, _given(pb, t + dt, xt), k[3])
             x = x + dt / 6.0 * (k[0] + 2.0 * (k[1] + k[2]) + k[3])
             if pb.plant == "frames":
                 x[3:7] /= np.linalg.norm(x[3:7])
                 x[10:14] /= np.linalg.norm(x[10:14])
         xs[s + 1] = x
+        if moving:
+            givens.append(_given(pb, (s + 1) * dt, x))
         if not (np.all(np.isfinite(x)) and abs(x[14]) <= _loop.ALPHA_BOUND
                 and abs(x[15]) <= _loop.ALPHA_BOUND):
             steps = s + 1  # diverged: stop here, as the compiled loop does
@@ -585,7 +645,8 @@ def _run_python(pb: TaskSpaceProblem, rec: np.void, x0: Array, dt: float, steps:
             break
     ts = np.arange(steps + 1) * dt
     smp = np.zeros(steps + 1, SAMPLE)
-    _loop.evaluate_samples(rec, ts, xs, smp)
+    _loop.evaluate_samples(rec, refs, ts, xs, np.array(givens[:steps + 1] if moving
+                                                  else givens), smp)
     met = _metrics_from_samples(pb, smp)
     tr = np.zeros(samples, SAMPLE)
     if samples:
@@ -623,7 +684,8 @@ def commands(pb: TaskSpaceProblem, t: float, x: Array) -> np.void:
     if x.shape != (STATE_SIZE,):
         raise InvalidInputError(f"x must be a state vector of {STATE_SIZE}, got {x.shape}")
     out = np.zeros(1, CONTROL)
-    _loop.controls_at(pb.record(), float(t), x, _given(pb, t, x), out)
+    _loop.controls_at(pb.record(), pb.controller.references(), float(t), x,
+                      _given(pb, t, x), out)
     return out[0]
 
 
@@ -668,12 +730,13 @@ def simulate_adaptive(
         raise InvalidInputError(f"expected a TaskSpaceProblem, got {pb!r}")
     _check_sizes(pb, output_dt, output_dt)
     rec = pb.record()
+    refs = pb.controller.references()
     steps = _grid_steps(pb.duration, output_dt)
     t_eval = np.linspace(0.0, steps * output_dt, steps + 1)
 
     def rhs(t: float, x: Array) -> Array:
         out = np.empty(STATE_SIZE)
-        _loop.derivative_at(rec, t, x, _given(pb, t, x), out)
+        _loop.derivative_at(rec, refs, t, x, _given(pb, t, x), out)
         return out
 
     sol = solve_ivp(rhs, (0.0, float(t_eval[-1])), pb.initial_vector(), method="DOP853",
@@ -682,7 +745,9 @@ def simulate_adaptive(
         raise InvalidInputError(f"adaptive integration failed: {sol.message}")
     xs = np.ascontiguousarray(sol.y.T)
     smp = np.zeros(xs.shape[0], SAMPLE)
-    _loop.evaluate_samples(rec, np.ascontiguousarray(sol.t), xs, smp)
+    givens = (np.array([_given(pb, float(t), x) for t, x in zip(sol.t, xs, strict=True)])
+              if not pb.controller.compiled_references else _NO_VRD[None, :])
+    _loop.evaluate_samples(rec, refs, np.ascontiguousarray(sol.t), xs, givens, smp)
     met = _metrics_from_samples(pb, smp)
     if met["diverged"]:
         raise _diverged("adaptive")

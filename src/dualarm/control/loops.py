@@ -51,9 +51,12 @@ def run_kinematic(
     tick = ControlTick(dm, controller, 1.0 / rate_hz, limits)
     state = tick.initial_state(q0)
     rec = Record.allocate(n_ticks, tick.n, rate_hz, "kinematic")
+    moving = tick.moving_goal
     for k in range(n_ticks):
         new, info = tick.step(state)
         rec.put(k, state.t, state.q, info)
+        if moving:
+            rec.put_goal(k, tick.info)
         state = new
     rec.q_final = state.q.copy()
     return rec
@@ -114,11 +117,14 @@ def run_dynamic(
     mujoco.mj_forward(model, data)
     q_cmd = state.q.copy()
     rec = Record.allocate(n_ticks, tick.n, 1.0 / dt, "dynamic")
+    moving = tick.moving_goal
     for k in range(n_ticks):
         q_meas = data.qpos[qidx].copy()
         state = LoopState(state.t, q_meas, state.z_p, state.z_w, state.qdot, state.branch)
         info = tick.command(state)
         rec.put(k, state.t, q_meas, info)
+        if moving:
+            rec.put_goal(k, tick.info)
         if kind == "velocity":
             data.ctrl[act] = info.qdot
         else:

@@ -24,7 +24,9 @@ class Record:
     configuration after the last tick. ``residual_relative`` / ``residual_absolute`` are the
     task residuals ``|J qdot - v|`` of the relative and absolute tasks (NaN without one) and
     ``n_rows`` the inequality rows of each tick's QP (e.g. collision pairs within detection);
-    they are ``None`` in runs stored before they existed. ``a_p``, ``a_w``, ``e_p`` and
+    they are ``None`` in runs stored before they existed. ``p_d`` ``(N, 3)`` and ``q_d``
+    ``(N, 4)`` are the goal at each tick when it moves (a reference or a stream; else
+    ``None``). ``a_p``, ``a_w``, ``e_p`` and
     ``eps_e`` are read-only aliases (former names).
     """
 
@@ -47,6 +49,8 @@ class Record:
     residual_relative: Array | None = None
     residual_absolute: Array | None = None
     n_rows: Array | None = None
+    p_d: Array | None = None
+    q_d: Array | None = None
     fallbacks: int = 0
     rate_hz: float = 0.0
     mode: str = "kinematic"
@@ -84,6 +88,15 @@ class Record:
             residual_relative=np.full(n_ticks, np.nan), residual_absolute=np.full(n_ticks, np.nan),
             n_rows=z(n_ticks, dtype=np.int32), fallbacks=0, rate_hz=rate_hz, mode=mode,
         )
+
+    def put_goal(self, k: int, info: np.void) -> None:
+        """Store tick ``k``'s goal from the tick's :data:`~dualarm.control.tick_types.
+        TICK_INFO` record (allocating the goal columns at the first call)."""
+        if self.p_d is None or self.q_d is None:
+            self.p_d = np.full((self.t.shape[0], 3), np.nan)
+            self.q_d = np.full((self.t.shape[0], 4), np.nan)
+        self.p_d[k] = info["p_d"]
+        self.q_d[k] = info["q_d"]
 
     def put(self, k: int, t: float, q: Array, info: TickInfo) -> None:
         """Store tick ``k``."""

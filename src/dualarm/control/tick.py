@@ -43,10 +43,11 @@ from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
 from dualarm.control.config import IKConfig, JointLimits
 from dualarm.control.controller import limit_list, task_levels
 from dualarm.control.qp import Assembler, QPProblem, QPSolver
+from dualarm.control.stream import TargetLimits, filter_target
 from dualarm.control.tasks.absolute import AbsoluteTask
 from dualarm.control.tasks.base import TickContext
 from dualarm.control.tasks.relative import RelativeTask
-from dualarm.control.tick_types import TICK, TICK_INFO
+from dualarm.control.tick_types import STREAM_SIZE, TICK, TICK_INFO
 from dualarm.controller import Controller as TaskController
 from dualarm.core import laws as core_laws
 from dualarm.core.control import command_channel, dot3, orientation_error, position_error
@@ -58,14 +59,27 @@ from dualarm.core.frames import (
     ects_position,
 )
 from dualarm.core.loop import (
+    add3,
     feedforward_offset,
+    goal_now,
     lyapunov,
+    relative_command,
+    relative_pose_now,
     safe_rotation_state,
     safe_translation_state,
 )
 from dualarm.core.quat import from_matrix, qangle, qrotate
-from dualarm.core.relative import desired_twist, periodic_factor
-from dualarm.core.types import FEEDBACK, GIVEN, PERIODIC, ZOH, ZOH_FROZEN
+from dualarm.core.relative import periodic_factor
+from dualarm.core.types import (
+    FEEDBACK,
+    GIVEN,
+    GIVEN_GOAL,
+    GIVEN_RELATIVE,
+    GIVEN_SIZE,
+    PERIODIC,
+    ZOH,
+    ZOH_FROZEN,
+)
 from dualarm.errors import InvalidInputError, SolverError
 from dualarm.relative import PairState
 from dualarm.robot.kinematics import cooperative_jacobians_into
@@ -182,17 +196,21 @@ def tool_rate(jac1, dof, qdot):  # type: ignore[no-untyped-def]  # pragma: no co
 
 @njit(cache=True, nogil=True)
 def control_kernel(  # type: ignore[no-untyped-def]
-    prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, v_rd_in, r_prev, qdot_prev, J, b, info,
+    prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, given, r_prev, qdot_prev, J, b, info,
+    refs, stream,
 ):  # pragma: no cover - compiled
     """Steps 1-4 and 6 of the module docstring and ``V``, in place.
 
     ``prm``: a :data:`~dualarm.control.tick_types.TICK` array (1 record); ``z_p``, ``z_w``: the
     law states; ``t``: time (s); ``jac``: ``2 x 6 x nv`` site Jacobians ``[jacp; jacr]``;
     ``dof``: the ``n`` dof addresses; ``site_xpos``/``site_xmat``: MuJoCo's site poses;
-    ``v_rd_in``: ``v_rd`` of a Python relative task (``GIVEN``); ``r_prev``: the previous
+    ``given`` (:data:`~dualarm.core.types.GIVEN_SIZE`): ``v_rd`` of a Python relative task
+    (``GIVEN``) and a goal or relative pose computed in Python; ``r_prev``: the previous
     tick's ``Q1^-1 (x) Q2`` on its carried branch (the identity at the first tick);
     ``qdot_prev``: the previous tick's joint velocities (the relative feed-forward's tool-1
-    rate). Writes
+    rate); ``refs``: the :data:`~dualarm.core.reference.REFERENCE` table of the controller's
+    moving goal and relative pose; ``stream``: the streamed target
+    (:mod:`dualarm.control.stream`, read when ``prm.stream``). Writes
     ``J = [J_r; J_a]``, ``b = [v_rd; v_a*]`` and the
     :data:`~dualarm.control.tick_types.TICK_INFO` record ``info[0]``.
 
@@ -221,11 +239,23 @@ def control_kernel(  # type: ignore[no-untyped-def]
     cooperative_jacobians_into(jac[0], jac[1], dof, 0.5, m, J[:6], J[6:])
     p_a = ects_position(p1, p2, 0.5)
     q_a = cts_orientation(q1, q2)
-    e_p = position_error(sc.p_d, p_a)
-    q_e = orientation_error(sc.q_d, q_a)
+    if p.stream:
+        p_d, q_d, v_d, w_d = filter_target(stream, t, sc.p_d, sc.q_d, p.max_speed,
+                                           p.max_acceleration, p.max_angular_speed,
+                                           p.max_angular_acceleration, p.dt)
+        if not sc.feedforward_goal:
+            v_d = (0.0, 0.0, 0.0)
+            w_d = (0.0, 0.0, 0.0)
+    else:
+        p_d, q_d, v_d, w_d = goal_now(sc, refs, t, given)
+    e_p = position_error(p_d, p_a)
+    q_e = orientation_error(q_d, q_a)
     eps = (q_e[1], q_e[2], q_e[3])
     f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
-    lin, ang, rel_pos, rel_rot = desired_twist(sc, True, f, p1, q1, p2, q2, v_rd_in)
+    off, q_rd, vo, wo = relative_pose_now(sc, refs, t, given)
+    lin, ang, rel_pos, rel_rot = relative_command(
+        sc, True, f, off, q_rd, vo, wo, p1, q1, p2, q2,
+        (given[0], given[1], given[2], given[3], given[4], given[5]))
     safe = p.law_step == ZOH
     # rotation channel, then translation (whose p_rd may carry the relative feed-forward)
     c_w = dot3(eps, ang)
@@ -234,9 +264,9 @@ def control_kernel(  # type: ignore[no-untyped-def]
         # V-safe step (docs/math.md#v-safe): the laws first, bent toward 1/2 where the
         # predicted V part would rise over the tick, and the command uses the new alphas
         # (the QP then tracks them: the prediction is the task-space one of a tracked tick)
-        z_w_next = safe_rotation_state(sc, z_w, z_w_next, q_e, ang, q1, q2, p.dt)
+        z_w_next = safe_rotation_state(sc, z_w, z_w_next, q_e, ang, q1, q2, p.dt, q_d, w_d)
         a_w = core_laws.alpha_of(lw.kind, z_w_next)
-    v_dw = command_channel(eps, sc.kw, a_w, ang, sc.compensate_w)
+    v_dw = add3(command_channel(eps, sc.kw, a_w, ang, sc.compensate_w), w_d)
     v_aw = absolute_target_channel(v_dw, ang, a_w)
     if sc.feedforward and sc.relative == FEEDBACK:
         # tool 2's target p1 + R1 o moves by w1 x R1 o as tool 1 turns; fed forward with tool
@@ -245,14 +275,14 @@ def control_kernel(  # type: ignore[no-untyped-def]
         # forward a motion that does not happen, and the joints chatter;
         # docs/math.md#feedforward)
         w1 = tool_rate(jac[0], dof, qdot_prev)
-        ow = qrotate(q1, (sc.offset[0], sc.offset[1], sc.offset[2]))
+        ow = qrotate(q1, off)
         lin = feedforward_offset(lin, w1, ow)
     c_p = dot3(e_p, lin)
     z_p_next = core_laws.step(lp.kind, lp.gamma, lp.k, lp.use_abs, z_p, c_p, p.dt)
     if safe:
         z_p_next = safe_translation_state(sc, z_p, z_p_next, e_p, lin, p.dt)
         a_p = core_laws.alpha_of(lp.kind, z_p_next)
-    v_dp = command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p)
+    v_dp = add3(command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p), v_d)
     v_ap = absolute_target_channel(v_dp, lin, a_p)
     for i in range(3):
         b[i] = lin[i]
@@ -270,6 +300,11 @@ def control_kernel(  # type: ignore[no-untyped-def]
     _put(out.q_a, q_a)
     _put(out.e_p, e_p)
     _put(out.q_e, q_e)
+    _put(out.p_d, p_d)
+    _put(out.q_d, q_d)
+    for i in range(3):
+        out.v_d[i] = v_d[i]
+        out.v_d[3 + i] = w_d[i]
     for i in range(6):
         out.v_rd[i] = b[i]
         out.v_a[i] = b[6 + i]
@@ -323,6 +358,13 @@ class ControlTick:
         law_step: ``"safe"`` (default): the V-safe law step, the laws first and the command
             with the new alphas (``docs/math.md#v-safe``); ``"frozen"``: the former step
             (command with the held alphas, then the laws' step).
+        target_limits: bounds on a streamed target's speed and acceleration
+            (:class:`~dualarm.control.stream.TargetLimits`; default none), used once
+            :meth:`set_target` is called.
+
+    The goal is the controller's: fixed, or moving along its ``reference`` (evaluated in
+    the compiled tick; a :class:`~dualarm.references.FunctionReference` is called once per
+    tick), or streamed (:meth:`set_target`, from the first call on).
     """
 
     def __init__(
@@ -333,6 +375,7 @@ class ControlTick:
         limits: JointLimits | None = None,
         unconstrained_first: bool = True,
         law_step: str = "safe",
+        target_limits: TargetLimits | None = None,
     ) -> None:
         if not (math.isfinite(dt) and dt > 0.0):
             raise InvalidInputError(f"dt must be a finite number > 0 s, got {dt!r}")
@@ -364,7 +407,14 @@ class ControlTick:
         self._jviews = (self._jac[0, :3], self._jac[0, 3:], self._jac[1, :3], self._jac[1, 3:])
         self._q_home = np.array(dm.q_home, dtype=np.float64)
         self._info = np.zeros(1, TICK_INFO)
-        self._vrd = np.zeros(6)
+        self._gv = np.zeros(GIVEN_SIZE)  # v_rd, goal and relative pose computed in Python
+        self._refs = controller.references()
+        self._stream = np.zeros(STREAM_SIZE)
+        self._streaming = False
+        self._py_refs = [(ref, at) for ref, at in ((controller.reference, GIVEN_GOAL),
+                                                   (controller.relative_trajectory,
+                                                    GIVEN_RELATIVE))
+                         if ref is not None and not ref.compiled]
         self.J = np.zeros((12, self.n))  # [J_r; J_a]
         self.b = np.zeros(12)  # [v_rd; v_a*]
         cfg: IKConfig = getattr(controller, "ik", None) or IKConfig()
@@ -401,6 +451,15 @@ class ControlTick:
         prm["law_step"] = LAW_STEPS[law_step]
         prm["site1"], prm["site2"] = self._sid
         prm["dt"] = self.dt
+        if target_limits is None:
+            target_limits = TargetLimits()
+        if not isinstance(target_limits, TargetLimits):
+            raise InvalidInputError(f"target_limits must be a TargetLimits, got "
+                                    f"{target_limits!r}")
+        self.target_limits = target_limits
+        for key in ("max_speed", "max_acceleration", "max_angular_speed",
+                    "max_angular_acceleration"):
+            prm[key] = getattr(target_limits, key)
         self._prm = prm
         self._given = bool(prm["controller"]["relative"][0] == GIVEN)
         self._zero = np.zeros(self.n)
@@ -444,6 +503,8 @@ class ControlTick:
         self._kinematics(q)
         if self._given:
             self._relative_velocity(state)
+        if self._py_refs:
+            self._python_references(float(state.t))
         z_p, z_w = float(state.z_p), float(state.z_w)
         coop = self.cooperation
         self.ctx.begin(float(state.t), q, self._zero if state.qdot is None else state.qdot)
@@ -454,7 +515,8 @@ class ControlTick:
         qdot_prev = self._zero if state.qdot is None else state.qdot
         out = control_kernel(
             self._prm, z_p, z_w, float(state.t), self._jac, self._dof, self._site_xpos,
-            self._site_xmat, self._vrd, r_prev, qdot_prev, self.J, self.b, self._info,
+            self._site_xmat, self._gv, r_prev, qdot_prev, self.J, self.b, self._info,
+            self._refs, self._stream,
         )
         if isinstance(coop, QPAlpha):
             r = self.qp.r
@@ -476,7 +538,66 @@ class ControlTick:
         v = np.asarray(self.controller.relative(state.t, ps), dtype=np.float64)
         if v.shape != (6,) or not np.all(np.isfinite(v)):
             raise InvalidInputError(f"the relative task must return 6 finite values, got {v!r}")
-        self._vrd[:] = v
+        self._gv[:6] = v
+
+    def _python_references(self, t: float) -> None:
+        c = self.controller
+        for ref, at in self._py_refs:
+            if at == GIVEN_GOAL:
+                base, q0 = c.p_d, c.q_d
+            else:
+                rel = c.relative
+                base, q0 = rel.offset_for(3), rel.q_rd  # type: ignore[attr-defined]
+            self._gv[at:at + 13] = ref.sample([t], base, q0)[0]
+
+    # -- streamed targets --------------------------------------------------------------
+    def set_target(self, p: ArrayLike, q: ArrayLike | None = None, v: ArrayLike | None = None,
+                   w: ArrayLike | None = None) -> None:
+        """Give the next tick a new target pose (world frame) and, if known, its twist.
+
+        ``p`` (m, 3), ``q`` (unit quaternion ``(w, x, y, z)``; default: keep the last
+        target's orientation), ``v`` (m/s) and ``w`` (rad/s): the target's twist, fed
+        forward (zero if not given). From the first call on, the tick's goal is the stream,
+        filtered by :attr:`target_limits` (:mod:`dualarm.control.stream`); a tick without a
+        call since the last one counts as a dropped sample (the target holds, zero twist).
+        A non-finite sample is not an error here (the stream is the operator's): the tick
+        rejects it as a drop and counts it (:attr:`stream_rejected`). Costs no rebuild: the
+        values are written into the array the compiled tick reads.
+        """
+        st = self._stream
+        st[0:3] = p
+        if q is not None:
+            st[3:7] = q
+        elif not self._streaming:
+            st[3:7] = self.controller.q_d
+        if v is None and w is None:
+            st[7:13] = 0.0
+        else:
+            st[7:10] = 0.0 if v is None else v
+            st[10:13] = 0.0 if w is None else w
+        st[13] = 1.0
+        if not self._streaming:
+            self._streaming = True
+            self._prm[0]["stream"] = True
+
+    @property
+    def target(self) -> np.ndarray:
+        """The stream array the tick reads (a view; layout :data:`~dualarm.control.
+        tick_types.STREAM_SIZE`): raw target ``[p, Q, v, omega]`` (0-12), fresh flag (13),
+        filtered goal (14-26). Writing entries 0-12 and setting 13 to 1 is
+        :meth:`set_target` without its argument handling (the stream must be on)."""
+        return self._stream
+
+    @property
+    def moving_goal(self) -> bool:
+        """Whether the goal moves (a reference, or a stream once :meth:`set_target` ran)."""
+        c = self.controller
+        return self._streaming or c.reference is not None
+
+    @property
+    def stream_rejected(self) -> int:
+        """Streamed samples rejected as non-finite so far."""
+        return int(self._stream[28])
 
     def command(self, state: LoopState) -> TickInfo:
         """Joint-velocity command and next law states at ``state`` (``state`` is unchanged).

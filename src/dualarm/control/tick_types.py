@@ -23,6 +23,11 @@ TICK = np.dtype(
         ("site2", np.int64),       # MuJoCo site id of tool 2
         ("dt", np.float64),        # control period (s): the laws' zero-order-hold step
         ("law_step", np.int64),    # ZOH (V-safe, laws first) or ZOH_FROZEN (former step)
+        ("stream", np.bool_),      # the goal is streamed (ControlTick.set_target)
+        ("max_speed", np.float64),         # streamed target limits (m/s, m/s^2, rad/s,
+        ("max_acceleration", np.float64),  # rad/s^2; inf: none)
+        ("max_angular_speed", np.float64),
+        ("max_angular_acceleration", np.float64),
     ],
     align=True,
 )
@@ -47,7 +52,15 @@ TICK_INFO = np.dtype(
         ("V", np.float64),                               # Lyapunov function
         ("z_p", np.float64), ("z_w", np.float64),        # next law states (after the step)
         ("q_r", np.float64, 4),                          # Q1^-1 Q2 on the carried branch
+        ("p_d", np.float64, 3), ("q_d", np.float64, 4),  # the goal at this tick
+        ("v_d", np.float64, 6),                          # its twist (fed forward)
     ],
     align=True,
 )
 """What one control tick computed (a workspace the kernel writes into)."""
+
+#: Entries of a tick's stream array (:meth:`dualarm.control.tick.ControlTick.set_target`):
+#: the raw target ``[p (3), Q (4), v (3), omega (3)]`` (0-12), a fresh-sample flag (13), the
+#: filtered target in the same layout (14-26), its initialised flag (27), the count of
+#: samples rejected as non-finite (28) and the time of the last filtered tick (29).
+STREAM_SIZE = 30

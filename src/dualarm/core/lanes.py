@@ -470,12 +470,14 @@ def lane_eligible(scs):  # type: ignore[no-untyped-def]
     A record with ``exact_rotation`` runs in the one-scenario kernel: the exact map's
     ``J_l`` coefficients take trigonometric calls, which would stop the lane loops from
     vectorising. So does a feedback task that feeds forward frame 1's motion (its offset
-    term is not in the lanes' parameter rows).
+    term is not in the lanes' parameter rows), and a record whose goal or relative pose
+    moves (``reference``, ``relative_reference``).
     """
     out = np.empty(scs.shape[0], np.bool_)
     for i in range(scs.shape[0]):
         out[i] = scs[i].plant == FRAMES and not scs[i].exact_rotation and not (
-            scs[i].feedforward and scs[i].relative == FEEDBACK)
+            scs[i].feedforward and scs[i].relative == FEEDBACK) and (
+            scs[i].reference == 0 and scs[i].relative_reference == 0)
     return out
 
 

@@ -37,8 +37,20 @@ from dualarm.core.metrics import (
     channel_update,
 )
 from dualarm.core.quat import qexp, qmul, qnormalize, qrotate
-from dualarm.core.relative import desired_twist, periodic_factor
-from dualarm.core.types import CONTROL, FEEDBACK, FRAMES, PERIODIC, RK4, STATE_SIZE, ZOH_FROZEN
+from dualarm.core.reference import goal_at
+from dualarm.core.relative import error_sizes, periodic_factor, relative_twist
+from dualarm.core.types import (
+    CONTROL,
+    FEEDBACK,
+    FRAMES,
+    GIVEN_GOAL,
+    GIVEN_RELATIVE,
+    GIVEN_SIZE,
+    PERIODIC,
+    RK4,
+    STATE_SIZE,
+    ZOH_FROZEN,
+)
 
 DIVERGENCE_FACTOR = 1e6  # |e_p| beyond this many times max(1, |e_p(0)|) means diverged
 ALPHA_BOUND = 1e6  # and so does |alpha| (or |z|) beyond this
@@ -47,7 +59,7 @@ ALPHA_BOUND = 1e6  # and so does |alpha| (or |z|) beyond this
 @jit(inline="always")
 def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # type: ignore[no-untyped-def]
                  p1, u1, p2, u2, z_p, z_w, lin, ang, callfree=False, exact=False,
-                 ow=None):
+                 ow=None, vd=None, wd=None):
     """Steps 1, 2, 4, 5 at one state, given ``v_rd = (lin, ang)`` (step 3).
 
     ``u1``/``u2`` are the unit orientations (unused for points); ``exact``: the rotation
@@ -60,6 +72,8 @@ def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # ty
     one composition of the primitives, shared by the one-scenario kernel (:func:`controls`)
     and the many-lane kernel (:mod:`dualarm.core.lanes`), which passes ``callfree=True``
     (the barrier's sigmoid without library calls, so that its loops vectorise).
+    ``vd``/``wd``: the goal's twist fed forward, ``v_ad = v_d + Kp e_p`` and ``omega_d + Kw
+    eps_e`` (``docs/math.md#tracking``; ``None`` compiles the terms away).
     """
     a_p = L.alpha_of(kind_p, z_p, callfree)
     a_w = L.alpha_of(kind_w, z_w, callfree)
@@ -71,14 +85,25 @@ def pose_command(frames, p_d, q_d, kp, kw, kind_p, kind_w, comp_p, comp_w,  # ty
         q_e = orientation_error(q_d, cts_orientation(u1, u2))
         eps = (q_e[1], q_e[2], q_e[3])
         c_w = dot3(eps, ang)
-        v1w, v2w = rotation_resolution(command_channel(eps, kw, a_w, ang, comp_w), ang, a_w,
-                                       u1, u2, exact)
+        cw = command_channel(eps, kw, a_w, ang, comp_w)
+        if wd is not None:
+            cw = add3(cw, wd)
+        v1w, v2w = rotation_resolution(cw, ang, a_w, u1, u2, exact)
         if ow is not None:
             lin = feedforward_offset(lin, v1w, ow)
     p_a = (0.5 * (p1[0] + p2[0]), 0.5 * (p1[1] + p2[1]), 0.5 * (p1[2] + p2[2]))
     e_p = position_error(p_d, p_a)
-    v1l, v2l = resolve_channel(command_channel(e_p, kp, a_p, lin, comp_p), lin, a_p)
+    cp = command_channel(e_p, kp, a_p, lin, comp_p)
+    if vd is not None:
+        cp = add3(cp, vd)
+    v1l, v2l = resolve_channel(cp, lin, a_p)
     return v1l, v1w, v2l, v2w, e_p, q_e, dot3(e_p, lin), c_w, a_p, a_w, lin
+
+
+@jit(inline="always")
+def add3(a, b):  # type: ignore[no-untyped-def]
+    """``a + b`` of two 3-vectors."""
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
 @jit(inline="always")
@@ -137,39 +162,120 @@ def pose_rates(frames, law_p, law_w, v1l, v1w, v2l, v2w, u1, u2,  # type: ignore
     return v1l, dq1, v2l, dq2, dzp, dzw
 
 
-@jit
-def controls(sc, f, x, v_rd_given, out):  # type: ignore[no-untyped-def]
-    """Steps 1-5 at state ``x`` into the :data:`CONTROL` record ``out``.
+@jit(inline="always")
+def goal_now(sc, refs, t, given):  # type: ignore[no-untyped-def]
+    """The absolute goal at ``t``: ``(p_d, Q_d, v_d, omega_d)`` (:mod:`dualarm.core.reference`).
 
-    ``f`` is the periodic task's factor ``2 pi f cos(2 pi f t + phase)`` at the current time
-    (:func:`dualarm.core.relative.periodic_factor`; unused by the other tasks);
-    ``v_rd_given`` (6) is used when ``sc.relative == GIVEN``.
+    ``sc.reference``: 0 the record's fixed ``p_d``, ``Q_d`` (zero twist); ``> 0`` the row of
+    ``refs`` displacing them; ``-1`` the goal given per call in ``given`` (``GIVEN_GOAL``).
+    Without ``sc.feedforward_goal`` the twist is returned as zero (no feed-forward).
     """
-    # Every entry of the arrays x and v_rd_given is read here, in one block, so that numba's
-    # reference-count pruning drops their incref/decref pairs. Reading x[14], x[15] after
-    # the (then not inlined) desired_twist call left one atomic NRT_incref/NRT_decref pair
-    # per array and call: +10 % a point step (issue 6).
+    zero = (0.0, 0.0, 0.0)
+    p_d = (sc.p_d[0], sc.p_d[1], sc.p_d[2])
+    q_d = (sc.q_d[0], sc.q_d[1], sc.q_d[2], sc.q_d[3])
+    v_d = zero
+    w_d = zero
+    if sc.reference > 0:
+        p_d, q_d, v_d, w_d = goal_at(refs[sc.reference], t, sc.p_d, sc.q_d)
+    elif sc.reference < 0:
+        g = GIVEN_GOAL
+        p_d = (given[g], given[g + 1], given[g + 2])
+        q_d = (given[g + 3], given[g + 4], given[g + 5], given[g + 6])
+        v_d = (given[g + 7], given[g + 8], given[g + 9])
+        w_d = (given[g + 10], given[g + 11], given[g + 12])
+    if not sc.feedforward_goal:
+        v_d = zero
+        w_d = zero
+    return p_d, q_d, v_d, w_d
+
+
+@jit(inline="always")
+def relative_pose_now(sc, refs, t, given):  # type: ignore[no-untyped-def]
+    """The relative feedback's ``(offset, Q_rd, offset rate, rotation rate)`` at ``t``.
+
+    Both in frame 1 (frames; world for points). ``sc.relative_reference`` as
+    :func:`goal_now`'s ``reference`` (``-1``: ``GIVEN_RELATIVE`` entries of ``given``).
+    """
+    zero = (0.0, 0.0, 0.0)
+    off = (sc.offset[0], sc.offset[1], sc.offset[2])
+    q_rd = (sc.q_rd[0], sc.q_rd[1], sc.q_rd[2], sc.q_rd[3])
+    vo = zero
+    wo = zero
+    if sc.relative_reference > 0:
+        off, q_rd, vo, wo = goal_at(refs[sc.relative_reference], t, sc.offset, sc.q_rd)
+    elif sc.relative_reference < 0:
+        g = GIVEN_RELATIVE
+        off = (given[g], given[g + 1], given[g + 2])
+        q_rd = (given[g + 3], given[g + 4], given[g + 5], given[g + 6])
+        vo = (given[g + 7], given[g + 8], given[g + 9])
+        wo = (given[g + 10], given[g + 11], given[g + 12])
+    return off, q_rd, vo, wo
+
+
+@jit(inline="always")
+def relative_command(sc, frames, f, off, q_rd, vo, wo, p1, u1, p2, u2,  # type: ignore[no-untyped-def]
+                     given):
+    """``v_rd`` of the record's relative task with the pose ``(off, q_rd)`` at this instant.
+
+    A feedback task following a relative trajectory feeds its rates forward: ``p_rd +=
+    R1 o_dot``, ``w_rd += R1 nu`` (frame-1 rates turned to the world; points: as given).
+    Returns ``(v_rd linear, v_rd angular, |position error|, error angle)`` (NaN where the
+    task has no such error).
+    """
+    lin, ang, e, err_q = relative_twist(sc.relative, frames, f, sc.amplitude, sc.kr, off,
+                                        q_rd, p1, u1, p2, u2, given)
+    rel_pos = math.nan
+    rel_rot = math.nan
+    if sc.relative == FEEDBACK:
+        rel_pos, angle = error_sizes(e, err_q)
+        if frames:
+            rel_rot = angle
+        if sc.relative_reference != 0:
+            if frames:
+                lin = add3(lin, qrotate(u1, vo))
+                ang = add3(ang, qrotate(u1, wo))
+            else:
+                lin = add3(lin, vo)
+    return lin, ang, rel_pos, rel_rot
+
+
+@jit
+def controls(sc, refs, t, f, x, given, out):  # type: ignore[no-untyped-def]
+    """Steps 1-5 at state ``x`` and time ``t`` (s) into the :data:`CONTROL` record ``out``.
+
+    ``refs``: the :data:`~dualarm.core.reference.REFERENCE` table the record's
+    ``reference``/``relative_reference`` index (row 0 is never read); ``f`` is the periodic
+    task's factor ``2 pi f cos(2 pi f t + phase)`` at ``t``
+    (:func:`dualarm.core.relative.periodic_factor`; unused by the other tasks); ``given``
+    (:data:`~dualarm.core.types.GIVEN_SIZE`): ``v_rd`` when ``sc.relative == GIVEN`` and a
+    goal or relative pose given per call.
+    """
+    # Every entry of the array x is read here, in one block, so that numba's
+    # reference-count pruning drops its incref/decref pairs (issue 6).
     p1 = (x[0], x[1], x[2])
     p2 = (x[7], x[8], x[9])
     q1 = (x[3], x[4], x[5], x[6])
     q2 = (x[10], x[11], x[12], x[13])
     z_p = x[14]
     z_w = x[15]
-    given = (v_rd_given[0], v_rd_given[1], v_rd_given[2], v_rd_given[3], v_rd_given[4],
-             v_rd_given[5])
+    vrd = (given[0], given[1], given[2], given[3], given[4], given[5])
     frames = sc.plant == FRAMES
     u1 = (1.0, 0.0, 0.0, 0.0)
     u2 = (1.0, 0.0, 0.0, 0.0)
     if frames:
         u1 = qnormalize(q1)
         u2 = qnormalize(q2)
-    lin, ang, rel_pos, rel_rot = desired_twist(sc, frames, f, p1, u1, p2, u2, given)
+    p_d, q_d, v_d, w_d = goal_now(sc, refs, t, given)
+    off, q_rd, vo, wo = relative_pose_now(sc, refs, t, given)
+    lin, ang, rel_pos, rel_rot = relative_command(sc, frames, f, off, q_rd, vo, wo, p1, u1,
+                                                  p2, u2, vrd)
     ow = (0.0, 0.0, 0.0)
     if frames and sc.feedforward and sc.relative == FEEDBACK:
-        ow = qrotate(u1, (sc.offset[0], sc.offset[1], sc.offset[2]))
+        ow = qrotate(u1, off)
     v1l, v1w, v2l, v2w, e_p, q_e, c_p, c_w, a_p, a_w, lin = pose_command(
-        frames, sc.p_d, sc.q_d, sc.kp, sc.kw, sc.law_p.kind, sc.law_w.kind, sc.compensate_p,
-        sc.compensate_w, p1, u1, p2, u2, z_p, z_w, lin, ang, False, sc.exact_rotation, ow)
+        frames, p_d, q_d, sc.kp, sc.kw, sc.law_p.kind, sc.law_w.kind, sc.compensate_p,
+        sc.compensate_w, p1, u1, p2, u2, z_p, z_w, lin, ang, False, sc.exact_rotation, ow,
+        v_d, w_d)
     out.rel_pos = rel_pos
     out.rel_rot = rel_rot
     for i in range(3):
@@ -180,10 +286,13 @@ def controls(sc, f, x, v_rd_given, out):  # type: ignore[no-untyped-def]
         out.v_rd[i] = lin[i]
         out.v_rd[3 + i] = ang[i]
         out.e_p[i] = e_p[i]
+        out.v_d[i] = v_d[i]
+        out.v_d[3 + i] = w_d[i]
     for i in range(4):
         out.q_e[i] = q_e[i]
         out.q1[i] = u1[i]
         out.q2[i] = u2[i]
+        out.q_d[i] = q_d[i]
     out.c_p = c_p
     out.c_w = c_w
     out.alpha_p = a_p
@@ -226,10 +335,10 @@ def rates_from(sc, ctl, x, out):  # type: ignore[no-untyped-def]
 
 
 @jit
-def derivative(sc, t, x, v_rd_given, ctl, out):  # type: ignore[no-untyped-def]
+def derivative(sc, refs, t, x, given, ctl, out):  # type: ignore[no-untyped-def]
     """Closed-loop ``x_dot`` at ``(t, x)`` into ``out`` (``ctl``: a :data:`CONTROL` workspace)."""
     f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
-    controls(sc, f, x, v_rd_given, ctl)
+    controls(sc, refs, t, f, x, given, ctl)
     rates_from(sc, ctl, x, out)
 
 
@@ -267,29 +376,35 @@ def _translation_value(sc, z, e, lin, dt):  # type: ignore[no-untyped-def]
 
 
 @jit(inline="always")
-def _held_rotation(sc, a, eps, ang, u1, u2, dt):  # type: ignore[no-untyped-def]
-    """Both orientations after one held step commanded with ``alpha_w = a``."""
-    w1, w2 = rotation_resolution(command_channel(eps, sc.kw, a, ang, sc.compensate_w), ang, a,
-                                 u1, u2, sc.exact_rotation)
+def _held_rotation(sc, a, eps, ang, u1, u2, dt, wd):  # type: ignore[no-untyped-def]
+    """Both orientations after one held step commanded with ``alpha_w = a``.
+
+    ``wd``: the goal's angular velocity, fed forward.
+    """
+    w1, w2 = rotation_resolution(add3(command_channel(eps, sc.kw, a, ang, sc.compensate_w),
+                                      wd), ang, a, u1, u2, sc.exact_rotation)
     b1 = qnormalize(qmul(qexp((dt * w1[0], dt * w1[1], dt * w1[2])), u1))
     b2 = qnormalize(qmul(qexp((dt * w2[0], dt * w2[1], dt * w2[2])), u2))
     return b1, b2
 
 
 @jit(inline="always")
-def _rotation_value(sc, z, eps, ang, u1, u2, dt):  # type: ignore[no-untyped-def]
+def _rotation_value(sc, z, eps, ang, u1, u2, dt, qd, wd):  # type: ignore[no-untyped-def]
     """Rotation part of ``V`` after one held step commanded with the law state ``z``.
 
-    ``2 (1 - eta_e+) + V_w(z)``, ``eta_e+`` of the CTS frame of the two advanced orientations.
+    ``2 (1 - eta_e+) + V_w(z)``, ``eta_e+`` of the CTS frame of the two advanced orientations
+    against the goal ``qd`` advanced at its rate ``wd`` over the tick.
     """
     lw = sc.law_w
-    b1, b2 = _held_rotation(sc, L.alpha_of(lw.kind, z), eps, ang, u1, u2, dt)
-    q_e = orientation_error(sc.q_d, cts_orientation(b1, b2))
+    b1, b2 = _held_rotation(sc, L.alpha_of(lw.kind, z), eps, ang, u1, u2, dt, wd)
+    q_next = qmul(qexp((dt * wd[0], dt * wd[1], dt * wd[2])), qd)
+    q_e = orientation_error(q_next, cts_orientation(b1, b2))
     return 2.0 * (1.0 - q_e[0]) + L.lyapunov(lw.kind, lw.gamma, z)
 
 
 @jit(inline="always")
-def _bend_toward_half(sc, rotation, kind, v0, z_c, e, v, u1, u2, dt):  # type: ignore[no-untyped-def]
+def _bend_toward_half(sc, rotation, kind, v0, z_c, e, v, u1, u2, dt, qd,  # type: ignore[no-untyped-def]
+                      wd):
     """The V-safe law state of one channel, given its bound ``v0`` on ``V``'s part.
 
     ``z_c`` if the channel's part of ``V`` stays <= ``v0`` with it, else the law state
@@ -301,7 +416,7 @@ def _bend_toward_half(sc, rotation, kind, v0, z_c, e, v, u1, u2, dt):  # type: i
 
     def value(z):  # type: ignore[no-untyped-def]
         if rotation:
-            return _rotation_value(sc, z, e, v, u1, u2, dt)
+            return _rotation_value(sc, z, e, v, u1, u2, dt, qd, wd)
         return _translation_value(sc, z, e, v, dt)
 
     if value(z_c) <= v0:
@@ -337,16 +452,18 @@ def safe_translation_state(sc, z, z_c, e, lin, dt):  # type: ignore[no-untyped-d
     v0 = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) + L.lyapunov(kind, sc.law_p.gamma, z)
     v0 += SAFE_ROUNDOFF * max(1.0, v0)
     one = (1.0, 0.0, 0.0, 0.0)
-    return _bend_toward_half(sc, False, kind, v0, z_c, e, lin, one, one, dt)
+    zero = (0.0, 0.0, 0.0)
+    return _bend_toward_half(sc, False, kind, v0, z_c, e, lin, one, one, dt, one, zero)
 
 
 @jit
-def safe_rotation_state(sc, z, z_c, q_e, ang, u1, u2, dt):  # type: ignore[no-untyped-def]
+def safe_rotation_state(sc, z, z_c, q_e, ang, u1, u2, dt, qd, wd):  # type: ignore[no-untyped-def]
     """The V-safe law state of the rotation channel.
 
     :func:`safe_translation_state` on ``2 (1 - eta_e) + V_w``, with the exact held rotation
-    of both frames. At ``alpha = 1/2`` it does not rise whenever ``dt Kw <= 4`` and the
-    relative rotation keeps its axis (docs/math.md#discrete).
+    of both frames and the goal ``qd`` turned at its rate ``wd`` over the tick. At
+    ``alpha = 1/2`` it does not rise whenever ``dt Kw <= 4`` and the relative rotation keeps
+    its axis (docs/math.md#discrete).
     """
     kind = sc.law_w.kind
     if kind == L.FIXED:
@@ -354,7 +471,7 @@ def safe_rotation_state(sc, z, z_c, q_e, ang, u1, u2, dt):  # type: ignore[no-un
     v0 = 2.0 * (1.0 - q_e[0]) + L.lyapunov(kind, sc.law_w.gamma, z)
     v0 += SAFE_ROUNDOFF * max(1.0, v0)
     return _bend_toward_half(sc, True, kind, v0, z_c, (q_e[1], q_e[2], q_e[3]), ang, u1, u2,
-                             dt)
+                             dt, qd, wd)
 
 
 @jit
@@ -374,7 +491,10 @@ def zoh_step(sc, ctl, x, dt, out, method=1):  # type: ignore[no-untyped-def]
     z_p = safe_translation_state(
         sc, x[14], L.step(lp.kind, lp.gamma, lp.k, lp.use_abs, x[14], ctl.c_p, dt), e, lin, dt)
     a_p = L.alpha_of(lp.kind, z_p)
-    v1, v2 = resolve_channel(command_channel(e, sc.kp, a_p, lin, sc.compensate_p), lin, a_p)
+    vd = (ctl.v_d[0], ctl.v_d[1], ctl.v_d[2])
+    wd = (ctl.v_d[3], ctl.v_d[4], ctl.v_d[5])
+    v1, v2 = resolve_channel(add3(command_channel(e, sc.kp, a_p, lin, sc.compensate_p), vd),
+                             lin, a_p)
     for i in range(3):
         out[i] = x[i] + dt * v1[i]
         out[7 + i] = x[7 + i] + dt * v2[i]
@@ -387,11 +507,12 @@ def zoh_step(sc, ctl, x, dt, out, method=1):  # type: ignore[no-untyped-def]
         q_e = (ctl.q_e[0], ctl.q_e[1], ctl.q_e[2], ctl.q_e[3])
         u1 = (ctl.q1[0], ctl.q1[1], ctl.q1[2], ctl.q1[3])
         u2 = (ctl.q2[0], ctl.q2[1], ctl.q2[2], ctl.q2[3])
+        qd = (ctl.q_d[0], ctl.q_d[1], ctl.q_d[2], ctl.q_d[3])
         z_w = safe_rotation_state(
             sc, x[15], L.step(lw.kind, lw.gamma, lw.k, lw.use_abs, x[15], ctl.c_w, dt), q_e,
-            ang, u1, u2, dt)
+            ang, u1, u2, dt, qd, wd)
         a, b = _held_rotation(sc, L.alpha_of(lw.kind, z_w), (q_e[1], q_e[2], q_e[3]), ang,
-                              u1, u2, dt)
+                              u1, u2, dt, wd)
     for i in range(4):
         out[3 + i] = a[i]
         out[10 + i] = b[i]
@@ -487,9 +608,11 @@ def _store(sample, t, x, a_p, a_w, err_p, err_w, angle, v):  # type: ignore[no-u
 
 
 @jit
-def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped-def]
+def run(sc, refs, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped-def]
     """Integrate one scenario for ``steps`` steps of ``dt`` s from ``x0``.
 
+    ``refs``: the :data:`~dualarm.core.reference.REFERENCE` table of the record's moving goal
+    or relative pose (:func:`controls`).
     Metrics go into the :data:`METRICS` record ``met``; if ``traj`` (a :data:`SAMPLE` array)
     is not empty, every ``every``-th state is stored in it. A non-finite state, ``|e_p|``
     beyond :data:`DIVERGENCE_FACTOR` times ``max(1, |e_p(0)|)`` or ``|alpha|`` beyond
@@ -506,7 +629,7 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
     k4 = np.empty(STATE_SIZE)
     work = np.zeros(1, CONTROL)
     ctl = work[0]
-    nothing = np.zeros(6)
+    nothing = np.zeros(GIVEN_SIZE)
     record = traj.shape[0] > 0
     frames = sc.plant == FRAMES
     periodic = sc.relative == PERIODIC
@@ -525,7 +648,7 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
         if periodic and s % 1000 == 0:
             cs = math.cos(w * t + sc.phase)
             sn = math.sin(w * t + sc.phase)
-        controls(sc, w * cs, x, nothing, ctl)
+        controls(sc, refs, t, w * cs, x, nothing, ctl)
         a_p = ctl.alpha_p
         a_w = ctl.alpha_w
         e = ctl.e_p
@@ -564,15 +687,15 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
             cm = cs * ch - sn * sh
             sm = sn * ch + cs * sh
             _axpy(xt, x, h, k1, frames)
-            controls(sc, w * cm, xt, nothing, ctl)
+            controls(sc, refs, t + h, w * cm, xt, nothing, ctl)
             rates_from(sc, ctl, xt, k2)
             _axpy(xt, x, h, k2, frames)
-            controls(sc, w * cm, xt, nothing, ctl)
+            controls(sc, refs, t + h, w * cm, xt, nothing, ctl)
             rates_from(sc, ctl, xt, k3)
             cs = cm * ch - sm * sh
             sn = sm * ch + cm * sh
             _axpy(xt, x, dt, k3, frames)
-            controls(sc, w * cs, xt, nothing, ctl)
+            controls(sc, refs, t + dt, w * cs, xt, nothing, ctl)
             rates_from(sc, ctl, xt, k4)
             _rk4_update(x, dt, k1, k2, k3, k4, frames)
         else:
@@ -589,30 +712,33 @@ def run(sc, x0, dt, steps, every, method, traj, met):  # type: ignore[no-untyped
 
 
 @jit
-def run_batch(scs, x0s, dt, steps, every, method, trajs, mets):  # type: ignore[no-untyped-def]
+def run_batch(scs, refs, x0s, dt, steps, every, method, trajs, mets):  # type: ignore[no-untyped-def]
     """:func:`run` for each record, in order, on the calling thread (per-record dt, steps)."""
     for i in range(scs.shape[0]):
-        run(scs[i], x0s[i], dt[i], steps[i], every[i], method, trajs[i], mets[i])
+        run(scs[i], refs, x0s[i], dt[i], steps[i], every[i], method, trajs[i], mets[i])
 
 
 @jit(parallel=True)
-def run_batch_parallel(scs, x0s, dt, steps, every, method, trajs, mets):  # type: ignore[no-untyped-def]
+def run_batch_parallel(scs, refs, x0s, dt, steps, every, method, trajs, mets):  # type: ignore[no-untyped-def]
     """:func:`run_batch` over numba's thread pool (``numba.set_num_threads``); same results."""
     for i in prange(scs.shape[0]):
-        run(scs[i], x0s[i], dt[i], steps[i], every[i], method, trajs[i], mets[i])
+        run(scs[i], refs, x0s[i], dt[i], steps[i], every[i], method, trajs[i], mets[i])
 
 
 @jit
-def evaluate_samples(sc, ts, xs, samples):  # type: ignore[no-untyped-def]
-    """Diagnostics (alphas, errors, V) of given states ``xs`` at times ``ts`` into ``samples``."""
-    nothing = np.zeros(6)
+def evaluate_samples(sc, refs, ts, xs, givens, samples):  # type: ignore[no-untyped-def]
+    """Diagnostics (alphas, errors, V) of given states ``xs`` at times ``ts`` into ``samples``.
+
+    ``givens``: one :data:`~dualarm.core.types.GIVEN_SIZE` row per sample, or one row for all.
+    """
     work = np.zeros(1, CONTROL)
     ctl = work[0]
     for j in range(xs.shape[0]):
         x = xs[j].copy()
         if sc.plant == FRAMES:
             _normalize_quats(x)
-        controls(sc, 0.0, x, nothing, ctl)
+        f = periodic_factor(ts[j], sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
+        controls(sc, refs, ts[j], f, x, givens[min(j, givens.shape[0] - 1)], ctl)
         e = ctl.e_p
         q_e = ctl.q_e
         err_w = math.sqrt(q_e[1] * q_e[1] + q_e[2] * q_e[2] + q_e[3] * q_e[3])
@@ -623,39 +749,39 @@ def evaluate_samples(sc, ts, xs, samples):  # type: ignore[no-untyped-def]
 
 # ------------------------------------------------------------ entry points for Python callers
 @jit
-def derivative_at(sc, t, x, v_rd_given, out):  # type: ignore[no-untyped-def]
+def derivative_at(sc, refs, t, x, given, out):  # type: ignore[no-untyped-def]
     """:func:`derivative` with its own workspace (the adaptive integrator's right-hand side)."""
     work = np.zeros(1, CONTROL)
-    derivative(sc, t, x, v_rd_given, work[0], out)
+    derivative(sc, refs, t, x, given, work[0], out)
 
 
 @jit
-def zoh_step_at(sc, t, x, v_rd_given, dt, out, method=1):  # type: ignore[no-untyped-def]
+def zoh_step_at(sc, refs, t, x, given, dt, out, method=1):  # type: ignore[no-untyped-def]
     """One digital-controller step at ``(t, x)`` into ``out``; returns ``(c_p, c_w)``."""
     work = np.zeros(1, CONTROL)
     ctl = work[0]
     f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
-    controls(sc, f, x, v_rd_given, ctl)
+    controls(sc, refs, t, f, x, given, ctl)
     zoh_step(sc, ctl, x, dt, out, method)
     return ctl.c_p, ctl.c_w
 
 
 @jit
-def couplings_batch(scs, xs, out):  # type: ignore[no-untyped-def]
+def couplings_batch(scs, refs, xs, out):  # type: ignore[no-untyped-def]
     """``(c_p, c_w)`` of each record ``scs[i]`` at ``t = 0`` and state ``xs[i]`` into ``out[i]``.
 
     A ``GIVEN`` (Python) relative task counts as ``v_rd = 0`` here: its caller evaluates it.
     """
     work = np.zeros(1, CONTROL)
-    nothing = np.zeros(6)
+    nothing = np.zeros(GIVEN_SIZE)
     for i in range(scs.shape[0]):
-        controls_at(scs[i], 0.0, xs[i], nothing, work)
+        controls_at(scs[i], refs, 0.0, xs[i], nothing, work)
         out[i, 0] = work[0].c_p
         out[i, 1] = work[0].c_w
 
 
 @jit
-def controls_at(sc, t, x, v_rd_given, out):  # type: ignore[no-untyped-def]
+def controls_at(sc, refs, t, x, given, out):  # type: ignore[no-untyped-def]
     """:func:`controls` at time ``t`` into the :data:`CONTROL` array ``out`` (length 1)."""
     f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
-    controls(sc, f, x, v_rd_given, out[0])
+    controls(sc, refs, t, f, x, given, out[0])

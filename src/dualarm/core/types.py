@@ -19,6 +19,14 @@ FEEDBACK, PERIODIC, GIVEN = 0, 1, 2
 RK4, ZOH, ZOH_FROZEN = 0, 1, 2  # ZOH: law step first, V-safe; ZOH_FROZEN: the former step
 
 STATE_SIZE = 16
+
+#: Entries of the per-call ``given`` array of the kernels: ``v_rd`` of a Python relative task
+#: (0-5), then a goal given per call (``reference = -1``: ``p_d`` 6-8, ``Q_d`` 9-12, ``v_d``
+#: 13-15, ``omega_d`` 16-18) and a relative pose given per call (``relative_reference =
+#: -1``: offset 19-21, ``Q_rd`` 22-25, their rates in frame 1 26-31).
+GIVEN_SIZE = 32
+GIVEN_GOAL = 6
+GIVEN_RELATIVE = 19
 P1, Q1, P2, Q2, ZP, ZW = slice(0, 3), slice(3, 7), slice(7, 10), slice(10, 14), 14, 15
 
 LAW = np.dtype(
@@ -49,6 +57,10 @@ SCENARIO = np.dtype(
         ("amplitude", np.float64, 6),   # periodic: relative displacement amplitude (m, rad)
         ("frequency", np.float64),      # periodic (Hz)
         ("phase", np.float64),          # periodic (rad)
+        ("reference", np.int64),        # absolute goal: 0 fixed, > 0 row of the REFERENCE
+                                        # table, -1 given per call (GIVEN_GOAL entries)
+        ("feedforward_goal", np.bool_),  # v_ad = v_d + Kp e_p, omega_d + Kw eps_e
+        ("relative_reference", np.int64),  # relative pose trajectory, as ``reference``
     ],
     align=True,
 )
@@ -63,6 +75,8 @@ CONTROL = np.dtype(
         ("c_p", np.float64), ("c_w", np.float64),      # couplings e_p . p_rd, eps_e . w_rd
         ("alpha_p", np.float64), ("alpha_w", np.float64),
         ("rel_pos", np.float64), ("rel_rot", np.float64),  # feedback task errors (m, rad)
+        ("v_d", np.float64, 6),                        # the goal's twist (feed-forward)
+        ("q_d", np.float64, 4),                        # the goal's orientation now
     ],
     align=True,
 )

@@ -104,6 +104,8 @@ def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95,
             "rotation_final": float(rec.rel_rot[-1]),
             "rotation_iae": iae(t, rec.rel_rot),
         },
+        "tracking": {"position_rms": _rms(rec.error_p), "position_max": float(rec.error_p.max()),
+                     "rotation_rms": _rms(rec.angle), "rotation_max": float(rec.angle.max())},
         "alpha": {**alpha_metrics(rec.alpha_p, "alpha_p"),
                   **alpha_metrics(rec.alpha_w, "alpha_w")},
         "lyapunov": {"V0": float(rec.V[0]), "V_final": float(rec.V[-1]),
@@ -163,6 +165,10 @@ def rise_reasons(rec: Record, dv: Any) -> dict[str, Any]:
     return {"rises": int(ks.size), "rise_reasons": counts, "rise_reason": top}
 
 
+def _rms(a: Any) -> float:
+    return float(np.sqrt(np.mean(np.square(a))))
+
+
 def _nanmax(a: Any) -> float | None:
     if a is None or not np.any(np.isfinite(a)):
         return None
@@ -183,12 +189,14 @@ def comparison(variants: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
 
 
 TABLE_HEADER = [
-    "law", "IAE p (m·s)", "ts p (s)", "IAE θ (rad·s)", "ts θ (s)", "rel p (m)", "rel θ (rad)",
+    "law", "IAE p (m·s)", "ts p (s)", "IAE θ (rad·s)", "ts θ (s)", "track p (mm)",
+    "track θ (°)", "rel p (m)", "rel θ (rad)",
     "α_p ext (-)", "α_ω ext (-)", "bound (%)", "margin (rad)", "clear (mm)", "V↓", "fb (count)",
 ]
 """The columns of the robot demo's comparison table, each with its unit."""
 TABLE_UNITS = (
-    "ts: settling at 2 % of the initial error; rel p, rel θ: final relative errors; α ext: "
+    "ts: settling at 2 % of the initial error; track: RMS / largest absolute error over the "
+    "run; rel p, rel θ: final relative errors; α ext: "
     "the alpha farthest from 1/2; bound: ticks with an active QP bound; margin: closest "
     "approach to a joint limit; clear: closest approach of two monitored geoms (< 0: they "
     "interpenetrate); V↓: V non-increasing (else its largest rise and why: a joint at a QP "
@@ -209,6 +217,13 @@ def _v_cell(ly: Mapping[str, Any]) -> str:
     return f"+{ly['max_increase']:.0e}" + (f" {why}" if why else "")
 
 
+def _track(m: Mapping[str, Any], ch: str, scale: float) -> str:
+    tr = m.get("tracking")
+    if not tr:
+        return "-"
+    return f"{scale * tr[f'{ch}_rms']:.3g} / {scale * tr[f'{ch}_max']:.3g}"
+
+
 def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
     """Rows for :data:`TABLE_HEADER`, one per variant."""
     rows = []
@@ -218,6 +233,7 @@ def table_rows(metrics: Mapping[str, Any]) -> list[list[str]]:
         rows.append([
             v, format_value(m["position"]["iae"]), format_value(m["position"]["settling_time"]),
             format_value(m["orientation"]["iae"]), format_value(m["orientation"]["settling_time"]),
+            _track(m, "position", 1e3), _track(m, "rotation", 180.0 / np.pi),
             f"{m['relative']['position_final']:.0e}", f"{m['relative']['rotation_final']:.0e}",
             f"{_extreme(a, 'alpha_p'):.2f}", f"{_extreme(a, 'alpha_w'):.2f}",
             f"{100 * lim['active_fraction']:.0f}%", format_value(lim["closest_rad"], 2),

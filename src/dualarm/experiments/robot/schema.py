@@ -82,25 +82,92 @@ class StartSpec(BaseModel):
     spread: float = Field(0.3, description="+s on arm 1's first joint, -s on arm 2's (rad)")
 
 
+def _check_waypoints(t: Vector | None, position: Any, rotation: Any, where: str) -> None:
+    if t is None or len(t) < 2:
+        raise ValueError(f"{where}: waypoints need 't' with at least 2 increasing times (s), "
+                         "the first 0")
+    if t[0] != 0.0 or any(b <= a for a, b in zip(t, t[1:], strict=False)):
+        raise ValueError(f"{where}: 't' must increase from 0, got {t}")
+    for name, rows in (("position", position), ("rotation", rotation)):
+        if rows is None:
+            continue
+        if (not isinstance(rows, list) or len(rows) != len(t)
+                or not all(isinstance(r, list) and len(r) == 3 for r in rows)):
+            raise ValueError(f"{where}: '{name}' must be {len(t)} rows of 3 numbers (one per "
+                             f"time in 't'), got {rows}")
+
+
 class GoalSpec(BaseModel):
-    """Absolute goal: offset of the start's CTS absolute pose, or absolute values."""
+    """Absolute goal: an offset of the start's CTS absolute pose, absolute values, or a path.
+
+    ``kind = "waypoints"``: ``t`` (s), ``position`` (one offset of the start's absolute
+    position per time, m, world frame), ``rotation`` (rotation vectors ``r``: ``Q_d =
+    Exp(r) Q_a0``, rad), ``interpolation`` (``minimum-jerk`` or ``spline``). ``kind =
+    "periodic"``: ``amplitude`` (3 m, or 6: then rad), ``frequency`` (Hz), ``phase`` (rad)
+    about the start pose. ``feedforward = false`` tracks a moving goal with feedback only.
+    """
 
     model_config = _STRICT
-    kind: Literal["offset", "absolute"] = "offset"
-    position: Vector = Field(default_factory=lambda: [0.0, -0.15, 0.0],
-                             description="dp (offset) or p_d (absolute), m, world frame")
-    rotation: Vector = Field(default_factory=lambda: [0.0, 0.0, 0.3],
-                             description="rotation vector (rad, world frame): dr or Q_d")
+    kind: Literal["offset", "absolute", "waypoints", "periodic"] = "offset"
+    position: Vector | list[Vector] = Field(
+        default_factory=lambda: [0.0, -0.15, 0.0],
+        description="dp (offset) or p_d (absolute), m, world frame; waypoints: one per time")
+    rotation: Vector | list[Vector] = Field(
+        default_factory=lambda: [0.0, 0.0, 0.3],
+        description="rotation vector (rad, world frame): dr or Q_d; waypoints: one per time")
     quaternion: Vector | None = Field(None, description="Q_d (w, x, y, z) for kind 'absolute'")
+    t: Vector | None = Field(None, description="waypoint times (s), increasing, the first 0")
+    interpolation: Literal["minimum-jerk", "spline"] = "minimum-jerk"
+    amplitude: Vector | None = Field(None, description="periodic: 3 (m) or 6 (m, rad)")
+    frequency: float = Field(0.25, gt=0, description="periodic (Hz)")
+    phase: Vector | float = Field(0.0, description="periodic: rad, one or per component")
+    feedforward: bool = Field(True, description="feed the goal's twist forward")
 
     @model_validator(mode="after")
     def _check(self) -> GoalSpec:
-        if len(self.position) != 3 or len(self.rotation) != 3:
+        if self.kind == "waypoints":
+            if "rotation" not in self.model_fields_set and self.t is not None:
+                object.__setattr__(self, "rotation", [[0.0, 0.0, 0.0] for _ in self.t])
+            _check_waypoints(self.t, self.position, self.rotation, "[goal]")
+            return self
+        if self.t is not None:
+            raise ValueError("'t' applies to kind = 'waypoints' only")
+        if self.kind == "periodic":
+            if self.amplitude is None or len(self.amplitude) not in (3, 6):
+                raise ValueError("kind = 'periodic' needs 'amplitude' with 3 (m) or 6 (m, rad) "
+                                 "numbers")
+            return self
+        if self.amplitude is not None:
+            raise ValueError("'amplitude' applies to kind = 'periodic' only")
+        if (len(self.position) != 3 or len(self.rotation) != 3
+                or any(isinstance(v, list) for v in (*self.position, *self.rotation))):
             raise ValueError("position and rotation must have 3 components each")
         if self.quaternion is not None:
             if self.kind != "absolute":
                 raise ValueError("'quaternion' applies to kind = 'absolute' only")
             check_quaternion("quaternion", self.quaternion)
+        return self
+
+
+class RelativePathSpec(BaseModel):
+    """A relative pose trajectory of the mating task (``[mating.trajectory]``).
+
+    Waypoints of the offset (m, added to the mating offset) and rotation vectors ``r``
+    (rad: ``Q_rd(t) = Exp(r) Q_rd``), both in ``frame``: ``"tool1"`` (tool 1's axes) or
+    ``"mating"`` (axes whose z is the mating axis, from hand 1 to hand 2: a rotation about
+    z turns hand 2 about the line between the hands, as screwing a cap).
+    """
+
+    model_config = _STRICT
+    t: Vector = Field(description="times (s), increasing, the first 0")
+    position: list[Vector] | None = Field(None, description="offset displacements (m)")
+    rotation: list[Vector] | None = Field(None, description="rotation vectors (rad)")
+    interpolation: Literal["minimum-jerk", "spline"] = "minimum-jerk"
+    frame: Literal["tool1", "mating"] = "tool1"
+
+    @model_validator(mode="after")
+    def _check(self) -> RelativePathSpec:
+        _check_waypoints(self.t, self.position, self.rotation, "[mating.trajectory]")
         return self
 
 
@@ -110,18 +177,22 @@ class MatingSpec(BaseModel):
     model_config = _STRICT
     kr: float = Field(3.0, gt=0, description="relative feedback gain Kr (1/s), > 0")
     gap: float = Field(0.22, ge=0, description="final hand distance along the home line (m)")
-    offset: Vector | None = Field(None, description="desired p2 - p1 in frame 1 (m); "
-                                                     "overrides gap")
-    q_rd: Vector | None = Field(None, description="desired Q1^-1 Q2 (w, x, y, z); "
-                                                   "default: the home relative orientation")
+    offset: Vector | Literal["start"] | None = Field(
+        None, description="desired p2 - p1 in frame 1 (m), or 'start' (the start's); "
+                          "overrides gap")
+    q_rd: Vector | Literal["start"] | None = Field(
+        None, description="desired Q1^-1 Q2 (w, x, y, z), or 'start' (the start's); "
+                          "default: the home relative orientation")
     feedforward: bool = Field(True, description="feed forward tool 1's turning: p_rd += "
                               "omega_1 x R1 offset (docs/math.md#feedforward)")
+    trajectory: RelativePathSpec | None = Field(None, description="a relative pose path")
 
     @model_validator(mode="after")
     def _check(self) -> MatingSpec:
-        if self.offset is not None and len(self.offset) != 3:
+        if self.offset not in (None, "start") and len(self.offset) != 3:
             raise ValueError("offset must have 3 components")
-        check_quaternion("q_rd", self.q_rd)
+        if self.q_rd != "start":
+            check_quaternion("q_rd", self.q_rd)
         return self
 
 

@@ -25,8 +25,16 @@ from dualarm import laws
 from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
 from dualarm.control.controller import Controller
 from dualarm.errors import InvalidInputError, ScenarioError
-from dualarm.experiments.robot.schema import VARIANTS, ModelSpec, RobotExperiment, Vector
+from dualarm.experiments.robot.schema import (
+    VARIANTS,
+    GoalSpec,
+    ModelSpec,
+    RelativePathSpec,
+    RobotExperiment,
+    Vector,
+)
 from dualarm.frames import absolute_frame
+from dualarm.references import PeriodicPath, Reference, Waypoints
 from dualarm.relative import RelativeFeedback
 from dualarm.robot.kinematics import Kinematics
 from dualarm.robot.model import DualArmModel, from_file, load_model
@@ -68,6 +76,8 @@ class Setup:
         q_d: desired absolute orientation ``(w, x, y, z)``.
         relative: the mating task.
         start: start poses ``p1, q1, p2, q2, p_a, q_a`` (m, quaternions).
+        reference: the goal's path (``[goal] kind = "waypoints"`` or ``"periodic"``), about
+            ``(p_d, q_d)`` = the start's absolute pose; ``None`` for a fixed goal.
 
     """
 
@@ -78,6 +88,7 @@ class Setup:
     q_d: Array
     relative: RelativeFeedback
     start: dict[str, Array] = field(repr=False)
+    reference: Reference | None = None
 
     def law_pair(self, variant: str) -> tuple[laws.CooperationLaw, laws.CooperationLaw]:
         """Translation and rotation laws of ``variant``."""
@@ -102,7 +113,8 @@ class Setup:
                 else ManipulabilityRatio() if variant == "manipulability" else None)
         return Controller(p_d=tuple(self.p_d), q_d=tuple(self.q_d), law_p=law_p, law_w=law_w,
                           kp=g.kp, kw=g.kw, relative=self.relative, ik=self.cfg.ik.build(),
-                          cooperation=coop)
+                          cooperation=coop, reference=self.reference,
+                          feedforward=self.cfg.goal.feedforward)
 
 
 def _n_vec(v: Vector, n: int, name: str, model: str) -> Array:
@@ -149,7 +161,11 @@ def build(cfg: RobotExperiment, dm: DualArmModel | None = None) -> Setup:
     ks = kin.update(q0)
     p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
     g = cfg.goal
-    if g.kind == "offset":
+    reference: Reference | None = None
+    if g.kind in ("waypoints", "periodic"):
+        p_d, q_d = p_a, q_a
+        reference = _goal_reference(g)
+    elif g.kind == "offset":
         p_d = p_a + np.asarray(g.position)
         q_d = quat_mul(quat_from_rotvec(np.asarray(g.rotation)), q_a)
     else:
@@ -158,7 +174,9 @@ def build(cfg: RobotExperiment, dm: DualArmModel | None = None) -> Setup:
                else quat_from_rotvec(np.asarray(g.rotation)))
     q_d = quat_positive(q_d / np.linalg.norm(q_d))
     m = cfg.mating
-    if m.offset is not None:
+    if m.offset == "start":
+        offset = quat_rotate(quat_conj(ks.q1), ks.p2 - ks.p1)
+    elif m.offset is not None:
         offset = np.asarray(m.offset, dtype=np.float64)
     else:
         line = home.p2 - home.p1
@@ -166,14 +184,56 @@ def build(cfg: RobotExperiment, dm: DualArmModel | None = None) -> Setup:
         if dist < 1e-9:
             raise ScenarioError("the tools coincide at home; give 'mating.offset' explicitly")
         offset = quat_rotate(quat_conj(home.q1), line * (m.gap / dist))
-    q_rd = (np.asarray(m.q_rd, dtype=np.float64) if m.q_rd is not None
-            else quat_mul(quat_conj(home.q1), home.q2))
+    if m.q_rd == "start":
+        q_rd = quat_mul(quat_conj(ks.q1), ks.q2)
+    elif m.q_rd is not None:
+        q_rd = np.asarray(m.q_rd, dtype=np.float64)
+    else:
+        q_rd = quat_mul(quat_conj(home.q1), home.q2)
     q_rd = quat_positive(q_rd / np.linalg.norm(q_rd))
     rel = RelativeFeedback(kr=m.kr, offset=tuple(float(v) for v in offset),
                            q_rd=(float(q_rd[0]), float(q_rd[1]), float(q_rd[2]), float(q_rd[3])),
-                           feedforward=m.feedforward)
+                           feedforward=m.feedforward,
+                           trajectory=_relative_reference(m.trajectory, offset))
     start = {"p1": ks.p1, "q1": ks.q1, "p2": ks.p2, "q2": ks.q2, "p_a": p_a, "q_a": q_a}
-    return Setup(cfg, dm, q0, np.asarray(p_d, dtype=np.float64), q_d, rel, start)
+    return Setup(cfg, dm, q0, np.asarray(p_d, dtype=np.float64), q_d, rel, start, reference)
+
+
+def _goal_reference(g: GoalSpec) -> Reference:
+    """The goal's path of a ``waypoints`` or ``periodic`` goal."""
+    try:
+        if g.kind == "waypoints":
+            return Waypoints(g.t, g.position, g.rotation, g.interpolation)
+        return PeriodicPath(g.amplitude, g.frequency, g.phase)
+    except InvalidInputError as exc:
+        raise ScenarioError(f"invalid [goal]: {exc}") from None
+
+
+def _mating_axes(offset: Array) -> Array:
+    """Rotation matrix (frame 1 <- mating axes) whose z axis is the unit ``offset``."""
+    z = offset / np.linalg.norm(offset)
+    a = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(a, z)
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def _relative_reference(spec: RelativePathSpec | None, offset: Array) -> Reference | None:
+    """The mating task's relative pose path, in frame 1."""
+    if spec is None:
+        return None
+    n = len(spec.t)
+    pos = np.zeros((n, 3)) if spec.position is None else np.asarray(spec.position, float)
+    rot = np.zeros((n, 3)) if spec.rotation is None else np.asarray(spec.rotation, float)
+    if spec.frame == "mating":
+        if float(np.linalg.norm(offset)) < 1e-9:
+            raise ScenarioError("[mating.trajectory] frame = 'mating' needs a non-zero offset")
+        r = _mating_axes(offset)
+        pos, rot = pos @ r.T, rot @ r.T
+    try:
+        return Waypoints(spec.t, pos, rot, spec.interpolation)
+    except InvalidInputError as exc:
+        raise ScenarioError(f"invalid [mating.trajectory]: {exc}") from None
 
 
 __all__ = ["Setup", "build", "load_experiment_model", "start_configuration"]
