@@ -11,6 +11,9 @@
 * :mod:`dualarm.control.loops`: :func:`run_kinematic` and :func:`run_dynamic` (MuJoCo
   physics); :mod:`dualarm.control.record`: what a run records (:class:`Record`);
 * :mod:`dualarm.control.faults`: injected faults and the guarded loop.
+* :mod:`dualarm.control.driver`: :func:`run_driver`, the real-time loop on a robot's
+  :class:`JointDriver`; :mod:`dualarm.control.simdriver`: :class:`SimulatedDriver`, MuJoCo
+  physics in a thread behind that interface.
 
 The plant it drives is :mod:`dualarm.robot`; nothing here imports :mod:`dualarm.render`.
 """
@@ -18,22 +21,29 @@ The plant it drives is :mod:`dualarm.robot`; nothing here imports :mod:`dualarm.
 from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
 from dualarm.control.config import IKConfig, JointLimits, make_limits
 from dualarm.control.controller import Controller
+from dualarm.control.driver import DriverReport, DriverStopError, JointDriver, run_driver
 from dualarm.control.loops import run_dynamic, run_kinematic
 from dualarm.control.record import Record, save_npz
+from dualarm.control.simdriver import SimulatedDriver
 from dualarm.control.tick import ControlTick, LoopState, TickInfo, control_kernel
 
 __all__ = [
     "ControlTick",
     "Controller",
+    "DriverReport",
+    "DriverStopError",
     "IKConfig",
+    "JointDriver",
     "JointLimits",
     "LoopState",
     "ManipulabilityRatio",
     "QPAlpha",
     "Record",
+    "SimulatedDriver",
     "TickInfo",
     "control_kernel",
     "make_limits",
+    "run_driver",
     "run_dynamic",
     "run_kinematic",
     "save_npz",
