@@ -68,6 +68,7 @@ nav:
       - Install: guide/install.md
       - The task-space API: guide/taskspace.md
       - The robot controller: guide/robot.md
+      - Moving tasks: guide/tracking.md
       - Your own task or limit: guide/custom.md
       - Sweeps and Dask: guide/sweeps.md
       - The viewer and the video: guide/viewer-video.md

@@ -53,6 +53,7 @@ The last line printed is a JSON object with the figures.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -65,6 +66,7 @@ from dualarm import laws
 from dualarm.control import Controller, ControlTick
 from dualarm.control.config import IKConfig
 from dualarm.frames import absolute_frame
+from dualarm.references import Waypoints
 from dualarm.relative import RelativeFeedback
 from dualarm.robot.collision import default_pairs, trajectory_clearance
 from dualarm.robot.model import load_default
@@ -79,9 +81,11 @@ DISPLACEMENT = (0.08, 0.05, -0.06)
 KR = 1.0
 #: Untimed ticks before each timed run.
 WARMUP = 300
-VARIANTS = ("weighted", "hierarchy", "hierarchy_collision", "mink", "mink_collision")
+VARIANTS = ("weighted", "weighted_stream", "weighted_waypoints", "hierarchy",
+            "hierarchy_collision", "mink", "mink_collision")
 HEADLINE = {"weighted": "far", "hierarchy": "far", "hierarchy_collision": "close",
-            "mink": "far", "mink_collision": "close"}
+            "mink": "far", "mink_collision": "close", "weighted_stream": "far",
+            "weighted_waypoints": "far"}
 
 
 def _cpu() -> str:
@@ -135,14 +139,34 @@ class Runner:
     rows: Callable[[], int]
 
 
-def ours(dm, dt: float, ik: IKConfig, scale: float) -> Runner:  # type: ignore[no-untyped-def]
-    tick = ControlTick(dm, make_controller(dm, ik, scale), dt)
+def ours(dm, dt: float, ik: IKConfig, scale: float, goal: str = "fixed") -> Runner:  # type: ignore[no-untyped-def]
+    """Our tick; ``goal``: ``fixed``, ``stream`` (``set_target`` with a moving target and its
+    twist every tick, from precomputed arrays, as a user's loop would) or ``waypoints`` (a
+    minimum-jerk reference evaluated inside the compiled tick)."""
+    ctrl = make_controller(dm, ik, scale)
+    if goal == "waypoints":
+        ctrl = dataclasses.replace(ctrl, reference=Waypoints(
+            [0.0, 1.0, 2.0, 3.0, 4.0], [[0, 0, 0], [0.05, 0, 0], [0.05, 0.05, 0],
+                                        [0, 0.05, 0.02], [0, 0, 0]],
+            [[0, 0, 0], [0, 0, 0.2], [0.1, 0, 0.2], [0, 0, 0], [0, 0, 0]]))
+    tick = ControlTick(dm, ctrl, dt)
     s0 = tick.initial_state()
     st = [s0]
     last = [0]
     step = tick.step
+    k = [0]
+    n = 4096
+    ts = np.arange(n) * dt
+    path_p = np.asarray(ctrl.p_d) + 0.05 * np.stack([np.sin(ts), np.cos(ts) - 1, 0 * ts], 1)
+    path_v = 0.05 * np.stack([np.cos(ts), -np.sin(ts), 0 * ts], 1)
+    q_d = np.asarray(ctrl.q_d)
+    set_target = tick.set_target
 
     def one() -> None:
+        if goal == "stream":
+            i = k[0] % n
+            set_target(path_p[i], q_d, path_v[i])
+            k[0] += 1
         st[0], info = step(st[0])
         last[0] = info.n_rows
 
@@ -215,6 +239,8 @@ def make_runner(name: str, dm, dt: float, scale: float) -> Runner:  # type: igno
     coll = IKConfig(hierarchical=True, collision=True)
     if name == "weighted":
         return ours(dm, dt, IKConfig(), scale)
+    if name in ("weighted_stream", "weighted_waypoints"):
+        return ours(dm, dt, IKConfig(), scale, name.split("_")[1])
     if name == "hierarchy":
         return ours(dm, dt, IKConfig(hierarchical=True), scale)
     if name == "hierarchy_collision":
@@ -302,6 +328,10 @@ def main() -> None:
           f"   [close: {r1c:.3f}]")
     print(f"  hierarchy_collision / mink_collision (close) = {r2:.3f} (1/{1 / r2:.1f}), "
           f"target <= 0.5: {r2 <= 0.5}   [far: {r2f:.3f}]")
+    d_stream = head["weighted_stream"][0] - head["weighted"][0]
+    d_way = head["weighted_waypoints"][0] - head["weighted"][0]
+    print(f"  streamed target - fixed goal = {d_stream:+.2f} us, waypoint reference - fixed goal "
+          f"= {d_way:+.2f} us (target: within 1 us)")
     mean_rows = active[("hierarchy_collision", "close")]["mean_rows"]
     out: dict[str, object] = {}
     for v in VARIANTS:
@@ -312,6 +342,8 @@ def main() -> None:
         "ratio_hierarchy_collision_mink_collision": round(r2, 4),
         "target_weighted_mink_met": r1 <= 0.2,
         "target_hierarchy_collision_mink_collision_met": r2 <= 0.5,
+        "stream_minus_fixed_us": round(d_stream, 2),
+        "waypoints_minus_fixed_us": round(d_way, 2),
         "mean_active_rows": round(mean_rows, 3),
         "mink_collision_mean_active_rows": round(
             active[("mink_collision", "close")]["mean_rows"], 3),

@@ -19,7 +19,7 @@ from dualarm.render.panels import video_indices
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 VARIANT_KEYS = {"position", "orientation", "relative", "alpha", "lyapunov", "limits",
-                "fallbacks", "coupling0", "clearance", "qp"}
+                "fallbacks", "coupling0", "clearance", "qp", "tracking"}
 CHANNEL_KEYS = {"settling_time", "iae", "final_error", "initial_error"}
 LIMIT_KEYS = {"active_fraction", "max_joints_at_bound", "position_bound_fraction",
               "velocity_bound_fraction", "closest_rad", "closest_joint", "max_violation_rad"}

@@ -35,6 +35,8 @@ _LAZY = {
     "law3": "dualarm.laws", "law4": "dualarm.laws", "symmetric": "dualarm.laws",
     "PairState": "dualarm.relative", "PeriodicRelative": "dualarm.relative",
     "RelativeFeedback": "dualarm.relative",
+    "Waypoints": "dualarm.references", "PeriodicPath": "dualarm.references",
+    "FunctionReference": "dualarm.references",
     "TaskSpaceProblem": "dualarm.problem", "Trajectory": "dualarm.sim",
     "simulate": "dualarm.sim", "simulate_batch": "dualarm.sim", "RunResult": "dualarm.sim",
 }
@@ -66,6 +68,7 @@ if _TYPE_CHECKING:  # pragma: no cover
         symmetric,
     )
     from dualarm.problem import TaskSpaceProblem
+    from dualarm.references import FunctionReference, PeriodicPath, Waypoints
     from dualarm.relative import PairState, PeriodicRelative, RelativeFeedback
     from dualarm.sim import RunResult, Trajectory, simulate, simulate_batch
 
@@ -100,9 +103,11 @@ __all__ = [
     "CooperationLaw",
     "DivergenceError",
     "DualArmError",
+    "FunctionReference",
     "InvalidInputError",
     "ModelError",
     "PairState",
+    "PeriodicPath",
     "PeriodicRelative",
     "RelativeFeedback",
     "RenderError",
@@ -113,6 +118,7 @@ __all__ = [
     "Symmetric",
     "TaskSpaceProblem",
     "Trajectory",
+    "Waypoints",
     "__version__",
     "absolute_frame",
     "constant",

@@ -168,10 +168,12 @@ class Waypoints(Reference):
         object.__setattr__(self, "_rec", rec[()])
 
     def record(self) -> np.void:
+        """The :data:`~dualarm.core.reference.REFERENCE` record (built once)."""
         return self._rec  # type: ignore[no-any-return]
 
     @property
     def duration(self) -> float:
+        """The last knot's time (s): the reference holds after it."""
         return float(self.t[-1])
 
 
@@ -226,6 +228,7 @@ class PeriodicPath(Reference):
         object.__setattr__(self, "_rec", rec[()])
 
     def record(self) -> np.void:
+        """The :data:`~dualarm.core.reference.REFERENCE` record (built once)."""
         return self._rec  # type: ignore[no-any-return]
 
 
@@ -246,10 +249,12 @@ class FunctionReference(Reference):
                                     f"{self.fn!r}")
 
     def record(self) -> np.void:
+        """None: a Python function has no compiled record (raises)."""
         raise InvalidInputError("a FunctionReference has no compiled record; it is evaluated "
                                 "in Python")
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``fn(t)``, checked: ``(P, Q_m, v, omega)`` as arrays, ``Q_m`` normalised."""
         out = self.fn(float(t))
         try:
             p, q, v, w = (np.asarray(c, dtype=np.float64).ravel() for c in out)
@@ -265,6 +270,7 @@ class FunctionReference(Reference):
 
     def sample(self, ts: Any, p_d: Any = (0.0, 0.0, 0.0),
                q_d: Any = (1.0, 0.0, 0.0, 0.0)) -> np.ndarray:
+        """The displaced goal at the times ``ts`` (rows as :meth:`Reference.sample`)."""
         ts = np.asarray(ts, dtype=np.float64).ravel()
         out = np.zeros((ts.size, 13))
         pd = np.asarray(p_d, np.float64)

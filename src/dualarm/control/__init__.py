@@ -10,7 +10,8 @@
 * :mod:`dualarm.control.tick`: one control tick (:class:`ControlTick`);
 * :mod:`dualarm.control.loops`: :func:`run_kinematic` and :func:`run_dynamic` (MuJoCo
   physics); :mod:`dualarm.control.record`: what a run records (:class:`Record`);
-* :mod:`dualarm.control.faults`: injected faults and the guarded loop.
+* :mod:`dualarm.control.faults`: injected faults and the guarded loop;
+  :mod:`dualarm.control.stream`: streamed targets' rate limiter (:class:`TargetLimits`).
 * :mod:`dualarm.control.driver`: :func:`run_driver`, the real-time loop on a robot's
   :class:`JointDriver`; :mod:`dualarm.control.simdriver`: :class:`SimulatedDriver`, MuJoCo
   physics in a thread behind that interface.
@@ -25,6 +26,7 @@ from dualarm.control.driver import DriverReport, DriverStopError, JointDriver, r
 from dualarm.control.loops import run_dynamic, run_kinematic
 from dualarm.control.record import Record, save_npz
 from dualarm.control.simdriver import SimulatedDriver
+from dualarm.control.stream import TargetLimits
 from dualarm.control.tick import ControlTick, LoopState, TickInfo, control_kernel
 
 __all__ = [
@@ -33,6 +35,7 @@ __all__ = [
     "DriverReport",
     "DriverStopError",
     "IKConfig",
+    "TargetLimits",
     "JointDriver",
     "JointLimits",
     "LoopState",

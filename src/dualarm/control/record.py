@@ -90,8 +90,11 @@ class Record:
         )
 
     def put_goal(self, k: int, info: np.void) -> None:
-        """Store tick ``k``'s goal from the tick's :data:`~dualarm.control.tick_types.
-        TICK_INFO` record (allocating the goal columns at the first call)."""
+        """Store tick ``k``'s goal from the tick's ``TICK_INFO`` record.
+
+        The goal columns are allocated at the first call
+        (:data:`~dualarm.control.tick_types.TICK_INFO`).
+        """
         if self.p_d is None or self.q_d is None:
             self.p_d = np.full((self.t.shape[0], 3), np.nan)
             self.q_d = np.full((self.t.shape[0], 4), np.nan)

@@ -14,7 +14,8 @@ so the filtered goal's speed stays under ``v_max`` and its velocity changes by a
 ``a_max dt`` a tick (the ``sqrt(2 a |d|)`` term brakes it to arrive at rest). The goal's
 twist fed forward is the filter's ``(v_f, omega_f)``. Without limits (``inf``) the goal is
 the target itself, with its twist. A tick without a new sample (a drop) holds the last target
-with zero twist; a non-finite sample is rejected (counted) and treated as a drop.
+with zero twist; a non-finite sample is rejected (counted): the target becomes the goal as it
+stands, at rest.
 """
 
 from __future__ import annotations
@@ -90,8 +91,12 @@ def filter_target(st, t, p_base, q_base, vmax, amax, wmax, bmax, dt):  # type: i
     for i in range(13):
         if not math.isfinite(st[i]):
             ok = False
-    if st[13] != 0.0 and not ok:
+    if st[13] != 0.0 and not ok:  # rejected: the target becomes the goal as it stands
         st[28] += 1.0
+        for i in range(7):
+            st[i] = st[14 + i]
+        for i in range(7, 13):
+            st[i] = 0.0
     st[13] = 0.0
     if st[27] == 0.0:  # first tick: the filter starts at the target (or the base goal)
         st[27] = 1.0

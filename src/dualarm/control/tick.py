@@ -582,10 +582,13 @@ class ControlTick:
 
     @property
     def target(self) -> np.ndarray:
-        """The stream array the tick reads (a view; layout :data:`~dualarm.control.
-        tick_types.STREAM_SIZE`): raw target ``[p, Q, v, omega]`` (0-12), fresh flag (13),
-        filtered goal (14-26). Writing entries 0-12 and setting 13 to 1 is
-        :meth:`set_target` without its argument handling (the stream must be on)."""
+        """The stream array the tick reads (a view).
+
+        Layout :data:`~dualarm.control.tick_types.STREAM_SIZE`: raw target ``[p, Q, v,
+        omega]`` (0-12), fresh flag (13), filtered goal (14-26). Writing entries 0-12 and
+        setting 13 to 1 is :meth:`set_target` without its argument handling (the stream must
+        be on).
+        """
         return self._stream
 
     @property

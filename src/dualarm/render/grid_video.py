@@ -55,7 +55,7 @@ LEGEND = (
     LegendItem("ball", _rgb255(TOOL_RGBA), "tool frames (small)"),
     LegendItem("ball", _rgb255(ABSOLUTE_RGBA), "absolute frame (large)"),
     LegendItem("line", _rgb255(ABSOLUTE_RGBA), "its path"),
-    LegendItem("ring", (190, 120, 240), "goal (translucent)"),
+    LegendItem("ring", (190, 120, 240), "goal (translucent; a moving goal's path in purple)"),
     LegendItem("triad", (0, 0, 0), "x y z = red green blue"),
 )
 
@@ -162,7 +162,9 @@ class GridVideo:
         flat = path.copy()
         flat[:, 2] = shadow_z
         decor.add_path(scene, flat, 0.0025, (0.25, 0.15, 0.05, 0.35))
-        goal = self._goal
+        goal = self._goal if tr.goal is None else tr.goal[i]
+        if tr.path is not None:  # the reference path, and its shadow
+            decor.add_path(scene, tr.path, 0.002, (0.55, 0.25, 0.75, 0.45))
         decor.add_sphere(scene, goal[:3], 0.026, GOAL_RGBA)
         decor.add_triad(scene, goal[:3], goal[3:], 0.11, 0.0065, alpha=0.35)
         decor.add_geom(scene, geom.mjGEOM_ELLIPSOID, (0.024, 0.024, 0.001),

@@ -106,6 +106,18 @@ def _carried(poses: Sequence[Any]) -> tuple[Array, Array]:
         np.array([k.p2 for k in poses]), np.array([k.q2 for k in poses]))
 
 
+def goal_rows(setup: VideoTask, rec: Record, idx: NDArray[np.intp]) -> Array:
+    """The goal ``[p_d, Q_d]`` at the ticks ``idx``, ``(T, 7)``: the recorded one if it moved.
+
+    A run whose goal moves (a reference or a stream) records it at every tick
+    (``Record.p_d``, ``Record.q_d``); an index past the last tick takes the last one.
+    """
+    if rec.p_d is None or rec.q_d is None:
+        return np.tile(np.concatenate([setup.p_d, setup.q_d]), (len(idx), 1))
+    k = np.minimum(idx, len(rec.t) - 1)
+    return np.hstack([rec.p_d[k], rec.q_d[k]])
+
+
 def video_frames(setup: VideoTask, rec: Record, indices: Sequence[int] | NDArray[np.intp]) -> Array:
     """Frames drawn in the video, ``(T, 4, 7)`` rows ``[p (m), Q (w, x, y, z)]``.
 
@@ -117,13 +129,13 @@ def video_frames(setup: VideoTask, rec: Record, indices: Sequence[int] | NDArray
     qs = _video_q(rec)
     off = np.asarray(setup.relative.offset or (0.0, 0.0, 0.0))
     q_rd = np.asarray(setup.relative.q_rd)
-    goal = np.concatenate([setup.p_d, setup.q_d])
+    goals = goal_rows(setup, rec, np.asarray(indices))
     out = np.empty((len(indices), 4, 7))
     poses = [kin.update(qs[k]) for k in indices]
     _, q_as = _carried(poses)
     for i, ks in enumerate(poses):
         out[i, 0] = np.concatenate([0.5 * (ks.p1 + ks.p2), q_as[i]])
-        out[i, 1] = goal
+        out[i, 1] = goals[i]
         out[i, 2] = np.concatenate([ks.p2, ks.q2])
         out[i, 3] = np.concatenate([ks.p1 + quat_rotate(ks.q1, off), quat_mul(ks.q1, q_rd)])
     return out
@@ -141,6 +153,9 @@ class PanelTrack:
         absolute: ``(T, 7)`` the CTS absolute frame.
         alpha_p, alpha_w: cooperation parameters, ``(T,)`` (the last tick's at ``t = T``).
         error_p: ``|p_a - p_d|`` (m), ``(T,)``; angle: rotation angle of ``Q_d^-1 Q_a`` (rad).
+        goal: ``(T, 7)`` the goal ``[p_d, Q_d]`` at each frame (it moves along a reference).
+        path: ``(M, 3)`` the goal's positions over the whole run when it moves (the reference
+            path the video draws), else ``None``.
 
     """
 
@@ -154,6 +169,8 @@ class PanelTrack:
     alpha_w: Array
     error_p: Array
     angle: Array
+    goal: Array | None = None
+    path: Array | None = None
 
 
 def panel_track(setup: VideoTask, variant: str, rec: Record, fps: float = 30.0) -> PanelTrack:
@@ -165,28 +182,33 @@ def panel_track(setup: VideoTask, variant: str, rec: Record, fps: float = 30.0) 
     ab = np.empty((len(idx), 7))
     err = np.empty(len(idx))
     ang = np.empty(len(idx))
-    q_d_conj = quat_conj(setup.q_d)
+    goals = goal_rows(setup, rec, idx)
     poses = [kin.update(q) for q in qs]
     _, q_as = _carried(poses)
     for i, ks in enumerate(poses):
+        q_d_conj = quat_conj(goals[i, 3:])
         tools[i, 0, :3], tools[i, 0, 3:] = ks.p1, ks.q1
         tools[i, 1, :3], tools[i, 1, 3:] = ks.p2, ks.q2
         p_a, q_a = 0.5 * (ks.p1 + ks.p2), q_as[i]
         ab[i, :3], ab[i, 3:] = p_a, q_a
-        err[i] = float(np.linalg.norm(p_a - setup.p_d))
+        err[i] = float(np.linalg.norm(p_a - goals[i, :3]))
         q_e = quat_mul(q_d_conj, q_a)
         ang[i] = 2.0 * math.atan2(float(np.linalg.norm(q_e[1:])), abs(float(q_e[0])))
     last = len(rec.t) - 1
     k = np.minimum(idx, last)
     t = np.where(idx > last, len(rec.t) / rec.rate_hz, rec.t[k])
+    path = None
+    if rec.p_d is not None:
+        path = rec.p_d[:: max(1, len(rec.t) // 400)]
     return PanelTrack(variant, LAW_TITLES.get(variant, variant), t, qs, tools, ab,
-                      rec.alpha_p[k], rec.alpha_w[k], err, ang)
+                      rec.alpha_p[k], rec.alpha_w[k], err, ang, goals, path)
 
 
 def task_points(setup: VideoTask, tracks: Sequence[PanelTrack]) -> Array:
     """The points the camera frames: both hands over every run, the goal and the start."""
     hands = np.concatenate([tr.tools[:, :, :3].reshape(-1, 3) for tr in tracks])
-    return np.vstack([hands, setup.p_d[None, :]])
+    paths = [tr.path for tr in tracks if tr.path is not None]
+    return np.vstack([hands, setup.p_d[None, :], *paths])
 
 
 def task_camera(

@@ -129,8 +129,10 @@ def load_run(path: str | Path) -> tuple[Record, str] | None:
     if digest is None:
         return None
     kwargs: dict[str, Any] = {}
-    for name in Record.__dataclass_fields__:
+    for name, spec in Record.__dataclass_fields__.items():
         if name not in data:
+            if spec.default is None:  # an optional column (e.g. the goal of a fixed goal)
+                continue
             return None
         v = data[name]
         kwargs[name] = _RECORD_SCALARS[name](v[()]) if name in _RECORD_SCALARS else v

@@ -1,0 +1,184 @@
+"""Moving tasks on the robot (issue 20): references in the tick, streamed targets, examples."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dualarm.control import Controller, ControlTick, TargetLimits, run_kinematic
+from dualarm.errors import InvalidInputError, ScenarioError
+from dualarm.experiments import robot as rx
+from dualarm.references import FunctionReference, Waypoints
+from dualarm.robot.model import load_default
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+@pytest.fixture(scope="module")
+def dm():
+    return load_default()
+
+
+def _setup(name: str, **changes):
+    cfg = rx.load_experiment(EXAMPLES / name)
+    if changes:
+        data = cfg.model_dump()
+        for key, value in changes.items():
+            head, _, last = key.rpartition(".")
+            cur = data
+            for h in head.split(".") if head else []:
+                cur = cur[h]
+            cur[last] = value
+        cfg = rx.parse_experiment(data)
+    return rx.build(cfg)
+
+
+def _run(setup, variant="symmetric", duration=None):
+    cfg = setup.cfg
+    return run_kinematic(setup.dm, setup.controller(variant), setup.q0, cfg.rate_hz,
+                         duration or cfg.duration)
+
+
+def test_track_example_follows_the_waypoints_and_the_lag_without_feedforward():
+    s = _setup("robot_track.toml")
+    with_ff = _run(s)
+    without = _run(_setup("robot_track.toml", **{"goal.feedforward": False}))
+    # the goal is recorded at every tick, and it is the waypoint path about the start pose
+    assert with_ff.p_d is not None and with_ff.p_d.shape == (with_ff.t.size, 3)
+    k = int(np.searchsorted(with_ff.t, 1.5))
+    np.testing.assert_allclose(with_ff.p_d[k] - s.p_d, [0.05, -0.1, 0.0], atol=1e-9)
+    assert with_ff.error_p.max() < 1e-3 and with_ff.angle.max() < 2e-3
+    assert without.error_p.max() > 30 * with_ff.error_p.max()
+    assert without.error_p.max() > 0.03  # about v_d / Kp behind
+    assert with_ff.rel_pos[-1] < 1e-5  # the hands stay mated
+
+
+def test_screw_example_turns_the_relative_pose_three_quarter_turns():
+    s = _setup("robot_screw.toml")
+    from dualarm.experiments.robot.metrics import variant_metrics
+
+    rec = _run(s)
+    info = variant_metrics(s.dm, rec)
+    # the relative rotation follows its 3 pi / 2 path to a milliradian, the absolute task to
+    # a few millimetres, collision-free (the margin is 10 mm)
+    assert rec.rel_rot[-1] < 1e-3 and rec.rel_pos[-1] < 1e-4
+    assert rec.error_p.max() < 5e-3
+    assert rec.fallbacks == 0
+    assert info["clearance"]["min_distance"] > 0.009
+    # and the relative rotation did turn: tool 2's z-rotation relative to tool 1 changed by
+    # 3 pi / 2 (the rel_rot error is against the moving target)
+    from dualarm.robot.kinematics import Kinematics
+    from dualarm.rotations import quat_conj, quat_mul, quat_to_rotvec
+
+    kin = Kinematics(s.dm)
+    a = kin.update(rec.q[0])
+    r0 = quat_mul(quat_conj(a.q1), a.q2)
+    b = kin.update(rec.q_final)
+    r1 = quat_mul(quat_conj(b.q1), b.q2)
+    turn = quat_to_rotvec(quat_mul(r1, quat_conj(r0)))
+    assert abs(abs(turn[2]) - (2 * math.pi - 1.5 * math.pi)) < 2e-3  # 3 pi/2 = -pi/2 mod 2 pi
+
+
+def test_tracking_columns_in_the_table(tmp_path):
+    from dualarm.experiments.robot.metrics import TABLE_HEADER, table_rows, variant_metrics
+
+    s = _setup("robot_track.toml", duration=1.0)
+    m = variant_metrics(s.dm, _run(s))
+    tr = m["tracking"]
+    assert 0 < tr["position_rms"] <= tr["position_max"] < 1e-3
+    row = table_rows({"variants": {"symmetric": m}})[0]
+    cell = row[TABLE_HEADER.index("track p (mm)")]
+    rms, top = (float(c) for c in cell.split("/"))
+    assert rms == pytest.approx(1e3 * tr["position_rms"], rel=1e-2)
+    assert top == pytest.approx(1e3 * tr["position_max"], rel=1e-2)
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"goal": {"kind": "waypoints", "t": [0.0, 1.0], "position": [[0, 0, 0]]}}, "2 rows"),
+    ({"goal": {"kind": "waypoints", "t": [1.0, 2.0], "position": [[0, 0, 0]] * 2}},
+     "increase from 0"),
+    ({"goal": {"kind": "periodic"}}, "amplitude"),
+    ({"goal": {"kind": "offset", "t": [0.0, 1.0]}}, "'t' applies"),
+    ({"mating": {"trajectory": {"t": [0.0, 1.0], "rotation": [[0, 0, 0], [0, 0, 4.0]]}}},
+     "less than pi"),
+])
+def test_bad_moving_goals_in_files_are_scenario_errors(bad, match):
+    with pytest.raises(ScenarioError, match=match):
+        rx.build(rx.parse_experiment(bad))
+
+
+# ---------------------------------------------------------------------------- the tick
+def test_reference_in_the_tick_is_the_python_reference(dm):
+    ref = Waypoints([0.0, 0.5, 1.0], [[0, 0, 0], [0.02, 0.01, 0], [0, 0, 0]],
+                    [[0, 0, 0], [0, 0, 0.1], [0, 0, 0]], "spline")
+    base = Controller(p_d=(0.4, 0.0, 0.45))
+    import dataclasses
+
+    tick = ControlTick(dm, dataclasses.replace(base, reference=ref), 0.002)
+    fn = ControlTick(dm, dataclasses.replace(base, reference=FunctionReference(ref)), 0.002)
+    st = tick.initial_state()
+    for t in (0.0, 0.3, 0.77):
+        st = st._replace(t=t)
+        a = tick.command(st)
+        goal = ref.sample([t], base.p_d, base.q_d)[0]
+        np.testing.assert_allclose(tick.info["p_d"], goal[:3], atol=1e-14)
+        np.testing.assert_allclose(tick.info["v_d"][:3], goal[7:10], atol=1e-14)
+        b = fn.command(st)
+        np.testing.assert_allclose(a.qdot, b.qdot, atol=1e-12)
+
+
+def test_stream_passes_through_without_limits_and_is_bounded_with_them(dm):
+    ctrl = Controller(p_d=(0.4, 0.0, 0.45))
+    free = ControlTick(dm, ctrl, 0.002)
+    lim = TargetLimits(max_speed=0.2, max_acceleration=2.0, max_angular_speed=1.0,
+                       max_angular_acceleration=5.0)
+    limited = ControlTick(dm, ctrl, 0.002, target_limits=lim)
+    sf, sl = free.initial_state(), limited.initial_state()
+    p0 = np.array([0.4, 0.0, 0.45])
+    goals, speeds = [], []
+    for k in range(400):
+        t = k * 0.002
+        p = p0 + [0.03 * math.sin(t), 0, 0]
+        if k == 200:
+            p = p + [0.2, 0.0, 0.0]  # a jump
+        if k != 100:  # a drop
+            free.set_target(p, None, [0.03 * math.cos(t), 0, 0])
+            limited.set_target(p, None, [0.03 * math.cos(t), 0, 0])
+        sf, inf = free.step(sf)
+        sl, inl = limited.step(sl)
+        if k not in (100, 200):
+            np.testing.assert_allclose(free.info["p_d"], p, atol=1e-15)  # passed through
+        goals.append(limited.info["p_d"].copy())
+        speeds.append((np.abs(inf.qdot).max(), np.abs(inl.qdot).max()))
+    g = np.array(goals)
+    v = np.diff(g, axis=0) / 0.002
+    sp = np.linalg.norm(v, axis=1)
+    acc = np.linalg.norm(np.diff(v, axis=0), axis=1) / 0.002
+    assert sp.max() <= 0.2 + 1e-9
+    assert acc.max() <= 2.0 + 1e-6
+    assert np.linalg.norm(g[210] - p0) < 0.05  # the jump moved the goal by little
+    qd = np.array(speeds)
+    assert qd[195:215, 1].max() < qd[195:215, 0].max()
+    assert free.info["p_d"][0] == pytest.approx(p0[0] + 0.03 * math.sin(399 * 0.002), abs=1e-12)
+
+
+def test_non_finite_samples_are_rejected_and_counted(dm):
+    tick = ControlTick(dm, Controller(p_d=(0.4, 0.0, 0.45)), 0.002)
+    st = tick.initial_state()
+    tick.set_target([0.41, 0.0, 0.45])
+    st, _ = tick.step(st)
+    tick.set_target([math.nan, 0.0, 0.45])
+    st, info = tick.step(st)
+    assert tick.stream_rejected == 1
+    np.testing.assert_allclose(tick.info["p_d"], [0.41, 0.0, 0.45])
+    assert np.all(np.isfinite(info.qdot))
+
+
+def test_bad_target_limits():
+    with pytest.raises(InvalidInputError, match="max_speed"):
+        TargetLimits(max_speed=0.0)
+    with pytest.raises(InvalidInputError, match="max_acceleration"):
+        TargetLimits(max_acceleration=float("nan"))
