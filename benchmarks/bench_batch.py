@@ -29,7 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
-from dualarm import PeriodicRelative, TaskSpaceProblem, law2, law4, simulate, simulate_batch
+from dualarm import (
+    PeriodicRelative,
+    TaskSpaceProblem,
+    Waypoints,
+    law2,
+    law4,
+    simulate,
+    simulate_batch,
+)
 from dualarm.metrics import relative_difference
 
 
@@ -123,6 +131,18 @@ def main() -> None:
     t1, one = best_of(1)
     t2, two = best_of(2)
     same = all(a.metrics == b.metrics for a, b in zip(one, two, strict=True))
+    # the same scenarios with a moving goal: a minimum-jerk waypoint path about each goal
+    # (one Waypoints object shared by all; its displacement is relative to each p_d, Q_d)
+    path = Waypoints([0.0, 2.5, 5.0, 7.5], [[0, 0, 0], [0.1, -0.05, 0.0], [0.0, 0.1, 0.05],
+                                            [0, 0, 0]],
+                     [[0, 0, 0], [0, 0, 0.3], [0.2, 0, 0], [0, 0, 0]])
+    nw = max(64, args.n // 4)
+    moving = [pb.replace(reference=path) for pb in pbs[:nw]]
+    simulate_batch(moving[:4], dt=dt, threads=1)
+    t0 = time.perf_counter()
+    simulate_batch(moving, dt=dt, threads=1)
+    t_way = time.perf_counter() - t0
+    s_way = nw * int(round(10.0 / dt)) / t_way
 
     idx = np.linspace(0, args.n - 1, args.sample).astype(int)
     t0 = time.perf_counter()
@@ -168,6 +188,8 @@ def main() -> None:
           f"a time: {t_plain:.3f} s per scenario on {len(idx)}, extrapolated to N: "
           f"{t_plain * args.n:.0f} s -> {t_plain * args.n / t1:.0f}x slower than 1 thread; "
           f"metrics agree to {worst_plain:.1e}")
+    print(f"simulate_batch on waypoint references, 1 thread: {s_way:.3g} scenario-steps/s "
+          f"({nw} scenarios) = {s_way / s1:.2f} of the fixed-goal throughput (target 0.8)")
     print(f"peak resident memory of the process: {peak_mb:.0f} MB")
     print(json.dumps({
         "n": args.n, "scenario_steps": steps,
@@ -178,6 +200,7 @@ def main() -> None:
         "speedup_vs_scipy_compiled_rhs": t_ref * args.n / t1,
         "scipy_compiled_rhs_s_per_scenario": t_ref, "peak_mem_mb": peak_mb,
         "threads_identical": same,
+        "waypoints_scenario_steps_per_s_1core": s_way, "waypoints_over_fixed": s_way / s1,
     }))
 
 

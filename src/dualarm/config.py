@@ -32,8 +32,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from dualarm.errors import InvalidInputError, ScenarioError
 from dualarm.laws import CooperationLaw, make_law
 from dualarm.problem import TaskSpaceProblem
+from dualarm.references import PeriodicPath, Reference, Waypoints
 from dualarm.relative import PeriodicRelative, RelativeFeedback
 from dualarm.validation import check_file_kind, check_quaternion, read_toml, validate
 
@@ -99,16 +101,49 @@ class InitialConfig(BaseModel):
 
 
 class TargetConfig(BaseModel):
-    """Desired absolute pose."""
+    """Desired absolute pose, fixed or moving along a reference (:mod:`dualarm.references`).
+
+    ``kind = "waypoints"``: ``t`` (s), ``position`` (one displacement of ``p`` per time, m),
+    ``rotation`` (rotation vectors ``r``, ``Q_d = Exp(r) q``; frames), ``interpolation``.
+    ``kind = "periodic"``: ``amplitude`` (3 m, or 6: then rad), ``frequency`` (Hz),
+    ``phase`` (rad). ``feedforward = false`` tracks with feedback only.
+    """
 
     model_config = _STRICT
     p: Vector
     q: Vector | None = None
+    kind: Literal["fixed", "waypoints", "periodic"] = "fixed"
+    t: Vector | None = None
+    position: list[Vector] | None = None
+    rotation: list[Vector] | None = None
+    interpolation: Literal["minimum-jerk", "spline"] = "minimum-jerk"
+    amplitude: Vector | None = None
+    frequency: float = Field(0.25, gt=0, description="periodic (Hz), > 0")
+    phase: float | Vector = 0.0
+    feedforward: bool = Field(True, description="feed the goal's twist forward")
 
     @model_validator(mode="after")
     def _quat(self) -> TargetConfig:
         object.__setattr__(self, "q", check_quaternion("q", self.q))
+        if self.kind == "waypoints" and (self.t is None or self.position is None):
+            raise ValueError("target kind 'waypoints' needs 't' and 'position'")
+        if self.kind == "periodic" and self.amplitude is None:
+            raise ValueError("target kind 'periodic' needs 'amplitude'")
         return self
+
+    def reference(self, n: int) -> Reference | None:
+        """The goal's reference (``None`` for a fixed goal); ``n``: the position dimension."""
+        try:
+            if self.kind == "waypoints":
+                pos = [list(r) + [0.0] * (3 - len(r)) for r in self.position or []]
+                if any(len(r) != n for r in self.position or []):
+                    raise InvalidInputError(f"target.position rows must have {n} numbers")
+                return Waypoints(self.t, pos, self.rotation, self.interpolation)
+            if self.kind == "periodic":
+                return PeriodicPath(self.amplitude, self.frequency, self.phase)
+        except InvalidInputError as exc:
+            raise ScenarioError(f"invalid [target]: {exc}") from None
+        return None
 
 
 class GainsConfig(BaseModel):
@@ -224,7 +259,9 @@ class Scenario(BaseModel):
             q_d=self.target.q if frames else None, duration=self.duration,
             compensate_p=self.law.translation.compensates,
             compensate_w=self.law.rotation.compensates,
-            exact_rotation=self.exact_rotation and frames)
+            exact_rotation=self.exact_rotation and frames,
+            reference=self.target.reference(3 if frames else len(self.initial.p1)),
+            feedforward=self.target.feedforward)
 
     def integrator_options(self) -> dict[str, float]:
         """Keyword options for :func:`dualarm.sim.simulate`."""

@@ -89,11 +89,11 @@ class Record:
             n_rows=z(n_ticks, dtype=np.int32), fallbacks=0, rate_hz=rate_hz, mode=mode,
         )
 
-    def put_goal(self, k: int, info: np.void) -> None:
+    def put_goal(self, k: int, info: Any) -> None:
         """Store tick ``k``'s goal from the tick's ``TICK_INFO`` record.
 
-        The goal columns are allocated at the first call
-        (:data:`~dualarm.control.tick_types.TICK_INFO`).
+        ``info``: the record (:data:`~dualarm.control.tick_types.TICK_INFO`) or any mapping
+        with ``p_d`` and ``q_d``; the goal columns are allocated at the first call.
         """
         if self.p_d is None or self.q_d is None:
             self.p_d = np.full((self.t.shape[0], 3), np.nan)

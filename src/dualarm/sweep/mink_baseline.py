@@ -161,17 +161,28 @@ def run_mink(setup: Setup) -> Record:
     # w_a |J_a qdot - mean|^2 + (w_a / 4) |J_r qdot - diff|^2, our absolute term (module doc)
     wr, w = mink_cost(ik.relative_weight), mink_cost(0.5 * ik.absolute_weight)
     tasks: list[Any] = []
+    rel_tasks: list[Any] = []
+    frame_tasks: list[tuple[int, Any]] = []
     for pc, oc, gain in ((wr, 0.0, kr * dt), (0.0, wr, 0.5 * kr * dt)):
         rel = mink.RelativeFrameTask(s2, "site", s1, "site", position_cost=pc,
                                      orientation_cost=oc, gain=gain, lm_damping=0.0)
         rel.set_target(_se3(mink, offset, q_rd))
         tasks.append(rel)
-    for site, p, q in ((s1, p1g, q1g), (s2, p2g, q2g)):
+        rel_tasks.append(rel)
+    for arm, (site, p, q) in enumerate(((s1, p1g, q1g), (s2, p2g, q2g))):
         for pc, oc, gain in ((w, 0.0, kp * dt), (0.0, w, 0.5 * kw * dt)):
             ft = mink.FrameTask(site, "site", position_cost=pc, orientation_cost=oc,
                                 gain=gain, lm_damping=0.0)
             ft.set_target(_se3(mink, p, q))
             tasks.append(ft)
+            frame_tasks.append((arm, ft))
+    # a moving goal or relative pose: the targets are updated every tick, as a mink user
+    # does (FrameTask has no velocity feed-forward: mink tracks with feedback alone)
+    ts = np.arange(n_ticks) * dt
+    goals = (None if setup.reference is None
+             else setup.reference.sample(ts, setup.p_d, setup.q_d))
+    traj = setup.relative.trajectory
+    rel_goals = None if traj is None else traj.sample(ts, offset, q_rd)
     if ik.posture_weight > 0:
         post = mink.PostureTask(model, cost=mink_cost(ik.posture_weight), gain=ik.posture_gain * dt)
         post.set_target(np.array(dm.qpos_home))
@@ -208,6 +219,17 @@ def run_mink(setup: Setup) -> Record:
         conf.update(qpos)
         ks = kin.update(q)
         status = 1
+        g_p, g_q, o_k, r_k = setup.p_d, setup.q_d, offset, q_rd
+        if goals is not None or rel_goals is not None:
+            if goals is not None:
+                g_p, g_q = goals[k, :3], goals[k, 3:7]
+            if rel_goals is not None:
+                o_k, r_k = rel_goals[k, :3], rel_goals[k, 3:7]
+                for rel in rel_tasks:
+                    rel.set_target(_se3(mink, o_k, r_k))
+            tool = tool_goals(g_p, g_q, o_k, r_k)
+            for arm, ft in frame_tasks:
+                ft.set_target(_se3(mink, tool[2 * arm], tool[2 * arm + 1]))
         try:
             v = mink.solve_ik(conf, tasks, dt, "daqp", damping=ik.damping, limits=limits)
             qdot = np.asarray(v, dtype=np.float64)[didx]
@@ -217,7 +239,9 @@ def run_mink(setup: Setup) -> Record:
             qdot = np.zeros(dm.n_joints)
             status = -1
             fallbacks += 1
-        branch = _put(rec, k, k * dt, q, qdot, status, ks, setup, offset, q_rd, kr, branch)
+        branch = _put(rec, k, k * dt, q, qdot, status, ks, (g_p, g_q), o_k, r_k, kr, branch)
+        if goals is not None:
+            rec.put_goal(k, {"p_d": g_p, "q_d": g_q})
         up = ik.limit_gain * (hi - q) / dt
         dn = ik.limit_gain * (lo - q) / dt
         at = (((up < vmax) & (np.abs(qdot - up) <= tol * (1 + np.abs(up))))
@@ -231,16 +255,18 @@ def run_mink(setup: Setup) -> Record:
 
 
 def _put(rec: Record, k: int, t: float, q: Array, qdot: Array, status: int, ks: Any,
-         setup: Setup, offset: Array, q_rd: Array, kr: float, branch: Array | None) -> Array:
+         goal: tuple[Array, Array], offset: Array, q_rd: Array, kr: float,
+         branch: Array | None) -> Array:
     """Tick ``k``'s row, with the definitions of the ECTS tick (module docstring).
 
-    ``branch``: the previous tick's relative quaternion (``None`` at the first); returns
-    this tick's, so that the absolute frame is the tick's, carried through pi.
+    ``goal``: ``(p_d, Q_d)`` at this tick; ``offset``, ``q_rd``: the relative pose at this
+    tick; ``branch``: the previous tick's relative quaternion (``None`` at the first);
+    returns this tick's, so that the absolute frame is the tick's, carried through pi.
     """
     q2 = carry_branch(ks.q1, ks.q2, branch)
     p_a, q_a = carried_absolute_frame(ks.p1, ks.q1, ks.p2, q2, branch)  # q2 already carried
-    e_p = setup.p_d - p_a
-    q_e = orientation_error(setup.q_d, q_a)
+    e_p = goal[0] - p_a
+    q_e = orientation_error(goal[1], q_a)
     eps = q_e[1:]
     e_r = ks.p1 + quat_rotate(ks.q1, offset) - ks.p2
     f = quat_positive(quat_mul(quat_mul(ks.q1, q_rd), quat_conj(ks.q2)))

@@ -383,6 +383,12 @@ class Viewer:
             lo, hi = self._extent
             for i, v in enumerate(lay.names):
                 rp = self._replays[v]
+                goal_path = self.run.records[v].p_d
+                if goal_path is not None and len(goal_path) >= 2:  # the reference path
+                    gpts = goal_path[:: max(1, len(goal_path) // 400)] + lay.offsets[i]
+                    self._paths.append(scene.add_line_segments(
+                        f"/paths/{v}_goal", np.stack([gpts[:-1], gpts[1:]], axis=1).astype(
+                            np.float32), colors=GOAL_RGB, thickness=0.003))
                 pts = rp.abs_pos[:: max(1, len(rp.t) // 400)] + lay.offsets[i]
                 if len(pts) >= 2:
                     seg = np.stack([pts[:-1], pts[1:]], axis=1)
@@ -436,6 +442,16 @@ class Viewer:
             self._absolute.batched_wxyzs = aquat
             self._abs_ball.batched_positions = apos
             self._abs_ball.batched_wxyzs = np.repeat(np.array([[1.0, 0, 0, 0]]), len(ks), 0)
+            moving = [self.run.records[v] for v in lay.names]
+            if all(r.p_d is not None and r.q_d is not None for r in moving):
+                # a moving goal: each panel's goal where it was at this tick
+                gp = np.stack([r.p_d[min(k, len(r.t) - 1)]  # type: ignore[index]
+                               for r, k in zip(moving, ks, strict=True)]) + off
+                gq = np.stack([r.q_d[min(k, len(r.t) - 1)]  # type: ignore[index]
+                               for r, k in zip(moving, ks, strict=True)])
+                self._goal_axes.batched_positions = gp
+                self._goal_axes.batched_wxyzs = gq
+                self._goal_ball.batched_positions = gp
             self._plot_image.image = self._plot_for(lay.names).image(t)
             self._readout.content = self._readout_text(t)
         self._static_stale = False
