@@ -25,7 +25,30 @@ CHANNELS = ("position", "orientation")
 
 
 def _columns(table: Any) -> dict[str, np.ndarray]:
-    return {n: np.asarray(table.column(n).to_pylist(), dtype=object) for n in table.column_names}
+    cols = {n: np.asarray(table.column(n).to_pylist(), dtype=object)
+            for n in table.column_names}
+    # a vector-valued grid key (e.g. waypoint times "goal.t") is stored as "goal.t[0]",
+    # "goal.t[1]", ...: give it a column of tuples under its own name
+    flat: dict[str, list[tuple[int, str]]] = {}
+    for n in table.column_names:
+        if n.endswith("]") and "[" in n:
+            base, _, idx = n[:-1].rpartition("[")
+            if idx.isdigit():
+                flat.setdefault(base, []).append((int(idx), n))
+    for base, parts in flat.items():
+        if base not in cols:
+            parts.sort()
+            cols[base] = np.empty(table.num_rows, dtype=object)
+            cols[base][:] = [_frozen(row) for row in zip(*(cols[n] for _, n in parts),
+                                                          strict=True)]
+    return cols
+
+
+def _frozen(x: Any) -> Any:
+    """``x`` with every list turned into a tuple (hashable, for grouping)."""
+    if isinstance(x, (list, tuple)):
+        return tuple(_frozen(v) for v in x)
+    return x
 
 
 def summarise(table: Any, grid_keys: list[str]) -> list[dict[str, Any]]:
