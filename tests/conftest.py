@@ -4,15 +4,24 @@ Under pytest-xdist each worker process gets its own numba cache folder (set here
 numba is imported): numba's cache index is not safe against two processes compiling
 different signatures of one function at the same time (one entry can end up naming the
 other's machine code: a worker crashed loading it, and again after a restart). A worker's
-CLI children inherit the folder, so they share that worker's compiled kernels.
+CLI children inherit the folder, so they share that worker's compiled kernels. The folder
+is named after a digest of the package's sources: numba checks a cached kernel against its
+own file only, so a kernel that inlines a function of another file (the tick inlines the
+stream filter) would otherwise keep a stale copy after that file changed.
 """
 
+import hashlib
 import os
 from pathlib import Path
 
 if os.environ.get("PYTEST_XDIST_WORKER") and "NUMBA_CACHE_DIR" not in os.environ:
+    _src = Path(__file__).resolve().parents[1] / "src" / "dualarm"
+    _digest = hashlib.sha256()
+    for _f in sorted(_src.rglob("*.py")):
+        _digest.update(_f.read_bytes())
     os.environ["NUMBA_CACHE_DIR"] = str(Path(__file__).resolve().parents[1] / ".pytest_cache"
-                                        / "numba" / os.environ["PYTEST_XDIST_WORKER"])
+                                        / "numba" / _digest.hexdigest()[:12]
+                                        / os.environ["PYTEST_XDIST_WORKER"])
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402

@@ -128,7 +128,7 @@ def test_the_loop_drives_the_physics_to_the_goal(dm, ctrl, tick250):
     # a miss is a tick that ended after its slot's end: e_k - s_k = jitter + compute > dt
     assert rep.misses == np.count_nonzero(rep.jitter + rep.compute > rep.dt)
     assert rep.miss_rate < 0.5, rep.summary()
-    assert "250 ticks" in rep.summary() or f"{rep.ticks} ticks" in rep.summary()
+    assert f"{rep.ticks} ticks" in rep.summary() and f"{rep.misses} missed" in rep.summary()
 
 
 def test_the_next_state_carries_the_last_tick(dm, tick250):
@@ -451,7 +451,7 @@ def test_simulated_velocity_servos_follow_a_held_command_in_real_time(dm):
     assert robot.steps > 300 and sim == pytest.approx(wall + 0.0, abs=0.1)
     assert q1[3] - q0[3] == pytest.approx(0.2 * wall, rel=0.15)  # a velocity servo's lag
     assert np.max(np.abs(np.delete(q1 - q0, 3))) < 0.01  # the others hold (gravcomp)
-    assert robot.dropped_steps == 0 or robot.dropped_steps < robot.steps
+    assert robot.dropped_steps < 0.2 * robot.steps  # it kept up with the wall clock
 
 
 POSITION_ARMS = """

@@ -68,18 +68,19 @@ def test_screw_example_turns_the_relative_pose_three_quarter_turns():
     assert rec.error_p.max() < 5e-3
     assert rec.fallbacks == 0
     assert info["clearance"]["min_distance"] > 0.009
-    # and the relative rotation did turn: tool 2's z-rotation relative to tool 1 changed by
-    # 3 pi / 2 (the rel_rot error is against the moving target)
+    # and the relative rotation did turn by +3 pi / 2 about tool 1's z: unwrap its angle along
+    # the run (the rel_rot error is against the moving target, so it cannot show this)
     from dualarm.robot.kinematics import Kinematics
-    from dualarm.rotations import quat_conj, quat_mul, quat_to_rotvec
+    from dualarm.rotations import quat_conj, quat_mul
 
     kin = Kinematics(s.dm)
-    a = kin.update(rec.q[0])
-    r0 = quat_mul(quat_conj(a.q1), a.q2)
-    b = kin.update(rec.q_final)
-    r1 = quat_mul(quat_conj(b.q1), b.q2)
-    turn = quat_to_rotvec(quat_mul(r1, quat_conj(r0)))
-    assert abs(abs(turn[2]) - (2 * math.pi - 1.5 * math.pi)) < 2e-3  # 3 pi/2 = -pi/2 mod 2 pi
+    ang = []
+    for q in rec.q[::10]:
+        k = kin.update(q)
+        r = quat_mul(quat_conj(k.q1), k.q2)
+        ang.append(2.0 * math.atan2(r[3], r[0]))
+    turn = np.unwrap(np.array(ang))
+    assert turn[-1] - turn[0] == pytest.approx(1.5 * math.pi, abs=2e-3)
 
 
 def test_tracking_columns_in_the_table(tmp_path):
@@ -101,7 +102,9 @@ def test_tracking_columns_in_the_table(tmp_path):
     ({"goal": {"kind": "waypoints", "t": [1.0, 2.0], "position": [[0, 0, 0]] * 2}},
      "increase from 0"),
     ({"goal": {"kind": "periodic"}}, "amplitude"),
-    ({"goal": {"kind": "offset", "t": [0.0, 1.0]}}, "'t' applies"),
+    ({"goal": {"kind": "offset", "t": [0.0, 1.0]}}, "keys \\['t'\\] do not apply"),
+    ({"goal": {"kind": "periodic", "amplitude": [0.1, 0, 0], "quaternion": [1, 0, 0, 0]}},
+     "keys \\['quaternion'\\] do not apply"),
     ({"mating": {"trajectory": {"t": [0.0, 1.0], "rotation": [[0, 0, 0], [0, 0, 4.0]]}}},
      "less than pi"),
 ])
@@ -139,6 +142,7 @@ def test_stream_passes_through_without_limits_and_is_bounded_with_them(dm):
     sf, sl = free.initial_state(), limited.initial_state()
     p0 = np.array([0.4, 0.0, 0.45])
     goals, speeds = [], []
+    last = p0
     for k in range(400):
         t = k * 0.002
         p = p0 + [0.03 * math.sin(t), 0, 0]
@@ -151,6 +155,10 @@ def test_stream_passes_through_without_limits_and_is_bounded_with_them(dm):
         sl, inl = limited.step(sl)
         if k not in (100, 200):
             np.testing.assert_allclose(free.info["p_d"], p, atol=1e-15)  # passed through
+        if k == 100:  # the dropped sample: the last target holds, at rest
+            np.testing.assert_allclose(free.info["p_d"], last, atol=1e-15)
+            assert np.all(free.info["v_d"] == 0.0)
+        last = p
         goals.append(limited.info["p_d"].copy())
         speeds.append((np.abs(inf.qdot).max(), np.abs(inl.qdot).max()))
     g = np.array(goals)
@@ -175,6 +183,45 @@ def test_non_finite_samples_are_rejected_and_counted(dm):
     assert tick.stream_rejected == 1
     np.testing.assert_allclose(tick.info["p_d"], [0.41, 0.0, 0.45])
     assert np.all(np.isfinite(info.qdot))
+    st, _ = tick.step(st)  # a drop after the rejection: the goal still holds
+    np.testing.assert_allclose(tick.info["p_d"], [0.41, 0.0, 0.45])
+    tick.set_target([0.42, 0.0, 0.45], [0.0, 0.0, 0.0, 0.0])  # a zero quaternion
+    st, info = tick.step(st)
+    assert tick.stream_rejected == 2 and np.all(np.isfinite(info.qdot))
+    np.testing.assert_allclose(tick.info["p_d"], [0.41, 0.0, 0.45])
+    for bad in ([0.4, 0.0], 0.4, "x"):
+        with pytest.raises(InvalidInputError, match="p must be 3 numbers"):
+            tick.set_target(bad)
+    with pytest.raises(InvalidInputError, match="q must be 4 numbers"):
+        tick.set_target([0.4, 0.0, 0.45], [1.0, 0.0, 0.0])
+
+
+def test_the_stream_filter_state_is_in_the_loop_state(dm):
+    ctrl = Controller(p_d=(0.4, 0.0, 0.45))
+    lim = TargetLimits(max_speed=0.1, max_acceleration=1.0)
+    tick = ControlTick(dm, ctrl, 0.002, target_limits=lim)
+    st = tick.initial_state()
+    for _ in range(30):
+        tick.set_target([0.45, 0.0, 0.45])
+        st, _ = tick.step(st)
+    assert st.goal is not None
+    # the same state gives the same command (nothing hidden advances)
+    a = tick.command(st)
+    b = tick.command(st)
+    np.testing.assert_array_equal(a.qdot, b.qdot)
+    np.testing.assert_array_equal(a.goal, b.goal)
+    # a new tick resumes the filter from the state: the same next goal
+    other = ControlTick(dm, ctrl, 0.002, target_limits=lim)
+    other.set_target([0.45, 0.0, 0.45])
+    c = other.command(st)
+    keep = np.r_[0:14, 15:17]  # all but the sample counter, which is the tick's own
+    np.testing.assert_allclose(c.goal[keep], a.goal[keep], atol=1e-15)
+    # the filter started at the goal before the stream and moves toward the target at most
+    # v_max a tick (it has not arrived)
+    assert 0.0 < a.goal[0] - 0.4 <= 0.1 * 0.002 * 31 + 1e-12
+    tick.stop_stream()  # back to the controller's own (fixed) goal
+    tick.command(st)
+    np.testing.assert_allclose(tick.info["p_d"], ctrl.p_d)
 
 
 def test_bad_target_limits():

@@ -114,12 +114,12 @@ def test_bad_periodic_and_function_and_controller_inputs():
 
 # ---------------------------------------------------------------------------- tracking
 def _problem(ref, law_p=None, law_w=None, kp=1.0, kw=1.0, ff=True, duration=5.0,
-             start=(0.0, 0.0, 0.0), relative=None):
+             start=(0.0, 0.0, 0.0), relative=None, exact=False):
     return TaskSpaceProblem(
         "frames", np.add(start, [0.3, 0, 0]), np.add(start, [-0.3, 0, 0]), [0.0, 0.0, 0.0],
         law_p=law_p or L.symmetric(), law_w=law_w or L.symmetric(), kp=kp, kw=kw,
         relative=relative, q1=[1, 0, 0, 0], q2=[1, 0, 0, 0], duration=duration,
-        reference=ref, feedforward=ff)
+        reference=ref, feedforward=ff, exact_rotation=exact)
 
 
 def test_feedforward_removes_the_lag_of_a_moving_goal():
@@ -161,15 +161,21 @@ LAWS = [(L.law1, L.law3), (L.law2, L.law4)]
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(ref=REFS, which=st.integers(0, 1), gamma=st.floats(1.0, 200.0), k=st.floats(0.0, 1.0),
+@given(ref=REFS, which=st.integers(0, 2), gamma=st.floats(1.0, 200.0), k=st.floats(0.0, 1.0),
        kp=st.floats(0.3, 3.0), kw=st.floats(0.3, 3.0), kr=st.floats(0.3, 3.0),
-       start=st.lists(st.floats(-0.2, 0.2), min_size=3, max_size=3))
+       start=st.lists(st.floats(-0.2, 0.2), min_size=3, max_size=3), moving=st.booleans())
 def test_V_is_non_increasing_along_continuous_time_tracking_runs(ref, which, gamma, k, kp,
-                                                                 kw, kr, start):
-    lp, lw = LAWS[which]
+                                                                 kw, kr, start, moving):
+    # laws 1 + 3, laws 2 + 4, or the symmetric split; the relative pose fixed in frame 1 or
+    # moving along a trajectory (its rates and frame 1's turning fed forward; its axis turns,
+    # so the rotation channel is resolved through the exact map, erratum 2)
+    lp, lw = LAWS[which] if which < 2 else (lambda g, k: L.symmetric(),) * 2
+    traj = Waypoints([0.0, 2.0], [[0, 0, 0], [0.1, 0, 0]], [[0, 0, 0], [0, 0, 1.0]], "spline")
     pb = _problem(ref, lp(gamma, k), lw(gamma, k), kp=kp, kw=kw, duration=3.0, start=start,
                   relative=RelativeFeedback(kr=kr, offset=(-0.4, 0.1, 0.0),
-                                            q_rd=(0.96, 0.0, 0.28, 0.0)))
+                                            q_rd=(0.96, 0.0, 0.28, 0.0), feedforward=moving,
+                                            trajectory=traj if moving else None),
+                  exact=moving)
     tr = simulate(pb, dt=1e-3)
     rise = float(np.max(np.diff(tr.V)))
     assert rise <= 1e-10 * max(1.0, float(tr.V[0])), rise
@@ -215,3 +221,76 @@ def test_relative_trajectory_is_followed_with_its_rates_fed_forward():
     qr = quat_mul(quat_conj(tr.q1[t_mid]), tr.q2[t_mid])
     _, qm, _, _ = traj(tr.t[t_mid])
     assert np.linalg.norm(quat_to_rotvec(quat_mul(qr, quat_conj(qm)))) < 1e-6
+
+
+def test_scenario_file_targets_are_checked():
+    from dualarm.config import parse_scenario
+    from dualarm.errors import ScenarioError
+
+    base = {"plant": "frames", "initial": {"p1": [0.3, 0, 0], "p2": [-0.3, 0, 0]},
+            "target": {"p": [0, 0, 0]}}
+    moving = dict(base, target={"p": [0, 0, 0], "kind": "waypoints", "t": [0.0, 1.0],
+                                "position": [[0, 0, 0], [0.1, 0, 0]]})
+    pb = parse_scenario(moving).problem()
+    assert isinstance(pb.reference, Waypoints) and pb.feedforward
+    for target, match in (
+            ({"p": [0, 0, 0], "t": [0.0, 1.0]}, "do not apply to kind 'fixed'"),
+            ({"p": [0, 0, 0], "kind": "periodic"}, "needs 'amplitude'"),
+            ({"p": [0, 0, 0], "kind": "waypoints", "t": [0.0, 1.0],
+              "position": [[0, 0, 0]]}, "2 x 3"),
+            ({"p": [0, 0, 0], "kind": "periodic", "amplitude": [0.1, 0, 0],
+              "t": [0.0, 1.0]}, "do not apply to kind 'periodic'")):
+        with pytest.raises(ScenarioError, match=match):
+            parse_scenario(dict(base, target=target)).problem()
+    points = {"plant": "points", "initial": {"p1": [0.3, 0], "p2": [-0.3, 0]},
+              "target": {"p": [0, 0], "kind": "periodic", "amplitude": [0.1, 0.0, 0.2]}}
+    with pytest.raises(ScenarioError, match="2 position components"):
+        parse_scenario(points)
+    points["target"]["amplitude"] = [0.1, 0.0]
+    tr = simulate(parse_scenario(points).problem(), dt=1e-3)
+    assert tr.p1.shape[1] == 2 and np.all(np.isfinite(tr.error_p))
+
+
+def test_reference_tables_are_checked():
+    from dualarm.core.reference import REFERENCE
+    from dualarm.sim import run_records
+
+    pb = _problem(Waypoints(T4, P4, R4), duration=1.0)
+    rec = np.array([pb.record()])
+    rec[0]["reference"] = 1
+    bad = np.zeros(2, REFERENCE)
+    bad[1] = Waypoints(T4, P4, R4).record()
+    bad[1]["count"] = 40
+    with pytest.raises(InvalidInputError, match="1 to 16 segments"):
+        run_records(rec, pb.initial_vector()[None, :], 1e-3, 10, refs=bad)
+    with pytest.raises(InvalidInputError, match="indices must be in"):
+        run_records(rec, pb.initial_vector()[None, :], 1e-3, 10)
+
+
+def test_relative_feedback_called_directly_follows_its_trajectory():
+    from dualarm.relative import PairState
+
+    traj = Waypoints([0.0, 2.0], [[0, 0, 0], [0.1, 0, 0]], [[0, 0, 0], [0, 0, 1.0]])
+    rel = RelativeFeedback(kr=2.0, offset=(-0.6, 0.0, 0.0), trajectory=traj)
+    g = traj.sample([1.0], (-0.6, 0.0, 0.0), rel.q_rd)[0]
+    # at the trajectory's pose there is no feedback: only its rates remain
+    q1 = np.array([1.0, 0, 0, 0])
+    st = PairState(np.zeros(3), q1, g[:3], g[3:7])
+    np.testing.assert_allclose(rel(1.0, st), g[7:13], atol=1e-12)
+
+
+@pytest.mark.parametrize("law_step", ["discrete", "discrete-frozen"])
+def test_discrete_tracking_with_the_feedforward(law_step):
+    ref = Waypoints(T4, P4, R4, "spline")
+    pb = _problem(ref, L.law1(100, 0.1), L.law3(100, 0.25), duration=5.0,
+                  start=(0.05, -0.03, 0.02), relative=RelativeFeedback(kr=2.0))
+    tr = simulate(pb, law_step, rate_hz=500)
+    lag = simulate(pb.replace(feedforward=False), law_step, rate_hz=500)
+    assert tr.error_p[-1] < 0.01 * tr.error_p[0]
+    mid = slice(int(0.4 * tr.t.size), int(0.8 * tr.t.size))  # along the path, past the start
+    assert lag.error_p[mid].max() > 10 * tr.error_p[mid].max()
+    rise = float(np.max(np.diff(tr.V)))
+    if law_step == "discrete":
+        # the V-safe step predicts with the goal moving at its twist: what is left is the
+        # reference's O(h^2) residue over a tick (docs/math.md#tracking)
+        assert rise < 1e-8, rise

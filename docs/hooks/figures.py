@@ -78,6 +78,11 @@ def make_figures() -> Path:
     CACHE.mkdir(parents=True, exist_ok=True)
     _cli("paper", "--out", str(work / "paper"))
     shutil.copy(work / "paper" / "fig_pose.png", CACHE / "pose.png")
+    demo = ROOT / "out" / "robot"  # README command 1's demo: its runs are resumed when their
+    if demo.is_dir():              # configuration hash matches (else they run again)
+        (work / "robot").mkdir(parents=True, exist_ok=True)
+        for npz in demo.glob("*.npz"):
+            shutil.copy(npz, work / "robot" / npz.name)
     _cli("robot", "--out", str(work / "robot"))
     shutil.copy(work / "robot" / "robot.png", CACHE / "robot.png")
     _robot_frame(work / "robot", CACHE / "robot_frame.png")

@@ -129,6 +129,17 @@ class TargetConfig(BaseModel):
             raise ValueError("target kind 'waypoints' needs 't' and 'position'")
         if self.kind == "periodic" and self.amplitude is None:
             raise ValueError("target kind 'periodic' needs 'amplitude'")
+        own = {"fixed": set(), "waypoints": {"t", "position", "rotation", "interpolation"},
+               "periodic": {"amplitude", "frequency", "phase"}}
+        # a key of another kind, set to other than its default (a dumped and re-read
+        # configuration holds every key at its value)
+        foreign = sorted(k for k in set().union(*own.values()) - own[self.kind]
+                         if getattr(self, k) != type(self).model_fields[k].get_default(
+                             call_default_factory=True))
+        if foreign:
+            raise ValueError(f"target keys {foreign} do not apply to kind '{self.kind}' "
+                             f"(kinds: fixed, waypoints: t, position, rotation, interpolation; "
+                             f"periodic: amplitude, frequency, phase)")
         return self
 
     def reference(self, n: int) -> Reference | None:
@@ -140,7 +151,10 @@ class TargetConfig(BaseModel):
                     raise InvalidInputError(f"target.position rows must have {n} numbers")
                 return Waypoints(self.t, pos, self.rotation, self.interpolation)
             if self.kind == "periodic":
-                return PeriodicPath(self.amplitude, self.frequency, self.phase)
+                amp = list(self.amplitude or [])
+                if n < 3:  # a point pair: its n position components only
+                    amp = amp[:n] + [0.0] * (3 - n)
+                return PeriodicPath(amp, self.frequency, self.phase)
         except InvalidInputError as exc:
             raise ScenarioError(f"invalid [target]: {exc}") from None
         return None
@@ -238,6 +252,11 @@ class Scenario(BaseModel):
                                  f"{len(self.relative.amplitude)}")
         if self.plant == "points" and self.law.rotation.kind != "symmetric":
             raise ValueError("law.rotation applies to plant 'frames' only")
+        tg = self.target
+        if self.plant == "points" and (tg.rotation is not None or (
+                tg.amplitude is not None and len(tg.amplitude) != n)):
+            raise ValueError(f"a moving target of plant 'points' moves its {n} position "
+                             f"components only: no rotation, amplitude of {n} numbers")
         return self
 
     def problem(self) -> TaskSpaceProblem:

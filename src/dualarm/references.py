@@ -210,7 +210,9 @@ class PeriodicPath(Reference):
             raise InvalidInputError(f"amplitude must be 3 (m) or 6 (m, rad) finite numbers, "
                                     f"got {self.amplitude!r}")
         f = self.frequency
-        if not (isinstance(f, (int, float)) and math.isfinite(f) and f > 0):
+        if isinstance(f, (bool, np.bool_)) or not isinstance(f, (int, float, np.floating,
+                                                                 np.integer)) or not (
+                math.isfinite(f) and f > 0):
             raise InvalidInputError(f"frequency must be a finite number > 0 Hz, got {f!r}")
         ph = np.array(self.phase, dtype=np.float64).ravel() if _is_numbers(
             self.phase) else np.zeros(0)
@@ -221,6 +223,7 @@ class PeriodicPath(Reference):
         rec["kind"] = _core.PERIODIC_PATH
         rec["amplitude"][:a.size] = a
         rec["frequency"] = float(f)
+        object.__setattr__(self, "frequency", float(f))
         rec["phase"][:] = ph[0] if ph.size == 1 else np.resize(ph, 6) if ph.size == 3 else ph
         rec.setflags(write=False)
         object.__setattr__(self, "amplitude", tuple(a.tolist()))

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from dualarm.core import quat as _core_quat
 from dualarm.core import relative as _core
 from dualarm.core.types import FEEDBACK, PERIODIC
 from dualarm.errors import InvalidInputError
@@ -96,7 +97,8 @@ class RelativeFeedback:
             turns instead of lagging by about ``omega_1 x R1 offset / Kr``
             (``docs/math.md#feedforward``). ``False`` (default) is the paper's form; the
             robot experiment files and scenario files turn it on. Calling the task
-            (:meth:`__call__`) gives the feedback part only: ``omega_1`` is the controller's.
+            (:meth:`__call__`) gives the feedback part only: ``omega_1`` is the controller's
+            (the trajectory's own rates are included).
         trajectory: a relative pose trajectory (:mod:`dualarm.references`, in frame 1):
             ``offset(t) = offset + P(t)``, ``Q_rd(t) = Q_m(t) (x) Q_rd``, and its rates are
             fed forward, ``v_rd += [R1 P_dot; R1 omega_m]`` (opening shears, screwing a
@@ -175,16 +177,31 @@ class RelativeFeedback:
             n = p1.size
             if n > 3:
                 raise InvalidInputError(f"point pairs have at most 3 dimensions, got {n}")
+            off3 = _pad(self.offset_for(n), 3)
+            extra = np.zeros(3)
+            if self.trajectory is not None:
+                g = self.trajectory.sample([t], off3)[0]
+                off3, extra = tuple(g[:3]), g[7:10]
             v, _ = _core.feedback_points(tuple(_pad(tuple(p1), 3)), tuple(_pad(tuple(p2), 3)),
-                                         _pad(self.gains(n), 3, 1.0),
-                                         _pad(self.offset_for(n), 3))
-            return np.asarray(v[:n])
+                                         _pad(self.gains(n), 3, 1.0), off3)
+            return np.asarray(v[:n]) + extra[:n]
         q1 = tuple(float(c) for c in state.q1)
         q2 = tuple(float(c) for c in state.q2)
+        off, q_rd = self.offset_for(3), self.q_rd
+        rates = None
+        if self.trajectory is not None:  # the pose at t, and its rates turned to the world
+            g = self.trajectory.sample([t], off, q_rd)[0]
+            off, q_rd = tuple(g[:3]), tuple(g[3:7])
+            rates = (np.asarray(_core_quat.qrotate(q1, tuple(g[7:10]))),
+                     np.asarray(_core_quat.qrotate(q1, tuple(g[10:13]))))
         lin, ang, _, _ = _core.feedback_frames(
             tuple(float(c) for c in p1), q1, tuple(float(c) for c in p2), q2,
-            self.gains(6), self.offset_for(3), self.q_rd)
-        return np.asarray(lin + ang)
+            self.gains(6), off, q_rd)
+        out = np.asarray(lin + ang)
+        if rates is not None:
+            out[:3] += rates[0]
+            out[3:] += rates[1]
+        return out
 
 
 @dataclass(frozen=True)

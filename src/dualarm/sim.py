@@ -304,6 +304,7 @@ def run_records(
     refs = reference_table([]) if refs is None else np.ascontiguousarray(refs)
     if refs.dtype != REFERENCE or refs.ndim != 1 or refs.shape[0] < 1:
         raise InvalidInputError("refs must be a 1-D array of dualarm.core.reference.REFERENCE")
+    _check_references(refs)
     for key in ("reference", "relative_reference"):
         idx = scenarios[key]
         if np.any(idx < 0) or np.any(idx >= refs.shape[0]):
@@ -360,6 +361,27 @@ def run_records(
             _run_subset(_loop.run_batch, rest, scenarios, refs, x0, dts, nst, ev, method, trajs,
                         mets)
     return mets, trajs
+
+
+def _check_references(refs: np.ndarray) -> None:
+    """Every row of a reference table is one the kernels can evaluate (else a clear error)."""
+    from dualarm.core import reference as R
+
+    for i, r in enumerate(refs):
+        kind, n = int(r["kind"]), int(r["count"])
+        if kind not in (R.FIXED, R.SEGMENTS, R.PERIODIC_PATH):
+            raise InvalidInputError(f"refs[{i}] has kind {kind}; valid: {R.FIXED} (fixed), "
+                                    f"{R.SEGMENTS} (segments), {R.PERIODIC_PATH} (periodic)")
+        if kind == R.SEGMENTS:
+            t = r["t"][:n + 1]
+            if not (1 <= n <= R.MAX_SEGMENTS) or t[0] != 0.0 or np.any(np.diff(t) <= 0) or (
+                    int(r["blend"]) not in (R.MINIMUM_JERK, R.HERMITE)):
+                raise InvalidInputError(
+                    f"refs[{i}] must hold 1 to {R.MAX_SEGMENTS} segments with increasing knot "
+                    f"times from 0 and a known blend (build it with dualarm.references."
+                    f"Waypoints), got count {n}, t {t.tolist()}")
+        if not all(np.all(np.isfinite(r[f])) for f in REFERENCE.names or () if f != "kind"):
+            raise InvalidInputError(f"refs[{i}] must be finite")
 
 
 def _run_subset(kernel: Any, rest: np.ndarray, scenarios: np.ndarray, refs: np.ndarray,

@@ -410,7 +410,7 @@ def run_driver(
                         detail = f"tick {ticks}: the reading has non-finite joints {_bad(q)}"
                         break
                     st = LoopState(t_start + k * dt, q, cur.z_p, cur.z_w, cur.qdot,
-                                   cur.branch)
+                                   cur.branch, cur.goal)
                     cur = st
                     info = tick.command(st)
                     ticks += 1
@@ -446,7 +446,8 @@ def run_driver(
                         longest = max(longest, run)
                     else:
                         run = 0
-                    cur = LoopState(st.t + dt, q, info.z_p, info.z_w, qdot, info.branch)
+                    cur = LoopState(st.t + dt, q, info.z_p, info.z_w, qdot, info.branch,
+                                    info.goal)
                     if run >= max_misses:
                         reason = "overrun"
                         detail = (f"tick {ticks - 1}: {run} deadline misses in a row "

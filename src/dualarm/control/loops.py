@@ -120,7 +120,8 @@ def run_dynamic(
     moving = tick.moving_goal
     for k in range(n_ticks):
         q_meas = data.qpos[qidx].copy()
-        state = LoopState(state.t, q_meas, state.z_p, state.z_w, state.qdot, state.branch)
+        state = LoopState(state.t, q_meas, state.z_p, state.z_w, state.qdot, state.branch,
+                          state.goal)
         info = tick.command(state)
         rec.put(k, state.t, q_meas, info)
         if moving:
@@ -132,7 +133,8 @@ def run_dynamic(
             data.ctrl[act] = q_cmd
         for _ in range(substeps):
             mujoco.mj_step(model, data)
-        state = LoopState(state.t + dt, q_meas, info.z_p, info.z_w, info.qdot, info.branch)
+        state = LoopState(state.t + dt, q_meas, info.z_p, info.z_w, info.qdot, info.branch,
+                          info.goal)
     rec.q_final = data.qpos[qidx].copy()
     return rec
 

@@ -14,8 +14,9 @@ so the filtered goal's speed stays under ``v_max`` and its velocity changes by a
 ``a_max dt`` a tick (the ``sqrt(2 a |d|)`` term brakes it to arrive at rest). The goal's
 twist fed forward is the filter's ``(v_f, omega_f)``. Without limits (``inf``) the goal is
 the target itself, with its twist. A tick without a new sample (a drop) holds the last target
-with zero twist; a non-finite sample is rejected (counted): the target becomes the goal as it
-stands, at rest.
+with zero twist; a sample with a non-finite entry or a zero quaternion is rejected (counted):
+the target becomes the goal as it stands, at rest. The filter's state is part of the loop
+state (``LoopState.goal``), so a tick is a function of its state and the stream's input.
 """
 
 from __future__ import annotations
@@ -59,11 +60,21 @@ class TargetLimits:
 
 @njit(cache=True, nogil=True)
 def _limited(d, v_t, v_f, vmax, amax, dt):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """One channel of the limiter: the new filtered velocity (module docstring)."""
+    """One channel of the limiter: the new filtered velocity (module docstring).
+
+    ``d``: how far the filtered goal is from where the target's own motion takes it,
+    ``target - filtered - v_t dt``; the approach speed is the discrete braking bound
+    ``a dt (sqrt(1/4 + 2 |d| / (a dt^2)) - 1/2)``, at which the goal can still stop on the
+    target in whole ticks of deceleration ``a`` (it does not overshoot).
+    """
     n = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
     gain = 0.0
     if n > 0.0:
-        gain = min(n / dt, math.sqrt(2.0 * amax * n)) / n
+        brake = math.inf
+        if not math.isinf(amax):
+            adt = amax * dt
+            brake = adt * (math.sqrt(0.25 + 2.0 * n / (adt * dt)) - 0.5)
+        gain = min(n / dt, brake) / n
     w = (v_t[0] + gain * d[0], v_t[1] + gain * d[1], v_t[2] + gain * d[2])
     dv = (w[0] - v_f[0], w[1] - v_f[1], w[2] - v_f[2])
     m = math.sqrt(dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2])
@@ -75,70 +86,81 @@ def _limited(d, v_t, v_f, vmax, amax, dt):  # type: ignore[no-untyped-def]  # pr
 
 
 @njit(cache=True, nogil=True)
-def filter_target(st, t, p_base, q_base, vmax, amax, wmax, bmax, dt):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """Advance the stream array ``st`` (:data:`~dualarm.control.tick_types.STREAM_SIZE`) a tick.
+def filter_target(st, g_in, g_out, t, p_base, q_base, vmax, amax, wmax, bmax, dt):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """One tick of the limiter: the goal ``(p, Q, v, omega)`` at time ``t`` (s).
 
-    ``t``: the tick's time (s): a second call at the same time (e.g. :meth:`~dualarm.control.
-    tick.ControlTick.problem` then :meth:`~dualarm.control.tick.ControlTick.command`) returns
-    the same goal without advancing; ``p_base``/``q_base``: the goal before the first sample;
-    limits as :class:`TargetLimits`; ``dt`` (s). Returns the goal ``(p, Q, v, omega)``.
+    ``st``: the tick's stream input (:data:`~dualarm.control.tick_types.STREAM_SIZE`: the
+    target ``[p, Q, v, omega]`` and a sample counter); ``g_in``: the filter's state after the
+    previous tick (:data:`~dualarm.control.tick_types.GOAL_STATE`, part of the loop state;
+    not initialised at the first streamed tick, where the filter starts at the goal before
+    the stream, ``p_base``, ``q_base``, and the limits bring it to the first sample);
+    ``g_out``: the state after this tick. A sample is fresh when the counter
+    moved since the previous tick; a fresh sample with a non-finite entry or a zero
+    quaternion is rejected (counted): the target becomes the goal as it stands, at rest.
+    The step is the time since the previous tick (``dt`` at the first). Neither input is
+    written: the same inputs give the same goal.
     """
-    if st[27] != 0.0 and st[29] == t:
-        return ((st[14], st[15], st[16]), (st[17], st[18], st[19], st[20]),
-                (st[21], st[22], st[23]), (st[24], st[25], st[26]))
-    st[29] = t
-    ok = st[13] != 0.0
+    init = g_in[13] != 0.0
+    fresh = st[13] != g_in[14] or not init
+    nq = math.sqrt(st[3] * st[3] + st[4] * st[4] + st[5] * st[5] + st[6] * st[6])
+    valid = nq > 1e-9 and st[13] != 0.0  # a sample exists and is usable
     for i in range(13):
         if not math.isfinite(st[i]):
-            ok = False
-    if st[13] != 0.0 and not ok:  # rejected: the target becomes the goal as it stands
-        st[28] += 1.0
-        for i in range(7):
-            st[i] = st[14 + i]
-        for i in range(7, 13):
-            st[i] = 0.0
-    st[13] = 0.0
-    if st[27] == 0.0:  # first tick: the filter starts at the target (or the base goal)
-        st[27] = 1.0
+            valid = False
+    ok = valid and fresh
+    for i in range(17):
+        g_out[i] = g_in[i]
+    g_out[14] = st[13]
+    if fresh and st[13] != 0.0 and not ok:
+        g_out[15] += 1.0
+    h = dt
+    if init and t > g_in[16]:
+        h = t - g_in[16]
+    g_out[16] = t
+    if not init:
+        g_out[13] = 1.0
         for i in range(13):
-            st[14 + i] = 0.0
-        for i in range(3):
-            st[14 + i] = st[i] if ok else p_base[i]
+            g_out[i] = 0.0
+        for i in range(3):  # the goal before the stream; the limits bring it to the target
+            g_out[i] = p_base[i]
         for i in range(4):
-            st[17 + i] = st[3 + i] if ok else q_base[i]
-        if not ok:  # nothing valid yet: hold the base goal as the target
-            for i in range(3):
-                st[i] = p_base[i]
-            for i in range(4):
-                st[3 + i] = q_base[i]
-    if ok:
+            g_out[3 + i] = q_base[i]
+    p_f = (g_out[0], g_out[1], g_out[2])
+    q_f = (g_out[3], g_out[4], g_out[5], g_out[6])
+    if ok:  # the target and its twist
+        p_t = (st[0], st[1], st[2])
+        q_t = (st[3] / nq, st[4] / nq, st[5] / nq, st[6] / nq)
         v_t = (st[7], st[8], st[9])
         w_t = (st[10], st[11], st[12])
-    else:
-        v_t = (0.0, 0.0, 0.0)
-        w_t = (0.0, 0.0, 0.0)
-    p_t = (st[0], st[1], st[2])
-    q_t = qnormalize((st[3], st[4], st[5], st[6]))
-    p_f = (st[14], st[15], st[16])
-    q_f = (st[17], st[18], st[19], st[20])
+    else:  # no new valid sample: the last target, at rest (the goal itself after a rejection)
+        zero = (0.0, 0.0, 0.0)
+        v_t = zero
+        w_t = zero
+        p_t = p_f
+        q_t = q_f
+        if valid:  # a drop: the last sample holds
+            p_t = (st[0], st[1], st[2])
+            q_t = (st[3] / nq, st[4] / nq, st[5] / nq, st[6] / nq)
     if math.isinf(vmax) and math.isinf(amax):
         p_n = p_t
         v_n = v_t
     else:
-        d = (p_t[0] - p_f[0], p_t[1] - p_f[1], p_t[2] - p_f[2])
-        v_n = _limited(d, v_t, (st[21], st[22], st[23]), vmax, amax, dt)
-        p_n = (p_f[0] + dt * v_n[0], p_f[1] + dt * v_n[1], p_f[2] + dt * v_n[2])
+        d = (p_t[0] - p_f[0] - h * v_t[0], p_t[1] - p_f[1] - h * v_t[1],
+             p_t[2] - p_f[2] - h * v_t[2])
+        v_n = _limited(d, v_t, (g_out[7], g_out[8], g_out[9]), vmax, amax, h)
+        p_n = (p_f[0] + h * v_n[0], p_f[1] + h * v_n[1], p_f[2] + h * v_n[2])
     if math.isinf(wmax) and math.isinf(bmax):
         q_n = q_t
         w_n = w_t
     else:
-        d = qlog(qmul(q_t, (q_f[0], -q_f[1], -q_f[2], -q_f[3])))
-        w_n = _limited(d, w_t, (st[24], st[25], st[26]), wmax, bmax, dt)
-        q_n = qnormalize(qmul(qexp((dt * w_n[0], dt * w_n[1], dt * w_n[2])), q_f))
+        r = qlog(qmul(q_t, (q_f[0], -q_f[1], -q_f[2], -q_f[3])))
+        d = (r[0] - h * w_t[0], r[1] - h * w_t[1], r[2] - h * w_t[2])
+        w_n = _limited(d, w_t, (g_out[10], g_out[11], g_out[12]), wmax, bmax, h)
+        q_n = qnormalize(qmul(qexp((h * w_n[0], h * w_n[1], h * w_n[2])), q_f))
     for i in range(3):
-        st[14 + i] = p_n[i]
-        st[21 + i] = v_n[i]
-        st[24 + i] = w_n[i]
+        g_out[i] = p_n[i]
+        g_out[7 + i] = v_n[i]
+        g_out[10 + i] = w_n[i]
     for i in range(4):
-        st[17 + i] = q_n[i]
+        g_out[3 + i] = q_n[i]
     return p_n, q_n, v_n, w_n

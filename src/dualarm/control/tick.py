@@ -47,7 +47,7 @@ from dualarm.control.stream import TargetLimits, filter_target
 from dualarm.control.tasks.absolute import AbsoluteTask
 from dualarm.control.tasks.base import TickContext
 from dualarm.control.tasks.relative import RelativeTask
-from dualarm.control.tick_types import STREAM_SIZE, TICK, TICK_INFO
+from dualarm.control.tick_types import GOAL_STATE, STREAM_SIZE, TICK, TICK_INFO
 from dualarm.controller import Controller as TaskController
 from dualarm.core import laws as core_laws
 from dualarm.core.control import command_channel, dot3, orientation_error, position_error
@@ -98,6 +98,9 @@ class LoopState(NamedTuple):
         branch: the previous tick's relative quaternion ``Q1^-1 (x) Q2`` on the branch the
             loop carries (``docs/math.md#branch``); ``None`` at the first tick, which takes
             the shortest path.
+        goal: the streamed target filter's state after the previous tick
+            (:data:`~dualarm.control.tick_types.GOAL_STATE`: the filtered goal and its
+            twist); ``None`` before the first streamed tick.
     """
 
     t: float
@@ -106,6 +109,7 @@ class LoopState(NamedTuple):
     z_w: float
     qdot: Array | None = None
     branch: Array | None = None
+    goal: Array | None = None
 
 
 class TickInfo(NamedTuple):
@@ -130,6 +134,8 @@ class TickInfo(NamedTuple):
         n_rows: inequality rows in the QP (e.g. collision pairs within detection).
         branch: the tick's relative quaternion on the carried branch (the next
             :attr:`LoopState.branch`).
+        goal: the stream filter's state after the tick (the next :attr:`LoopState.goal`);
+            ``None`` unless the goal is streamed.
     """
 
     qdot: Array
@@ -151,6 +157,7 @@ class TickInfo(NamedTuple):
     residual_absolute: float = math.nan
     n_rows: int = 0
     branch: Array | None = None
+    goal: Array | None = None
 
     @property
     def a_p(self) -> float:
@@ -197,7 +204,7 @@ def tool_rate(jac1, dof, qdot):  # type: ignore[no-untyped-def]  # pragma: no co
 @njit(cache=True, nogil=True)
 def control_kernel(  # type: ignore[no-untyped-def]
     prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, given, r_prev, qdot_prev, J, b, info,
-    refs, stream,
+    refs, stream, goal_prev,
 ):  # pragma: no cover - compiled
     """Steps 1-4 and 6 of the module docstring and ``V``, in place.
 
@@ -209,8 +216,9 @@ def control_kernel(  # type: ignore[no-untyped-def]
     tick's ``Q1^-1 (x) Q2`` on its carried branch (the identity at the first tick);
     ``qdot_prev``: the previous tick's joint velocities (the relative feed-forward's tool-1
     rate); ``refs``: the :data:`~dualarm.core.reference.REFERENCE` table of the controller's
-    moving goal and relative pose; ``stream``: the streamed target
-    (:mod:`dualarm.control.stream`, read when ``prm.stream``). Writes
+    moving goal and relative pose; ``stream``: the streamed target and ``goal_prev`` the
+    stream filter's state after the previous tick (:mod:`dualarm.control.stream`, read when
+    ``prm.stream``; the new state goes to ``info.goal_state``). Writes
     ``J = [J_r; J_a]``, ``b = [v_rd; v_a*]`` and the
     :data:`~dualarm.control.tick_types.TICK_INFO` record ``info[0]``.
 
@@ -240,9 +248,10 @@ def control_kernel(  # type: ignore[no-untyped-def]
     p_a = ects_position(p1, p2, 0.5)
     q_a = cts_orientation(q1, q2)
     if p.stream:
-        p_d, q_d, v_d, w_d = filter_target(stream, t, sc.p_d, sc.q_d, p.max_speed,
-                                           p.max_acceleration, p.max_angular_speed,
-                                           p.max_angular_acceleration, p.dt)
+        p_d, q_d, v_d, w_d = filter_target(stream, goal_prev, out.goal_state, t, sc.p_d,
+                                           sc.q_d, p.max_speed, p.max_acceleration,
+                                           p.max_angular_speed, p.max_angular_acceleration,
+                                           p.dt)
         if not sc.feedforward_goal:
             v_d = (0.0, 0.0, 0.0)
             w_d = (0.0, 0.0, 0.0)
@@ -334,6 +343,23 @@ def control_kernel(  # type: ignore[no-untyped-def]
 LAW_STEPS = {"safe": ZOH, "frozen": ZOH_FROZEN}
 
 
+def _put_vector(st: np.ndarray, a: int, b: int, x: Any, name: str) -> None:
+    """``st[a:b] = x`` for an array of ``b - a`` numbers (a scalar broadcasts only for 0.0)."""
+    if type(x) is np.ndarray and x.shape == (b - a,):
+        st[a:b] = x
+        return
+    if isinstance(x, float) and x == 0.0:
+        st[a:b] = 0.0
+        return
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = None
+    if arr is None or arr.shape != (b - a,):
+        raise InvalidInputError(f"{name} must be {b - a} numbers, got {x!r}")
+    st[a:b] = arr
+
+
 def _find(tasks: list[Any], cls: type) -> int:
     for i, t in enumerate(tasks):
         if type(t) is cls:
@@ -410,6 +436,7 @@ class ControlTick:
         self._gv = np.zeros(GIVEN_SIZE)  # v_rd, goal and relative pose computed in Python
         self._refs = controller.references()
         self._stream = np.zeros(STREAM_SIZE)
+        self._goal0 = np.zeros(GOAL_STATE)  # the filter before the first streamed tick
         self._streaming = False
         self._py_refs = [(ref, at) for ref, at in ((controller.reference, GIVEN_GOAL),
                                                    (controller.relative_trajectory,
@@ -516,7 +543,7 @@ class ControlTick:
         out = control_kernel(
             self._prm, z_p, z_w, float(state.t), self._jac, self._dof, self._site_xpos,
             self._site_xmat, self._gv, r_prev, qdot_prev, self.J, self.b, self._info,
-            self._refs, self._stream,
+            self._refs, self._stream, self._goal0 if state.goal is None else state.goal,
         )
         if isinstance(coop, QPAlpha):
             r = self.qp.r
@@ -559,35 +586,41 @@ class ControlTick:
         target's orientation), ``v`` (m/s) and ``w`` (rad/s): the target's twist, fed
         forward (zero if not given). From the first call on, the tick's goal is the stream,
         filtered by :attr:`target_limits` (:mod:`dualarm.control.stream`); a tick without a
-        call since the last one counts as a dropped sample (the target holds, zero twist).
-        A non-finite sample is not an error here (the stream is the operator's): the tick
-        rejects it as a drop and counts it (:attr:`stream_rejected`). Costs no rebuild: the
-        values are written into the array the compiled tick reads.
+        call since the previous tick counts as a dropped sample (the target holds, zero
+        twist). A sample with a non-finite value or a zero quaternion is not an error here
+        (the stream is the operator's): the tick rejects it and counts it
+        (:attr:`stream_rejected`). Misshaped input is an
+        :class:`~dualarm.errors.InvalidInputError`. Costs no rebuild: the values are written
+        into the array the compiled tick reads (numpy arrays of the right shape take the
+        fast path).
         """
         st = self._stream
-        st[0:3] = p
+        _put_vector(st, 0, 3, p, "p")
         if q is not None:
-            st[3:7] = q
+            _put_vector(st, 3, 7, q, "q")
         elif not self._streaming:
             st[3:7] = self.controller.q_d
         if v is None and w is None:
             st[7:13] = 0.0
         else:
-            st[7:10] = 0.0 if v is None else v
-            st[10:13] = 0.0 if w is None else w
-        st[13] = 1.0
+            _put_vector(st, 7, 10, 0.0 if v is None else v, "v")
+            _put_vector(st, 10, 13, 0.0 if w is None else w, "w")
+        st[13] += 1.0
         if not self._streaming:
             self._streaming = True
             self._prm[0]["stream"] = True
 
+    def stop_stream(self) -> None:
+        """Return to the controller's own goal (fixed or its reference) from the next tick."""
+        self._streaming = False
+        self._prm[0]["stream"] = False
+
     @property
     def target(self) -> np.ndarray:
-        """The stream array the tick reads (a view).
+        """The stream input the tick reads (a view).
 
-        Layout :data:`~dualarm.control.tick_types.STREAM_SIZE`: raw target ``[p, Q, v,
-        omega]`` (0-12), fresh flag (13), filtered goal (14-26). Writing entries 0-12 and
-        setting 13 to 1 is :meth:`set_target` without its argument handling (the stream must
-        be on).
+        Layout :data:`~dualarm.control.tick_types.STREAM_SIZE`: the target ``[p, Q, v,
+        omega]`` (0-12) and the sample counter (13), which :meth:`set_target` increments.
         """
         return self._stream
 
@@ -599,8 +632,8 @@ class ControlTick:
 
     @property
     def stream_rejected(self) -> int:
-        """Streamed samples rejected as non-finite so far."""
-        return int(self._stream[28])
+        """Streamed samples rejected (non-finite, zero quaternion) up to the last tick."""
+        return int(self._info[0]["goal_state"][15])
 
     def command(self, state: LoopState) -> TickInfo:
         """Joint-velocity command and next law states at ``state`` (``state`` is unchanged).
@@ -634,9 +667,10 @@ class ControlTick:
         except SolverError as exc:
             qdot = self._zero.copy()
             status = int(getattr(exc, "flag", -1))
+        info0 = self._info[0]
         return TickInfo(qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v,
-                        c_p, c_w, status, nb, res_r, res_a, self.qp.k,
-                        self._info[0]["q_r"].copy())
+                        c_p, c_w, status, nb, res_r, res_a, self.qp.k, info0["q_r"].copy(),
+                        info0["goal_state"].copy() if self._streaming else None)
 
     def solve(self, state: LoopState) -> Array:
         """Joint velocities (rad/s) at ``state``.
@@ -652,4 +686,4 @@ class ControlTick:
         info = self.command(state)
         q = state.q + info.qdot * self.dt
         return LoopState(state.t + self.dt, q, info.z_p, info.z_w, info.qdot,
-                         info.branch), info
+                         info.branch, info.goal), info

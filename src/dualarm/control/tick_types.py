@@ -54,13 +54,17 @@ TICK_INFO = np.dtype(
         ("q_r", np.float64, 4),                          # Q1^-1 Q2 on the carried branch
         ("p_d", np.float64, 3), ("q_d", np.float64, 4),  # the goal at this tick
         ("v_d", np.float64, 6),                          # its twist (fed forward)
+        ("goal_state", np.float64, 17),                  # stream filter state after the tick
     ],
     align=True,
 )
 """What one control tick computed (a workspace the kernel writes into)."""
 
-#: Entries of a tick's stream array (:meth:`dualarm.control.tick.ControlTick.set_target`):
-#: the raw target ``[p (3), Q (4), v (3), omega (3)]`` (0-12), a fresh-sample flag (13), the
-#: filtered target in the same layout (14-26), its initialised flag (27), the count of
-#: samples rejected as non-finite (28) and the time of the last filtered tick (29).
-STREAM_SIZE = 30
+#: Entries of a tick's stream input (:meth:`dualarm.control.tick.ControlTick.set_target`):
+#: the target ``[p (3), Q (4), v (3), omega (3)]`` (0-12) and a sample counter (13; 0: no
+#: sample yet).
+STREAM_SIZE = 14
+#: Entries of the stream filter's state (``LoopState.goal``): the filtered goal ``[p, Q, v,
+#: omega]`` (0-12), initialised (13), the counter of the last sample seen (14), samples
+#: rejected so far (15), the time of the tick (16).
+GOAL_STATE = 17

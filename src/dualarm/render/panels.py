@@ -129,15 +129,22 @@ def video_frames(setup: VideoTask, rec: Record, indices: Sequence[int] | NDArray
     qs = _video_q(rec)
     off = np.asarray(setup.relative.offset or (0.0, 0.0, 0.0))
     q_rd = np.asarray(setup.relative.q_rd)
-    goals = goal_rows(setup, rec, np.asarray(indices))
+    idx = np.asarray(indices)
+    goals = goal_rows(setup, rec, idx)
+    traj = getattr(setup.relative, "trajectory", None)
+    rel = None
+    if traj is not None:  # the relative pose moves: its value at each frame's tick
+        ts = rec.t[np.minimum(idx, len(rec.t) - 1)]
+        rel = traj.sample(ts, off, q_rd)
     out = np.empty((len(indices), 4, 7))
     poses = [kin.update(qs[k]) for k in indices]
     _, q_as = _carried(poses)
     for i, ks in enumerate(poses):
+        o, r = (off, q_rd) if rel is None else (rel[i, :3], rel[i, 3:7])
         out[i, 0] = np.concatenate([0.5 * (ks.p1 + ks.p2), q_as[i]])
         out[i, 1] = goals[i]
         out[i, 2] = np.concatenate([ks.p2, ks.q2])
-        out[i, 3] = np.concatenate([ks.p1 + quat_rotate(ks.q1, off), quat_mul(ks.q1, q_rd)])
+        out[i, 3] = np.concatenate([ks.p1 + quat_rotate(ks.q1, o), quat_mul(ks.q1, r)])
     return out
 
 

@@ -125,6 +125,20 @@ class GoalSpec(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> GoalSpec:
+        own = {"offset": {"position", "rotation"},
+               "absolute": {"position", "rotation", "quaternion"},
+               "waypoints": {"t", "position", "rotation", "interpolation"},
+               "periodic": {"amplitude", "frequency", "phase"}}
+        # a key of another kind, set to other than its default (a dumped and re-read
+        # configuration holds every key at its value)
+        foreign = sorted(k for k in set().union(*own.values()) - own[self.kind]
+                         if getattr(self, k) != type(self).model_fields[k].get_default(
+                             call_default_factory=True))
+        if foreign:
+            raise ValueError(f"[goal] keys {foreign} do not apply to kind '{self.kind}' "
+                             f"(offset/absolute: position, rotation, quaternion; waypoints: t, "
+                             f"position, rotation, interpolation; periodic: amplitude, "
+                             f"frequency, phase)")
         if self.kind == "waypoints":
             if "rotation" not in self.model_fields_set and self.t is not None:
                 object.__setattr__(self, "rotation", [[0.0, 0.0, 0.0] for _ in self.t])
