@@ -343,21 +343,39 @@ def control_kernel(  # type: ignore[no-untyped-def]
 LAW_STEPS = {"safe": ZOH, "frozen": ZOH_FROZEN}
 
 
-def _put_vector(st: np.ndarray, a: int, b: int, x: Any, name: str) -> None:
-    """``st[a:b] = x`` for an array of ``b - a`` numbers (a scalar broadcasts only for 0.0)."""
-    if type(x) is np.ndarray and x.shape == (b - a,):
-        st[a:b] = x
-        return
-    if isinstance(x, float) and x == 0.0:
-        st[a:b] = 0.0
-        return
+def _is3(x: Any) -> bool:
+    return type(x) is np.ndarray and x.shape == (3,)  # any real dtype: the writer converts
+
+
+def _is4(x: Any) -> bool:
+    return type(x) is np.ndarray and x.shape == (4,)
+
+
+def _vector(x: Any, n: int, name: str) -> np.ndarray:
+    """``x`` as ``n`` float64 numbers, or an :class:`InvalidInputError` naming it."""
     try:
         arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError):
         arr = None
-    if arr is None or arr.shape != (b - a,):
-        raise InvalidInputError(f"{name} must be {b - a} numbers, got {x!r}")
-    st[a:b] = arr
+    if arr is None or arr.shape != (n,):
+        raise InvalidInputError(f"{name} must be {n} numbers, got {x!r}")
+    return arr
+
+
+@njit(cache=True, nogil=True)
+def _write_target(st, p, q, v, w, put_q):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The stream input from ``p`` (3), ``q`` (4, if ``put_q``), ``v``, ``w`` (3 each).
+
+    Moves the sample counter on. One compiled call: a numpy slice write costs about 0.5 us.
+    """
+    for i in range(3):
+        st[i] = p[i]
+        st[7 + i] = v[i]
+        st[10 + i] = w[i]
+    if put_q:
+        for i in range(4):
+            st[3 + i] = q[i]
+    st[13] += 1.0
 
 
 def _find(tasks: list[Any], cls: type) -> int:
@@ -433,10 +451,14 @@ class ControlTick:
         self._jviews = (self._jac[0, :3], self._jac[0, 3:], self._jac[1, :3], self._jac[1, 3:])
         self._q_home = np.array(dm.q_home, dtype=np.float64)
         self._info = np.zeros(1, TICK_INFO)
+        self._q_r = self._info["q_r"][0]  # views of fields read every tick (a field lookup
+        self._goal_out = self._info["goal_state"][0]  # on the record costs ~1 us)
         self._gv = np.zeros(GIVEN_SIZE)  # v_rd, goal and relative pose computed in Python
         self._refs = controller.references()
         self._stream = np.zeros(STREAM_SIZE)
         self._goal0 = np.zeros(GOAL_STATE)  # the filter before the first streamed tick
+        self._q_d = np.array(controller.q_d, dtype=np.float64)
+        self._zero3 = np.zeros(3)
         self._streaming = False
         self._py_refs = [(ref, at) for ref, at in ((controller.reference, GIVEN_GOAL),
                                                    (controller.relative_trajectory,
@@ -594,18 +616,18 @@ class ControlTick:
         into the array the compiled tick reads (numpy arrays of the right shape take the
         fast path).
         """
-        st = self._stream
-        _put_vector(st, 0, 3, p, "p")
+        if not (_is3(p) and (q is None or _is4(q)) and (v is None or _is3(v))
+                and (w is None or _is3(w))):  # the slow path: convert and check
+            p = _vector(p, 3, "p")
+            q = None if q is None else _vector(q, 4, "q")
+            v = None if v is None else _vector(v, 3, "v")
+            w = None if w is None else _vector(w, 3, "w")
+        z = self._zero3
         if q is not None:
-            _put_vector(st, 3, 7, q, "q")
-        elif not self._streaming:
-            st[3:7] = self.controller.q_d
-        if v is None and w is None:
-            st[7:13] = 0.0
-        else:
-            _put_vector(st, 7, 10, 0.0 if v is None else v, "v")
-            _put_vector(st, 10, 13, 0.0 if w is None else w, "w")
-        st[13] += 1.0
+            _write_target(self._stream, p, q, z if v is None else v, z if w is None else w, True)
+        else:  # keep the last target's orientation (the goal's at the first sample)
+            _write_target(self._stream, p, self._q_d, z if v is None else v,
+                          z if w is None else w, not self._streaming)
         if not self._streaming:
             self._streaming = True
             self._prm[0]["stream"] = True
@@ -667,10 +689,9 @@ class ControlTick:
         except SolverError as exc:
             qdot = self._zero.copy()
             status = int(getattr(exc, "flag", -1))
-        info0 = self._info[0]
         return TickInfo(qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v,
-                        c_p, c_w, status, nb, res_r, res_a, self.qp.k, info0["q_r"].copy(),
-                        info0["goal_state"].copy() if self._streaming else None)
+                        c_p, c_w, status, nb, res_r, res_a, self.qp.k, self._q_r.copy(),
+                        self._goal_out.copy() if self._streaming else None)
 
     def solve(self, state: LoopState) -> Array:
         """Joint velocities (rad/s) at ``state``.
