@@ -23,7 +23,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[2]
 CACHE = ROOT / "out" / "docs-figures"
 #: name in the site -> what makes it
-FIGURES = ("pose.png", "robot.png", "robot_frame.png", "sweep_summary.png")
+FIGURES = ("pose.png", "robot.png", "robot_frame.png", "sweep_summary.png", "tracking.png")
 
 
 def _digest() -> str:
@@ -88,6 +88,8 @@ def make_figures() -> Path:
     _robot_frame(work / "robot", CACHE / "robot_frame.png")
     _cli("sweep", "examples/sweep_quick.toml", "--out", str(work / "sweep"))
     shutil.copy(work / "sweep" / "sweep.png", CACHE / "sweep_summary.png")
+    _cli("robot", "examples/robot_track.toml", "--out", str(work / "track"))
+    shutil.copy(work / "track" / "robot.png", CACHE / "tracking.png")
     stamp.write_text(json.dumps({"digest": digest}))
     return CACHE
 
