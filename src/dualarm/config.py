@@ -37,7 +37,13 @@ from dualarm.laws import CooperationLaw, make_law
 from dualarm.problem import TaskSpaceProblem
 from dualarm.references import PeriodicPath, Reference, Waypoints
 from dualarm.relative import PeriodicRelative, RelativeFeedback
-from dualarm.validation import check_file_kind, check_quaternion, read_toml, validate
+from dualarm.validation import (
+    check_file_kind,
+    check_kind_keys,
+    check_quaternion,
+    read_toml,
+    validate,
+)
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
@@ -129,17 +135,9 @@ class TargetConfig(BaseModel):
             raise ValueError("target kind 'waypoints' needs 't' and 'position'")
         if self.kind == "periodic" and self.amplitude is None:
             raise ValueError("target kind 'periodic' needs 'amplitude'")
-        own = {"fixed": set(), "waypoints": {"t", "position", "rotation", "interpolation"},
-               "periodic": {"amplitude", "frequency", "phase"}}
-        # a key of another kind, set to other than its default (a dumped and re-read
-        # configuration holds every key at its value)
-        foreign = sorted(k for k in set().union(*own.values()) - own[self.kind]
-                         if getattr(self, k) != type(self).model_fields[k].get_default(
-                             call_default_factory=True))
-        if foreign:
-            raise ValueError(f"target keys {foreign} do not apply to kind '{self.kind}' "
-                             f"(kinds: fixed, waypoints: t, position, rotation, interpolation; "
-                             f"periodic: amplitude, frequency, phase)")
+        check_kind_keys(self, self.kind, {
+            "fixed": set(), "waypoints": {"t", "position", "rotation", "interpolation"},
+            "periodic": {"amplitude", "frequency", "phase"}}, "target")
         return self
 
     def reference(self, n: int) -> Reference | None:

@@ -42,6 +42,22 @@ def check_quaternion(name: str, q: list[float] | None) -> list[float] | None:
     return [c / n for c in q]
 
 
+def check_kind_keys(model: BaseModel, kind: str, own: Mapping[str, set[str]],
+                    where: str) -> None:
+    """Raise if ``model`` sets a key of another ``kind`` than its own to other than its default.
+
+    ``own``: the keys of each kind. A dumped and re-read configuration holds every key at its
+    value, so a key counts only where it differs from its default. The message names the keys
+    and the keys of every kind.
+    """
+    fields = type(model).model_fields
+    foreign = sorted(k for k in set().union(*own.values()) - own[kind]
+                     if getattr(model, k) != fields[k].get_default(call_default_factory=True))
+    if foreign:
+        kinds = "; ".join(f"{k}: {', '.join(sorted(v)) or 'none'}" for k, v in own.items())
+        raise ValueError(f"{where} keys {foreign} do not apply to kind '{kind}' ({kinds})")
+
+
 def _fields_of(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:
     """Valid keys at ``loc`` (for suggestions); ``dict[str, Model]`` fields are followed."""
     cur: Any = model

@@ -163,6 +163,25 @@ def pose_rates(frames, law_p, law_w, v1l, v1w, v2l, v2w, u1, u2,  # type: ignore
 
 
 @jit(inline="always")
+def _pose_now(index, refs, t, given, at, p, q):  # type: ignore[no-untyped-def]
+    """A pose that may move: ``(p, Q, v, omega)`` at ``t``.
+
+    ``index``: 0 the record's fixed ``p``, ``q`` (zero twist); ``> 0`` the row of ``refs``
+    displacing them (:func:`dualarm.core.reference.goal_at`); ``-1`` the pose given per call
+    in ``given[at:at + 13]``.
+    """
+    zero = (0.0, 0.0, 0.0)
+    if index > 0:
+        return goal_at(refs[index], t, p, q)
+    if index < 0:
+        return ((given[at], given[at + 1], given[at + 2]),
+                (given[at + 3], given[at + 4], given[at + 5], given[at + 6]),
+                (given[at + 7], given[at + 8], given[at + 9]),
+                (given[at + 10], given[at + 11], given[at + 12]))
+    return (p[0], p[1], p[2]), (q[0], q[1], q[2], q[3]), zero, zero
+
+
+@jit(inline="always")
 def goal_now(sc, refs, t, given):  # type: ignore[no-untyped-def]
     """The absolute goal at ``t``: ``(p_d, Q_d, v_d, omega_d)`` (:mod:`dualarm.core.reference`).
 
@@ -170,22 +189,10 @@ def goal_now(sc, refs, t, given):  # type: ignore[no-untyped-def]
     ``refs`` displacing them; ``-1`` the goal given per call in ``given`` (``GIVEN_GOAL``).
     Without ``sc.feedforward_goal`` the twist is returned as zero (no feed-forward).
     """
-    zero = (0.0, 0.0, 0.0)
-    p_d = (sc.p_d[0], sc.p_d[1], sc.p_d[2])
-    q_d = (sc.q_d[0], sc.q_d[1], sc.q_d[2], sc.q_d[3])
-    v_d = zero
-    w_d = zero
-    if sc.reference > 0:
-        p_d, q_d, v_d, w_d = goal_at(refs[sc.reference], t, sc.p_d, sc.q_d)
-    elif sc.reference < 0:
-        g = GIVEN_GOAL
-        p_d = (given[g], given[g + 1], given[g + 2])
-        q_d = (given[g + 3], given[g + 4], given[g + 5], given[g + 6])
-        v_d = (given[g + 7], given[g + 8], given[g + 9])
-        w_d = (given[g + 10], given[g + 11], given[g + 12])
+    p_d, q_d, v_d, w_d = _pose_now(sc.reference, refs, t, given, GIVEN_GOAL, sc.p_d, sc.q_d)
     if not sc.feedforward_goal:
-        v_d = zero
-        w_d = zero
+        v_d = (0.0, 0.0, 0.0)
+        w_d = (0.0, 0.0, 0.0)
     return p_d, q_d, v_d, w_d
 
 
@@ -196,20 +203,8 @@ def relative_pose_now(sc, refs, t, given):  # type: ignore[no-untyped-def]
     Both in frame 1 (frames; world for points). ``sc.relative_reference`` as
     :func:`goal_now`'s ``reference`` (``-1``: ``GIVEN_RELATIVE`` entries of ``given``).
     """
-    zero = (0.0, 0.0, 0.0)
-    off = (sc.offset[0], sc.offset[1], sc.offset[2])
-    q_rd = (sc.q_rd[0], sc.q_rd[1], sc.q_rd[2], sc.q_rd[3])
-    vo = zero
-    wo = zero
-    if sc.relative_reference > 0:
-        off, q_rd, vo, wo = goal_at(refs[sc.relative_reference], t, sc.offset, sc.q_rd)
-    elif sc.relative_reference < 0:
-        g = GIVEN_RELATIVE
-        off = (given[g], given[g + 1], given[g + 2])
-        q_rd = (given[g + 3], given[g + 4], given[g + 5], given[g + 6])
-        vo = (given[g + 7], given[g + 8], given[g + 9])
-        wo = (given[g + 10], given[g + 11], given[g + 12])
-    return off, q_rd, vo, wo
+    return _pose_now(sc.relative_reference, refs, t, given, GIVEN_RELATIVE, sc.offset,
+                     sc.q_rd)
 
 
 @jit(inline="always")

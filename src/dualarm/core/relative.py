@@ -82,7 +82,8 @@ def relative_twist(kind, frames, f, amplitude, kr, offset, q_rd,  # type: ignore
     feedback task's errors ``e`` and ``F`` (:func:`feedback_frames_twist`; for points
     ``F`` is the identity) and zero and the identity for the other tasks. Free of library
     calls: the lane kernel (:mod:`dualarm.core.lanes`) calls it with its parameter rows, the
-    one-scenario kernel and the robot tick through :func:`desired_twist`.
+    one-scenario kernel and the robot tick through
+    :func:`dualarm.core.loop.relative_command`.
     """
     zero = (0.0, 0.0, 0.0)
     e = zero
@@ -100,26 +101,3 @@ def relative_twist(kind, frames, f, amplitude, kr, offset, q_rd,  # type: ignore
         lin = (given[0], given[1], given[2])
         ang = (given[3], given[4], given[5])
     return lin, ang, e, err_q
-
-
-@jit(inline="always")
-def desired_twist(sc, frames, f, p1, q1, p2, q2, v_rd_given):  # type: ignore[no-untyped-def]
-    """``v_rd`` of a :data:`~dualarm.core.types.SCENARIO` record's relative task.
-
-    ``f`` is :func:`periodic_factor` at the current time (periodic task only); ``v_rd_given``
-    (6: an array or a tuple) is the task's value when it is a Python callable (``GIVEN``).
-    Inlined (like the feedback tasks) into its callers, the one-scenario kernel's controls
-    and the robot tick, so that no array crosses a call there (numba's reference counts
-    around such calls cost atomic operations: issue 6). Returns
-    ``(v_rd linear, v_rd angular, |position error|, error angle)``, the errors of a feedback
-    task (NaN otherwise; the angle is NaN for points too).
-    """
-    lin, ang, e, err_q = relative_twist(sc.relative, frames, f, sc.amplitude, sc.kr, sc.offset,
-                                        sc.q_rd, p1, q1, p2, q2, v_rd_given)
-    rel_pos = math.nan
-    rel_rot = math.nan
-    if sc.relative == FEEDBACK:
-        rel_pos, angle = error_sizes(e, err_q)
-        if frames:
-            rel_rot = angle
-    return lin, ang, rel_pos, rel_rot

@@ -21,7 +21,13 @@ from typing import TYPE_CHECKING, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dualarm.errors import ScenarioError
-from dualarm.validation import check_file_kind, check_quaternion, read_toml, validate
+from dualarm.validation import (
+    check_file_kind,
+    check_kind_keys,
+    check_quaternion,
+    read_toml,
+    validate,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from dualarm.control.config import IKConfig
@@ -125,20 +131,11 @@ class GoalSpec(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> GoalSpec:
-        own = {"offset": {"position", "rotation"},
-               "absolute": {"position", "rotation", "quaternion"},
-               "waypoints": {"t", "position", "rotation", "interpolation"},
-               "periodic": {"amplitude", "frequency", "phase"}}
-        # a key of another kind, set to other than its default (a dumped and re-read
-        # configuration holds every key at its value)
-        foreign = sorted(k for k in set().union(*own.values()) - own[self.kind]
-                         if getattr(self, k) != type(self).model_fields[k].get_default(
-                             call_default_factory=True))
-        if foreign:
-            raise ValueError(f"[goal] keys {foreign} do not apply to kind '{self.kind}' "
-                             f"(offset/absolute: position, rotation, quaternion; waypoints: t, "
-                             f"position, rotation, interpolation; periodic: amplitude, "
-                             f"frequency, phase)")
+        check_kind_keys(self, self.kind, {
+            "offset": {"position", "rotation"},
+            "absolute": {"position", "rotation", "quaternion"},
+            "waypoints": {"t", "position", "rotation", "interpolation"},
+            "periodic": {"amplitude", "frequency", "phase"}}, "[goal]")
         if self.kind == "waypoints":
             if "rotation" not in self.model_fields_set and self.t is not None:
                 object.__setattr__(self, "rotation", [[0.0, 0.0, 0.0] for _ in self.t])
