@@ -43,7 +43,7 @@ def check_quaternion(name: str, q: list[float] | None) -> list[float] | None:
 
 
 def check_kind_keys(model: BaseModel, kind: str, own: Mapping[str, set[str]],
-                    where: str) -> None:
+                    where: str, kind_field: str = "kind") -> None:
     """Raise if ``model`` sets a key of another ``kind`` than its own to other than its default.
 
     ``own``: the keys of each kind. A dumped and re-read configuration holds every key at its
@@ -55,7 +55,8 @@ def check_kind_keys(model: BaseModel, kind: str, own: Mapping[str, set[str]],
                      if getattr(model, k) != fields[k].get_default(call_default_factory=True))
     if foreign:
         kinds = "; ".join(f"{k}: {', '.join(sorted(v)) or 'none'}" for k, v in own.items())
-        raise ValueError(f"{where} keys {foreign} do not apply to kind '{kind}' ({kinds})")
+        raise ValueError(f"{where} keys {foreign} do not apply to {kind_field} '{kind}' "
+                         f"({kinds})")
 
 
 def _fields_of(model: type[BaseModel], loc: tuple[Any, ...]) -> list[str]:

@@ -10,11 +10,24 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike
 
+from dualarm.control.compliance import RelativeAdmittance
 from dualarm.control.config import JointLimits
+from dualarm.control.jam import JamDetector
 from dualarm.control.record import Record
 from dualarm.control.tick import ControlTick, LoopState
 from dualarm.controller import Controller as TaskController
 from dualarm.errors import InvalidInputError, ModelError
+from dualarm.robot.parts import HeldParts
+from dualarm.robot.wrench import (
+    contact_forces,
+    grasp_errors,
+    insertion_depth,
+    internal_wrench,
+    lateral_offset,
+    part_poses,
+    payload_torques,
+    wrist_wrenches,
+)
 
 
 def _n_ticks(rate_hz: float, duration: float) -> int:
@@ -70,6 +83,10 @@ def run_dynamic(
     duration: float = 5.0,
     physics_dt: float = 1e-3,
     limits: JointLimits | None = None,
+    held: HeldParts | None = None,
+    admittance: RelativeAdmittance | None = None,
+    jam: JamDetector | None = None,
+    payload: bool = True,
 ) -> Record:
     """Dynamic closed loop: MuJoCo ``mj_step`` at ``physics_dt``, control at ``rate_hz``.
 
@@ -78,9 +95,18 @@ def run_dynamic(
     ``q_cmd <- q_cmd + qdot dt`` (``q_cmd`` starts at ``q0``). The controller reads the
     measured joint positions each tick; the law states are advanced by the controller.
 
+    With ``held`` (a scene of :func:`dualarm.robot.parts.build_scene` whose model is ``dm``)
+    the record also holds, after each tick's physics steps, the wrist wrenches, contact
+    forces, grasp errors, part poses, the internal wrench of a part held by both hands and
+    the peg's insertion (:class:`Record`). ``admittance`` makes the relative task compliant
+    (:mod:`dualarm.control.compliance`: the relative reference gives way to the measured
+    internal force; a part held by both hands only). ``jam`` stops the run at a jam
+    (:mod:`dualarm.control.jam`; the peg scene only) and puts why in ``Record.event``.
+
     Raises:
         ModelError: the model has no actuator per controlled joint, or actuators that are
             neither velocity nor position servos.
+        InvalidInputError: ``admittance`` or ``jam`` without a scene they apply to.
 
     """
     _n_ticks(rate_hz, duration)  # validates both
@@ -102,6 +128,12 @@ def run_dynamic(
             f"run_dynamic needs one velocity or position actuator per controlled joint; "
             f"model {getattr(dm, 'name', '?')!r} has actuator kind {kind!r}"
         )
+    both = held is not None and len(held.parts) == 1
+    if admittance is not None and not both:
+        raise InvalidInputError("a compliant relative task (admittance) needs a part held by "
+                                "both hands (dualarm.robot.parts.CarriedBox)")
+    if jam is not None and (held is None or held.kind != "peg_in_hole"):
+        raise InvalidInputError("jam detection needs the peg-in-hole scene")
     substeps = max(1, int(round(ratio)))
     dt = substeps * physics_dt
     n_ticks = _n_ticks(1.0 / dt, duration)  # the real control period
@@ -118,6 +150,13 @@ def run_dynamic(
     q_cmd = state.q.copy()
     rec = Record.allocate(n_ticks, tick.n, 1.0 / dt, "dynamic")
     moving = tick.moving_goal
+    if held is not None:
+        rec.allocate_parts(model.nq, len(held.parts))
+    prm_rel = tick.params["controller"]
+    offset0 = np.array(prm_rel["offset"], dtype=np.float64)
+    if admittance is not None:
+        admittance.reset()
+    done = n_ticks
     for k in range(n_ticks):
         q_meas = data.qpos[qidx].copy()
         state = LoopState(state.t, q_meas, state.z_p, state.z_w, state.qdot, state.branch,
@@ -131,12 +170,56 @@ def run_dynamic(
         else:
             q_cmd = q_cmd + info.qdot * dt
             data.ctrl[act] = q_cmd
+        if held is not None and payload:
+            payload_torques(dm, data, held, data.qfrc_applied)
         for _ in range(substeps):
             mujoco.mj_step(model, data)
         state = LoopState(state.t + dt, q_meas, info.z_p, info.z_w, info.qdot, info.branch,
                           info.goal)
+        if held is None:
+            continue
+        event = _measure(rec, k, dm, data, held, state.t, admittance, jam, dt)
+        if admittance is not None:
+            prm_rel["offset"] = offset0 + admittance.shift
+        if event is not None:
+            rec.event = event
+            done = k + 1
+            break
+    if done < n_ticks:
+        rec.truncate(done)
     rec.q_final = data.qpos[qidx].copy()
     return rec
+
+
+def _measure(rec: Record, k: int, dm: Any, data: mujoco.MjData, held: HeldParts, t: float,
+             admittance: RelativeAdmittance | None, jam: JamDetector | None,
+             dt: float) -> str | None:
+    """Store what the held parts feel after tick ``k``; step the admittance; test for a jam."""
+    assert rec.qpos is not None and rec.wrench is not None and rec.contact is not None
+    assert rec.grasp_error is not None and rec.part_pose is not None
+    assert rec.internal is not None and rec.insertion is not None and rec.shift is not None
+    rec.qpos[k] = data.qpos
+    w = wrist_wrenches(dm, data, held)
+    rec.wrench[k] = w
+    con = contact_forces(dm, data, held)
+    rec.contact[k] = con
+    rec.grasp_error[k] = grasp_errors(dm, data, held)
+    rec.part_pose[k] = part_poses(data, held)
+    s1, s2 = dm.site_ids
+    if len(held.parts) == 1:
+        g1, g2 = data.site_xpos[s1], data.site_xpos[s2]
+        w_int, squeeze = internal_wrench(w, g1, g2, data.xpos[held.parts[0]])
+        rec.internal[k, :6] = w_int
+        rec.internal[k, 6] = squeeze
+        if admittance is not None:
+            rec.shift[k] = admittance.update(w_int[:3], data.site_xmat[s1].reshape(3, 3), dt)
+        return None
+    depth = insertion_depth(data, held)
+    lateral = lateral_offset(data, held)
+    rec.insertion[k] = depth, lateral
+    if jam is not None:
+        return jam.update(t, depth, float(con[0]), lateral)
+    return None
 
 
 def _copy_model(model: mujoco.MjModel) -> mujoco.MjModel:

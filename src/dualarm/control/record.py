@@ -28,6 +28,17 @@ class Record:
     ``(N, 4)`` are the goal at each tick when it moves (a reference or a stream; else
     ``None``). ``a_p``, ``a_w``, ``e_p`` and
     ``eps_e`` are read-only aliases (former names).
+
+    Runs with held parts (:mod:`dualarm.robot.parts`, after the tick's physics steps) add:
+    ``qpos`` ``(N, nq)`` (every coordinate, the parts' free joints too), ``wrench`` ``(N, 2,
+    6)`` (each hand's wrench on its part, N and N m, world, about the tool point),
+    ``contact`` ``(N, 3)`` (normal force between the parts and against the world, N; deepest
+    penetration, m), ``grasp_error`` ``(N, 2, 2)`` (each grasp's slip, m and rad),
+    ``part_pose`` ``(N, k, 7)``, ``internal`` ``(N, 7)`` (a part held by both hands: hand 1's
+    internal wrench and the squeeze, N; NaN otherwise), ``insertion`` ``(N, 2)`` (peg: depth
+    in the hole and distance from its axis, m; NaN otherwise), ``shift`` ``(N, 3)`` (the
+    compliant relative task's shift of the relative reference, m, frame 1) and ``event``
+    (why the run stopped early, e.g. a jam; ``None`` when it ran its whole duration).
     """
 
     t: Array
@@ -51,6 +62,15 @@ class Record:
     n_rows: Array | None = None
     p_d: Array | None = None
     q_d: Array | None = None
+    qpos: Array | None = None
+    wrench: Array | None = None
+    contact: Array | None = None
+    grasp_error: Array | None = None
+    part_pose: Array | None = None
+    internal: Array | None = None
+    insertion: Array | None = None
+    shift: Array | None = None
+    event: str | None = None
     fallbacks: int = 0
     rate_hz: float = 0.0
     mode: str = "kinematic"
@@ -101,6 +121,27 @@ class Record:
         self.p_d[k] = info["p_d"]
         self.q_d[k] = info["q_d"]
 
+    def allocate_parts(self, nq: int, n_parts: int) -> None:
+        """Allocate the held-parts columns (NaN) for :meth:`put_parts`."""
+        n = self.t.shape[0]
+        self.qpos = np.full((n, nq), np.nan)
+        self.wrench = np.full((n, 2, 6), np.nan)
+        self.contact = np.full((n, 3), np.nan)
+        self.grasp_error = np.full((n, 2, 2), np.nan)
+        self.part_pose = np.full((n, n_parts, 7), np.nan)
+        self.internal = np.full((n, 7), np.nan)
+        self.insertion = np.full((n, 2), np.nan)
+        self.shift = np.zeros((n, 3))
+
+    def truncate(self, n: int) -> None:
+        """Keep the first ``n`` ticks of every per-tick column (a run stopped early)."""
+        total = self.t.shape[0]
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if (isinstance(v, np.ndarray) and v.ndim >= 1 and f.name != "q_final"
+                    and v.shape[0] == total):
+                setattr(self, f.name, v[:n].copy())
+
     def put(self, k: int, t: float, q: Array, info: TickInfo) -> None:
         """Store tick ``k``."""
         self.t[k] = t
@@ -131,6 +172,11 @@ class Record:
         """All fields as a name -> array dict (scalars as 0-d arrays; absent fields left out)."""
         return {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)
                 if getattr(self, f.name) is not None}
+
+    @property
+    def held(self) -> bool:
+        """Whether the run has held parts' columns."""
+        return self.wrench is not None
 
 
 def save_npz(record: Record, path: str | Path) -> Path:

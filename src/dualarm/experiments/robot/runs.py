@@ -98,11 +98,13 @@ def run_variant(setup: Setup, variant: str) -> Record:
     cfg = setup.cfg
     ctrl = setup.controller(variant)
     if cfg.mode == "dynamic":
-        return run_dynamic(setup.dm, ctrl, setup.q0, cfg.rate_hz, cfg.duration, cfg.physics_dt)
+        return run_dynamic(setup.dm, ctrl, setup.q0, cfg.rate_hz, cfg.duration, cfg.physics_dt,
+                           held=setup.held, admittance=setup.admittance(),
+                           jam=setup.jam_detector())
     return run_kinematic(setup.dm, ctrl, setup.q0, cfg.rate_hz, cfg.duration)
 
 
-_RECORD_SCALARS = {"fallbacks": int, "rate_hz": float, "mode": str}
+_RECORD_SCALARS = {"fallbacks": int, "rate_hz": float, "mode": str, "event": str}
 
 
 def save_run(record: Record, path: str | Path, digest: str) -> Path:

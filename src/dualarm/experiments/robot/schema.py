@@ -182,6 +182,20 @@ class RelativePathSpec(BaseModel):
         return self
 
 
+class ComplianceSpec(BaseModel):
+    """A compliant relative task (``[mating.compliance]``, a part held by both hands).
+
+    The relative position reference gives way to the measured internal force
+    (:class:`dualarm.control.compliance.RelativeAdmittance`).
+    """
+
+    gain: float = Field(0.004, gt=0, description="admittance (m/s per N)")
+    leak: float = Field(float("inf"), gt=0, description="return to the nominal reference (s)")
+    max_shift: float = Field(0.01, gt=0, description="largest shift of the reference (m)")
+    bound: float = Field(5.0, gt=0, description="the squeeze it must stay under (N)")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=True, frozen=True)
+
+
 class MatingSpec(BaseModel):
     """Relative (mating) task: target relative pose and feedback gain."""
 
@@ -197,6 +211,7 @@ class MatingSpec(BaseModel):
     feedforward: bool = Field(True, description="feed forward tool 1's turning: p_rd += "
                               "omega_1 x R1 offset (docs/math.md#feedforward)")
     trajectory: RelativePathSpec | None = Field(None, description="a relative pose path")
+    compliance: ComplianceSpec | None = Field(None, description="admittance on the reference")
 
     @model_validator(mode="after")
     def _check(self) -> MatingSpec:
@@ -266,6 +281,55 @@ class IKSpec(BaseModel):
             raise ScenarioError(f"invalid [ik]: {exc}") from None
 
 
+class PartsSpec(BaseModel):
+    """Held parts (``[parts]``, MuJoCo physics; :mod:`dualarm.robot.parts`). m, kg, s.
+
+    ``scene = "peg_in_hole"``: hand 1 holds a peg, hand 2 a block with a hole; the relative
+    task first aligns the peg ``approach`` above the hole's mouth (by ``align_time``), then
+    inserts it to the bottom over ``insert_time``. ``scene = "carry_box"``: both hands hold one
+    box; the relative task holds the grasp. ``jam``: stop a peg run at a jam.
+    """
+
+    model_config = _STRICT
+    scene: Literal["peg_in_hole", "carry_box"]
+    peg_radius: float = Field(0.010, gt=0)
+    peg_length: float = Field(0.10, gt=0, description="beyond tool 1's point")
+    clearance: float = Field(0.0008, description="radial, peg to the hole's walls")
+    chamfer: float = Field(0.003, ge=0)
+    depth: float = Field(0.04, gt=0, description="of the hole")
+    reach: float = Field(0.22, gt=0, description="tool 2's point to the hole's axis")
+    peg_mass: float = Field(0.1, gt=0)
+    block_mass: float = Field(0.4, gt=0)
+    approach: float = Field(0.02, ge=0, description="the tip's stand-off above the mouth")
+    align_time: float = Field(3.0, gt=0, description="when the insertion starts (s)")
+    insert_time: float = Field(2.0, gt=0, description="how long it takes (s)")
+    jam: bool = Field(True, description="stop the run at a jam")
+    width: float = Field(0.08, gt=0, description="the box's cross-section")
+    overlap: float = Field(0.01, ge=0, description="the box's ends inside the hands")
+    mass: float = Field(1.0, gt=0, description="the box's mass")
+    friction: float = Field(0.3, ge=0)
+    grasp_time_constant: float = Field(0.004, gt=0, description="the weld's solref (s)")
+    contact_time_constant: float = Field(0.004, gt=0, description="the contacts' solref (s)")
+
+    @model_validator(mode="after")
+    def _check(self) -> PartsSpec:
+        peg = {"peg_radius", "peg_length", "clearance", "chamfer", "depth", "reach",
+               "peg_mass", "block_mass", "approach", "align_time", "insert_time", "jam"}
+        check_kind_keys(self, self.scene, {"peg_in_hole": peg,
+                                           "carry_box": {"width", "overlap", "mass"}},
+                        "[parts]", kind_field="scene")
+        return self
+
+
+class PhysicsSpec(BaseModel):
+    """How the joints are driven under MuJoCo physics (``[physics]``, ``mode = "dynamic"``)."""
+
+    model_config = _STRICT
+    servo: Literal["velocity", "position"] = Field(
+        "velocity", description="velocity servos (ctrl = qdot) or position servos")
+    gravity: bool = Field(True, description="gravity on (the arms are compensated)")
+
+
 class RobotExperiment(BaseModel):
     """A complete robot experiment (see :mod:`dualarm.experiments.robot`)."""
 
@@ -283,9 +347,31 @@ class RobotExperiment(BaseModel):
     gains: GainsSpec = GainsSpec()
     laws: LawSpec = LawSpec()
     ik: IKSpec = IKSpec()
+    parts: PartsSpec | None = None
+    physics: PhysicsSpec = PhysicsSpec()
 
     @model_validator(mode="after")
     def _check(self) -> RobotExperiment:
+        if self.parts is not None:
+            if self.mode != "dynamic":
+                raise ValueError("[parts] needs mode = 'dynamic' (held parts are simulated "
+                                 "under MuJoCo physics)")
+            if self.model.path is not None or self.model.name not in ("default", "panda_pair"):
+                raise ValueError("[parts] scenes are built on the models 'default' and "
+                                 f"'panda_pair', got {self.model.path or self.model.name!r}")
+            m = self.mating
+            if self.parts.scene == "peg_in_hole" and (m.offset is not None or m.q_rd is not None
+                                                      or m.trajectory is not None):
+                raise ValueError("the peg_in_hole scene sets the relative task itself (align, "
+                                 "then insert): remove [mating] offset, q_rd and trajectory")
+            if self.parts.scene == "carry_box" and (m.offset not in (None, "start")
+                                                    or m.q_rd not in (None, "start")):
+                raise ValueError("the carry_box scene holds the grasp: [mating] offset and "
+                                 "q_rd must be 'start' or left out")
+        if self.mating.compliance is not None and (self.parts is None
+                                                   or self.parts.scene != "carry_box"):
+            raise ValueError("[mating.compliance] needs a part held by both hands: [parts] "
+                             "scene = 'carry_box'")
         if not self.variants:
             raise ValueError(f"variants must name at least one of {', '.join(VARIANTS)}")
         if len(set(self.variants)) != len(self.variants):
@@ -355,7 +441,8 @@ def far_goal_experiment() -> RobotExperiment:
 
 
 __all__ = [
-    "VARIANTS", "GainsSpec", "GoalSpec", "IKSpec", "LawSpec", "MatingSpec", "ModelSpec",
-    "RobotExperiment", "StartSpec", "VariantName", "Vector", "builtin_experiment",
+    "VARIANTS", "ComplianceSpec", "GainsSpec", "GoalSpec", "IKSpec", "LawSpec", "MatingSpec",
+    "ModelSpec", "PartsSpec", "PhysicsSpec", "RobotExperiment", "StartSpec", "VariantName",
+    "Vector", "builtin_experiment",
     "far_goal_experiment", "load_experiment", "parse_experiment",
 ]

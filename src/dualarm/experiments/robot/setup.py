@@ -23,12 +23,15 @@ import numpy as np
 
 from dualarm import laws
 from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
+from dualarm.control.compliance import RelativeAdmittance
 from dualarm.control.controller import Controller
+from dualarm.control.jam import JamDetector
 from dualarm.errors import InvalidInputError, ScenarioError
 from dualarm.experiments.robot.schema import (
     VARIANTS,
     GoalSpec,
     ModelSpec,
+    PartsSpec,
     RelativePathSpec,
     RobotExperiment,
     Vector,
@@ -36,8 +39,17 @@ from dualarm.experiments.robot.schema import (
 from dualarm.frames import absolute_frame
 from dualarm.references import PeriodicPath, Reference, Waypoints
 from dualarm.relative import RelativeFeedback
-from dualarm.robot.kinematics import Kinematics
+from dualarm.robot.kinematics import Kinematics, KinState
 from dualarm.robot.model import DualArmModel, from_file, load_model
+from dualarm.robot.parts import (
+    CarriedBox,
+    ContactModel,
+    GraspModel,
+    HeldParts,
+    PartScene,
+    PegInHole,
+    build_scene,
+)
 from dualarm.rotations import (
     Array,
     quat_conj,
@@ -89,6 +101,22 @@ class Setup:
     relative: RelativeFeedback
     start: dict[str, Array] = field(repr=False)
     reference: Reference | None = None
+    held: HeldParts | None = None
+
+    def admittance(self) -> RelativeAdmittance | None:
+        """A fresh compliant relative task of ``[mating.compliance]`` (``None`` without)."""
+        c = self.cfg.mating.compliance
+        if c is None:
+            return None
+        return RelativeAdmittance(gain=c.gain, leak=c.leak, max_shift=c.max_shift,
+                                  bound=c.bound)
+
+    def jam_detector(self) -> JamDetector | None:
+        """A fresh jam detector for a peg run with ``[parts] jam = true`` (else ``None``)."""
+        p = self.cfg.parts
+        if p is None or p.scene != "peg_in_hole" or not p.jam:
+            return None
+        return JamDetector(depth=p.depth, capture=p.peg_radius + p.clearance + p.chamfer)
 
     def law_pair(self, variant: str) -> tuple[laws.CooperationLaw, laws.CooperationLaw]:
         """Translation and rotation laws of ``variant``."""
@@ -155,9 +183,16 @@ def start_configuration(cfg: RobotExperiment, dm: DualArmModel) -> Array:
 def build(cfg: RobotExperiment, dm: DualArmModel | None = None) -> Setup:
     """Load the model (unless given) and derive ``q0``, the goal and the mating task."""
     dm = load_experiment_model(cfg.model) if dm is None else dm
+    q0 = start_configuration(cfg, dm)
+    held: HeldParts | None = None
+    if cfg.parts is not None:
+        try:
+            dm, held = build_scene(part_scene(cfg.parts), q0, cfg.model.name,
+                                   cfg.physics.servo, cfg.physics.gravity)
+        except InvalidInputError as exc:
+            raise ScenarioError(f"invalid [parts]: {exc}") from None
     kin = Kinematics(dm)
     home = kin.update(dm.q_home)
-    q0 = start_configuration(cfg, dm)
     ks = kin.update(q0)
     p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
     g = cfg.goal
@@ -174,7 +209,31 @@ def build(cfg: RobotExperiment, dm: DualArmModel | None = None) -> Setup:
                else quat_from_rotvec(np.asarray(g.rotation)))
     q_d = quat_positive(q_d / np.linalg.norm(q_d))
     m = cfg.mating
-    if m.offset == "start":
+    offset, q_rd, trajectory = _relative_target(cfg, held, ks, home)
+    rel = RelativeFeedback(kr=m.kr, offset=tuple(float(v) for v in offset),
+                           q_rd=(float(q_rd[0]), float(q_rd[1]), float(q_rd[2]), float(q_rd[3])),
+                           feedforward=m.feedforward, trajectory=trajectory)
+    start = {"p1": ks.p1, "q1": ks.q1, "p2": ks.p2, "q2": ks.q2, "p_a": p_a, "q_a": q_a}
+    return Setup(cfg, dm, q0, np.asarray(p_d, dtype=np.float64), q_d, rel, start, reference,
+                 held)
+
+
+def _relative_target(cfg: RobotExperiment, held: HeldParts | None, ks: KinState,
+                     home: KinState) -> tuple[Array, Array, Reference | None]:
+    """The mating task's offset (m, frame 1), ``Q_rd`` and relative path.
+
+    A peg scene's are the scene's (inserted, aligned, the insertion path); a box is held where
+    the start holds it; else ``[mating]``'s (default: the gap along the home line and the home
+    relative orientation).
+    """
+    m = cfg.mating
+    if held is not None and held.inserted_offset is not None:
+        assert cfg.parts is not None
+        o0 = quat_rotate(quat_conj(ks.q1), ks.p2 - ks.p1)
+        return (held.inserted_offset, np.array([1.0, 0.0, 0.0, 0.0]),
+                _insertion_path(cfg.parts, o0 - held.inserted_offset))
+    keep = held is not None  # a box: the start's relative pose is the grasp
+    if keep or m.offset == "start":
         offset = quat_rotate(quat_conj(ks.q1), ks.p2 - ks.p1)
     elif m.offset is not None:
         offset = np.asarray(m.offset, dtype=np.float64)
@@ -184,19 +243,42 @@ def build(cfg: RobotExperiment, dm: DualArmModel | None = None) -> Setup:
         if dist < 1e-9:
             raise ScenarioError("the tools coincide at home; give 'mating.offset' explicitly")
         offset = quat_rotate(quat_conj(home.q1), line * (m.gap / dist))
-    if m.q_rd == "start":
+    if keep or m.q_rd == "start":
         q_rd = quat_mul(quat_conj(ks.q1), ks.q2)
     elif m.q_rd is not None:
         q_rd = np.asarray(m.q_rd, dtype=np.float64)
     else:
         q_rd = quat_mul(quat_conj(home.q1), home.q2)
     q_rd = quat_positive(q_rd / np.linalg.norm(q_rd))
-    rel = RelativeFeedback(kr=m.kr, offset=tuple(float(v) for v in offset),
-                           q_rd=(float(q_rd[0]), float(q_rd[1]), float(q_rd[2]), float(q_rd[3])),
-                           feedforward=m.feedforward,
-                           trajectory=_relative_reference(m.trajectory, offset))
-    start = {"p1": ks.p1, "q1": ks.q1, "p2": ks.p2, "q2": ks.q2, "p_a": p_a, "q_a": q_a}
-    return Setup(cfg, dm, q0, np.asarray(p_d, dtype=np.float64), q_d, rel, start, reference)
+    return offset, q_rd, _relative_reference(m.trajectory, offset)
+
+
+def part_scene(p: PartsSpec) -> PartScene:
+    """The :mod:`dualarm.robot.parts` scene of a ``[parts]`` table."""
+    contact = ContactModel(friction=p.friction, solref=(p.contact_time_constant, 1.0))
+    grasp = GraspModel(solref=(p.grasp_time_constant, 1.0))
+    if p.scene == "peg_in_hole":
+        return PegInHole(peg_radius=p.peg_radius, peg_length=p.peg_length,
+                         clearance=p.clearance, chamfer=p.chamfer, depth=p.depth,
+                         reach=p.reach, peg_mass=p.peg_mass, block_mass=p.block_mass,
+                         contact=contact, grasp=grasp)
+    return CarriedBox(width=p.width, overlap=p.overlap, mass=p.mass, contact=contact,
+                      grasp=grasp)
+
+
+def _insertion_path(p: PartsSpec, start: Array) -> Reference:
+    """The peg's relative path: displacements (m, frame 1) of the inserted offset.
+
+    From the start (``start``: the start's offset less the inserted one), minimum-jerk
+    segments: lift the tip to ``approach`` above the mouth's level (``z_1``) by a third of
+    ``align_time``, move over the hole by ``align_time``, then insert to the bottom over
+    ``insert_time``.
+    """
+    back = p.approach + p.depth
+    t1, t2 = p.align_time / 3.0, p.align_time
+    pts = [list(start), [start[0], start[1], max(back, float(start[2]))], [0.0, 0.0, back],
+           [0.0, 0.0, 0.0]]
+    return Waypoints([0.0, t1, t2, t2 + p.insert_time], pts)
 
 
 def _goal_reference(g: GoalSpec) -> Reference:
@@ -236,4 +318,4 @@ def _relative_reference(spec: RelativePathSpec | None, offset: Array) -> Referen
         raise ScenarioError(f"invalid [mating.trajectory]: {exc}") from None
 
 
-__all__ = ["Setup", "build", "load_experiment_model", "start_configuration"]
+__all__ = ["Setup", "build", "load_experiment_model", "part_scene", "start_configuration"]

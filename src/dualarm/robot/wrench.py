@@ -1,0 +1,193 @@
+"""What the held parts feel: wrist wrenches, grasp errors, contact forces, internal wrench.
+
+All read from a MuJoCo ``MjData`` after ``mj_step`` (or ``mj_forward``) of a held-parts scene
+(:func:`dualarm.robot.parts.build_scene`). World frame, N, N m, m, rad.
+
+**Wrist wrench.** MuJoCo's ``force``/``torque`` sensors at a wrist give the wrench that the
+arm (the parent body) exerts on the hand, in the sensor site's frame, the torque about the
+site. Like an F/T sensor's driver, :func:`wrist_wrenches` compensates the hand's own weight
+(the tool-mass compensation: the static load of the hand's subtree, mass ``m_h`` at its centre
+of mass ``c_h``), so what it returns is the wrench the hand exerts on its part, the torque
+about the tool point ``p``:
+
+``f = R_s f_s + m_h g``, ``tau = R_s tau_s + (s - p) x R_s f_s + (c_h - p) x m_h g``
+
+(``g`` the gravity vector, ``s`` the site's position). The hand's own inertial forces are not
+compensated (they vanish at rest; during the motions here they are below 0.1 N).
+
+**Internal wrench.** With the two grasp wrenches ``w_i = (f_i, tau_i)`` on one part, taken at
+the grasp points ``g_i`` (the tool points), the part's net wrench about its centre ``c`` is
+``G w``, ``G = [[I, 0, I, 0], [S(g_1 - c), I, S(g_2 - c), I]]``. The internal wrench is the
+part of ``w`` that ``G`` does not see, ``w_int = (I - G^+ G) w``: forces and torques the hands
+put into the part that do not move it. The **squeeze** is its force along the line between the
+grasps, ``s = f_int,1 . u`` with ``u`` the unit vector from ``g_1`` to ``g_2``: positive when
+the hands push the part together, negative when they pull it apart.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from dualarm.robot.model import DualArmModel
+from dualarm.robot.parts import HeldParts, PegInHole
+from dualarm.rotations import Array, quat_conj, quat_mul, quat_rotate, skew
+
+
+def wrist_wrenches(dm: DualArmModel, data: mujoco.MjData, held: HeldParts) -> Array:
+    """``(2, 6)``: ``[f, tau]`` (N, N m; world; torque about the tool point) on each part.
+
+    Row ``i`` is the wrench that hand ``i + 1`` exerts on what it holds, its own weight
+    compensated (see the module's docstring).
+    """
+    m = dm.model
+    out = np.zeros((2, 6))
+    g = m.opt.gravity
+    for arm in (0, 1):
+        site = held.sensor_sites[arm]
+        fa, ta = held.sensor_adr[arm]
+        rs = data.site_xmat[site].reshape(3, 3)
+        f_s = rs @ data.sensordata[fa:fa + 3]
+        t_s = rs @ data.sensordata[ta:ta + 3]
+        body = held.tool_bodies[arm]
+        mh = float(m.body_subtreemass[body])
+        p = data.site_xpos[dm.site_ids[arm]]
+        s = data.site_xpos[site]
+        c = data.subtree_com[body]
+        out[arm, :3] = f_s + mh * g
+        out[arm, 3:] = t_s + np.cross(s - p, f_s) + np.cross(c - p, mh * g)
+    return out
+
+
+def payload_torques(dm: DualArmModel, data: mujoco.MjData, held: HeldParts,
+                    out: Array | None = None) -> Array:
+    """Joint torques ``(nv,)`` (N m) that hold the parts' weight through the hands.
+
+    What a robot controller applies when it is told its payload: for each part of mass ``m``
+    at centre of mass ``c``, ``tau = -J_h(c)^T m g`` with ``J_h(c)`` the translational Jacobian
+    of the holding hand's body at ``c``; a part held by both hands is shared equally.
+    """
+    m = dm.model
+    tau = np.zeros(m.nv) if out is None else out
+    tau[:] = 0.0
+    jac = np.zeros((3, m.nv))
+    g = m.opt.gravity
+    holders: dict[int, list[int]] = {}
+    for arm in (0, 1):
+        holders.setdefault(held.weld_parts[arm], []).append(arm)
+    for i, arms in holders.items():
+        body = held.parts[i]
+        weight = float(m.body_mass[body]) * g
+        for arm in arms:
+            mujoco.mj_jac(m, data, jac, None, data.xipos[body], held.tool_bodies[arm])
+            tau -= jac.T @ (weight / len(arms))
+    return tau
+
+
+def part_poses(data: mujoco.MjData, held: HeldParts) -> Array:
+    """``(k, 7)``: each part's position (m) and orientation ``(w, x, y, z)``, world."""
+    return np.concatenate([data.xpos[list(held.parts)], data.xquat[list(held.parts)]], axis=1)
+
+
+def grasp_errors(dm: DualArmModel, data: mujoco.MjData, held: HeldParts) -> Array:
+    """``(2, 2)``: each grasp's violation, position (m) and rotation angle (rad).
+
+    How far the part sits from where its weld holds it in the hand: the grasp's slip.
+    """
+    m = dm.model
+    out = np.zeros((2, 2))
+    for arm in (0, 1):
+        eq = held.welds[arm]
+        hand = held.tool_bodies[arm]
+        part = held.parts[held.weld_parts[arm]]
+        rel_p = m.eq_data[eq, 3:6]
+        rel_q = m.eq_data[eq, 6:10]
+        ph, qh = data.xpos[hand], data.xquat[hand]
+        want_p = ph + quat_rotate(qh, rel_p)
+        want_q = quat_mul(qh, rel_q)
+        out[arm, 0] = float(np.linalg.norm(data.xpos[part] - want_p))
+        dq = quat_mul(quat_conj(want_q), data.xquat[part])
+        out[arm, 1] = float(2.0 * np.arctan2(np.linalg.norm(dq[1:]), abs(dq[0])))
+    return out
+
+
+def contact_forces(dm: DualArmModel, data: mujoco.MjData, held: HeldParts) -> Array:
+    """Normal forces and penetration of the parts' contacts.
+
+    Returns ``(3,)``: the normal force between the parts (N), between the parts and the world
+    (N), and the deepest penetration of any part contact (m, >= 0).
+    """
+    m = dm.model
+    part_bodies = set(held.parts)
+    f6 = np.zeros(6)
+    between = world = 0.0
+    depth = 0.0
+    for i in range(data.ncon):
+        con = data.contact[i]
+        b1 = int(m.geom_bodyid[con.geom1])
+        b2 = int(m.geom_bodyid[con.geom2])
+        in1, in2 = b1 in part_bodies, b2 in part_bodies
+        if not (in1 or in2):
+            continue
+        mujoco.mj_contactForce(m, data, i, f6)
+        fn = abs(float(f6[0]))
+        if in1 and in2:
+            between += fn
+        else:
+            world += fn
+        depth = max(depth, -float(con.dist))
+    return np.array([between, world, depth])
+
+
+def internal_wrench(w: Array, g1: Array, g2: Array, c: Array) -> tuple[Array, float]:
+    """The internal wrench of hand 1 (``(6,)``, N and N m) and the squeeze (N).
+
+    ``w``: ``(2, 6)`` grasp wrenches on one part (world, torques about ``g1`` and ``g2``);
+    ``c``: the part's centre. See the module's docstring.
+    """
+    G = np.zeros((6, 12))
+    G[:3, 0:3] = np.eye(3)
+    G[:3, 6:9] = np.eye(3)
+    G[3:, 0:3] = skew(g1 - c)
+    G[3:, 3:6] = np.eye(3)
+    G[3:, 6:9] = skew(g2 - c)
+    G[3:, 9:12] = np.eye(3)
+    ws = w.reshape(12)
+    w_int = ws - np.linalg.pinv(G) @ (G @ ws)
+    u = g2 - g1
+    u = u / np.linalg.norm(u)
+    return w_int[:6].copy(), float(w_int[:3] @ u)
+
+
+def insertion_depth(data: mujoco.MjData, held: HeldParts) -> float:
+    """How deep the peg's tip is in the hole (m): along the hole's axis from the mouth.
+
+    Negative while the tip is outside; ``scene.depth`` at the bottom.
+    """
+    scene = held.scene
+    if not isinstance(scene, PegInHole):
+        return float("nan")
+    peg, block = held.parts
+    tip = data.xpos[peg] + data.xmat[peg].reshape(3, 3) @ np.array([0.0, 0.0, scene.peg_length])
+    rb = data.xmat[block].reshape(3, 3)
+    mouth = data.xpos[block] + rb @ scene.hole_mouth_block()
+    return float((tip - mouth) @ rb[:, 2])
+
+
+def lateral_offset(data: mujoco.MjData, held: HeldParts) -> float:
+    """Distance (m) of the peg's tip from the hole's axis (NaN for the box)."""
+    scene = held.scene
+    if not isinstance(scene, PegInHole):
+        return float("nan")
+    peg, block = held.parts
+    tip = data.xpos[peg] + data.xmat[peg].reshape(3, 3) @ np.array([0.0, 0.0, scene.peg_length])
+    rb = data.xmat[block].reshape(3, 3)
+    d = rb.T @ (tip - data.xpos[block]) - scene.hole_mouth_block()
+    return float(np.hypot(d[0], d[1]))
+
+
+__all__ = [
+    "payload_torques",
+    "contact_forces", "grasp_errors", "insertion_depth", "internal_wrench", "lateral_offset",
+    "part_poses", "wrist_wrenches",
+]
