@@ -413,6 +413,11 @@ def robot(
     _table(f"{cfg.name}: model {m['model']}, {cfg.mode}, {cfg.duration:g} s at "
            f"{cfg.rate_hz:g} Hz", rx.TABLE_HEADER, rx.table_rows(m))
     _caption(rx.TABLE_UNITS)
+    if cfg.parts is not None:
+        from dualarm.experiments.robot.parts_metrics import parts_rows
+
+        header, rows = parts_rows(m)
+        _table(f"held parts: {cfg.parts.scene}", header, rows)
     qc = m.get("qp_comparison")
     if qc:
         rows = [[mode, f"{s['position_iae']:.4g}", f"{s['orientation_iae']:.4g}",

@@ -15,14 +15,19 @@
 * :mod:`dualarm.control.driver`: :func:`run_driver`, the real-time loop on a robot's
   :class:`JointDriver`; :mod:`dualarm.control.simdriver`: :class:`SimulatedDriver`, MuJoCo
   physics in a thread behind that interface.
+* :mod:`dualarm.control.compliance`: :class:`RelativeAdmittance`, the compliant relative task
+  for a part held by both hands; :mod:`dualarm.control.jam`: :class:`JamDetector` for an
+  insertion (both used by :func:`run_dynamic` with held parts, :mod:`dualarm.robot.parts`).
 
 The plant it drives is :mod:`dualarm.robot`; nothing here imports :mod:`dualarm.render`.
 """
 
 from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
+from dualarm.control.compliance import RelativeAdmittance
 from dualarm.control.config import IKConfig, JointLimits, make_limits
 from dualarm.control.controller import Controller
 from dualarm.control.driver import DriverReport, DriverStopError, JointDriver, run_driver
+from dualarm.control.jam import JamDetector
 from dualarm.control.loops import run_dynamic, run_kinematic
 from dualarm.control.record import Record, save_npz
 from dualarm.control.simdriver import SimulatedDriver
@@ -35,14 +40,16 @@ __all__ = [
     "DriverReport",
     "DriverStopError",
     "IKConfig",
-    "TargetLimits",
+    "JamDetector",
     "JointDriver",
     "JointLimits",
     "LoopState",
     "ManipulabilityRatio",
     "QPAlpha",
     "Record",
+    "RelativeAdmittance",
     "SimulatedDriver",
+    "TargetLimits",
     "TickInfo",
     "control_kernel",
     "make_limits",

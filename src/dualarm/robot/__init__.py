@@ -5,7 +5,10 @@
   robosuite-models, any MJCF/URDF by site and joint names);
 * :mod:`dualarm.robot.kinematics`: tool poses and Jacobians from MuJoCo, the exact relative,
   absolute (CTS) and ECTS Jacobians;
-* :mod:`dualarm.robot.collision`: monitored geom pairs, signed distances and their Jacobians.
+* :mod:`dualarm.robot.collision`: monitored geom pairs, signed distances and their Jacobians;
+* :mod:`dualarm.robot.parts`: scenes with held parts (peg-in-hole, a carried box: welded
+  grasps, part contacts, wrist force/torque sensors); :mod:`dualarm.robot.wrench`: what they
+  measure (wrist wrenches, grasp errors, contact forces, the internal wrench, the insertion).
 
 The controller that drives a plant is :mod:`dualarm.control`; rendering is :mod:`dualarm.render`.
 """
@@ -30,11 +33,15 @@ from dualarm.robot.model import (
     load_model,
     load_panda_pair,
     load_yumi,
+    model_recipe,
 )
+from dualarm.robot.parts import CarriedBox, HeldParts, PegInHole, build_scene
 
 __all__ = [
+    "CarriedBox",
     "CooperativeState",
     "DualArmModel",
+    "HeldParts",
     "KinState",
     "Kinematics",
     "absolute_jacobian",
@@ -48,6 +55,9 @@ __all__ = [
     "load_model",
     "load_panda_pair",
     "load_yumi",
+    "model_recipe",
+    "PegInHole",
+    "build_scene",
     "relative_jacobian",
     "twist_matrices_fast",
 ]

@@ -23,6 +23,7 @@ import numpy as np
 from dualarm.control import Record, run_dynamic, run_kinematic
 from dualarm.experiments.robot.figure import make_figure
 from dualarm.experiments.robot.metrics import comparison, variant_metrics
+from dualarm.experiments.robot.parts_metrics import parts_metrics
 from dualarm.experiments.robot.schema import ModelSpec, RobotExperiment
 from dualarm.experiments.robot.setup import Setup, build
 from dualarm.io import remove_temporaries, write_json
@@ -91,6 +92,19 @@ def config_hash(cfg: RobotExperiment, variant: str) -> str:
     }
     text = json.dumps(payload, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def held_metrics(setup: Setup, rec: Record) -> dict[str, Any]:
+    """:func:`~dualarm.experiments.robot.parts_metrics.parts_metrics` of a held-parts run."""
+    held, cfg = setup.held, setup.cfg
+    assert held is not None and cfg.parts is not None
+    m = setup.dm.model
+    adr = int(m.jnt_qposadr[m.body_jntadr[held.parts[0]]])
+    c = cfg.mating.compliance
+    return parts_metrics(rec, held, setup.start, setup.p_d, setup.q_d,
+                         np.asarray(setup.dm.qpos_home[adr:adr + 7]), cfg.parts.mass,
+                         float(np.linalg.norm(m.opt.gravity)), cfg.parts.settle,
+                         None if c is None else c.bound)
 
 
 def run_variant(setup: Setup, variant: str) -> Record:
@@ -254,6 +268,10 @@ def run_experiment(
             progress(f"{v}: {len(rec.t)} ticks in {time.perf_counter() - t0:.2f} s")
     t_runs = time.perf_counter() - t_start
     per_variant = {v: variant_metrics(setup.dm, r, cfg.ik.limit_gain) for v, r in records.items()}
+    if setup.held is not None:
+        for v, r in records.items():
+            if r.held:
+                per_variant[v]["parts"] = held_metrics(setup, r)
     metrics = {
         "experiment": cfg.name,
         "model": setup.dm.name,
@@ -273,7 +291,7 @@ def run_experiment(
         "config": cfg.model_dump(mode="json"),
     }
     qv = next((v for v in ("asymmetric", "barrier") if v in records), None)
-    if qv is not None:
+    if qv is not None and setup.held is None:  # the QP comparison runs no held parts
         metrics["qp_comparison"] = qp_comparison(setup, qv, records[qv])
     files.append(write_json(out / "metrics.json", metrics))
     t_fig = 0.0
@@ -286,7 +304,7 @@ def run_experiment(
 
 
 __all__ = [
-    "ExperimentResult", "config_hash", "load_run", "model_digest", "qp_comparison",
+    "ExperimentResult", "config_hash", "held_metrics", "load_run", "model_digest", "qp_comparison",
     "run_experiment",
     "run_variant", "save_run",
 ]

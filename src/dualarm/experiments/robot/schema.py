@@ -306,7 +306,11 @@ class PartsSpec(BaseModel):
     jam: bool = Field(True, description="stop the run at a jam")
     width: float = Field(0.08, gt=0, description="the box's cross-section")
     overlap: float = Field(0.01, ge=0, description="the box's ends inside the hands")
+    misfit: float = Field(0.004, description="the relative task was taught on a box shorter "
+                          "by this (m): the hands squeeze the real one")
     mass: float = Field(1.0, gt=0, description="the box's mass")
+    settle: float = Field(0.5, ge=0, description="when the carry starts (s): the squeeze "
+                          "over the carry is taken from there")
     friction: float = Field(0.3, ge=0)
     grasp_time_constant: float = Field(0.004, gt=0, description="the weld's solref (s)")
     contact_time_constant: float = Field(0.004, gt=0, description="the contacts' solref (s)")
@@ -315,9 +319,9 @@ class PartsSpec(BaseModel):
     def _check(self) -> PartsSpec:
         peg = {"peg_radius", "peg_length", "clearance", "chamfer", "depth", "reach",
                "peg_mass", "block_mass", "approach", "align_time", "insert_time", "jam"}
-        check_kind_keys(self, self.scene, {"peg_in_hole": peg,
-                                           "carry_box": {"width", "overlap", "mass"}},
-                        "[parts]", kind_field="scene")
+        box = {"width", "overlap", "misfit", "mass", "settle"}
+        check_kind_keys(self, self.scene, {"peg_in_hole": peg, "carry_box": box}, "[parts]",
+                        kind_field="scene")
         return self
 
 

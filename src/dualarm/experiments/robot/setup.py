@@ -222,9 +222,9 @@ def _relative_target(cfg: RobotExperiment, held: HeldParts | None, ks: KinState,
                      home: KinState) -> tuple[Array, Array, Reference | None]:
     """The mating task's offset (m, frame 1), ``Q_rd`` and relative path.
 
-    A peg scene's are the scene's (inserted, aligned, the insertion path); a box is held where
-    the start holds it; else ``[mating]``'s (default: the gap along the home line and the home
-    relative orientation).
+    A peg scene's are the scene's (inserted, aligned, the insertion path); a box is held
+    where the start holds it, less ``[parts] misfit`` along the grasp line; else
+    ``[mating]``'s (default: the gap along the home line and the home relative orientation).
     """
     m = cfg.mating
     if held is not None and held.inserted_offset is not None:
@@ -235,6 +235,9 @@ def _relative_target(cfg: RobotExperiment, held: HeldParts | None, ks: KinState,
     keep = held is not None  # a box: the start's relative pose is the grasp
     if keep or m.offset == "start":
         offset = quat_rotate(quat_conj(ks.q1), ks.p2 - ks.p1)
+        if keep and cfg.parts is not None and cfg.parts.misfit:  # taught on a shorter box
+            n = float(np.linalg.norm(offset))
+            offset = offset * (1.0 - cfg.parts.misfit / n)
     elif m.offset is not None:
         offset = np.asarray(m.offset, dtype=np.float64)
     else:

@@ -1,0 +1,229 @@
+"""Held parts under MuJoCo physics (issue 21): peg-in-hole, a carried box, forces, compliance."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from dualarm.control import RelativeAdmittance
+from dualarm.control.jam import JamDetector
+from dualarm.errors import InvalidInputError, ScenarioError
+from dualarm.experiments import robot as rx
+from dualarm.experiments.robot.runs import held_metrics, load_run, run_variant, save_run
+from dualarm.robot.collision import trajectory_clearance
+from dualarm.robot.parts import CarriedBox, PegInHole, build_scene
+from dualarm.robot.wrench import internal_wrench, wrist_wrenches
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _cfg(name: str, **changes):
+    cfg = rx.load_experiment(EXAMPLES / name)
+    data = cfg.model_dump()
+    for key, value in changes.items():
+        head, _, last = key.rpartition(".")
+        cur = data
+        for h in head.split(".") if head else []:
+            cur = cur[h]
+        cur[last] = value
+    return rx.parse_experiment(data)
+
+
+def _metrics(setup, variant):
+    rec = run_variant(setup, variant)
+    return rec, held_metrics(setup, rec)
+
+
+@pytest.fixture(scope="module")
+def peg_setup():
+    return rx.build(_cfg("robot_peg_in_hole.toml"))
+
+
+@pytest.fixture(scope="module")
+def peg_runs(peg_setup):
+    return {v: _metrics(peg_setup, v) for v in ("symmetric", "asymmetric", "barrier")}
+
+
+@pytest.fixture(scope="module")
+def box_runs():
+    with_c = rx.build(_cfg("robot_carry_box.toml"))
+    without = rx.build(_cfg("robot_carry_box.toml", **{"mating.compliance": None}))
+    return {"compliant": _metrics(with_c, "asymmetric"), "stiff": _metrics(without, "asymmetric"),
+            "setup": with_c}
+
+
+# --------------------------------------------------------------------- the scene itself
+@pytest.mark.parametrize("scene", [PegInHole(), CarriedBox()])
+def test_grasps_hold_exactly_at_the_start(scene):
+    dm, held = build_scene(scene)
+    m = dm.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = dm.qpos_home
+    mujoco.mj_forward(m, d)
+    eq = d.efc_type == mujoco.mjtConstraint.mjCNSTR_EQUALITY
+    assert eq.sum() == 12  # two welds of 6 rows
+    assert np.abs(d.efc_pos[eq]).max() < 1e-9
+    assert d.ncon == 0  # nothing touches at the start
+    assert len(held.welds) == 2 and dm.model.nsensor == 4
+
+
+def test_the_hand_geoms_stay_contact_free_the_parts_collide():
+    dm, held = build_scene(PegInHole())
+    m = dm.model
+    part_geoms = {g for gs in held.part_geoms for g in gs}
+    for g in range(m.ngeom):
+        name = m.geom(g).name
+        if g in part_geoms or name in ("floor", "table_top", "table_leg"):
+            assert m.geom_contype[g] and m.geom_conaffinity[g], name
+        else:
+            assert m.geom_contype[g] == 0 and m.geom_conaffinity[g] == 0, name
+
+
+def test_scene_parameters_are_checked():
+    with pytest.raises(InvalidInputError, match="reach"):
+        PegInHole(reach=0.01)
+    with pytest.raises(InvalidInputError, match="mass"):
+        CarriedBox(mass=0.0)
+    with pytest.raises(InvalidInputError, match="servo"):
+        build_scene(CarriedBox(), servo="torque")  # type: ignore[arg-type]
+
+
+def test_internal_wrench_separates_squeeze_from_what_moves_the_part():
+    g1, g2, c = np.array([0.0, 0.2, 0.0]), np.array([0.0, -0.2, 0.0]), np.zeros(3)
+    u = (g2 - g1) / 0.4
+    squeeze = np.zeros((2, 6))
+    squeeze[0, :3], squeeze[1, :3] = 3.0 * u, -3.0 * u  # both push into the part
+    w_int, s = internal_wrench(squeeze, g1, g2, c)
+    assert s == pytest.approx(3.0) and np.allclose(w_int[:3], 3.0 * u)
+    lift = np.zeros((2, 6))
+    lift[:, 2] = 4.9  # both hold it up: nothing internal
+    w_int, s = internal_wrench(lift, g1, g2, c)
+    assert abs(s) < 1e-12 and np.abs(w_int).max() < 1e-12
+
+
+def test_wrist_wrench_compensates_the_hands_weight():
+    dm, held = build_scene(CarriedBox(mass=2.0), servo="position")
+    m = dm.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = dm.qpos_home
+    d.ctrl[dm.actuator_ids] = dm.q_home  # position servos hold the arms; the welds the box
+    for _ in range(1500):
+        mujoco.mj_step(m, d)
+    w = wrist_wrenches(dm, d, held)
+    assert w[:, 2].sum() == pytest.approx(2.0 * 9.81, rel=0.02)
+
+
+# --------------------------------------------------------------------- peg-in-hole
+def test_peg_inserts_with_symmetric_and_both_adaptive_laws(peg_runs):
+    for v, (_rec, p) in peg_runs.items():
+        assert p["inserted"], (v, p)
+        assert p["time_to_full_depth"] is not None and p["time_to_full_depth"] < 6.0, v
+        assert p["event"] is None and not p["jammed"]
+        # the misplaced hole (1.2 mm > 0.8 mm clearance) is found through the chamfer
+        assert p["contact_force_max"] > 1.0, v
+        assert p["lateral_final"] <= 0.0008 + 1e-4, v
+
+
+def test_peg_run_bounds_grasp_slip_and_interpenetration(peg_setup, peg_runs):
+    for v, (rec, p) in peg_runs.items():
+        assert p["grasp_error_max"] < 5e-4 and p["grasp_rotation_max"] < 0.01, v
+        assert p["penetration_max"] < 5e-4, v  # well under a millimetre
+        cl = trajectory_clearance(peg_setup.dm, rec.q[::10])
+        assert cl.min_distance > 0.0, v  # the arms never touch
+
+
+def test_a_peg_that_cannot_fit_is_reported_as_a_jam():
+    setup = rx.build(_cfg("robot_peg_in_hole.toml", **{"parts.clearance": -0.002}))
+    rec, p = _metrics(setup, "symmetric")
+    assert p["jammed"] and not p["inserted"]
+    assert rec.event is not None and "jammed" in rec.event
+    assert rec.t[-1] < setup.cfg.duration - 0.5  # stopped, not left running
+    assert p["depth_final"] < 0.005
+
+
+def test_jam_detector_rule():
+    jd = JamDetector(depth=0.04, capture=0.005, window=0.5)
+    # progress: no jam
+    assert all(jd.update(0.01 * k, 0.001 * k, 2.0 + k, 0.0) is None for k in range(100))
+    jd = JamDetector(depth=0.04, capture=0.005, window=0.5)
+    out = [jd.update(0.01 * k, 0.01, 5.0 + 0.5 * k, 0.0) for k in range(100)]
+    assert any(o is not None and o.startswith("jammed") for o in out)
+    jd = JamDetector(depth=0.04, capture=0.005, window=0.5)  # off the hole: not a jam
+    assert all(jd.update(0.01 * k, 0.01, 5.0 + 0.5 * k, 0.02) is None for k in range(100))
+    with pytest.raises(InvalidInputError, match="window"):
+        JamDetector(depth=0.04, capture=0.005, window=0.0)
+
+
+# --------------------------------------------------------------------- the carried box
+def test_carried_box_weight_is_held_by_the_two_wrists(box_runs):
+    for key in ("compliant", "stiff"):
+        p = box_runs[key][1]
+        assert p["weight_ratio"] == pytest.approx(1.0, abs=0.02), key
+
+
+def test_compliant_relative_task_keeps_the_squeeze_under_its_bound(box_runs):
+    pc = box_runs["compliant"][1]
+    ps = box_runs["stiff"][1]
+    bound = box_runs["setup"].cfg.mating.compliance.bound
+    assert pc["within_bound"] is True and pc["squeeze_carry_max"] <= bound
+    assert ps["squeeze_carry_max"] > bound  # without it the taught gap squeezes the box
+    assert pc["squeeze_carry_rms"] < 0.25 * ps["squeeze_carry_rms"]
+    assert pc["shift_max"] > 0.5 * box_runs["setup"].cfg.parts.misfit  # it gave way
+
+
+def test_carried_box_follows_the_path(box_runs):
+    for key in ("compliant", "stiff"):
+        rec, p = box_runs[key]
+        assert p["box_position_error_max"] < 0.01, key  # m, along a 0.1 m path
+        assert p["box_rotation_error_max"] < 0.02, key
+        assert p["grasp_error_max"] < 5e-4, key
+        assert p["contact_force_max"] == 0.0  # one part: nothing between parts
+
+
+def test_held_run_round_trips_through_its_file(box_runs, tmp_path):
+    rec = box_runs["compliant"][0]
+    path = save_run(rec, tmp_path / "r.npz", "abc")
+    back, digest = load_run(path)
+    assert digest == "abc" and back.held and back.event is None
+    assert np.array_equal(back.wrench, rec.wrench) and np.array_equal(back.shift, rec.shift)
+
+
+def test_position_servos_carry_the_box_too():
+    setup = rx.build(_cfg("robot_carry_box.toml", duration=1.5,
+                          **{"physics.servo": "position"}))
+    assert setup.dm.actuator_kind == "position"
+    rec, p = _metrics(setup, "symmetric")
+    assert rec.event is None and p["grasp_error_max"] < 5e-4
+    assert np.all(np.isfinite(rec.wrench))
+
+
+def test_admittance_rule():
+    a = RelativeAdmittance(gain=0.01, max_shift=0.002)
+    r1 = np.eye(3)
+    for _ in range(10):
+        a.update(np.array([0.0, 5.0, 0.0]), r1, 0.01)
+    assert a.shift[1] == pytest.approx(0.002)  # capped
+    a.reset()
+    assert not a.shift.any()
+    with pytest.raises(InvalidInputError, match="gain"):
+        RelativeAdmittance(gain=-1.0)
+
+
+# --------------------------------------------------------------------- files
+@pytest.mark.parametrize(("change", "match"), [
+    ({"mode": "kinematic"}, "mode = 'dynamic'"),
+    ({"model.name": "yumi"}, "'default' and 'panda_pair'"),
+    ({"mating.offset": [0.0, 0.1, 0.0]}, "sets the relative task itself"),
+    ({"parts.mass": 2.0}, "do not apply to scene 'peg_in_hole'"),
+])
+def test_bad_parts_files_are_one_clear_error(change, match):
+    with pytest.raises(ScenarioError, match=match):
+        _cfg("robot_peg_in_hole.toml", **change)
+
+
+def test_compliance_needs_a_box():
+    with pytest.raises(ScenarioError, match="carry_box"):
+        _cfg("robot_peg_in_hole.toml", **{"mating.compliance": {"gain": 0.01}})
