@@ -69,6 +69,7 @@ nav:
       - The task-space API: guide/taskspace.md
       - The robot controller: guide/robot.md
       - Moving tasks: guide/tracking.md
+      - Held parts under physics: guide/parts.md
       - Your own task or limit: guide/custom.md
       - Sweeps and Dask: guide/sweeps.md
       - The viewer and the video: guide/viewer-video.md

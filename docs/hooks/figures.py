@@ -23,7 +23,8 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[2]
 CACHE = ROOT / "out" / "docs-figures"
 #: name in the site -> what makes it
-FIGURES = ("pose.png", "robot.png", "robot_frame.png", "sweep_summary.png", "tracking.png")
+FIGURES = ("pose.png", "robot.png", "robot_frame.png", "sweep_summary.png", "tracking.png",
+           "parts_peg.png", "parts_box.png")
 
 
 def _digest() -> str:
@@ -64,6 +65,21 @@ def _robot_frame(run_dir: Path, path: Path, t: float = 1.5) -> None:
         iio.imwrite(path, gv.frame(i))
 
 
+def _parts_frame(example: str, run_dir: Path, path: Path, t: float,
+                 variant: str = "asymmetric") -> None:
+    """One frame of a held-parts example's video (one variant) at time ``t`` (s)."""
+    import imageio.v3 as iio
+
+    from dualarm.experiments import robot as rx
+    from dualarm.render.grid_video import GridVideo
+
+    cfg = rx.load_experiment(ROOT / "examples" / example)
+    cfg = rx.parse_experiment({**cfg.model_dump(), "variants": [variant]})
+    res = rx.run_experiment(cfg, run_dir, figure=False)
+    with GridVideo(res.setup, res.records, None, 30.0, 960, 720, False, True) as gv:
+        iio.imwrite(path, gv.frame(min(gv.count - 1, round(t * 30.0))))
+
+
 def make_figures() -> Path:
     """Make the figures in :data:`CACHE` unless they are up to date; return the folder."""
     digest = _digest()
@@ -90,6 +106,8 @@ def make_figures() -> Path:
     shutil.copy(work / "sweep" / "sweep.png", CACHE / "sweep_summary.png")
     _cli("robot", "examples/robot_track.toml", "--out", str(work / "track"))
     shutil.copy(work / "track" / "robot.png", CACHE / "tracking.png")
+    _parts_frame("robot_peg_in_hole.toml", work / "peg", CACHE / "parts_peg.png", 4.1)
+    _parts_frame("robot_carry_box.toml", work / "box", CACHE / "parts_box.png", 2.0)
     stamp.write_text(json.dumps({"digest": digest}))
     return CACHE
 

@@ -24,6 +24,7 @@ from dualarm.robot.wrench import (
     insertion_depth,
     internal_wrench,
     lateral_offset,
+    part_contact,
     part_poses,
     payload_torques,
     wrist_wrenches,
@@ -205,6 +206,8 @@ def _measure(rec: Record, k: int, dm: Any, data: mujoco.MjData, held: HeldParts,
     rec.contact[k] = con
     rec.grasp_error[k] = grasp_errors(dm, data, held)
     rec.part_pose[k] = part_poses(data, held)
+    if rec.contact_point is not None and con[0] > 0.0:
+        rec.contact_point[k] = part_contact(dm, data, held)
     s1, s2 = dm.site_ids
     if len(held.parts) == 1:
         g1, g2 = data.site_xpos[s1], data.site_xpos[s2]

@@ -36,8 +36,10 @@ class Record:
     penetration, m), ``grasp_error`` ``(N, 2, 2)`` (each grasp's slip, m and rad),
     ``part_pose`` ``(N, k, 7)``, ``internal`` ``(N, 7)`` (a part held by both hands: hand 1's
     internal wrench and the squeeze, N; NaN otherwise), ``insertion`` ``(N, 2)`` (peg: depth
-    in the hole and distance from its axis, m; NaN otherwise), ``shift`` ``(N, 3)`` (the
-    compliant relative task's shift of the relative reference, m, frame 1) and ``event``
+    in the hole and distance from its axis, m; NaN otherwise), ``contact_point`` ``(N, 6)``
+    (where the parts touch, m, and the net contact force on the second part, N), ``shift``
+    ``(N, 3)`` (the compliant relative task's shift of the relative reference, m, frame 1)
+    and ``event``
     (why the run stopped early, e.g. a jam; ``None`` when it ran its whole duration).
     """
 
@@ -69,6 +71,7 @@ class Record:
     part_pose: Array | None = None
     internal: Array | None = None
     insertion: Array | None = None
+    contact_point: Array | None = None
     shift: Array | None = None
     event: str | None = None
     fallbacks: int = 0
@@ -131,6 +134,7 @@ class Record:
         self.part_pose = np.full((n, n_parts, 7), np.nan)
         self.internal = np.full((n, 7), np.nan)
         self.insertion = np.full((n, 2), np.nan)
+        self.contact_point = np.zeros((n, 6))
         self.shift = np.zeros((n, 3))
 
     def truncate(self, n: int) -> None:

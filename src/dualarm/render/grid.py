@@ -122,6 +122,9 @@ class GridRenderer(OffscreenSurface):
                ) -> NDArray[np.uint8]:
         """Render panel ``i`` at joint positions ``qs[i]``; return the ``(H, W, 3)`` image.
 
+        ``qs[i]`` holds the controlled joints (``n``) or every coordinate (``nq``, e.g. with
+        held parts' free joints).
+
         Pixels outside every panel and the empty background inside them are sky.
         """
         con = self._current()  # raises RenderError once closed
@@ -130,7 +133,8 @@ class GridRenderer(OffscreenSurface):
         m = self.model
         mujoco.mjr_rectangle(self._full, 0.0, 0.0, 0.0, 1.0)
         for i, (rect, d, q) in enumerate(zip(self.panels, self.datas, qs, strict=True)):
-            d.qpos[:] = self.dm.qpos(q)
+            qa = np.asarray(q, dtype=np.float64)
+            d.qpos[:] = qa if qa.shape == (m.nq,) else self.dm.qpos(qa)  # or every coordinate
             mujoco.mj_kinematics(m, d)
             mujoco.mj_comPos(m, d)
             mujoco.mj_camlight(m, d)

@@ -85,6 +85,14 @@ def _bare_tools(dm: DualArmModel) -> list[tuple[int, int]]:
     return bare
 
 
+FORCE_SCALE = 0.01
+"""Length of a force arrow per newton (m/N), at most 0.25 m."""
+WRIST_RGBA = (0.95, 0.45, 0.1, 1.0)
+"""A hand's force on its part."""
+CONTACT_RGBA = (0.9, 0.1, 0.55, 1.0)
+"""The contact force between the parts."""
+
+
 class GridVideo:
     """Frames of the grid video of ``records`` (see ``render_grid_video`` for the arguments).
 
@@ -176,13 +184,25 @@ class GridVideo:
             tool = tr.tools[i, k]
             decor.add_triad(scene, tool[:3], tool[3:], 0.05, 0.0028)
             decor.add_sphere(scene, tool[:3], 0.008, TOOL_RGBA)
+        if tr.forces is not None:  # held parts: the hands' forces and the parts' contact
+            for k, row in enumerate(tr.forces[i]):
+                f = row[3:]
+                n = float(np.linalg.norm(f))
+                if n < 0.05:
+                    continue
+                length = min(FORCE_SCALE * n, 0.25)
+                tip = row[:3] + f * (length / n)
+                decor.add_segment(scene, row[:3], tip, 0.004,
+                                  CONTACT_RGBA if k == 2 else WRIST_RGBA,
+                                  mujoco.mjtGeom.mjGEOM_ARROW)
 
     def scene_image(self, i: int) -> NDArray[np.uint8]:
         """Frame ``i`` without the text: the 3-D panels and the sky."""
         if not 0 <= i < self.count:
             raise InvalidInputError(f"frame {i} out of range 0..{self.count - 1}")
         self._i = i
-        return self.renderer.render([tr.q[i] for tr in self.tracks], self._decorate)
+        return self.renderer.render([tr.q[i] if tr.qpos is None else tr.qpos[i]
+                                     for tr in self.tracks], self._decorate)
 
     def frame(self, i: int) -> NDArray[np.uint8]:
         """Frame ``i``: the panels with their text, and the legend."""

@@ -163,6 +163,9 @@ class PanelTrack:
         goal: ``(T, 7)`` the goal ``[p_d, Q_d]`` at each frame (it moves along a reference).
         path: ``(M, 3)`` the goal's positions over the whole run when it moves (the reference
             path the video draws), else ``None``.
+        qpos: ``(T, nq)`` every coordinate (held parts' poses too) when the run recorded them.
+        forces: ``(T, k, 6)`` arrows ``[point (m), force (N)]``: each hand's force on its
+            part at its tool point and the contact force between the parts (held parts).
 
     """
 
@@ -178,6 +181,8 @@ class PanelTrack:
     angle: Array
     goal: Array | None = None
     path: Array | None = None
+    qpos: Array | None = None
+    forces: Array | None = None
 
 
 def panel_track(setup: VideoTask, variant: str, rec: Record, fps: float = 30.0) -> PanelTrack:
@@ -207,8 +212,16 @@ def panel_track(setup: VideoTask, variant: str, rec: Record, fps: float = 30.0) 
     path = None
     if rec.p_d is not None:
         path = rec.p_d[:: max(1, len(rec.t) // 400)]
+    qpos = forces = None
+    if rec.qpos is not None and rec.wrench is not None:
+        qpos = rec.qpos[k]
+        forces = np.zeros((len(idx), 3, 6))
+        forces[:, :2, :3] = tools[:, :, :3]
+        forces[:, :2, 3:] = rec.wrench[k, :, :3]
+        if rec.contact_point is not None:
+            forces[:, 2] = rec.contact_point[k]
     return PanelTrack(variant, LAW_TITLES.get(variant, variant), t, qs, tools, ab,
-                      rec.alpha_p[k], rec.alpha_w[k], err, ang, goals, path)
+                      rec.alpha_p[k], rec.alpha_w[k], err, ang, goals, path, qpos, forces)
 
 
 def task_points(setup: VideoTask, tracks: Sequence[PanelTrack]) -> Array:

@@ -139,6 +139,40 @@ def contact_forces(dm: DualArmModel, data: mujoco.MjData, held: HeldParts) -> Ar
     return np.array([between, world, depth])
 
 
+def part_contact(dm: DualArmModel, data: mujoco.MjData, held: HeldParts) -> Array:
+    """Where the parts touch and how hard.
+
+    Returns ``(6,)``: the force-weighted mean contact point (m) and the net contact force on
+    the second part (the block; N, world); zeros without a contact between the parts.
+    """
+    m = dm.model
+    if len(held.parts) < 2:
+        return np.zeros(6)
+    second = held.parts[1]
+    parts = set(held.parts)
+    f6 = np.zeros(6)
+    point = np.zeros(3)
+    force = np.zeros(3)
+    total = 0.0
+    for i in range(data.ncon):
+        con = data.contact[i]
+        b1 = int(m.geom_bodyid[con.geom1])
+        b2 = int(m.geom_bodyid[con.geom2])
+        if not (b1 in parts and b2 in parts):
+            continue
+        mujoco.mj_contactForce(m, data, i, f6)
+        fw = con.frame.reshape(3, 3).T @ f6[:3]  # on geom2, world
+        if b2 != second:
+            fw = -fw
+        fn = abs(float(f6[0]))
+        point += fn * con.pos
+        total += fn
+        force += fw
+    if total > 0.0:
+        point /= total
+    return np.concatenate([point, force])
+
+
 def internal_wrench(w: Array, g1: Array, g2: Array, c: Array) -> tuple[Array, float]:
     """The internal wrench of hand 1 (``(6,)``, N and N m) and the squeeze (N).
 
@@ -187,7 +221,6 @@ def lateral_offset(data: mujoco.MjData, held: HeldParts) -> float:
 
 
 __all__ = [
-    "payload_torques",
     "contact_forces", "grasp_errors", "insertion_depth", "internal_wrench", "lateral_offset",
-    "part_poses", "wrist_wrenches",
+    "part_contact", "part_poses", "payload_torques", "wrist_wrenches",
 ]

@@ -269,9 +269,9 @@ def run_experiment(
     t_runs = time.perf_counter() - t_start
     per_variant = {v: variant_metrics(setup.dm, r, cfg.ik.limit_gain) for v, r in records.items()}
     if setup.held is not None:
-        for v, r in records.items():
+        for name, r in records.items():
             if r.held:
-                per_variant[v]["parts"] = held_metrics(setup, r)
+                per_variant[name]["parts"] = held_metrics(setup, r)
     metrics = {
         "experiment": cfg.name,
         "model": setup.dm.name,
