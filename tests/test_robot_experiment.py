@@ -296,7 +296,7 @@ def test_package_reexports_every_public_name() -> None:
     import importlib
 
     defined = {}
-    for module in ("schema", "setup", "runs", "metrics", "figure"):
+    for module in ("schema", "setup", "runs", "metrics", "figure", "held"):
         mod = importlib.import_module(f"dualarm.experiments.robot.{module}")
         assert set(mod.__all__) <= set(rx.__all__), module
         defined.update({name: getattr(mod, name) for name in mod.__all__})

@@ -414,7 +414,7 @@ def robot(
            f"{cfg.rate_hz:g} Hz", rx.TABLE_HEADER, rx.table_rows(m))
     _caption(rx.TABLE_UNITS)
     if cfg.parts is not None:
-        from dualarm.experiments.robot.parts_metrics import parts_rows
+        from dualarm.experiments.robot.held import parts_rows
 
         header, rows = parts_rows(m)
         _table(f"held parts: {cfg.parts.scene}", header, rows)
@@ -432,7 +432,8 @@ def robot(
         parts = [f"{v} {100 * c:+.1f} %" for v, c in changes.items() if v != "symmetric"]
         console.print(f"{ch.replace('_', ' ')} vs symmetric: {', '.join(parts)}")
     console.print(f"wrote {out}/metrics.json, {len(cfg.variants)} npz"
-                  f"{'' if no_figure else ', robot.png/svg' + ('/pdf' if pdf else '')} in "
+                  f"{'' if no_figure else ', robot.png/svg' + ('/pdf' if pdf else '')}"
+                  f"{'' if no_figure or cfg.parts is None else ', parts.png/svg'} in "
                   f"{res.timings['total']:.2f} s "
                   f"(ran {len(res.ran)}, resumed {len(res.skipped)})")
     if video is not None:

@@ -120,7 +120,8 @@ class Viewer:
         self._meshes: list[GeomMesh] = geom_meshes(dm.model)
         gids = [g.geom_id for g in self._meshes]
         self._replays: dict[str, Replay] = {
-            v: replay(dm, np.asarray(r.t), np.asarray(r.q), gids) for v, r in run.records.items()}
+            v: replay(dm, np.asarray(r.t), np.asarray(r.q), gids, r.qpos)
+            for v, r in run.records.items()}
         self._records: dict[str, Any] = dict(run.records)
         self._t_end = float(max(r.t[-1] for r in run.records.values()))
         rate = float(run.cfg.rate_hz)

@@ -119,7 +119,12 @@ def load_run_dir(directory: str | Path) -> RunData:
         raise RunDataError(f"the configuration saved in {str(d / 'metrics.json')!r} is not "
                            f"valid any more ({exc}); {_hint(d)} again") from None
     goal = _goal(metrics, d / "metrics.json")
-    dm = load_experiment_model(cfg.model)
+    if cfg.parts is not None:  # the scene's model: the parts are bodies of it
+        from dualarm.experiments.robot.setup import build
+
+        dm = build(cfg).dm
+    else:
+        dm = load_experiment_model(cfg.model)
     records: dict[str, Record] = {}
     for name in metrics["variants"]:
         if name not in VARIANTS:

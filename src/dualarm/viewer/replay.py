@@ -56,7 +56,8 @@ class Replay:
         return min(max(k, 0), len(self.t) - 1)
 
 
-def replay(dm: DualArmModel, t: Array, q: Array, geom_ids: Sequence[int]) -> Replay:
+def replay(dm: DualArmModel, t: Array, q: Array, geom_ids: Sequence[int],
+           qpos: Array | None = None) -> Replay:
     """Forward kinematics of ``q`` (``(N, n)`` rad) at times ``t`` (``(N,)`` s).
 
     Args:
@@ -64,6 +65,8 @@ def replay(dm: DualArmModel, t: Array, q: Array, geom_ids: Sequence[int]) -> Rep
         t: tick times (s).
         q: controlled joint positions per tick, arm 1 first.
         geom_ids: the geoms whose poses are wanted.
+        qpos: every coordinate per tick (``(N, nq)``), as a run with held parts records it
+            (the parts' free joints); used instead of ``q`` when given.
 
     """
     model = dm.model
@@ -77,8 +80,13 @@ def replay(dm: DualArmModel, t: Array, q: Array, geom_ids: Sequence[int]) -> Rep
     gmat = np.empty((n, len(gids), 9))
     spos = np.empty((n, 2, 3))
     smat = np.empty((n, 2, 9))
+    full = qpos is not None and np.shape(qpos) == (n, model.nq)
     for k in range(n):
-        data.qpos[qidx] = q[k]
+        if full:
+            assert qpos is not None
+            data.qpos[:] = qpos[k]
+        else:
+            data.qpos[qidx] = q[k]
         mujoco.mj_kinematics(model, data)
         gpos[k] = data.geom_xpos[gids]
         gmat[k] = data.geom_xmat[gids]

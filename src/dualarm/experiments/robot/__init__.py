@@ -40,25 +40,39 @@ reading an experiment file does not load the robot control loop.
 from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
-_SCHEMA = ("VARIANTS", "GainsSpec", "GoalSpec", "IKSpec", "LawSpec", "MatingSpec",
-           "ModelSpec", "RobotExperiment", "StartSpec", "VariantName", "Vector",
+_SCHEMA = ("VARIANTS", "ComplianceSpec", "GainsSpec", "GoalSpec", "IKSpec", "LawSpec",
+           "MatingSpec", "ModelSpec", "PartsSpec", "PhysicsSpec", "RobotExperiment",
+           "StartSpec", "VariantName", "Vector",
            "builtin_experiment", "far_goal_experiment", "load_experiment", "parse_experiment")
-_SETUP = ("Setup", "build", "load_experiment_model", "start_configuration")
-_RUNS = ("ExperimentResult", "config_hash", "load_run", "model_digest", "qp_comparison",
+_SETUP = ("Setup", "build", "load_experiment_model", "part_scene", "start_configuration")
+_RUNS = ("ExperimentResult", "config_hash", "held_metrics", "load_run", "model_digest",
+         "qp_comparison",
          "run_experiment",
          "run_variant", "save_run")
 _METRICS = ("TABLE_HEADER", "TABLE_UNITS", "comparison", "limit_activity", "table_rows",
             "variant_metrics")
 _FIGURE = ("build_figure", "make_figure", "normalised_joints")
+_PARTS = ("BOX_HEADER", "INSERTED_TOL", "PEG_HEADER", "build_parts_figure",
+          "make_parts_figure", "parts_metrics", "parts_rows")
 _LAZY = {
     name: f"{__name__}.{module}"
     for module, names in (("schema", _SCHEMA), ("setup", _SETUP), ("runs", _RUNS),
-                          ("metrics", _METRICS), ("figure", _FIGURE))
+                          ("metrics", _METRICS), ("figure", _FIGURE),
+                          ("held", _PARTS))
     for name in names
 }
 
 if TYPE_CHECKING:  # pragma: no cover
     from dualarm.experiments.robot.figure import build_figure, make_figure, normalised_joints
+    from dualarm.experiments.robot.held import (
+        BOX_HEADER,
+        INSERTED_TOL,
+        PEG_HEADER,
+        build_parts_figure,
+        make_parts_figure,
+        parts_metrics,
+        parts_rows,
+    )
     from dualarm.experiments.robot.metrics import (
         TABLE_HEADER,
         TABLE_UNITS,
@@ -70,20 +84,25 @@ if TYPE_CHECKING:  # pragma: no cover
     from dualarm.experiments.robot.runs import (
         ExperimentResult,
         config_hash,
+        held_metrics,
         load_run,
         model_digest,
+        qp_comparison,
         run_experiment,
         run_variant,
         save_run,
     )
     from dualarm.experiments.robot.schema import (
         VARIANTS,
+        ComplianceSpec,
         GainsSpec,
         GoalSpec,
         IKSpec,
         LawSpec,
         MatingSpec,
         ModelSpec,
+        PartsSpec,
+        PhysicsSpec,
         RobotExperiment,
         StartSpec,
         VariantName,
@@ -97,6 +116,7 @@ if TYPE_CHECKING:  # pragma: no cover
         Setup,
         build,
         load_experiment_model,
+        part_scene,
         start_configuration,
     )
 
@@ -115,6 +135,9 @@ def __dir__() -> list[str]:
 
 
 __all__ = [
+    "BOX_HEADER", "INSERTED_TOL", "PEG_HEADER", "ComplianceSpec", "PartsSpec", "PhysicsSpec",
+    "build_parts_figure", "held_metrics", "make_parts_figure", "part_scene", "parts_metrics",
+    "parts_rows",
     "TABLE_HEADER", "TABLE_UNITS", "VARIANTS", "ExperimentResult", "GainsSpec", "GoalSpec",
     "build_figure",
     "IKSpec", "LawSpec", "MatingSpec", "ModelSpec", "RobotExperiment", "Setup", "StartSpec",

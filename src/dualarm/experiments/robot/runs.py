@@ -22,8 +22,8 @@ import numpy as np
 
 from dualarm.control import Record, run_dynamic, run_kinematic
 from dualarm.experiments.robot.figure import make_figure
+from dualarm.experiments.robot.held import make_parts_figure, parts_metrics
 from dualarm.experiments.robot.metrics import comparison, variant_metrics
-from dualarm.experiments.robot.parts_metrics import parts_metrics
 from dualarm.experiments.robot.schema import ModelSpec, RobotExperiment
 from dualarm.experiments.robot.setup import Setup, build
 from dualarm.io import remove_temporaries, write_json
@@ -95,7 +95,7 @@ def config_hash(cfg: RobotExperiment, variant: str) -> str:
 
 
 def held_metrics(setup: Setup, rec: Record) -> dict[str, Any]:
-    """:func:`~dualarm.experiments.robot.parts_metrics.parts_metrics` of a held-parts run."""
+    """:func:`~dualarm.experiments.robot.held.parts_metrics` of a held-parts run."""
     held, cfg = setup.held, setup.cfg
     assert held is not None and cfg.parts is not None
     m = setup.dm.model
@@ -298,6 +298,8 @@ def run_experiment(
     if figure:
         t0 = time.perf_counter()
         files.extend(make_figure(setup, records, out / "robot"))
+        if setup.held is not None:
+            files.extend(make_parts_figure(setup, records, out / "parts"))
         t_fig = time.perf_counter() - t0
     timings = {"runs": t_runs, "figure": t_fig, "total": time.perf_counter() - t_start}
     return ExperimentResult(setup, records, metrics, ran, skipped, timings, files)

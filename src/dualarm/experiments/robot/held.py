@@ -8,14 +8,19 @@ table the CLI prints under the robot table.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from dualarm.control.record import Record
 from dualarm.robot.parts import HeldParts, PegInHole
 from dualarm.rotations import quat_conj, quat_mul, quat_rotate
+from dualarm.style import FORMATS, law_style
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dualarm.experiments.robot.setup import Setup
 
 INSERTED_TOL = 1e-3
 """A peg within this of the hole's full depth (m) counts as inserted."""
@@ -157,4 +162,83 @@ def parts_rows(metrics: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
     return header, rows
 
 
-__all__ = ["BOX_HEADER", "INSERTED_TOL", "PEG_HEADER", "parts_metrics", "parts_rows"]
+def build_parts_figure(setup: Setup, records: Mapping[str, Record]) -> Any:
+    """The held-parts figure of a run (a matplotlib ``Figure``), one line per variant.
+
+    Peg: insertion depth (mm), contact force between the parts (N), each wrist's force (N),
+    the grasp error (mm). Box: the squeeze (N), the box's position error from its path (mm),
+    the vertical wrist forces' sum against ``m g`` (N), the compliant task's shift (mm).
+    """
+    from dualarm import plots
+
+    plt = plots.plt
+    held = setup.held
+    assert held is not None
+    width, height = 13.0, 7.4
+    fig, axes = plt.subplots(2, 2, figsize=(width, height))
+    ax = axes.ravel()
+    peg = isinstance(held.scene, PegInHole)
+    for v, rec in records.items():
+        if not rec.held:
+            continue
+        assert rec.wrench is not None and rec.contact is not None
+        assert rec.grasp_error is not None and rec.internal is not None
+        kw = plots.line_kwargs(law_style(v), 1.3)
+        t = rec.t
+        if peg:
+            assert rec.insertion is not None
+            ax[0].plot(t, 1e3 * rec.insertion[:, 0], **kw)
+            ax[1].plot(t, rec.contact[:, 0], **kw)
+            ax[2].plot(t, np.linalg.norm(rec.wrench[:, 0, :3], axis=1), **kw)
+            ax[2].plot(t, np.linalg.norm(rec.wrench[:, 1, :3], axis=1),
+                       **{**kw, "lw": 0.8, "label": None, "alpha": 0.6})
+        else:
+            assert rec.part_pose is not None and setup.cfg.parts is not None
+            m = setup.dm.model
+            adr = int(m.jnt_qposadr[m.body_jntadr[held.parts[0]]])
+            want_p, _ = _desired_part_pose(rec, setup.start, setup.p_d, setup.q_d,
+                                           np.asarray(setup.dm.qpos_home[adr:adr + 7]))
+            ax[0].plot(t, rec.internal[:, 6], **kw)
+            ax[1].plot(t, 1e3 * np.linalg.norm(rec.part_pose[:, 0, :3] - want_p, axis=1), **kw)
+            ax[2].plot(t, rec.wrench[:, :, 2].sum(axis=1), **kw)
+        ax[3].plot(t, 1e3 * rec.grasp_error[:, :, 0].max(axis=1), **kw)
+    if peg:
+        scene = held.scene
+        assert isinstance(scene, PegInHole)
+        ax[0].axhline(1e3 * scene.depth, color="0.5", lw=0.8, ls=":")
+        labels = ("insertion depth of the peg's tip (mm)", "contact force between the parts (N)",
+                  "wrist force |f|, arm 1 (thick) and arm 2 (thin) (N)",
+                  "largest grasp error (mm)")
+    else:
+        assert setup.cfg.parts is not None
+        c = setup.cfg.mating.compliance
+        if c is not None:
+            ax[0].axhline(c.bound, color="0.5", lw=0.8, ls=":")
+            ax[0].axhline(-c.bound, color="0.5", lw=0.8, ls=":")
+        weight = setup.cfg.parts.mass * float(np.linalg.norm(setup.dm.model.opt.gravity))
+        ax[2].axhline(weight, color="0.5", lw=0.8, ls=":")
+        labels = ("squeeze: internal force along the grasp line (N)",
+                  "box position error from its path (mm)",
+                  "vertical wrist forces, summed (N; dotted: m g)", "largest grasp error (mm)")
+    for a, label in zip(ax, labels, strict=True):
+        plots.style_axes(a, plots.TIME_LABEL, label)
+    handles, names = plots.law_handles([v for v, r in records.items() if r.held])
+    ncol, rows = plots.legend_rows(len(handles), width - 1.0)
+    plots.legend_strip(fig, handles, names, 1 - 0.42 / height, ncol)
+    fig.suptitle(f"{setup.cfg.name}: held parts ({held.kind}), model {setup.dm.name}",
+                 y=1 - 0.08 / height, va="top")
+    fig.subplots_adjust(left=0.7 / width, right=1 - 0.3 / width, bottom=0.6 / height,
+                        top=1 - (0.55 + 0.3 * rows) / height, wspace=0.25, hspace=0.35)
+    return fig
+
+
+def make_parts_figure(setup: Setup, records: Mapping[str, Record], stem: str | Path,
+                      formats: Sequence[str] = FORMATS) -> list[Path]:
+    """Draw :func:`build_parts_figure` and save it as ``stem.png`` / ``stem.svg``."""
+    from dualarm import plots
+
+    return plots.save(build_parts_figure(setup, records), stem, formats)
+
+
+__all__ = ["BOX_HEADER", "INSERTED_TOL", "PEG_HEADER", "build_parts_figure",
+           "make_parts_figure", "parts_metrics", "parts_rows"]
