@@ -23,10 +23,10 @@ Per scene, three timings:
   replay follows the loop's trajectory exactly (checked: the largest ``|qpos - rec.qpos|`` is
   printed);
 * ``measure`` and ``payload``: in one more, untimed-as-a-whole replay, each tick's
-  ``payload_torques`` call and its measurement calls after the steps (``wrist_wrenches,
-  contact_forces, grasp_errors, part_poses`` and ``internal_wrench`` (box) or
-  ``insertion_depth, lateral_offset`` (peg), from dualarm.robot.wrench) are timed with
-  ``perf_counter`` around them.
+  ``payload_torques`` call and its measurement calls after the steps (what ``run_dynamic``
+  calls: ``dualarm.robot.wrench.measure``, one compiled call for the wrist wrenches, grasp
+  errors, part poses, the internal wrench or the insertion; and ``contact_forces`` when
+  MuJoCo has contacts) are timed with ``perf_counter`` around them.
 
 Reported: wall s per simulated s (``loop / (ticks x 2 ms)``), ticks/s, the ``step`` share
 ``step / loop`` (MuJoCo's steps, with the payload torques and the ctrl writes the replay needs),
@@ -61,16 +61,8 @@ import numpy as np
 
 from dualarm.control import run_dynamic
 from dualarm.experiments import robot as rx
-from dualarm.robot.wrench import (
-    contact_forces,
-    grasp_errors,
-    insertion_depth,
-    internal_wrench,
-    lateral_offset,
-    part_poses,
-    payload_torques,
-    wrist_wrenches,
-)
+from dualarm.robot.wrench import contact_forces, measure, payload_torques
+from dualarm.robot.wrench_kernels import OUT_SIZE as MEASURE_SIZE
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENES = {
@@ -163,8 +155,7 @@ def replay_timed_parts(setup: Any, rec: Any, substeps: int) -> tuple[float, floa
     dm, held = setup.dm, setup.held
     model, data = _start(setup)
     act = np.asarray(dm.actuator_ids)
-    s1, s2 = dm.site_ids
-    both = len(held.parts) == 1
+    buf = np.empty(MEASURE_SIZE)
     pc = time.perf_counter
     t_pay = t_meas = 0.0
     dev = 0.0
@@ -176,16 +167,9 @@ def replay_timed_parts(setup: Any, rec: Any, substeps: int) -> tuple[float, floa
         for _ in range(substeps):
             mujoco.mj_step(model, data)
         t0 = pc()
-        w = wrist_wrenches(dm, data, held)
-        contact_forces(dm, data, held)
-        grasp_errors(dm, data, held)
-        part_poses(data, held)
-        if both:
-            internal_wrench(w, data.site_xpos[s1], data.site_xpos[s2],
-                            data.xpos[held.parts[0]])
-        else:
-            insertion_depth(data, held)
-            lateral_offset(data, held)
+        measure(dm, data, held, buf)  # what the loop calls after the steps
+        if data.ncon:
+            contact_forces(dm, data, held)
         t_meas += pc() - t0
         if rec.qpos is not None:
             dev = max(dev, float(np.max(np.abs(data.qpos - rec.qpos[k]))))

@@ -227,3 +227,46 @@ def test_bad_parts_files_are_one_clear_error(change, match):
 def test_compliance_needs_a_box():
     with pytest.raises(ScenarioError, match="carry_box"):
         _cfg("robot_peg_in_hole.toml", **{"mating.compliance": {"gain": 0.01}})
+
+
+def test_experiment_writes_the_parts_figure_and_the_viewer_shows_the_parts(tmp_path):
+    from dualarm.viewer.data import load_run_dir
+    from dualarm.viewer.geometry import geom_meshes
+    from dualarm.viewer.replay import replay
+
+    cfg = _cfg("robot_carry_box.toml", duration=1.0, variants=["symmetric"])
+    res = rx.run_experiment(cfg, tmp_path)
+    assert (tmp_path / "parts.png").stat().st_size > 10_000
+    assert res.metrics["variants"]["symmetric"]["parts"]["scene"] == "carry_box"
+    header, rows = rx.parts_rows(res.metrics)
+    assert header == rx.BOX_HEADER and len(rows) == 1
+    run = load_run_dir(tmp_path)
+    dm = run.dm
+    gids = [g.geom_id for g in geom_meshes(dm.model)]
+    box = dm.model.geom("box_body").id
+    assert box in gids  # the viewer draws the part
+    rec = run.records["symmetric"]
+    rp = replay(dm, rec.t, rec.q, gids, rec.qpos)
+    i = gids.index(box)
+    moved = np.linalg.norm(rp.geom_pos[-1, i] - rp.geom_pos[0, i])
+    want = np.linalg.norm(rec.part_pose[-1, 0, :3] - rec.part_pose[0, 0, :3])
+    # the part rides with the hands (the recorded poses are MuJoCo's xpos after mj_step, from
+    # the state before its last integration: one physics step, 1 ms, behind qpos)
+    assert moved == pytest.approx(want, abs=5e-4) and moved > 1e-2
+
+
+def test_measure_matches_the_single_measurements(peg_setup):
+    from dualarm.robot import wrench as W
+
+    dm, held = peg_setup.dm, peg_setup.held
+    m = dm.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = dm.qpos_home
+    for _ in range(20):
+        mujoco.mj_step(m, d)
+    out = W.measure(dm, d, held)
+    assert np.array_equal(out[:12].reshape(2, 6), W.wrist_wrenches(dm, d, held))
+    assert np.array_equal(out[12:16].reshape(2, 2), W.grasp_errors(dm, d, held))
+    assert np.array_equal(out[16:30].reshape(2, 7), W.part_poses(d, held))
+    assert out[37] == W.insertion_depth(d, held) and out[38] == W.lateral_offset(d, held)
+    assert np.all(np.isnan(out[30:37]))  # no part held by both hands

@@ -65,15 +65,17 @@ class RelativeAdmittance:
         ``f_int``: hand 1's internal force (N, world); ``r1``: tool 1's rotation (3 x 3);
         ``dt``: the step (s).
         """
-        rate = self.gain * (r1.T @ f_int)
-        if math.isfinite(self.leak):
-            rate = rate - self.shift / self.leak
-        s = self.shift + dt * rate
-        n = float(np.linalg.norm(s))
-        if n > self.max_shift:
-            s *= self.max_shift / n
-        self.shift = s
-        return s
+        c, sh = self.gain, self.shift
+        leak = 1.0 / self.leak if math.isfinite(self.leak) else 0.0
+        f0, f1, f2 = float(f_int[0]), float(f_int[1]), float(f_int[2])
+        new = [0.0, 0.0, 0.0]
+        for j in range(3):  # delta + dt (c R1^T f - delta / tau), in floats: a tick's budget
+            rt_f = float(r1[0, j]) * f0 + float(r1[1, j]) * f1 + float(r1[2, j]) * f2
+            new[j] = float(sh[j]) + dt * (c * rt_f - leak * float(sh[j]))
+        n = math.sqrt(new[0] ** 2 + new[1] ** 2 + new[2] ** 2)
+        scale = self.max_shift / n if n > self.max_shift else 1.0
+        self.shift = np.array([new[0] * scale, new[1] * scale, new[2] * scale])
+        return self.shift
 
 
 __all__ = ["RelativeAdmittance"]

@@ -18,17 +18,8 @@ from dualarm.control.tick import ControlTick, LoopState
 from dualarm.controller import Controller as TaskController
 from dualarm.errors import InvalidInputError, ModelError
 from dualarm.robot.parts import HeldParts
-from dualarm.robot.wrench import (
-    contact_forces,
-    grasp_errors,
-    insertion_depth,
-    internal_wrench,
-    lateral_offset,
-    part_contact,
-    part_poses,
-    payload_torques,
-    wrist_wrenches,
-)
+from dualarm.robot.wrench import contact_forces, measure, part_contact, payload_torques
+from dualarm.robot.wrench_kernels import OUT_SIZE as MEASURE_SIZE
 
 
 def _n_ticks(rate_hz: float, duration: float) -> int:
@@ -157,6 +148,7 @@ def run_dynamic(
     offset0 = np.array(prm_rel["offset"], dtype=np.float64)
     if admittance is not None:
         admittance.reset()
+    buf = np.empty(MEASURE_SIZE)
     done = n_ticks
     for k in range(n_ticks):
         q_meas = data.qpos[qidx].copy()
@@ -179,7 +171,7 @@ def run_dynamic(
                           info.goal)
         if held is None:
             continue
-        event = _measure(rec, k, dm, data, held, state.t, admittance, jam, dt)
+        event = _measure(rec, k, dm, data, held, state.t, admittance, jam, dt, buf)
         if admittance is not None:
             prm_rel["offset"] = offset0 + admittance.shift
         if event is not None:
@@ -194,35 +186,34 @@ def run_dynamic(
 
 def _measure(rec: Record, k: int, dm: Any, data: mujoco.MjData, held: HeldParts, t: float,
              admittance: RelativeAdmittance | None, jam: JamDetector | None,
-             dt: float) -> str | None:
+             dt: float, buf: np.ndarray) -> str | None:
     """Store what the held parts feel after tick ``k``; step the admittance; test for a jam."""
     assert rec.qpos is not None and rec.wrench is not None and rec.contact is not None
     assert rec.grasp_error is not None and rec.part_pose is not None
     assert rec.internal is not None and rec.insertion is not None and rec.shift is not None
     rec.qpos[k] = data.qpos
-    w = wrist_wrenches(dm, data, held)
-    rec.wrench[k] = w
-    con = contact_forces(dm, data, held)
+    measure(dm, data, held, buf)  # one compiled call: wrenches, grasps, poses, ...
+    rec.wrench[k] = buf[:12].reshape(2, 6)
+    rec.grasp_error[k] = buf[12:16].reshape(2, 2)
+    n_parts = len(held.parts)
+    rec.part_pose[k] = buf[16:16 + 7 * n_parts].reshape(n_parts, 7)
+    con = contact_forces(dm, data, held) if data.ncon else _NO_CONTACT
     rec.contact[k] = con
-    rec.grasp_error[k] = grasp_errors(dm, data, held)
-    rec.part_pose[k] = part_poses(data, held)
     if rec.contact_point is not None and con[0] > 0.0:
         rec.contact_point[k] = part_contact(dm, data, held)
-    s1, s2 = dm.site_ids
-    if len(held.parts) == 1:
-        g1, g2 = data.site_xpos[s1], data.site_xpos[s2]
-        w_int, squeeze = internal_wrench(w, g1, g2, data.xpos[held.parts[0]])
-        rec.internal[k, :6] = w_int
-        rec.internal[k, 6] = squeeze
+    if n_parts == 1:
+        rec.internal[k] = buf[30:37]
         if admittance is not None:
-            rec.shift[k] = admittance.update(w_int[:3], data.site_xmat[s1].reshape(3, 3), dt)
+            s1 = dm.site_ids[0]
+            rec.shift[k] = admittance.update(buf[30:33], data.site_xmat[s1].reshape(3, 3), dt)
         return None
-    depth = insertion_depth(data, held)
-    lateral = lateral_offset(data, held)
-    rec.insertion[k] = depth, lateral
+    rec.insertion[k] = buf[37:39]
     if jam is not None:
-        return jam.update(t, depth, float(con[0]), lateral)
+        return jam.update(t, float(buf[37]), float(con[0]), float(buf[38]))
     return None
+
+
+_NO_CONTACT = np.zeros(3)
 
 
 def _copy_model(model: mujoco.MjModel) -> mujoco.MjModel:

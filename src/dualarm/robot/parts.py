@@ -35,7 +35,7 @@ from typing import Literal
 
 import mujoco
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from dualarm.errors import InvalidInputError
 from dualarm.robot.kinematics import Kinematics
@@ -202,6 +202,10 @@ class HeldParts:
         inserted_offset: the peg scene's relative position ``R1^T (p2 - p1)`` (m) with the
             peg at the bottom of the hole and ``R1 = R2``; ``None`` for the box.
         line: the unit vector from tool 1 to tool 2 at the start (world).
+        ids: the addresses the compiled measurements read
+            (:data:`dualarm.robot.wrench_kernels.IDS`).
+        hand_mass: the mass (kg) of each hand's subtree, compensated in the wrist wrench.
+        mouth: the hole's mouth in the block's frame (m; zeros for the box).
 
     """
 
@@ -216,6 +220,9 @@ class HeldParts:
     part_geoms: tuple[tuple[int, ...], ...]
     line: Array
     inserted_offset: Array | None = None
+    ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(16, dtype=np.int64))
+    hand_mass: Array = field(default_factory=lambda: np.zeros(2))
+    mouth: Array = field(default_factory=lambda: np.zeros(3))
 
     @property
     def kind(self) -> str:
@@ -461,10 +468,16 @@ def build_scene(
         bq = np.asarray(spec.body("block").quat)
         hb = quat_rotate(quat_conj(ks.q2), quat_rotate(bq, scene.hole_target_block()))
         inserted = np.array([0.0, 0.0, scene.peg_length]) - hb
-    held = HeldParts(scene, part_ids, names, welds,
-                     (held_by[0], held_by[1] if len(names) > 1 else 0),
+    weld_parts = (held_by[0], held_by[1] if len(names) > 1 else 0)
+    ids = np.array([dm.site_ids[0], dm.site_ids[1], ssites[0], ssites[1], sadr[0][0],
+                    sadr[0][1], sadr[1][0], sadr[1][1], tool_bodies[0], tool_bodies[1],
+                    welds[0], welds[1], part_ids[weld_parts[0]], part_ids[weld_parts[1]],
+                    part_ids[0], part_ids[1] if len(part_ids) > 1 else -1], dtype=np.int64)
+    hand_mass = np.array([compiled.body_subtreemass[b] for b in tool_bodies])
+    mouth = scene.hole_mouth_block() if isinstance(scene, PegInHole) else np.zeros(3)
+    held = HeldParts(scene, part_ids, names, welds, weld_parts,
                      (tool_bodies[0], tool_bodies[1]), (sadr[0], sadr[1]),
-                     (ssites[0], ssites[1]), geoms, u, inserted)
+                     (ssites[0], ssites[1]), geoms, u, inserted, ids, hand_mass, mouth)
     return dm, held
 
 

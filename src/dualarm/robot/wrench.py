@@ -29,9 +29,10 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from dualarm.robot import wrench_kernels as K
 from dualarm.robot.model import DualArmModel
 from dualarm.robot.parts import HeldParts, PegInHole
-from dualarm.rotations import Array, quat_conj, quat_mul, quat_rotate, skew
+from dualarm.rotations import Array
 
 
 def wrist_wrenches(dm: DualArmModel, data: mujoco.MjData, held: HeldParts) -> Array:
@@ -40,22 +41,9 @@ def wrist_wrenches(dm: DualArmModel, data: mujoco.MjData, held: HeldParts) -> Ar
     Row ``i`` is the wrench that hand ``i + 1`` exerts on what it holds, its own weight
     compensated (see the module's docstring).
     """
-    m = dm.model
-    out = np.zeros((2, 6))
-    g = m.opt.gravity
-    for arm in (0, 1):
-        site = held.sensor_sites[arm]
-        fa, ta = held.sensor_adr[arm]
-        rs = data.site_xmat[site].reshape(3, 3)
-        f_s = rs @ data.sensordata[fa:fa + 3]
-        t_s = rs @ data.sensordata[ta:ta + 3]
-        body = held.tool_bodies[arm]
-        mh = float(m.body_subtreemass[body])
-        p = data.site_xpos[dm.site_ids[arm]]
-        s = data.site_xpos[site]
-        c = data.subtree_com[body]
-        out[arm, :3] = f_s + mh * g
-        out[arm, 3:] = t_s + np.cross(s - p, f_s) + np.cross(c - p, mh * g)
+    out = np.empty((2, 6))
+    K.wrist_kernel(data.sensordata, data.site_xpos, data.site_xmat, data.subtree_com,
+                   dm.model.opt.gravity, held.ids, held.hand_mass, out)
     return out
 
 
@@ -94,20 +82,8 @@ def grasp_errors(dm: DualArmModel, data: mujoco.MjData, held: HeldParts) -> Arra
 
     How far the part sits from where its weld holds it in the hand: the grasp's slip.
     """
-    m = dm.model
-    out = np.zeros((2, 2))
-    for arm in (0, 1):
-        eq = held.welds[arm]
-        hand = held.tool_bodies[arm]
-        part = held.parts[held.weld_parts[arm]]
-        rel_p = m.eq_data[eq, 3:6]
-        rel_q = m.eq_data[eq, 6:10]
-        ph, qh = data.xpos[hand], data.xquat[hand]
-        want_p = ph + quat_rotate(qh, rel_p)
-        want_q = quat_mul(qh, rel_q)
-        out[arm, 0] = float(np.linalg.norm(data.xpos[part] - want_p))
-        dq = quat_mul(quat_conj(want_q), data.xquat[part])
-        out[arm, 1] = float(2.0 * np.arctan2(np.linalg.norm(dq[1:]), abs(dq[0])))
+    out = np.empty((2, 2))
+    K.grasp_kernel(dm.model.eq_data, data.xpos, data.xquat, data.xmat, held.ids, out)
     return out
 
 
@@ -179,48 +155,54 @@ def internal_wrench(w: Array, g1: Array, g2: Array, c: Array) -> tuple[Array, fl
     ``w``: ``(2, 6)`` grasp wrenches on one part (world, torques about ``g1`` and ``g2``);
     ``c``: the part's centre. See the module's docstring.
     """
-    G = np.zeros((6, 12))
-    G[:3, 0:3] = np.eye(3)
-    G[:3, 6:9] = np.eye(3)
-    G[3:, 0:3] = skew(g1 - c)
-    G[3:, 3:6] = np.eye(3)
-    G[3:, 6:9] = skew(g2 - c)
-    G[3:, 9:12] = np.eye(3)
-    ws = w.reshape(12)
-    w_int = ws - np.linalg.pinv(G) @ (G @ ws)
-    u = g2 - g1
-    u = u / np.linalg.norm(u)
-    return w_int[:6].copy(), float(w_int[:3] @ u)
+    out = np.empty(7)
+    K.internal_kernel(np.ascontiguousarray(w, dtype=np.float64), np.asarray(g1, np.float64),
+                      np.asarray(g2, np.float64), np.asarray(c, np.float64), out)
+    return out[:6].copy(), float(out[6])
+
+
+def _insertion(data: mujoco.MjData, held: HeldParts) -> Array:
+    scene = held.scene
+    out = np.full(2, np.nan)
+    if isinstance(scene, PegInHole):
+        K.insertion_kernel(data.xpos, data.xmat, held.parts[0], held.parts[1],
+                           scene.peg_length, held.mouth, out)
+    return out
 
 
 def insertion_depth(data: mujoco.MjData, held: HeldParts) -> float:
     """How deep the peg's tip is in the hole (m): along the hole's axis from the mouth.
 
-    Negative while the tip is outside; ``scene.depth`` at the bottom.
+    Negative while the tip is above the mouth; ``scene.depth`` at the bottom; NaN for the box.
     """
-    scene = held.scene
-    if not isinstance(scene, PegInHole):
-        return float("nan")
-    peg, block = held.parts
-    tip = data.xpos[peg] + data.xmat[peg].reshape(3, 3) @ np.array([0.0, 0.0, scene.peg_length])
-    rb = data.xmat[block].reshape(3, 3)
-    mouth = data.xpos[block] + rb @ scene.hole_mouth_block()
-    return float((tip - mouth) @ rb[:, 2])
+    return float(_insertion(data, held)[0])
 
 
 def lateral_offset(data: mujoco.MjData, held: HeldParts) -> float:
     """Distance (m) of the peg's tip from the hole's axis (NaN for the box)."""
+    return float(_insertion(data, held)[1])
+
+
+def measure(dm: DualArmModel, data: mujoco.MjData, held: HeldParts,
+            out: Array | None = None) -> Array:
+    """Everything above but the contacts, in one compiled call (what the loop records).
+
+    Returns ``(OUT_SIZE,)`` (:data:`dualarm.robot.wrench_kernels.OUT_SIZE`): the wrist
+    wrenches (0-11, as :func:`wrist_wrenches`), the grasp errors (12-15), the part poses
+    (16-29; the second NaN for the box), the internal wrench and squeeze (30-36, the box;
+    NaN for the peg) and the insertion depth and lateral offset (37-38, the peg; NaN for the
+    box).
+    """
+    res = np.empty(K.OUT_SIZE) if out is None else out
     scene = held.scene
-    if not isinstance(scene, PegInHole):
-        return float("nan")
-    peg, block = held.parts
-    tip = data.xpos[peg] + data.xmat[peg].reshape(3, 3) @ np.array([0.0, 0.0, scene.peg_length])
-    rb = data.xmat[block].reshape(3, 3)
-    d = rb.T @ (tip - data.xpos[block]) - scene.hole_mouth_block()
-    return float(np.hypot(d[0], d[1]))
+    length = scene.peg_length if isinstance(scene, PegInHole) else 0.0
+    K.measure_tick(data.sensordata, data.site_xpos, data.site_xmat, data.subtree_com,
+                   data.xpos, data.xquat, data.xmat, dm.model.eq_data, dm.model.opt.gravity,
+                   held.ids, held.hand_mass, length, held.mouth, res)
+    return res
 
 
 __all__ = [
     "contact_forces", "grasp_errors", "insertion_depth", "internal_wrench", "lateral_offset",
-    "part_contact", "part_poses", "payload_torques", "wrist_wrenches",
+    "measure", "part_contact", "part_poses", "payload_torques", "wrist_wrenches",
 ]

@@ -190,10 +190,11 @@ class ComplianceSpec(BaseModel):
     """
 
     gain: float = Field(0.004, gt=0, description="admittance (m/s per N)")
-    leak: float = Field(float("inf"), gt=0, description="return to the nominal reference (s)")
+    leak: float | None = Field(None, gt=0, description="return to the nominal reference (s); "
+                               "none by default")
     max_shift: float = Field(0.01, gt=0, description="largest shift of the reference (m)")
     bound: float = Field(5.0, gt=0, description="the squeeze it must stay under (N)")
-    model_config = ConfigDict(extra="forbid", allow_inf_nan=True, frozen=True)
+    model_config = _STRICT
 
 
 class MatingSpec(BaseModel):

@@ -16,6 +16,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -108,8 +109,8 @@ class Setup:
         c = self.cfg.mating.compliance
         if c is None:
             return None
-        return RelativeAdmittance(gain=c.gain, leak=c.leak, max_shift=c.max_shift,
-                                  bound=c.bound)
+        return RelativeAdmittance(gain=c.gain, leak=math.inf if c.leak is None else c.leak,
+                                  max_shift=c.max_shift, bound=c.bound)
 
     def jam_detector(self) -> JamDetector | None:
         """A fresh jam detector for a peg run with ``[parts] jam = true`` (else ``None``)."""
