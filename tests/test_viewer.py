@@ -602,3 +602,29 @@ def test_page_in_headless_chromium(viewer, tmp_path: Path, foreign_site: str,  #
         finally:
             ctx.close()
     assert external == [], external
+
+
+def test_held_parts_are_shown_with_their_force_arrows(tmp_path: Path) -> None:
+    from dualarm.viewer.app import Viewer
+
+    cfg = rx.parse_experiment({**rx.load_experiment(
+        Path(__file__).resolve().parents[1] / "examples" / "robot_carry_box.toml").model_dump(),
+        "duration": 1.2, "variants": ["symmetric"]})
+    rx.run_experiment(cfg, tmp_path / "box", figure=False)
+    v = Viewer(load_run_dir(tmp_path / "box"), port=0)
+    try:
+        names = [g.name for g in v._meshes]
+        assert "box_body" in names  # the part is drawn
+        h = v._geom_handles[names.index("box_body")]
+        v.show_time(0.0)
+        p0 = np.array(h.batched_positions)
+        v.show_time(v._t_end)
+        p1 = np.array(h.batched_positions)
+        assert np.abs(p1 - p0).max() > 1e-3  # and it moves with the hands
+        assert v._forces is not None  # the two hands' forces on the box (its weight)
+        seg = np.asarray(v._forces.points)
+        assert seg.shape == (2, 2, 3)
+        lengths = np.linalg.norm(seg[:, 1] - seg[:, 0], axis=1)
+        assert np.allclose(lengths, 0.01 * 4.9, rtol=0.1)  # 0.01 m/N x half the weight
+    finally:
+        v.stop()

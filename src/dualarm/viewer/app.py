@@ -44,7 +44,15 @@ from dualarm.viewer.data import RunData
 from dualarm.viewer.geometry import GeomMesh, geom_meshes
 from dualarm.viewer.plot import TimePlot
 from dualarm.viewer.replay import Replay, replay
-from dualarm.viewer.style import BRAND_RGB, GOAL_RGB, hex_rgb, variant_styles
+from dualarm.viewer.style import (
+    BRAND_RGB,
+    CONTACT_FORCE_RGB,
+    FORCE_SCALE,
+    GOAL_RGB,
+    WRIST_FORCE_RGB,
+    hex_rgb,
+    variant_styles,
+)
 
 ALL = "all, side by side"
 """Entry of the ``show`` menu that puts every variant side by side."""
@@ -363,6 +371,7 @@ class Viewer:
             batched_colors=GOAL_RGB, opacity=0.7, cast_shadow=False)
         self._paths: list[Any] = []
         self._labels: list[Any] = []
+        self._forces: Any = None
 
     def _relayout(self) -> None:
         """Instances, paths and labels for the variants now shown."""
@@ -453,9 +462,39 @@ class Viewer:
                 self._goal_axes.batched_positions = gp
                 self._goal_axes.batched_wxyzs = gq
                 self._goal_ball.batched_positions = gp
+            self._draw_forces(ks, off)
             self._plot_image.image = self._plot_for(lay.names).image(t)
             self._readout.content = self._readout_text(t)
         self._static_stale = False
+
+    def _draw_forces(self, ks: list[int], off: np.ndarray) -> None:
+        """Held parts: each hand's force on its part and the parts' contact, as arrows."""
+        segs: list[np.ndarray] = []
+        cols: list[tuple[int, int, int]] = []
+        for i, (v, k) in enumerate(zip(self._layout_now.names, ks, strict=True)):
+            r = self.run.records[v]
+            if r.wrench is None:
+                continue
+            kk = min(k, len(r.t) - 1)
+            rows = [(self._replays[v].tool_pos[k, arm], r.wrench[kk, arm, :3], WRIST_FORCE_RGB)
+                    for arm in range(2)]
+            if r.contact_point is not None and r.contact is not None and r.contact[kk, 0] > 0:
+                rows.append((r.contact_point[kk, :3], r.contact_point[kk, 3:],
+                             CONTACT_FORCE_RGB))
+            for p, f, col in rows:
+                n = float(np.linalg.norm(f))
+                if n < 0.05:
+                    continue
+                a = np.asarray(p) + off[i]
+                segs.append(np.stack([a, a + f * (min(FORCE_SCALE * n, 0.25) / n)]))
+                cols.append(col)
+        if self._forces is not None:
+            self._forces.remove()
+            self._forces = None
+        if segs:
+            colours = np.repeat(np.asarray(cols, dtype=np.uint8)[:, None, :], 2, axis=1)
+            self._forces = self.server.scene.add_line_segments(
+                "/forces", np.asarray(segs, dtype=np.float32), colours, thickness=0.006)
 
     def _snap(self, t: float) -> float:
         return round(round(t / self._step) * self._step, 9)

@@ -47,4 +47,12 @@ BRAND_RGB: RGB = hex_rgb(style.BLUE)
 """Accent colour of the page's controls (viser's "brand colour"): Okabe-Ito blue."""
 
 
-__all__ = ["BRAND_RGB", "GOAL_RGB", "RGB", "hex_rgb", "variant_rgb", "variant_styles"]
+WRIST_FORCE_RGB: RGB = (242, 115, 25)
+"""A hand's force on its part (held parts), as in the video."""
+CONTACT_FORCE_RGB: RGB = (230, 25, 140)
+"""The contact force between the parts."""
+FORCE_SCALE = 0.01
+"""Length of a force arrow per newton (m/N), as in the video; at most 0.25 m."""
+
+__all__ = ["BRAND_RGB", "CONTACT_FORCE_RGB", "FORCE_SCALE", "GOAL_RGB", "RGB",
+           "WRIST_FORCE_RGB", "hex_rgb", "variant_rgb", "variant_styles"]
