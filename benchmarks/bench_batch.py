@@ -13,6 +13,11 @@ Side by side in the same run:
 * the largest relative difference of the sample's metrics between the batch and each peer;
 * peak memory (resident set size of the whole process, MB).
 
+The machine line (CPU model, vector width, cores) is printed first; ``vector_width`` in the
+JSON is the widest SIMD extension LLVM (numba's compiler, which vectorises the lane kernel)
+finds on the host: ``{"bits", "isa", "llvm_cpu"}``. Issue 22's targets are printed too: the
+lane kernel at least 1000x the plain-numpy peer on one core, 2 threads at least 1.9x one.
+
 The last line is one JSON object. Run: ``python benchmarks/bench_batch.py [--n N]``.
 """
 
@@ -21,12 +26,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import platform
 import resource
 import sys
 import time
 from pathlib import Path
 
+import _machine  # benchmarks/ is on sys.path when this file is run as a script
 import numpy as np
 
 from dualarm import (
@@ -39,6 +44,10 @@ from dualarm import (
     simulate_batch,
 )
 from dualarm.metrics import relative_difference
+
+#: Issue 22's targets: the lane kernel over the plain-numpy peer on one core; 2 threads / 1.
+TARGET_SPEEDUP = 1000.0
+TARGET_THREADS = 1.9
 
 
 def random_rotation(rng: np.random.Generator, max_angle: float) -> tuple[float, ...]:
@@ -112,6 +121,9 @@ def main() -> None:
     ap.add_argument("--sample", type=int, default=20)
     ap.add_argument("--repeat", type=int, default=3, help="runs of each batch; the best counts")
     args = ap.parse_args()
+    mach = _machine.machine()
+    vec = _machine.vector_width()
+    print(_machine.line(mach), flush=True)
     dt = 1e-3
     pbs = problems(args.n)
     steps = args.n * int(round(10.0 / dt))
@@ -173,8 +185,6 @@ def main() -> None:
             worst_plain = max(worst_plain, relative_difference(a[k], v))
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     s1, s2 = steps / t1, steps / t2
-    print(f"machine: {platform.processor() or platform.machine()}, python "
-          f"{platform.python_version()}")
     print(f"N = {args.n} scenarios x {int(round(10 / dt))} RK4 steps of {dt * 1e3:g} ms "
           f"= {steps:.2e} scenario-steps")
     print(f"simulate_batch, 1 thread : {t1:8.2f} s  {s1:.3g} scenario-steps/s")
@@ -191,6 +201,11 @@ def main() -> None:
     print(f"simulate_batch on waypoint references, 1 thread: {s_way:.3g} scenario-steps/s "
           f"({nw} scenarios) = {s_way / s1:.2f} of the fixed-goal throughput (target 0.8)")
     print(f"peak resident memory of the process: {peak_mb:.0f} MB")
+    speedup = t_plain * args.n / t1
+    print(f"issue 22's targets on {_machine.vector_label(vec)}: 1 thread / plain-numpy peer "
+          f"= {speedup:.0f}x, target >= {TARGET_SPEEDUP:.0f}x: "
+          f"{'met' if speedup >= TARGET_SPEEDUP else 'NOT met'}; 2 threads / 1 = {s2 / s1:.2f}x,"
+          f" target >= {TARGET_THREADS:g}x: {'met' if s2 / s1 >= TARGET_THREADS else 'NOT met'}")
     print(json.dumps({
         "n": args.n, "scenario_steps": steps,
         "scenario_steps_per_s_1core": s1, "scenario_steps_per_s_2cores": s2,
@@ -201,6 +216,9 @@ def main() -> None:
         "scipy_compiled_rhs_s_per_scenario": t_ref, "peak_mem_mb": peak_mb,
         "threads_identical": same,
         "waypoints_scenario_steps_per_s_1core": s_way, "waypoints_over_fixed": s_way / s1,
+        "vector_width": vec, "threads_scaling": s2 / s1,
+        "target_speedup_1000_met": speedup >= TARGET_SPEEDUP,
+        "target_threads_1_9_met": s2 / s1 >= TARGET_THREADS, "machine": mach,
     }))
 
 

@@ -46,6 +46,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import _machine  # benchmarks/ is on sys.path when this file is run as a script
 import numpy as np
 
 from dualarm import laws as L
@@ -214,6 +215,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--duration", type=float, default=10.0, help="horizon T (s)")
     a = ap.parse_args()
+    mach = _machine.machine()
+    print(_machine.line(mach), flush=True)
     t0 = time.perf_counter()
     rows: list[dict[str, object]] = []
     groups: dict[tuple[str, str], dict[str, list[dict[str, object]]]] = {}
@@ -248,7 +251,7 @@ def main() -> None:
     print(f"({time.perf_counter() - t0:.1f} s; V tolerance {V_TOL:g} max(1, V0); grid "
           f"{GRID[0]:.0e}..{GRID[-1]:.3g} s)")
     print(json.dumps({"v_tol": V_TOL, "duration": a.duration, "seed": a.seed,
-                      "random": a.random, "rows": rows}))
+                      "random": a.random, "rows": rows, "machine": mach}))
 
 
 if __name__ == "__main__":

@@ -22,10 +22,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import time
 from pathlib import Path
 
+import _machine  # benchmarks/ is on sys.path when this file is run as a script
 import numpy as np
 
 from dualarm.config import parse_scenario
@@ -86,8 +86,8 @@ def main() -> None:
     ap.add_argument("--tasks", type=int, default=10_000, help="study tasks (of 10,000)")
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 1)
     a = ap.parse_args()
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
-          f"threads {a.threads}")
+    mach = _machine.machine()
+    print(f"{_machine.line(mach)}; threads {a.threads}", flush=True)
     sets = {"paper": paper_problems(), "study": study_problems(a.tasks)}
     rows = []
     print(f"{'set':<7}{'rate':>7}{'runs':>7}{'IAE p new/old':>15}{'median':>8}{'worst':>8}"
@@ -103,7 +103,7 @@ def main() -> None:
                   f"{w['median_ratio']:>8.4f}{w['worst_ratio']:>8.4f}{r['V_rises_safe']:>13}"
                   f"{r['V_rises_frozen']:>6}{r['wall_s']:>8.1f}")
             rows.append({"set": name, **r})
-    print(json.dumps({"v_tol": V_TOL, "rows": rows}))
+    print(json.dumps({"v_tol": V_TOL, "rows": rows, "threads": a.threads, "machine": mach}))
 
 
 if __name__ == "__main__":

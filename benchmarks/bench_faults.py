@@ -38,6 +38,7 @@ import dataclasses
 import json
 import time
 
+import _machine  # benchmarks/ is on sys.path when this file is run as a script
 import bench_tick  # benchmarks/ is on sys.path when this file is run as a script
 import numpy as np
 
@@ -114,6 +115,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--duration", type=float, default=10.0, help="simulated time T (s)")
     a = ap.parse_args()
+    mach = _machine.machine()
+    print(_machine.line(mach), flush=True)
     dm = load_default()
     ctrl = make_controller(dm)
     v_max = np.asarray(dm.v_max, dtype=float)
@@ -160,7 +163,7 @@ def main() -> None:
           f"{rows[0]['e_p_final']:.2e} m; {RATE:g} Hz, T = {a.duration:g} s, "
           f"{time.perf_counter() - t0:.1f} s)")
     print(json.dumps({"rate_hz": RATE, "duration": a.duration, "window": [START, STOP],
-                      "rows": rows}))
+                      "rows": rows, "machine": mach}))
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ import argparse
 import json
 import time
 
+import _machine  # benchmarks/ is on sys.path when this file is run as a script
 import numpy as np
 
 from dualarm import laws as L
@@ -96,6 +97,8 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--rate", type=float, default=1000.0, help="control rate (Hz)")
     a = ap.parse_args()
+    mach = _machine.machine()
+    print(_machine.line(mach), flush=True)
     rows = [long_run(p, m, a.hours, a.rate) for p in ("law1+law3", "law2+law4")
             for m in (ZOH, RK4)]
     print(f"{'laws':<11}{'integrator':<10}{'ticks':>9}{'|Q|-1':>10}{'alpha_p':>18}"
@@ -110,7 +113,7 @@ def main() -> None:
               f"{r['V_phase'][1]:>10.2e}{r['V_phase'][-1]:>10.2e}"  # type: ignore[index]
               f"{r['wall_s']:>6.1f}s  {r['ok']}")
     print(json.dumps({"hours": a.hours, "rate_hz": a.rate, "amplitude": AMPLITUDE,
-                      "frequency": FREQUENCY, "rows": rows}))
+                      "frequency": FREQUENCY, "rows": rows, "machine": mach}))
 
 
 if __name__ == "__main__":

@@ -13,6 +13,18 @@ kernel alone (``dualarm.core.loop.run``, as ``simulate_rk4`` calls it: samples e
 ``--repeat`` for each run; issue 6: the paper run must not get slower). The last line is
 one JSON object with the figures.
 
+End to end (issue 22): the wall time of the command ``dualarm paper --out <tmpdir>``, figures
+included, run as a subprocess (``python -m dualarm.cli paper --out <tmpdir>``: interpreter
+start, imports, the 21 runs, the five figures as PNG and SVG, metrics.json and table.md;
+best of ``--e2e-repeat``, default 3, each into a fresh directory, after one untimed run that
+loads the kernels and fonts), over the wall time of the plain SciPy computation of the same
+metrics without figures (``reference_all()`` above, best of its runs in this process:
+without an interpreter start or imports, which favours the SciPy side).
+``paper_over_scipy`` in the JSON; the issue's target is at most 0.5. ``--e2e-repeat 0``
+skips it.
+
+The machine line (CPU model, vector width, cores) is printed first.
+
 Run: ``python benchmarks/bench_paper.py``.
 """
 
@@ -21,9 +33,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import platform
+import re
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
+import _machine  # benchmarks/ is on sys.path when this file is run as a script
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -192,6 +209,37 @@ def kernel_ns_per_step(repeat):
     return out
 
 
+# ------------------------------------------------------------------------ end to end
+
+#: Issue 22's target: ``dualarm paper`` (figures included) over the plain SciPy computation.
+TARGET_PAPER_OVER_SCIPY = 0.5
+
+
+def paper_command(repeat):
+    """``(best wall s, every wall s, the command's own "in X s" of the best run)`` of
+    ``python -m dualarm.cli paper --out <fresh dir>``, after one untimed run."""
+    walls, inner = [], []
+    with tempfile.TemporaryDirectory(prefix="bench_paper_") as d:
+        for i in range(repeat + 1):
+            out = Path(d) / f"run{i}"
+            cmd = [sys.executable, "-m", "dualarm.cli", "paper", "--out", str(out)]
+            t0 = time.perf_counter()
+            done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            wall = time.perf_counter() - t0
+            if done.returncode != 0:
+                raise RuntimeError(f"dualarm paper failed ({done.returncode}):\n"
+                                   f"{done.stdout}\n{done.stderr}")
+            figures = sorted(p.name for p in out.iterdir())
+            if not any(f.endswith(".png") for f in figures):
+                raise RuntimeError(f"dualarm paper wrote no figures: {figures}")
+            m = re.findall(r" in ([0-9.]+) s", " ".join(done.stdout.split()))
+            if i:  # the first run is the warm-up
+                walls.append(wall)
+                inner.append(float(m[-1]) if m else math.nan)
+    k = int(np.argmin(walls))
+    return walls[k], walls, inner[k]
+
+
 # ------------------------------------------------------------------------- comparison
 
 
@@ -212,7 +260,11 @@ def agree(a, b, rel=1e-4, floor=1e-8):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--e2e-repeat", type=int, default=3,
+                    help="timed runs of `dualarm paper` (the best counts; 0: skip)")
     args = ap.parse_args()
+    mach = _machine.machine()
+    print(_machine.line(mach), flush=True)
 
     paper.run_all()  # load the compiled kernels (cached on disk after the first run)
     ours_t, ref_t = math.inf, math.inf
@@ -251,6 +303,19 @@ def main():
           f"{worst_rel:.2e})")
     print(f"one-scenario RK4 kernel: {kernel['points']:.0f} ns a step (17 point runs), "
           f"{kernel['pose']:.0f} ns a step (4 pose runs)")
+    e2e = None
+    if args.e2e_repeat > 0:
+        wall, walls, inner = paper_command(args.e2e_repeat)
+        ratio = wall / ref_t
+        e2e = {"paper_command_s": round(wall, 4),
+               "paper_command_s_all": [round(w, 4) for w in walls],
+               "paper_command_inner_s": inner, "paper_over_scipy": round(ratio, 4),
+               "target_paper_over_scipy_met": ratio <= TARGET_PAPER_OVER_SCIPY}
+        print(f"end to end: `dualarm paper` (figures included, a subprocess) {wall:.2f} s "
+              f"(runs: {', '.join(f'{w:.2f}' for w in walls)} s; the command's own count "
+              f"{inner:.2f} s) over the plain solve_ivp computation {ref_t:.2f} s = "
+              f"{ratio:.3f}; target <= {TARGET_PAPER_OVER_SCIPY:g}: "
+              f"{'met' if ratio <= TARGET_PAPER_OVER_SCIPY else 'NOT met'}")
     print(json.dumps({"benchmark": "paper", "ours_s": round(ours_t, 4),
                       "kernel_points_ns_per_step": round(kernel["points"], 1),
                       "kernel_pose_ns_per_step": round(kernel["pose"], 1),
@@ -258,8 +323,10 @@ def main():
                       "metrics_agree": not bad, "worst_relative_difference": worst_rel,
                       "disagreements": len(bad),
                       "direct_alpha_barrier_stays_in_0_1": direct_ok,
-                      "machine": platform.processor() or platform.machine(),
-                      "python": platform.python_version()}))
+                      "machine": _machine.text(mach),
+                      "python": mach["python"],
+                      **(e2e or {"paper_over_scipy": None}),
+                      "machine_info": mach}))
 
 
 if __name__ == "__main__":

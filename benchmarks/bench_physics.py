@@ -48,14 +48,13 @@ from __future__ import annotations
 
 import argparse
 import copy
-import importlib
 import json
 import os
-import platform
 import time
 from pathlib import Path
 from typing import Any
 
+import _machine  # benchmarks/ is on sys.path when this file is run as a script
 import mujoco
 import numpy as np
 
@@ -73,33 +72,18 @@ VARIANT = "asymmetric"
 RATE_HZ = 500.0
 PHYSICS_DT = 0.001
 TARGET_CONTROLLER_SHARE = 1.0 / 3.0
-# bench_tick's CPU-model helper; benchmarks/ is on sys.path when this file is run as a script
-# (imported by name so that mypy on this file does not type-check bench_tick as well)
-bench_tick: Any = importlib.import_module("bench_tick")
 
 
 def _vector_width() -> str:
     """The host's widest SIMD extension as LLVM (numba's compiler) sees it."""
-    try:
-        import llvmlite.binding as llvm
-
-        feats = llvm.get_host_cpu_features()
-        name = llvm.get_host_cpu_name()
-    except Exception:  # noqa: BLE001 - a host llvmlite cannot describe
-        return "unknown"
-    if feats.get("avx512f", False):
-        return f"AVX-512 (512 bit, {name})"
-    if feats.get("avx2", False):
-        return f"AVX2 (256 bit, {name})"
-    if feats.get("avx", False):
-        return f"AVX (256 bit, {name})"
-    return f"SSE (128 bit, {name})"
+    return _machine.vector_label()
 
 
 def machine() -> dict[str, Any]:
-    """CPU model (bench_tick's helper), vector width, cores, Python, MuJoCo."""
-    return {"cpu": bench_tick._cpu(), "vector": _vector_width(), "cores": os.cpu_count(),
-            "python": platform.python_version(), "mujoco": mujoco.__version__}
+    """CPU model, vector width, cores, Python, MuJoCo."""
+    m = _machine.machine()
+    return {"cpu": m["cpu"], "vector": m["vector"], "cores": m["cores"],
+            "python": m["python"], "mujoco": mujoco.__version__}
 
 
 def load(path: Path) -> Any:

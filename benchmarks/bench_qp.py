@@ -12,10 +12,10 @@ Run: ``python benchmarks/bench_qp.py``.
 from __future__ import annotations
 
 import json
-import platform
 import time
 from ctypes import c_int
 
+import _machine  # benchmarks/ is on sys.path when this file is run as a script
 import daqp
 import numpy as np
 import qpsolvers
@@ -68,6 +68,8 @@ def median_us(fn, items, repeat: int = 5) -> float:
 
 
 def main() -> None:
+    mach = _machine.machine()
+    print(_machine.line(mach), flush=True)
     sets = {"nominal": problems(rx.builtin_experiment()),
             "far_goal": problems(rx.far_goal_experiment())}
     solvers = [s for s in ("daqp", "quadprog", "proxqp", "osqp")
@@ -93,8 +95,7 @@ def main() -> None:
                 diff = row.get(f"{k}_max_diff")
                 tail = f"  (max |x - x_daqp| {diff:.1e})" if diff is not None else ""
                 print(f"  {k:22s} {v:8.1f} us{tail}")
-    result["machine"] = {"cpu": platform.processor() or platform.machine(),  # type: ignore
-                         "python": platform.python_version()}
+    result["machine"] = mach  # type: ignore[assignment]
     print(json.dumps(result))
 
 

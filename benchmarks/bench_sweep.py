@@ -25,6 +25,17 @@ tasks would be 800 runs, too long for the default) through ``run_sweep`` in this
 after a one-task warm-up; it reports "not available yet" (null in the JSON) while that file
 or ``dualarm.sweep.robot`` does not exist (or with ``--robot-tasks 0``).
 
+The lane kernel alone on the same tasks, in the same run (after each attempt's clusters;
+the fastest counts): the runs of every chunk are built first (``chunk_runs``, then
+``parse_scenario(...).problem()``: the build's time is printed, it is not the kernel's),
+then each chunk's problems go through ``simulate_batch_records(problems, "rk4", dt=dt)``
+on one thread, the call the chunk runner (``dualarm.sweep.taskspace``) makes; the clock
+covers those calls only. ``worker_over_kernel`` is the sweep's scenario-steps a second in
+one Dask worker over the kernel's: issue 22's target is at least 0.85 (and 2 workers at
+least 1.9x one).
+
+The machine line (CPU model, vector width, cores) is printed first.
+
 Prints its figures; the last line is one JSON object.
 """
 
@@ -40,7 +51,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+import _machine  # benchmarks/ is on sys.path when this file is run as a script
+
+from dualarm.config import parse_scenario
+from dualarm.sim import simulate_batch_records
 from dualarm.sweep import compute_chunk, parse_sweep, run_sweep
+from dualarm.sweep.sample import chunk_runs
 from dualarm.validation import read_toml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,6 +75,9 @@ RANDOM = {
 TARGET_SCALING = 1.6
 TARGET_STEPS = 1e7
 TARGET_MEM_MB = 1024.0
+#: Issue 22: a worker within 0.85 of the kernel's own rate, 2 workers at least 1.9x one.
+TARGET_WORKER_OVER_KERNEL = 0.85
+TARGET_SCALING_22 = 1.9
 
 
 def pose_sweep(tasks: int, chunk_size: int, duration: float, dt: float) -> dict[str, Any]:
@@ -130,6 +149,24 @@ def _identical(a: Any, b: Any) -> bool:
         for x, y in zip(a.columns, b.columns, strict=True)))
 
 
+def kernel_alone(data: dict[str, Any]) -> dict[str, float]:
+    """The lane kernel alone on the sweep's tasks, chunk by chunk as the workers run them.
+
+    ``{"seconds": the simulate_batch_records calls, "build_s": building the problems}``.
+    """
+    spec, base = parse_sweep(data)
+    if spec.integrator != "rk4":
+        raise RuntimeError(f"the kernel-alone timing expects rk4, got {spec.integrator!r}")
+    t0 = time.perf_counter()
+    chunks = [[parse_scenario(r.config).problem() for r in chunk_runs(spec, base, c)]
+              for c in range(spec.n_chunks)]
+    t_build = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    for problems in chunks:
+        simulate_batch_records(problems, "rk4", dt=spec.dt)
+    return {"seconds": time.perf_counter() - t1, "build_s": t_build}
+
+
 def robot_sweep(tasks: int, tmp: Path) -> dict[str, Any] | None:
     path = EXAMPLES / "sweep_robot.toml"
     if tasks < 1 or not path.exists():
@@ -166,6 +203,8 @@ def main(argv: list[str] | None = None) -> None:
     if args.repeat < 1:
         ap.error(f"--repeat must be >= 1, got {args.repeat}")
 
+    mach = _machine.machine()
+    print(_machine.line(mach), flush=True)
     data = pose_sweep(args.tasks, args.chunk_size, args.duration, args.dt)
     tiny = pose_sweep(2, 2, 0.05, args.dt)
     steps_per_run = round(args.duration / args.dt)
@@ -194,6 +233,7 @@ def main(argv: list[str] | None = None) -> None:
         tmp = Path(d)
         r: dict[int, dict[str, Any]] = {}
         peaks: list[float] = []  # every worker's peak RSS, every attempt
+        kern: dict[str, float] | None = None  # the fastest kernel-alone timing
         # 1 and 2 workers alternately, --repeat times; the fastest attempt of each counts
         # (this shared machine's speed drifts by +-30 % over minutes: see the README)
         for attempt in range(args.repeat):
@@ -208,6 +248,13 @@ def main(argv: list[str] | None = None) -> None:
                 peaks.extend(got["rss_mb"])
                 if n not in r or got["seconds"] < r[n]["seconds"]:
                     r[n] = got
+            # the lane kernel alone on the same tasks, after this attempt's clusters
+            k = kernel_alone(data)
+            print(f"  lane kernel alone, same tasks, chunk by chunk, 1 thread: "
+                  f"{k['seconds']:7.1f} s  {total_steps / k['seconds']:.3g} scenario-steps/s "
+                  f"(building the problems first: {k['build_s']:.1f} s, not timed)")
+            if kern is None or k["seconds"] < kern["seconds"]:
+                kern = k
         # the same sweep without Dask, in this process (where the time goes)
         spec, base = parse_sweep(data)
         t0 = time.perf_counter()
@@ -225,7 +272,15 @@ def main(argv: list[str] | None = None) -> None:
     steps1 = total_steps / r[1]["seconds"]
     steps2 = total_steps / r[2]["seconds"] / 2
     peak = max(peaks)
+    assert kern is not None
+    steps_kernel = total_steps / kern["seconds"]
+    w_over_k = steps1 / steps_kernel
+    w2_over_k = steps2 / steps_kernel
+    local_over_k = total_steps / t_local / steps_kernel
     print(f"  scaling 2 over 1 worker: {scaling:.2f}x")
+    print(f"  one worker over the lane kernel alone: {steps1:.3g} / {steps_kernel:.3g} = "
+          f"{w_over_k:.3f} (2 workers, per worker: {w2_over_k:.3f}; no Dask, in this process: "
+          f"{local_over_k:.3f})")
     print(f"  driver peak RSS: {_peak_rss_mb():.0f} MB")
     if robot is None:
         print("robot sweep: not available yet")
@@ -243,6 +298,10 @@ def main(argv: list[str] | None = None) -> None:
          f"{steps1:.3g} (1 worker), {steps2:.3g} (2 workers)"),
         (f"peak memory per worker < {TARGET_MEM_MB:.0f} MB", peak < TARGET_MEM_MB,
          f"{peak:.0f} MB"),
+        (f"issue 22: one worker >= {TARGET_WORKER_OVER_KERNEL:g} of the kernel's rate",
+         w_over_k >= TARGET_WORKER_OVER_KERNEL, f"{w_over_k:.3f}"),
+        (f"issue 22: 2 workers >= {TARGET_SCALING_22:g}x 1 worker", scaling >= TARGET_SCALING_22,
+         f"{scaling:.2f}x"),
     ]
     print("targets:")
     for what, ok, value in checks:
@@ -262,6 +321,15 @@ def main(argv: list[str] | None = None) -> None:
         "targets_met": {"scaling": scaling >= TARGET_SCALING,
                         "steps_per_s": steps1 >= TARGET_STEPS,
                         "memory": peak < TARGET_MEM_MB},
+        "kernel_scenario_steps_per_s": round(steps_kernel),
+        "kernel_seconds": round(kern["seconds"], 2),
+        "kernel_build_s": round(kern["build_s"], 2),
+        "worker_over_kernel": round(w_over_k, 4),
+        "worker_over_kernel_2workers": round(w2_over_k, 4),
+        "in_process_over_kernel": round(local_over_k, 4),
+        "target_worker_over_kernel_met": w_over_k >= TARGET_WORKER_OVER_KERNEL,
+        "target_scaling_1_9_met": scaling >= TARGET_SCALING_22,
+        "machine": mach,
     })
     sys.stdout.flush()
     print(json.dumps(out))

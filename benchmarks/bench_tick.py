@@ -43,8 +43,29 @@ pair hand-hand 0.145 m):
 
 Headline figures: ``weighted``, ``hierarchy`` and ``mink`` in ``far`` (as before);
 ``hierarchy_collision`` and ``mink_collision`` in ``close``. Targets: ``weighted / mink <=
-0.2`` and ``hierarchy_collision / mink_collision <= 0.5``. All ten (variant, scenario)
-figures are printed and put in the JSON under ``by_scenario``.
+0.2`` and ``hierarchy_collision / mink_collision <= 0.5`` (the former issue's, kept in the
+JSON), and issue 22's: ``weighted / mink <= 0.1``, ``weighted <= 2 floor_us`` (below) and
+``hierarchy_collision / mink_collision <= 0.25``. All (variant, scenario) figures are printed
+and put in the JSON under ``by_scenario``.
+
+Measured in the same run, in every repeat after the variants (best median kept):
+
+* ``floor_us``: what one tick cannot go below on this machine: MuJoCo's kinematics of the
+  tick (``mj_kinematics``, ``mj_comPos``, two ``mj_jacSite``; the joints written before the
+  clock starts) plus ONE DAQP solve of the weighted tick's own QP (``ControlTick.problem``:
+  14 variables, box bounds; ``daqp.solve`` with the arguments the package's ``QPSolver``
+  passes), on the states of the ``weighted`` run in ``far``; ``floor_us`` is the sum of the
+  two medians;
+* the breakdown of a tick (``weighted`` in ``far`` and ``hierarchy_collision`` in ``close``):
+  the parts of ``ControlTick.command`` timed one by one on the recorded states of the run
+  (private methods, the same calls ``command`` makes): the kinematics
+  (``ControlTick._kinematics``), the frames, errors and laws (the compiled
+  ``control_kernel``: one call, not separable from here), the assembly (``Assembler.fill``:
+  tasks and limits, collision rows included; then ``Assembler.weighted``: ``H``, ``c``), the
+  solve (``Assembler._solve_weighted``: the unconstrained minimiser first, DAQP if a bound
+  is hit; or ``_solve_cascade``) and the rest = the median of ``ControlTick.step`` on the
+  same states minus the parts' medians (the Python between the parts, the projection and
+  residuals, ``TickInfo``, ``q + qdot dt``, the next ``LoopState``).
 
 Run: .venv/bin/python benchmarks/bench_tick.py [--ticks 6000] [--repeats 3] [--rate 500]
 The last line printed is a JSON object with the figures.
@@ -55,16 +76,22 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
-import platform
 import time
 from collections.abc import Callable
+from ctypes import c_int
+from typing import Any
 
+import _machine  # benchmarks/ is on sys.path when this file is run as a script
+import daqp
+import mujoco
 import numpy as np
 
 from dualarm import laws
-from dualarm.control import Controller, ControlTick
+from dualarm.control import Controller, ControlTick, LoopState
+from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
 from dualarm.control.config import IKConfig
+from dualarm.control.linalg import cholesky_solve
+from dualarm.control.tick import control_kernel
 from dualarm.frames import absolute_frame
 from dualarm.references import Waypoints
 from dualarm.relative import RelativeFeedback
@@ -88,15 +115,25 @@ HEADLINE = {"weighted": "far", "hierarchy": "far", "hierarchy_collision": "close
             "weighted_waypoints": "far"}
 
 
+#: Issue 22's targets: weighted / floor, weighted / mink, hierarchy_collision / mink_collision.
+TARGET_FLOOR = 2.0
+TARGET_MINK = 0.1
+TARGET_MINK_COLLISION = 0.25
+#: The tick breakdown: (variant, scenario) profiled, and the parts in print order.
+PROFILED = (("weighted", "far"), ("hierarchy_collision", "close"))
+PARTS = (
+    ("kinematics", "kinematics (mj_kinematics, mj_comPos, 2 mj_jacSite)"),
+    ("frames_errors_laws", "frames, errors, laws (compiled control_kernel)"),
+    ("assembly_fill", "assembly: tasks and limits (Assembler.fill)"),
+    ("assembly_hc", "assembly: H, c (Assembler.weighted)"),
+    ("solve", "solve"),
+    ("rest", "the rest (Python between the parts, projection, TickInfo, q += qdot dt)"),
+)
+
+
 def _cpu() -> str:
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+    """The CPU model (kept for the scripts that imported it from here)."""
+    return _machine.cpu_model()
 
 
 def _stats(ts: np.ndarray) -> tuple[float, float]:
@@ -263,22 +300,157 @@ def timed(r: Runner, ticks: int) -> np.ndarray:
     return ts
 
 
+# ------------------------------------------------------------- floor and breakdown
+class Profiled:
+    """A variant's own ``ControlTick`` and the states of its run (for the floor and the
+    breakdown): ``ticks`` states from the initial one, as :func:`timed` runs them."""
+
+    def __init__(self, dm, dt: float, variant: str, scale: float, ticks: int) -> None:  # type: ignore[no-untyped-def]
+        ik = {"weighted": IKConfig(), "hierarchy": IKConfig(hierarchical=True),
+              "hierarchy_collision": IKConfig(hierarchical=True, collision=True)}[variant]
+        tick = ControlTick(dm, make_controller(dm, ik, scale), dt)
+        # the breakdown replays the Python of ControlTick._assemble for this controller only
+        if tick._given or tick._py_refs or isinstance(tick.cooperation,
+                                                      (ManipulabilityRatio, QPAlpha)):
+            raise RuntimeError("the breakdown does not cover this controller")
+        s = tick.initial_state()
+        states = []
+        for _ in range(ticks):
+            states.append(s)
+            s, _ = tick.step(s)
+        self.tick, self.states = tick, states
+        # the breakdown's calls give the command's joint velocities (checked on a few states)
+        for st in states[:: max(1, ticks // 5)]:
+            x = self.parts(st)[1]
+            qd = tick.command(st).qdot
+            if not np.allclose(x[: tick.n], qd, rtol=1e-12, atol=1e-12):
+                raise RuntimeError("the breakdown's calls no longer give the tick's command")
+
+    def parts(self, s: LoopState) -> tuple[tuple[float, float, float, float, float], Any]:
+        """One tick's parts at ``s`` (s): kinematics, control_kernel, fill, weighted, solve;
+        and the solution ``x``."""
+        tick = self.tick
+        qp = tick.qp
+        pc = time.perf_counter
+        q = s.q
+        t0 = pc()
+        tick._kinematics(q)
+        t1 = pc()
+        qdot_prev = tick._zero if s.qdot is None else s.qdot
+        tick.ctx.begin(float(s.t), q, qdot_prev)
+        r_prev = tick._identity4 if s.branch is None else s.branch
+        goal = tick._goal0 if s.goal is None else s.goal
+        z_p, z_w, t = float(s.z_p), float(s.z_w), float(s.t)
+        t2 = pc()
+        control_kernel(tick._prm, z_p, z_w, t, tick._jac, tick._dof, tick._site_xpos,
+                       tick._site_xmat, tick._gv, r_prev, qdot_prev, tick.J, tick.b,
+                       tick._info, tick._refs, tick._stream, goal)
+        t3 = pc()
+        qp.fill()
+        t4 = pc()
+        if qp.hierarchical:
+            t5 = t4
+            res = qp._solve_cascade()
+        else:
+            qp.weighted()
+            t5 = pc()
+            res = qp._solve_weighted()
+        t6 = pc()
+        return (t1 - t0, t3 - t2, t4 - t3, t5 - t4, t6 - t5), res.x
+
+    def breakdown(self) -> dict[str, float]:
+        """Medians (us) of the parts and of ``ControlTick.step`` over the states; one pass."""
+        step = self.tick.step
+        pc = time.perf_counter
+        states = self.states
+        for s in states[:WARMUP]:
+            step(s)
+        total = np.empty(len(states))
+        for k, s in enumerate(states):
+            t0 = pc()
+            step(s)
+            total[k] = pc() - t0
+        parts = np.array([self.parts(s)[0] for s in states])
+        med = np.median(parts, axis=0) * 1e6
+        out = dict(zip(("kinematics", "frames_errors_laws", "assembly_fill", "assembly_hc",
+                        "solve"), (float(x) for x in med), strict=True))
+        out["total"] = float(np.median(total) * 1e6)
+        out["rest"] = out["total"] - float(med.sum())
+        return out
+
+    def floor(self) -> tuple[float, float, float]:
+        """Medians (us) of MuJoCo's kinematics and of one DAQP solve of the tick's QP over
+        the states, and the fraction of states where the unconstrained minimiser holds the
+        box (the tick then skips DAQP); one pass."""
+        tick = self.tick
+        dm = tick.dm
+        m = dm.model
+        d = mujoco.MjData(m)
+        d.qpos[:] = getattr(dm, "qpos_home", m.qpos0)
+        qidx = np.asarray(dm.qpos_idx, dtype=np.intp)
+        s1, s2 = (int(i) for i in dm.site_ids)
+        jac = np.zeros((2, 6, m.nv))
+        jp1, jr1, jp2, jr2 = jac[0, :3], jac[0, 3:], jac[1, :3], jac[1, 3:]
+        kin_f, com, jsite = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite
+        solve = daqp.solve
+        pc = time.perf_counter
+        n = len(self.states)
+        kin, qp = np.empty(n), np.empty(n)
+        held = 0
+        for k, s in enumerate(self.states):
+            p = tick.problem(s)  # untimed: the tick's QP at s (copies)
+            nv = p.c.shape[0]
+            sense = np.zeros(nv + p.G.shape[0], dtype=c_int)
+            upper = np.concatenate([p.upper, p.h])
+            lower = np.concatenate([p.lower, np.full(p.G.shape[0], -1e30)])
+            d.qpos[qidx] = s.q
+            t0 = pc()
+            kin_f(m, d)
+            com(m, d)
+            jsite(m, d, jp1, jr1, s1)
+            jsite(m, d, jp2, jr2, s2)
+            t1 = pc()
+            _, _, flag, _ = solve(p.H, p.c, p.G, upper, lower, sense)
+            t2 = pc()
+            if flag < 1:
+                raise RuntimeError(f"DAQP failed on the tick's QP (flag {flag})")
+            kin[k], qp[k] = t1 - t0, t2 - t1
+            held += bool(p.G.shape[0] == 0 and cholesky_solve(
+                p.H, p.c, p.lower, p.upper, np.zeros((nv, nv)), np.zeros(nv)))
+        if self.tick.qp.n_var != 14:
+            raise RuntimeError(f"the tick's QP has {self.tick.qp.n_var} variables, not 14")
+        return float(np.median(kin) * 1e6), float(np.median(qp) * 1e6), held / n
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=6000)
     ap.add_argument("--repeats", type=int, default=3, help="interleaved runs; best median kept")
     ap.add_argument("--rate", type=float, default=500.0, help="control rate (Hz)")
     args = ap.parse_args()
+    mach = _machine.machine()
+    print(_machine.line(mach), flush=True)
     dm = load_default()
     dt = 1.0 / args.rate
     runners = {(v, s): make_runner(v, dm, dt, scale)
                for s, scale in SCENARIOS.items() for v in VARIANTS}
+    profiled = {key: Profiled(dm, dt, key[0], SCENARIOS[key[1]], args.ticks) for key in PROFILED}
     best: dict[tuple[str, str], tuple[float, float]] = {}
+    parts: dict[tuple[str, str], dict[str, float]] = {}  # the repeat with the fastest total
+    floor_kin = floor_qp = float("inf")
+    held = 0.0
     for _ in range(args.repeats):
         for key, r in runners.items():
             med, p90 = _stats(timed(r, args.ticks))
             if key not in best or med < best[key][0]:
                 best[key] = (med, p90)
+        for key, pr in profiled.items():
+            b = pr.breakdown()
+            if key not in parts or b["total"] < parts[key]["total"]:
+                parts[key] = b
+        k_us, q_us, held = profiled[("weighted", "far")].floor()
+        floor_kin, floor_qp = min(floor_kin, k_us), min(floor_qp, q_us)
+    floor_us = floor_kin + floor_qp
     # untimed pass: active collision rows and minimum clearance of every variant
     pairs = default_pairs(dm)
     active: dict[tuple[str, str], dict[str, float]] = {}
@@ -300,8 +472,7 @@ def main() -> None:
                 "frac_ticks_with_rows": float(np.mean(rows > 0)),
                 "min_distance_m": clr.min_distance,
             }
-    cpu = f"{_cpu()}, {os.cpu_count()} cores, Python {platform.python_version()}"
-    print(f"machine: {cpu}")
+    cpu = _machine.text(mach)
     print(f"{args.ticks} ticks at {args.rate:g} Hz, best median of {args.repeats} interleaved "
           f"runs; {len(pairs)} geom pairs; scenarios: relative target "
           + ", ".join(f"{s} = {k:g} x home distance" for s, k in SCENARIOS.items()))
@@ -332,6 +503,39 @@ def main() -> None:
     d_way = head["weighted_waypoints"][0] - head["weighted"][0]
     print(f"  streamed target - fixed goal = {d_stream:+.2f} us, waypoint reference - fixed goal "
           f"= {d_way:+.2f} us (target: within 1 us)")
+    # issue 22: the floor, a tenth of mink, a quarter of mink with collisions; the breakdown
+    w_med = head["weighted"][0]
+    r_floor = w_med / floor_us
+    r_floor_stream = head["weighted_stream"][0] / floor_us
+    r_floor_way = head["weighted_waypoints"][0] / floor_us
+    print(f"  floor (same run, on the weighted tick's {args.ticks} far states): MuJoCo's "
+          f"kinematics {floor_kin:.2f} us + one DAQP solve of the tick's QP (14 variables, "
+          f"box) {floor_qp:.2f} us = {floor_us:.2f} us")
+    for key in PROFILED:
+        b = parts[key]
+        daqp_note = (f"; DAQP runs in {(1 - held) * 100:.0f} % of the ticks, the "
+                     "unconstrained minimiser holds the box in the others"
+                     if key == ("weighted", "far") else "; a cascade of DAQP solves")
+        print(f"  breakdown of {key[0]} ({key[1]}), median us a tick over the same states, "
+              f"the repeat with the fastest total{daqp_note}:")
+        for part, label in PARTS:
+            lab = label if part != "solve" else (
+                "solve (Assembler._solve_cascade)" if key[0].startswith("hierarchy")
+                else "solve (Assembler._solve_weighted)")
+            print(f"     {lab:74s} {b[part]:7.2f} us  {b[part] / b['total'] * 100:5.1f} %")
+        print(f"     {'total (ControlTick.step on the recorded states)':74s} {b['total']:7.2f} us"
+              f"   (free-running median {best[key][0]:.2f} us)")
+    met_floor = r_floor <= TARGET_FLOOR
+    met_mink = r1 <= TARGET_MINK
+    met_coll = r2 <= TARGET_MINK_COLLISION
+    print("  issue 22's targets:")
+    print(f"    weighted / floor = {w_med:.2f} / {floor_us:.2f} = {r_floor:.2f}, target <= "
+          f"{TARGET_FLOOR:g}: {'met' if met_floor else 'NOT met'}   [stream {r_floor_stream:.2f},"
+          f" waypoints {r_floor_way:.2f}]")
+    print(f"    weighted / mink (far) = {r1:.3f} (1/{1 / r1:.1f}), target <= {TARGET_MINK:g}: "
+          f"{'met' if met_mink else 'NOT met'}")
+    print(f"    hierarchy_collision / mink_collision (close) = {r2:.3f} (1/{1 / r2:.1f}), "
+          f"target <= {TARGET_MINK_COLLISION:g}: {'met' if met_coll else 'NOT met'}")
     mean_rows = active[("hierarchy_collision", "close")]["mean_rows"]
     out: dict[str, object] = {}
     for v in VARIANTS:
@@ -357,6 +561,19 @@ def main() -> None:
         },
         "scenarios": SCENARIOS, "n_pairs": len(pairs),
         "ticks": args.ticks, "rate_hz": args.rate, "machine": cpu,
+        "floor_us": round(floor_us, 2),
+        "floor_kinematics_us": round(floor_kin, 2),
+        "floor_daqp_us": round(floor_qp, 2),
+        "daqp_fraction_weighted": round(1.0 - held, 4),
+        "ratio_weighted_floor": round(r_floor, 4),
+        "ratio_weighted_stream_floor": round(r_floor_stream, 4),
+        "ratio_weighted_waypoints_floor": round(r_floor_way, 4),
+        "target_weighted_floor_met": met_floor,
+        "target_weighted_mink_tenth_met": met_mink,
+        "target_hierarchy_collision_mink_collision_quarter_met": met_coll,
+        "breakdown_us": {f"{v}_{sc}": {k: round(x, 2) for k, x in parts[(v, sc)].items()}
+                         for v, sc in PROFILED},
+        "machine_info": mach,
     })
     print(json.dumps(out))
 

@@ -137,7 +137,7 @@ def test_lanes_agree_with_the_one_scenario_kernel(seed):
     # lanes only: the eligible records in one call give the same as the reference
     idx = np.flatnonzero(eligible)
     m = np.zeros(n, METRICS)
-    lanes.run_lanes(recs, idx, x0, dt, steps, m)
+    lanes.run_lanes(recs, idx, x0, dt, steps, m, lanes.fixed_table())
     assert _same(m[idx], got[idx], rtol=0.0)
 
 
@@ -200,7 +200,7 @@ def test_lanes_agree_at_both_work_array_alignments():
     for k in range(8):
         m = np.zeros(n, METRICS)
         seen.add(int(probe()))  # the kernel's work array takes the block the probe freed
-        kernel(recs, idx, x0, dt, steps, m)
+        kernel(recs, idx, x0, dt, steps, m, FIXED_TABLE)
         assert _same(ref[idx], m[idx])
         # field by field: the record's padding bytes (after "diverged") are not results
         got = {f: m[idx][f].tobytes() for f in METRICS.names}
@@ -242,7 +242,7 @@ def test_sliced_calls_give_the_one_call_results(monkeypatch):
     idx = np.flatnonzero(lanes.lane_eligible(recs))
     assert idx.size > 2 * lanes.LANES
     one = np.zeros(n, METRICS)
-    lanes.compiled(lanes.run_lanes)(recs, idx, x0, dt, steps, one)
+    lanes.compiled(lanes.run_lanes)(recs, idx, x0, dt, steps, one, lanes.fixed_table())
     monkeypatch.setattr(lanes, "SLICE_WORK", 1)
     for threads in (1, 2):
         m = np.zeros(n, METRICS)
@@ -259,3 +259,45 @@ def test_sliced_calls_give_the_one_call_results(monkeypatch):
     assert all(np.array_equal(got_t[f], ref_t[f], equal_nan=True) for f in SAMPLE.names)
     got_l, _ = run_records(recs, x0, dt, steps, RK4)
     assert _same(got_l, ref_l, rtol=0.0)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_moving_goals_run_in_the_lanes_as_in_the_one_scenario_kernel(seed):
+    """Waypoint and periodic goals (a few paths shared by many records, with and without the
+    feed-forward) in the lane kernel: the one-scenario kernel's metrics, bit for bit without
+    a barrier law."""
+    from dualarm.references import PeriodicPath, Waypoints
+    from dualarm.sim import _records_of
+
+    paths = [Waypoints([0.0, 0.2, 0.4], [[0, 0, 0], [0.05, -0.02, 0.01], [0.0, 0.03, 0.0]],
+                       [[0, 0, 0], [0.0, 0.0, 0.3], [0.1, 0.0, 0.0]]),
+             Waypoints([0.0, 0.3, 0.5], [[0, 0, 0], [0.02, 0.02, 0.0], [0.0, 0.0, 0.02]],
+                       interpolation="spline"),
+             PeriodicPath([0.02, 0.01, 0.0, 0.0, 0.0, 0.1], 2.0, 0.3)]
+    base = [p for p in _problems(150, seed) if p.plant == "frames"]
+    pbs = [p.replace(reference=paths[i % 3], feedforward=bool(i % 2)) if i % 4 else p
+           for i, p in enumerate(base)]
+    recs, x0, refs = _records_of(pbs)
+    n = len(pbs)
+    dt = np.random.default_rng(seed).choice([5e-4, 1e-3], n)
+    steps = np.array([int(round(p.duration / d)) for p, d in zip(pbs, dt, strict=True)])
+    eligible = lanes.lane_eligible(recs)
+    moving = recs["reference"] > 0
+    assert (eligible & moving).sum() > 50  # the moving goals run in the lanes now
+    ref = np.zeros(n, METRICS)
+    _loop.run_batch(recs, refs, x0, dt, steps, np.ones(n, np.int64), RK4,
+                    np.zeros((n, 0), SAMPLE), ref)
+    idx = np.flatnonzero(eligible)
+    got = np.zeros(n, METRICS)
+    lanes.run_lanes(recs, idx, x0, dt, steps, got, refs)
+    barrier = (recs["law_p"]["kind"] == 2) | (recs["law_w"]["kind"] == 2)
+    plain = idx[~barrier[idx]]
+    assert plain.size > 20
+    assert _same(ref[plain], got[plain], rtol=0.0)  # bit for bit
+    assert _same(ref[idx], got[idx])
+    # and simulate_batch takes that path: the same numbers as trajectory runs
+    fast = simulate_batch(pbs[:20], "rk4", dt=1e-3, errors="flag")
+    slow = simulate_batch(pbs[:20], "rk4", dt=1e-3, errors="flag", trajectories=True)
+    for a, b in zip(fast, slow, strict=True):
+        assert a.metrics["position"]["iae"] == pytest.approx(b.metrics["position"]["iae"],
+                                                              rel=1e-9)

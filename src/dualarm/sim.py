@@ -348,7 +348,7 @@ def run_records(
         numba.set_num_threads(nt)
         try:
             if lanes.any():
-                _lanes.run_sliced(scenarios, lane_idx, x0, dts, nst, mets, nt)
+                _lanes.run_sliced(scenarios, lane_idx, x0, dts, nst, mets, nt, refs)
             if rest.size:
                 _run_subset(_loop.run_batch_parallel, rest, scenarios, refs, x0, dts, nst, ev,
                             method, trajs, mets)
@@ -356,7 +356,7 @@ def run_records(
             numba.set_num_threads(old)
     else:
         if lanes.any():
-            _lanes.run_sliced(scenarios, lane_idx, x0, dts, nst, mets)
+            _lanes.run_sliced(scenarios, lane_idx, x0, dts, nst, mets, refs=refs)
         if rest.size:
             _run_subset(_loop.run_batch, rest, scenarios, refs, x0, dts, nst, ev, method, trajs,
                         mets)

@@ -39,7 +39,9 @@ from dualarm.core import laws as L
 from dualarm.core.jit import jit
 from dualarm.core.loop import ALPHA_BOUND, DIVERGENCE_FACTOR, pose_command, pose_rates
 from dualarm.core.metrics import SETTLING_FRACTION, channel_next
-from dualarm.core.quat import qnormalize
+from dualarm.core.quat import qmul, qnormalize
+from dualarm.core.reference import FIXED as FIXED_REF
+from dualarm.core.reference import REFERENCE, reference_at
 from dualarm.core.relative import relative_twist
 from dualarm.core.types import FEEDBACK, FRAMES, PERIODIC, STATE_SIZE
 
@@ -90,10 +92,11 @@ ROWS = {
     "DT": (151, 1),
     "NS": (152, 1),  # steps asked
     "DT6": (153, 1),  # dt / 6, the RK4 weight (divided once, not at every step)
+    "G": (154, 13),  # the goal at the stage's time: p_d (3), Q_d (4), v_d (3), omega_d (3)
 }
 """Rows of the lane-minor work array: name -> (first row, count)."""
 
-NROWS = 154
+NROWS = 167
 
 # the first row of each block, as constants the compiler folds into the addresses
 _X, _XT, _K1, _K2, _K3, _P = (ROWS[k][0] for k in ("X", "XT", "K1", "K2", "K3", "P"))
@@ -103,6 +106,7 @@ _V0, _VF, _VPREV, _VMAX, _BOUND, _DONE, _ALIVE, _DIV = (
     ROWS[k][0] for k in ("V0", "VF", "VPREV", "VMAX", "BOUND", "DONE", "ALIVE", "DIV"))
 _W, _CH, _SH, _PH, _CS, _SN, _DT, _NS, _DT6 = (
     ROWS[k][0] for k in ("W", "CH", "SH", "PH", "CS", "SN", "DT", "NS", "DT6"))
+_G = ROWS["G"][0]
 _REL = _P + 29  # the relative task's kind
 _R = _P + 30  # the feedback task's parameters
 
@@ -123,12 +127,13 @@ def _relative_twist(prm, rp, f, p1, u1, p2, u2):  # type: ignore[no-untyped-def]
 
 
 @jit(inline="always")
-def _eval_lane(x, prm, rp, f):  # type: ignore[no-untyped-def]
+def _eval_lane(x, prm, rp, g, f):  # type: ignore[no-untyped-def]
     """Controller and ``x_dot`` at the state tuple ``x`` (16), parameters ``prm``, ``rp``.
 
     ``prm``: the first 30 parameter rows, ``rp``: the feedback task's 13 (two tuples, as
     numba builds tuples of more than 30 items through a list, which it cannot compile here);
-    ``f``: the periodic factor ``2 pi f cos(2 pi f t + phase)``. Returns
+    ``g``: the goal at this stage's time (13: ``p_d``, ``Q_d``, ``v_d``, ``omega_d``, the
+    rows ``G``); ``f``: the periodic factor ``2 pi f cos(2 pi f t + phase)``. Returns
     ``(dx (16), e_p, Q_e, alpha_p, alpha_w)``.
     """
     u1 = qnormalize((x[3], x[4], x[5], x[6]))
@@ -139,9 +144,10 @@ def _eval_lane(x, prm, rp, f):  # type: ignore[no-untyped-def]
     kind_p = int(prm[19])
     kind_w = int(prm[23])
     v1l, v1w, v2l, v2w, e_p, q_e, c_p, c_w, a_p, a_w, _ = pose_command(
-        True, (prm[0], prm[1], prm[2]), (prm[3], prm[4], prm[5], prm[6]),
+        True, (g[0], g[1], g[2]), (g[3], g[4], g[5], g[6]),
         (prm[7], prm[8], prm[9]), (prm[10], prm[11], prm[12]), kind_p, kind_w,
-        prm[27] != 0.0, prm[28] != 0.0, p1, u1, p2, u2, x[14], x[15], lin, ang, True)
+        prm[27] != 0.0, prm[28] != 0.0, p1, u1, p2, u2, x[14], x[15], lin, ang, True, False,
+        None, (g[7], g[8], g[9]), (g[10], g[11], g[12]))
     d = pose_rates(True, (kind_p, prm[20], prm[21], prm[22] != 0.0),
                    (kind_w, prm[24], prm[25], prm[26] != 0.0), v1l, v1w, v2l, v2w, u1, u2,
                    a_p, a_w, c_p, c_w)
@@ -151,12 +157,12 @@ def _eval_lane(x, prm, rp, f):  # type: ignore[no-untyped-def]
 
 
 @jit(inline="always")
-def _stage1(x, prm, rp, f):  # type: ignore[no-untyped-def]
+def _stage1(x, prm, rp, g, f):  # type: ignore[no-untyped-def]
     """:func:`_eval_lane` plus the step's metric inputs ``(dx, |e_p|, |eps_e|, V, a_p, a_w)``.
 
     ``V = 1/2 |e_p|^2 + V_p(z_p) + 2 (1 - eta_e) + V_w(z_w)``, as in the one-scenario kernel.
     """
-    dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, f)
+    dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, g, f)
     err_p = math.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
     err_w = math.sqrt(q_e[1] * q_e[1] + q_e[2] * q_e[2] + q_e[3] * q_e[3])
     v = 0.5 * (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]) \
@@ -213,6 +219,10 @@ def _parameters(scs, idx, A, o):  # type: ignore[no-untyped-def]
         for i in range(4):
             A[_P + 3 + i, j] = sc.q_d[i]
             A[_P + 39 + i, j] = sc.q_rd[i]
+        for i in range(3):  # the goal rows: the fixed goal, zero twist (moving: _goal_rows)
+            A[_G + i, j] = sc.p_d[i]
+        for i in range(4):
+            A[_G + 3 + i, j] = sc.q_d[i]
         for i in range(6):
             A[_P + 13 + i, j] = sc.amplitude[i]
             A[_P + 30 + i, j] = sc.kr[i]
@@ -228,11 +238,81 @@ def _parameters(scs, idx, A, o):  # type: ignore[no-untyped-def]
 
 
 @jit
-def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
+def _moving_slots(scs, idx, dt):  # type: ignore[no-untyped-def]
+    """The distinct ``(reference row, dt)`` pairs of the block's moving goals.
+
+    Returns ``(rows, dts, slot)``: ``slot[lane]`` the pair's index, ``-1`` for a fixed goal.
+    Lanes that share a path and a step share one evaluation of it per stage.
+    """
+    B = idx.shape[0]
+    rows = np.zeros(B, np.int64)
+    dts = np.zeros(B)
+    slot = np.full(B, -1, np.int64)
+    n = 0
+    for lane in range(B):
+        r = scs[idx[lane]].reference
+        if r <= 0:
+            continue
+        h = dt[idx[lane]]
+        k = 0
+        while k < n and not (rows[k] == r and dts[k] == h):
+            k += 1
+        if k == n:
+            rows[n] = r
+            dts[n] = h
+            n += 1
+        slot[lane] = k
+    return rows[:n], dts[:n], slot
+
+
+@jit
+def _goal_rows(scs, idx, refs, A, o, rows, dts, slot, s, stage):  # type: ignore[no-untyped-def]
+    """The goal rows ``G`` of the moving lanes at step ``s``'s ``stage``.
+
+    ``stage``: 0 at ``t``, 1 at ``t + dt/2``, 2 at ``t + dt``; the times and the sums of
+    :func:`dualarm.core.loop.run` and :func:`dualarm.core.reference.goal_at`, so that the
+    lanes see the one-scenario kernel's goal bit for bit. Each distinct path is evaluated
+    once.
+    """
+    n = rows.shape[0]
+    R = np.empty((n, 13))
+    for k in range(n):
+        h = dts[k]
+        t = s * h
+        if stage == 1:
+            t = t + 0.5 * h
+        elif stage == 2:
+            t = t + h
+        p, q, v, w = reference_at(refs[rows[k]], t)
+        R[k, 0], R[k, 1], R[k, 2] = p
+        R[k, 3], R[k, 4], R[k, 5], R[k, 6] = q
+        R[k, 7], R[k, 8], R[k, 9] = v
+        R[k, 10], R[k, 11], R[k, 12] = w
+    for lane in range(idx.shape[0]):
+        k = slot[lane]
+        if k < 0:
+            continue
+        sc = scs[idx[lane]]
+        j = o + np.uintp(lane)
+        A[_G, j] = sc.p_d[0] + R[k, 0]
+        A[_G + 1, j] = sc.p_d[1] + R[k, 1]
+        A[_G + 2, j] = sc.p_d[2] + R[k, 2]
+        qg = qmul((R[k, 3], R[k, 4], R[k, 5], R[k, 6]),
+                  (sc.q_d[0], sc.q_d[1], sc.q_d[2], sc.q_d[3]))
+        A[_G + 3, j], A[_G + 4, j], A[_G + 5, j], A[_G + 6, j] = qg
+        ff = sc.feedforward_goal
+        for i in range(6):
+            A[_G + 7 + i, j] = R[k, 7 + i] if ff else 0.0
+
+
+@jit
+def run_block(scs, idx, x0s, dt, steps, mets, refs):  # type: ignore[no-untyped-def]
     """RK4 runs of the records ``scs[idx]`` in lockstep; metrics into ``mets[idx]``.
 
     The metrics are those :func:`dualarm.core.loop.run` writes with no trajectory buffer.
     The tuples of loads and stores below are spelled out (see the module's docstring).
+    ``refs``: the reference table the records' ``reference`` rows index (a moving goal:
+    :func:`_goal_rows` refreshes the goal rows before each stage).
     """
     B = idx.shape[0]
     # one lane-minor work array, rows laid out in :data:`ROWS`: a single base pointer and
@@ -247,6 +327,8 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
     # vectorising the loops.
     o = np.uintp((-(np.int64(A.ctypes.data) >> 3)) & (ALIGN // 8 - 1))
     _parameters(scs, idx, A, o)
+    rows, dts, slot = _moving_slots(scs, idx, dt)
+    moving = rows.shape[0] > 0
     smax = 0
     for lane in range(B):
         sc = scs[idx[lane]]
@@ -273,6 +355,8 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
                     A[_SN, j] = math.sin(A[_W, j] * t + A[_PH, j])
         # stage 1 at x(t): this step's metrics (the first step starts them), k1, x + dt/2 k1
         first = s == 0
+        if moving:
+            _goal_rows(scs, idx, refs, A, o, rows, dts, slot, s, 0)
         for lane in range(B):
             j = o + np.uintp(lane)
             x = (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
@@ -287,7 +371,10 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
             rp = (A[_R, j], A[_R + 1, j], A[_R + 2, j], A[_R + 3, j], A[_R + 4, j], A[_R + 5, j],
                 A[_R + 6, j], A[_R + 7, j], A[_R + 8, j], A[_R + 9, j], A[_R + 10, j],
                 A[_R + 11, j], A[_R + 12, j])
-            dx, err_p, err_w, v, a_p, a_w = _stage1(x, prm, rp, A[_W, j] * A[_CS, j])
+            g = (A[_G, j], A[_G + 1, j], A[_G + 2, j], A[_G + 3, j], A[_G + 4, j], A[_G + 5, j],
+                 A[_G + 6, j], A[_G + 7, j], A[_G + 8, j], A[_G + 9, j], A[_G + 10, j],
+                 A[_G + 11, j], A[_G + 12, j])
+            dx, err_p, err_w, v, a_p, a_w = _stage1(x, prm, rp, g, A[_W, j] * A[_CS, j])
             live = A[_ALIVE, j] == 1.0  # at the first step every lane is
             upd = live and not first
             t = s * A[_DT, j]
@@ -335,6 +422,8 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
         if s == smax:
             break
         # stages 2 and 3 at t + dt/2, stage 4 at t + dt
+        if moving:
+            _goal_rows(scs, idx, refs, A, o, rows, dts, slot, s, 1)
         for lane in range(B):
             j = o + np.uintp(lane)
             cm = A[_CS, j] * A[_CH, j] - A[_SN, j] * A[_SH, j]
@@ -351,7 +440,10 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
             rp = (A[_R, j], A[_R + 1, j], A[_R + 2, j], A[_R + 3, j], A[_R + 4, j], A[_R + 5, j],
                 A[_R + 6, j], A[_R + 7, j], A[_R + 8, j], A[_R + 9, j], A[_R + 10, j],
                 A[_R + 11, j], A[_R + 12, j])
-            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, A[_W, j] * cm)
+            g = (A[_G, j], A[_G + 1, j], A[_G + 2, j], A[_G + 3, j], A[_G + 4, j], A[_G + 5, j],
+                 A[_G + 6, j], A[_G + 7, j], A[_G + 8, j], A[_G + 9, j], A[_G + 10, j],
+                 A[_G + 11, j], A[_G + 12, j])
+            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, g, A[_W, j] * cm)
             x = (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
                 A[_X + 6, j], A[_X + 7, j], A[_X + 8, j], A[_X + 9, j], A[_X + 10, j],
                 A[_X + 11, j], A[_X + 12, j], A[_X + 13, j], A[_X + 14, j], A[_X + 15, j])
@@ -381,7 +473,10 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
             rp = (A[_R, j], A[_R + 1, j], A[_R + 2, j], A[_R + 3, j], A[_R + 4, j], A[_R + 5, j],
                 A[_R + 6, j], A[_R + 7, j], A[_R + 8, j], A[_R + 9, j], A[_R + 10, j],
                 A[_R + 11, j], A[_R + 12, j])
-            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, A[_W, j] * cm)
+            g = (A[_G, j], A[_G + 1, j], A[_G + 2, j], A[_G + 3, j], A[_G + 4, j], A[_G + 5, j],
+                 A[_G + 6, j], A[_G + 7, j], A[_G + 8, j], A[_G + 9, j], A[_G + 10, j],
+                 A[_G + 11, j], A[_G + 12, j])
+            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, g, A[_W, j] * cm)
             x = (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
                 A[_X + 6, j], A[_X + 7, j], A[_X + 8, j], A[_X + 9, j], A[_X + 10, j],
                 A[_X + 11, j], A[_X + 12, j], A[_X + 13, j], A[_X + 14, j], A[_X + 15, j])
@@ -396,6 +491,8 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
                 A[_XT + 15, j]) = xt
             A[_CS, j] = cm * A[_CH, j] - sm * A[_SH, j]
             A[_SN, j] = sm * A[_CH, j] + cm * A[_SH, j]
+        if moving:
+            _goal_rows(scs, idx, refs, A, o, rows, dts, slot, s, 2)
         for lane in range(B):
             j = o + np.uintp(lane)
             x = (A[_XT, j], A[_XT + 1, j], A[_XT + 2, j], A[_XT + 3, j], A[_XT + 4, j],
@@ -411,7 +508,10 @@ def run_block(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
             rp = (A[_R, j], A[_R + 1, j], A[_R + 2, j], A[_R + 3, j], A[_R + 4, j], A[_R + 5, j],
                 A[_R + 6, j], A[_R + 7, j], A[_R + 8, j], A[_R + 9, j], A[_R + 10, j],
                 A[_R + 11, j], A[_R + 12, j])
-            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, A[_W, j] * A[_CS, j])
+            g = (A[_G, j], A[_G + 1, j], A[_G + 2, j], A[_G + 3, j], A[_G + 4, j], A[_G + 5, j],
+                 A[_G + 6, j], A[_G + 7, j], A[_G + 8, j], A[_G + 9, j], A[_G + 10, j],
+                 A[_G + 11, j], A[_G + 12, j])
+            dx, e, q_e, a_p, a_w = _eval_lane(x, prm, rp, g, A[_W, j] * A[_CS, j])
             x = (A[_X, j], A[_X + 1, j], A[_X + 2, j], A[_X + 3, j], A[_X + 4, j], A[_X + 5, j],
                 A[_X + 6, j], A[_X + 7, j], A[_X + 8, j], A[_X + 9, j], A[_X + 10, j],
                 A[_X + 11, j], A[_X + 12, j], A[_X + 13, j], A[_X + 14, j], A[_X + 15, j])
@@ -470,22 +570,23 @@ def lane_eligible(scs):  # type: ignore[no-untyped-def]
     A record with ``exact_rotation`` runs in the one-scenario kernel: the exact map's
     ``J_l`` coefficients take trigonometric calls, which would stop the lane loops from
     vectorising. So does a feedback task that feeds forward frame 1's motion (its offset
-    term is not in the lanes' parameter rows), and a record whose goal or relative pose
-    moves (``reference``, ``relative_reference``).
+    term is not in the lanes' parameter rows), a record whose relative pose moves
+    (``relative_reference``) and one whose goal is given per call (``reference = -1``). A
+    goal moving along a row of the reference table runs here (its rows ``G``).
     """
     out = np.empty(scs.shape[0], np.bool_)
     for i in range(scs.shape[0]):
         out[i] = scs[i].plant == FRAMES and not scs[i].exact_rotation and not (
             scs[i].feedforward and scs[i].relative == FEEDBACK) and (
-            scs[i].reference == 0 and scs[i].relative_reference == 0)
+            scs[i].reference >= 0 and scs[i].relative_reference == 0)
     return out
 
 
 @jit
-def run_lanes(scs, idx, x0s, dt, steps, mets):  # type: ignore[no-untyped-def]
+def run_lanes(scs, idx, x0s, dt, steps, mets, refs):  # type: ignore[no-untyped-def]
     """:func:`run_block` over the records ``idx`` in blocks of :data:`LANES`."""
     for b in range(0, idx.shape[0], LANES):
-        run_block(scs, idx[b:b + LANES], x0s, dt, steps, mets)
+        run_block(scs, idx[b:b + LANES], x0s, dt, steps, mets, refs)
 
 
 SLICE_WORK = 2_500_000
@@ -516,7 +617,7 @@ def slices(idx: Any, steps: Any, work: int = SLICE_WORK) -> list[Any]:
 
 
 def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
-               threads: int = 1) -> None:
+               threads: int = 1, refs: Any = None) -> None:
     """:func:`run_lanes` on ``idx`` as compiled calls of about :data:`SLICE_WORK` each.
 
     ``threads = 1``: the calls one after another on this thread. More: on that many Python
@@ -531,16 +632,19 @@ def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
     from concurrent.futures import ThreadPoolExecutor
 
     kernel = compiled(run_lanes)
+    if refs is None:
+        refs = fixed_table()
     work = SLICE_WORK  # read at the call (tests cut finer)
     if threads > 1:  # at least 4 calls a thread, so that none waits long for the last one
         work = max(1, min(work, int(steps[idx].sum()) // (4 * threads)))
     parts = slices(idx, steps, work)
     if threads < 2 or len(parts) < 2:
         for part in parts:
-            kernel(scs, part, x0s, dt, steps, mets)
+            kernel(scs, part, x0s, dt, steps, mets, refs)
         return
     with ThreadPoolExecutor(min(threads, len(parts))) as pool:
-        futures = [pool.submit(kernel, scs, part, x0s, dt, steps, mets) for part in parts]
+        futures = [pool.submit(kernel, scs, part, x0s, dt, steps, mets, refs)
+                   for part in parts]
         try:
             for f in futures:
                 f.result()
@@ -548,6 +652,14 @@ def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
             for f in futures:
                 f.cancel()
             raise
+
+
+def fixed_table() -> Any:
+    """A reference table of the fixed goal only (row 0), for records that do not move."""
+    out = np.zeros(1, REFERENCE)
+    out[0]["kind"] = FIXED_REF
+    out[0]["count"] = 0
+    return out
 
 
 def _has_avx512() -> bool:
@@ -567,7 +679,7 @@ def _warm_up(kernel: Any) -> None:
     x0 = np.zeros((1, STATE_SIZE))
     x0[0, 3] = x0[0, 10] = 1.0
     kernel(rec, np.zeros(1, np.int64), x0, np.full(1, 1e-3), np.zeros(1, np.int64),
-           np.zeros(1, METRICS))
+           np.zeros(1, METRICS), fixed_table())
 
 
 def compiled(kernel: Any) -> Any:
