@@ -65,6 +65,20 @@ def _robot_frame(run_dir: Path, path: Path, t: float = 1.5) -> None:
         iio.imwrite(path, gv.frame(i))
 
 
+def _reuse(done: Path, work: Path) -> None:
+    """Copy the robot runs (npz) of an earlier ``dualarm robot`` into ``work``.
+
+    The experiment resumes a variant whose stored configuration hash matches (the hash
+    covers the code, the model and the experiment), so a run made by README command 1 or by
+    CI's examples step is not made again; any other is run afresh.
+    """
+    if not done.is_dir():
+        return
+    work.mkdir(parents=True, exist_ok=True)
+    for npz in done.glob("*.npz"):
+        shutil.copy(npz, work / npz.name)
+
+
 def _parts_frame(example: str, run_dir: Path, path: Path, t: float,
                  variant: str = "asymmetric") -> None:
     """One frame of a held-parts example's video (one variant) at time ``t`` (s)."""
@@ -94,19 +108,21 @@ def make_figures() -> Path:
     CACHE.mkdir(parents=True, exist_ok=True)
     _cli("paper", "--out", str(work / "paper"))
     shutil.copy(work / "paper" / "fig_pose.png", CACHE / "pose.png")
-    demo = ROOT / "out" / "robot"  # README command 1's demo: its runs are resumed when their
-    if demo.is_dir():              # configuration hash matches (else they run again)
-        (work / "robot").mkdir(parents=True, exist_ok=True)
-        for npz in demo.glob("*.npz"):
-            shutil.copy(npz, work / "robot" / npz.name)
+    _reuse(ROOT / "out" / "robot", work / "robot")  # README command 1's demo
     _cli("robot", "--out", str(work / "robot"))
     shutil.copy(work / "robot" / "robot.png", CACHE / "robot.png")
     _robot_frame(work / "robot", CACHE / "robot_frame.png")
+    quick = ROOT / "out" / "examples" / "sweep_quick"  # CI's examples step made it: resumed
+    if quick.is_dir():
+        shutil.copytree(quick, work / "sweep", dirs_exist_ok=True)
     _cli("sweep", "examples/sweep_quick.toml", "--out", str(work / "sweep"))
     shutil.copy(work / "sweep" / "sweep.png", CACHE / "sweep_summary.png")
+    _reuse(ROOT / "out" / "examples" / "robot_track", work / "track")
     _cli("robot", "examples/robot_track.toml", "--out", str(work / "track"))
     shutil.copy(work / "track" / "robot.png", CACHE / "tracking.png")
+    _reuse(ROOT / "out" / "examples" / "robot_peg_in_hole", work / "peg")
     _parts_frame("robot_peg_in_hole.toml", work / "peg", CACHE / "parts_peg.png", 4.1)
+    _reuse(ROOT / "out" / "examples" / "robot_carry_box", work / "box")
     _parts_frame("robot_carry_box.toml", work / "box", CACHE / "parts_box.png", 2.0)
     stamp.write_text(json.dumps({"digest": digest}))
     return CACHE
