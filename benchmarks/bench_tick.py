@@ -54,8 +54,9 @@ Measured in the same run, in every repeat after the variants (best median kept):
   tick (``mj_kinematics``, ``mj_comPos``, two ``mj_jacSite``; the joints written before the
   clock starts) plus ONE DAQP solve of the weighted tick's own QP (``ControlTick.problem``:
   14 variables, box bounds; ``daqp.solve`` with the arguments the package's ``QPSolver``
-  passes), on the states of the ``weighted`` run in ``far``; ``floor_us`` is the sum of the
-  two medians;
+  passes), on the states of the ``weighted`` run in ``far``, each timed in a loop of its own
+  over those states (the QPs assembled first, untimed); ``floor_us`` is the sum of the two
+  medians;
 * the breakdown of a tick (``weighted`` in ``far`` and ``hierarchy_collision`` in ``close``):
   the parts of ``ControlTick.command`` timed one by one on the recorded states of the run
   (private methods, the same calls ``command`` makes): the kinematics
@@ -64,7 +65,7 @@ Measured in the same run, in every repeat after the variants (best median kept):
   tasks and limits, collision rows included; then ``Assembler.weighted``: ``H``, ``c``), the
   solve (``Assembler._solve_weighted``: the unconstrained minimiser first, DAQP if a bound
   is hit; or ``_solve_cascade``) and the rest = the median of ``ControlTick.step`` on the
-  same states minus the parts' medians (the Python between the parts, the projection and
+  same states (each state's step timed just before its parts) minus the parts' medians (the Python between the parts, the projection and
   residuals, ``TickInfo``, ``q + qdot dt``, the next ``LoopState``).
 
 Run: .venv/bin/python benchmarks/bench_tick.py [--ticks 6000] [--repeats 3] [--rate 500]
@@ -359,18 +360,23 @@ class Profiled:
         return (t1 - t0, t3 - t2, t4 - t3, t5 - t4, t6 - t5), res.x
 
     def breakdown(self) -> dict[str, float]:
-        """Medians (us) of the parts and of ``ControlTick.step`` over the states; one pass."""
+        """Medians (us) of the parts and of ``ControlTick.step`` over the states; one pass,
+        each state's step and parts timed one after the other (a shared machine's drift
+        then touches both alike)."""
         step = self.tick.step
+        parts_of = self.parts
         pc = time.perf_counter
         states = self.states
         for s in states[:WARMUP]:
             step(s)
+            parts_of(s)
         total = np.empty(len(states))
+        parts = np.empty((len(states), 5))
         for k, s in enumerate(states):
             t0 = pc()
             step(s)
             total[k] = pc() - t0
-        parts = np.array([self.parts(s)[0] for s in states])
+            parts[k] = parts_of(s)[0]
         med = np.median(parts, axis=0) * 1e6
         out = dict(zip(("kinematics", "frames_errors_laws", "assembly_fill", "assembly_hc",
                         "solve"), (float(x) for x in med), strict=True))
@@ -380,9 +386,12 @@ class Profiled:
 
     def floor(self) -> tuple[float, float, float]:
         """Medians (us) of MuJoCo's kinematics and of one DAQP solve of the tick's QP over
-        the states, and the fraction of states where the unconstrained minimiser holds the
-        box (the tick then skips DAQP); one pass."""
+        the states, each timed in a loop of its own (the QPs assembled first, untimed), and
+        the fraction of states where the unconstrained minimiser holds the box (the tick
+        then skips DAQP); one pass."""
         tick = self.tick
+        if tick.qp.n_var != 14:
+            raise RuntimeError(f"the tick's QP has {tick.qp.n_var} variables, not 14")
         dm = tick.dm
         m = dm.model
         d = mujoco.MjData(m)
@@ -392,33 +401,38 @@ class Profiled:
         jac = np.zeros((2, 6, m.nv))
         jp1, jr1, jp2, jr2 = jac[0, :3], jac[0, 3:], jac[1, :3], jac[1, 3:]
         kin_f, com, jsite = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite
-        solve = daqp.solve
         pc = time.perf_counter
         n = len(self.states)
-        kin, qp = np.empty(n), np.empty(n)
+        # the tick's QP at every state (copies), as the package's QPSolver passes it to DAQP
+        qps = []
         held = 0
-        for k, s in enumerate(self.states):
-            p = tick.problem(s)  # untimed: the tick's QP at s (copies)
-            nv = p.c.shape[0]
-            sense = np.zeros(nv + p.G.shape[0], dtype=c_int)
-            upper = np.concatenate([p.upper, p.h])
-            lower = np.concatenate([p.lower, np.full(p.G.shape[0], -1e30)])
-            d.qpos[qidx] = s.q
+        for s in self.states:
+            p = tick.problem(s)
+            nv, k = p.c.shape[0], p.G.shape[0]
+            qps.append((p.H, p.c, p.G, np.concatenate([p.upper, p.h]),
+                        np.concatenate([p.lower, np.full(k, -1e30)]),
+                        np.zeros(nv + k, dtype=c_int)))
+            held += bool(k == 0 and cholesky_solve(p.H, p.c, p.lower, p.upper,
+                                                   np.zeros((nv, nv)), np.zeros(nv)))
+        kin = np.empty(n)
+        for i, s in enumerate(self.states):
+            d.qpos[qidx] = s.q  # untimed: the joints
             t0 = pc()
             kin_f(m, d)
             com(m, d)
             jsite(m, d, jp1, jr1, s1)
             jsite(m, d, jp2, jr2, s2)
-            t1 = pc()
-            _, _, flag, _ = solve(p.H, p.c, p.G, upper, lower, sense)
-            t2 = pc()
-            if flag < 1:
-                raise RuntimeError(f"DAQP failed on the tick's QP (flag {flag})")
-            kin[k], qp[k] = t1 - t0, t2 - t1
-            held += bool(p.G.shape[0] == 0 and cholesky_solve(
-                p.H, p.c, p.lower, p.upper, np.zeros((nv, nv)), np.zeros(nv)))
-        if self.tick.qp.n_var != 14:
-            raise RuntimeError(f"the tick's QP has {self.tick.qp.n_var} variables, not 14")
+            kin[i] = pc() - t0
+        solve = daqp.solve
+        qp = np.empty(n)
+        flags = np.empty(n, dtype=np.int64)
+        for i, (H, c, G, upper, lower, sense) in enumerate(qps):
+            t0 = pc()
+            _, _, flag, _ = solve(H, c, G, upper, lower, sense)
+            qp[i] = pc() - t0
+            flags[i] = flag
+        if np.any(flags < 1):
+            raise RuntimeError(f"DAQP failed on {np.count_nonzero(flags < 1)} of the tick's QPs")
         return float(np.median(kin) * 1e6), float(np.median(qp) * 1e6), held / n
 
 

@@ -616,6 +616,15 @@ class ControlTick:
         into the array the compiled tick reads (numpy arrays of the right shape take the
         fast path).
         """
+        nd = np.ndarray
+        if (type(p) is nd and type(q) is nd and type(v) is nd and type(w) is nd
+                and p.shape + q.shape + v.shape + w.shape == (3, 4, 3, 3)):  # type: ignore[union-attr]  # noqa: E501
+            # the fast path of a full sample of arrays: one shape test, one compiled write
+            _write_target(self._stream, p, q, v, w, True)
+            if not self._streaming:
+                self._streaming = True
+                self._prm[0]["stream"] = True
+            return
         if not (_is3(p) and (q is None or _is4(q)) and (v is None or _is3(v))
                 and (w is None or _is3(w))):  # the slow path: convert and check
             p = _vector(p, 3, "p")
