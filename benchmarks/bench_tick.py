@@ -65,8 +65,9 @@ Measured in the same run, in every repeat after the variants (best median kept):
   tasks and limits, collision rows included; then ``Assembler.weighted``: ``H``, ``c``), the
   solve (``Assembler._solve_weighted``: the unconstrained minimiser first, DAQP if a bound
   is hit; or ``_solve_cascade``) and the rest = the median of ``ControlTick.step`` on the
-  same states (each state's step timed just before its parts) minus the parts' medians (the Python between the parts, the projection and
-  residuals, ``TickInfo``, ``q + qdot dt``, the next ``LoopState``).
+  same states (each state's step timed just before its parts) minus the parts' medians
+  (the Python between the parts, the projection and residuals, ``TickInfo``,
+  ``q + qdot dt``, the next ``LoopState``).
 
 Run: .venv/bin/python benchmarks/bench_tick.py [--ticks 6000] [--repeats 3] [--rate 500]
 The last line printed is a JSON object with the figures.

@@ -18,6 +18,8 @@ from dualarm.robot.parts import CarriedBox, PegInHole, build_scene
 from dualarm.robot.wrench import internal_wrench, wrist_wrenches
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+TOO_BIG = {"parts.clearance": -0.002, "parts.misplacement": [0.0, 0.0]}
+"""A peg 2 mm too big for its hole (centred on it)."""
 
 
 def _cfg(name: str, **changes):
@@ -136,7 +138,7 @@ def test_peg_run_bounds_grasp_slip_and_interpenetration(peg_setup, peg_runs):
 
 
 def test_a_peg_that_cannot_fit_is_reported_as_a_jam():
-    setup = rx.build(_cfg("robot_peg_in_hole.toml", **{"parts.clearance": -0.002}))
+    setup = rx.build(_cfg("robot_peg_in_hole.toml", **TOO_BIG))
     rec, p = _metrics(setup, "symmetric")
     assert p["jammed"] and not p["inserted"]
     assert rec.event is not None and "jammed" in rec.event
@@ -255,18 +257,96 @@ def test_experiment_writes_the_parts_figure_and_the_viewer_shows_the_parts(tmp_p
     assert moved == pytest.approx(want, abs=5e-4) and moved > 1e-2
 
 
-def test_measure_matches_the_single_measurements(peg_setup):
+def test_compiled_measurements_match_a_numpy_reference(peg_setup):
+    """The compiled measurements against the formulas written out in numpy."""
     from dualarm.robot import wrench as W
+    from dualarm.rotations import quat_conj, quat_mul, quat_rotate
 
     dm, held = peg_setup.dm, peg_setup.held
     m = dm.model
     d = mujoco.MjData(m)
     d.qpos[:] = dm.qpos_home
-    for _ in range(20):
+    d.qpos[dm.qpos_idx] = held.q0
+    for _ in range(40):
         mujoco.mj_step(m, d)
     out = W.measure(dm, d, held)
-    assert np.array_equal(out[:12].reshape(2, 6), W.wrist_wrenches(dm, d, held))
-    assert np.array_equal(out[12:16].reshape(2, 2), W.grasp_errors(dm, d, held))
+    g = m.opt.gravity
+    for arm in (0, 1):  # f = R_s f_s + m_h g; tau = R_s tau_s + (s - p) x R_s f_s + (c - p) x m_h g
+        site, (fa, ta) = held.sensor_sites[arm], held.sensor_adr[arm]
+        rs = d.site_xmat[site].reshape(3, 3)
+        f_s, t_s = rs @ d.sensordata[fa:fa + 3], rs @ d.sensordata[ta:ta + 3]
+        body = held.tool_bodies[arm]
+        mh = m.body_subtreemass[body]
+        p = d.site_xpos[dm.site_ids[arm]]
+        f = f_s + mh * g
+        tau = t_s + np.cross(d.site_xpos[site] - p, f_s) + np.cross(d.subtree_com[body] - p,
+                                                                      mh * g)
+        assert np.allclose(out[6 * arm:6 * arm + 3], f, rtol=1e-12, atol=1e-12)
+        assert np.allclose(out[6 * arm + 3:6 * arm + 6], tau, rtol=1e-12, atol=1e-12)
+        eq, hand, part = held.welds[arm], held.tool_bodies[arm], held.parts[held.weld_parts[arm]]
+        want_p = d.xpos[hand] + quat_rotate(d.xquat[hand], m.eq_data[eq, 3:6])
+        want_q = quat_mul(d.xquat[hand], m.eq_data[eq, 6:10])
+        dq = quat_mul(quat_conj(want_q), d.xquat[part])
+        assert out[12 + 2 * arm] == pytest.approx(np.linalg.norm(d.xpos[part] - want_p),
+                                                  rel=1e-9, abs=1e-15)
+        assert out[13 + 2 * arm] == pytest.approx(
+            2 * np.arctan2(np.linalg.norm(dq[1:]), abs(dq[0])), rel=1e-9, abs=1e-12)
     assert np.array_equal(out[16:30].reshape(2, 7), W.part_poses(d, held))
-    assert out[37] == W.insertion_depth(d, held) and out[38] == W.lateral_offset(d, held)
+    # the insertion: the tip's depth below the real mouth along the block's z
+    peg, block = held.parts
+    tip = d.xpos[peg] + d.xmat[peg].reshape(3, 3) @ [0, 0, held.scene.peg_length]
+    rb = d.xmat[block].reshape(3, 3)
+    local = rb.T @ (tip - d.xpos[block]) - held.scene.hole_mouth_block()
+    assert out[37] == pytest.approx(local[2], abs=1e-12)
+    assert out[38] == pytest.approx(np.hypot(local[0], local[1]), abs=1e-12)
     assert np.all(np.isnan(out[30:37]))  # no part held by both hands
+
+
+def test_the_box_at_rest_is_in_balance(box_runs):
+    """At rest the two hands' wrenches hold the box's weight and nothing else: forces and
+    moments about its centre balance its weight (the torque terms of the wrist wrench)."""
+    rec, _ = box_runs["stiff"]
+    setup = box_runs["setup"]
+    k = -1
+    w = rec.wrench[k]
+    c = rec.part_pose[k, 0, :3]
+    mass = setup.cfg.parts.mass
+    g = setup.dm.model.opt.gravity
+    from dualarm.robot.kinematics import Kinematics
+
+    ks = Kinematics(setup.dm).update(rec.q_final)
+    net_f = w[0, :3] + w[1, :3] + mass * g
+    net_t = (w[0, 3:] + w[1, 3:] + np.cross(ks.p1 - c, w[0, :3]) + np.cross(ks.p2 - c, w[1, :3]))
+    assert np.linalg.norm(net_f) < 0.02 * mass * 9.81
+    assert np.linalg.norm(net_t) < 0.02 * mass * 9.81 * 0.1  # N m: 2 % of m g at 0.1 m
+
+
+def test_a_jammed_run_round_trips_and_the_detector_starts_afresh(tmp_path):
+    setup = rx.build(_cfg("robot_peg_in_hole.toml", **TOO_BIG))
+    jam = setup.jam_detector()
+    from dualarm.control import run_dynamic
+
+    cfg = setup.cfg
+    runs = [run_dynamic(setup.dm, setup.controller("symmetric"), setup.q0, cfg.rate_hz,
+                        cfg.duration, cfg.physics_dt, held=setup.held, jam=jam) for _ in range(2)]
+    assert runs[0].event is not None and runs[0].event == runs[1].event  # the same run twice
+    path = save_run(runs[0], tmp_path / "jam.npz", "h")
+    back, _ = load_run(path)
+    assert back.event == runs[0].event and back.t.shape == runs[0].t.shape
+    assert np.array_equal(back.insertion, runs[0].insertion)
+
+
+def test_held_parts_refuse_another_model_or_start(peg_setup):
+    from dualarm.control import run_dynamic
+    from dualarm.robot.model import load_default
+
+    ctrl = peg_setup.controller("symmetric")
+    with pytest.raises(InvalidInputError, match="belong to model"):
+        run_dynamic(load_default(), ctrl, peg_setup.q0, held=peg_setup.held)
+    with pytest.raises(InvalidInputError, match="q0 must be the start"):
+        run_dynamic(peg_setup.dm, ctrl, np.zeros(14), held=peg_setup.held)
+    with pytest.raises(InvalidInputError, match="clearance \\+ chamfer"):
+        PegInHole(misplacement=(0.005, 0.0))
+    with pytest.raises(ScenarioError, match="applies to held-parts scenes"):
+        rx.parse_experiment({**rx.builtin_experiment().model_dump(), "mode": "dynamic",
+                             "physics": {"servo": "position"}})

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import zlib
 from collections.abc import Iterable, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from dualarm.errors import InvalidInputError
 
@@ -156,7 +156,35 @@ def formats_with(pdf: bool) -> tuple[str, ...]:
     return FORMATS + (("pdf",) if pdf else ())
 
 
+WRIST_FORCE_COLOR = "#F27319"
+"""A hand's force on its part (held parts), in the video and the viewer."""
+CONTACT_FORCE_COLOR = "#E6198C"
+"""The contact force between two held parts."""
+FORCE_SCALE = 0.01
+"""Length of a drawn force arrow per newton (m/N)."""
+FORCE_MAX_LENGTH = 0.25
+"""The longest force arrow drawn (m)."""
+FORCE_MIN = 0.05
+"""Forces below this (N) are not drawn."""
+
+
+def force_arrow(point: Any, force: Any) -> Any:
+    """The tip of the arrow of ``force`` (N) drawn from ``point`` (m), or ``None`` if too small.
+
+    Length :data:`FORCE_SCALE` per newton, at most :data:`FORCE_MAX_LENGTH`.
+    """
+    import numpy as np
+
+    f = np.asarray(force, dtype=np.float64)
+    n = float(np.linalg.norm(f))
+    if n < FORCE_MIN:
+        return None
+    return np.asarray(point, dtype=np.float64) + f * (min(FORCE_SCALE * n, FORCE_MAX_LENGTH) / n)
+
+
 __all__ = [
+    "CONTACT_FORCE_COLOR", "FORCE_MAX_LENGTH", "FORCE_MIN", "FORCE_SCALE", "WRIST_FORCE_COLOR",
+    "force_arrow",
     "ALIASES", "ALL_FORMATS", "ARM_LABELS", "ARM_LINESTYLES", "FALLBACK_COLORS", "FORMATS",
     "JOINT_CMAP", "LAW_STYLES", "LawStyle", "LineStyle", "canonical", "check_formats",
     "formats_with", "law_style", "shades", "styles_for",

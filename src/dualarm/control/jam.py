@@ -43,6 +43,13 @@ class JamDetector:
             v = float(getattr(self, name))
             if not (math.isfinite(v) and v > 0):
                 raise InvalidInputError(f"{name} must be a finite number > 0, got {v!r}")
+        if not math.isfinite(float(self.min_rise)):
+            raise InvalidInputError(f"min_rise must be a finite number (N), got "
+                                    f"{self.min_rise!r}")
+
+    def reset(self) -> None:
+        """Forget the window (a new run)."""
+        self._hist.clear()
 
     def update(self, t: float, z: float, force: float, lateral: float = 0.0) -> str | None:
         """Feed one tick; returns a one-line description of the jam, or ``None``.

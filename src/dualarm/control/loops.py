@@ -125,7 +125,16 @@ def run_dynamic(
         raise InvalidInputError("a compliant relative task (admittance) needs a part held by "
                                 "both hands (dualarm.robot.parts.CarriedBox)")
     if jam is not None and (held is None or held.kind != "peg_in_hole"):
-        raise InvalidInputError("jam detection needs the peg-in-hole scene")
+        raise InvalidInputError(f"jam detection needs the peg-in-hole scene, got "
+                                f"{None if held is None else held.kind!r}")
+    if held is not None:
+        held.check_model(dm)
+        if q0 is None:
+            q0 = held.q0  # the start the parts were placed at
+        elif np.shape(q0) != held.q0.shape or not np.allclose(q0, held.q0, atol=1e-9):
+            raise InvalidInputError(
+                "q0 must be the start the scene placed its parts at (HeldParts.q0; build the "
+                "scene with dualarm.robot.parts.build_scene(scene, q0) for another start)")
     substeps = max(1, int(round(ratio)))
     dt = substeps * physics_dt
     n_ticks = _n_ticks(1.0 / dt, duration)  # the real control period
@@ -148,6 +157,8 @@ def run_dynamic(
     offset0 = np.array(prm_rel["offset"], dtype=np.float64)
     if admittance is not None:
         admittance.reset()
+    if jam is not None:
+        jam.reset()
     buf = np.empty(MEASURE_SIZE)
     done = n_ticks
     for k in range(n_ticks):

@@ -343,6 +343,10 @@ def control_kernel(  # type: ignore[no-untyped-def]
 LAW_STEPS = {"safe": ZOH, "frozen": ZOH_FROZEN}
 
 
+_FULL = ((3,), (4,), (3,), (3,))
+"""The shapes of a full streamed sample ``p, q, v, w``."""
+
+
 def _is3(x: Any) -> bool:
     return type(x) is np.ndarray and x.shape == (3,)  # any real dtype: the writer converts
 
@@ -618,7 +622,7 @@ class ControlTick:
         """
         nd = np.ndarray
         if (type(p) is nd and type(q) is nd and type(v) is nd and type(w) is nd
-                and p.shape + q.shape + v.shape + w.shape == (3, 4, 3, 3)):  # type: ignore[union-attr]  # noqa: E501
+                and (p.shape, q.shape, v.shape, w.shape) == _FULL):  # type: ignore[union-attr]
             # the fast path of a full sample of arrays: one shape test, one compiled write
             _write_target(self._stream, p, q, v, w, True)
             if not self._streaming:

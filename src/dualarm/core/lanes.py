@@ -634,6 +634,12 @@ def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
     kernel = compiled(run_lanes)
     if refs is None:
         refs = fixed_table()
+    if len(idx) and int(np.max(scs["reference"][idx])) >= len(refs):
+        from dualarm.errors import InvalidInputError
+
+        raise InvalidInputError(
+            f"a record's reference row {int(np.max(scs['reference'][idx]))} is past the "
+            f"reference table's {len(refs)} rows: pass refs (dualarm.references.table)")
     work = SLICE_WORK  # read at the call (tests cut finer)
     if threads > 1:  # at least 4 calls a thread, so that none waits long for the last one
         work = max(1, min(work, int(steps[idx].sum()) // (4 * threads)))

@@ -17,6 +17,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from dualarm import style
 from dualarm.errors import InvalidInputError
 from dualarm.render import decor
 from dualarm.render.camera import project
@@ -85,11 +86,14 @@ def _bare_tools(dm: DualArmModel) -> list[tuple[int, int]]:
     return bare
 
 
-FORCE_SCALE = 0.01
-"""Length of a force arrow per newton (m/N), at most 0.25 m."""
-WRIST_RGBA = (0.95, 0.45, 0.1, 1.0)
-"""A hand's force on its part."""
-CONTACT_RGBA = (0.9, 0.1, 0.55, 1.0)
+def _rgba(color: str) -> tuple[float, float, float, float]:
+    c = color.lstrip("#")
+    return (int(c[0:2], 16) / 255, int(c[2:4], 16) / 255, int(c[4:6], 16) / 255, 1.0)
+
+
+WRIST_RGBA = _rgba(style.WRIST_FORCE_COLOR)
+"""A hand's force on its part (:data:`dualarm.style.WRIST_FORCE_COLOR`)."""
+CONTACT_RGBA = _rgba(style.CONTACT_FORCE_COLOR)
 """The contact force between the parts."""
 
 
@@ -186,12 +190,9 @@ class GridVideo:
             decor.add_sphere(scene, tool[:3], 0.008, TOOL_RGBA)
         if tr.forces is not None:  # held parts: the hands' forces and the parts' contact
             for k, row in enumerate(tr.forces[i]):
-                f = row[3:]
-                n = float(np.linalg.norm(f))
-                if n < 0.05:
+                tip = style.force_arrow(row[:3], row[3:])
+                if tip is None:
                     continue
-                length = min(FORCE_SCALE * n, 0.25)
-                tip = row[:3] + f * (length / n)
                 decor.add_segment(scene, row[:3], tip, 0.004,
                                   CONTACT_RGBA if k == 2 else WRIST_RGBA,
                                   mujoco.mjtGeom.mjGEOM_ARROW)

@@ -127,6 +127,13 @@ class PegInHole:
         if not math.isfinite(self.clearance) or self.clearance <= -self.peg_radius:
             raise InvalidInputError(
                 f"clearance must be a finite number > -peg_radius (m), got {self.clearance!r}")
+        mx, my = self.misplacement
+        off = math.hypot(mx, my)
+        if not (math.isfinite(off) and off < self.clearance + self.chamfer):
+            raise InvalidInputError(
+                f"misplacement = {self.misplacement} m ({off:.4g} m off the axis) must be less "
+                f"than clearance + chamfer = {self.clearance + self.chamfer:.4g} m, or the peg "
+                "cannot find the hole")
         if self.reach <= self.peg_radius + self.clearance + self.wall:
             raise InvalidInputError(
                 f"reach = {self.reach} m must exceed peg_radius + clearance + wall = "
@@ -206,6 +213,9 @@ class HeldParts:
             (:data:`dualarm.robot.wrench_kernels.IDS`).
         hand_mass: the mass (kg) of each hand's subtree, compensated in the wrist wrench.
         mouth: the hole's mouth in the block's frame (m; zeros for the box).
+        q0: the start joints (rad) the parts were placed at.
+        model_name: the name of the scene's model; ``sizes``: its body, site and
+            sensordata counts (checked before the ids are used).
 
     """
 
@@ -223,6 +233,22 @@ class HeldParts:
     ids: NDArray[np.int64] = field(default_factory=lambda: np.zeros(16, dtype=np.int64))
     hand_mass: Array = field(default_factory=lambda: np.zeros(2))
     mouth: Array = field(default_factory=lambda: np.zeros(3))
+    q0: Array = field(default_factory=lambda: np.zeros(0))
+    model_name: str = ""
+    sizes: tuple[int, int, int] = (0, 0, 0)
+
+    def check_model(self, dm: DualArmModel) -> None:
+        """Raise unless ``dm`` is the model this scene was built into (ids index its arrays)."""
+        m = dm.model
+        if dm.name != self.model_name or (m.nbody, m.nsite, m.nsensordata) != self.sizes:
+            raise InvalidInputError(f"these held parts belong to model {self.model_name!r}, "
+                                    f"not {dm.name!r}: pass the model build_scene returned")
+
+    def start_pose(self, dm: DualArmModel, part: int = 0) -> Array:
+        """The start pose ``[p, Q]`` (7) of part ``part``, from the model's home keyframe."""
+        m = dm.model
+        adr = int(m.jnt_qposadr[m.body_jntadr[self.parts[part]]])
+        return np.asarray(dm.qpos_home[adr:adr + 7], dtype=np.float64)
 
     @property
     def kind(self) -> str:
@@ -477,7 +503,9 @@ def build_scene(
     mouth = scene.hole_mouth_block() if isinstance(scene, PegInHole) else np.zeros(3)
     held = HeldParts(scene, part_ids, names, welds, weld_parts,
                      (tool_bodies[0], tool_bodies[1]), (sadr[0], sadr[1]),
-                     (ssites[0], ssites[1]), geoms, u, inserted, ids, hand_mass, mouth)
+                     (ssites[0], ssites[1]), geoms, u, inserted, ids, hand_mass, mouth,
+                     np.array(q, dtype=np.float64), dm.name,
+                     (int(compiled.nbody), int(compiled.nsite), int(compiled.nsensordata)))
     return dm, held
 
 

@@ -39,6 +39,7 @@ from typing import Any
 
 import numpy as np
 
+from dualarm.style import force_arrow
 from dualarm.viewer import origin
 from dualarm.viewer.data import RunData
 from dualarm.viewer.geometry import GeomMesh, geom_meshes
@@ -47,7 +48,6 @@ from dualarm.viewer.replay import Replay, replay
 from dualarm.viewer.style import (
     BRAND_RGB,
     CONTACT_FORCE_RGB,
-    FORCE_SCALE,
     GOAL_RGB,
     WRIST_FORCE_RGB,
     hex_rgb,
@@ -482,11 +482,10 @@ class Viewer:
                 rows.append((r.contact_point[kk, :3], r.contact_point[kk, 3:],
                              CONTACT_FORCE_RGB))
             for p, f, col in rows:
-                n = float(np.linalg.norm(f))
-                if n < 0.05:
+                tip = force_arrow(p, f)
+                if tip is None:
                     continue
-                a = np.asarray(p) + off[i]
-                segs.append(np.stack([a, a + f * (min(FORCE_SCALE * n, 0.25) / n)]))
+                segs.append(np.stack([np.asarray(p) + off[i], tip + off[i]]))
                 cols.append(col)
         if self._forces is not None:
             self._forces.remove()

@@ -47,12 +47,10 @@ BRAND_RGB: RGB = hex_rgb(style.BLUE)
 """Accent colour of the page's controls (viser's "brand colour"): Okabe-Ito blue."""
 
 
-WRIST_FORCE_RGB: RGB = (242, 115, 25)
+WRIST_FORCE_RGB: RGB = hex_rgb(style.WRIST_FORCE_COLOR)
 """A hand's force on its part (held parts), as in the video."""
-CONTACT_FORCE_RGB: RGB = (230, 25, 140)
+CONTACT_FORCE_RGB: RGB = hex_rgb(style.CONTACT_FORCE_COLOR)
 """The contact force between the parts."""
-FORCE_SCALE = 0.01
-"""Length of a force arrow per newton (m/N), as in the video; at most 0.25 m."""
 
-__all__ = ["BRAND_RGB", "CONTACT_FORCE_RGB", "FORCE_SCALE", "GOAL_RGB", "RGB",
+__all__ = ["BRAND_RGB", "CONTACT_FORCE_RGB", "GOAL_RGB", "RGB",
            "WRIST_FORCE_RGB", "hex_rgb", "variant_rgb", "variant_styles"]

@@ -167,7 +167,7 @@ def build_parts_figure(setup: Setup, records: Mapping[str, Record]) -> Any:
 
     Peg: insertion depth (mm), contact force between the parts (N), each wrist's force (N),
     the grasp error (mm). Box: the squeeze (N), the box's position error from its path (mm),
-    the vertical wrist forces' sum against ``m g`` (N), the compliant task's shift (mm).
+    the vertical wrist forces' sum against ``m g`` (N), the grasp error (mm).
     """
     from dualarm import plots
 
@@ -194,10 +194,8 @@ def build_parts_figure(setup: Setup, records: Mapping[str, Record]) -> Any:
                        **{**kw, "lw": 0.8, "label": None, "alpha": 0.6})
         else:
             assert rec.part_pose is not None and setup.cfg.parts is not None
-            m = setup.dm.model
-            adr = int(m.jnt_qposadr[m.body_jntadr[held.parts[0]]])
             want_p, _ = _desired_part_pose(rec, setup.start, setup.p_d, setup.q_d,
-                                           np.asarray(setup.dm.qpos_home[adr:adr + 7]))
+                                           held.start_pose(setup.dm))
             ax[0].plot(t, rec.internal[:, 6], **kw)
             ax[1].plot(t, 1e3 * np.linalg.norm(rec.part_pose[:, 0, :3] - want_p, axis=1), **kw)
             ax[2].plot(t, rec.wrench[:, :, 2].sum(axis=1), **kw)

@@ -98,12 +98,10 @@ def held_metrics(setup: Setup, rec: Record) -> dict[str, Any]:
     """:func:`~dualarm.experiments.robot.held.parts_metrics` of a held-parts run."""
     held, cfg = setup.held, setup.cfg
     assert held is not None and cfg.parts is not None
-    m = setup.dm.model
-    adr = int(m.jnt_qposadr[m.body_jntadr[held.parts[0]]])
     c = cfg.mating.compliance
     return parts_metrics(rec, held, setup.start, setup.p_d, setup.q_d,
-                         np.asarray(setup.dm.qpos_home[adr:adr + 7]), cfg.parts.mass,
-                         float(np.linalg.norm(m.opt.gravity)), cfg.parts.settle,
+                         held.start_pose(setup.dm), cfg.parts.mass,
+                         float(np.linalg.norm(setup.dm.model.opt.gravity)), cfg.parts.settle,
                          None if c is None else c.bound)
 
 

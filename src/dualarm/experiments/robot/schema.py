@@ -299,6 +299,8 @@ class PartsSpec(BaseModel):
     chamfer: float = Field(0.003, ge=0)
     depth: float = Field(0.04, gt=0, description="of the hole")
     reach: float = Field(0.22, gt=0, description="tool 2's point to the hole's axis")
+    misplacement: list[float] = Field([0.0012, 0.0], min_length=2, max_length=2,
+                                      description="the real hole against the task's (m)")
     peg_mass: float = Field(0.1, gt=0)
     block_mass: float = Field(0.4, gt=0)
     approach: float = Field(0.02, ge=0, description="the tip's stand-off above the mouth")
@@ -318,7 +320,7 @@ class PartsSpec(BaseModel):
 
     @model_validator(mode="after")
     def _check(self) -> PartsSpec:
-        peg = {"peg_radius", "peg_length", "clearance", "chamfer", "depth", "reach",
+        peg = {"peg_radius", "peg_length", "clearance", "chamfer", "depth", "reach", "misplacement",
                "peg_mass", "block_mass", "approach", "align_time", "insert_time", "jam"}
         box = {"width", "overlap", "misfit", "mass", "settle"}
         check_kind_keys(self, self.scene, {"peg_in_hole": peg, "carry_box": box}, "[parts]",
@@ -373,6 +375,9 @@ class RobotExperiment(BaseModel):
                                                     or m.q_rd not in (None, "start")):
                 raise ValueError("the carry_box scene holds the grasp: [mating] offset and "
                                  "q_rd must be 'start' or left out")
+        if self.parts is None and self.physics != PhysicsSpec():
+            raise ValueError("[physics] applies to held-parts scenes only (add [parts]); the "
+                             "models' own actuators drive a run without parts")
         if self.mating.compliance is not None and (self.parts is None
                                                    or self.parts.scene != "carry_box"):
             raise ValueError("[mating.compliance] needs a part held by both hands: [parts] "

@@ -238,6 +238,9 @@ def _relative_target(cfg: RobotExperiment, held: HeldParts | None, ks: KinState,
         offset = quat_rotate(quat_conj(ks.q1), ks.p2 - ks.p1)
         if keep and cfg.parts is not None and cfg.parts.misfit:  # taught on a shorter box
             n = float(np.linalg.norm(offset))
+            if not abs(cfg.parts.misfit) < 0.5 * n:
+                raise ScenarioError(f"[parts] misfit = {cfg.parts.misfit} m must be smaller "
+                                    f"in size than half the hands' gap, {0.5 * n:.4g} m")
             offset = offset * (1.0 - cfg.parts.misfit / n)
     elif m.offset is not None:
         offset = np.asarray(m.offset, dtype=np.float64)
@@ -264,7 +267,8 @@ def part_scene(p: PartsSpec) -> PartScene:
     if p.scene == "peg_in_hole":
         return PegInHole(peg_radius=p.peg_radius, peg_length=p.peg_length,
                          clearance=p.clearance, chamfer=p.chamfer, depth=p.depth,
-                         reach=p.reach, peg_mass=p.peg_mass, block_mass=p.block_mass,
+                         reach=p.reach, misplacement=(p.misplacement[0], p.misplacement[1]),
+                         peg_mass=p.peg_mass, block_mass=p.block_mass,
                          contact=contact, grasp=grasp)
     return CarriedBox(width=p.width, overlap=p.overlap, mass=p.mass, contact=contact,
                       grasp=grasp)
