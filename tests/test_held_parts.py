@@ -13,6 +13,7 @@ from dualarm.control.jam import JamDetector
 from dualarm.errors import InvalidInputError, ScenarioError
 from dualarm.experiments import robot as rx
 from dualarm.experiments.robot.runs import held_metrics, load_run, run_variant, save_run
+from dualarm.experiments.robot.schema import _with
 from dualarm.robot.collision import trajectory_clearance
 from dualarm.robot.parts import CarriedBox, PegInHole, build_scene
 from dualarm.robot.wrench import internal_wrench, wrist_wrenches
@@ -23,15 +24,8 @@ TOO_BIG = {"parts.clearance": -0.002, "parts.misplacement": [0.0, 0.0]}
 
 
 def _cfg(name: str, **changes):
-    cfg = rx.load_experiment(EXAMPLES / name)
-    data = cfg.model_dump()
-    for key, value in changes.items():
-        head, _, last = key.rpartition(".")
-        cur = data
-        for h in head.split(".") if head else []:
-            cur = cur[h]
-        cur[last] = value
-    return rx.parse_experiment(data)
+    """The example file ``name`` with (dotted) fields replaced, validated."""
+    return _with(rx.load_experiment(EXAMPLES / name), **changes)
 
 
 def _metrics(setup, variant):

@@ -11,6 +11,7 @@ import pytest
 from dualarm.control import Controller, ControlTick, TargetLimits, run_kinematic
 from dualarm.errors import InvalidInputError, ScenarioError
 from dualarm.experiments import robot as rx
+from dualarm.experiments.robot.schema import _with
 from dualarm.references import FunctionReference, Waypoints
 from dualarm.robot.model import load_default
 
@@ -24,16 +25,7 @@ def dm():
 
 def _setup(name: str, **changes):
     cfg = rx.load_experiment(EXAMPLES / name)
-    if changes:
-        data = cfg.model_dump()
-        for key, value in changes.items():
-            head, _, last = key.rpartition(".")
-            cur = data
-            for h in head.split(".") if head else []:
-                cur = cur[h]
-            cur[last] = value
-        cfg = rx.parse_experiment(data)
-    return rx.build(cfg)
+    return rx.build(_with(cfg, **changes) if changes else cfg)
 
 
 def _run(setup, variant="symmetric", duration=None):
