@@ -411,9 +411,27 @@ def _compare_metrics(path: str, got: dict, ref_tr: O.Reference, frames: bool) ->
         _settling_bracket(ref_tr.t, e, g["settling_time"], te, GRID[path], f"{path} {name}")
 
 
-@_examples(40)
-@given(spec=specs())
-def test_integrators_agree_with_the_oracle(spec: Spec) -> None:
+# the 40 examples in three tests of about equal cost (frames runs cost the oracle about 5x
+# more than points runs), so that the test workers share them
+@_examples(14)
+@given(spec=specs(plants=("points",)))
+def test_integrators_agree_with_the_oracle_points(spec: Spec) -> None:
+    _integrators_agree(spec)
+
+
+@_examples(13)
+@given(spec=specs(plants=("frames",), relatives=("feedback",)))
+def test_integrators_agree_with_the_oracle_frames_feedback(spec: Spec) -> None:
+    _integrators_agree(spec)
+
+
+@_examples(13)
+@given(spec=specs(plants=("frames",), relatives=("periodic",)))
+def test_integrators_agree_with_the_oracle_frames_periodic(spec: Spec) -> None:
+    _integrators_agree(spec)
+
+
+def _integrators_agree(spec: Spec) -> None:
     pb = spec.problem()
     event(f"{spec.plant} {spec.relative} {spec.law_p.kind}/{spec.law_w.kind}")
     ref_tr = O.simulate(spec.oracle(), dt=2.5e-4)

@@ -52,6 +52,7 @@ import daqp
 import numpy as np
 from numba import njit
 
+from dualarm.control.arena import Arena
 from dualarm.control.daqp_flags import daqp_reason
 from dualarm.control.limits.base import Limit
 from dualarm.control.limits.joint_position import JointPositionLimit
@@ -357,15 +358,23 @@ class Assembler:
                 starts.append(row)
             break_rows.append(row)
         self.m = row
-        self.A = np.zeros((row, nv))
-        self.v = np.zeros(row)
+        # the arrays the compiled weighted tick reads and writes, in one buffer
+        # (dualarm.control.arena; dualarm.control.fused)
+        ar = self.arena = Arena({
+            "A": (row, nv), "v": (row,), "wacc": (row,), "H": (nv, nv), "c": (nv,),
+            "lower": (nv,), "upper": (nv,), "L": (nv, nv), "x": (nv,),
+            "residuals": (len(self.tasks),), "dw": (nv,), "dv": (nv,), "R": (nv, nv),
+            "r": (nv,)})
+        self.A = ar["A"]
+        self.v = ar["v"]
         self.w = np.zeros(row)
         for t, sl in zip(self.tasks, self._task_rows, strict=True):
             self.w[sl] = float(t.weight)
         self.sw = np.sqrt(self.w)
         # the weighted QP adds joint tasks as w I (their identity rows, filled once, serve
         # only the residuals)
-        self.wacc = self.w.copy()
+        self.wacc = ar["wacc"]
+        self.wacc[:] = self.w
         for _t, sl in self._joint_tasks:
             self.wacc[sl] = 0.0
             self.A[sl, :n] = np.eye(n)
@@ -392,7 +401,7 @@ class Assembler:
         self.m_acc = int(nz[-1]) + 1 if nz.size else 0
         self.starts = np.asarray(starts, dtype=np.int64)
         self.break_rows = tuple(break_rows)
-        self.residuals = np.zeros(len(self.tasks))
+        self.residuals = ar["residuals"]
         self.box_limits = sorted((lim for lim in limits if type(lim).box is not Limit.box),
                                  key=lambda lim: lim.order)
         # the default pair (position and velocity limits, applied first) in one compiled pass
@@ -407,10 +416,14 @@ class Assembler:
         self.G = np.zeros((self.max_g, nv))
         self.h = np.zeros(self.max_g)
         self.k = 0
-        self.lower = np.zeros(nv)
-        self.upper = np.zeros(nv)
-        self.R = np.zeros((nv, nv)) if R is None else np.array(R, dtype=np.float64)
-        self.r = np.zeros(nv) if r is None else np.array(r, dtype=np.float64)
+        self.lower = ar["lower"]
+        self.upper = ar["upper"]
+        self.R = ar["R"]
+        if R is not None:
+            self.R[:] = np.asarray(R, dtype=np.float64)
+        self.r = ar["r"]
+        if r is not None:
+            self.r[:] = np.asarray(r, dtype=np.float64)
         self.level_damping = [float(lds[min(i, len(lds) - 1)])
                               for i in range(len(self.levels))]
         self._R0 = self.R.copy()
@@ -434,12 +447,12 @@ class Assembler:
         self._Y = np.zeros((max(row, 1), nv))  # by rows (linalg.equality_solve)
         self._S = np.zeros((max(row, 1), max(row, 1)))
         self.R[np.arange(n), np.arange(n)] += damping
-        self.dw = np.zeros(nv)
-        self.dv = np.zeros(nv)
-        self.H = np.zeros((nv, nv))
-        self.c = np.zeros(nv)
-        self.L = np.zeros((nv, nv))
-        self.x = np.zeros(nv)
+        self.dw = ar["dw"]
+        self.dv = ar["dv"]
+        self.H = ar["H"]
+        self.c = ar["c"]
+        self.L = ar["L"]
+        self.x = ar["x"]
         self.alpha_bounds = (-0.5, 0.5)
         self._lo_q = self.lower[:n]
         self._hi_q = self.upper[:n]
@@ -530,6 +543,17 @@ class Assembler:
         if s.unconstrained_first and k == 0 and ne == 0 and cholesky_solve(
                 self.H, self.c, self.lower, self.upper, self.L, self.x):
             return QPResult(self.x.copy(), 1, 0)
+        return self.solve_assembled()
+
+    def solve_assembled(self) -> QPResult:
+        """The weighted QP's solver on the assembled ``H``, ``c``, bounds and rows.
+
+        What :meth:`solve` runs after the unconstrained minimiser (if tried) left the box;
+        the compiled weighted tick (:mod:`dualarm.control.fused`) calls it in that case.
+        """
+        k = self.k
+        s = self.solver
+        ne = self.hard.shape[0]
         if s.solver == "daqp":
             nv = self.n_var
             if k or ne:

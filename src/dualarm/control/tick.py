@@ -39,50 +39,30 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
+from dualarm.control import fused
 from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
+from dualarm.control.arena import Arena
 from dualarm.control.config import IKConfig, JointLimits
 from dualarm.control.controller import limit_list, task_levels
-from dualarm.control.qp import Assembler, QPProblem, QPSolver
-from dualarm.control.stream import TargetLimits, filter_target
+from dualarm.control.kernel import control_kernel
+from dualarm.control.qp import Assembler, QPProblem, QPSolver, finish
+from dualarm.control.stream import TargetLimits
 from dualarm.control.tasks.absolute import AbsoluteTask
 from dualarm.control.tasks.base import TickContext
 from dualarm.control.tasks.relative import RelativeTask
 from dualarm.control.tick_types import GOAL_STATE, STREAM_SIZE, TICK, TICK_INFO
 from dualarm.controller import Controller as TaskController
-from dualarm.core import laws as core_laws
-from dualarm.core.control import command_channel, dot3, orientation_error, position_error
-from dualarm.core.frames import (
-    absolute_target_channel,
-    carried_branch,
-    cts_block,
-    cts_orientation,
-    ects_position,
-)
-from dualarm.core.loop import (
-    add3,
-    feedforward_offset,
-    goal_now,
-    lyapunov,
-    relative_command,
-    relative_pose_now,
-    safe_rotation_state,
-    safe_translation_state,
-)
-from dualarm.core.quat import from_matrix, qangle, qrotate
-from dualarm.core.relative import periodic_factor
+from dualarm.core.quat import from_matrix
 from dualarm.core.types import (
-    FEEDBACK,
     GIVEN,
     GIVEN_GOAL,
     GIVEN_RELATIVE,
     GIVEN_SIZE,
-    PERIODIC,
     ZOH,
     ZOH_FROZEN,
 )
 from dualarm.errors import InvalidInputError, SolverError
 from dualarm.relative import PairState
-from dualarm.robot.kinematics import cooperative_jacobians_into
 from dualarm.rotations import Array
 
 
@@ -181,162 +161,6 @@ class TickInfo(NamedTuple):
 
 
 # ----------------------------------------------------------------------------- kernel
-@njit(cache=True, nogil=True)
-def _put(dst, src):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    for i in range(len(src)):
-        dst[i] = src[i]
-
-
-@njit(cache=True, nogil=True)
-def tool_rate(jac1, dof, qdot):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """``J_w qdot``: a tool's angular velocity (rad/s, world) from its ``6 x nv`` Jacobian."""
-    wx = 0.0
-    wy = 0.0
-    wz = 0.0
-    for j in range(dof.shape[0]):
-        d = dof[j]
-        wx += jac1[3, d] * qdot[j]
-        wy += jac1[4, d] * qdot[j]
-        wz += jac1[5, d] * qdot[j]
-    return (wx, wy, wz)
-
-
-@njit(cache=True, nogil=True)
-def control_kernel(  # type: ignore[no-untyped-def]
-    prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, given, r_prev, qdot_prev, J, b, info,
-    refs, stream, goal_prev,
-):  # pragma: no cover - compiled
-    """Steps 1-4 and 6 of the module docstring and ``V``, in place.
-
-    ``prm``: a :data:`~dualarm.control.tick_types.TICK` array (1 record); ``z_p``, ``z_w``: the
-    law states; ``t``: time (s); ``jac``: ``2 x 6 x nv`` site Jacobians ``[jacp; jacr]``;
-    ``dof``: the ``n`` dof addresses; ``site_xpos``/``site_xmat``: MuJoCo's site poses;
-    ``given`` (:data:`~dualarm.core.types.GIVEN_SIZE`): ``v_rd`` of a Python relative task
-    (``GIVEN``) and a goal or relative pose computed in Python; ``r_prev``: the previous
-    tick's ``Q1^-1 (x) Q2`` on its carried branch (the identity at the first tick);
-    ``qdot_prev``: the previous tick's joint velocities (the relative feed-forward's tool-1
-    rate); ``refs``: the :data:`~dualarm.core.reference.REFERENCE` table of the controller's
-    moving goal and relative pose; ``stream``: the streamed target and ``goal_prev`` the
-    stream filter's state after the previous tick (:mod:`dualarm.control.stream`, read when
-    ``prm.stream``; the new state goes to ``info.goal_state``). Writes
-    ``J = [J_r; J_a]``, ``b = [v_rd; v_a*]`` and the
-    :data:`~dualarm.control.tick_types.TICK_INFO` record ``info[0]``.
-
-    Returns ``(z_p_next, z_w_next, alpha_p, alpha_w, error_p, error_w, angle, rel_pos,
-    rel_rot, V, c_p, c_w)``.
-    """
-    p = prm[0]
-    sc = p.controller
-    out = info[0]
-    lp = sc.law_p
-    lw = sc.law_w
-    a_p0 = core_laws.alpha_of(lp.kind, z_p)  # at the tick's law states (recorded)
-    a_w0 = core_laws.alpha_of(lw.kind, z_w)
-    a_p = a_p0  # the command's: the held alphas (former step) or the new ones (V-safe)
-    a_w = a_w0
-    x1 = site_xpos[p.site1]
-    x2 = site_xpos[p.site2]
-    p1 = (x1[0], x1[1], x1[2])
-    p2 = (x2[0], x2[1], x2[2])
-    q1 = from_matrix(site_xmat[p.site1])
-    q2 = from_matrix(site_xmat[p.site2])
-    # the branch of Q1^-1 Q2 carried from the previous tick (first tick: from the identity,
-    # the shortest path)
-    q2, q_r = carried_branch(q1, q2, (r_prev[0], r_prev[1], r_prev[2], r_prev[3]))
-    m, _ = cts_block(q1, q2)
-    cooperative_jacobians_into(jac[0], jac[1], dof, 0.5, m, J[:6], J[6:])
-    p_a = ects_position(p1, p2, 0.5)
-    q_a = cts_orientation(q1, q2)
-    if p.stream:
-        p_d, q_d, v_d, w_d = filter_target(stream, goal_prev, out.goal_state, t, sc.p_d,
-                                           sc.q_d, p.max_speed, p.max_acceleration,
-                                           p.max_angular_speed, p.max_angular_acceleration,
-                                           p.dt)
-        if not sc.feedforward_goal:
-            v_d = (0.0, 0.0, 0.0)
-            w_d = (0.0, 0.0, 0.0)
-    else:
-        p_d, q_d, v_d, w_d = goal_now(sc, refs, t, given)
-    e_p = position_error(p_d, p_a)
-    q_e = orientation_error(q_d, q_a)
-    eps = (q_e[1], q_e[2], q_e[3])
-    f = periodic_factor(t, sc.frequency, sc.phase) if sc.relative == PERIODIC else 0.0
-    off, q_rd, vo, wo = relative_pose_now(sc, refs, t, given)
-    lin, ang, rel_pos, rel_rot = relative_command(
-        sc, True, f, off, q_rd, vo, wo, p1, q1, p2, q2,
-        (given[0], given[1], given[2], given[3], given[4], given[5]))
-    safe = p.law_step == ZOH
-    # rotation channel, then translation (whose p_rd may carry the relative feed-forward)
-    c_w = dot3(eps, ang)
-    z_w_next = core_laws.step(lw.kind, lw.gamma, lw.k, lw.use_abs, z_w, c_w, p.dt)
-    if safe:
-        # V-safe step (docs/math.md#v-safe): the laws first, bent toward 1/2 where the
-        # predicted V part would rise over the tick, and the command uses the new alphas
-        # (the QP then tracks them: the prediction is the task-space one of a tracked tick)
-        z_w_next = safe_rotation_state(sc, z_w, z_w_next, q_e, ang, q1, q2, p.dt, q_d, w_d)
-        a_w = core_laws.alpha_of(lw.kind, z_w_next)
-    v_dw = add3(command_channel(eps, sc.kw, a_w, ang, sc.compensate_w), w_d)
-    v_aw = absolute_target_channel(v_dw, ang, a_w)
-    if sc.feedforward and sc.relative == FEEDBACK:
-        # tool 2's target p1 + R1 o moves by w1 x R1 o as tool 1 turns; fed forward with tool
-        # 1's rate under the last tick's command, J1_w qdot_prev (what the QP allowed: where
-        # it cannot follow, e.g. at a collision row, this tick's commanded rate would feed
-        # forward a motion that does not happen, and the joints chatter;
-        # docs/math.md#feedforward)
-        w1 = tool_rate(jac[0], dof, qdot_prev)
-        ow = qrotate(q1, off)
-        lin = feedforward_offset(lin, w1, ow)
-    c_p = dot3(e_p, lin)
-    z_p_next = core_laws.step(lp.kind, lp.gamma, lp.k, lp.use_abs, z_p, c_p, p.dt)
-    if safe:
-        z_p_next = safe_translation_state(sc, z_p, z_p_next, e_p, lin, p.dt)
-        a_p = core_laws.alpha_of(lp.kind, z_p_next)
-    v_dp = add3(command_channel(e_p, sc.kp, a_p, lin, sc.compensate_p), v_d)
-    v_ap = absolute_target_channel(v_dp, lin, a_p)
-    for i in range(3):
-        b[i] = lin[i]
-        b[3 + i] = ang[i]
-        b[6 + i] = v_ap[i]
-        b[9 + i] = v_aw[i]
-        out.v_ad[i] = v_dp[i]
-        out.v_ad[3 + i] = v_dw[i]
-    _put(out.q_r, q_r)
-    _put(out.p1, p1)
-    _put(out.q1, q1)
-    _put(out.p2, p2)
-    _put(out.q2, q2)
-    _put(out.p_a, p_a)
-    _put(out.q_a, q_a)
-    _put(out.e_p, e_p)
-    _put(out.q_e, q_e)
-    _put(out.p_d, p_d)
-    _put(out.q_d, q_d)
-    for i in range(3):
-        out.v_d[i] = v_d[i]
-        out.v_d[3 + i] = w_d[i]
-    for i in range(6):
-        out.v_rd[i] = b[i]
-        out.v_a[i] = b[6 + i]
-    v = lyapunov(sc, out, z_p, z_w)
-    error_p = math.sqrt(dot3(e_p, e_p))
-    error_w = math.sqrt(dot3(eps, eps))
-    angle = qangle(q_e)
-    out.c_p = c_p
-    out.c_w = c_w
-    out.rel_pos = rel_pos
-    out.rel_rot = rel_rot
-    out.alpha_p = a_p0
-    out.alpha_w = a_w0
-    out.error_p = error_p
-    out.error_w = error_w
-    out.angle = angle
-    out.V = v
-    out.z_p = z_p_next
-    out.z_w = z_w_next
-    return (z_p_next, z_w_next, a_p0, a_w0, error_p, error_w, angle, rel_pos, rel_rot, v,
-            c_p, c_w)
-
-
 # ----------------------------------------------------------------------------- the tick
 #: Law steps of the robot tick, by name (the task-space integrators' ``discrete`` and
 #: ``discrete-frozen``).
@@ -451,15 +275,19 @@ class ControlTick:
         self._site_xpos = self.data.site_xpos
         self._site_xmat = self.data.site_xmat
         self.n = int(self._qidx.shape[0])
-        self._jac = np.zeros((2, 6, m.nv))
+        # the tick's scratch arrays in one buffer (dualarm.control.arena: one argument of the
+        # fused tick's compiled call)
+        tar = Arena({"jac": (2, 6, m.nv), "J": (12, self.n), "b": (12,), "given": (GIVEN_SIZE,),
+                     "stream": (STREAM_SIZE,)})
+        self._jac = tar["jac"]
         self._jviews = (self._jac[0, :3], self._jac[0, 3:], self._jac[1, :3], self._jac[1, 3:])
         self._q_home = np.array(dm.q_home, dtype=np.float64)
         self._info = np.zeros(1, TICK_INFO)
         self._q_r = self._info["q_r"][0]  # views of fields read every tick (a field lookup
         self._goal_out = self._info["goal_state"][0]  # on the record costs ~1 us)
-        self._gv = np.zeros(GIVEN_SIZE)  # v_rd, goal and relative pose computed in Python
+        self._gv = tar["given"]  # v_rd, goal and relative pose computed in Python
         self._refs = controller.references()
-        self._stream = np.zeros(STREAM_SIZE)
+        self._stream = tar["stream"]
         self._goal0 = np.zeros(GOAL_STATE)  # the filter before the first streamed tick
         self._q_d = np.array(controller.q_d, dtype=np.float64)
         self._zero3 = np.zeros(3)
@@ -468,8 +296,8 @@ class ControlTick:
                                                    (controller.relative_trajectory,
                                                     GIVEN_RELATIVE))
                          if ref is not None and not ref.compiled]
-        self.J = np.zeros((12, self.n))  # [J_r; J_a]
-        self.b = np.zeros(12)  # [v_rd; v_a*]
+        self.J = tar["J"]  # [J_r; J_a]
+        self.b = tar["b"]  # [v_rd; v_a*]
         cfg: IKConfig = getattr(controller, "ik", None) or IKConfig()
         self.cooperation = getattr(controller, "cooperation", None)
         qp_alpha = isinstance(self.cooperation, QPAlpha)
@@ -518,6 +346,18 @@ class ControlTick:
         self._zero = np.zeros(self.n)
         self._arms = getattr(dm, "arm_slices", (slice(0, self.n // 2), slice(self.n // 2,
                                                                                self.n)))
+        # the one-call weighted tick of the built-in tasks and limits (dualarm.control.fused),
+        # or None where the composable path runs
+        self._plan = fused.plan(self.qp, self.ctx, tar.offsets)
+        self._tws = tar.buffer
+        self._qws = self.qp.arena.buffer
+        self._x = self.qp.x
+        self._residuals = self.qp.residuals
+
+    @property
+    def fused(self) -> bool:
+        """Whether :meth:`command` runs the one-call weighted tick (``control.fused``)."""
+        return self._plan is not None
 
     @property
     def params(self) -> np.void:
@@ -674,8 +514,12 @@ class ControlTick:
         """Joint-velocity command and next law states at ``state`` (``state`` is unchanged).
 
         A failed QP gives ``qdot = 0`` and ``status < 0`` (no exception); :meth:`solve`
-        raises the :class:`SolverError` instead.
+        raises the :class:`SolverError` instead. The default weighted QP runs as one compiled
+        call (:mod:`dualarm.control.fused`, :attr:`fused`), any other as the composable
+        assembly; both give the same command.
         """
+        if self._plan is not None:
+            return self._command_fused(state)
         (z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v, c_p,
          c_w) = self._assemble(state)
         n = self.n
@@ -705,6 +549,58 @@ class ControlTick:
         return TickInfo(qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v,
                         c_p, c_w, status, nb, res_r, res_a, self.qp.k, self._q_r.copy(),
                         self._goal_out.copy() if self._streaming else None)
+
+    def _command_fused(self, state: LoopState) -> TickInfo:
+        """:meth:`command` through :func:`dualarm.control.fused.weighted_tick`."""
+        q = state.q
+        self._kinematics(q)
+        if self._given:
+            self._relative_velocity(state)
+        if self._py_refs:
+            self._python_references(float(state.t))
+        z_p, z_w = float(state.z_p), float(state.z_w)
+        qdot_prev = self._zero if state.qdot is None else state.qdot
+        if isinstance(self.cooperation, ManipulabilityRatio):
+            self.ctx.begin(float(state.t), q, qdot_prev)
+            z_p, z_w = self.cooperation.alphas(self.ctx.arm_jacobian(1),
+                                               self.ctx.arm_jacobian(2), *self._arms)
+        (out, code, j) = fused.weighted_tick(
+            self._prm, self._info, self._refs, self._site_xpos, self._site_xmat, q, qdot_prev,
+            self._identity4 if state.branch is None else state.branch,
+            self._goal0 if state.goal is None else state.goal, self._tws, self._qws,
+            self._plan, float(state.t), z_p, z_w)
+        (z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v, c_p, c_w) = out
+        nb = 0
+        if code == fused.SOLVED:
+            qdot = self._x.copy()
+            status = 1
+        else:
+            qdot, status, nb = self._fused_fallback(state, code, j)
+        res = self._residuals
+        ok = status > 0  # (a failed tick has no residuals)
+        return TickInfo(qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v,
+                        c_p, c_w, status, nb,
+                        float(res[self._i_rel]) if ok and self._i_rel >= 0 else math.nan,
+                        float(res[self._i_abs]) if ok and self._i_abs >= 0 else math.nan, 0,
+                        self._q_r.copy(), self._goal_out.copy() if self._streaming else None)
+
+    def _fused_fallback(self, state: LoopState, code: int, j: int) -> tuple[Array, int, int]:
+        """The fused tick's other outcomes: DAQP on the assembled QP, or a failure."""
+        qp = self.qp
+        if code == fused.EMPTY_JOINT:
+            return self._zero.copy(), -101, 0
+        if code == fused.NEEDS_SOLVER:
+            # the composable path's solver on the arrays the kernel assembled (the context is
+            # set for the tasks' terms a failure's QPProblem is made of)
+            self.ctx.begin(float(state.t), state.q,
+                           self._zero if state.qdot is None else state.qdot)
+            try:
+                res = qp.solve_assembled()
+            except SolverError as exc:
+                return self._zero.copy(), int(getattr(exc, "flag", -1)), 0
+            if finish(qp.A, qp.v, res.x, qp.starts, qp.lower, qp.upper, qp.residuals):
+                return res.x, res.status, res.n_active
+        return self._zero.copy(), -100, 0
 
     def solve(self, state: LoopState) -> Array:
         """Joint velocities (rad/s) at ``state``.

@@ -1,0 +1,176 @@
+"""The one-call weighted tick (dualarm.control.fused) against the composable assembly.
+
+The fused path calls the composable path's functions on the same arrays, so the two must agree
+bit for bit: every test runs the same controller twice, once with the fused plan and once with
+it removed (``tick._plan = None``: what a user-defined task or limit gets), and compares every
+field of every tick.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dualarm import laws
+from dualarm.control import Controller, ControlTick, LoopState
+from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
+from dualarm.control.config import IKConfig, make_limits
+from dualarm.control.limits import JointPositionLimit, JointVelocityLimit
+from dualarm.control.tasks import AbsoluteTask, DampingTask, PostureTask, RelativeTask
+from dualarm.frames import absolute_frame
+from dualarm.references import Waypoints
+from dualarm.relative import PeriodicRelative, RelativeFeedback
+from dualarm.robot.kinematics import Kinematics
+from dualarm.robot.model import load_default
+from dualarm.rotations import quat_conj, quat_from_rotvec, quat_mul, quat_rotate
+
+
+@pytest.fixture(scope="module")
+def dm():
+    return load_default()
+
+
+def _controller(dm, **kw):
+    ks = Kinematics(dm).update(dm.q_home)
+    p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
+    off = quat_rotate(quat_conj(ks.q1), ks.p2 - ks.p1) * 0.8
+    rel = RelativeFeedback(kr=2.0, offset=tuple(off),
+                           q_rd=tuple(quat_mul(quat_mul(quat_conj(ks.q1), ks.q2),
+                                               quat_from_rotvec([0.0, 0.0, 0.2]))))
+    base = dict(p_d=tuple(p_a + np.array([0.05, -0.04, 0.03])),
+                q_d=tuple(quat_mul(quat_from_rotvec([0.0, 0.1, 0.2]), q_a)),
+                law_p=laws.law1(), law_w=laws.law3(), relative=rel)
+    base.update(kw)
+    return Controller(**base)
+
+
+def _pair(dm, ctrl, **kw):
+    fused = ControlTick(dm, ctrl, 0.002, **kw)
+    plain = ControlTick(dm, ctrl, 0.002, **kw)
+    plain._plan = None
+    return fused, plain
+
+
+def _same_info(a, b, k):
+    for name in a._fields:
+        x, y = getattr(a, name), getattr(b, name)
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            np.testing.assert_array_equal(x, y, err_msg=f"tick {k}: {name}")
+        elif isinstance(x, float) and np.isnan(x):
+            assert np.isnan(y), (k, name)
+        else:
+            assert x == y, (k, name, x, y)
+
+
+def _run_both(dm, ctrl, ticks=400, q0=None, stream=None, **kw):
+    fused, plain = _pair(dm, ctrl, **kw)
+    assert fused.fused and not plain.fused
+    sa = fused.initial_state(q0)
+    sb = plain.initial_state(q0)
+    statuses = set()
+    for k in range(ticks):
+        if stream is not None:
+            p, q, v = stream(k * 0.002)
+            fused.set_target(p, q, v)
+            plain.set_target(p, q, v)
+        sa, ia = fused.step(sa)
+        sb, ib = plain.step(sb)
+        _same_info(ia, ib, k)
+        np.testing.assert_array_equal(sa.q, sb.q)
+        for name in fused.info.dtype.names:  # the whole TICK_INFO record
+            np.testing.assert_array_equal(fused.info[name], plain.info[name], err_msg=name)
+        statuses.add(ia.status)
+    return ia, statuses
+
+
+def test_default_weighted_tick_is_the_composable_one_bit_for_bit(dm):
+    info, statuses = _run_both(dm, _controller(dm), ticks=1500)
+    assert statuses == {1}
+    assert info.error_p < 0.02  # it converges (from about 0.07 m)
+
+
+@pytest.mark.parametrize("case", ["posture", "periodic", "waypoints", "manipulability",
+                                  "python_relative", "frozen", "stream"])
+def test_every_built_in_variant_agrees(dm, case):
+    kw: dict = {}
+    ctrl = _controller(dm)
+    stream = None
+    if case == "posture":
+        ctrl = _controller(dm, ik=IKConfig(posture_weight=1e-3))
+    elif case == "periodic":
+        ctrl = _controller(dm, relative=PeriodicRelative(amplitude=(0, 0.03, 0, 0.2, 0, 0),
+                                                         frequency=1.0))
+    elif case == "waypoints":
+        ctrl = dataclasses.replace(ctrl, reference=Waypoints(
+            [0.0, 0.5, 1.0], [[0, 0, 0], [0.03, 0, 0], [0.03, 0.02, 0]]))
+    elif case == "manipulability":
+        ctrl = _controller(dm, law_p=laws.symmetric(), law_w=laws.symmetric(),
+                           cooperation=ManipulabilityRatio())
+    elif case == "python_relative":
+        ctrl = _controller(dm, relative=lambda t, s: np.array([0.0, 0.01, 0.0, 0.0, 0.0, 0.1]))
+    elif case == "frozen":
+        kw["law_step"] = "frozen"
+    else:
+        p0 = np.asarray(ctrl.p_d)
+
+        def stream(t):
+            return (p0 + 0.03 * np.array([np.sin(t), np.cos(t) - 1.0, 0.0]),
+                    np.asarray(ctrl.q_d), 0.03 * np.array([np.cos(t), -np.sin(t), 0.0]))
+    _run_both(dm, ctrl, ticks=300, stream=stream, **kw)
+
+
+def test_a_command_outside_the_box_goes_to_daqp_on_the_fused_assembly(dm):
+    # slow joints: the unconstrained minimiser leaves the velocity box, DAQP solves the QP
+    # the kernel assembled, as the composable path's would
+    v = np.full(dm.n_joints, 0.05)
+    lim = make_limits(dm.q_min, dm.q_max, v)
+    info, statuses = _run_both(dm, _controller(dm), ticks=200, limits=lim)
+    assert 1 in statuses and info.n_at_bound > 0
+
+
+def test_crossed_joint_bounds_fail_the_same_way(dm):
+    q0 = np.array(dm.q_home, dtype=float)
+    q0[3] = dm.q_max[3] + 3.0  # far past the limit: k (q_max - q) < -v_max
+    fused, plain = _pair(dm, _controller(dm))
+    a, b = fused.command(fused.initial_state(q0)), plain.command(plain.initial_state(q0))
+    _same_info(a, b, 0)
+    assert a.status == -101 and not a.qdot.any()
+
+
+@pytest.mark.parametrize("case", ["hierarchy", "collision", "qp_alpha", "user_task",
+                                  "extra_limit", "solver", "hard"])
+def test_other_configurations_take_the_composable_path(dm, case):
+    if case == "hierarchy":
+        ctrl = _controller(dm, ik=IKConfig(hierarchical=True))
+    elif case == "collision":
+        ctrl = _controller(dm, ik=IKConfig(collision=True))
+    elif case == "qp_alpha":
+        ctrl = _controller(dm, law_p=laws.symmetric(), law_w=laws.symmetric(),
+                           cooperation=QPAlpha())
+    elif case == "user_task":
+        ctrl = _controller(dm, tasks=((RelativeTask(), AbsoluteTask(), DampingTask()),))
+    elif case == "extra_limit":
+        ctrl = _controller(dm, ik=IKConfig(acceleration_limit=20.0))
+    elif case == "solver":
+        ctrl = _controller(dm, ik=IKConfig(solver="quadprog"))
+    else:
+        ctrl = _controller(dm, ik=IKConfig(hard_relative=True))
+    assert not ControlTick(dm, ctrl, 0.002).fused
+
+
+def test_built_in_tasks_and_limits_given_explicitly_take_the_fused_path(dm):
+    ctrl = _controller(dm, tasks=((RelativeTask(weight=500.0), AbsoluteTask(weight=2.0),
+                                   PostureTask(weight=1e-3, gain=2.0)),),
+                       limits=(JointPositionLimit(gain=0.5), JointVelocityLimit()))
+    _run_both(dm, ctrl, ticks=300)
+
+
+def test_a_state_of_its_own_arrays_is_not_changed(dm):
+    fused = ControlTick(dm, _controller(dm), 0.002)
+    s = LoopState(0.0, np.array(dm.q_home, dtype=float), 0.5, 0.5, np.zeros(dm.n_joints))
+    q = s.q.copy()
+    info = fused.command(s)
+    np.testing.assert_array_equal(s.q, q)
+    assert info.qdot is not s.q and np.any(info.qdot)
