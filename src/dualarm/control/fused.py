@@ -97,10 +97,11 @@ def weighted_tick(  # type: ignore[no-untyped-def]
     ``prm``, ``info``, ``refs``, ``site_xpos``, ``site_xmat``, ``qdot_prev``, ``r_prev``,
     ``goal_prev``, ``t``, ``z_p``, ``z_w``: as :func:`~dualarm.control.kernel.control_kernel`;
     ``q``: the joints (rad); ``plan``: the constants (:func:`plan`). Returns ``(out, code,
-    j)``: ``out`` the kernel's tuple, ``code`` :data:`SOLVED` (``x`` is the QP's solution,
-    projected, residuals written), :data:`NEEDS_SOLVER` (the minimiser leaves the box: ``H``,
-    ``c``, the bounds and rows are assembled), :data:`EMPTY_JOINT` (joint ``j``'s bounds
-    cross) or :data:`NOT_FINITE`.
+    j, qdot, q_next)``: ``out`` the kernel's tuple, ``code`` :data:`SOLVED` (``x`` is the
+    QP's solution, projected, residuals written; ``qdot`` a copy of it and ``q_next = q +
+    qdot dt`` the kinematic step), :data:`NEEDS_SOLVER` (the minimiser leaves the box:
+    ``H``, ``c``, the bounds and rows are assembled), :data:`EMPTY_JOINT` (joint ``j``'s
+    bounds cross) or :data:`NOT_FINITE` (``qdot``, ``q_next`` empty unless solved).
     """
     n = int(plan[N])
     nv = int(plan[NV])
@@ -147,8 +148,9 @@ def weighted_tick(  # type: ignore[no-untyped-def]
     joint_box(q, plan[oq0:oq0 + n], plan[oq1:oq1 + n], plan[K_Q], plan[ovm:ovm + n], lower,
               upper, plan[LO_EXTRA], plan[HI_EXTRA])
     j = empty_joint(lower, upper, n)
+    none = np.empty(0)
     if j >= 0:
-        return out, EMPTY_JOINT, j
+        return out, EMPTY_JOINT, j, none, none
     o = int(plan[O_DW])
     dw = qws[o:o + nv]
     o = int(plan[O_DV])
@@ -192,7 +194,7 @@ def weighted_tick(  # type: ignore[no-untyped-def]
     o = int(plan[O_X])
     x = qws[o:o + nv]
     if not cholesky_solve(H, c, lower, upper, L, x):
-        return out, NEEDS_SOLVER, -1
+        return out, NEEDS_SOLVER, -1, none, none
     o = int(plan[O_RES])
     res = qws[o:o + n_tasks]
     os_ = int(plan[O_STARTS])
@@ -200,8 +202,13 @@ def weighted_tick(  # type: ignore[no-untyped-def]
     for i in range(n_tasks + 1):
         starts[i] = int(plan[os_ + i])
     if not finish(A, v, x, starts, lower, upper, res):
-        return out, NOT_FINITE, -1
-    return out, SOLVED, -1
+        return out, NOT_FINITE, -1, none, none
+    qdot = x[:n].copy()
+    dt = prm[0].dt
+    q_next = np.empty(n)
+    for i in range(n):  # the kinematic step q + qdot dt
+        q_next[i] = q[i] + qdot[i] * dt
+    return out, SOLVED, -1, qdot, q_next
 
 
 def plan(qp: Assembler, ctx: TickContext, tick_offsets: dict[str, int]) -> Array | None:

@@ -157,19 +157,27 @@ def accumulate(A, v, w, m, dw, dv, R, r, H, c):  # type: ignore[no-untyped-def] 
     Rows ``a_i = A[i]`` for ``i < m``; ``dw``/``dv``: weights and targets of the joint tasks
     (per variable, already summed: ``dw = sum w``, ``dw dv = sum w v``).
     """
+    # row by row over the whole square (fixed-length contiguous inner loops, which
+    # vectorise: 2.5x faster than entry by entry at 14 variables), then the upper triangle
+    # mirrored; each entry sums its terms in the order of the rows, as an entry-by-entry
+    # sum does, so the result is the same to the bit
     nv = H.shape[0]
     for i in range(nv):
-        for j in range(i, nv):
-            s = R[i, j]
-            for k in range(m):
-                s += w[k] * A[k, i] * A[k, j]
-            H[i, j] = s
-            H[j, i] = s
+        for j in range(nv):
+            H[i, j] = R[i, j]
+        c[i] = r[i] - dv[i]
+    for k in range(m):
+        wk = w[k]
+        wv = wk * v[k]
+        for i in range(nv):
+            ai = wk * A[k, i]
+            for j in range(nv):
+                H[i, j] += ai * A[k, j]
+            c[i] -= wv * A[k, i]
+    for i in range(nv):
+        for j in range(i + 1, nv):
+            H[j, i] = H[i, j]
         H[i, i] += dw[i]
-        s = r[i] - dv[i]
-        for k in range(m):
-            s -= w[k] * v[k] * A[k, i]
-        c[i] = s
 
 
 @njit(cache=True, nogil=True)

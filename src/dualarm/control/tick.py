@@ -519,7 +519,7 @@ class ControlTick:
         assembly; both give the same command.
         """
         if self._plan is not None:
-            return self._command_fused(state)
+            return self._command_fused(state)[0]
         (z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v, c_p,
          c_w) = self._assemble(state)
         n = self.n
@@ -550,8 +550,12 @@ class ControlTick:
                         c_p, c_w, status, nb, res_r, res_a, self.qp.k, self._q_r.copy(),
                         self._goal_out.copy() if self._streaming else None)
 
-    def _command_fused(self, state: LoopState) -> TickInfo:
-        """:meth:`command` through :func:`dualarm.control.fused.weighted_tick`."""
+    def _command_fused(self, state: LoopState) -> tuple[TickInfo, Array | None]:
+        """:meth:`command` through :func:`dualarm.control.fused.weighted_tick`; the next joints.
+
+        The next joints ``q + qdot dt`` are computed in the compiled call (``None`` where the
+        Python side made the command).
+        """
         q = state.q
         self._kinematics(q)
         if self._given:
@@ -564,7 +568,7 @@ class ControlTick:
             self.ctx.begin(float(state.t), q, qdot_prev)
             z_p, z_w = self.cooperation.alphas(self.ctx.arm_jacobian(1),
                                                self.ctx.arm_jacobian(2), *self._arms)
-        (out, code, j) = fused.weighted_tick(
+        (out, code, j, qdot, q_next) = fused.weighted_tick(
             self._prm, self._info, self._refs, self._site_xpos, self._site_xmat, q, qdot_prev,
             self._identity4 if state.branch is None else state.branch,
             self._goal0 if state.goal is None else state.goal, self._tws, self._qws,
@@ -572,17 +576,18 @@ class ControlTick:
         (z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v, c_p, c_w) = out
         nb = 0
         if code == fused.SOLVED:
-            qdot = self._x.copy()
             status = 1
         else:
             qdot, status, nb = self._fused_fallback(state, code, j)
+            q_next = None
         res = self._residuals
         ok = status > 0  # (a failed tick has no residuals)
         return TickInfo(qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v,
                         c_p, c_w, status, nb,
                         float(res[self._i_rel]) if ok and self._i_rel >= 0 else math.nan,
                         float(res[self._i_abs]) if ok and self._i_abs >= 0 else math.nan, 0,
-                        self._q_r.copy(), self._goal_out.copy() if self._streaming else None)
+                        self._q_r.copy(), self._goal_out.copy() if self._streaming else None
+                        ), q_next
 
     def _fused_fallback(self, state: LoopState, code: int, j: int) -> tuple[Array, int, int]:
         """The fused tick's other outcomes: DAQP on the assembled QP, or a failure."""
@@ -613,7 +618,12 @@ class ControlTick:
 
     def step(self, state: LoopState) -> tuple[LoopState, TickInfo]:
         """One kinematic tick: command, then ``q + qdot dt``, ``t + dt`` and the law steps."""
-        info = self.command(state)
-        q = state.q + info.qdot * self.dt
+        if self._plan is not None:
+            info, q = self._command_fused(state)
+            if q is None:
+                q = state.q + info.qdot * self.dt
+        else:
+            info = self.command(state)
+            q = state.q + info.qdot * self.dt
         return LoopState(state.t + self.dt, q, info.z_p, info.z_w, info.qdot,
                          info.branch, info.goal), info
