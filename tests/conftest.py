@@ -7,21 +7,57 @@ other's machine code: a worker crashed loading it, and again after a restart). A
 CLI children inherit the folder, so they share that worker's compiled kernels. The folder
 is named after a digest of the package's sources: numba checks a cached kernel against its
 own file only, so a kernel that inlines a function of another file (the tick inlines the
-stream filter) would otherwise keep a stale copy after that file changed.
+stream filter) would otherwise keep a stale copy after that file changed. A new folder
+starts with the kernels of an installed (not editable) package (:func:`_seed_from_installed`).
 """
 
 import hashlib
+import importlib.util
 import os
+import shutil
 from pathlib import Path
+
+
+def _seed_from_installed(cache_dir: Path) -> None:
+    """Start a new worker cache folder with the installed package's compiled kernels.
+
+    When dualarm is installed from a copy (``pip install .``, as in CI), the kernels its
+    commands compiled before the tests (README command 1, the paper, the lane kernel) are in
+    the ``__pycache__`` folders beside it. numba's cache is a folder per source folder
+    (``<folder name>_<sha1 of its path>``, numba's ``UserProvidedCacheLocator``) holding the
+    same files, each checked against its own source's size and time stamp, so a copy is
+    valid as is; a worker then loads those kernels instead of compiling them again. Not for
+    an editable install: its in-tree caches may hold a kernel that inlined an older version
+    of another file (the reason for the per-digest folders above).
+    """
+    spec = importlib.util.find_spec("dualarm")
+    if spec is None or spec.origin is None:
+        return
+    pkg = Path(os.path.abspath(spec.origin)).parent
+    repo = Path(__file__).resolve().parents[1]
+    if repo in pkg.resolve().parents:
+        return
+    for pyc in pkg.rglob("__pycache__"):
+        kernels = [f for f in pyc.iterdir() if f.suffix in (".nbi", ".nbc")]
+        if not kernels:
+            continue
+        folder = str(pyc.parent)
+        dest = cache_dir / f"{os.path.basename(folder)}_{hashlib.sha1(folder.encode()).hexdigest()}"
+        dest.mkdir(parents=True, exist_ok=True)
+        for f in kernels:
+            shutil.copy2(f, dest / f.name)
+
 
 if os.environ.get("PYTEST_XDIST_WORKER") and "NUMBA_CACHE_DIR" not in os.environ:
     _src = Path(__file__).resolve().parents[1] / "src" / "dualarm"
     _digest = hashlib.sha256()
     for _f in sorted(_src.rglob("*.py")):
         _digest.update(_f.read_bytes())
-    os.environ["NUMBA_CACHE_DIR"] = str(Path(__file__).resolve().parents[1] / ".pytest_cache"
-                                        / "numba" / _digest.hexdigest()[:12]
-                                        / os.environ["PYTEST_XDIST_WORKER"])
+    _dir = (Path(__file__).resolve().parents[1] / ".pytest_cache" / "numba"
+            / _digest.hexdigest()[:12] / os.environ["PYTEST_XDIST_WORKER"])
+    if not _dir.exists():
+        _seed_from_installed(_dir)
+    os.environ["NUMBA_CACHE_DIR"] = str(_dir)
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
