@@ -87,12 +87,15 @@ import _machine  # benchmarks/ is on sys.path when this file is run as a script
 import daqp
 import mujoco
 import numpy as np
+from numba import njit
 
 from dualarm import laws
 from dualarm.control import Controller, ControlTick, LoopState
 from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
 from dualarm.control.config import IKConfig
+from dualarm.control.fused import weighted_tick
 from dualarm.control.linalg import cholesky_solve
+from dualarm.control.qp import finish
 from dualarm.control.tick import control_kernel
 from dualarm.frames import absolute_frame
 from dualarm.references import Waypoints
@@ -123,6 +126,16 @@ TARGET_MINK = 0.1
 TARGET_MINK_COLLISION = 0.25
 #: The tick breakdown: (variant, scenario) profiled, and the parts in print order.
 PROFILED = (("weighted", "far"), ("hierarchy_collision", "close"))
+#: The fused weighted tick's parts (dualarm.control.fused: one compiled call after the
+#: kinematics), in print order.
+FUSED_PARTS = (
+    ("kinematics", "kinematics (mj_kinematics, mj_comPos, 2 mj_jacSite)"),
+    ("frames_errors_laws", "frames, errors, laws (control_kernel, inside the call)"),
+    ("assembly", "assembly: task rows, joint box, H, c, null-space posture (inside)"),
+    ("solve", "solve: Cholesky minimiser, projection, residuals (inside)"),
+    ("call", "the compiled call's entry and exit (arguments, result)"),
+    ("rest", "the rest (Python: the call's set-up, TickInfo, LoopState)"),
+)
 PARTS = (
     ("kinematics", "kinematics (mj_kinematics, mj_comPos, 2 mj_jacSite)"),
     ("frames_errors_laws", "frames, errors, laws (compiled control_kernel)"),
@@ -303,6 +316,29 @@ def timed(r: Runner, ticks: int) -> np.ndarray:
 
 
 # ------------------------------------------------------------- floor and breakdown
+@njit(nogil=True)
+def _repeat_fused(reps, prm, info, refs, sx, sm, tws, qws, plan, q, qd, br, g, t, z_p, z_w):  # type: ignore[no-untyped-def]
+    """``reps`` calls of the fused tick at one state (idempotent: same inputs, same writes)."""
+    for _ in range(reps):
+        weighted_tick(prm, info, refs, sx, sm, tws, qws, plan, q, qd, br, g, t, z_p, z_w)
+
+
+@njit(nogil=True)
+def _repeat_control(reps, prm, z_p, z_w, t, jac, dof, sx, sm, gv, br, qd, J, b, info, refs,  # type: ignore[no-untyped-def]
+                    st, g):
+    """``reps`` calls of the control kernel at one state."""
+    for _ in range(reps):
+        control_kernel(prm, z_p, z_w, t, jac, dof, sx, sm, gv, br, qd, J, b, info, refs, st, g)
+
+
+@njit(nogil=True)
+def _repeat_solve(reps, H, c, lower, upper, L, x, A, v, starts, res):  # type: ignore[no-untyped-def]
+    """``reps`` times the fused tick's solve: the Cholesky minimiser, then ``finish``."""
+    for _ in range(reps):
+        cholesky_solve(H, c, lower, upper, L, x)
+        finish(A, v, x, starts, lower, upper, res)
+
+
 class Profiled:
     """A variant's own ``ControlTick`` and the states of its run (for the floor and the
     breakdown): ``ticks`` states from the initial one, as :func:`timed` runs them."""
@@ -359,6 +395,59 @@ class Profiled:
             res = qp._solve_weighted()
         t6 = pc()
         return (t1 - t0, t3 - t2, t4 - t3, t5 - t4, t6 - t5), res.x
+
+    def fused_breakdown(self, reps: int = 40, every: int = 10) -> dict[str, float]:
+        """Medians (us) of the fused weighted tick's parts (``FUSED_PARTS``) over every
+        ``every``-th state: the kinematics and the compiled call each timed once, and inside
+        the call (repeated ``reps`` times in a compiled loop, so without any call overhead)
+        the whole kernel, the control kernel alone and the solve alone; the assembly is the
+        kernel minus those two, the call's entry and exit the single call minus the kernel,
+        the rest the tick's step minus the kinematics and the call."""
+        tick = self.tick
+        if tick._plan is None:
+            raise RuntimeError("the weighted tick does not take the fused path")
+        qp = tick.qp
+        pc = time.perf_counter
+        step = tick.step
+        rows = []
+        states = self.states[::every]
+        for s in states[: max(1, WARMUP // every)]:
+            step(s)
+        for s in states:
+            t0 = pc()
+            step(s)
+            total = pc() - t0
+            q = s.q
+            t0 = pc()
+            tick._kinematics(q)
+            kin = pc() - t0
+            qd = tick._zero if s.qdot is None else s.qdot
+            br = tick._identity4 if s.branch is None else s.branch
+            g = tick._goal0 if s.goal is None else s.goal
+            t, z_p, z_w = float(s.t), float(s.z_p), float(s.z_w)
+            args = (*tick._fused_args, q, qd, br, g, t, z_p, z_w)
+            t0 = pc()
+            weighted_tick(*args)
+            call = pc() - t0
+            t0 = pc()
+            _repeat_fused(reps, *args)
+            kernel = (pc() - t0) / reps
+            t0 = pc()
+            _repeat_control(reps, tick._prm, z_p, z_w, t, tick._jac, tick._dof,
+                            tick._site_xpos, tick._site_xmat, tick._gv, br, qd, tick.J, tick.b,
+                            tick._info, tick._refs, tick._stream, g)
+            ctrl = (pc() - t0) / reps
+            weighted_tick(*args)  # the assembled QP of this state, then its solve on copies
+            H, c, L, x = qp.H.copy(), qp.c.copy(), qp.L.copy(), qp.x.copy()
+            res = qp.residuals.copy()
+            t0 = pc()
+            _repeat_solve(reps, H, c, qp.lower, qp.upper, L, x, qp.A, qp.v, qp.starts, res)
+            solve = (pc() - t0) / reps
+            rows.append((kin, ctrl, kernel - ctrl - solve, solve, call - kernel,
+                         total - kin - call, total))
+        med = np.median(np.asarray(rows), axis=0) * 1e6
+        names = [p for p, _ in FUSED_PARTS] + ["total"]
+        return dict(zip(names, (float(x) for x in med), strict=True))
 
     def breakdown(self) -> dict[str, float]:
         """Medians (us) of the parts and of ``ControlTick.step`` over the states; one pass,
@@ -460,7 +549,7 @@ def main() -> None:
             if key not in best or med < best[key][0]:
                 best[key] = (med, p90)
         for key, pr in profiled.items():
-            b = pr.breakdown()
+            b = pr.fused_breakdown() if key == ("weighted", "far") else pr.breakdown()
             if key not in parts or b["total"] < parts[key]["total"]:
                 parts[key] = b
         k_us, q_us, held = profiled[("weighted", "far")].floor()
@@ -528,12 +617,14 @@ def main() -> None:
           f"box) {floor_qp:.2f} us = {floor_us:.2f} us")
     for key in PROFILED:
         b = parts[key]
-        daqp_note = (f"; DAQP runs in {(1 - held) * 100:.0f} % of the ticks, the "
-                     "unconstrained minimiser holds the box in the others"
-                     if key == ("weighted", "far") else "; a cascade of DAQP solves")
+        fused_key = key == ("weighted", "far")
+        daqp_note = (f"; one compiled call after the kinematics (dualarm.control.fused); DAQP "
+                     f"runs in {(1 - held) * 100:.0f} % of the ticks, the unconstrained "
+                     "minimiser holds the box in the others"
+                     if fused_key else "; a cascade of DAQP solves")
         print(f"  breakdown of {key[0]} ({key[1]}), median us a tick over the same states, "
               f"the repeat with the fastest total{daqp_note}:")
-        for part, label in PARTS:
+        for part, label in (FUSED_PARTS if fused_key else PARTS):
             lab = label if part != "solve" else (
                 "solve (Assembler._solve_cascade)" if key[0].startswith("hierarchy")
                 else "solve (Assembler._solve_weighted)")

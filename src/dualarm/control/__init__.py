@@ -28,11 +28,12 @@ from dualarm.control.config import IKConfig, JointLimits, make_limits
 from dualarm.control.controller import Controller
 from dualarm.control.driver import DriverReport, DriverStopError, JointDriver, run_driver
 from dualarm.control.jam import JamDetector
+from dualarm.control.kernel import control_kernel
 from dualarm.control.loops import run_dynamic, run_kinematic
 from dualarm.control.record import Record, save_npz
 from dualarm.control.simdriver import SimulatedDriver
 from dualarm.control.stream import TargetLimits
-from dualarm.control.tick import ControlTick, LoopState, TickInfo, control_kernel
+from dualarm.control.tick import ControlTick, LoopState, TickInfo
 
 __all__ = [
     "ControlTick",

@@ -89,10 +89,13 @@ SOLVED, NEEDS_SOLVER, EMPTY_JOINT, NOT_FINITE = 1, 0, 2, -100
 
 @njit(cache=True, nogil=True)
 def weighted_tick(  # type: ignore[no-untyped-def]
-    prm, info, refs, site_xpos, site_xmat, q, qdot_prev, r_prev, goal_prev, tws, qws, plan, t,
+    prm, info, refs, site_xpos, site_xmat, tws, qws, plan, q, qdot_prev, r_prev, goal_prev, t,
     z_p, z_w,
 ):  # pragma: no cover - compiled
     """Steps 1-4 of the module docstring, in place on the two arenas ``tws``, ``qws``.
+
+    The arguments that stay the same from tick to tick come first (the tick passes them as
+    one prepared tuple).
 
     ``prm``, ``info``, ``refs``, ``site_xpos``, ``site_xmat``, ``qdot_prev``, ``r_prev``,
     ``goal_prev``, ``t``, ``z_p``, ``z_w``: as :func:`~dualarm.control.kernel.control_kernel`;

@@ -352,6 +352,8 @@ class ControlTick:
         self._tws = tar.buffer
         self._qws = self.qp.arena.buffer
         self._x = self.qp.x
+        self._fused_args = (self._prm, self._info, self._refs, self._site_xpos,
+                            self._site_xmat, self._tws, self._qws, self._plan)
         self._residuals = self.qp.residuals
 
     @property
@@ -569,10 +571,9 @@ class ControlTick:
             z_p, z_w = self.cooperation.alphas(self.ctx.arm_jacobian(1),
                                                self.ctx.arm_jacobian(2), *self._arms)
         (out, code, j, qdot, q_next) = fused.weighted_tick(
-            self._prm, self._info, self._refs, self._site_xpos, self._site_xmat, q, qdot_prev,
+            *self._fused_args, q, qdot_prev,
             self._identity4 if state.branch is None else state.branch,
-            self._goal0 if state.goal is None else state.goal, self._tws, self._qws,
-            self._plan, float(state.t), z_p, z_w)
+            self._goal0 if state.goal is None else state.goal, float(state.t), z_p, z_w)
         (z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v, c_p, c_w) = out
         nb = 0
         if code == fused.SOLVED:
