@@ -34,8 +34,8 @@ def _seed_from_installed(cache_dir: Path) -> None:
     if spec is None or spec.origin is None:
         return
     pkg = Path(os.path.abspath(spec.origin)).parent
-    repo = Path(__file__).resolve().parents[1]
-    if repo in pkg.resolve().parents:
+    src = Path(__file__).resolve().parents[1] / "src"  # (a venv may live inside the clone)
+    if src in pkg.resolve().parents:
         return
     for pyc in pkg.rglob("__pycache__"):
         kernels = [f for f in pyc.iterdir() if f.suffix in (".nbi", ".nbc")]
