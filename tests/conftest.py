@@ -22,16 +22,26 @@ def _seed_from_installed(cache_dir: Path) -> None:
     """Start a new worker cache folder with the installed package's compiled kernels.
 
     When dualarm is installed from a copy (``pip install .``, as in CI), the kernels its
-    commands compiled before the tests (README command 1, the paper, the lane kernel) are in
-    the ``__pycache__`` folders beside it. numba's cache is a folder per source folder
-    (``<folder name>_<sha1 of its path>``, numba's ``UserProvidedCacheLocator``) holding the
-    same files, each checked against its own source's size and time stamp, so a copy is
-    valid as is; a worker then loads those kernels instead of compiling them again. Not for
-    an editable install: its in-tree caches may hold a kernel that inlined an older version
-    of another file (the reason for the per-digest folders above).
+    commands compiled since the last install (in CI: the lane kernel and the paper, run just
+    before the tests) are in the ``__pycache__`` folders beside it. numba's cache is a folder
+    per source folder (``<folder name>_<sha1 of its path>``, numba's
+    ``UserProvidedCacheLocator``) holding the same files, each checked against its own
+    source's size and time stamp, so a copy is valid as is; a worker then loads those kernels
+    instead of compiling them again. Not for an editable install: its in-tree caches may hold
+    a kernel that inlined an older version of another file (the reason for the per-digest
+    folders above).
     """
+    import json
+    from importlib import metadata
+
     spec = importlib.util.find_spec("dualarm")
     if spec is None or spec.origin is None:
+        return
+    try:  # an editable install says so (PEP 660), whatever its layout
+        url = metadata.distribution("dualarm").read_text("direct_url.json") or "{}"
+        if json.loads(url).get("dir_info", {}).get("editable"):
+            return
+    except (metadata.PackageNotFoundError, ValueError):
         return
     pkg = Path(os.path.abspath(spec.origin)).parent
     src = Path(__file__).resolve().parents[1] / "src"  # (a venv may live inside the clone)

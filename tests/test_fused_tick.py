@@ -20,7 +20,7 @@ from dualarm.control.config import IKConfig, make_limits
 from dualarm.control.limits import JointPositionLimit, JointVelocityLimit
 from dualarm.control.tasks import AbsoluteTask, DampingTask, PostureTask, RelativeTask
 from dualarm.frames import absolute_frame
-from dualarm.references import Waypoints
+from dualarm.references import FunctionReference, Waypoints
 from dualarm.relative import PeriodicRelative, RelativeFeedback
 from dualarm.robot.kinematics import Kinematics
 from dualarm.robot.model import load_default
@@ -65,11 +65,12 @@ def _same_info(a, b, k):
 
 
 def _run_both(dm, ctrl, ticks=400, q0=None, stream=None, **kw):
+    """Both ticks side by side; returns the last info and every tick's (status, n_at_bound)."""
     fused, plain = _pair(dm, ctrl, **kw)
     assert fused.fused and not plain.fused
     sa = fused.initial_state(q0)
     sb = plain.initial_state(q0)
-    statuses = set()
+    statuses = []
     for k in range(ticks):
         if stream is not None:
             p, q, v = stream(k * 0.002)
@@ -81,13 +82,13 @@ def _run_both(dm, ctrl, ticks=400, q0=None, stream=None, **kw):
         np.testing.assert_array_equal(sa.q, sb.q)
         for name in fused.info.dtype.names:  # the whole TICK_INFO record
             np.testing.assert_array_equal(fused.info[name], plain.info[name], err_msg=name)
-        statuses.add(ia.status)
+        statuses.append((ia.status, ia.n_at_bound))
     return ia, statuses
 
 
 def test_default_weighted_tick_is_the_composable_one_bit_for_bit(dm):
     info, statuses = _run_both(dm, _controller(dm), ticks=1500)
-    assert statuses == {1}
+    assert {s for s, _ in statuses} == {1}
     assert info.error_p < 0.02  # it converges (from about 0.07 m)
 
 
@@ -127,7 +128,9 @@ def test_a_command_outside_the_box_goes_to_daqp_on_the_fused_assembly(dm):
     v = np.full(dm.n_joints, 0.05)
     lim = make_limits(dm.q_min, dm.q_max, v)
     info, statuses = _run_both(dm, _controller(dm), ticks=200, limits=lim)
-    assert 1 in statuses and info.n_at_bound > 0
+    # DAQP (which reports the joints at a bound; the minimiser reports none) ran on most ticks
+    daqp_ticks = sum(1 for s, nb in statuses if s == 1 and nb > 0)
+    assert daqp_ticks > 100, daqp_ticks
 
 
 def test_crossed_joint_bounds_fail_the_same_way(dm):
@@ -140,7 +143,8 @@ def test_crossed_joint_bounds_fail_the_same_way(dm):
 
 
 @pytest.mark.parametrize("case", ["hierarchy", "collision", "qp_alpha", "user_task",
-                                  "extra_limit", "solver", "hard"])
+                                  "extra_limit", "solver", "hard", "no_shortcut",
+                                  "subclass"])
 def test_other_configurations_take_the_composable_path(dm, case):
     if case == "hierarchy":
         ctrl = _controller(dm, ik=IKConfig(hierarchical=True))
@@ -155,6 +159,16 @@ def test_other_configurations_take_the_composable_path(dm, case):
         ctrl = _controller(dm, ik=IKConfig(acceleration_limit=20.0))
     elif case == "solver":
         ctrl = _controller(dm, ik=IKConfig(solver="quadprog"))
+    elif case == "no_shortcut":
+        assert not ControlTick(dm, _controller(dm), 0.002, unconstrained_first=False).fused
+        return
+    elif case == "subclass":  # a user's task built on a built-in one: its own fill may differ
+
+        @dataclasses.dataclass(frozen=True)
+        class Mine(RelativeTask):
+            pass
+
+        ctrl = _controller(dm, tasks=((Mine(), AbsoluteTask()),))
     else:
         ctrl = _controller(dm, ik=IKConfig(hard_relative=True))
     assert not ControlTick(dm, ctrl, 0.002).fused
@@ -167,10 +181,77 @@ def test_built_in_tasks_and_limits_given_explicitly_take_the_fused_path(dm):
     _run_both(dm, ctrl, ticks=300)
 
 
-def test_a_state_of_its_own_arrays_is_not_changed(dm):
+def test_a_command_leaves_its_state_alone_and_can_be_repeated(dm):
     fused = ControlTick(dm, _controller(dm), 0.002)
     s = LoopState(0.0, np.array(dm.q_home, dtype=float), 0.5, 0.5, np.zeros(dm.n_joints))
     q = s.q.copy()
-    info = fused.command(s)
+    a = fused.command(s)
+    b = fused.command(s)
     np.testing.assert_array_equal(s.q, q)
-    assert info.qdot is not s.q and np.any(info.qdot)
+    _same_info(a, b, 0)
+    a.qdot[:] = 0.0  # the command's arrays are its own, not the tick's buffers
+    assert np.any(fused.command(s).qdot)
+
+
+def test_more_task_sets_and_odd_states_agree(dm):
+    # duplicated and zero-weight tasks, a posture with its own target, then a NaN joint
+    q_t = tuple(np.asarray(dm.q_home) + 0.1)
+    ctrl = _controller(dm, tasks=((RelativeTask(), RelativeTask(weight=0.0), AbsoluteTask(),
+                                   PostureTask(weight=1e-3, target_q=q_t)),))
+    _run_both(dm, ctrl, ticks=200)
+    fused, plain = _pair(dm, _controller(dm))
+    q = np.array(dm.q_home, dtype=float)
+    q[2] = np.nan
+    s = LoopState(0.0, q, 0.5, 0.5, np.zeros(dm.n_joints))
+    a, b = fused.command(s), plain.command(s)
+    _same_info(a, b, 0)
+    assert a.status < 0 and not a.qdot.any()
+    # a float32 state (compiled once more for its type) gives the same command
+    s32 = LoopState(0.0, np.asarray(dm.q_home, dtype=np.float32), 0.5, 0.5,
+                    np.zeros(dm.n_joints))
+    _same_info(fused.command(s32), plain.command(s32), 0)
+
+
+def test_a_python_reference_agrees(dm):
+    ctrl = _controller(dm)
+    p0 = np.asarray(ctrl.p_d)
+    ref = FunctionReference(lambda t: (p0 + [0.02 * t, 0.0, 0.0], ctrl.q_d, [0.02, 0, 0],
+                                       [0.0, 0.0, 0.0]))
+    _run_both(dm, dataclasses.replace(ctrl, reference=ref), ticks=200)
+
+
+def _accumulate_entrywise(A, v, w, m, dw, dv, R, r):
+    """The assembler's H and c as it summed them before (entry by entry), in plain Python."""
+    nv = R.shape[0]
+    H = np.zeros((nv, nv))
+    c = np.zeros(nv)
+    for i in range(nv):
+        for j in range(i, nv):
+            s = float(R[i, j])
+            for k in range(m):
+                s += float(w[k]) * float(A[k, i]) * float(A[k, j])
+            H[i, j] = H[j, i] = s
+        H[i, i] += dw[i]
+        s = float(r[i]) - float(dv[i])
+        for k in range(m):
+            s -= float(w[k]) * float(v[k]) * float(A[k, i])
+        c[i] = s
+    return H, c
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_accumulate_is_the_entrywise_sum_to_the_bit(seed):
+    from dualarm.control.qp import accumulate
+
+    rng = np.random.default_rng(seed)
+    rows, nv = 26, 14
+    A = rng.normal(size=(rows, nv)) * 10.0 ** rng.integers(-3, 3, size=(rows, 1))
+    v, w = rng.normal(size=rows), np.abs(rng.normal(size=rows)) * 10.0 ** rng.integers(-4, 4)
+    w[rng.random(rows) < 0.3] = 0.0
+    R = rng.normal(size=(nv, nv))  # (not symmetric: the upper triangle counts)
+    r, dw, dv = rng.normal(size=nv), np.abs(rng.normal(size=nv)), rng.normal(size=nv)
+    m = int(rng.integers(0, rows + 1))
+    H, c = np.empty((nv, nv)), np.empty(nv)
+    accumulate(A, v, w, m, dw, dv, R, r, H, c)
+    H_ref, c_ref = _accumulate_entrywise(A, v, w, m, dw, dv, R, r)
+    assert H.tobytes() == H_ref.tobytes() and c.tobytes() == c_ref.tobytes()

@@ -330,12 +330,12 @@ def test_controller_matches_oracle_at_random_states(spec: Spec, data: st.DataObj
 # same solution. Settling times are checked by bracketing (``_settling_bracket``), since
 # where an error touches its 2 % band they jump (by 0.09 s between paths, measured).
 # Tolerances: 5x to 10x the measured figures; DUALARM_PATHS_SCALE=10 passes. The adaptive
-# path's final error and V were tighter than its error traces (1e-8 and 1e-7) until an
-# example set drawn by a newer hypothesis met 1.98e-8 (a final error of 0.29, periodic task)
-# and 1.02e-7: both are now the traces' own 2e-7, which bounds the final error anyway.
+# path's final error and V were 1e-8 and 1e-7 until the example set drawn by a newer
+# hypothesis met 1.98e-8 (a final error of 0.29, periodic task) and 1.02e-7: the final error
+# is now held to its error trace's 2e-7 (the sample it is), V to 5x the worst seen.
 TOL = {  # path: (alpha, errors and poses, V relative, IAE, final error)
     "rk4": (2e-5, 5e-7, 2e-7, 2e-7, 5e-8),
-    "adaptive": (1e-5, 2e-7, 2e-7, 3e-6, 2e-7),
+    "adaptive": (1e-5, 2e-7, 5e-7, 3e-6, 2e-7),
     # discrete, richardson: 5-10x the worst examples seen since the V-safe step (a stiff
     # k = 0 rotation law, gamma 80, periodic task at 2 Hz: alpha 1.9e-2, errors 1.6e-3,
     # V 2.0e-3, IAE 6.3e-4, final 1.6e-3 at 20 kHz; Richardson up to 8.2e-6 in alpha and
@@ -414,8 +414,8 @@ def _compare_metrics(path: str, got: dict, ref_tr: O.Reference, frames: bool) ->
         _settling_bracket(ref_tr.t, e, g["settling_time"], te, GRID[path], f"{path} {name}")
 
 
-# the 40 examples in three tests of about equal cost (frames runs cost the oracle about 5x
-# more than points runs), so that the test workers share them
+# 40 examples in three tests, so that the test workers share them (one test took 325 s on
+# one worker); the frames runs, whose oracle costs more, in two of them
 @_examples(14)
 @given(spec=specs(plants=("points",)))
 def test_integrators_agree_with_the_oracle_points(spec: Spec) -> None:

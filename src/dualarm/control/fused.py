@@ -11,19 +11,36 @@ what the composable path does in about ten Python and compiled calls:
    the targets of :class:`~dualarm.control.tasks.PostureTask` (``k (q_t - q)``) and the
    bounds of :class:`~dualarm.control.limits.JointPositionLimit` and
    :class:`~dualarm.control.limits.JointVelocityLimit`
-   (``max(k_q (q_min - q), -v_max) <= qdot <= min(k_q (q_max - q), v_max)``);
-3. ``H = sum_t w_t A_t^T A_t + diag(sum w_j) + R``, ``c = -sum_t w_t A_t^T v_t - sum w_j v_j
-   + r`` (:func:`~dualarm.control.qp.accumulate`), plus the block-diagonal projector of
+   (``max(g (q_min - q) / dt, -v_max) <= qdot <= min(g (q_max - q) / dt, v_max)``, ``g``
+   the position limit's gain);
+3. ``H = sum_t w_t A_t^T A_t + diag(sum_j w_j) + R``, ``c = -sum_t w_t A_t^T v_t -
+   sum_j w_j v_j + r`` (row tasks ``t``, joint tasks ``j``;
+   :func:`~dualarm.control.qp.accumulate`), plus ``w N`` and ``-w N k (q_t - q)`` of
    :class:`~dualarm.control.tasks.NullSpacePostureTask`;
 4. the unconstrained minimiser ``H x = -c`` by Cholesky: if the box holds it, it is the
-   optimum (no inequality rows), projected onto the box, and the task residuals follow.
+   optimum (no inequality rows), projected onto the box, and the task residuals follow;
+   then ``q_next = q + qdot dt``.
 
 It calls the very functions of the composable path, in the same order, on the same arrays
 (the :class:`~dualarm.control.arena.Arena` views of the tick and of its
 :class:`~dualarm.control.qp.Assembler`), so its command is the composable one bit for bit
-(``tests/test_fused_tick.py``). When the minimiser leaves the box, ``H``, ``c`` and the
-bounds are assembled and the tick hands them to DAQP (:meth:`Assembler.solve_assembled
-<dualarm.control.qp.Assembler.solve_assembled>`).
+(``tests/test_fused_tick.py``). When the minimiser leaves the box (or ``H`` is not
+numerically positive definite), ``H``, ``c`` and the bounds are assembled and the tick hands
+them to DAQP (:meth:`Assembler.solve_assembled
+<dualarm.control.qp.Assembler.solve_assembled>`), as the composable path does.
+
+The plan is made once, when the tick is built: the model's home (the posture target), the
+joint limits, the weights and ``dt`` are read then, as the composable path's caches do. The
+fused tick does not update :attr:`ControlTick.ctx <dualarm.control.tick.ControlTick.ctx>`,
+which only the composable path's tasks and limits read. ``q`` should be a C-contiguous
+float64 array (what :meth:`ControlTick.step <dualarm.control.tick.ControlTick.step>` gives):
+another dtype or layout is correct but compiles the kernel once more for it.
+
+numba checks a cached kernel against its own source file only, and this one contains the
+code of the functions it calls (:mod:`dualarm.control.kernel`, :mod:`dualarm.control.qp`,
+:mod:`dualarm.control.linalg`, the tasks' kernels, :mod:`dualarm.core`): after editing one
+of those in a source checkout, remove the ``__pycache__`` folders (an installed package is
+rewritten as a whole, so its caches cannot go stale this way).
 
 The fused path is taken only where it computes exactly what the composable one does
 (:func:`plan`): the weighted QP solved by DAQP with the unconstrained minimiser first, tasks
@@ -38,6 +55,7 @@ in float64 far beyond these sizes): each argument of a numba call costs about 0.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -54,6 +72,7 @@ from dualarm.control.tasks.kernels import copy_rows
 from dualarm.control.tasks.null_posture import NullSpacePostureTask, null_weighted
 from dualarm.control.tasks.posture import PostureTask
 from dualarm.control.tasks.relative import RelativeTask
+from dualarm.control.tick_types import STREAM_SIZE
 from dualarm.core.types import GIVEN_SIZE
 from dualarm.errors import InvalidInputError
 from dualarm.rotations import Array
@@ -75,11 +94,13 @@ HEADER = (
     "dof", "starts", "tasks", "q_min", "q_max", "v_max",
     # scalars
     "k_q", "lo_extra", "hi_extra",
+    # the tasks whose residuals the tick reports (-1: none)
+    "i_rel", "i_abs",
 )
 _AT = {name: i for i, name in enumerate(HEADER)}
 (N, NV, ROWS, M_ACC, N_TASKS, MODEL_NV, N_JOINT, O_JAC, O_J, O_B, O_GIVEN, O_STREAM, O_A,
  O_V, O_WACC, O_H, O_C, O_LO, O_HI, O_L, O_X, O_RES, O_DW, O_DV, O_R, O_SR, O_DOF, O_STARTS,
- O_TASKS, O_QMIN, O_QMAX, O_VMAX, K_Q, LO_EXTRA, HI_EXTRA) = range(len(HEADER))
+ O_TASKS, O_QMIN, O_QMAX, O_VMAX, K_Q, LO_EXTRA, HI_EXTRA, I_REL, I_ABS) = range(len(HEADER))
 #: Floats per task entry: kind, first row, end row, offset of its parameters, weight.
 TASK_ENTRY = 5
 
@@ -100,11 +121,13 @@ def weighted_tick(  # type: ignore[no-untyped-def]
     ``prm``, ``info``, ``refs``, ``site_xpos``, ``site_xmat``, ``qdot_prev``, ``r_prev``,
     ``goal_prev``, ``t``, ``z_p``, ``z_w``: as :func:`~dualarm.control.kernel.control_kernel`;
     ``q``: the joints (rad); ``plan``: the constants (:func:`plan`). Returns ``(out, code,
-    j, qdot, q_next)``: ``out`` the kernel's tuple, ``code`` :data:`SOLVED` (``x`` is the
-    QP's solution, projected, residuals written; ``qdot`` a copy of it and ``q_next = q +
-    qdot dt`` the kinematic step), :data:`NEEDS_SOLVER` (the minimiser leaves the box:
-    ``H``, ``c``, the bounds and rows are assembled), :data:`EMPTY_JOINT` (joint ``j``'s
-    bounds cross) or :data:`NOT_FINITE` (``qdot``, ``q_next`` empty unless solved).
+    j, qdot, q_next, res_rel, res_abs)``: ``out`` the kernel's tuple, ``code``
+    :data:`SOLVED` (``x`` is the QP's solution, projected, residuals written; ``qdot`` a copy
+    of it, ``q_next = q + qdot dt`` the kinematic step, ``res_rel``, ``res_abs`` the
+    residuals of the relative and absolute tasks, NaN without such a task),
+    :data:`NEEDS_SOLVER` (the minimiser leaves the box: ``H``, ``c``, the bounds and rows are
+    assembled), :data:`EMPTY_JOINT` (joint ``j``'s bounds cross) or :data:`NOT_FINITE`
+    (``qdot``, ``q_next`` empty and the residuals NaN unless solved).
     """
     n = int(plan[N])
     nv = int(plan[NV])
@@ -119,7 +142,7 @@ def weighted_tick(  # type: ignore[no-untyped-def]
     o = int(plan[O_GIVEN])
     given = tws[o:o + GIVEN_SIZE]
     o = int(plan[O_STREAM])
-    stream = tws[o:o + 14]
+    stream = tws[o:o + STREAM_SIZE]
     dof = np.empty(n, np.int64)
     o = int(plan[O_DOF])
     for j in range(n):
@@ -152,8 +175,9 @@ def weighted_tick(  # type: ignore[no-untyped-def]
               upper, plan[LO_EXTRA], plan[HI_EXTRA])
     j = empty_joint(lower, upper, n)
     none = np.empty(0)
+    nan = math.nan
     if j >= 0:
-        return out, EMPTY_JOINT, j, none, none
+        return out, EMPTY_JOINT, j, none, none, nan, nan
     o = int(plan[O_DW])
     dw = qws[o:o + nv]
     o = int(plan[O_DV])
@@ -197,7 +221,7 @@ def weighted_tick(  # type: ignore[no-untyped-def]
     o = int(plan[O_X])
     x = qws[o:o + nv]
     if not cholesky_solve(H, c, lower, upper, L, x):
-        return out, NEEDS_SOLVER, -1, none, none
+        return out, NEEDS_SOLVER, -1, none, none, nan, nan
     o = int(plan[O_RES])
     res = qws[o:o + n_tasks]
     os_ = int(plan[O_STARTS])
@@ -205,13 +229,16 @@ def weighted_tick(  # type: ignore[no-untyped-def]
     for i in range(n_tasks + 1):
         starts[i] = int(plan[os_ + i])
     if not finish(A, v, x, starts, lower, upper, res):
-        return out, NOT_FINITE, -1, none, none
+        return out, NOT_FINITE, -1, none, none, nan, nan
     qdot = x[:n].copy()
     dt = prm[0].dt
     q_next = np.empty(n)
     for i in range(n):  # the kinematic step q + qdot dt
         q_next[i] = q[i] + qdot[i] * dt
-    return out, SOLVED, -1, qdot, q_next
+    i_rel = int(plan[I_REL])
+    i_abs = int(plan[I_ABS])
+    return (out, SOLVED, -1, qdot, q_next, res[i_rel] if i_rel >= 0 else nan,
+            res[i_abs] if i_abs >= 0 else nan)
 
 
 def plan(qp: Assembler, ctx: TickContext, tick_offsets: dict[str, int]) -> Array | None:
@@ -277,6 +304,9 @@ def plan(qp: Assembler, ctx: TickContext, tick_offsets: dict[str, int]) -> Array
     head[O_VMAX] = put(v_max)
     head[K_Q] = pos.gain / ctx.dt
     head[LO_EXTRA], head[HI_EXTRA] = qp.alpha_bounds
+    kinds = [_KINDS[type(t)] for t in qp.tasks]
+    head[I_REL] = kinds.index(RELATIVE) if RELATIVE in kinds else -1
+    head[I_ABS] = kinds.index(ABSOLUTE) if ABSOLUTE in kinds else -1
     out = np.concatenate([head, np.asarray(tail, dtype=np.float64)])
     o = int(head[O_TASKS])
     out[o:o + TASK_ENTRY * len(entries)] = np.ravel(entries)

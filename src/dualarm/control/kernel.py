@@ -66,7 +66,7 @@ def control_kernel(  # type: ignore[no-untyped-def]
     prm, z_p, z_w, t, jac, dof, site_xpos, site_xmat, given, r_prev, qdot_prev, J, b, info,
     refs, stream, goal_prev,
 ):  # pragma: no cover - compiled
-    """Steps 1-4 and 6 of the module docstring and ``V``, in place.
+    """Steps 1-4 and 6 of :mod:`dualarm.control.tick`'s docstring and ``V``, in place.
 
     ``prm``: a :data:`~dualarm.control.tick_types.TICK` array (1 record); ``z_p``, ``z_w``: the
     law states; ``t``: time (s); ``jac``: ``2 x 6 x nv`` site Jacobians ``[jacp; jacr]``;

@@ -152,10 +152,10 @@ def _failed(message: str, problem: QPProblem | None, flag: int) -> SolverError:
 # ----------------------------------------------------------------------------- compiled
 @njit(cache=True, nogil=True)
 def accumulate(A, v, w, m, dw, dv, R, r, H, c):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """``H = sum_i w_i a_i a_i^T + diag(dw) + R``, ``c = -sum_i w_i v_i a_i - dw dv + r``.
+    """``H = sum_i w_i a_i a_i^T + diag(dw) + R``, ``c = -sum_i w_i v_i a_i - dv + r``.
 
-    Rows ``a_i = A[i]`` for ``i < m``; ``dw``/``dv``: weights and targets of the joint tasks
-    (per variable, already summed: ``dw = sum w``, ``dw dv = sum w v``).
+    Rows ``a_i = A[i]`` for ``i < m``; ``dw``/``dv``: the joint tasks' weights and weighted
+    targets, per variable and already summed (``dw = sum_j w_j``, ``dv = sum_j w_j v_j``).
     """
     # row by row over the whole square (fixed-length contiguous inner loops, which
     # vectorise: 2.5x faster than entry by entry at 14 variables), then the upper triangle
@@ -428,10 +428,16 @@ class Assembler:
         self.upper = ar["upper"]
         self.R = ar["R"]
         if R is not None:
-            self.R[:] = np.asarray(R, dtype=np.float64)
+            R = np.asarray(R, dtype=np.float64)
+            if R.shape != (nv, nv):
+                raise InvalidInputError(f"R must be {nv} x {nv}, got shape {R.shape}")
+            self.R[:] = R
         self.r = ar["r"]
         if r is not None:
-            self.r[:] = np.asarray(r, dtype=np.float64)
+            r = np.asarray(r, dtype=np.float64)
+            if r.shape != (nv,):
+                raise InvalidInputError(f"r must have {nv} values, got shape {r.shape}")
+            self.r[:] = r
         self.level_damping = [float(lds[min(i, len(lds) - 1)])
                               for i in range(len(self.levels))]
         self._R0 = self.R.copy()
@@ -557,7 +563,8 @@ class Assembler:
         """The weighted QP's solver on the assembled ``H``, ``c``, bounds and rows.
 
         What :meth:`solve` runs after the unconstrained minimiser (if tried) left the box;
-        the compiled weighted tick (:mod:`dualarm.control.fused`) calls it in that case.
+        the compiled weighted tick (:mod:`dualarm.control.fused`) calls it in that case (and
+        where ``H`` is not numerically positive definite).
         """
         k = self.k
         s = self.solver

@@ -160,7 +160,6 @@ class TickInfo(NamedTuple):
         return self.error_w
 
 
-# ----------------------------------------------------------------------------- kernel
 # ----------------------------------------------------------------------------- the tick
 #: Law steps of the robot tick, by name (the task-space integrators' ``discrete`` and
 #: ``discrete-frozen``).
@@ -211,6 +210,10 @@ def _find(tasks: list[Any], cls: type) -> int:
         if type(t) is cls:
             return i
     return -1
+
+
+_weighted_tick = fused.weighted_tick
+_SOLVED = fused.SOLVED
 
 
 class ControlTick:
@@ -354,6 +357,12 @@ class ControlTick:
         self._x = self.qp.x
         self._fused_args = (self._prm, self._info, self._refs, self._site_xpos,
                             self._site_xmat, self._tws, self._qws, self._plan)
+        self._python_inputs = bool(self._given or self._py_refs
+                                   or isinstance(self.cooperation, ManipulabilityRatio))
+        jp1, jr1, jp2, jr2 = self._jviews
+        self._kin = None if self._qpos_ctrl is None else (
+            self._qpos_ctrl, mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite, m,
+            self.data, jp1, jr1, jp2, jr2, self._sid[0], self._sid[1])
         self._residuals = self.qp.residuals
 
     @property
@@ -381,11 +390,18 @@ class ControlTick:
                          np.zeros(self.n))
 
     def _kinematics(self, q: Array) -> None:
+        """MuJoCo's kinematics of the tick at ``q``: tool poses and Jacobians (in place)."""
+        kin = self._kin
+        if kin is not None:  # (the calls bound once: about 0.3 us a tick)
+            qpos, f_kin, f_com, f_jac, m, d, jp1, jr1, jp2, jr2, s1, s2 = kin
+            qpos[:] = q
+            f_kin(m, d)
+            f_com(m, d)
+            f_jac(m, d, jp1, jr1, s1)
+            f_jac(m, d, jp2, jr2, s2)
+            return
         d = self.data
-        if self._qpos_ctrl is not None:
-            self._qpos_ctrl[:] = q
-        else:
-            self._qpos[self._qidx] = q
+        self._qpos[self._qidx] = q
         m = self._m
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
@@ -560,35 +576,35 @@ class ControlTick:
         """
         q = state.q
         self._kinematics(q)
-        if self._given:
-            self._relative_velocity(state)
-        if self._py_refs:
-            self._python_references(float(state.t))
         z_p, z_w = float(state.z_p), float(state.z_w)
         qdot_prev = self._zero if state.qdot is None else state.qdot
-        if isinstance(self.cooperation, ManipulabilityRatio):
-            self.ctx.begin(float(state.t), q, qdot_prev)
-            z_p, z_w = self.cooperation.alphas(self.ctx.arm_jacobian(1),
-                                               self.ctx.arm_jacobian(2), *self._arms)
-        (out, code, j, qdot, q_next) = fused.weighted_tick(
+        if self._python_inputs:
+            if self._given:
+                self._relative_velocity(state)
+            if self._py_refs:
+                self._python_references(float(state.t))
+            if isinstance(self.cooperation, ManipulabilityRatio):
+                self.ctx.begin(float(state.t), q, qdot_prev)
+                z_p, z_w = self.cooperation.alphas(self.ctx.arm_jacobian(1),
+                                                   self.ctx.arm_jacobian(2), *self._arms)
+        (out, code, j, qdot, q_next, res_r, res_a) = _weighted_tick(
             *self._fused_args, q, qdot_prev,
             self._identity4 if state.branch is None else state.branch,
             self._goal0 if state.goal is None else state.goal, float(state.t), z_p, z_w)
         (z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v, c_p, c_w) = out
         nb = 0
-        if code == fused.SOLVED:
+        if code == _SOLVED:
             status = 1
         else:
             qdot, status, nb = self._fused_fallback(state, code, j)
             q_next = None
-        res = self._residuals
-        ok = status > 0  # (a failed tick has no residuals)
+            if status > 0:  # (a failed tick has no residuals)
+                res = self._residuals
+                res_r = float(res[self._i_rel]) if self._i_rel >= 0 else math.nan
+                res_a = float(res[self._i_abs]) if self._i_abs >= 0 else math.nan
         return TickInfo(qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v,
-                        c_p, c_w, status, nb,
-                        float(res[self._i_rel]) if ok and self._i_rel >= 0 else math.nan,
-                        float(res[self._i_abs]) if ok and self._i_abs >= 0 else math.nan, 0,
-                        self._q_r.copy(), self._goal_out.copy() if self._streaming else None
-                        ), q_next
+                        c_p, c_w, status, nb, res_r, res_a, 0, self._q_r.copy(),
+                        self._goal_out.copy() if self._streaming else None), q_next
 
     def _fused_fallback(self, state: LoopState, code: int, j: int) -> tuple[Array, int, int]:
         """The fused tick's other outcomes: DAQP on the assembled QP, or a failure."""

@@ -1,6 +1,6 @@
 """Typed records of the robot control tick (numpy structured dtypes, read by name in numba).
 
-The compiled tick (:func:`dualarm.control.tick.control_kernel`) reads its parameters from a
+The compiled tick (:func:`dualarm.control.kernel.control_kernel`) reads its parameters from a
 :data:`TICK` record (``prm.controller.kp``, ``prm.controller.law_p.gamma``, ``prm.dt``)
 and writes what it computed into a :data:`TICK_INFO` record, never into packed arrays. The
 controller part is the task-space :data:`dualarm.core.types.SCENARIO` record of
