@@ -625,7 +625,7 @@ def main() -> None:
         print(f"  breakdown of {key[0]} ({key[1]}), median us a tick over the same states, "
               f"the repeat with the fastest total{daqp_note}:")
         for part, label in (FUSED_PARTS if fused_key else PARTS):
-            lab = label if part != "solve" else (
+            lab = label if part != "solve" or fused_key else (
                 "solve (Assembler._solve_cascade)" if key[0].startswith("hierarchy")
                 else "solve (Assembler._solve_weighted)")
             print(f"     {lab:74s} {b[part]:7.2f} us  {b[part] / b['total'] * 100:5.1f} %")
