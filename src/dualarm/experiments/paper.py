@@ -176,6 +176,11 @@ def _render(job: FigureJob, out: str, formats: Sequence[str] = FORMATS) -> list[
 def _figure_worker(conn: Any) -> None:
     """A figure worker: import matplotlib, then render each ``(job, out, formats)`` received."""
     _import_plots()
+    _serve(conn)
+
+
+def _serve(conn: Any) -> None:
+    """Render each ``(job, out, formats)`` received on ``conn`` until ``None`` or EOF."""
     while True:
         try:
             msg = conn.recv()
@@ -190,6 +195,79 @@ def _figure_worker(conn: Any) -> None:
             conn.send((False, exc))
 
 
+def _figure_seed(conns: list[Any], parent_ends: list[Any]) -> None:
+    """The first figure worker: import matplotlib, fork the others from itself, serve ``conns[0]``.
+
+    Importing matplotlib costs each worker about 0.9 s of CPU, on a machine whose cores the
+    parent's integration needs at the same time; the workers forked from this one after its
+    import share it (on 2 cores the paper command went from 3.7 to 3.2 s, median of six).
+    When this worker ends (the parent's ``None``, or SIGTERM from
+    :meth:`FigurePool.terminate`) it ends the others too: SIGTERM, SIGKILL after 5 s. The
+    parent's ends of the pipes (``parent_ends``, inherited by the fork) are closed first, so
+    that a worker sees the end of its pipe when the parent is gone.
+    """
+    import os
+    import signal
+    import time
+
+    for conn in parent_ends:
+        conn.close()
+    _import_plots()
+    kids: list[int] = []
+    ended = False
+    try:
+        # SIGTERM waits until every forked worker is known (then it ends them all)
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+        try:
+            for conn in conns[1:]:
+                pid = os.fork()
+                if pid == 0:  # a worker with matplotlib imported
+                    code = 0
+                    try:
+                        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+                        for other in conns:
+                            if other is not conn:
+                                other.close()
+                        _serve(conn)
+                    except SystemExit as exc:
+                        code = exc.code if isinstance(exc.code, int) else 1
+                    except BaseException:  # noqa: BLE001 - never run the seed's code
+                        code = 1
+                    finally:
+                        os._exit(code)
+                kids.append(pid)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        for conn in conns[1:]:
+            conn.close()
+        _serve(conns[0])
+        ended = True
+    finally:
+        if not ended:  # SIGTERM or an error: end the others now
+            for pid in kids:
+                try:
+                    os.kill(pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+        deadline = time.monotonic() + 5.0
+        for pid in kids:
+            while True:
+                try:
+                    done, _ = os.waitpid(pid, os.WNOHANG)
+                except ChildProcessError:
+                    break
+                if done:
+                    break
+                if time.monotonic() > deadline:
+                    try:
+                        os.kill(pid, signal.SIGKILL)
+                        os.waitpid(pid, 0)
+                    except (ProcessLookupError, ChildProcessError):
+                        pass
+                    break
+                time.sleep(0.01)
+
+
 class FigurePool:
     """Forked figure workers, one pipe each (no lock is shared between processes).
 
@@ -199,7 +277,8 @@ class FigurePool:
     hands out one job at a time (``multiprocessing.connection.wait``, which a signal
     interrupts), and :meth:`terminate` sends SIGTERM (a worker exits through
     ``SystemExit``, so a figure being written leaves no temporary file), then SIGKILL to
-    any worker still alive after 5 s.
+    any worker still alive after 5 s. The first worker imports matplotlib and forks the others
+    from itself (:func:`_figure_seed`), which it ends when it ends.
     """
 
     def __init__(self, n: int) -> None:
@@ -207,14 +286,16 @@ class FigurePool:
 
         ctx = mp.get_context("fork")
         self.conns: list[Any] = []
-        self.procs: list[Any] = []
+        children = []
         for _ in range(n):
             parent, child = ctx.Pipe()
-            proc = ctx.Process(target=_figure_worker, args=(child,), daemon=True)
-            proc.start()
-            child.close()
             self.conns.append(parent)
-            self.procs.append(proc)
+            children.append(child)
+        proc = ctx.Process(target=_figure_seed, args=(children, list(self.conns)), daemon=True)
+        proc.start()
+        for child in children:
+            child.close()
+        self.procs: list[Any] = [proc]
 
     def render(self, jobs: list[FigureJob], out: str, formats: Sequence[str] = FORMATS,
                report: Callable[[int], None] | None = None) -> list[list[str]]:
