@@ -283,6 +283,57 @@ def test_a_real_sigint_while_waiting_stops_the_robot(dm, tick250):
     assert len(_stopped_with_zero(robot, spy)) - rep.sent in (0, 1) and rep.sent >= 25
 
 
+class _WrappedInterruptTick:
+    """A tick whose call ``at`` fails as numba does when a signal lands while it boxes."""
+
+    def __init__(self, tick, at):
+        self.tick, self.at, self.calls = tick, at, 0
+        self.dt, self.n = tick.dt, tick.n
+
+    def initial_state(self, q0=None, t0=0.0):
+        return self.tick.initial_state(q0, t0)
+
+    def command(self, state):
+        self.calls += 1
+        if self.calls - 1 == self.at:
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as sig:
+                raise SystemError("CPUDispatcher(<function weighted_tick>) returned a "
+                                  "result with an exception set") from sig
+        return self.tick.command(state)
+
+
+def test_an_interrupt_wrapped_by_a_compiled_call_is_an_interrupt(dm, tick250):
+    with SimulatedDriver(dm) as robot:
+        spy = FaultyDriver(robot)
+        with pytest.raises(KeyboardInterrupt) as err:
+            run_driver(spy, _WrappedInterruptTick(tick250, 7), duration=1.0, **LOOSE)
+    assert err.value.driver_report.stop_reason == "interrupt"
+    assert err.value.driver_report.error is err.value
+    assert len(_stopped_with_zero(robot, spy)) == err.value.driver_report.sent
+
+
+def test_the_fused_tick_unwraps_an_interrupt_from_its_compiled_call(dm, tick250,
+                                                                    monkeypatch):
+    import dualarm.control.tick as tick_module
+
+    assert tick250.fused
+
+    def wrapped(*args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as sig:
+            raise SystemError("returned a result with an exception set") from sig
+
+    monkeypatch.setattr(tick_module, "_weighted_tick", wrapped)
+    with pytest.raises(KeyboardInterrupt) as err:
+        tick250.command(tick250.initial_state())
+    assert isinstance(err.value.__cause__, SystemError)
+    monkeypatch.undo()
+    assert np.all(np.isfinite(tick250.command(tick250.initial_state()).qdot))
+
+
 def test_a_zero_command_that_cannot_be_sent_is_an_error(dm, tick250):
     with SimulatedDriver(dm) as robot:
         spy = FaultyDriver(robot, fail_stop=True)

@@ -61,6 +61,7 @@ from numpy.typing import ArrayLike
 
 from dualarm.control.tick import LoopState, TickInfo
 from dualarm.errors import InvalidInputError
+from dualarm.interrupts import from_signal
 from dualarm.rotations import Array
 
 __all__ = [
@@ -462,8 +463,11 @@ def run_driver(
                     skipped += nxt - (k + 1)
                     k = nxt
         except BaseException as exc:
-            primary = exc
-            reason = "exception" if isinstance(exc, Exception) else "interrupt"
+            # an interrupt that landed inside a compiled call comes out wrapped (numba's
+            # ``SystemError: ... returned a result with an exception set``): unwrap it
+            sig = from_signal(exc)
+            primary = exc if sig is None else sig
+            reason = "exception" if isinstance(primary, Exception) else "interrupt"
             detail = f"{type(exc).__name__}: {exc}"
     finally:
         t_end = clock() if math.isfinite(t0) else t0

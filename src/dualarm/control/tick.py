@@ -62,6 +62,7 @@ from dualarm.core.types import (
     ZOH_FROZEN,
 )
 from dualarm.errors import InvalidInputError, SolverError
+from dualarm.interrupts import from_signal
 from dualarm.relative import PairState
 from dualarm.rotations import Array
 
@@ -587,10 +588,16 @@ class ControlTick:
                 self.ctx.begin(float(state.t), q, qdot_prev)
                 z_p, z_w = self.cooperation.alphas(self.ctx.arm_jacobian(1),
                                                    self.ctx.arm_jacobian(2), *self._arms)
-        (out, code, j, qdot, q_next, res_r, res_a) = _weighted_tick(
-            *self._fused_args, q, qdot_prev,
-            self._identity4 if state.branch is None else state.branch,
-            self._goal0 if state.goal is None else state.goal, float(state.t), z_p, z_w)
+        try:
+            (out, code, j, qdot, q_next, res_r, res_a) = _weighted_tick(
+                *self._fused_args, q, qdot_prev,
+                self._identity4 if state.branch is None else state.branch,
+                self._goal0 if state.goal is None else state.goal, float(state.t), z_p, z_w)
+        except SystemError as exc:  # a signal handler raised while numba boxed the result
+            sig = from_signal(exc)
+            if sig is None:
+                raise
+            raise sig from exc
         (z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v, c_p, c_w) = out
         nb = 0
         if code == _SOLVED:
