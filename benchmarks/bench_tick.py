@@ -317,10 +317,10 @@ def timed(r: Runner, ticks: int) -> np.ndarray:
 
 # ------------------------------------------------------------- floor and breakdown
 @njit(nogil=True)
-def _repeat_fused(reps, prm, info, refs, sx, sm, tws, qws, plan, q, qd, br, g, t, z_p, z_w):  # type: ignore[no-untyped-def]
+def _repeat_fused(reps, recs, sx, sm, tws, qws, plan, q, qd, br, g, t, z_p, z_w):  # type: ignore[no-untyped-def]
     """``reps`` calls of the fused tick at one state (idempotent: same inputs, same writes)."""
     for _ in range(reps):
-        weighted_tick(prm, info, refs, sx, sm, tws, qws, plan, q, qd, br, g, t, z_p, z_w)
+        weighted_tick(recs, sx, sm, tws, qws, plan, q, qd, br, g, t, z_p, z_w)
 
 
 @njit(nogil=True)

@@ -188,6 +188,31 @@ def test_non_finite_samples_are_rejected_and_counted(dm):
         tick.set_target([0.4, 0.0, 0.45], [1.0, 0.0, 0.0])
 
 
+def test_set_target_arrays_write_what_lists_write_and_a_refused_sample_writes_nothing(dm):
+    ctrl = Controller(p_d=(0.4, 0.0, 0.45))
+    fast, slow = ControlTick(dm, ctrl, 0.002), ControlTick(dm, ctrl, 0.002)
+    rows = np.arange(40.0).reshape(10, 4) / 100.0  # strided columns and row views
+    samples = [
+        (np.array([0.41, 0.01, 0.45]), np.array([0.9, 0.1, 0.0, 0.0]), np.zeros(3),
+         np.array([0.0, 0.0, 0.1])),
+        (rows[:3, 1], None, rows[2, :3], None),  # q kept, w zero
+        (rows[4, 1:], np.array([1.0, 0.0, 0.0, 0.0]), None, rows[:3, 0]),
+        (np.array([0.43, 0.0, 0.45], dtype=np.float32), None, None, None),  # converted
+    ]
+    for p, q, v, w in samples:
+        fast.set_target(p, q, v, w)
+        slow.set_target(*[None if x is None else [float(e) for e in x] for x in (p, q, v, w)])
+        np.testing.assert_array_equal(fast.target, slow.target)
+    before = fast.target.copy()
+    with pytest.raises(InvalidInputError, match="w must be 3 numbers"):
+        fast.set_target(np.array([0.5, 0.0, 0.45]), np.array([1.0, 0.0, 0.0, 0.0]),
+                        np.zeros(3), np.zeros(4))
+    np.testing.assert_array_equal(fast.target, before)  # nor the counter moved
+    st = fast.initial_state()
+    for tick in (fast, slow):
+        np.testing.assert_array_equal(tick.command(st).qdot, slow.command(st).qdot)
+
+
 def test_the_stream_filter_state_is_in_the_loop_state(dm):
     ctrl = Controller(p_d=(0.4, 0.0, 0.45))
     lim = TargetLimits(max_speed=0.1, max_acceleration=1.0)

@@ -11,6 +11,7 @@ keeps using the views as ordinary arrays.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -41,4 +42,41 @@ class Arena:
 
     def __getitem__(self, name: str) -> Array:
         """The view named ``name``."""
+        return self._views[name]
+
+
+#: Byte boundary of each structured array in a :class:`Records` buffer.
+RECORD_ALIGN = 64
+
+
+class Records:
+    """Structured (record dtype) arrays, zero-initialised, in one uint8 buffer.
+
+    A record array costs about 0.3 us more than a float array at a numba call (its type is
+    looked up through the dtype's fields); the compiled tick therefore receives the tick's
+    three records (parameters, output, references) as this one byte buffer, and views each
+    back with its dtype (:func:`dualarm.control.fused.weighted_tick`). Each array starts at a
+    multiple of :data:`RECORD_ALIGN` bytes.
+
+    Args:
+        parts: name -> ``(dtype, count)`` of each array, in buffer order.
+
+    Attributes:
+        buffer: the uint8 buffer.
+        offsets: name -> the array's first byte in :attr:`buffer`.
+    """
+
+    def __init__(self, parts: dict[str, tuple[np.dtype[Any], int]]) -> None:
+        self.offsets: dict[str, int] = {}
+        o = 0
+        for name, (dtype, count) in parts.items():
+            self.offsets[name] = o
+            o += -(-dtype.itemsize * count // RECORD_ALIGN) * RECORD_ALIGN
+        self.buffer: np.ndarray[Any, np.dtype[np.uint8]] = np.zeros(max(1, o), np.uint8)
+        self._views = {name: self.buffer[self.offsets[name]:
+                                         self.offsets[name] + dtype.itemsize * count].view(dtype)
+                       for name, (dtype, count) in parts.items()}
+
+    def __getitem__(self, name: str) -> np.ndarray[Any, Any]:
+        """The structured array named ``name`` (a view of :attr:`buffer`)."""
         return self._views[name]

@@ -61,6 +61,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from dualarm.control.arena import Records
 from dualarm.control.kernel import control_kernel
 from dualarm.control.limits.joint_position import JointPositionLimit
 from dualarm.control.limits.joint_velocity import JointVelocityLimit
@@ -72,10 +73,15 @@ from dualarm.control.tasks.kernels import copy_rows
 from dualarm.control.tasks.null_posture import NullSpacePostureTask, null_weighted
 from dualarm.control.tasks.posture import PostureTask
 from dualarm.control.tasks.relative import RelativeTask
-from dualarm.control.tick_types import STREAM_SIZE
+from dualarm.control.tick_types import STREAM_SIZE, TICK, TICK_INFO
+from dualarm.core.reference import REFERENCE
 from dualarm.core.types import GIVEN_SIZE
 from dualarm.errors import InvalidInputError
 from dualarm.rotations import Array
+
+_TICK_BYTES = TICK.itemsize  # (a dtype's itemsize is not read inside a compiled function)
+_INFO_BYTES = TICK_INFO.itemsize
+_REFERENCE_BYTES = REFERENCE.itemsize
 
 #: Task kinds in the plan.
 RELATIVE, ABSOLUTE, POSTURE, NULL_POSTURE = 0, 1, 2, 3
@@ -87,6 +93,8 @@ HEADER = (
     "n", "nv", "rows", "m_acc", "n_tasks", "model_nv", "n_joint_tasks",
     # offsets in the tick's arena
     "jac", "J", "b", "given", "stream",
+    # byte offsets in the tick's records and the number of references
+    "rec_prm", "rec_info", "rec_refs", "n_refs",
     # offsets in the assembler's arena
     "A", "v", "wacc", "H", "c", "lower", "upper", "L", "x", "residuals", "dw", "dv", "R",
     "r",
@@ -98,7 +106,8 @@ HEADER = (
     "i_rel", "i_abs",
 )
 _AT = {name: i for i, name in enumerate(HEADER)}
-(N, NV, ROWS, M_ACC, N_TASKS, MODEL_NV, N_JOINT, O_JAC, O_J, O_B, O_GIVEN, O_STREAM, O_A,
+(N, NV, ROWS, M_ACC, N_TASKS, MODEL_NV, N_JOINT, O_JAC, O_J, O_B, O_GIVEN, O_STREAM, O_PRM,
+ O_INFO, O_REFS, N_REFS, O_A,
  O_V, O_WACC, O_H, O_C, O_LO, O_HI, O_L, O_X, O_RES, O_DW, O_DV, O_R, O_SR, O_DOF, O_STARTS,
  O_TASKS, O_QMIN, O_QMAX, O_VMAX, K_Q, LO_EXTRA, HI_EXTRA, I_REL, I_ABS) = range(len(HEADER))
 #: Floats per task entry: kind, first row, end row, offset of its parameters, weight.
@@ -110,17 +119,18 @@ SOLVED, NEEDS_SOLVER, EMPTY_JOINT, NOT_FINITE = 1, 0, 2, -100
 
 @njit(cache=True, nogil=True)
 def weighted_tick(  # type: ignore[no-untyped-def]
-    prm, info, refs, site_xpos, site_xmat, tws, qws, plan, q, qdot_prev, r_prev, goal_prev, t,
-    z_p, z_w,
+    records, site_xpos, site_xmat, tws, qws, plan, q, qdot_prev, r_prev, goal_prev, t, z_p, z_w,
 ):  # pragma: no cover - compiled
     """Steps 1-4 of the module docstring, in place on the two arenas ``tws``, ``qws``.
 
     The arguments that stay the same from tick to tick come first (the tick passes them as
     one prepared tuple).
 
-    ``prm``, ``info``, ``refs``, ``site_xpos``, ``site_xmat``, ``qdot_prev``, ``r_prev``,
-    ``goal_prev``, ``t``, ``z_p``, ``z_w``: as :func:`~dualarm.control.kernel.control_kernel`;
-    ``q``: the joints (rad); ``plan``: the constants (:func:`plan`). Returns ``(out, code,
+    ``records``: the tick's :class:`~dualarm.control.arena.Records` buffer, which holds
+    ``prm``, ``info`` and ``refs``; those and ``site_xpos``, ``site_xmat``, ``qdot_prev``,
+    ``r_prev``, ``goal_prev``, ``t``, ``z_p``, ``z_w``: as
+    :func:`~dualarm.control.kernel.control_kernel`; ``q``: the joints (rad); ``plan``: the
+    constants (:func:`plan`). Returns ``(out, code,
     j, qdot, q_next, res_rel, res_abs)``: ``out`` the kernel's tuple, ``code``
     :data:`SOLVED` (``x`` is the QP's solution, projected, residuals written; ``qdot`` a copy
     of it, ``q_next = q + qdot dt`` the kinematic step, ``res_rel``, ``res_abs`` the
@@ -129,6 +139,12 @@ def weighted_tick(  # type: ignore[no-untyped-def]
     assembled), :data:`EMPTY_JOINT` (joint ``j``'s bounds cross) or :data:`NOT_FINITE`
     (``qdot``, ``q_next`` empty and the residuals NaN unless solved).
     """
+    o = int(plan[O_PRM])
+    prm = records[o:o + _TICK_BYTES].view(TICK)
+    o = int(plan[O_INFO])
+    info = records[o:o + _INFO_BYTES].view(TICK_INFO)
+    o = int(plan[O_REFS])
+    refs = records[o:o + int(plan[N_REFS]) * _REFERENCE_BYTES].view(REFERENCE)
     n = int(plan[N])
     nv = int(plan[NV])
     rows = int(plan[ROWS])
@@ -241,14 +257,18 @@ def weighted_tick(  # type: ignore[no-untyped-def]
             res[i_abs] if i_abs >= 0 else nan)
 
 
-def plan(qp: Assembler, ctx: TickContext, tick_offsets: dict[str, int]) -> Array | None:
+def plan(qp: Assembler, ctx: TickContext, tick_offsets: dict[str, int],
+         records: Records) -> Array | None:
     """The constants of :func:`weighted_tick` for a tick's QP, or ``None`` off its domain.
 
     The domain (module docstring): a weighted QP solved by DAQP with the unconstrained
     minimiser first, no hard task, tasks of the four built-in types, exactly the joint
     position and velocity limits, no QP-chosen cooperation. ``tick_offsets``: the offsets of
-    ``jac``, ``J``, ``b``, ``given`` and ``stream`` in the tick's arena; ``qp`` and ``ctx``:
-    the tick's assembler and context.
+    ``jac``, ``J``, ``b``, ``given`` and ``stream`` in the tick's arena; ``records``: the
+    tick's ``prm`` (:data:`~dualarm.control.tick_types.TICK`), ``info``
+    (:data:`~dualarm.control.tick_types.TICK_INFO`) and ``refs``
+    (:data:`~dualarm.core.reference.REFERENCE`); ``qp`` and ``ctx``: the tick's assembler and
+    context.
     """
     s = qp.solver
     if (qp.hierarchical or s.solver != "daqp" or not s.unconstrained_first
@@ -276,6 +296,11 @@ def plan(qp: Assembler, ctx: TickContext, tick_offsets: dict[str, int]) -> Array
     head[N_JOINT] = len(qp._joint_tasks)
     for name in ("jac", "J", "b", "given", "stream"):
         head[_AT[name]] = tick_offsets[name]
+    for name, dtype in (("prm", TICK), ("info", TICK_INFO), ("refs", REFERENCE)):
+        if records[name].dtype != dtype:
+            return None
+        head[_AT["rec_" + name]] = records.offsets[name]
+    head[N_REFS] = records["refs"].shape[0]
     for name in ("A", "v", "wacc", "H", "c", "lower", "upper", "L", "x", "residuals", "dw",
                  "dv", "R", "r"):
         head[_AT[name]] = qp.arena.offsets[name]

@@ -382,7 +382,7 @@ class Assembler:
         # the weighted QP adds joint tasks as w I (their identity rows, filled once, serve
         # only the residuals)
         self.wacc = ar["wacc"]
-        self.wacc[:] = self.w
+        self.wacc[...] = self.w
         for _t, sl in self._joint_tasks:
             self.wacc[sl] = 0.0
             self.A[sl, :n] = np.eye(n)
@@ -509,8 +509,8 @@ class Assembler:
         """``H``, ``c`` of the weighted QP from the filled rows."""
         dw, dv = self.dw, self.dv
         if self._joint_tasks:  # (without joint tasks dw and dv stay zero)
-            dw[:] = 0.0
-            dv[:] = 0.0
+            dw[...] = 0.0
+            dv[...] = 0.0
             n = self.n
             for t, sl in self._joint_tasks:
                 jt = self.v[sl]

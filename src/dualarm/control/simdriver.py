@@ -128,7 +128,7 @@ class SimulatedDriver:
                                     f"got {qdot!r}")
         self._check()
         with self._lock:
-            self._qdot[:] = v
+            self._qdot[...] = v
             self._commands += 1
 
     # ------------------------------------------------------------------ lifecycle

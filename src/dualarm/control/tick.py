@@ -41,7 +41,7 @@ from numpy.typing import ArrayLike
 
 from dualarm.control import fused
 from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
-from dualarm.control.arena import Arena
+from dualarm.control.arena import Arena, Records
 from dualarm.control.config import IKConfig, JointLimits
 from dualarm.control.controller import limit_list, task_levels
 from dualarm.control.kernel import control_kernel
@@ -167,10 +167,6 @@ class TickInfo(NamedTuple):
 LAW_STEPS = {"safe": ZOH, "frozen": ZOH_FROZEN}
 
 
-_FULL = ((3,), (4,), (3,), (3,))
-"""The shapes of a full streamed sample ``p, q, v, w``."""
-
-
 def _is3(x: Any) -> bool:
     return type(x) is np.ndarray and x.shape == (3,)  # any real dtype: the writer converts
 
@@ -214,6 +210,7 @@ def _find(tasks: list[Any], cls: type) -> int:
 
 
 _weighted_tick = fused.weighted_tick
+_new = tuple.__new__
 _SOLVED = fused.SOLVED
 
 
@@ -286,12 +283,21 @@ class ControlTick:
         self._jac = tar["jac"]
         self._jviews = (self._jac[0, :3], self._jac[0, 3:], self._jac[1, :3], self._jac[1, 3:])
         self._q_home = np.array(dm.q_home, dtype=np.float64)
-        self._info = np.zeros(1, TICK_INFO)
+        refs = controller.references()
+        # the parameters, the output record and the references in one byte buffer (one
+        # argument of the fused call: dualarm.control.arena.Records)
+        self._records = Records({"prm": (TICK, 1), "info": (TICK_INFO, 1),
+                                 "refs": (refs.dtype, refs.shape[0])})
+        self._info = self._records["info"]
         self._q_r = self._info["q_r"][0]  # views of fields read every tick (a field lookup
         self._goal_out = self._info["goal_state"][0]  # on the record costs ~1 us)
         self._gv = tar["given"]  # v_rd, goal and relative pose computed in Python
-        self._refs = controller.references()
+        self._refs = self._records["refs"]
+        self._refs[:] = refs
         self._stream = tar["stream"]
+        # set_target's fast path (see there)
+        self._sample: Any = np.zeros(13).data
+        self._stream_mv: Any = self._stream.data
         self._goal0 = np.zeros(GOAL_STATE)  # the filter before the first streamed tick
         self._q_d = np.array(controller.q_d, dtype=np.float64)
         self._zero3 = np.zeros(3)
@@ -328,7 +334,7 @@ class ControlTick:
                                     f"{law_step!r}")
         self.law_step = law_step
         self._identity4 = np.array([1.0, 0.0, 0.0, 0.0])  # the first tick's "previous" branch
-        prm = np.zeros(1, TICK)
+        prm = self._records["prm"]
         prm["controller"] = controller.record(frames=True)
         # the QP resolves the absolute task through the exact Jacobian: the V-safe step
         # predicts the tick with the exact map too
@@ -352,12 +358,12 @@ class ControlTick:
                                                                                self.n)))
         # the one-call weighted tick of the built-in tasks and limits (dualarm.control.fused),
         # or None where the composable path runs
-        self._plan = fused.plan(self.qp, self.ctx, tar.offsets)
+        self._plan = fused.plan(self.qp, self.ctx, tar.offsets, self._records)
         self._tws = tar.buffer
         self._qws = self.qp.arena.buffer
         self._x = self.qp.x
-        self._fused_args = (self._prm, self._info, self._refs, self._site_xpos,
-                            self._site_xmat, self._tws, self._qws, self._plan)
+        self._fused_args = (self._records.buffer, self._site_xpos, self._site_xmat, self._tws,
+                            self._qws, self._plan)
         self._python_inputs = bool(self._given or self._py_refs
                                    or isinstance(self.cooperation, ManipulabilityRatio))
         jp1, jr1, jp2, jr2 = self._jviews
@@ -395,7 +401,7 @@ class ControlTick:
         kin = self._kin
         if kin is not None:  # (the calls bound once: about 0.3 us a tick)
             qpos, f_kin, f_com, f_jac, m, d, jp1, jr1, jp2, jr2, s1, s2 = kin
-            qpos[:] = q
+            qpos[...] = q  # (an Ellipsis assignment: 0.15 us, a slice one 0.45 us)
             f_kin(m, d)
             f_com(m, d)
             f_jac(m, d, jp1, jr1, s1)
@@ -479,11 +485,26 @@ class ControlTick:
         into the array the compiled tick reads (numpy arrays of the right shape take the
         fast path).
         """
-        nd = np.ndarray
-        if (type(p) is nd and type(q) is nd and type(v) is nd and type(w) is nd
-                and (p.shape, q.shape, v.shape, w.shape) == _FULL):  # type: ignore[union-attr]
-            # the fast path of a full sample of arrays: one shape test, one compiled write
-            _write_target(self._stream, p, q, v, w, True)
+        m = self._sample
+        try:
+            # the fast path: a memoryview slice assignment copies a float64 vector of the
+            # right length (any strides) and refuses anything else (another dtype or length,
+            # a list, None) with TypeError or ValueError, so the checks cost nothing (the
+            # five copies take about 0.6 us; a compiled call took as long and the shape
+            # tests before it 0.6 us more). A refused sample leaves the stream untouched.
+            m[0:3] = p
+            if q is None:  # keep the last target's orientation (the goal's at the first)
+                m[3:7] = self._stream_mv[3:7] if self._streaming else self._q_d
+            else:
+                m[3:7] = q
+            m[7:10] = self._zero3 if v is None else v
+            m[10:13] = self._zero3 if w is None else w
+        except (TypeError, ValueError):
+            pass  # the slow path below converts and checks
+        else:
+            st = self._stream_mv
+            st[0:13] = m
+            st[13] = st[13] + 1.0  # the sample counter (a numpy scalar update costs 0.9 us)
             if not self._streaming:
                 self._streaming = True
                 self._prm[0]["stream"] = True
@@ -609,9 +630,10 @@ class ControlTick:
                 res = self._residuals
                 res_r = float(res[self._i_rel]) if self._i_rel >= 0 else math.nan
                 res_a = float(res[self._i_abs]) if self._i_abs >= 0 else math.nan
-        return TickInfo(qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v,
-                        c_p, c_w, status, nb, res_r, res_a, 0, self._q_r.copy(),
-                        self._goal_out.copy() if self._streaming else None), q_next
+        # (tuple.__new__ builds the named tuple without its Python-level __new__: 0.2 us)
+        return _new(TickInfo, (qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot,
+                               v, c_p, c_w, status, nb, res_r, res_a, 0, self._q_r.copy(),
+                               self._goal_out.copy() if self._streaming else None)), q_next
 
     def _fused_fallback(self, state: LoopState, code: int, j: int) -> tuple[Array, int, int]:
         """The fused tick's other outcomes: DAQP on the assembled QP, or a failure."""
@@ -646,8 +668,9 @@ class ControlTick:
             info, q = self._command_fused(state)
             if q is None:
                 q = state.q + info.qdot * self.dt
-        else:
-            info = self.command(state)
-            q = state.q + info.qdot * self.dt
+            return _new(LoopState, (state.t + self.dt, q, info.z_p, info.z_w, info.qdot,
+                                    info.branch, info.goal)), info
+        info = self.command(state)
+        q = state.q + info.qdot * self.dt
         return LoopState(state.t + self.dt, q, info.z_p, info.z_w, info.qdot,
                          info.branch, info.goal), info

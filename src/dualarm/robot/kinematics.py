@@ -341,7 +341,7 @@ class Kinematics:
             )
         m, d = self._m, self.data
         if self._qpos_view is not None:
-            self._qpos_view[:] = qa
+            self._qpos_view[...] = qa
         else:
             d.qpos[self.dm.qpos_idx] = qa
         mujoco.mj_kinematics(m, d)
