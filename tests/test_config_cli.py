@@ -127,6 +127,23 @@ def test_cli_bad_input_is_one_line_and_exit_code_2(tmp_path):
         assert "Traceback" not in r.stderr
 
 
+def test_the_console_script_is_run_and_keeps_the_exit_codes(tmp_path):
+    from importlib.metadata import entry_points
+
+    from dualarm import cli
+
+    (ep,) = [e for e in entry_points(group="console_scripts") if e.name == "dualarm"]
+    assert ep.load() is cli.run  # main, then the frozen garbage collector at exit
+    code = ("import sys; sys.argv = ['dualarm', *sys.argv[1:]]; "
+            "from dualarm.cli import run; run()")
+    ok = subprocess.run([sys.executable, "-c", code, "--help"], capture_output=True,
+                        text=True)
+    assert ok.returncode == 0 and "paper" in ok.stdout
+    bad = subprocess.run([sys.executable, "-c", code, "simulate", str(tmp_path / "no.toml")],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and bad.stderr.startswith("dualarm: error:"), bad.stderr
+
+
 def test_dualarm_error_is_a_value_error():
     assert issubclass(DualArmError, ValueError)
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import gc
 import sys
 import threading
 import time
@@ -631,5 +632,20 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(rv)
 
 
+def run() -> None:
+    """The ``dualarm`` console script: :func:`main`, then a quick exit.
+
+    The objects left when the command ends are moved out of the garbage collector's reach
+    (``gc.freeze``) before the interpreter shuts down: its last collections over everything
+    numba and matplotlib loaded took 0.35 s of the paper command's 3.5 s (0.05 s frozen).
+    Shutdown itself is unchanged (``atexit`` handlers, buffered output). In-process callers
+    (tests, notebooks) use :func:`main`, which does not freeze.
+    """
+    try:
+        main()
+    finally:
+        gc.freeze()
+
+
 if __name__ == "__main__":  # pragma: no cover
-    main()
+    run()

@@ -11,7 +11,7 @@ from __future__ import annotations
 import io
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -25,7 +25,6 @@ from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 
 from dualarm.io import atomic_write  # noqa: E402
-from dualarm.sim import Trajectory  # noqa: E402
 from dualarm.style import (  # noqa: E402
     FORMATS,
     LawStyle,
@@ -33,6 +32,9 @@ from dualarm.style import (  # noqa: E402
     law_style,
     styles_for,
 )
+
+if TYPE_CHECKING:
+    from dualarm.sim import Trajectory
 
 # (attribute or callable, y label with unit, log scale)
 Panel = tuple[str, str, bool]
