@@ -255,3 +255,28 @@ def test_accumulate_is_the_entrywise_sum_to_the_bit(seed):
     accumulate(A, v, w, m, dw, dv, R, r, H, c)
     H_ref, c_ref = _accumulate_entrywise(A, v, w, m, dw, dv, R, r)
     assert H.tobytes() == H_ref.tobytes() and c.tobytes() == c_ref.tobytes()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_level_qp_is_the_numpy_damping_then_accumulate_to_the_bit(seed):
+    from dualarm.control.qp import accumulate, count_active, level_qp
+
+    rng = np.random.default_rng(seed)
+    rows, nv, n = 26, 16, 14
+    A = rng.normal(size=(rows, nv))
+    v, w = rng.normal(size=rows), np.abs(rng.normal(size=rows))
+    R0, r = rng.normal(size=(nv, nv)), rng.normal(size=nv)
+    r0, r1 = 6, 20
+    mu_w = float(rng.random()) * 1e-3
+    zero = np.zeros(nv)
+    R_ref = R0.copy()
+    d = np.arange(n)
+    R_ref[d, d] += mu_w  # what the cascade did in numpy before
+    H_ref, c_ref = np.empty((nv, nv)), np.empty(nv)
+    accumulate(A[r0:r1], v[r0:r1], w[r0:r1], r1 - r0, zero, zero, R_ref, r, H_ref, c_ref)
+    R, H, c = np.empty((nv, nv)), np.empty((nv, nv)), np.empty(nv)
+    level_qp(A, v, w, r0, r1, R0, n, mu_w, zero, R, r, H, c)
+    assert R.tobytes() == R_ref.tobytes()
+    assert H.tobytes() == H_ref.tobytes() and c.tobytes() == c_ref.tobytes()
+    lam = np.where(rng.random(nv + 5) < 0.4, rng.normal(size=nv + 5), 0.0)
+    assert count_active(lam, n) == np.count_nonzero(lam[:n])

@@ -221,3 +221,42 @@ def test_trajectory_clearance(dm):
     assert c.per_tick[0] == pytest.approx(dist0.min())
     with pytest.raises(InvalidInputError):
         col.trajectory_clearance(dm, qs[:, :5])
+
+
+def test_compiled_distances_are_mujocos_to_the_bit(dm, cm):
+    from dualarm.robot import mj_native
+
+    if not mj_native.GEOM_DISTANCE:
+        pytest.skip("no MuJoCo shared library next to the bindings on this platform")
+    rng = np.random.default_rng(3)
+    near = np.arange(cm.n_pairs, dtype=np.intp)
+    for s in (0.0, 0.2, 0.35):
+        q = _closer(dm, s) + rng.normal(0.0, 0.05, dm.n_joints)
+        d = _data(dm, q)
+        dist = np.full(cm.n_pairs, np.nan)
+        fromto = np.full((cm.n_pairs, 6), np.nan)
+        hits = mj_native.geom_distances(mj_native.GEOM_DISTANCE, dm.model._address,
+                                        d._address, near, cm.n_pairs, cm.g1, cm.g2, DETECT,
+                                        dist, fromto)
+        ref_ft = np.zeros(6)
+        for k in range(cm.n_pairs):
+            ref = mujoco.mj_geomDistance(dm.model, d, int(cm.g1[k]), int(cm.g2[k]), DETECT,
+                                         ref_ft)
+            assert dist[k] == ref and np.array_equal(fromto[k], ref_ft), k
+        assert hits == np.count_nonzero(dist < DETECT)
+
+
+def test_rows_are_the_same_with_and_without_the_compiled_distances(dm, cm, monkeypatch):
+    from dualarm.robot import mj_native
+
+    d = _data(dm, _closer(dm, 0.3))
+    out = []
+    for fn in (mj_native.GEOM_DISTANCE, 0):
+        monkeypatch.setattr(mj_native, "GEOM_DISTANCE", fn)
+        G = np.full((cm.n_pairs, dm.n_joints), np.nan)
+        h = np.full(cm.n_pairs, np.nan)
+        r = cm.rows(d, None, 0.01, 0.5, 0.002, G, h)
+        out.append((r, G[:r].copy(), h[:r].copy()))
+    assert out[0][0] == out[1][0] > 5
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+    np.testing.assert_array_equal(out[0][2], out[1][2])

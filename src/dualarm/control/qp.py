@@ -181,6 +181,36 @@ def accumulate(A, v, w, m, dw, dv, R, r, H, c):  # type: ignore[no-untyped-def] 
 
 
 @njit(cache=True, nogil=True)
+def level_qp(A, v, w, r0, r1, R0, n, mu_w, zero, R, r, H, c):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """One cascade level's ``H`` and ``c`` (in place).
+
+    ``R = R0 + mu_w I_n`` (the damping on the first ``n`` variables, ``qdot``), then
+    :func:`accumulate` of rows ``r0:r1`` of ``A``, ``v``, ``w``.
+
+    The same operations in the same order as ``R = R0.copy(); R[d, d] += mu_w`` followed by
+    :func:`accumulate` in numpy (the same bits), in one call: the numpy fancy-index update
+    alone cost 6-8 us a level.
+    """
+    nv = R.shape[0]
+    for i in range(nv):
+        for j in range(nv):
+            R[i, j] = R0[i, j]
+    for d in range(n):
+        R[d, d] += mu_w
+    accumulate(A[r0:r1], v[r0:r1], w[r0:r1], r1 - r0, zero, zero, R, r, H, c)
+
+
+@njit(cache=True, nogil=True)
+def count_active(lam, n):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """Nonzero multipliers among the first ``n`` (the joints' bounds at their limit)."""
+    k = 0
+    for i in range(n):
+        if lam[i] != 0.0:
+            k += 1
+    return k
+
+
+@njit(cache=True, nogil=True)
 def row_residuals(A, v, x, starts, out):  # type: ignore[no-untyped-def]  # pragma: no cover
     """``out[t] = |A_t x - v_t|`` for the row blocks ``starts[t]:starts[t + 1]``."""
     for t in range(starts.shape[0] - 1):
@@ -441,7 +471,6 @@ class Assembler:
         self.level_damping = [float(lds[min(i, len(lds) - 1)])
                               for i in range(len(self.levels))]
         self._R0 = self.R.copy()
-        self._diag = np.arange(n)  # the regularisation without the weighted QP's damping
         self.R_level = self.R.copy()
         # per level: weights relative to the level's largest, and their smallest
         self._wl = np.zeros(row)
@@ -640,12 +669,8 @@ class Assembler:
         r0, r1 = self.break_rows[li], self.break_rows[li + 1]
         # each level in its own units: weights relative to the level's largest; the damping
         # relative to its smallest
-        wl = self._wl[r0:r1]
-        R = self.R_level
-        np.copyto(R, self._R0)
-        R[self._diag, self._diag] += mu * self._wmin[li]
-        accumulate(A[r0:r1], v[r0:r1], wl, r1 - r0, self._zero_d, self._zero_d, R, self.r, H,
-                   c)
+        level_qp(A, v, self._wl, r0, r1, self._R0, self.n, mu * self._wmin[li], self._zero_d,
+                 self.R_level, self.r, H, c)
         ne = 0 if x_prev is None else r0
         if k == 0 and ne == 0 and cholesky_solve(H, c, self.lower, self.upper, self.L, self.x):
             return self.x.copy(), 0
@@ -661,4 +686,4 @@ class Assembler:
         if flag not in DAQP_FOUND:
             self._flag = int(flag)
             return None
-        return np.asarray(x, dtype=np.float64), int(np.count_nonzero(info["lam"][:self.n]))
+        return np.asarray(x, dtype=np.float64), count_active(info["lam"], self.n)

@@ -55,6 +55,7 @@ from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from dualarm.errors import InvalidInputError, ModelError
+from dualarm.robot import mj_native
 from dualarm.robot.model import DualArmModel
 
 Array = NDArray[np.float64]
@@ -748,11 +749,16 @@ class CollisionModel:
         detect = self.detection_distance
         dist, fromto = self._dist, self._fromto
         g1l, g2l = self._g1l, self._g2l
-        hits = 0
-        for k, i in enumerate(near.tolist()):
-            d = mujoco.mj_geomDistance(m, data, g1l[i], g2l[i], detect, fromto[k])
-            dist[k] = d
-            hits += d < detect
+        fn = mj_native.GEOM_DISTANCE
+        if fn:  # one compiled loop over MuJoCo's C function (dualarm.robot.mj_native)
+            hits = int(mj_native.geom_distances(fn, m._address, data._address, near, cnt,
+                                                self.g1, self.g2, detect, dist, fromto))
+        else:
+            hits = 0
+            for k, i in enumerate(near.tolist()):
+                d = mujoco.mj_geomDistance(m, data, g1l[i], g2l[i], detect, fromto[k])
+                dist[k] = d
+                hits += d < detect
         if hits == 0:
             return 0
         if cols is not None:
