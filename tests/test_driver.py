@@ -309,8 +309,28 @@ def test_an_interrupt_wrapped_by_a_compiled_call_is_an_interrupt(dm, tick250):
         spy = FaultyDriver(robot)
         with pytest.raises(KeyboardInterrupt) as err:
             run_driver(spy, _WrappedInterruptTick(tick250, 7), duration=1.0, **LOOSE)
-    assert err.value.driver_report.stop_reason == "interrupt"
-    assert err.value.driver_report.error is err.value
+    rep = err.value.driver_report
+    assert rep.stop_reason == "interrupt" and rep.error is err.value
+    assert rep.detail.startswith("KeyboardInterrupt")
+
+
+def test_a_system_error_without_an_interrupt_stays_an_error(dm, tick250):
+    class _Broken(_WrappedInterruptTick):
+        def command(self, state):
+            self.calls += 1
+            if self.calls - 1 == self.at:
+                try:
+                    raise KeyboardInterrupt
+                except KeyboardInterrupt:
+                    raise ValueError("a genuine error while an interrupt was handled") from None
+            return self.tick.command(state)
+
+    with SimulatedDriver(dm) as robot:
+        spy = FaultyDriver(robot)
+        with pytest.raises(ValueError, match="genuine") as err:
+            run_driver(spy, _Broken(tick250, 5), duration=1.0, **LOOSE)
+    assert err.value.driver_report.stop_reason == "exception"
+    assert len(_stopped_with_zero(robot, spy)) == err.value.driver_report.sent
     assert len(_stopped_with_zero(robot, spy)) == err.value.driver_report.sent
 
 
@@ -329,7 +349,7 @@ def test_the_fused_tick_unwraps_an_interrupt_from_its_compiled_call(dm, tick250,
     monkeypatch.setattr(tick_module, "_weighted_tick", wrapped)
     with pytest.raises(KeyboardInterrupt) as err:
         tick250.command(tick250.initial_state())
-    assert isinstance(err.value.__cause__, SystemError)
+    assert type(err.value) is KeyboardInterrupt and err.value.__suppress_context__
     monkeypatch.undo()
     assert np.all(np.isfinite(tick250.command(tick250.initial_state()).qdot))
 

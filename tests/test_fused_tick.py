@@ -280,3 +280,28 @@ def test_level_qp_is_the_numpy_damping_then_accumulate_to_the_bit(seed):
     assert H.tobytes() == H_ref.tobytes() and c.tobytes() == c_ref.tobytes()
     lam = np.where(rng.random(nv + 5) < 0.4, rng.normal(size=nv + 5), 0.0)
     assert count_active(lam, n) == np.count_nonzero(lam[:n])
+
+
+def test_the_fused_records_are_whole_named_tuples(dm):
+    from dualarm.control import TickInfo
+
+    tick = ControlTick(dm, _controller(dm), 0.002)
+    assert tick.fused
+    st, info = tick.step(tick.initial_state())
+    # (built with tuple.__new__, which does not check the field count)
+    assert len(info) == len(TickInfo._fields) and len(st) == len(LoopState._fields)
+    assert info.goal is None and st.branch is info.branch and st.t == pytest.approx(0.002)
+    info = tick.command(st)
+    assert len(info) == len(TickInfo._fields)
+
+
+def test_a_kernel_cached_with_other_record_layouts_is_not_used(dm, monkeypatch):
+    from dualarm.control import fused
+
+    ctrl = _controller(dm)
+    assert ControlTick(dm, ctrl, 0.002).fused
+    monkeypatch.setattr(fused, "_LAYOUT_KEY", fused.layout_key() + 1)  # what a change does
+    with pytest.warns(RuntimeWarning, match="record layouts"):
+        tick = ControlTick(dm, ctrl, 0.002)
+    assert not tick.fused
+    assert np.all(np.isfinite(tick.command(tick.initial_state()).qdot))

@@ -235,9 +235,9 @@ def test_compiled_distances_are_mujocos_to_the_bit(dm, cm):
         d = _data(dm, q)
         dist = np.full(cm.n_pairs, np.nan)
         fromto = np.full((cm.n_pairs, 6), np.nan)
-        hits = mj_native.geom_distances(mj_native.GEOM_DISTANCE, dm.model._address,
-                                        d._address, near, cm.n_pairs, cm.g1, cm.g2, DETECT,
-                                        dist, fromto)
+        hits = mj_native._geom_distances(mj_native.GEOM_DISTANCE, dm.model._address,
+                                         d._address, near, cm.n_pairs, cm.g1, cm.g2, DETECT,
+                                         dist, fromto)
         ref_ft = np.zeros(6)
         for k in range(cm.n_pairs):
             ref = mujoco.mj_geomDistance(dm.model, d, int(cm.g1[k]), int(cm.g2[k]), DETECT,
@@ -249,6 +249,7 @@ def test_compiled_distances_are_mujocos_to_the_bit(dm, cm):
 def test_rows_are_the_same_with_and_without_the_compiled_distances(dm, cm, monkeypatch):
     from dualarm.robot import mj_native
 
+    assert cm._native  # capsules and boxes: the compiled path where the library is found
     d = _data(dm, _closer(dm, 0.3))
     out = []
     for fn in (mj_native.GEOM_DISTANCE, 0):
@@ -260,3 +261,29 @@ def test_rows_are_the_same_with_and_without_the_compiled_distances(dm, cm, monke
     assert out[0][0] == out[1][0] > 5
     np.testing.assert_array_equal(out[0][1], out[1][1])
     np.testing.assert_array_equal(out[0][2], out[1][2])
+
+
+def test_meshes_keep_the_bindings_guarded_distances():
+    from dualarm.robot import mj_native
+
+    dm = load_model("yumi")  # mesh geoms: an error inside MuJoCo must stay a Python error
+    cm = col.CollisionModel(dm)
+    assert not cm._native
+    assert mj_native.PRIMITIVE_GEOMS.isdisjoint({int(mujoco.mjtGeom.mjGEOM_MESH),
+                                                 int(mujoco.mjtGeom.mjGEOM_HFIELD),
+                                                 int(mujoco.mjtGeom.mjGEOM_SDF)})
+
+
+def test_native_rows_refuse_data_of_another_model(dm, cm):
+    from dualarm.robot import mj_native
+
+    if not mj_native.GEOM_DISTANCE:
+        pytest.skip("no MuJoCo shared library next to the bindings on this platform")
+    other = load_model("yumi")
+    d = mujoco.MjData(other.model)
+    mujoco.mj_kinematics(other.model, d)
+    G, h = np.zeros((cm.n_pairs, dm.n_joints)), np.zeros(cm.n_pairs)
+    if d.geom_xpos.shape[0] == dm.model.ngeom:
+        pytest.skip("the two models happen to have as many geoms")
+    with pytest.raises(InvalidInputError, match="geoms"):
+        cm.rows(d, None, 0.01, 0.5, 0.002, G, h)

@@ -209,8 +209,13 @@ def test_set_target_arrays_write_what_lists_write_and_a_refused_sample_writes_no
                         np.zeros(3), np.zeros(4))
     np.testing.assert_array_equal(fast.target, before)  # nor the counter moved
     st = fast.initial_state()
-    for tick in (fast, slow):
-        np.testing.assert_array_equal(tick.command(st).qdot, slow.command(st).qdot)
+    np.testing.assert_array_equal(fast.command(st).qdot, slow.command(st).qdot)
+    # q left out at the first sample: the controller's own orientation, on both paths
+    fresh, listed = ControlTick(dm, ctrl, 0.002), ControlTick(dm, ctrl, 0.002)
+    fresh.set_target(np.array([0.42, 0.0, 0.45]))
+    listed.set_target([0.42, 0.0, 0.45])
+    np.testing.assert_array_equal(fresh.target, listed.target)
+    np.testing.assert_array_equal(fresh.target[3:7], np.asarray(ctrl.q_d, float))
 
 
 def test_the_stream_filter_state_is_in_the_loop_state(dm):

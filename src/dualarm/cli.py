@@ -637,9 +637,10 @@ def run() -> None:
 
     The objects left when the command ends are moved out of the garbage collector's reach
     (``gc.freeze``) before the interpreter shuts down: its last collections over everything
-    numba and matplotlib loaded took 0.35 s of the paper command's 3.5 s (0.05 s frozen).
-    Shutdown itself is unchanged (``atexit`` handlers, buffered output). In-process callers
-    (tests, notebooks) use :func:`main`, which does not freeze.
+    numba and matplotlib loaded took 0.29 s of the paper command (0.04 s frozen). ``atexit``
+    handlers and buffered output are unchanged; objects caught in reference cycles are not
+    finalised at exit (everything the commands write is closed explicitly before). In-process
+    callers (tests, notebooks) use :func:`main`, which does not freeze.
     """
     try:
         main()

@@ -465,10 +465,10 @@ def run_driver(
         except BaseException as exc:
             # an interrupt that landed inside a compiled call comes out wrapped (numba's
             # ``SystemError: ... returned a result with an exception set``): unwrap it
-            sig = from_signal(exc)
+            sig = from_signal(exc) if isinstance(exc, SystemError) else None
             primary = exc if sig is None else sig
             reason = "exception" if isinstance(primary, Exception) else "interrupt"
-            detail = f"{type(exc).__name__}: {exc}"
+            detail = f"{type(primary).__name__}: {primary}"
     finally:
         t_end = clock() if math.isfinite(t0) else t0
         stop_failure, late_interrupt = _stop(driver, n)

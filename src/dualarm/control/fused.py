@@ -40,7 +40,9 @@ numba checks a cached kernel against its own source file only, and this one cont
 code of the functions it calls (:mod:`dualarm.control.kernel`, :mod:`dualarm.control.qp`,
 :mod:`dualarm.control.linalg`, the tasks' kernels, :mod:`dualarm.core`): after editing one
 of those in a source checkout, remove the ``__pycache__`` folders (an installed package is
-rewritten as a whole, so its caches cannot go stale this way).
+rewritten as a whole, so its caches cannot go stale this way). The record layouts
+(:mod:`dualarm.control.tick_types`, :mod:`dualarm.core.reference`) are guarded: a cached
+kernel built with other layouts is detected (:func:`compiled_layout_key`) and not used.
 
 The fused path is taken only where it computes exactly what the composable one does
 (:func:`plan`): the weighted QP solved by DAQP with the unconstrained minimiser first, tasks
@@ -56,6 +58,8 @@ in float64 far beyond these sizes): each argument of a numba call costs about 0.
 from __future__ import annotations
 
 import math
+import warnings
+import zlib
 from typing import Any
 
 import numpy as np
@@ -82,6 +86,29 @@ from dualarm.rotations import Array
 _TICK_BYTES = TICK.itemsize  # (a dtype's itemsize is not read inside a compiled function)
 _INFO_BYTES = TICK_INFO.itemsize
 _REFERENCE_BYTES = REFERENCE.itemsize
+
+
+def layout_key() -> int:
+    """A fingerprint of the three record layouts :func:`weighted_tick` views its buffer with."""
+    text = repr((TICK.descr, TICK_INFO.descr, REFERENCE.descr,
+                 TICK.itemsize, TICK_INFO.itemsize, REFERENCE.itemsize))
+    return zlib.crc32(text.encode())
+
+
+_LAYOUT_KEY = layout_key()
+
+
+@njit(cache=True)
+def compiled_layout_key():  # type: ignore[no-untyped-def]  # pragma: no cover
+    """:func:`layout_key` as the cached compiled code of this module saw it.
+
+    The record dtypes are constants of the compiled tick, not part of its signature, and
+    numba checks a cached kernel against this file only: a changed
+    :mod:`dualarm.control.tick_types` or :mod:`dualarm.core.reference` in a source checkout
+    would leave a kernel that reads the buffer with the old layout. :func:`plan` compares the
+    two keys and takes the composable path (with a warning) when they differ.
+    """
+    return _LAYOUT_KEY
 
 #: Task kinds in the plan.
 RELATIVE, ABSOLUTE, POSTURE, NULL_POSTURE = 0, 1, 2, 3
@@ -270,6 +297,12 @@ def plan(qp: Assembler, ctx: TickContext, tick_offsets: dict[str, int],
     (:data:`~dualarm.core.reference.REFERENCE`); ``qp`` and ``ctx``: the tick's assembler and
     context.
     """
+    if compiled_layout_key() != _LAYOUT_KEY:
+        warnings.warn("the compiled fused tick was cached with other record layouts "
+                      "(dualarm.control.tick_types changed in a source checkout): the "
+                      "composable path runs; remove the package's __pycache__ folders",
+                      RuntimeWarning, stacklevel=3)
+        return None
     s = qp.solver
     if (qp.hierarchical or s.solver != "daqp" or not s.unconstrained_first
             or qp.hard.shape[0] or qp.max_g or qp._joint_pair is None

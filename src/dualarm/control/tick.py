@@ -618,7 +618,7 @@ class ControlTick:
             sig = from_signal(exc)
             if sig is None:
                 raise
-            raise sig from exc
+            raise sig from None  # (the SystemError says nothing more; no cause cycle)
         (z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot, v, c_p, c_w) = out
         nb = 0
         if code == _SOLVED:

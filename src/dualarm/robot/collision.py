@@ -576,6 +576,10 @@ class CollisionModel:
         self._dj = np.zeros((3, nv))
         self._row = np.zeros(nv)
         self._normal = np.zeros(3)
+        #: Whether the distances take the compiled path (:mod:`dualarm.robot.mj_native`):
+        #: every pair of primitive geoms.
+        self._native = all(int(m.geom_type[g]) in mj_native.PRIMITIVE_GEOMS
+                           for g in (*self.g1.tolist(), *self.g2.tolist()))
         self._g1l = self.g1.tolist()
         self._g2l = self.g2.tolist()
         self._b1l = self.b1.tolist()
@@ -725,7 +729,7 @@ class CollisionModel:
 
         Raises:
             InvalidInputError: ``dt`` or ``gain`` not > 0, outputs too small or of the wrong
-                width, ``dof_idx`` out of range.
+                width, ``dof_idx`` out of range, ``data`` not of this model (its geom count).
 
         """
         cols = self._columns(self.dm.dof_idx if dof_idx is None else dof_idx)
@@ -742,6 +746,9 @@ class CollisionModel:
                 f"G_out must have shape (>= {self.n_pairs}, {ncols}) and h_out "
                 f"(>= {self.n_pairs},), got {G_out.shape} and {h_out.shape}"
             )
+        if data.geom_xpos.shape[0] != self.model.ngeom:  # (compiled reads follow)
+            raise InvalidInputError(f"data has {data.geom_xpos.shape[0]} geoms; this "
+                                    f"collision model's MuJoCo model has {self.model.ngeom}")
         near = self.near_pairs(data)
         cnt = int(near.shape[0])
         self.last_near = cnt
@@ -750,9 +757,9 @@ class CollisionModel:
         dist, fromto = self._dist, self._fromto
         g1l, g2l = self._g1l, self._g2l
         fn = mj_native.GEOM_DISTANCE
-        if fn:  # one compiled loop over MuJoCo's C function (dualarm.robot.mj_native)
-            hits = int(mj_native.geom_distances(fn, m._address, data._address, near, cnt,
-                                                self.g1, self.g2, detect, dist, fromto))
+        if fn and self._native:  # one compiled loop over MuJoCo's C function (mj_native)
+            hits = int(mj_native._geom_distances(fn, m._address, data._address, near, cnt,
+                                                 self.g1, self.g2, detect, dist, fromto))
         else:
             hits = 0
             for k, i in enumerate(near.tolist()):

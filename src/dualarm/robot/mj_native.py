@@ -4,19 +4,28 @@ The collision rows need one ``mj_geomDistance`` per pair the broad phase passes 
 tick with the hands at the margin). Called from Python, each costs the binding's argument
 conversion and the loop's own bookkeeping, about 0.8 us on top of the distance itself; here
 the loop over the pairs is one numba call that calls the C function of the MuJoCo library the
-Python bindings loaded (the same shared library, found next to the ``mujoco`` package, and
-checked to report the bindings' version), so the distances are the bindings' to the bit.
+Python bindings loaded (the same shared library, found next to the ``mujoco`` package, opened
+only if it is already loaded, and checked to report the bindings' version), so the distances
+are the bindings' to the bit.
 
-``GEOM_DISTANCE`` (the C function's address) is 0 where the library cannot be found or does
-not match (another platform's file layout, a different build) or when the environment
+:data:`GEOM_DISTANCE` (the C function's address) is 0 where the library cannot be found or
+does not match (another platform's file layout, a different build) or when the environment
 variable ``DUALARM_NATIVE_MUJOCO`` is ``0``; callers then loop in Python over
 ``mujoco.mj_geomDistance``, with the same results.
+
+What is given up: the bindings turn an error inside MuJoCo (``mju_error``) into a Python
+``mujoco.FatalError``; a direct call has no such guard, and MuJoCo's default handler ends the
+process. :class:`dualarm.robot.collision.CollisionModel` therefore takes this path only when
+every monitored pair is of primitive geoms (:data:`PRIMITIVE_GEOMS`: spheres, capsules,
+ellipsoids, cylinders, boxes; not meshes, height fields, SDFs or plugins), whose distance
+functions are not known to raise; ``DUALARM_NATIVE_MUJOCO=0`` turns it off everywhere.
 
 The C function is called with the addresses of the ``MjModel`` and ``MjData`` structures
 (``._address`` of the binding objects), which must stay alive during the call, through its
 address: a ctypes function as a numba argument costs about 3 us a call to unbox, the address
-an integer's. The geom ids come from the validated pair list of
-:class:`dualarm.robot.collision.CollisionModel`.
+an integer's. The compiled loop checks nothing (the geom ids, the array sizes): its one
+caller, :meth:`CollisionModel.rows <dualarm.robot.collision.CollisionModel.rows>`, passes
+its validated pair list, its own ``(pairs, 6)`` buffer and an ``MjData`` of its model.
 """
 
 from __future__ import annotations
@@ -31,7 +40,12 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-__all__ = ["GEOM_DISTANCE", "geom_distances", "library_path"]
+__all__ = ["GEOM_DISTANCE", "PRIMITIVE_GEOMS", "library_path"]
+
+#: Geom types whose distances take the compiled path (``mjtGeom`` values).
+PRIMITIVE_GEOMS = frozenset(int(t) for t in (
+    mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE, mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+    mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_BOX))
 
 
 def library_path() -> Path | None:
@@ -51,7 +65,10 @@ def _geom_distance() -> int:
     if path is None:
         return 0
     try:
-        lib = ctypes.CDLL(str(path))
+        # RTLD_NOLOAD: the library the bindings loaded, or none (never a second copy)
+        mode = (os.RTLD_NOLOAD | os.RTLD_LAZY if hasattr(os, "RTLD_NOLOAD")
+                else ctypes.DEFAULT_MODE)
+        lib = ctypes.CDLL(str(path), mode=mode)
         version = lib.mj_versionString
         version.restype = ctypes.c_char_p
         if version().decode() != mujoco.mj_versionString():
@@ -86,12 +103,12 @@ def _call_geom_distance(typingctx, fn, model, data, geom1, geom2, distmax, fromt
 
 
 @njit(cache=True, nogil=True)
-def geom_distances(fn, model, data, near, cnt, g1, g2, distmax, dist, fromto):  # type: ignore[no-untyped-def]  # pragma: no cover
+def _geom_distances(fn, model, data, near, cnt, g1, g2, distmax, dist, fromto):  # type: ignore[no-untyped-def]  # pragma: no cover
     """``dist[k] = mj_geomDistance(model, data, g1[near[k]], g2[near[k]], distmax, fromto[k])``.
 
     For ``k < cnt``; ``fn``: :data:`GEOM_DISTANCE`; ``model``, ``data``: the structures'
     addresses; ``fromto``: C-contiguous ``(>= cnt, 6)``. Returns how many distances are below
-    ``distmax`` (m).
+    ``distmax`` (m). Nothing is checked (module docstring).
     """
     hits = 0
     f = np.uint64(fn)
