@@ -14,36 +14,20 @@ import numpy as np
 import pytest
 
 from dualarm import laws
-from dualarm.control import Controller, ControlTick, LoopState
+from dualarm.control import ControlTick, LoopState
 from dualarm.control.alpha import ManipulabilityRatio, QPAlpha
 from dualarm.control.config import IKConfig, make_limits
 from dualarm.control.limits import JointPositionLimit, JointVelocityLimit
 from dualarm.control.tasks import AbsoluteTask, DampingTask, PostureTask, RelativeTask
-from dualarm.frames import absolute_frame
 from dualarm.references import FunctionReference, Waypoints
-from dualarm.relative import PeriodicRelative, RelativeFeedback
-from dualarm.robot.kinematics import Kinematics
+from dualarm.relative import PeriodicRelative
 from dualarm.robot.model import load_default
-from dualarm.rotations import quat_conj, quat_from_rotvec, quat_mul, quat_rotate
+from tests.test_robot_qp import _controller  # the same test controller
 
 
 @pytest.fixture(scope="module")
 def dm():
     return load_default()
-
-
-def _controller(dm, **kw):
-    ks = Kinematics(dm).update(dm.q_home)
-    p_a, q_a = absolute_frame(ks.p1, ks.q1, ks.p2, ks.q2)
-    off = quat_rotate(quat_conj(ks.q1), ks.p2 - ks.p1) * 0.8
-    rel = RelativeFeedback(kr=2.0, offset=tuple(off),
-                           q_rd=tuple(quat_mul(quat_mul(quat_conj(ks.q1), ks.q2),
-                                               quat_from_rotvec([0.0, 0.0, 0.2]))))
-    base = dict(p_d=tuple(p_a + np.array([0.05, -0.04, 0.03])),
-                q_d=tuple(quat_mul(quat_from_rotvec([0.0, 0.1, 0.2]), q_a)),
-                law_p=laws.law1(), law_w=laws.law3(), relative=rel)
-    base.update(kw)
-    return Controller(**base)
 
 
 def _pair(dm, ctrl, **kw):

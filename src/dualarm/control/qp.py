@@ -615,7 +615,7 @@ class Assembler:
             if flag not in DAQP_FOUND:
                 raise _failed(f"joint-velocity QP failed: DAQP {daqp_reason(flag)}",
                               self.problem(), int(flag))
-            return QPResult(x, int(flag), int(np.count_nonzero(info["lam"][:self.n])))
+            return QPResult(x, int(flag), count_active(info["lam"], self.n))
         import qpsolvers
 
         prob = self.problem()

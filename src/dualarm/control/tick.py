@@ -359,11 +359,8 @@ class ControlTick:
         # the one-call weighted tick of the built-in tasks and limits (dualarm.control.fused),
         # or None where the composable path runs
         self._plan = fused.plan(self.qp, self.ctx, tar.offsets, self._records)
-        self._tws = tar.buffer
-        self._qws = self.qp.arena.buffer
-        self._x = self.qp.x
-        self._fused_args = (self._records.buffer, self._site_xpos, self._site_xmat, self._tws,
-                            self._qws, self._plan)
+        self._fused_args = (self._records.buffer, self._site_xpos, self._site_xmat, tar.buffer,
+                            self.qp.arena.buffer, self._plan)
         self._python_inputs = bool(self._given or self._py_refs
                                    or isinstance(self.cooperation, ManipulabilityRatio))
         jp1, jr1, jp2, jr2 = self._jviews
@@ -570,11 +567,7 @@ class ControlTick:
             x = res.x
             qdot = x[:n].copy() if x.shape[0] > n else x
             status, nb = res.status, res.n_active
-            resid = self.qp.residuals
-            if self._i_rel >= 0:
-                res_r = float(resid[self._i_rel])
-            if self._i_abs >= 0:
-                res_a = float(resid[self._i_abs])
+            res_r, res_a = self._task_residuals()
             if x.shape[0] > n:
                 a_p, a_w = 0.5 + float(x[n]), 0.5 + float(x[n + 1])
                 info = self._info[0]
@@ -627,13 +620,17 @@ class ControlTick:
             qdot, status, nb = self._fused_fallback(state, code, j)
             q_next = None
             if status > 0:  # (a failed tick has no residuals)
-                res = self._residuals
-                res_r = float(res[self._i_rel]) if self._i_rel >= 0 else math.nan
-                res_a = float(res[self._i_abs]) if self._i_abs >= 0 else math.nan
+                res_r, res_a = self._task_residuals()
         # (tuple.__new__ builds the named tuple without its Python-level __new__: 0.2 us)
         return _new(TickInfo, (qdot, z_p, z_w, a_p, a_w, err_p, err_w, angle, rel_pos, rel_rot,
                                v, c_p, c_w, status, nb, res_r, res_a, 0, self._q_r.copy(),
                                self._goal_out.copy() if self._streaming else None)), q_next
+
+    def _task_residuals(self) -> tuple[float, float]:
+        """The relative and absolute tasks' residuals of the last solve (NaN: no such task)."""
+        res = self._residuals
+        return (float(res[self._i_rel]) if self._i_rel >= 0 else math.nan,
+                float(res[self._i_abs]) if self._i_abs >= 0 else math.nan)
 
     def _fused_fallback(self, state: LoopState, code: int, j: int) -> tuple[Array, int, int]:
         """The fused tick's other outcomes: DAQP on the assembled QP, or a failure."""

@@ -173,12 +173,6 @@ def _render(job: FigureJob, out: str, formats: Sequence[str] = FORMATS) -> list[
     return [str(p) for p in plots.save(build_figure(job), Path(out) / job[0], formats)]
 
 
-def _figure_worker(conn: Any) -> None:
-    """A figure worker: import matplotlib, then render each ``(job, out, formats)`` received."""
-    _import_plots()
-    _serve(conn)
-
-
 def _serve(conn: Any) -> None:
     """Render each ``(job, out, formats)`` received on ``conn`` until ``None`` or EOF."""
     while True:
