@@ -499,6 +499,32 @@ class Assembler:
         self.alpha_bounds = (-0.5, 0.5)
         self._lo_q = self.lower[:n]
         self._hi_q = self.upper[:n]
+        self._native = self._native_cascade() if self.hierarchical else None
+
+    def _native_cascade(self) -> tuple[Any, tuple[Any, ...], tuple[Any, ...]] | None:
+        """The compiled cascade and its arguments, if DAQP's C solver can be called."""
+        from dualarm.control import daqp_native
+        from dualarm.control.cascade import cascade
+
+        fn = daqp_native.quadprog()
+        if not fn:
+            return None
+        nv = self.n_var
+        xd = np.zeros(nv)
+        lam = np.zeros(self._bu.shape[0])
+        call = daqp_native.DaqpCall(self.H, self.c, self._Ain, self._bu, self._bl, self._sense,
+                                    xd, lam)
+        self._xs = np.zeros((3, nv))
+        pre = (len(self.levels), self.EXACT_DAMPING_SCALE, R_BLOCKED,
+               np.asarray(self.level_damping, dtype=np.float64), self.A, self.v, self._wl,
+               np.asarray(self.break_rows, dtype=np.int64), self._R0, self.n,
+               np.asarray(self._wmin, dtype=np.float64), self._zero_d, self.R_level, self.r,
+               self.H, self.c, self.G, self.h)
+        post = (self.lower, self.upper, self.L, self._Y, self._S, self.x, self._xs, self._Ain,
+                self._bu, self._bl, self._sense, fn, call.addr, call.prob_i32, call.prob_u64,
+                call.res_i32, call.a_ptr, xd, lam)
+        self._daqp_call = call  # (holds the structures the addresses point to)
+        return cascade, pre, post
 
     # -- assembly ---------------------------------------------------------------------
     def fill(self) -> None:
@@ -625,6 +651,18 @@ class Assembler:
         return QPResult(np.asarray(sol.x, dtype=np.float64), 1, -1)
 
     def _solve_cascade(self) -> QPResult:
+        if self._native is not None:
+            fn, pre, post = self._native
+            status, n_active, flag = fn(*pre, self.k, *post)
+            if status < 0:
+                self._flag = int(flag)
+                raise _failed("hierarchical joint-velocity QP failed at level 1: DAQP "
+                              f"{daqp_reason(self._flag)}", self.problem(), self._flag)
+            return QPResult(self._xs[0].copy(), int(status), int(n_active))
+        return self._solve_cascade_python()
+
+    def _solve_cascade_python(self) -> QPResult:
+        """The cascade in Python with ``daqp.solve`` (where DAQP's C solver is not called)."""
         x_prev: Array | None = None
         status = 1
         n_active = 0

@@ -1,0 +1,144 @@
+"""The compiled cascade (dualarm.control.cascade) and DAQP's C solver (daqp_native)."""
+
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+import pytest
+
+from dualarm.control import ControlTick, LoopState
+from dualarm.control import daqp_native as dn
+from dualarm.control.config import IKConfig
+from dualarm.control.limits import JointPositionLimit, JointVelocityLimit
+from dualarm.control.limits.base import Limit
+from dualarm.control.tasks import AbsoluteTask, FrameTask, PostureTask, RelativeTask
+from dualarm.errors import SolverError
+from dualarm.experiments import robot as rx
+from dualarm.experiments.robot.schema import parse_experiment
+from dualarm.robot.kinematics import Kinematics
+from dualarm.robot.model import load_default
+from tests.test_robot_qp import _controller, _state
+
+pytestmark = pytest.mark.skipif(not dn.quadprog(), reason="DAQP's C solver is not called here")
+
+
+@pytest.fixture(scope="module")
+def dm():
+    return load_default()
+
+
+def _pair(dm, ctrl):
+    """Two ticks of one controller: the compiled cascade and the Python one."""
+    a, b = ControlTick(dm, ctrl, 0.002), ControlTick(dm, ctrl, 0.002)
+    assert a.qp._native is not None
+    b.qp._native = None
+    return a, b
+
+
+def _same(ia, ib):
+    assert np.array_equal(ia.qdot, ib.qdot)
+    assert (ia.status, ia.n_at_bound, ia.n_rows) == (ib.status, ib.n_at_bound, ib.n_rows)
+    assert np.array_equal([ia.residual_relative, ia.residual_absolute],
+                          [ib.residual_relative, ib.residual_absolute], equal_nan=True)
+
+
+def test_the_installed_daqp_is_verified_and_checked():
+    assert dn._version() in dn.VERIFIED
+    assert dn.quadprog() == dn._address() != 0
+
+
+def test_the_self_check_refuses_settings_that_differ(monkeypatch):
+    real = dn._default_settings
+
+    def one_iteration(s):  # a layout or default that is off changes DAQP's answer
+        real(s)
+        s.iter_limit = 1
+
+    monkeypatch.setattr(dn, "_default_settings", one_iteration)
+    assert not dn._self_check(dn._address())
+    monkeypatch.setattr(dn, "_default_settings", real)
+    assert dn._self_check(dn._address())
+
+
+def test_the_environment_turns_it_off(monkeypatch):
+    monkeypatch.setenv("DUALARM_NATIVE_DAQP", "0")
+    assert dn._address() == 0
+
+
+def test_daqp_call_refuses_arrays_it_cannot_point_to():
+    z = np.zeros((2, 2))
+    s = np.zeros(2, dtype=ctypes.c_int)
+    with pytest.raises(ValueError, match="C-contiguous float64"):
+        dn.DaqpCall(z, np.zeros(2), z[:, :1], np.zeros(2), np.zeros(2), s, np.zeros(2),
+                    np.zeros(2))
+    with pytest.raises(ValueError, match="C int"):
+        dn.DaqpCall(z, np.zeros(2), z, np.zeros(2), np.zeros(2), s.astype(np.int64),
+                    np.zeros(2), np.zeros(2))
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("tight", [False, True])
+def test_the_compiled_cascade_is_the_python_one_to_the_bit(dm, seed, tight):
+    st = _state(dm, np.random.default_rng(seed))
+    lims = ((JointPositionLimit(), JointVelocityLimit(v_max=(0.02,) * dm.n_joints))
+            if tight else None)
+    ks = Kinematics(dm).update(st.q)
+    goal = FrameTask(arm=1, position=tuple(ks.p1 + [0.1, 0.0, -0.1]), gain_p=3.0)
+    bound = 0
+    for levels in ([[RelativeTask()], [AbsoluteTask()], [PostureTask(gain=5.0, weight=1.0)]],
+                   [[RelativeTask()], [goal], [AbsoluteTask()]]):
+        a, b = _pair(dm, _controller(dm, ik=IKConfig(hierarchical=True), tasks=levels,
+                                     limits=lims))
+        sa = sb = st
+        for _ in range(20):
+            sa, ia = a.step(sa)
+            sb, ib = b.step(sb)
+            _same(ia, ib)
+            bound += ia.n_at_bound
+    if tight:  # DAQP ran with active bounds
+        assert bound > 0
+
+
+def test_the_compiled_cascade_against_collision_rows(dm):
+    d = rx.load_experiment("examples/robot_collision.toml").model_dump(mode="json")
+    d["ik"] = dict(d["ik"], hierarchical=True)
+    setup = rx.build(parse_experiment(d))
+    ctrl = setup.controller("asymmetric")
+    a, b = _pair(setup.dm, ctrl)
+    sa = sb = a.initial_state()
+    rows = 0
+    for _ in range(600):
+        sa, ia = a.step(sa)
+        sb, ib = b.step(sb)
+        _same(ia, ib)
+        rows += ia.n_rows
+    assert rows > 0  # the collision rows were in the QP
+
+
+class _Impossible(Limit):
+    """A row ``qdot_0 <= -10`` rad/s: outside the velocity limit, so no level is feasible."""
+
+    def max_rows(self, ctx):
+        return 1
+
+    def rows(self, ctx, G, h):
+        G[0] = 0.0
+        G[0, 0] = 1.0
+        h[0] = -10.0
+        return 1
+
+
+def test_a_first_level_daqp_cannot_solve_fails_the_same_way(dm):
+    lims = (JointPositionLimit(), JointVelocityLimit(), _Impossible())
+    a, b = _pair(dm, _controller(dm, ik=IKConfig(hierarchical=True), limits=lims))
+    st = LoopState(0.0, dm.q_home.copy(), 0.5, 0.5, np.zeros(dm.n_joints))
+    errors = []
+    for t in (a, b):
+        with pytest.raises(SolverError, match="failed at level 1") as exc:
+            t.solve(st)
+        errors.append((str(exc.value), exc.value.flag))
+    assert errors[0] == errors[1]
+    ia, ib = a.command(st), b.command(st)
+    assert ia.status < 0 and np.all(ia.qdot == 0.0)
+    _same(ia, ib)
