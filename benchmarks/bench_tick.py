@@ -8,7 +8,8 @@ Five variants, timed side by side in one run (interleaved repeats, best median k
   integration ``q += qdot dt``: ``ControlTick.step``; with the null-space posture task,
   on by default (``IKConfig.null_posture_weight``; mink's task set below has no posture);
 * ``hierarchy``: ``IKConfig(hierarchical=True)``: strict priorities (limits, relative,
-  absolute) as a cascade of DAQP solves (dualarm.control.qp);
+  absolute) as a cascade of DAQP solves (dualarm.control.qp), one compiled call
+  (dualarm.control.cascade);
 * ``hierarchy_collision``: ``IKConfig(hierarchical=True, collision=True)``: plus the
   velocity-damper ``CollisionLimit`` on ``default_pairs(dm)`` (132 pairs: arm-arm and
   arm-table), margin 0.01 m, detection 0.10 m, gain 0.05;
@@ -621,7 +622,8 @@ def main() -> None:
         daqp_note = (f"; one compiled call after the kinematics (dualarm.control.fused); DAQP "
                      f"runs in {(1 - held) * 100:.0f} % of the ticks, the unconstrained "
                      "minimiser holds the box in the others"
-                     if fused_key else "; a cascade of DAQP solves")
+                     if fused_key else "; the cascade of QPs in one compiled call "
+                     "(dualarm.control.cascade, DAQP's C solver)")
         print(f"  breakdown of {key[0]} ({key[1]}), median us a tick over the same states, "
               f"the repeat with the fastest total{daqp_note}:")
         for part, label in (FUSED_PARTS if fused_key else PARTS):

@@ -21,8 +21,14 @@ from numba import njit
 
 from dualarm.control.daqp_native import solve as daqp_solve
 from dualarm.control.linalg import cholesky_solve, equality_solve
-from dualarm.control.qp import (DAQP_FOUND, LOWER_LEVEL_FAILED, block_residual, count_active,
-                                level_qp, stack_level)
+from dualarm.control.qp import (
+    DAQP_FOUND,
+    LOWER_LEVEL_FAILED,
+    block_residual,
+    count_active,
+    level_qp,
+    stack_level,
+)
 
 __all__ = ["cascade"]
 

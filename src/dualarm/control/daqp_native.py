@@ -32,7 +32,7 @@ import importlib.metadata
 import inspect
 import os
 from ctypes import c_double, c_int, c_void_p
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from llvmlite import ir
@@ -109,7 +109,8 @@ def _default_settings(s: Settings) -> None:
     import daqp
 
     d = {k: p.default for k, p in inspect.signature(daqp.solve).parameters.items()}
-    for name, ctype in Settings._fields_:
+    for field in Settings._fields_:
+        name, ctype = field[0], field[1]
         setattr(s, name, (int if ctype is c_int else float)(d[name]))
 
 
@@ -164,18 +165,19 @@ class DaqpCall:
         n = int(H.shape[0])
         self._keep = (H, f, A, bupper, blower, sense, x, lam)
         self.buffer = np.zeros(ctypes.sizeof(Problem) + ctypes.sizeof(Result)
-                               + ctypes.sizeof(Settings) + 16, np.uint8)
+                                + ctypes.sizeof(Settings) + 16, np.uint8)
+        raw = cast(Any, self.buffer)  # (a writable buffer, which numpy's stubs do not say)
         o_res = ctypes.sizeof(Problem)
         o_set = o_res + ctypes.sizeof(Result) + 8
-        p = Problem.from_buffer(self.buffer)
+        p = Problem.from_buffer(raw)
         p.n, p.m, p.ms = n, n, n
         p.H, p.f = H.ctypes.data, f.ctypes.data
         p.A = None
         p.bupper, p.blower, p.sense = bupper.ctypes.data, blower.ctypes.data, sense.ctypes.data
         p.break_points, p.nh, p.problem_type = None, 0, 0
-        r = Result.from_buffer(self.buffer, o_res)
+        r = Result.from_buffer(raw, o_res)
         r.x, r.lam = x.ctypes.data, lam.ctypes.data
-        _default_settings(Settings.from_buffer(self.buffer, o_set))
+        _default_settings(Settings.from_buffer(raw, o_set))
         base = self.buffer.ctypes.data
         self.addr = np.array([base + o_res, base, base + o_set], np.uint64)
         self.prob_i32 = self.buffer[:ctypes.sizeof(Problem)].view(np.int32)
