@@ -257,8 +257,9 @@ def test_rows_are_the_same_with_and_without_the_compiled_distances(dm, cm, monke
         G = np.full((cm.n_pairs, dm.n_joints), np.nan)
         h = np.full(cm.n_pairs, np.nan)
         r = cm.rows(d, None, 0.01, 0.5, 0.002, G, h)
-        out.append((r, G[:r].copy(), h[:r].copy()))
+        out.append((r, G[:r].copy(), h[:r].copy(), cm.last_near))
     assert out[0][0] == out[1][0] > 5
+    assert out[0][3] == out[1][3] >= out[0][0]
     np.testing.assert_array_equal(out[0][1], out[1][1])
     np.testing.assert_array_equal(out[0][2], out[1][2])
 
@@ -287,3 +288,18 @@ def test_native_rows_refuse_data_of_another_model(dm, cm):
         pytest.skip("the two models happen to have as many geoms")
     with pytest.raises(InvalidInputError, match="geoms"):
         cm.rows(d, None, 0.01, 0.5, 0.002, G, h)
+
+
+def test_rows_follow_the_columns_asked_for_then_the_models_again(dm, cm):
+    d = _data(dm, _closer(dm, 0.3))
+    G = np.zeros((cm.n_pairs, dm.n_joints))
+    h = np.zeros(cm.n_pairs)
+    r0 = cm.rows(d, None, 0.01, 0.5, 0.002, G, h)
+    first = G[:r0].copy()
+    rev = np.asarray(dm.dof_idx)[::-1].copy()  # the same dofs, columns reversed
+    r1 = cm.rows(d, rev, 0.01, 0.5, 0.002, G, h)
+    assert r1 == r0 > 0
+    np.testing.assert_array_equal(G[:r1], first[:, ::-1])
+    r2 = cm.rows(d, None, 0.01, 0.5, 0.002, G, h)
+    assert r2 == r0
+    np.testing.assert_array_equal(G[:r2], first)

@@ -44,14 +44,13 @@ def floats(x: Any, name: str, n: int | None = None, positive: bool = False,
             vals = tuple(a.tolist())
     if scalar_ok and len(vals) == 1 and n is not None:
         vals = vals * n
-    want = f"{n} " if n is not None else ""
-    kind = "positive" if positive else "finite"
-    if (n is not None and len(vals) != n) or not vals:
-        if scalar_ok:
+    if ((n is not None and len(vals) != n) or not vals or not all(map(math.isfinite, vals))
+            or (positive and min(vals) <= 0)):
+        want = f"{n} " if n is not None else ""
+        kind = "positive" if positive else "finite"
+        if scalar_ok and ((n is not None and len(vals) != n) or not vals):
             raise InvalidInputError(f"{name} must be a scalar or {want}{kind} numbers, "
                                     f"got {x!r}")
-        raise InvalidInputError(f"{name} must be {want}{kind} numbers, got {x!r}")
-    if not all(math.isfinite(v) for v in vals) or (positive and any(v <= 0 for v in vals)):
         raise InvalidInputError(f"{name} must be {want}{kind} numbers, got {x!r}")
     return vals
 

@@ -50,11 +50,15 @@ def plain_floats(x: Any) -> tuple[float, ...] | None:
     more than the rest of building a problem. Callers send anything else (arrays, numpy
     scalars, bools, nested lists) through numpy. No value check here.
     """
-    if type(x) in (float, int):
+    t = type(x)
+    if t is float or t is int:
         return (float(x),)
-    if type(x) in (list, tuple) and all(type(v) in (float, int) for v in x):
-        return tuple(float(v) for v in x)
+    if (t is list or t is tuple) and _NUMBER_TYPES.issuperset(map(type, x)):
+        return tuple(map(float, x))
     return None
+
+
+_NUMBER_TYPES = frozenset((float, int))  # (not bool: a flag is not a number here)
 
 
 def _floats(x: Any, name: str) -> tuple[float, ...]:

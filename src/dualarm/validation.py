@@ -42,17 +42,27 @@ def check_quaternion(name: str, q: list[float] | None) -> list[float] | None:
     return [c / n for c in q]
 
 
+_FOREIGN_DEFAULTS: dict[tuple[type[BaseModel], str], list[tuple[str, Any]]] = {}
+
+
 def check_kind_keys(model: BaseModel, kind: str, own: Mapping[str, set[str]],
                     where: str, kind_field: str = "kind") -> None:
     """Raise if ``model`` sets a key of another ``kind`` than its own to other than its default.
 
-    ``own``: the keys of each kind. A dumped and re-read configuration holds every key at its
+    ``own``: the keys of each kind, the same mapping at every call for a given model class
+    (the other kinds' keys and their defaults are kept per model class and kind: a sweep
+    validates thousands of scenarios). A dumped and re-read configuration holds every key at its
     value, so a key counts only where it differs from its default. The message names the keys
     and the keys of every kind.
     """
-    fields = type(model).model_fields
-    foreign = sorted(k for k in set().union(*own.values()) - own[kind]
-                     if getattr(model, k) != fields[k].get_default(call_default_factory=True))
+    key = (type(model), kind)
+    defaults = _FOREIGN_DEFAULTS.get(key)
+    if defaults is None:  # the other kinds' keys and their defaults, once per model and kind
+        fields = type(model).model_fields
+        defaults = _FOREIGN_DEFAULTS[key] = [
+            (k, fields[k].get_default(call_default_factory=True))
+            for k in sorted(set().union(*own.values()) - own[kind])]
+    foreign = [k for k, default in defaults if getattr(model, k) != default]
     if foreign:
         kinds = "; ".join(f"{k}: {', '.join(sorted(v)) or 'none'}" for k, v in own.items())
         raise ValueError(f"{where} keys {foreign} do not apply to {kind_field} '{kind}' "

@@ -512,6 +512,50 @@ def _damper_rows(
     return r
 
 
+@njit(cache=True, nogil=True)
+def _native_rows(
+    fn: int,
+    model: int,
+    data: int,
+    xpos: Array,
+    xmat: Array,
+    aabb: Array,
+    rbound: Array,
+    g1: IntArray,
+    g2: IntArray,
+    detect: float,
+    near: IntArray,
+    dist: Array,
+    fromto: Array,
+    b1: IntArray,
+    b2: IntArray,
+    moves: NDArray[np.bool_],
+    col_body: IntArray,
+    col_jnt: IntArray,
+    col_slide: NDArray[np.bool_],
+    xanchor: Array,
+    xaxis: Array,
+    margin: float,
+    scale: float,
+    G: Array,
+    h: Array,
+) -> tuple[int, int]:  # pragma: no cover - compiled
+    """:func:`_broad_phase`, the distances by MuJoCo's C function and :func:`_damper_rows`.
+
+    One compiled call instead of three (each call's arguments cost about 0.14 us apiece);
+    the same functions on the same arrays, so the same rows. ``fn``, ``model``, ``data``: as
+    for :func:`dualarm.robot.mj_native._geom_distances` (nothing is checked). Returns
+    ``(rows written, pairs the broad phase passed)``.
+    """
+    cnt = _broad_phase(xpos, xmat, aabb, rbound, g1, g2, detect, near)
+    hits = mj_native._geom_distances(fn, model, data, near, cnt, g1, g2, detect, dist, fromto)
+    if hits == 0:
+        return 0, cnt
+    r = _damper_rows(near, cnt, dist, fromto, xpos, g1, g2, b1, b2, moves, col_body, col_jnt,
+                     col_slide, xanchor, xaxis, detect, margin, scale, G, h)
+    return r, cnt
+
+
 class CollisionModel:
     """Distances and velocity-damper rows for a fixed set of geom pairs.
 
@@ -587,6 +631,7 @@ class CollisionModel:
         self._cols_key: bytes = b""
         self._cols: tuple[IntArray, IntArray, IntArray, NDArray[np.bool_]] | None = None
         self._columns(dm.dof_idx)
+        self._cols_default = True  # the cache holds dm.dof_idx's columns
         #: Number of pairs the broad phase passed on the last :meth:`rows` call.
         self.last_near = 0
 
@@ -732,7 +777,10 @@ class CollisionModel:
                 width, ``dof_idx`` out of range, ``data`` not of this model (its geom count).
 
         """
-        cols = self._columns(self.dm.dof_idx if dof_idx is None else dof_idx)
+        # (the model's own columns, computed once, unless others were asked for since)
+        cols = (self._cols if dof_idx is None and self._cols_default
+                else self._columns(self.dm.dof_idx if dof_idx is None else dof_idx))
+        self._cols_default = dof_idx is None
         ncols = self._cols_idx.shape[0]
         if not (dt > 0.0 and gain > 0.0):
             raise InvalidInputError(f"dt and gain must be > 0, got dt={dt!r}, gain={gain!r}")
@@ -749,14 +797,22 @@ class CollisionModel:
         if data.geom_xpos.shape[0] != self.model.ngeom:  # (compiled reads follow)
             raise InvalidInputError(f"data has {data.geom_xpos.shape[0]} geoms; this "
                                     f"collision model's MuJoCo model has {self.model.ngeom}")
-        near = self.near_pairs(data)
-        cnt = int(near.shape[0])
-        self.last_near = cnt
         m = self.model
         detect = self.detection_distance
         dist, fromto = self._dist, self._fromto
-        g1l, g2l = self._g1l, self._g2l
         fn = mj_native.GEOM_DISTANCE
+        if fn and self._native and cols is not None:  # all in one compiled call
+            r, cnt = _native_rows(fn, m._address, data._address, data.geom_xpos, data.geom_xmat,
+                                  self._aabb, self._rbound, self.g1, self.g2, detect,
+                                  self._near, dist, fromto, self.b1, self.b2, self._moves,
+                                  cols[1], cols[2], cols[3], data.xanchor, data.xaxis,
+                                  float(margin), gain / dt, G_out, h_out)
+            self.last_near = int(cnt)
+            return int(r)
+        near = self.near_pairs(data)
+        cnt = int(near.shape[0])
+        self.last_near = cnt
+        g1l, g2l = self._g1l, self._g2l
         if fn and self._native:  # one compiled loop over MuJoCo's C function (mj_native)
             hits = int(mj_native._geom_distances(fn, m._address, data._address, near, cnt,
                                                  self.g1, self.g2, detect, dist, fromto))
