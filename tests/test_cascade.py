@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import copy
 import ctypes
+import os
+import pickle
 
 import numpy as np
 import pytest
@@ -12,7 +15,9 @@ from dualarm.control import daqp_native as dn
 from dualarm.control.config import IKConfig
 from dualarm.control.limits import JointPositionLimit, JointVelocityLimit
 from dualarm.control.limits.base import Limit
+from dualarm.control.qp import LOWER_LEVEL_FAILED
 from dualarm.control.tasks import AbsoluteTask, FrameTask, PostureTask, RelativeTask
+from dualarm.control.tasks.base import Task
 from dualarm.errors import SolverError
 from dualarm.experiments import robot as rx
 from dualarm.experiments.robot.schema import parse_experiment
@@ -20,7 +25,11 @@ from dualarm.robot.kinematics import Kinematics
 from dualarm.robot.model import load_default
 from tests.test_robot_qp import _controller, _state
 
-pytestmark = pytest.mark.skipif(not dn.quadprog(), reason="DAQP's C solver is not called here")
+# skipped only where the direct call is not meant to be used (another DAQP version, or turned
+# off): where it is, a failed self-check fails test_the_installed_daqp_is_verified_and_checked
+pytestmark = pytest.mark.skipif(
+    dn._version() not in dn.VERIFIED or os.environ.get("DUALARM_NATIVE_DAQP") == "0",
+    reason="DAQP's C solver is not called with this DAQP version or this environment")
 
 
 @pytest.fixture(scope="module")
@@ -75,6 +84,28 @@ def test_daqp_call_refuses_arrays_it_cannot_point_to():
     with pytest.raises(ValueError, match="C int"):
         dn.DaqpCall(z, np.zeros(2), z, np.zeros(2), np.zeros(2), s.astype(np.int64),
                     np.zeros(2), np.zeros(2))
+    with pytest.raises(ValueError, match=r"lam \(n \+ rows,\).*lam \(2,\)"):
+        # one row of A: the bounds, the senses and lam need 2 + 1 entries
+        dn.DaqpCall(z, np.zeros(2), np.zeros((1, 2)), np.zeros(3), np.zeros(3),
+                    np.zeros(3, dtype=ctypes.c_int), np.zeros(2), np.zeros(2))
+
+
+def test_daqp_call_cannot_be_copied():
+    call = dn.DaqpCall(np.eye(2), np.zeros(2), np.zeros((1, 2)), np.zeros(3), np.zeros(3),
+                       np.zeros(3, dtype=ctypes.c_int), np.zeros(2), np.zeros(3))
+    assert call.max_rows == 1
+    for how in (copy.copy, copy.deepcopy, pickle.dumps):
+        with pytest.raises(TypeError, match="memory addresses"):
+            how(call)
+
+
+def test_a_failing_check_means_the_wrapper(monkeypatch):
+    def broken(fn):
+        raise KeyError("presolve")  # e.g. a keyword daqp.solve no longer has
+
+    monkeypatch.setattr(dn, "_CHECKED", [])
+    monkeypatch.setattr(dn, "_self_check", broken)
+    assert dn.quadprog() == 0
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -106,6 +137,14 @@ def test_the_compiled_cascade_against_collision_rows(dm):
     setup = rx.build(parse_experiment(d))
     ctrl = setup.controller("asymmetric")
     a, b = _pair(setup.dm, ctrl)
+    mus = []  # the damping of every solve of the Python cascade
+    level = b.qp._level
+
+    def spy(li, x_prev, mu):
+        mus.append((li, mu))
+        return level(li, x_prev, mu)
+
+    b.qp._level = spy
     sa = sb = a.initial_state()
     rows = 0
     for _ in range(600):
@@ -114,6 +153,49 @@ def test_the_compiled_cascade_against_collision_rows(dm):
         _same(ia, ib)
         rows += ia.n_rows
     assert rows > 0  # the collision rows were in the QP
+    # the blocked level was solved again with a damping between none and the full one
+    # (mu = mu_b (r / 0.01)^2, the schedule's continuous part)
+    full = b.qp.level_damping
+    assert any(1e-8 < mu < 0.999 * full[li] for li, mu in mus)
+
+
+class _Huge(Task):
+    """One row ``1e100 e_1``: its level's ``H`` (``1e200``) is one DAQP refuses (flag < 0)."""
+
+    def size(self, ctx):
+        return 1
+
+    def fill(self, ctx, J, v):
+        J[...] = 0.0
+        J[0, 1] = 1e100
+        v[...] = 0.0
+
+
+def test_a_lower_level_daqp_cannot_solve_keeps_the_levels_above(dm):
+    lims = (JointPositionLimit(), JointVelocityLimit(), _Loose())
+    a, b = _pair(dm, _controller(dm, ik=IKConfig(hierarchical=True),
+                                 tasks=[[RelativeTask()], [_Huge()]], limits=lims))
+    one = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=True),
+                                      tasks=[[RelativeTask()]], limits=lims), 0.002)
+    st = LoopState(0.0, dm.q_home.copy(), 0.5, 0.5, np.zeros(dm.n_joints))
+    ia, ib = a.command(st), b.command(st)
+    assert ia.status == LOWER_LEVEL_FAILED  # the relative level's solution is kept:
+    assert np.array_equal(ia.qdot, one.command(st).qdot)  # as if it were the only level
+    _same(ia, ib)
+    assert a.qp._flag == b.qp._flag < 0  # DAQP's flag of the failed level, on both paths
+
+
+class _Loose(Limit):
+    """A row ``qdot_0 <= 100`` rad/s that never binds: it sends every level to DAQP."""
+
+    def max_rows(self, ctx):
+        return 1
+
+    def rows(self, ctx, G, h):
+        G[0] = 0.0
+        G[0, 0] = 1.0
+        h[0] = 100.0
+        return 1
 
 
 class _Impossible(Limit):

@@ -13,6 +13,11 @@ It calls the same functions as the Python cascade on the same arrays, in the sam
 and DAQP with the same problem and settings, so its solution is the Python cascade's to the
 bit (``tests/test_cascade.py``). Where the compiled DAQP call is not available
 (:func:`dualarm.control.daqp_native.quadprog` returns 0) the Python cascade runs.
+
+As for :mod:`dualarm.control.fused`: numba checks a cached :func:`cascade` against this file
+only, and it contains the code of the functions it calls (:mod:`dualarm.control.qp`,
+:mod:`dualarm.control.linalg`, :mod:`dualarm.control.daqp_native`); after editing one of
+those in a source checkout, remove the ``__pycache__`` folders.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ from numba import njit
 
 from dualarm.control.daqp_native import solve as daqp_solve
 from dualarm.control.linalg import cholesky_solve, equality_solve
-from dualarm.control.qp import (
+from dualarm.control.qp_kernels import (
     DAQP_FOUND,
     LOWER_LEVEL_FAILED,
     block_residual,
@@ -71,14 +76,16 @@ def cascade(n_levels, exact, r_blocked, ldamp, A, v, wl, br, R0, n, wmin, zero, 
     """The cascade over ``n_levels`` levels; the solution in ``xs[0]``.
 
     Returns ``(status, active bounds, flag)``: status 1, or :data:`LOWER_LEVEL_FAILED` when a
-    lower level failed (the levels above are solved), or -1 when the first level failed
-    (``flag``: DAQP's). ``exact``: the exact solve's damping scale; ``r_blocked``: the
-    residual of full damping; ``ldamp``, ``wmin``: per level; ``xs``: ``(3, n_var)``
-    scratch (accepted, exact, damped). The steps of ``Assembler._solve_cascade``.
+    lower level failed (the levels above are solved), or -1 when the first level failed;
+    ``flag``: DAQP's flag of the last solve it could not make (0: none). ``exact``: the exact
+    solve's damping scale; ``r_blocked``: the residual of full damping; ``ldamp``, ``wmin``:
+    per level; ``xs``: ``(3, n_var)`` scratch (accepted, exact, damped). The steps of
+    ``Assembler._solve_cascade``.
     """
     status = 1
     n_active = 0
     has_prev = False
+    failed = 0  # the flag of the last solve DAQP could not make
     xp, xe, xm = xs[0], xs[1], xs[2]
     for li in range(n_levels):
         na, flag = _level(li, has_prev, exact, A, v, wl, br, R0, n, wmin, zero, R, r, H, c, G,
@@ -86,7 +93,8 @@ def cascade(n_levels, exact, r_blocked, ldamp, A, v, wl, br, R0, n, wmin, zero, 
                           prob_i32, prob_u64, res_i32, a_ptr, xd, lam, xe)
         if na >= 0:
             res = block_residual(A, v, wl, xe, br[li], br[li + 1])
-            mu = ldamp[li] * min(1.0, (res / r_blocked) ** 2)
+            q = res / r_blocked
+            mu = ldamp[li] * min(1.0, q * q)
             if mu > exact * 10.0:
                 nd, fd = _level(li, has_prev, mu, A, v, wl, br, R0, n, wmin, zero, R, r, H, c,
                                 G, h, k, lower, upper, L, Y, S, xc, xp, Ain, bu, bl, sense, fn,
@@ -94,12 +102,16 @@ def cascade(n_levels, exact, r_blocked, ldamp, A, v, wl, br, R0, n, wmin, zero, 
                 if nd >= 0:
                     xe[:] = xm
                     na = nd
+                else:
+                    failed = fd
+        else:
+            failed = flag
         if na < 0:
             if not has_prev:
-                return -1, 0, flag
+                return -1, 0, failed
             status = LOWER_LEVEL_FAILED
             break
         xp[:] = xe
         n_active = na
         has_prev = True
-    return status, n_active, 0
+    return status, n_active, failed

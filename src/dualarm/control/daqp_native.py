@@ -18,7 +18,8 @@ signature of ``daqp.solve``. So that a layout that does not match cannot be used
 * before first use, :func:`quadprog` solves a small QP with bounds, inequalities and
   equalities both ways and keeps the compiled path only if solution, multipliers and exit
   flag equal the wrapper's to the bit;
-* ``DUALARM_NATIVE_DAQP=0`` in the environment turns it off.
+* ``DUALARM_NATIVE_DAQP=0`` in the environment turns it off (read once a process, at its
+  first hierarchical QP).
 
 Otherwise :func:`quadprog` returns 0 and the callers use ``daqp.solve``, with the same
 results. DAQP is plain C (no error handler that ends the process); it allocates and frees
@@ -152,7 +153,9 @@ class DaqpCall:
     ``blower[n + i] <= A[i] x <= bupper[n + i]`` for the first ``m_rows`` rows of ``A``
     (``sense`` as in ``daqp.solve``); DAQP writes ``x`` and ``lam`` (``n + m_rows``).
     Every array must be C-contiguous float64 (``sense`` C int), stay alive and keep its
-    place in memory while the object is used: the structures hold their addresses.
+    place in memory while the object is used: the structures hold their addresses (so the
+    object cannot be copied). The shapes are checked here; :func:`solve` checks nothing, its
+    ``m_rows`` must be at most :attr:`max_rows`.
     """
 
     def __init__(self, H: Any, f: Any, A: Any, bupper: Any, blower: Any, sense: Any,
@@ -163,6 +166,17 @@ class DaqpCall:
         if sense.dtype != np.dtype(c_int) or not sense.flags.c_contiguous:
             raise ValueError("DaqpCall needs a C-contiguous C int sense array")
         n = int(H.shape[0])
+        #: the largest ``m_rows`` of a solve (``A``'s rows, ``n + rows`` bounds)
+        self.max_rows = int(A.shape[0]) if A.ndim == 2 else -1
+        m = n + self.max_rows
+        if (H.shape != (n, n) or f.shape != (n,) or x.shape != (n,) or A.ndim != 2
+                or A.shape[1] != n
+                or not all(a.shape == (m,) for a in (bupper, blower, sense, lam))):
+            raise ValueError(
+                f"DaqpCall needs H (n, n), f and x (n,), A (rows, n), bupper, blower, sense "
+                f"and lam (n + rows,); got H {H.shape}, f {f.shape}, x {x.shape}, A {A.shape}, "
+                f"bupper {bupper.shape}, blower {blower.shape}, sense {sense.shape}, "
+                f"lam {lam.shape}")
         self._keep = (H, f, A, bupper, blower, sense, x, lam)
         self.buffer = np.zeros(ctypes.sizeof(Problem) + ctypes.sizeof(Result)
                                 + ctypes.sizeof(Settings) + 16, np.uint8)
@@ -184,6 +198,12 @@ class DaqpCall:
         self.prob_u64 = self.buffer[:ctypes.sizeof(Problem)].view(np.uint64)
         self.res_i32 = self.buffer[o_res:o_res + ctypes.sizeof(Result)].view(np.int32)
         self.a_ptr = int(A.ctypes.data)
+
+    def __reduce__(self) -> Any:
+        # the structures hold the addresses of this process's arrays: a copy (copy, deepcopy,
+        # pickle) would solve on the original's memory, or on none in another process
+        raise TypeError("a DaqpCall holds memory addresses and cannot be copied or pickled; "
+                        "build a new one on the copy's arrays")
 
 
 def _self_check(fn: int) -> bool:
@@ -218,6 +238,11 @@ def quadprog() -> int:
     The first call runs the self-check (module docstring); later ones return its outcome.
     """
     if not _CHECKED:
-        fn = _address()
-        _CHECKED.append(fn if fn and _self_check(fn) else 0)
+        fn = 0
+        try:
+            fn = _address()
+            ok = bool(fn) and _self_check(fn)
+        except Exception:  # noqa: BLE001 - any surprise (a changed signature, a compile
+            ok = False  # error) means the wrapper, not the direct call
+        _CHECKED.append(fn if ok else 0)
     return _CHECKED[0]

@@ -52,26 +52,31 @@ import daqp
 import numpy as np
 from numba import njit
 
+from dualarm.control import daqp_native
 from dualarm.control.arena import Arena
+from dualarm.control.cascade import cascade
 from dualarm.control.daqp_flags import daqp_reason
 from dualarm.control.limits.base import Limit
 from dualarm.control.limits.joint_position import JointPositionLimit
 from dualarm.control.limits.joint_velocity import JointVelocityLimit
 from dualarm.control.linalg import cholesky_solve, equality_solve
+from dualarm.control.qp_kernels import (
+    DAQP_FOUND,
+    LOWER_LEVEL_FAILED,
+    accumulate,
+    block_residual,
+    count_active,
+    level_qp,
+    stack_level,
+)
 from dualarm.control.tasks.base import JointTask, Task, TickContext
 from dualarm.control.tasks.kernels import position_box, symmetric_box
 from dualarm.errors import InvalidInputError, SolverError
 from dualarm.interrupts import critical
 from dualarm.rotations import Array
 
-DAQP_FOUND = (1, 2, 3)
-"""DAQP exit flags that mean a solution was found: 1 optimal, 2 soft optimal, 3 (hierarchy) no
-degrees of freedom left for the remaining levels (the levels above are solved)."""
 R_BLOCKED = 1e-2
 """Weighted residual (m/s, rad/s) at which a blocked hierarchy level gets the full damping."""
-LOWER_LEVEL_FAILED = 3
-"""Status of a hierarchical solve whose lower level could not be solved (the levels above are):
-not a failure, but recorded."""
 _BIG = 1e30
 
 
@@ -151,66 +156,6 @@ def _failed(message: str, problem: QPProblem | None, flag: int) -> SolverError:
 
 # ----------------------------------------------------------------------------- compiled
 @njit(cache=True, nogil=True)
-def accumulate(A, v, w, m, dw, dv, R, r, H, c):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """``H = sum_i w_i a_i a_i^T + diag(dw) + R``, ``c = -sum_i w_i v_i a_i - dv + r``.
-
-    Rows ``a_i = A[i]`` for ``i < m``; ``dw``/``dv``: the joint tasks' weights and weighted
-    targets, per variable and already summed (``dw = sum_j w_j``, ``dv = sum_j w_j v_j``).
-    """
-    # row by row over the whole square (fixed-length contiguous inner loops, which
-    # vectorise: 2.5x faster than entry by entry at 14 variables), then the upper triangle
-    # mirrored; each entry sums its terms in the order of the rows, as an entry-by-entry
-    # sum does, so the result is the same to the bit
-    nv = H.shape[0]
-    for i in range(nv):
-        for j in range(nv):
-            H[i, j] = R[i, j]
-        c[i] = r[i] - dv[i]
-    for k in range(m):
-        wk = w[k]
-        wv = wk * v[k]
-        for i in range(nv):
-            ai = wk * A[k, i]
-            for j in range(nv):
-                H[i, j] += ai * A[k, j]
-            c[i] -= wv * A[k, i]
-    for i in range(nv):
-        for j in range(i + 1, nv):
-            H[j, i] = H[i, j]
-        H[i, i] += dw[i]
-
-
-@njit(cache=True, nogil=True)
-def level_qp(A, v, w, r0, r1, R0, n, mu_w, zero, R, r, H, c):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """One cascade level's ``H`` and ``c`` (in place).
-
-    ``R = R0 + mu_w I_n`` (the damping on the first ``n`` variables, ``qdot``), then
-    :func:`accumulate` of rows ``r0:r1`` of ``A``, ``v``, ``w``.
-
-    The same operations in the same order as ``R = R0.copy(); R[d, d] += mu_w`` followed by
-    :func:`accumulate` in numpy (the same bits), in one call: the numpy fancy-index update
-    alone cost 6-8 us a level.
-    """
-    nv = R.shape[0]
-    for i in range(nv):
-        for j in range(nv):
-            R[i, j] = R0[i, j]
-    for d in range(n):
-        R[d, d] += mu_w
-    accumulate(A[r0:r1], v[r0:r1], w[r0:r1], r1 - r0, zero, zero, R, r, H, c)
-
-
-@njit(cache=True, nogil=True)
-def count_active(lam, n):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """Nonzero multipliers among the first ``n`` (the joints' bounds at their limit)."""
-    k = 0
-    for i in range(n):
-        if lam[i] != 0.0:
-            k += 1
-    return k
-
-
-@njit(cache=True, nogil=True)
 def row_residuals(A, v, x, starts, out):  # type: ignore[no-untyped-def]  # pragma: no cover
     """``out[t] = |A_t x - v_t|`` for the row blocks ``starts[t]:starts[t + 1]``."""
     for t in range(starts.shape[0] - 1):
@@ -267,48 +212,6 @@ def empty_joint(lower, upper, n):  # type: ignore[no-untyped-def]  # pragma: no 
         if lower[j] > upper[j]:
             return j
     return -1
-
-
-@njit(cache=True, nogil=True)
-def stack_level(G, h, k, A, ne, x, lower, upper, Ain, bu, bl, sense):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """One cascade level's constraints into DAQP's arrays (in place).
-
-    Bounds ``lower, upper`` (``nv``), inequality rows ``G[:k] x <= h[:k]``, and equalities
-    ``A[:ne] y = A[:ne] x`` (the achieved task values of the levels above, ``x`` their
-    solution).
-    """
-    nv = lower.shape[0]
-    for j in range(nv):
-        bu[j] = upper[j]
-        bl[j] = lower[j]
-        sense[j] = 0
-    for i in range(k):
-        for j in range(nv):
-            Ain[i, j] = G[i, j]
-        bu[nv + i] = h[i]
-        bl[nv + i] = -1e30
-        sense[nv + i] = 0
-    for i in range(ne):
-        s = 0.0
-        for j in range(nv):
-            a = A[i, j]
-            Ain[k + i, j] = a
-            s += a * x[j]
-        bu[nv + k + i] = s
-        bl[nv + k + i] = s
-        sense[nv + k + i] = 5
-
-
-@njit(cache=True, nogil=True)
-def block_residual(A, v, w, x, r0, r1):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """Weighted residual ``sqrt(sum_i w_i (A_i x - v_i)^2)`` over rows ``r0:r1``."""
-    s = 0.0
-    for i in range(r0, r1):
-        e = -v[i]
-        for j in range(x.shape[0]):
-            e += A[i, j] * x[j]
-        s += w[i] * e * e
-    return math.sqrt(s)
 
 
 # ----------------------------------------------------------------------------- assembler
@@ -503,9 +406,6 @@ class Assembler:
 
     def _native_cascade(self) -> tuple[Any, tuple[Any, ...], tuple[Any, ...]] | None:
         """The compiled cascade and its arguments, if DAQP's C solver can be called."""
-        from dualarm.control import daqp_native
-        from dualarm.control.cascade import cascade
-
         fn = daqp_native.quadprog()
         if not fn:
             return None
@@ -654,8 +554,9 @@ class Assembler:
         if self._native is not None:
             fn, pre, post = self._native
             status, n_active, flag = fn(*pre, self.k, *post)
+            if flag:
+                self._flag = int(flag)  # (the last level DAQP could not solve)
             if status < 0:
-                self._flag = int(flag)
                 raise _failed("hierarchical joint-velocity QP failed at level 1: DAQP "
                               f"{daqp_reason(self._flag)}", self.problem(), self._flag)
             return QPResult(self._xs[0].copy(), int(status), int(n_active))
@@ -675,7 +576,8 @@ class Assembler:
             sol = self._level(li, x_prev, self.EXACT_DAMPING_SCALE)
             if sol is not None:
                 res = self._weighted_residual(li, sol[0])
-                mu = self.level_damping[li] * min(1.0, (res / R_BLOCKED) ** 2)
+                q = res / R_BLOCKED  # (q * q, not q ** 2: libm's pow, not the product)
+                mu = self.level_damping[li] * min(1.0, q * q)
                 if mu > self.EXACT_DAMPING_SCALE * 10.0:
                     damped = self._level(li, x_prev, mu)
                     if damped is not None:
