@@ -224,3 +224,34 @@ def test_a_first_level_daqp_cannot_solve_fails_the_same_way(dm):
     ia, ib = a.command(st), b.command(st)
     assert ia.status < 0 and np.all(ia.qdot == 0.0)
     _same(ia, ib)
+
+
+@pytest.mark.parametrize("case", ["slow joints", "collision rows", "hard relative task"])
+def test_the_weighted_qps_daqp_solve_is_the_wrappers_to_the_bit(dm, case):
+    # weighted QPs that DAQP solves (the minimiser leaves the box, inequality rows, an
+    # equality): the direct call and daqp.solve on the same assembled problem
+    model = dm
+    if case == "slow joints":
+        ctrl = _controller(dm, limits=(JointPositionLimit(),
+                                       JointVelocityLimit(v_max=(0.05,) * dm.n_joints)))
+    elif case == "collision rows":  # the weighted QP of the collision example
+        setup = rx.build(rx.load_experiment("examples/robot_collision.toml"))
+        model, ctrl = setup.dm, setup.controller("asymmetric")
+        assert ctrl.ik.collision and not ctrl.ik.hierarchical
+    else:
+        ctrl = _controller(dm, ik=IKConfig(hard_relative=True))
+    a, b = ControlTick(model, ctrl, 0.002), ControlTick(model, ctrl, 0.002)
+    assert a.qp._native_w is not None
+    b.qp._native_w = None
+    sa = sb = a.initial_state()
+    bound = rows = 0
+    for _ in range(200):
+        sa, ia = a.step(sa)
+        sb, ib = b.step(sb)
+        _same(ia, ib)
+        bound += ia.n_at_bound
+        rows += ia.n_rows
+    if case == "slow joints":
+        assert bound > 0  # DAQP ran with joints at their bounds
+    if case == "collision rows":
+        assert rows > 0

@@ -1,9 +1,10 @@
 """DAQP's C solver called from compiled code, without a Python call per solve.
 
 The cascade of the hierarchical QP (:mod:`dualarm.control.cascade`) solves two or three
-QPs a tick. Through the Python wrapper (``daqp.solve``) each solve costs, besides DAQP's own
-work (set-up and active-set iterations, 2-7 us at 14 variables), about 6 us of argument
-conversion, output arrays and the result dictionary. Here the solve is DAQP's C entry point
+QPs a tick, the weighted QP one where the unconstrained minimiser leaves the box. Through the
+Python wrapper (``daqp.solve``) each solve costs, besides DAQP's own work (set-up and
+active-set iterations, 2-7 us at 14 variables), about 6 us of argument conversion, output
+arrays and the result dictionary. Here the solve is DAQP's C entry point
 ``daqp_quadprog(DAQPResult*, DAQPProblem*, DAQPSettings*)`` of the very extension module the
 ``daqp`` package loaded, called through its address from numba.
 
@@ -18,8 +19,8 @@ signature of ``daqp.solve``. So that a layout that does not match cannot be used
 * before first use, :func:`quadprog` solves a small QP with bounds, inequalities and
   equalities both ways and keeps the compiled path only if solution, multipliers and exit
   flag equal the wrapper's to the bit;
-* ``DUALARM_NATIVE_DAQP=0`` in the environment turns it off (read once a process, at its
-  first hierarchical QP).
+* ``DUALARM_NATIVE_DAQP=0`` in the environment turns it off (read once a process, when its
+  first QP solved by DAQP is built).
 
 Otherwise :func:`quadprog` returns 0 and the callers use ``daqp.solve``, with the same
 results. DAQP is plain C (no error handler that ends the process); it allocates and frees

@@ -16,10 +16,12 @@ bounds ``lower <= x <= upper`` and rows ``G x <= h``; a regularisation ``1/2 x^T
 i.e. ``H = sum_t w_t A_t^T A_t + R``, ``c = -sum_t w_t A_t^T v_t + r``; a joint task
 (``A = I``) adds ``w I`` without forming rows, and a task that overrides
 :meth:`~dualarm.control.tasks.Task.add_weighted` adds its own terms (the block-diagonal
-:class:`~dualarm.control.tasks.NullSpacePostureTask`). Solved by DAQP directly
-(``daqp.solve``), after
-trying the unconstrained minimiser (Cholesky) when no inequality row is present: if the box
-holds it, it is the optimum. Any other ``qpsolvers`` backend can be named.
+:class:`~dualarm.control.tasks.NullSpacePostureTask`). Solved by DAQP directly (its C
+solver called from compiled code, :mod:`dualarm.control.daqp_native`, where the installed
+DAQP version is verified; ``daqp.solve`` elsewhere, with the same results), after trying the
+unconstrained minimiser (Cholesky) when no inequality row is present: if the box holds it,
+it is the optimum. Any other ``qpsolvers`` backend can be named. The hierarchy's cascade
+runs as one compiled call (:mod:`dualarm.control.cascade`) under the same condition.
 
 **Hierarchical (lexicographic) QP**, a cascade of QPs (Kanoun et al. 2011): level ``k``
 solves ``min 1/2 sum_t (w_t / w_max) |A_t x - v_t|^2 + 1/2 mu w_min |qdot|^2`` subject to
@@ -68,6 +70,7 @@ from dualarm.control.qp_kernels import (
     count_active,
     level_qp,
     stack_level,
+    stack_weighted,
 )
 from dualarm.control.tasks.base import JointTask, Task, TickContext
 from dualarm.control.tasks.kernels import position_box, symmetric_box
@@ -403,6 +406,24 @@ class Assembler:
         self._lo_q = self.lower[:n]
         self._hi_q = self.upper[:n]
         self._native = self._native_cascade() if self.hierarchical else None
+        self._native_w = (self._native_weighted() if not self.hierarchical
+                          and solver.solver == "daqp" else None)
+
+    def _native_weighted(self) -> tuple[Any, ...] | None:
+        """The weighted QP's DAQP solve through DAQP's C solver: its buffers and arguments."""
+        fn = daqp_native.quadprog()
+        if not fn:
+            return None
+        nv = self.n_var
+        rows = self.max_g + int(self.hard.shape[0])
+        Ain = np.zeros((max(rows, 1), nv))
+        bu, bl = np.zeros(nv + Ain.shape[0]), np.zeros(nv + Ain.shape[0])
+        sense = np.zeros(nv + Ain.shape[0], dtype=c_int)
+        x, lam = np.zeros(nv), np.zeros(nv + Ain.shape[0])
+        call = daqp_native.DaqpCall(self.H, self.c, Ain, bu, bl, sense, x, lam)
+        self._daqp_call_w = call  # (holds the structures the addresses point to)
+        return (fn, call.addr, call.prob_i32, call.prob_u64, call.res_i32, call.a_ptr, Ain,
+                bu, bl, sense, x, lam)
 
     def _native_cascade(self) -> tuple[Any, tuple[Any, ...], tuple[Any, ...]] | None:
         """The compiled cascade and its arguments, if DAQP's C solver can be called."""
@@ -524,6 +545,16 @@ class Assembler:
         k = self.k
         s = self.solver
         ne = self.hard.shape[0]
+        if s.solver == "daqp" and self._native_w is not None:
+            # DAQP's C solver on the same arrays daqp.solve would get (the same solution)
+            fn, addr, p32, p64, r32, a_ptr, Ain, bu, bl, sense, x, lam = self._native_w
+            m = stack_weighted(self.G, self.h, k, self.A, self.v, self.hard, self.lower,
+                               self.upper, Ain, bu, bl, sense)
+            flag = daqp_native.solve(fn, addr, p32, p64, r32, m, a_ptr)
+            if flag not in DAQP_FOUND:
+                raise _failed(f"joint-velocity QP failed: DAQP {daqp_reason(flag)}",
+                              self.problem(), int(flag))
+            return QPResult(x.copy(), int(flag), count_active(lam, self.n))
         if s.solver == "daqp":
             nv = self.n_var
             if k or ne:

@@ -119,3 +119,33 @@ def block_residual(A, v, w, x, r0, r1):  # type: ignore[no-untyped-def]  # pragm
             e += A[i, j] * x[j]
         s += w[i] * e * e
     return math.sqrt(s)
+
+
+@njit(cache=True, nogil=True)
+def stack_weighted(G, h, k, A, v, hard, lower, upper, Ain, bu, bl, sense):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The weighted QP's constraints into DAQP's arrays (in place); returns their row count.
+
+    Bounds ``lower, upper`` (``nv``), then the rows ``G[:k] x <= h[:k]``, then the hard tasks'
+    rows as equalities ``A[hard] x = v[hard]``: what ``np.concatenate`` makes of them in
+    :meth:`Assembler.solve_assembled <dualarm.control.qp.Assembler.solve_assembled>`.
+    """
+    nv = lower.shape[0]
+    for j in range(nv):
+        bu[j] = upper[j]
+        bl[j] = lower[j]
+        sense[j] = 0
+    for i in range(k):
+        for j in range(nv):
+            Ain[i, j] = G[i, j]
+        bu[nv + i] = h[i]
+        bl[nv + i] = -1e30
+        sense[nv + i] = 0
+    ne = hard.shape[0]
+    for e in range(ne):
+        r = hard[e]
+        for j in range(nv):
+            Ain[k + e, j] = A[r, j]
+        bu[nv + k + e] = v[r]
+        bl[nv + k + e] = v[r]
+        sense[nv + k + e] = 5
+    return k + ne
