@@ -108,8 +108,8 @@ def main() -> None:
     for v in variants:
         d, w = best[(v, True)], best[(v, False)]
         print(f"  {v:20s} direct call {d:7.1f} us   daqp.solve {w:7.1f} us   "
-              f"ratio {d / w:.2f}   (ticks with an active bound or row: "
-              f"{daqp_share[v]:.0%})")
+              f"ratio {d / w:.2f}   (ticks with a joint at a bound or collision rows in "
+              f"the QP: {daqp_share[v]:.0%})")
         out[v] = {"direct_us": round(d, 2), "wrapper_us": round(w, 2),
                   "ratio": round(d / w, 4), "active_share": round(daqp_share[v], 3)}
     print(f"  the same commands to the bit on every timed tick: {same}")

@@ -4,21 +4,24 @@ from __future__ import annotations
 
 import copy
 import ctypes
+import dataclasses
 import os
 import pickle
 
 import numpy as np
 import pytest
 
+from dualarm import laws
 from dualarm.control import ControlTick, LoopState
 from dualarm.control import daqp_native as dn
+from dualarm.control.alpha import QPAlpha
 from dualarm.control.config import IKConfig
 from dualarm.control.limits import JointPositionLimit, JointVelocityLimit
 from dualarm.control.limits.base import Limit
 from dualarm.control.qp import LOWER_LEVEL_FAILED
 from dualarm.control.tasks import AbsoluteTask, FrameTask, PostureTask, RelativeTask
 from dualarm.control.tasks.base import Task
-from dualarm.errors import SolverError
+from dualarm.errors import InvalidInputError, SolverError
 from dualarm.experiments import robot as rx
 from dualarm.experiments.robot.schema import parse_experiment
 from dualarm.robot.kinematics import Kinematics
@@ -226,22 +229,30 @@ def test_a_first_level_daqp_cannot_solve_fails_the_same_way(dm):
     _same(ia, ib)
 
 
-@pytest.mark.parametrize("case", ["slow joints", "collision rows", "hard relative task"])
+@pytest.mark.parametrize("case", ["slow joints", "collision rows", "hard relative task",
+                                  "hard task and collision rows", "QP alpha, slow joints"])
 def test_the_weighted_qps_daqp_solve_is_the_wrappers_to_the_bit(dm, case):
     # weighted QPs that DAQP solves (the minimiser leaves the box, inequality rows, an
     # equality): the direct call and daqp.solve on the same assembled problem
     model = dm
+    slow = (JointPositionLimit(), JointVelocityLimit(v_max=(0.05,) * dm.n_joints))
     if case == "slow joints":
-        ctrl = _controller(dm, limits=(JointPositionLimit(),
-                                       JointVelocityLimit(v_max=(0.05,) * dm.n_joints)))
-    elif case == "collision rows":  # the weighted QP of the collision example
+        ctrl = _controller(dm, limits=slow)
+    elif case == "QP alpha, slow joints":  # two more variables, the cooperation
+        ctrl = _controller(dm, limits=slow, cooperation=QPAlpha(), law_p=laws.symmetric(),
+                           law_w=laws.symmetric())
+    elif "collision rows" in case:  # the weighted QP of the collision example
         setup = rx.build(rx.load_experiment("examples/robot_collision.toml"))
         model, ctrl = setup.dm, setup.controller("asymmetric")
         assert ctrl.ik.collision and not ctrl.ik.hierarchical
+        if "hard" in case:  # inequality rows and equalities in one QP
+            ctrl = dataclasses.replace(ctrl, ik=dataclasses.replace(ctrl.ik, hard_relative=True))
     else:
         ctrl = _controller(dm, ik=IKConfig(hard_relative=True))
     a, b = ControlTick(model, ctrl, 0.002), ControlTick(model, ctrl, 0.002)
     assert a.qp._native_w is not None
+    assert (a.qp.hard.size > 0) == ("hard" in case)
+    assert (a.qp.n_var > a.qp.n) == ("alpha" in case)
     b.qp._native_w = None
     sa = sb = a.initial_state()
     bound = rows = 0
@@ -251,7 +262,29 @@ def test_the_weighted_qps_daqp_solve_is_the_wrappers_to_the_bit(dm, case):
         _same(ia, ib)
         bound += ia.n_at_bound
         rows += ia.n_rows
-    if case == "slow joints":
+    if "slow" in case:
         assert bound > 0  # DAQP ran with joints at their bounds
-    if case == "collision rows":
+    if "collision rows" in case:
         assert rows > 0
+
+
+class _TooMany(Limit):
+    """Says one row at most, writes one and returns 2: a broken contract."""
+
+    def max_rows(self, ctx):
+        return 1
+
+    def rows(self, ctx, G, h):
+        G[0] = 0.0
+        h[0] = 1.0
+        return 2
+
+
+@pytest.mark.parametrize("hierarchical", [False, True])
+def test_a_limit_that_returns_more_rows_than_it_may_is_refused(dm, hierarchical):
+    lims = (JointPositionLimit(), JointVelocityLimit(), _TooMany())
+    tick = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=hierarchical),
+                                       limits=lims), 0.002)
+    st = LoopState(0.0, dm.q_home.copy(), 0.5, 0.5, np.zeros(dm.n_joints))
+    with pytest.raises(InvalidInputError, match=r"wrote 2 rows.*max_rows\(\) = 1"):
+        tick.command(st)

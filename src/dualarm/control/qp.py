@@ -478,7 +478,12 @@ class Assembler:
         k = 0
         for lim in self.row_limits:
             mk = lim.max_rows(ctx)
-            k += int(lim.rows(ctx, self.G[k:k + mk], self.h[k:k + mk]))
+            r = int(lim.rows(ctx, self.G[k:k + mk], self.h[k:k + mk]))
+            if not 0 <= r <= mk:  # (the compiled solves read k rows of G and h)
+                raise InvalidInputError(
+                    f"limit {lim!r} wrote {r} rows; rows() must return a count in "
+                    f"[0, max_rows() = {mk}]")
+            k += r
         self.k = k
 
     def weighted(self) -> None:
