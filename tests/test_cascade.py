@@ -175,7 +175,7 @@ class _Huge(Task):
 
 
 def test_a_lower_level_daqp_cannot_solve_keeps_the_levels_above(dm):
-    lims = (JointPositionLimit(), JointVelocityLimit(), _Loose())
+    lims = (JointPositionLimit(), JointVelocityLimit(), _Row(100.0))
     a, b = _pair(dm, _controller(dm, ik=IKConfig(hierarchical=True),
                                  tasks=[[RelativeTask()], [_Huge()]], limits=lims))
     one = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=True),
@@ -188,8 +188,15 @@ def test_a_lower_level_daqp_cannot_solve_keeps_the_levels_above(dm):
     assert a.qp._flag == b.qp._flag < 0  # DAQP's flag of the failed level, on both paths
 
 
-class _Loose(Limit):
-    """A row ``qdot_0 <= 100`` rad/s that never binds: it sends every level to DAQP."""
+class _Row(Limit):
+    """One row ``qdot_0 <= bound`` (rad/s); ``rows()`` returns ``count`` (1 keeps the contract).
+
+    ``bound = 100`` never binds but sends every level to DAQP; ``-10`` is outside the velocity
+    limit, so no level is feasible.
+    """
+
+    def __init__(self, bound, count=1):
+        self.bound, self.count = bound, count
 
     def max_rows(self, ctx):
         return 1
@@ -197,25 +204,12 @@ class _Loose(Limit):
     def rows(self, ctx, G, h):
         G[0] = 0.0
         G[0, 0] = 1.0
-        h[0] = 100.0
-        return 1
-
-
-class _Impossible(Limit):
-    """A row ``qdot_0 <= -10`` rad/s: outside the velocity limit, so no level is feasible."""
-
-    def max_rows(self, ctx):
-        return 1
-
-    def rows(self, ctx, G, h):
-        G[0] = 0.0
-        G[0, 0] = 1.0
-        h[0] = -10.0
-        return 1
+        h[0] = self.bound
+        return self.count
 
 
 def test_a_first_level_daqp_cannot_solve_fails_the_same_way(dm):
-    lims = (JointPositionLimit(), JointVelocityLimit(), _Impossible())
+    lims = (JointPositionLimit(), JointVelocityLimit(), _Row(-10.0))
     a, b = _pair(dm, _controller(dm, ik=IKConfig(hierarchical=True), limits=lims))
     st = LoopState(0.0, dm.q_home.copy(), 0.5, 0.5, np.zeros(dm.n_joints))
     errors = []
@@ -268,21 +262,10 @@ def test_the_weighted_qps_daqp_solve_is_the_wrappers_to_the_bit(dm, case):
         assert rows > 0
 
 
-class _TooMany(Limit):
-    """Says one row at most, writes one and returns 2: a broken contract."""
-
-    def max_rows(self, ctx):
-        return 1
-
-    def rows(self, ctx, G, h):
-        G[0] = 0.0
-        h[0] = 1.0
-        return 2
-
-
 @pytest.mark.parametrize("hierarchical", [False, True])
 def test_a_limit_that_returns_more_rows_than_it_may_is_refused(dm, hierarchical):
-    lims = (JointPositionLimit(), JointVelocityLimit(), _TooMany())
+    # says one row at most, returns 2: a broken contract
+    lims = (JointPositionLimit(), JointVelocityLimit(), _Row(1.0, count=2))
     tick = ControlTick(dm, _controller(dm, ik=IKConfig(hierarchical=hierarchical),
                                        limits=lims), 0.002)
     st = LoopState(0.0, dm.q_home.copy(), 0.5, 0.5, np.zeros(dm.n_joints))

@@ -405,36 +405,29 @@ class Assembler:
         self.alpha_bounds = (-0.5, 0.5)
         self._lo_q = self.lower[:n]
         self._hi_q = self.upper[:n]
-        self._native = self._native_cascade() if self.hierarchical else None
-        self._native_w = (self._native_weighted() if not self.hierarchical
-                          and solver.solver == "daqp" else None)
+        # DAQP's C solver on the buffers above (dualarm.control.daqp_native), for the cascade
+        # in one compiled call or for the weighted QP's DAQP solve; None: daqp.solve
+        self._daqp_fn = daqp_native.quadprog() if solver.solver == "daqp" else 0
+        call = self._daqp_call() if self._daqp_fn else None
+        self._native = self._cascade_args(call) if call and self.hierarchical else None
+        self._native_w = call if call and not self.hierarchical else None
 
-    def _native_weighted(self) -> tuple[Any, ...] | None:
-        """The weighted QP's DAQP solve through DAQP's C solver: its buffers and arguments."""
-        fn = daqp_native.quadprog()
-        if not fn:
-            return None
-        nv = self.n_var
-        rows = self.max_g + int(self.hard.shape[0])
-        Ain = np.zeros((max(rows, 1), nv))
-        bu, bl = np.zeros(nv + Ain.shape[0]), np.zeros(nv + Ain.shape[0])
-        sense = np.zeros(nv + Ain.shape[0], dtype=c_int)
-        x, lam = np.zeros(nv), np.zeros(nv + Ain.shape[0])
-        call = daqp_native.DaqpCall(self.H, self.c, Ain, bu, bl, sense, x, lam)
-        self._daqp_call_w = call  # (holds the structures the addresses point to)
-        return (fn, call.addr, call.prob_i32, call.prob_u64, call.res_i32, call.a_ptr, Ain,
-                bu, bl, sense, x, lam)
+    def _daqp_call(self) -> daqp_native.DaqpCall:
+        """The DAQP structures on ``H``, ``c`` and the constraint buffers.
 
-    def _native_cascade(self) -> tuple[Any, tuple[Any, ...], tuple[Any, ...]] | None:
-        """The compiled cascade and its arguments, if DAQP's C solver can be called."""
-        fn = daqp_native.quadprog()
-        if not fn:
-            return None
+        ``_Ain``, ``_bu``, ``_bl``, ``_sense`` have room for every row limit's rows and every
+        task row: a cascade level's equalities, or the weighted QP's hard rows.
+        """
         nv = self.n_var
-        xd = np.zeros(nv)
-        lam = np.zeros(self._bu.shape[0])
-        call = daqp_native.DaqpCall(self.H, self.c, self._Ain, self._bu, self._bl, self._sense,
-                                    xd, lam)
+        self._xd = np.zeros(nv)
+        self._lam = np.zeros(self._bu.shape[0])
+        return daqp_native.DaqpCall(self.H, self.c, self._Ain, self._bu, self._bl, self._sense,
+                                    self._xd, self._lam)
+
+    def _cascade_args(self, call: daqp_native.DaqpCall) -> tuple[Any, tuple[Any, ...],
+                                                                    tuple[Any, ...]]:
+        """The compiled cascade and its arguments (before and after the row count ``k``)."""
+        nv = self.n_var
         self._xs = np.zeros((3, nv))
         pre = (len(self.levels), self.EXACT_DAMPING_SCALE, R_BLOCKED,
                np.asarray(self.level_damping, dtype=np.float64), self.A, self.v, self._wl,
@@ -442,9 +435,8 @@ class Assembler:
                np.asarray(self._wmin, dtype=np.float64), self._zero_d, self.R_level, self.r,
                self.H, self.c, self.G, self.h)
         post = (self.lower, self.upper, self.L, self._Y, self._S, self.x, self._xs, self._Ain,
-                self._bu, self._bl, self._sense, fn, call.addr, call.prob_i32, call.prob_u64,
-                call.res_i32, call.a_ptr, xd, lam)
-        self._daqp_call = call  # (holds the structures the addresses point to)
+                self._bu, self._bl, self._sense, self._daqp_fn, call.addr, call.prob_i32,
+                call.prob_u64, call.res_i32, call.a_ptr, self._xd, self._lam)
         return cascade, pre, post
 
     # -- assembly ---------------------------------------------------------------------
@@ -550,16 +542,17 @@ class Assembler:
         k = self.k
         s = self.solver
         ne = self.hard.shape[0]
-        if s.solver == "daqp" and self._native_w is not None:
+        call = self._native_w
+        if call is not None:
             # DAQP's C solver on the same arrays daqp.solve would get (the same solution)
-            fn, addr, p32, p64, r32, a_ptr, Ain, bu, bl, sense, x, lam = self._native_w
             m = stack_weighted(self.G, self.h, k, self.A, self.v, self.hard, self.lower,
-                               self.upper, Ain, bu, bl, sense)
-            flag = daqp_native.solve(fn, addr, p32, p64, r32, m, a_ptr)
+                               self.upper, self._Ain, self._bu, self._bl, self._sense)
+            flag = daqp_native.solve(self._daqp_fn, call.addr, call.prob_i32, call.prob_u64,
+                                     call.res_i32, m, call.a_ptr)
             if flag not in DAQP_FOUND:
                 raise _failed(f"joint-velocity QP failed: DAQP {daqp_reason(flag)}",
                               self.problem(), int(flag))
-            return QPResult(x.copy(), int(flag), count_active(lam, self.n))
+            return QPResult(self._xd.copy(), int(flag), count_active(self._lam, self.n))
         if s.solver == "daqp":
             nv = self.n_var
             if k or ne:

@@ -80,12 +80,11 @@ def count_active(lam, n):  # type: ignore[no-untyped-def]  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
-def stack_level(G, h, k, A, ne, x, lower, upper, Ain, bu, bl, sense):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """One cascade level's constraints into DAQP's arrays (in place).
+def stack_rows(G, h, k, lower, upper, Ain, bu, bl, sense):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """The bounds and the rows ``G[:k] x <= h[:k]`` into DAQP's arrays (in place).
 
-    Bounds ``lower, upper`` (``nv``), inequality rows ``G[:k] x <= h[:k]``, and equalities
-    ``A[:ne] y = A[:ne] x`` (the achieved task values of the levels above, ``x`` their
-    solution).
+    Bounds ``lower, upper`` (``nv``) first: the start of :func:`stack_level` and
+    :func:`stack_weighted`.
     """
     nv = lower.shape[0]
     for j in range(nv):
@@ -98,6 +97,18 @@ def stack_level(G, h, k, A, ne, x, lower, upper, Ain, bu, bl, sense):  # type: i
         bu[nv + i] = h[i]
         bl[nv + i] = -1e30
         sense[nv + i] = 0
+
+
+@njit(cache=True, nogil=True)
+def stack_level(G, h, k, A, ne, x, lower, upper, Ain, bu, bl, sense):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """One cascade level's constraints into DAQP's arrays (in place).
+
+    Bounds ``lower, upper`` (``nv``), inequality rows ``G[:k] x <= h[:k]``, and equalities
+    ``A[:ne] y = A[:ne] x`` (the achieved task values of the levels above, ``x`` their
+    solution).
+    """
+    stack_rows(G, h, k, lower, upper, Ain, bu, bl, sense)
+    nv = lower.shape[0]
     for i in range(ne):
         s = 0.0
         for j in range(nv):
@@ -129,17 +140,8 @@ def stack_weighted(G, h, k, A, v, hard, lower, upper, Ain, bu, bl, sense):  # ty
     rows as equalities ``A[hard] x = v[hard]``: what ``np.concatenate`` makes of them in
     :meth:`Assembler.solve_assembled <dualarm.control.qp.Assembler.solve_assembled>`.
     """
+    stack_rows(G, h, k, lower, upper, Ain, bu, bl, sense)
     nv = lower.shape[0]
-    for j in range(nv):
-        bu[j] = upper[j]
-        bl[j] = lower[j]
-        sense[j] = 0
-    for i in range(k):
-        for j in range(nv):
-            Ain[i, j] = G[i, j]
-        bu[nv + i] = h[i]
-        bl[nv + i] = -1e30
-        sense[nv + i] = 0
     ne = hard.shape[0]
     for e in range(ne):
         r = hard[e]
