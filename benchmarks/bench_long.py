@@ -92,11 +92,21 @@ def long_run(pair: str, method: int, hours: float = 1.0, rate: float = 1000.0
     return out
 
 
+def _at(values: list[float], i: int) -> str:
+    """``values[i]`` formatted, or ``-`` when the run is too short to have it.
+
+    ``V`` is compared at the same phase every 600 s: a run under 600 s has only ``t = 0``.
+    """
+    return f"{values[i]:.2e}" if len(values) > 1 else "-"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--rate", type=float, default=1000.0, help="control rate (Hz)")
     a = ap.parse_args()
+    if not (a.hours > 0.0 and a.rate > 0.0):
+        ap.error(f"--hours and --rate must be positive, got {a.hours} and {a.rate}")
     mach = _machine.machine()
     print(_machine.line(mach), flush=True)
     rows = [long_run(p, m, a.hours, a.rate) for p in ("law1+law3", "law2+law4")
@@ -110,7 +120,7 @@ def main() -> None:
               f"{f'[{ap_[0]:.4f}, {ap_[1]:.4f}]':>18}"  # type: ignore[index]
               f"{f'[{aw[0]:.4f}, {aw[1]:.4f}]':>18}"  # type: ignore[index]
               f"{f'[{v[0]:.2e}, {v[1]:.2e}]':>21}"  # type: ignore[index]
-              f"{r['V_phase'][1]:>10.2e}{r['V_phase'][-1]:>10.2e}"  # type: ignore[index]
+              f"{_at(r['V_phase'], 1):>10}{_at(r['V_phase'], -1):>10}"  # type: ignore[arg-type]
               f"{r['wall_s']:>6.1f}s  {r['ok']}")
     print(json.dumps({"hours": a.hours, "rate_hz": a.rate, "amplitude": AMPLITUDE,
                       "frequency": FREQUENCY, "rows": rows, "machine": mach}))

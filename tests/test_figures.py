@@ -264,3 +264,83 @@ def test_save_writes_png_svg_and_pdf_on_request(tmp_path):
     assert (tmp_path / "g.pdf").read_bytes().startswith(b"%PDF")
     with pytest.raises(DualArmError, match="png, svg, pdf"):
         plots.save(plots.plt.figure(), tmp_path / "h", ("jpg",))
+
+
+def _log_figure() -> Any:
+    fig = plots.plt.figure(figsize=(4, 3))
+    ax = fig.add_subplot()
+    t = np.linspace(0.0, 5.0, 50)
+    ax.semilogy(t, np.exp(-3.0 * t))
+    ax.yaxis.set_major_formatter(LogFormatterSciNotation())
+    return fig
+
+
+def _saved_bytes(tmp_path: Any, name: str, shared: bool) -> dict[str, bytes]:
+    fig = _log_figure()
+    stem = tmp_path / name
+    if shared:
+        plots.save(fig, stem)
+    else:
+        plots._save_formats(fig, stem, ("png", "svg"))
+        plots.plt.close(fig)
+    return {f: (tmp_path / f"{name}.{f}").read_bytes() for f in ("png", "svg")}
+
+
+def test_the_shared_math_text_cache_leaves_the_files_byte_identical(tmp_path, monkeypatch):
+    import matplotlib
+    from matplotlib import mathtext
+
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "0")  # no date in the SVG
+    original = mathtext.MathTextParser._parse_cached
+    plots._MATHTEXT.clear()
+    with matplotlib.rc_context({"svg.hashsalt": "dualarm"}):
+        plain = _saved_bytes(tmp_path, "plain", shared=False)
+        assert not plots._MATHTEXT  # matplotlib's own per-renderer cache only
+        first = _saved_bytes(tmp_path, "first", shared=True)
+        parsed = len(plots._MATHTEXT)
+        assert parsed >= 4  # the decades, for the raster and the vector output
+        again = _saved_bytes(tmp_path, "again", shared=True)
+        assert len(plots._MATHTEXT) == parsed  # the second figure parsed nothing new
+        assert first == plain and again == plain
+        # a different fontset is a different parse, not the cached one
+        with matplotlib.rc_context({"mathtext.fontset": "cm"}):
+            cm_plain = _saved_bytes(tmp_path, "cm_plain", shared=False)
+            cm_shared = _saved_bytes(tmp_path, "cm_shared", shared=True)
+        assert cm_plain["png"] != plain["png"]  # the check below can fail
+        assert cm_shared == cm_plain
+    assert mathtext.MathTextParser._parse_cached is original  # the patch is taken away
+
+
+def test_nested_math_text_blocks_restore_matplotlib_once(tmp_path):
+    from matplotlib import mathtext
+
+    original = mathtext.MathTextParser._parse_cached
+    with plots.shared_mathtext():
+        patched = mathtext.MathTextParser._parse_cached
+        assert patched is not original
+        with plots.shared_mathtext():
+            assert mathtext.MathTextParser._parse_cached is patched
+        assert mathtext.MathTextParser._parse_cached is patched
+    assert mathtext.MathTextParser._parse_cached is original
+
+
+
+def _cache_size_in_child(conn: Any) -> None:
+    conn.send(len(plots._MATHTEXT))
+    conn.close()
+
+
+def test_a_forked_child_starts_with_an_empty_math_text_cache(tmp_path):
+    import multiprocessing as mp
+
+    if "fork" not in mp.get_all_start_methods():
+        pytest.skip("no fork on this platform")
+    plots.save(_log_figure(), tmp_path / "f")
+    assert plots._MATHTEXT  # the parent keeps its parses
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_cache_size_in_child, args=(child,))
+    proc.start()
+    assert parent.recv() == 0  # no font objects shared through the fork
+    proc.join(10)
+    assert proc.exitcode == 0

@@ -120,3 +120,36 @@ def test_pose_scenario_uses_the_papers_normalised_quaternions():
     pb = S.pose("symmetric")
     np.testing.assert_allclose(np.linalg.norm(pb.q1), 1.0)
     np.testing.assert_allclose(pb.q1, np.array(S.POSE_Q1) / np.linalg.norm(S.POSE_Q1))
+
+
+def test_the_figure_pool_writes_every_file_and_reports_each_figure_once(tmp_path, runs):
+    """Two workers; the last (cheapest) figure is drawn as one task per format."""
+    pool = paper.figure_pool(2)
+    if pool is None:
+        pytest.skip("no fork on this platform")
+    done: list[int] = []
+    sent: list[tuple[str, tuple[str, ...]]] = []
+    for conn in pool.conns:
+        def spy(msg, _send=conn.send):
+            if msg is not None:
+                sent.append((msg[0][0], msg[2]))
+            _send(msg)
+
+        conn.send = spy
+    try:
+        files = paper.make_figures(runs, tmp_path, pool, ("png", "svg"),
+                                   lambda stage, n, total: done.append((stage, n, total)))
+    finally:
+        pool.close()
+    stems = [job[0] for job in paper.figure_jobs(runs)]
+    assert [p.name for p in files] == sorted(f"{s}.{f}" for s in stems for f in ("png", "svg"))
+    assert all(p.stat().st_size > 1000 for p in files)
+    assert done == [("figures", n, 5) for n in range(1, 6)]
+    assert sent == [(s, ("png", "svg")) for s in stems[:-1]] + [
+        (stems[-1], ("png",)), (stems[-1], ("svg",))]
+    # the same bytes as drawn in this process, one file at a time
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    paper.make_figures(runs, alone, None, ("png",))
+    for s in stems:
+        assert (alone / f"{s}.png").read_bytes() == (tmp_path / f"{s}.png").read_bytes()

@@ -8,8 +8,11 @@ title and the axes (never over data), units on every axis label, log decades in 
 
 from __future__ import annotations
 
+import contextlib
 import io
-from collections.abc import Callable, Iterable, Mapping, Sequence
+import os
+import threading
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any
 
@@ -42,6 +45,8 @@ PathPanel = tuple[str, str, Mapping[str, tuple[np.ndarray, np.ndarray]],
                   tuple[float, float] | None]
 """An x-y panel: (x label, y label, {run: (x, y)}, a point to mark (the goal) or None)."""
 
+DPI = 110
+"""Resolution of the PNG files (dots per inch)."""
 MAX_POINTS = 800  # per plotted line; the runs are sampled every millisecond
 TIME_LABEL = "time (s)"
 V_LABEL = "Lyapunov function V"
@@ -182,12 +187,115 @@ def save(fig: plt.Figure, stem: str | Path, formats: Sequence[str] = FORMATS) ->
         plt.close(fig)
 
 
+MATHTEXT_CACHE_SIZE = 512
+"""Parsed math-text strings kept by :func:`shared_mathtext` (cleared when full)."""
+
+_MATHTEXT: dict[tuple[Any, ...], Any] = {}
+_MATHTEXT_LOCK = threading.Lock()
+_MATHTEXT_DEPTH = [0]
+_MATHTEXT_PARAMS = tuple(k for k in matplotlib.rcParams if k.startswith("mathtext."))
+"""The settings a parse reads besides its arguments (the fontset, the fallback, ...)."""
+
+
+def _shared_parse(inner: Callable[..., Any]) -> Callable[..., Any]:
+    """``inner`` (matplotlib's uncached parse) memoised per output type, not per renderer."""
+
+    def parse(self: Any, s: str, dpi: float, prop: Any, *args: Any) -> Any:
+        key = (getattr(self, "_output_type", None), s, dpi, prop, *args,
+               *(matplotlib.rcParams[k] for k in _MATHTEXT_PARAMS))
+        hit = _MATHTEXT.get(key)
+        if hit is None:
+            hit = inner(self, s, dpi, prop, *args)
+            if len(_MATHTEXT) >= MATHTEXT_CACHE_SIZE:
+                _MATHTEXT.clear()
+            _MATHTEXT[key] = hit
+        return hit
+
+    parse.__wrapped__ = inner  # type: ignore[attr-defined]
+    return parse
+
+
+@contextlib.contextmanager
+def shared_mathtext() -> Iterator[None]:
+    """One math-text parse cache for every renderer while the block runs.
+
+    Matplotlib memoises a math-text parse per parser object, and every renderer (each
+    ``savefig``: one per figure and format) makes its own parser, so the same log decade
+    ``10^{-2}`` is parsed again for every figure and format: about a third of the paper's
+    figure time. Inside this block the parse is memoised by (output type, string, dpi,
+    font, options) instead, the key matplotlib's own cache uses apart from the parser
+    object, plus the ``mathtext.*`` settings (so a changed fontset is parsed anew). A
+    parse's result depends on these only, so the figures are the same to the
+    byte (a test checks the PNG and SVG files). Nested and concurrent blocks share one
+    patch, taken away when the last ends; where matplotlib's parser is not the one this
+    was written against (no ``_parse_cached`` wrapping an uncached function), it does
+    nothing.
+    """
+    from matplotlib import mathtext
+
+    cls = mathtext.MathTextParser
+    cached = getattr(cls, "_parse_cached", None)
+    inner = getattr(cached, "__wrapped__", None)
+    if inner is None:
+        yield
+        return
+    with _MATHTEXT_LOCK:
+        if _MATHTEXT_DEPTH[0] == 0:
+            _SAVED[0] = cached
+            setattr(cls, "_parse_cached", _shared_parse(inner))  # noqa: B010
+        _MATHTEXT_DEPTH[0] += 1
+    try:
+        yield
+    finally:
+        with _MATHTEXT_LOCK:
+            _MATHTEXT_DEPTH[0] -= 1
+            if _MATHTEXT_DEPTH[0] == 0:
+                setattr(cls, "_parse_cached", _SAVED[0])  # noqa: B010
+
+
+_SAVED: list[Any] = [None]
+
+
+def _forget_after_fork() -> None:
+    """A forked child starts with an empty cache.
+
+    A vector parse holds the FreeType font objects it was laid out with, and those read
+    their font file through a descriptor the fork shares with the parent: two processes
+    reading glyphs through it at once corrupt each other's reads (FreeType's "too many
+    hints", met when the paper's figure seed was given parses to hand to its workers).
+    Matplotlib drops its own font cache in a forked child for the same reason.
+    """
+    _MATHTEXT.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_after_fork)
+
+def warm_mathtext_grammar() -> None:
+    """Build matplotlib's math-text grammar now (about 50 ms, once per process).
+
+    The grammar is shared by every parser of the process and built at the first parse. A
+    process that forks figure workers afterwards (the paper's figure seed) builds it once
+    for all of them. The parse done for it is of a throwaway parser, outside
+    :func:`shared_mathtext`'s cache, so no font object is handed to a forked child.
+    """
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.mathtext import MathTextParser
+
+    MathTextParser("path").parse("$x$", 72, FontProperties())
+
+
 def _save_all(fig: plt.Figure, stem: str | Path, formats: Sequence[str]) -> list[Path]:
+    with shared_mathtext():
+        return _save_formats(fig, stem, formats)
+
+
+def _save_formats(fig: plt.Figure, stem: str | Path, formats: Sequence[str]) -> list[Path]:
     out = []
     for fmt in formats:
         buf = io.BytesIO()
         # zlib level 1: PNG encoding at the default level costs a third of a figure's time
         extra: dict[str, Any] = {"pil_kwargs": {"compress_level": 1}} if fmt == "png" else {}
-        fig.savefig(buf, format=fmt, dpi=110, **extra)
+        fig.savefig(buf, format=fmt, dpi=DPI, **extra)
         out.append(atomic_write(Path(f"{stem}.{fmt}"), _writer(buf.getvalue())))
     return out

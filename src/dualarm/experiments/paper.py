@@ -155,7 +155,9 @@ def _worker_signals() -> None:
 
 def _import_plots() -> None:
     _worker_signals()
-    from dualarm import plots  # noqa: F401  (matplotlib, imported while the parent computes)
+    from dualarm import plots  # matplotlib, imported while the parent computes
+
+    plots.warm_mathtext_grammar()  # built once here, for every worker forked after
 
 
 def build_figure(job: FigureJob) -> Any:
@@ -295,19 +297,30 @@ class FigurePool:
                report: Callable[[int], None] | None = None) -> list[list[str]]:
         """``_render(job, out, formats)`` of every job in the workers; results in job order.
 
-        ``report(done)`` is called as each figure is written.
+        ``report(done)`` is called as each figure is written. The last job (the cheapest,
+        :func:`figure_jobs` puts them in decreasing cost) is drawn once per format, on
+        whichever workers are free: otherwise one worker draws both of its files while the
+        other has nothing left to do (0.2 s of the paper command on two cores).
         """
         from multiprocessing.connection import wait
 
+        tasks = [(i, job, tuple(formats)) for i, job in enumerate(jobs[:-1])]
+        if jobs:
+            split = len(self.conns) > 1 and len(formats) > 1
+            tasks += [(len(jobs) - 1, jobs[-1], (f,)) for f in formats] if split else [
+                (len(jobs) - 1, jobs[-1], tuple(formats))]
+        left = [0] * len(jobs)  # tasks still out, per job
+        for i, _, _ in tasks:
+            left[i] += 1
         results: list[list[str]] = [[] for _ in jobs]
-        todo = list(enumerate(jobs))
+        todo = list(tasks)
         free = list(self.conns)
         busy: dict[Any, int] = {}
         while todo or busy:
             while todo and free:
                 conn = free.pop()
-                i, job = todo.pop(0)
-                conn.send((job, out, tuple(formats)))
+                i, job, fmts = todo.pop(0)
+                conn.send((job, out, fmts))
                 busy[conn] = i
             ready: list[Any] = wait(list(busy))
             for conn in ready:
@@ -319,9 +332,10 @@ class FigurePool:
                 free.append(conn)
                 if not ok:
                     raise value
-                results[i] = value
-                if report is not None:
-                    report(len(jobs) - len(todo) - len(busy))
+                results[i] = results[i] + value
+                left[i] -= 1
+                if report is not None and left[i] == 0:
+                    report(sum(1 for n in left if n == 0))
         return results
 
     def close(self) -> None:
