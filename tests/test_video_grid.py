@@ -262,3 +262,42 @@ def test_cli_video_variant_renders_one_panel(backend: str, tmp_path: Path,
     frames = [f for f in reader]
     reader.close()
     assert len(frames) == 10 and frames[0].shape == (368, 640, 3)
+
+
+def test_a_held_parts_video_explains_its_force_arrows(backend: str) -> None:
+    """A second legend row names the arrows, in the arrows' colours; no row without parts."""
+    from dualarm.experiments.robot.runs import run_variant
+    from dualarm.experiments.robot.schema import _with
+    from dualarm.render.grid_video import (
+        CONTACT_RGBA,
+        LEGEND,
+        LEGEND_FORCES,
+        WRIST_RGBA,
+        GridVideo,
+    )
+
+    examples = Path(__file__).resolve().parents[1] / "examples"
+    setup = rx.build(_with(rx.load_experiment(examples / "robot_carry_box.toml"),
+                           duration=0.2))
+    rec = run_variant(setup, "asymmetric")
+    with GridVideo(setup, {"asymmetric": rec}, width=640, height=368, meshes=False) as gv:
+        assert gv.legend_rows == (LEGEND, LEGEND_FORCES)
+        row = gv.legend_h // 2
+        assert row >= 24 and gv.rects[0].y + gv.rects[0].h <= 368 - gv.legend_h
+        framed = gv.frame(gv.count - 1).astype(int)
+    first, second = framed[368 - 2 * row:368 - row], framed[368 - row:]
+    for rgba in (WRIST_RGBA, CONTACT_RGBA):
+        c = np.array([round(255 * v) for v in rgba[:3]])
+        assert (np.abs(second - c).sum(axis=2) < 30).sum() > 20  # its arrow swatch
+        assert (np.abs(first - c).sum(axis=2) < 30).sum() == 0  # not in the first row
+    assert (second.sum(axis=2) > 500).sum() > 200  # and text
+
+
+def test_a_video_without_parts_has_one_legend_row(backend: str,
+                                                  short_run: rx.ExperimentResult) -> None:
+    from dualarm.render.grid_video import LEGEND, GridVideo
+
+    with GridVideo(short_run.setup, short_run.records, width=640, height=368,
+                   meshes=False) as gv:
+        assert gv.legend_rows == (LEGEND,)
+        assert gv.legend_h == max(24, 368 // 18)

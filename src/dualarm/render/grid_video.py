@@ -97,6 +97,15 @@ CONTACT_RGBA = _rgba(style.CONTACT_FORCE_COLOR)
 """The contact force between the parts."""
 
 
+LEGEND_FORCES = (
+    LegendItem("arrow", _rgb255(WRIST_RGBA),
+               f"each hand's force on its part ({100 * style.FORCE_SCALE:g} cm per N, "
+               f"at most {100 * style.FORCE_MAX_LENGTH:g} cm)"),
+    LegendItem("arrow", _rgb255(CONTACT_RGBA), "contact force between the parts"),
+)
+"""The second legend row of a video whose runs hold parts (their force arrows)."""
+
+
 class GridVideo:
     """Frames of the grid video of ``records`` (see ``render_grid_video`` for the arguments).
 
@@ -127,7 +136,11 @@ class GridVideo:
         if any(len(tr.t) != self.count for tr in self.tracks):
             raise InvalidInputError("the variants' runs differ in length; render them "
                                     "separately")
-        self.legend_h = max(24, self.height // 18)
+        row = max(24, self.height // 18)
+        # held parts: a second row for the force arrows (the first row is full at 1280 px)
+        self.legend_rows: tuple[tuple[LegendItem, ...], ...] = (LEGEND,) + (
+            (LEGEND_FORCES,) if any(tr.forces is not None for tr in self.tracks) else ())
+        self.legend_h = row * len(self.legend_rows)
         self.rects = grid_rects(len(names), self.width, self.height - self.legend_h)
         self.look: DualArmModel = (meshed_stand_in(setup.dm) if meshes else None) or setup.dm
         look = self.look
@@ -216,8 +229,10 @@ class GridVideo:
                  f"\u2220(Q_a, Q_d) = {math.degrees(tr.angle[i]):5.1f}\u00b0"],
                 [Gauge(f"\u03b1_p = {tr.alpha_p[i]:.2f}", float(tr.alpha_p[i]), ALPHA_P_RGB),
                  Gauge(f"\u03b1_w = {tr.alpha_w[i]:.2f}", float(tr.alpha_w[i]), ALPHA_W_RGB)])
-        draw_legend(draw, Rect(0, self.height - self.legend_h, self.width, self.legend_h),
-                    LEGEND, self.note)
+        row = self.legend_h // len(self.legend_rows)
+        for k, items in enumerate(self.legend_rows):
+            draw_legend(draw, Rect(0, self.height - self.legend_h + k * row, self.width, row),
+                        items, self.note if k == len(self.legend_rows) - 1 else "")
         return np.asarray(pil)
 
     def tool_pixels(self, i: int) -> Array:
@@ -232,4 +247,4 @@ class GridVideo:
         return out
 
 
-__all__ = ["LEGEND", "GridVideo"]
+__all__ = ["LEGEND", "LEGEND_FORCES", "GridVideo"]

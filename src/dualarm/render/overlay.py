@@ -109,7 +109,7 @@ def draw_panel_text(
 class LegendItem:
     """A legend entry: a swatch of ``colour`` and its ``text``.
 
-    ``kind`` is how the swatch is drawn: "ball", "ring", "line" or "triad".
+    ``kind`` is how the swatch is drawn: "ball", "ring", "line", "arrow" or "triad".
     """
 
     kind: str
@@ -124,6 +124,12 @@ def _swatch(draw: ImageDraw.ImageDraw, kind: str, x: int, cy: int, r: int, c: RG
         draw.ellipse((x, cy - r, x + 2 * r, cy + r), outline=c, width=max(2, r // 3))
     elif kind == "line":
         draw.line((x, cy, x + 3 * r, cy), fill=c, width=max(2, r // 2))
+        return 3 * r
+    elif kind == "arrow":
+        w = max(2, r // 2)
+        draw.line((x, cy, x + 3 * r - w, cy), fill=c, width=w)
+        draw.polygon([(x + 3 * r, cy), (x + 2 * r - w, cy - r + 1), (x + 2 * r - w, cy + r - 1)],
+                     fill=c)
         return 3 * r
     elif kind == "triad":
         draw.line((x, cy + r, x + 2 * r, cy + r), fill=(235, 40, 30), width=2)
