@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 
 import _machine  # benchmarks/ is on sys.path when this file is run as a script
@@ -105,8 +106,11 @@ def main() -> None:
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--rate", type=float, default=1000.0, help="control rate (Hz)")
     a = ap.parse_args()
-    if not (a.hours > 0.0 and a.rate > 0.0):
-        ap.error(f"--hours and --rate must be positive, got {a.hours} and {a.rate}")
+    if not (math.isfinite(a.hours) and a.hours > 0.0):
+        ap.error(f"--hours must be a positive number, got {a.hours}")
+    if not (math.isfinite(a.rate) and a.rate >= 1.0 and a.rate == int(a.rate)):
+        ap.error(f"--rate must be a whole number of Hz, at least 1 (one sample a second), "
+                 f"got {a.rate}")
     mach = _machine.machine()
     print(_machine.line(mach), flush=True)
     rows = [long_run(p, m, a.hours, a.rate) for p in ("law1+law3", "law2+law4")

@@ -272,6 +272,7 @@ def _log_figure() -> Any:
     t = np.linspace(0.0, 5.0, 50)
     ax.semilogy(t, np.exp(-3.0 * t))
     ax.yaxis.set_major_formatter(LogFormatterSciNotation())
+    ax.set_title(r"$\alpha_p \, \sqrt{x}$")  # real math: every fontset draws it differently
     return fig
 
 
@@ -308,7 +309,41 @@ def test_the_shared_math_text_cache_leaves_the_files_byte_identical(tmp_path, mo
             cm_shared = _saved_bytes(tmp_path, "cm_shared", shared=True)
         assert cm_plain["png"] != plain["png"]  # the check below can fail
         assert cm_shared == cm_plain
+        # nor is a different font behind the generic family
+        with matplotlib.rc_context({"font.sans-serif": ["DejaVu Serif"]}):
+            serif_plain = _saved_bytes(tmp_path, "serif_plain", shared=False)
+            serif_shared = _saved_bytes(tmp_path, "serif_shared", shared=True)
+        assert serif_plain["png"] != plain["png"]
+        assert serif_shared == serif_plain
     assert mathtext.MathTextParser._parse_cached is original  # the patch is taken away
+
+
+def test_an_error_inside_the_block_restores_matplotlib():
+    from matplotlib import mathtext
+
+    original = mathtext.MathTextParser._parse_cached
+    with pytest.raises(RuntimeError, match="inside"):
+        with plots.shared_mathtext():
+            assert mathtext.MathTextParser._parse_cached is not original
+            raise RuntimeError("inside")
+    assert mathtext.MathTextParser._parse_cached is original
+    assert plots._MATHTEXT_STATE == {"depth": 0, "saved": None}
+
+
+def test_an_unknown_matplotlib_parse_is_left_alone(monkeypatch):
+    from matplotlib import mathtext
+
+    def other(self, text, dpi):  # not (self, s, dpi, prop, ...)
+        return None
+
+    other.__wrapped__ = other
+    monkeypatch.setattr(mathtext.MathTextParser, "_parse_cached", other)
+    with plots.shared_mathtext():
+        assert mathtext.MathTextParser._parse_cached is other
+    monkeypatch.setattr(mathtext.MathTextParser, "_parse_cached", lambda self: None)
+    with plots.shared_mathtext():  # no __wrapped__ at all
+        assert not hasattr(mathtext.MathTextParser._parse_cached, "__wrapped__")
+    assert plots._MATHTEXT_STATE["depth"] == 0
 
 
 def test_nested_math_text_blocks_restore_matplotlib_once(tmp_path):
@@ -322,7 +357,6 @@ def test_nested_math_text_blocks_restore_matplotlib_once(tmp_path):
             assert mathtext.MathTextParser._parse_cached is patched
         assert mathtext.MathTextParser._parse_cached is patched
     assert mathtext.MathTextParser._parse_cached is original
-
 
 
 def _cache_size_in_child(conn: Any) -> None:

@@ -192,20 +192,32 @@ MATHTEXT_CACHE_SIZE = 512
 
 _MATHTEXT: dict[tuple[Any, ...], Any] = {}
 _MATHTEXT_LOCK = threading.Lock()
-_MATHTEXT_DEPTH = [0]
-_MATHTEXT_PARAMS = tuple(k for k in matplotlib.rcParams if k.startswith("mathtext."))
-"""The settings a parse reads besides its arguments (the fontset, the fallback, ...)."""
+_MATHTEXT_STATE: dict[str, Any] = {"depth": 0, "saved": None}
+"""How many :func:`shared_mathtext` blocks are open, and matplotlib's method they replaced."""
+_MATHTEXT_PARAMS = tuple(k for k in matplotlib.rcParams
+                         if k.startswith(("mathtext.", "font.", "text.")))
+"""Settings a parse may read besides its arguments: the fontset, the fonts behind the
+generic families (``font.sans-serif``, ...), hinting and antialiasing (read inside the
+parse by older matplotlib)."""
+_PARSE_ARGS = ("self", "s", "dpi", "prop")
+"""The leading parameters of the uncached parse this memo was written against."""
+
+
+def _setting(value: Any) -> Any:
+    """A hashable form of an rc value (font lists are lists)."""
+    return tuple(value) if isinstance(value, list) else value
 
 
 def _shared_parse(inner: Callable[..., Any]) -> Callable[..., Any]:
-    """``inner`` (matplotlib's uncached parse) memoised per output type, not per renderer."""
+    """``inner`` (matplotlib's uncached parse) memoised per process, not per parser."""
 
-    def parse(self: Any, s: str, dpi: float, prop: Any, *args: Any) -> Any:
-        key = (getattr(self, "_output_type", None), s, dpi, prop, *args,
-               *(matplotlib.rcParams[k] for k in _MATHTEXT_PARAMS))
+    def parse(self: Any, s: str, dpi: float, prop: Any, *args: Any, **kwargs: Any) -> Any:
+        key = (type(self), getattr(self, "_output_type", None), threading.get_ident(), s,
+               dpi, prop, args, tuple(sorted(kwargs.items())),
+               tuple(_setting(matplotlib.rcParams[k]) for k in _MATHTEXT_PARAMS))
         hit = _MATHTEXT.get(key)
         if hit is None:
-            hit = inner(self, s, dpi, prop, *args)
+            hit = inner(self, s, dpi, prop, *args, **kwargs)
             if len(_MATHTEXT) >= MATHTEXT_CACHE_SIZE:
                 _MATHTEXT.clear()
             _MATHTEXT[key] = hit
@@ -215,74 +227,113 @@ def _shared_parse(inner: Callable[..., Any]) -> Callable[..., Any]:
     return parse
 
 
+def _uncached_parse(cls: Any) -> Callable[..., Any] | None:
+    """The function under ``cls._parse_cached`` if it has the expected parameters, else None."""
+    import inspect
+
+    inner = getattr(getattr(cls, "_parse_cached", None), "__wrapped__", None)
+    if inner is None:
+        return None
+    try:
+        names = tuple(inspect.signature(inner).parameters)
+    except (TypeError, ValueError):
+        return None
+    return inner if names[:len(_PARSE_ARGS)] == _PARSE_ARGS else None
+
+
+_INHERITED = object()
+"""Saved in place of a ``_parse_cached`` the class inherits (restored by deleting ours)."""
+
+
+def _restore(cls: Any) -> None:
+    """Put matplotlib's own parse back on ``cls``; no block is open after."""
+    saved = _MATHTEXT_STATE["saved"]
+    if saved is _INHERITED:
+        delattr(cls, "_parse_cached")
+    else:
+        setattr(cls, "_parse_cached", saved)  # noqa: B010
+    _MATHTEXT_STATE.update(depth=0, saved=None)
+
+
 @contextlib.contextmanager
 def shared_mathtext() -> Iterator[None]:
-    """One math-text parse cache for every renderer while the block runs.
+    """One math-text parse memo for every renderer of this process while the block runs.
 
     Matplotlib memoises a math-text parse per parser object, and every renderer (each
     ``savefig``: one per figure and format) makes its own parser, so the same log decade
     ``10^{-2}`` is parsed again for every figure and format: about a third of the paper's
-    figure time. Inside this block the parse is memoised by (output type, string, dpi,
-    font, options) instead, the key matplotlib's own cache uses apart from the parser
-    object, plus the ``mathtext.*`` settings (so a changed fontset is parsed anew). A
-    parse's result depends on these only, so the figures are the same to the
-    byte (a test checks the PNG and SVG files). Nested and concurrent blocks share one
-    patch, taken away when the last ends; where matplotlib's parser is not the one this
-    was written against (no ``_parse_cached`` wrapping an uncached function), it does
-    nothing.
+    figure time. Inside this block the parse is memoised by the key matplotlib's own
+    cache uses apart from the parser object (string, dpi, font, options), plus the
+    parser's class and output type, the thread (matplotlib gives each thread its own font
+    objects) and every ``mathtext.*``, ``font.*`` and ``text.*`` setting (a changed
+    fontset, fallback font list or hinting is parsed anew). The figures are the same to the
+    byte (tested, also across a change of fontset and of font list). Nested and concurrent
+    blocks share one patch, taken away when the last ends, also on an error. Where
+    matplotlib's parse is not the one this was written against (no ``_parse_cached``
+    wrapping a function of ``(self, s, dpi, prop, ...)``), it does nothing.
     """
     from matplotlib import mathtext
 
     cls = mathtext.MathTextParser
-    cached = getattr(cls, "_parse_cached", None)
-    inner = getattr(cached, "__wrapped__", None)
-    if inner is None:
-        yield
-        return
     with _MATHTEXT_LOCK:
-        if _MATHTEXT_DEPTH[0] == 0:
-            _SAVED[0] = cached
-            setattr(cls, "_parse_cached", _shared_parse(inner))  # noqa: B010
-        _MATHTEXT_DEPTH[0] += 1
+        if _MATHTEXT_STATE["depth"] == 0:
+            inner = _uncached_parse(cls)
+            if inner is None:
+                patched = False
+            else:
+                _MATHTEXT_STATE["saved"] = cls.__dict__.get("_parse_cached", _INHERITED)
+                setattr(cls, "_parse_cached", _shared_parse(inner))  # noqa: B010
+                patched = True
+        else:
+            patched = True
+        if patched:
+            _MATHTEXT_STATE["depth"] += 1
     try:
         yield
     finally:
-        with _MATHTEXT_LOCK:
-            _MATHTEXT_DEPTH[0] -= 1
-            if _MATHTEXT_DEPTH[0] == 0:
-                setattr(cls, "_parse_cached", _SAVED[0])  # noqa: B010
-
-
-_SAVED: list[Any] = [None]
+        if patched:
+            with _MATHTEXT_LOCK:
+                _MATHTEXT_STATE["depth"] -= 1
+                if _MATHTEXT_STATE["depth"] == 0:
+                    _restore(cls)
 
 
 def _forget_after_fork() -> None:
-    """A forked child starts with an empty cache.
+    """A forked child starts with an empty memo and no open block.
 
     A vector parse holds the FreeType font objects it was laid out with, and those read
     their font file through a descriptor the fork shares with the parent: two processes
     reading glyphs through it at once corrupt each other's reads (FreeType's "too many
     hints", met when the paper's figure seed was given parses to hand to its workers).
-    Matplotlib drops its own font cache in a forked child for the same reason.
+    Matplotlib drops its own font cache in a forked child for the same reason. A fork
+    taken inside a block leaves the child's matplotlib patched; the child restores it.
     """
+    global _MATHTEXT_LOCK
     _MATHTEXT.clear()
+    _MATHTEXT_LOCK = threading.Lock()  # a lock another thread held at the fork
+    if _MATHTEXT_STATE["depth"]:
+        from matplotlib import mathtext
+
+        _restore(mathtext.MathTextParser)
 
 
 if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_forget_after_fork)
+
 
 def warm_mathtext_grammar() -> None:
     """Build matplotlib's math-text grammar now (about 50 ms, once per process).
 
     The grammar is shared by every parser of the process and built at the first parse. A
     process that forks figure workers afterwards (the paper's figure seed) builds it once
-    for all of them. The parse done for it is of a throwaway parser, outside
-    :func:`shared_mathtext`'s cache, so no font object is handed to a forked child.
+    for all of them. The parse done for it is a raster one (a bitmap, no font object in
+    its result) of a throwaway parser, outside :func:`shared_mathtext`'s memo; its fonts
+    stay in matplotlib's font cache, which matplotlib empties in a forked child.
     """
     from matplotlib.font_manager import FontProperties
     from matplotlib.mathtext import MathTextParser
 
-    MathTextParser("path").parse("$x$", 72, FontProperties())
+    MathTextParser("agg").parse("$x$", 72, FontProperties())
 
 
 def _save_all(fig: plt.Figure, stem: str | Path, formats: Sequence[str]) -> list[Path]:

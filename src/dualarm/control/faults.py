@@ -435,7 +435,6 @@ def run_guarded(
     law_p, law_w = controller.law_p, controller.law_w
     last = np.zeros(n)
     branch = None  # the relative quaternion's branch, carried over the ticks that ran
-    goal = None  # a streamed goal's filter state, carried likewise (None: not streamed)
     t_true = 0.0
     for k in range(n_ticks):
         t = k * dt
@@ -457,8 +456,8 @@ def run_guarded(
         else:
             q_ref = q_meas
             tk = next((alts[i] for i, _ in active if i in alts), tick)
-            info = tk.command(LoopState(t, q_meas, z_p, z_w, last, branch, goal))
-            branch, goal = info.branch, info.goal
+            info = tk.command(LoopState(t, q_meas, z_p, z_w, last, branch))
+            branch = info.branch
             status = int(info.status)
             if status < 0:
                 gbits |= QP_FALLBACK

@@ -264,6 +264,12 @@ def _figure_seed(conns: list[Any], parent_ends: list[Any]) -> None:
                 time.sleep(0.01)
 
 
+def _format_rank(formats: Sequence[str]) -> Callable[[str], int]:
+    """Sort key of a written file: the place of its suffix in ``formats``."""
+    order = {f: k for k, f in enumerate(formats)}
+    return lambda path: order.get(Path(path).suffix.lstrip("."), len(order))
+
+
 class FigurePool:
     """Forked figure workers, one pipe each (no lock is shared between processes).
 
@@ -297,7 +303,10 @@ class FigurePool:
                report: Callable[[int], None] | None = None) -> list[list[str]]:
         """``_render(job, out, formats)`` of every job in the workers; results in job order.
 
-        ``report(done)`` is called as each figure is written. The last job (the cheapest,
+        ``report(done)`` is called as each figure is written; each job's files come in the
+        order of ``formats`` (validated and deduplicated by the caller,
+        :func:`make_figures`). After an error the pool must be terminated (the workers'
+        other replies are not read). The last job (the cheapest,
         :func:`figure_jobs` puts them in decreasing cost) is drawn once per format, on
         whichever workers are free: otherwise one worker draws both of its files while the
         other has nothing left to do (0.2 s of the paper command on two cores).
@@ -332,7 +341,7 @@ class FigurePool:
                 free.append(conn)
                 if not ok:
                     raise value
-                results[i] = results[i] + value
+                results[i] = sorted(results[i] + value, key=_format_rank(formats))
                 left[i] -= 1
                 if report is not None and left[i] == 0:
                     report(sum(1 for n in left if n == 0))
@@ -380,6 +389,9 @@ def make_figures(runs: dict[str, Any], out: Path, pool: FigurePool | None = None
 
     ``progress("figures", done, 5)`` is called as each figure is written.
     """
+    from dualarm.style import check_formats
+
+    formats = check_formats(formats)
     jobs = figure_jobs(runs)
 
     def report(done: int) -> None:
