@@ -344,3 +344,38 @@ def test_held_parts_refuse_another_model_or_start(peg_setup):
     with pytest.raises(ScenarioError, match="applies to held-parts scenes"):
         rx.parse_experiment({**rx.builtin_experiment().model_dump(), "mode": "dynamic",
                              "physics": {"servo": "position"}})
+
+
+def _payload_by_mj_jac(dm, data, held):
+    """The payload torques from MuJoCo's own ``mj_jac`` (the reference of the kernel)."""
+    m = dm.model
+    tau = np.zeros(m.nv)
+    jac = np.zeros((3, m.nv))
+    for arm in (0, 1):
+        part = held.weld_parts[arm]
+        n = sum(1 for p in held.weld_parts if p == part)
+        body = held.parts[part]
+        mujoco.mj_jac(m, data, jac, None, data.xipos[body], held.tool_bodies[arm])
+        tau -= jac.T @ (float(m.body_mass[body]) * m.opt.gravity / n)
+    return tau
+
+
+@pytest.mark.parametrize("scene", [PegInHole(), CarriedBox()])
+def test_payload_torques_are_mj_jac_transposed_times_the_weight(scene):
+    from dualarm.robot.wrench import payload_torques
+
+    dm, held = build_scene(scene)
+    m = dm.model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(5)
+    for _ in range(5):  # joints away from home, so that every column of J matters
+        q = dm.q_home + rng.uniform(-0.3, 0.3, len(dm.q_home))
+        d.qpos[:] = dm.qpos(np.clip(q, dm.q_min, dm.q_max))
+        mujoco.mj_forward(m, d)
+        want = _payload_by_mj_jac(dm, d, held)
+        got = payload_torques(dm, d, held)
+        assert np.abs(want).max() > 1.0  # the parts weigh something at the arms' joints
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+        into = np.full(m.nv, 7.0)  # written in place, the old content replaced
+        assert payload_torques(dm, d, held, into) is into
+        np.testing.assert_array_equal(into, got)

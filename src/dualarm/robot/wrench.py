@@ -26,6 +26,8 @@ the hands push the part together, negative when they pull it apart.
 
 from __future__ import annotations
 
+import weakref
+
 import mujoco
 import numpy as np
 
@@ -53,23 +55,36 @@ def payload_torques(dm: DualArmModel, data: mujoco.MjData, held: HeldParts,
 
     What a robot controller applies when it is told its payload: for each part of mass ``m``
     at centre of mass ``c``, ``tau = -J_h(c)^T m g`` with ``J_h(c)`` the translational Jacobian
-    of the holding hand's body at ``c``; a part held by both hands is shared equally.
+    of the holding hand's body at ``c``; a part held by both hands is shared equally. One
+    compiled call (:func:`~dualarm.robot.wrench_kernels.payload_kernel`, MuJoCo's ``mj_jac``
+    from ``cdof``); written into ``out`` if given (e.g. ``data.qfrc_applied``).
     """
     m = dm.model
     tau = np.zeros(m.nv) if out is None else out
-    tau[:] = 0.0
-    jac = np.zeros((3, m.nv))
-    g = m.opt.gravity
-    holders: dict[int, list[int]] = {}
-    for arm in (0, 1):
-        holders.setdefault(held.weld_parts[arm], []).append(arm)
-    for i, arms in holders.items():
-        body = held.parts[i]
-        weight = float(m.body_mass[body]) * g
-        for arm in arms:
-            mujoco.mj_jac(m, data, jac, None, data.xipos[body], held.tool_bodies[arm])
-            tau -= jac.T @ (weight / len(arms))
+    K.payload_kernel(data.cdof, data.subtree_com, data.xipos, m.body_rootid, m.body_parentid,
+                     m.body_dofnum, m.body_dofadr, m.dof_parentid, m.body_mass, m.opt.gravity,
+                     _loads(held), tau)
     return tau
+
+
+_LOADS: weakref.WeakKeyDictionary[HeldParts, Array] = weakref.WeakKeyDictionary()
+
+
+def _loads(held: HeldParts) -> Array:
+    """``(k, 3)`` rows ``[part body, hand body, share]`` of :func:`payload_torques`, per scene."""
+    out = _LOADS.get(held)
+    if out is None:
+        out = _LOADS[held] = _load_rows(held)
+    return out
+
+
+def _load_rows(held: HeldParts) -> Array:
+    rows = []
+    for arm in (0, 1):
+        part = held.weld_parts[arm]
+        n = sum(1 for p in held.weld_parts if p == part)
+        rows.append((held.parts[part], held.tool_bodies[arm], 1.0 / n))
+    return np.array(rows, dtype=np.float64)
 
 
 def part_poses(data: mujoco.MjData, held: HeldParts) -> Array:

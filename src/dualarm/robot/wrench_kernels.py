@@ -161,3 +161,38 @@ def measure_tick(sd, site_xpos, site_xmat, subtree_com, xpos, xquat, xmat, eq_da
 
 __all__ = ["IDS", "OUT_SIZE", "grasp_kernel", "insertion_kernel", "internal_kernel",
            "measure_tick", "wrist_kernel"]
+
+
+@njit(cache=True, nogil=True)
+def payload_kernel(cdof, subtree_com, xipos, body_rootid, body_parentid, body_dofnum,  # type: ignore[no-untyped-def]  # noqa: E501  # pragma: no cover
+                   body_dofadr, dof_parentid, body_mass, g, loads, out):
+    """``out (nv,)``: ``-sum_k J_k(c_k)^T w_k``, the joint torques holding the parts' weight.
+
+    ``loads (k, 3)``: per (part, holding hand) the part's body, the hand's body and the
+    share of the weight it carries (1, or 1/2 for a part both hands hold); ``c_k`` the part's
+    centre of mass, ``w_k = m g / n`` its share of the weight, ``J_k`` the translational
+    Jacobian of the hand's body at ``c_k``: MuJoCo's ``mj_jac``, column ``j`` of the hand's
+    dof chain ``cdof_lin_j + cdof_ang_j x (c_k - subtree_com[root])``.
+    """
+    out[:] = 0.0
+    for k in range(loads.shape[0]):
+        part, body, share = int(loads[k, 0]), int(loads[k, 1]), loads[k, 2]
+        mass = body_mass[part]
+        w0, w1, w2 = mass * g[0] * share, mass * g[1] * share, mass * g[2] * share
+        root = body_rootid[body]
+        o0 = xipos[part, 0] - subtree_com[root, 0]
+        o1 = xipos[part, 1] - subtree_com[root, 1]
+        o2 = xipos[part, 2] - subtree_com[root, 2]
+        b = body
+        while b > 0 and body_dofnum[b] == 0:  # a body without dofs moves with its parent
+            b = body_parentid[b]
+        if b == 0:
+            continue
+        da = body_dofadr[b] + body_dofnum[b] - 1
+        while da >= 0:
+            a0, a1, a2 = cdof[da, 0], cdof[da, 1], cdof[da, 2]
+            jx = cdof[da, 3] + (a1 * o2 - a2 * o1)
+            jy = cdof[da, 4] + (a2 * o0 - a0 * o2)
+            jz = cdof[da, 5] + (a0 * o1 - a1 * o0)
+            out[da] -= jx * w0 + jy * w1 + jz * w2
+            da = dof_parentid[da]
