@@ -596,6 +596,12 @@ AVX-512 machines. A compiled call cannot be interrupted; between two calls a
 KeyboardInterrupt is raised."""
 
 
+CALLS_PER_THREAD = 16
+"""With several threads, calls are cut so that each thread gets at least this many (if the
+batch has that many blocks of :data:`LANES`): the compiled calls cost microseconds to start,
+the idle end of a thread whose last call is done is at most one call."""
+
+
 def slices(idx: Any, steps: Any, work: int = SLICE_WORK) -> list[Any]:
     """``idx`` cut into consecutive runs of whole blocks of :data:`LANES` records.
 
@@ -622,7 +628,10 @@ def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
 
     ``threads = 1``: the calls one after another on this thread. More: on that many Python
     threads (the kernel releases the GIL), each taking the next call when it is done (at
-    least 4 calls a thread, smaller ones if need be), so the threads stay busy. Every block
+    least :data:`CALLS_PER_THREAD` calls a thread, smaller ones if need be), so the threads
+    stay busy: a thread that finishes its last call early idles for at most one call's
+    time (a batch of 1,280 loops on 2 threads: 7 calls and 1.77-1.84x with at least 4 calls
+    a thread, 20 calls and 1.88-1.91x with 16; measured alternately). Every block
     is the one :func:`run_lanes` would run (same records, same order), so the results are
     the same for any ``threads``. A KeyboardInterrupt drops the calls not started and waits
     only for the running ones (one each thread). One kernel to compile instead of a second,
@@ -641,8 +650,8 @@ def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
             f"a record's reference row {int(np.max(scs['reference'][idx]))} is past the "
             f"reference table's {len(refs)} rows: pass refs (dualarm.references.table)")
     work = SLICE_WORK  # read at the call (tests cut finer)
-    if threads > 1:  # at least 4 calls a thread, so that none waits long for the last one
-        work = max(1, min(work, int(steps[idx].sum()) // (4 * threads)))
+    if threads > 1:  # enough calls a thread that none waits long for the last one
+        work = max(1, min(work, int(steps[idx].sum()) // (CALLS_PER_THREAD * threads)))
     parts = slices(idx, steps, work)
     if threads < 2 or len(parts) < 2:
         for part in parts:
