@@ -379,3 +379,15 @@ def test_payload_torques_are_mj_jac_transposed_times_the_weight(scene):
         into = np.full(m.nv, 7.0)  # written in place, the old content replaced
         assert payload_torques(dm, d, held, into) is into
         np.testing.assert_array_equal(into, got)
+
+
+def test_payload_torques_refuse_an_output_of_the_wrong_shape_or_type():
+    from dualarm.robot.wrench import payload_torques
+
+    dm, held = build_scene(CarriedBox())
+    d = mujoco.MjData(dm.model)
+    mujoco.mj_forward(dm.model, d)
+    nv = dm.model.nv
+    for bad in (np.zeros(nv - 1), np.zeros(nv, np.float32), np.zeros((nv, 2))[:, 0]):
+        with pytest.raises(InvalidInputError, match=f"shape \\({nv},\\)"):
+            payload_torques(dm, d, held, bad)

@@ -301,3 +301,24 @@ def test_moving_goals_run_in_the_lanes_as_in_the_one_scenario_kernel(seed):
     for a, b in zip(fast, slow, strict=True):
         assert a.metrics["position"]["iae"] == pytest.approx(b.metrics["position"]["iae"],
                                                               rel=1e-9)
+
+
+@pytest.mark.parametrize("n_blocks", [3, 20, 33, 65, 100])
+def test_a_threaded_batch_is_cut_into_enough_even_calls(n_blocks, monkeypatch):
+    """At least CALLS_PER_THREAD calls a thread (one block a call below that), block counts
+    within one of each other, whole blocks from the start: the blocks of run_lanes."""
+    from dualarm.core import lanes as LN
+
+    calls: list[np.ndarray] = []
+    monkeypatch.setattr(LN, "compiled", lambda k: lambda scs, part, *a: calls.append(part))
+    n = n_blocks * LN.LANES - 5  # a short last block
+    idx = np.arange(n)
+    steps = np.full(n, 10_000)
+    scs = np.zeros(n, [("reference", np.int64)])
+    LN.run_sliced(scs, idx, None, None, steps, None, threads=2)
+    parts = sorted(calls, key=lambda p: int(p[0]))
+    assert np.array_equal(np.concatenate(parts), idx)
+    assert all(int(p[0]) % LN.LANES == 0 for p in parts)
+    sizes = [-(-len(p) // LN.LANES) for p in parts]
+    assert len(parts) >= min(n_blocks, 2 * LN.CALLS_PER_THREAD)
+    assert max(sizes) - min(sizes) <= 1

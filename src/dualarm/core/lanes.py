@@ -597,9 +597,10 @@ KeyboardInterrupt is raised."""
 
 
 CALLS_PER_THREAD = 16
-"""With several threads, calls are cut so that each thread gets at least this many (if the
-batch has that many blocks of :data:`LANES`): the compiled calls cost microseconds to start,
-the idle end of a thread whose last call is done is at most one call."""
+"""With several threads, a batch is cut into at least this many calls a thread (one block of
+:data:`LANES` a call when it has fewer blocks), the calls' block counts differing by at most
+one: a call costs microseconds to start, and a thread whose last call is done idles for at
+most one call."""
 
 
 def slices(idx: Any, steps: Any, work: int = SLICE_WORK) -> list[Any]:
@@ -630,8 +631,9 @@ def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
     threads (the kernel releases the GIL), each taking the next call when it is done (at
     least :data:`CALLS_PER_THREAD` calls a thread, smaller ones if need be), so the threads
     stay busy: a thread that finishes its last call early idles for at most one call's
-    time (a batch of 1,280 loops on 2 threads: 7 calls and 1.77-1.84x with at least 4 calls
-    a thread, 20 calls and 1.88-1.91x with 16; measured alternately). Every block
+    time (a batch of 1,280 loops, 20 blocks, on 2 threads: 7 calls and 1.77-1.84x with the
+    former cut of a quarter of a thread's share a call, 20 calls and 1.88-1.91x now;
+    measured alternately). Every block
     is the one :func:`run_lanes` would run (same records, same order), so the results are
     the same for any ``threads``. A KeyboardInterrupt drops the calls not started and waits
     only for the running ones (one each thread). One kernel to compile instead of a second,
@@ -649,10 +651,12 @@ def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
         raise InvalidInputError(
             f"a record's reference row {int(np.max(scs['reference'][idx]))} is past the "
             f"reference table's {len(refs)} rows: pass refs (dualarm.references.table)")
-    work = SLICE_WORK  # read at the call (tests cut finer)
-    if threads > 1:  # enough calls a thread that none waits long for the last one
-        work = max(1, min(work, int(steps[idx].sum()) // (CALLS_PER_THREAD * threads)))
-    parts = slices(idx, steps, work)
+    parts = slices(idx, steps, SLICE_WORK)  # read at the call (tests cut finer)
+    blocks = -(-len(idx) // LANES)
+    want = min(blocks, CALLS_PER_THREAD * threads)
+    if threads > 1 and len(parts) < want:  # enough calls that none waits long for the last
+        parts = [idx[g[0] * LANES:(g[-1] + 1) * LANES]
+                 for g in np.array_split(np.arange(blocks), want)]
     if threads < 2 or len(parts) < 2:
         for part in parts:
             kernel(scs, part, x0s, dt, steps, mets, refs)

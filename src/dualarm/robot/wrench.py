@@ -31,6 +31,7 @@ import weakref
 import mujoco
 import numpy as np
 
+from dualarm.errors import InvalidInputError
 from dualarm.robot import wrench_kernels as K
 from dualarm.robot.model import DualArmModel
 from dualarm.robot.parts import HeldParts, PegInHole
@@ -61,12 +62,20 @@ def payload_torques(dm: DualArmModel, data: mujoco.MjData, held: HeldParts,
     """
     m = dm.model
     tau = np.zeros(m.nv) if out is None else out
+    if not (isinstance(tau, np.ndarray) and tau.shape == (m.nv,) and tau.dtype == np.float64
+            and tau.flags.c_contiguous and tau.flags.writeable):
+        raise InvalidInputError(
+            f"out must be a writable, contiguous float64 array of shape ({m.nv},) (the "
+            f"model's nv), got {getattr(tau, 'dtype', type(tau).__name__)} of shape "
+            f"{getattr(tau, 'shape', None)}")
     K.payload_kernel(data.cdof, data.subtree_com, data.xipos, m.body_rootid, m.body_parentid,
                      m.body_dofnum, m.body_dofadr, m.dof_parentid, m.body_mass, m.opt.gravity,
                      _loads(held), tau)
     return tau
 
 
+# keyed by identity: HeldParts is a frozen dataclass with eq=False (an eq=True one, with its
+# array fields, would not be hashable)
 _LOADS: weakref.WeakKeyDictionary[HeldParts, Array] = weakref.WeakKeyDictionary()
 
 

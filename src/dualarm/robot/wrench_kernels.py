@@ -159,8 +159,6 @@ def measure_tick(sd, site_xpos, site_xmat, subtree_com, xpos, xquat, xmat, eq_da
         out[30:37] = wi
 
 
-__all__ = ["IDS", "OUT_SIZE", "grasp_kernel", "insertion_kernel", "internal_kernel",
-           "measure_tick", "wrist_kernel"]
 
 
 @njit(cache=True, nogil=True)
@@ -196,3 +194,7 @@ def payload_kernel(cdof, subtree_com, xipos, body_rootid, body_parentid, body_do
             jz = cdof[da, 5] + (a0 * o1 - a1 * o0)
             out[da] -= jx * w0 + jy * w1 + jz * w2
             da = dof_parentid[da]
+
+
+__all__ = ["IDS", "OUT_SIZE", "grasp_kernel", "insertion_kernel", "internal_kernel",
+           "measure_tick", "payload_kernel", "wrist_kernel"]
