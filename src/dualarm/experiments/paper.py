@@ -321,6 +321,7 @@ class FigurePool:
         left = [0] * len(jobs)  # tasks still out, per job
         for i, _, _ in tasks:
             left[i] += 1
+        rank = _format_rank(formats)
         results: list[list[str]] = [[] for _ in jobs]
         todo = list(tasks)
         free = list(self.conns)
@@ -341,7 +342,7 @@ class FigurePool:
                 free.append(conn)
                 if not ok:
                     raise value
-                results[i] = sorted(results[i] + value, key=_format_rank(formats))
+                results[i] = sorted(results[i] + value, key=rank)
                 left[i] -= 1
                 if report is not None and left[i] == 0:
                     report(sum(1 for n in left if n == 0))

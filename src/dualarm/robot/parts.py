@@ -216,6 +216,9 @@ class HeldParts:
         q0: the start joints (rad) the parts were placed at.
         model_name: the name of the scene's model; ``sizes``: its body, site and
             sensordata counts (checked before the ids are used).
+        loads: ``(2, 3)`` rows ``[part body, hand body, share of its weight]``, one per hand,
+            the payload torques' input (:func:`dualarm.robot.wrench.payload_torques`; the
+            share is 1/2 for a part both hands hold).
 
     """
 
@@ -236,6 +239,7 @@ class HeldParts:
     q0: Array = field(default_factory=lambda: np.zeros(0))
     model_name: str = ""
     sizes: tuple[int, int, int] = (0, 0, 0)
+    loads: Array = field(default_factory=lambda: np.zeros((0, 3)))
 
     def check_model(self, dm: DualArmModel) -> None:
         """Raise unless ``dm`` is the model this scene was built into (ids index its arrays)."""
@@ -501,11 +505,14 @@ def build_scene(
                     part_ids[0], part_ids[1] if len(part_ids) > 1 else -1], dtype=np.int64)
     hand_mass = np.array([compiled.body_subtreemass[b] for b in tool_bodies])
     mouth = scene.hole_mouth_block() if isinstance(scene, PegInHole) else np.zeros(3)
+    loads = np.array([(part_ids[weld_parts[arm]], tool_bodies[arm],
+                       1.0 / weld_parts.count(weld_parts[arm])) for arm in (0, 1)])
     held = HeldParts(scene, part_ids, names, welds, weld_parts,
                      (tool_bodies[0], tool_bodies[1]), (sadr[0], sadr[1]),
                      (ssites[0], ssites[1]), geoms, u, inserted, ids, hand_mass, mouth,
                      np.array(q, dtype=np.float64), dm.name,
-                     (int(compiled.nbody), int(compiled.nsite), int(compiled.nsensordata)))
+                     (int(compiled.nbody), int(compiled.nsite), int(compiled.nsensordata)),
+                     loads)
     return dm, held
 
 

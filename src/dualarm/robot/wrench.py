@@ -26,8 +26,6 @@ the hands push the part together, negative when they pull it apart.
 
 from __future__ import annotations
 
-import weakref
-
 import mujoco
 import numpy as np
 
@@ -70,30 +68,8 @@ def payload_torques(dm: DualArmModel, data: mujoco.MjData, held: HeldParts,
             f"{getattr(tau, 'shape', None)}")
     K.payload_kernel(data.cdof, data.subtree_com, data.xipos, m.body_rootid, m.body_parentid,
                      m.body_dofnum, m.body_dofadr, m.dof_parentid, m.body_mass, m.opt.gravity,
-                     _loads(held), tau)
+                     held.loads, tau)
     return tau
-
-
-# keyed by identity: HeldParts is a frozen dataclass with eq=False (an eq=True one, with its
-# array fields, would not be hashable)
-_LOADS: weakref.WeakKeyDictionary[HeldParts, Array] = weakref.WeakKeyDictionary()
-
-
-def _loads(held: HeldParts) -> Array:
-    """``(k, 3)`` rows ``[part body, hand body, share]`` of :func:`payload_torques`, per scene."""
-    out = _LOADS.get(held)
-    if out is None:
-        out = _LOADS[held] = _load_rows(held)
-    return out
-
-
-def _load_rows(held: HeldParts) -> Array:
-    rows = []
-    for arm in (0, 1):
-        part = held.weld_parts[arm]
-        n = sum(1 for p in held.weld_parts if p == part)
-        rows.append((held.parts[part], held.tool_bodies[arm], 1.0 / n))
-    return np.array(rows, dtype=np.float64)
 
 
 def part_poses(data: mujoco.MjData, held: HeldParts) -> Array:
