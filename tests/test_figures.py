@@ -378,3 +378,37 @@ def test_a_forked_child_starts_with_an_empty_math_text_cache(tmp_path):
     assert parent.recv() == 0  # no font objects shared through the fork
     proc.join(10)
     assert proc.exitcode == 0
+
+
+
+def test_a_child_forked_inside_a_block_is_restored_and_keeps_its_count():
+    """The child leaves the parent's block too: its count stays at 0, a new block works."""
+    import os
+
+    from matplotlib import mathtext
+
+    if not hasattr(os, "fork"):
+        pytest.skip("no fork on this platform")
+    original = mathtext.MathTextParser._parse_cached
+    read, write = os.pipe()
+    with plots.shared_mathtext():
+        pid = os.fork()
+        # the child runs the rest of the block, then a block of its own
+        restored = pid == 0 and mathtext.MathTextParser._parse_cached is original
+    if pid == 0:
+        try:
+            after = plots._MATHTEXT_STATE["depth"]
+            with plots.shared_mathtext():
+                again = mathtext.MathTextParser._parse_cached is not original
+            ok = (restored and after == 0 and again
+                  and mathtext.MathTextParser._parse_cached is original)
+            os.write(write, b"1" if ok else b"0")
+        finally:
+            os._exit(0)
+    os.close(write)
+    answer = os.read(read, 1)
+    os.close(read)
+    os.waitpid(pid, 0)
+    assert answer == b"1"
+    assert mathtext.MathTextParser._parse_cached is original
+    assert plots._MATHTEXT_STATE["depth"] == 0

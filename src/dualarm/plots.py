@@ -276,22 +276,19 @@ def shared_mathtext() -> Iterator[None]:
 
     cls = mathtext.MathTextParser
     with _MATHTEXT_LOCK:
-        if _MATHTEXT_STATE["depth"] == 0:
-            inner = _uncached_parse(cls)
-            if inner is None:
-                patched = False
-            else:
-                _MATHTEXT_STATE["saved"] = cls.__dict__.get("_parse_cached", _INHERITED)
-                setattr(cls, "_parse_cached", _shared_parse(inner))  # noqa: B010
-                patched = True
-        else:
-            patched = True
+        open_ = _MATHTEXT_STATE["depth"] > 0
+        inner = None if open_ else _uncached_parse(cls)
+        if inner is not None:
+            _MATHTEXT_STATE["saved"] = cls.__dict__.get("_parse_cached", _INHERITED)
+            setattr(cls, "_parse_cached", _shared_parse(inner))  # noqa: B010
+        patched = open_ or inner is not None
         if patched:
             _MATHTEXT_STATE["depth"] += 1
     try:
         yield
     finally:
-        if patched:
+        # (depth 0 here: this process was forked inside the block and has restored already)
+        if patched and _MATHTEXT_STATE["depth"] > 0:
             with _MATHTEXT_LOCK:
                 _MATHTEXT_STATE["depth"] -= 1
                 if _MATHTEXT_STATE["depth"] == 0:
