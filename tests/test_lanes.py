@@ -137,7 +137,7 @@ def test_lanes_agree_with_the_one_scenario_kernel(seed):
     # lanes only: the eligible records in one call give the same as the reference
     idx = np.flatnonzero(eligible)
     m = np.zeros(n, METRICS)
-    lanes.run_lanes(recs, idx, x0, dt, steps, m, lanes.fixed_table())
+    lanes.compiled(lanes.run_lanes)(recs, idx, x0, dt, steps, m, lanes.fixed_table())
     assert _same(m[idx], got[idx], rtol=0.0)
 
 
@@ -289,7 +289,7 @@ def test_moving_goals_run_in_the_lanes_as_in_the_one_scenario_kernel(seed):
                     np.zeros((n, 0), SAMPLE), ref)
     idx = np.flatnonzero(eligible)
     got = np.zeros(n, METRICS)
-    lanes.run_lanes(recs, idx, x0, dt, steps, got, refs)
+    lanes.compiled(lanes.run_lanes)(recs, idx, x0, dt, steps, got, refs)
     barrier = (recs["law_p"]["kind"] == 2) | (recs["law_w"]["kind"] == 2)
     plain = idx[~barrier[idx]]
     assert plain.size > 20
@@ -322,3 +322,37 @@ def test_a_threaded_batch_is_cut_into_enough_even_calls(n_blocks, monkeypatch):
     sizes = [-(-len(p) // LN.LANES) for p in parts]
     assert len(parts) >= min(n_blocks, 2 * LN.CALLS_PER_THREAD)
     assert max(sizes) - min(sizes) <= 1
+
+
+_INLINED = r"""
+import re
+import llvmlite.binding as llvm
+from dualarm.core import lanes
+
+kernel = lanes.compiled(lanes.run_lanes)
+ir = kernel.inspect_llvm(kernel.signatures[0])
+stages = ["_eval_lane", "_stage1", "_axpy", "_rk4_combine"]
+called = [s for s in stages
+          if re.search(r"call [^\n]*@_ZN7dualarm4core5lanes\d+" + s + "B", ir)]
+print("called", ",".join(called) or "-")
+print("vectors", len(re.findall(r"<(?:4|8) x double>", ir)))
+print("reset", lanes._default_inline_threshold())
+"""
+
+
+def test_the_lane_kernel_compiles_with_its_stage_functions_inlined_and_vectorised(tmp_path):
+    """compiled() raises LLVM's inlining threshold while the lane kernel compiles: the four
+    stage functions, typed by numba once each, are inlined into the lane loops (no call to
+    them is left) and those loops are vectorised (packed double vectors). Compiled from an
+    empty cache in a fresh process, as on a first install (about 20 s on 2 cores)."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"))
+    out = subprocess.run([sys.executable, "-c", _INLINED], env=env, capture_output=True,
+                         text=True, check=True).stdout.split("\n")
+    got = dict(row.split(" ", 1) for row in out if row)
+    assert got["called"] == "-"
+    assert int(got["vectors"]) > 1000
+    assert got["reset"] == "250"  # LLVM's -O3 default, numba's optimisation level here

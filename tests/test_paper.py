@@ -153,3 +153,43 @@ def test_the_figure_pool_writes_every_file_and_reports_each_figure_once(tmp_path
     paper.make_figures(runs, alone, None, ("png",))
     for s in stems:
         assert (alone / f"{s}.png").read_bytes() == (tmp_path / f"{s}.png").read_bytes()
+
+
+_WORKER = r"""
+import os, signal, sys, time, weakref
+from dualarm.experiments import paper
+
+paper._worker_signals()
+
+
+class Part:
+    pass
+
+
+def hit(_):  # a weakref callback (run by the collector; Python prints what it raises)
+    os.kill(os.getpid(), signal.SIGTERM)
+    time.sleep(0.05)  # the handler runs here, in the callback
+    print("callback done", flush=True)
+
+
+part = Part()
+ref = weakref.ref(part, hit)
+del part
+print("after the callback", flush=True)
+for _ in range(500):  # SIGALRM raises the deferred exit in ordinary code
+    time.sleep(0.002)
+print("not ended", flush=True)
+"""
+
+
+def test_a_figure_worker_ends_on_sigterm_caught_in_a_weakref_callback():
+    """SIGTERM landing in a callback whose exception Python swallows ("Exception ignored")
+    still ends a figure worker, at once and with code 143, without a traceback on stderr."""
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-c", _WORKER], capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 143, (res.returncode, res.stdout, res.stderr)
+    assert res.stderr == ""
+    assert "after the callback" in res.stdout and "not ended" not in res.stdout

@@ -107,8 +107,15 @@ def critical() -> _Critical:
 
 def _unsafe(frame: object) -> bool:
     """Whether raising in ``frame`` (a signal handler's frame) could be lost or garbled."""
-    if _critical:
-        return True
+    return bool(_critical) or unsafe_code(frame)
+
+
+def unsafe_code(frame: object) -> bool:
+    """Whether ``frame`` or a caller of it is code where a raised exception is lost or garbled.
+
+    A ``__del__`` or a module of :data:`_UNSAFE_MODULES` (a weakref callback, matplotlib,
+    numba, ...). For signal handlers (also those of worker processes).
+    """
     f = frame
     while f is not None:
         code = f.f_code  # type: ignore[attr-defined]

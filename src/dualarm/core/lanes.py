@@ -6,11 +6,12 @@ and divisions: one scenario at a time, the processor mostly waits. Here a block 
 lanes, with the state, the stage slopes and the parameters stored lane-minor
 (``X[component, lane]``). The loop body is the same composition of the same primitives
 (:func:`~dualarm.core.loop.pose_command`, :func:`~dualarm.core.loop.pose_rates`, the laws'
-``sigmoid`` and Lyapunov terms, :func:`~dualarm.core.metrics.channel_next`), inlined and
-free of library calls, so LLVM runs it on several lanes per instruction (AVX2/AVX-512) and
-overlaps independent lanes. Every operation is the one of the one-scenario kernel, in the
-same order, except the barrier law's ``exp``/``log1p`` (call-free versions within 2 and 5 ulp
-of the C library's, which is faster one value at a time): the metrics agree with
+``sigmoid`` and Lyapunov terms, :func:`~dualarm.core.metrics.channel_next`), free of
+library calls and inlined whole by LLVM (:func:`compiled`), so LLVM runs it on several
+lanes per instruction (AVX2/AVX-512) and overlaps independent lanes. Every operation is the
+one of the one-scenario kernel, in the same order, except the barrier law's
+``exp``/``log1p`` (call-free versions within 2 and 5 ulp of the C library's, which is faster
+one value at a time): the metrics agree with
 :func:`dualarm.core.loop.run` to about 1e-13 relative (``V_max_increase``, a difference of
 nearly equal values, to about 1e-14 of ``V``; a test checks both), and bit for bit for every
 run without a barrier law.
@@ -126,7 +127,7 @@ def _relative_twist(prm, rp, f, p1, u1, p2, u2):  # type: ignore[no-untyped-def]
     return lin, ang
 
 
-@jit(inline="always")
+@jit
 def _eval_lane(x, prm, rp, g, f):  # type: ignore[no-untyped-def]
     """Controller and ``x_dot`` at the state tuple ``x`` (16), parameters ``prm``, ``rp``.
 
@@ -156,7 +157,7 @@ def _eval_lane(x, prm, rp, g, f):  # type: ignore[no-untyped-def]
     return dx, e_p, q_e, a_p, a_w
 
 
-@jit(inline="always")
+@jit
 def _stage1(x, prm, rp, g, f):  # type: ignore[no-untyped-def]
     """:func:`_eval_lane` plus the step's metric inputs ``(dx, |e_p|, |eps_e|, V, a_p, a_w)``.
 
@@ -171,7 +172,7 @@ def _stage1(x, prm, rp, g, f):  # type: ignore[no-untyped-def]
     return dx, err_p, err_w, v, a_p, a_w
 
 
-@jit(inline="always")
+@jit
 def _axpy(x, h, k):  # type: ignore[no-untyped-def]
     """``x + h k`` of two 16-tuples."""
     return (x[0] + h * k[0], x[1] + h * k[1], x[2] + h * k[2], x[3] + h * k[3],
@@ -180,7 +181,7 @@ def _axpy(x, h, k):  # type: ignore[no-untyped-def]
             x[12] + h * k[12], x[13] + h * k[13], x[14] + h * k[14], x[15] + h * k[15])
 
 
-@jit(inline="always")
+@jit
 def _rk4_combine(x, c, k1, k2, k3, k4):  # type: ignore[no-untyped-def]
     """``x + c (k1 + 2 (k2 + k3) + k4)``, the two quaternions then renormalised."""
     y = (x[0] + c * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0]),
@@ -705,13 +706,21 @@ def compiled(kernel: Any) -> Any:
     """``kernel`` (:func:`run_lanes`), compiled for this process.
 
     The first time in a process, the kernel is compiled (or loaded from numba's cache) on a
-    one-record batch. Where the processor has AVX-512 it is compiled with 8 lanes a vector:
-    LLVM's cost model prefers 256-bit vectors on these processors, while the lane loops,
-    arithmetic only, run about 1.4x faster at width 8 (measured: 129 -> 90 ns a step). The
-    LLVM option is set only during that compilation (once per install: the result is cached)
-    and reset after it, so no other code is affected; LLVM's note about the few small loops
-    that cannot take the forced width (the parameter copies) is dropped from stderr, any
-    other output is passed on.
+    one-record batch, with two LLVM options set for that compilation only (once per
+    install: the result is cached) and reset after it, so no other code is affected:
+
+    * ``--inline-threshold`` raised to :data:`INLINE_THRESHOLD`: the stage functions
+      (:func:`_stage1`, :func:`_eval_lane`, :func:`_axpy`, :func:`_rk4_combine`) are typed by
+      numba once each and inlined whole by LLVM into the lane loops, which then vectorise;
+      numba's own inlining (``inline="always"``) typed the four stage bodies of
+      :func:`run_block` again each (about 57 s of 60 s on a 2-core EPYC, against about 21 s
+      now, at the same speed; ``benchmarks/bench_compile.py``). Compiled without the option
+      (a direct call of :func:`run_lanes`), the kernel is right but about 4x slower;
+    * on a processor with AVX-512, ``--force-vector-width=8``: LLVM's cost model prefers
+      256-bit vectors on these processors, while the lane loops, arithmetic only, run about
+      1.4x faster at width 8 (measured: 129 -> 90 ns a step). LLVM's note about the few small
+      loops that cannot take the forced width (the parameter copies) is dropped from stderr,
+      any other output is passed on.
     """
     if kernel.signatures:
         return kernel
@@ -723,9 +732,28 @@ def compiled(kernel: Any) -> Any:
 
 _COMPILING = threading.Lock()
 
+INLINE_THRESHOLD = 1_000_000
+"""LLVM's inlining threshold while :func:`compiled` compiles the lane kernel: above the cost
+of any of its stage functions, so that every call in the lane loops is inlined."""
+
+
+def _default_inline_threshold() -> int:
+    """LLVM's default inlining threshold at numba's optimisation level (250 at ``-O3``).
+
+    What the option is reset to: once set, LLVM uses the option's value instead of the one it
+    derives from the optimisation level, for every later compilation in the process.
+    """
+    from numba.core import config
+
+    try:
+        level = int(config.OPT)
+    except (TypeError, ValueError):  # numba's opt-level object of an unusual setting
+        level = 3
+    return 250 if level > 2 else 225
+
 
 def _compile(kernel: Any) -> None:
-    """:func:`compiled`'s work: the warm-up call, with the forced width on AVX-512 hosts."""
+    """:func:`compiled`'s work: the warm-up call under the LLVM options it describes."""
     import os
     import sys
     import tempfile
@@ -734,22 +762,27 @@ def _compile(kernel: Any) -> None:
         usable = sys.stderr is not None and os.fstat(2) is not None
     except OSError:
         usable = False
-    if not (_has_avx512() and usable):
-        _warm_up(kernel)
-        return
-    sys.stderr.flush()
-    saved = os.dup(2)
-    with tempfile.TemporaryFile() as tmp:
-        os.dup2(tmp.fileno(), 2)
-        llvm.set_option("dualarm", "--force-vector-width=8")
-        try:
+    wide = _has_avx512() and usable
+    llvm.set_option("dualarm", f"--inline-threshold={INLINE_THRESHOLD}")
+    try:
+        if not wide:
             _warm_up(kernel)
-        finally:
-            llvm.set_option("dualarm", "--force-vector-width=0")
-            os.dup2(saved, 2)
-            os.close(saved)
-            tmp.seek(0)
-            rest = [ln for ln in tmp.read().decode(errors="replace").splitlines()
-                    if "loop not vectorized" not in ln]
-            if rest:  # anything else written meanwhile (also when compiling failed)
-                print("\n".join(rest), file=sys.stderr)
+            return
+        sys.stderr.flush()
+        saved = os.dup(2)
+        with tempfile.TemporaryFile() as tmp:
+            os.dup2(tmp.fileno(), 2)
+            llvm.set_option("dualarm", "--force-vector-width=8")
+            try:
+                _warm_up(kernel)
+            finally:
+                llvm.set_option("dualarm", "--force-vector-width=0")
+                os.dup2(saved, 2)
+                os.close(saved)
+                tmp.seek(0)
+                rest = [ln for ln in tmp.read().decode(errors="replace").splitlines()
+                        if "loop not vectorized" not in ln]
+                if rest:  # anything else written meanwhile (also when compiling failed)
+                    print("\n".join(rest), file=sys.stderr)
+    finally:
+        llvm.set_option("dualarm", f"--inline-threshold={_default_inline_threshold()}")

@@ -354,7 +354,7 @@ def _toward_half(kind, z_c, theta):  # type: ignore[no-untyped-def]
     return L.state_of(kind, a)
 
 
-@jit(inline="always")
+@jit
 def _translation_value(sc, z, e, lin, dt):  # type: ignore[no-untyped-def]
     """Translation part of ``V`` after one held step commanded with the law state ``z``.
 
@@ -383,7 +383,7 @@ def _held_rotation(sc, a, eps, ang, u1, u2, dt, wd):  # type: ignore[no-untyped-
     return b1, b2
 
 
-@jit(inline="always")
+@jit
 def _rotation_value(sc, z, eps, ang, u1, u2, dt, qd, wd):  # type: ignore[no-untyped-def]
     """Rotation part of ``V`` after one held step commanded with the law state ``z``.
 

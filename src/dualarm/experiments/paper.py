@@ -133,22 +133,62 @@ def figure_jobs(runs: dict[str, Any]) -> list[FigureJob]:
     return jobs[::-1]
 
 
+class _WorkerExit(SystemExit):
+    """A figure worker's exit on SIGTERM (code 128 + the signal)."""
+
+
+_WORKER_RETRY_S = 0.02
+"""How often a figure worker looks again at a SIGTERM it deferred out of unsafe code (s)."""
+
+
 def _worker_signals() -> None:
     """A figure worker leaves Ctrl-C to the parent and exits cleanly on SIGTERM.
 
     Ctrl-C reaches the whole process group: a worker that died of it would lose its task
     and the parent would wait for it forever. The parent instead ends the workers
     (:meth:`FigurePool.terminate`, SIGTERM), which raises ``SystemExit`` here so that an
-    atomic write in progress removes its temporary file.
+    atomic write in progress removes its temporary file. Not inside code where Python would
+    swallow it (a weakref callback run by the garbage collector prints "Exception ignored"
+    with a traceback and goes on) or C code would garble it (matplotlib's): there the signal
+    is kept and looked at again every :data:`_WORKER_RETRY_S` s (SIGALRM), as in the parent
+    (:func:`dualarm.interrupts.unsafe_code`); one swallowed all the same (a callback of other
+    code) is raised again (``sys.unraisablehook``).
     """
     import signal
+    import sys
+
+    from dualarm.interrupts import unsafe_code
+
+    pending: list[int] = []
+    default_hook = sys.unraisablehook
+
+    def _defer(signum: int) -> None:
+        pending[:] = [signum]
+        signal.setitimer(signal.ITIMER_REAL, _WORKER_RETRY_S)
 
     def _exit(signum: int, frame: object) -> None:
-        raise SystemExit(128 + signum)
+        if unsafe_code(frame):
+            _defer(signum)
+            return
+        pending.clear()
+        raise _WorkerExit(128 + signum)
+
+    def _retry(signum: int, frame: object) -> None:
+        if pending:
+            _exit(pending[0], frame)
+
+    def _unraisable(info: Any) -> None:
+        # raised in a callback of code not known to be unsafe, and swallowed there: again
+        if isinstance(info.exc_value, _WorkerExit):
+            _defer(int(info.exc_value.code) - 128)
+            return
+        default_hook(info)
+
+    sys.unraisablehook = _unraisable
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _exit)
-    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    signal.signal(signal.SIGALRM, _retry)
     signal.setitimer(signal.ITIMER_REAL, 0)
     signal.set_wakeup_fd(-1)  # the parent's watchdog pipe (dualarm.interrupts) is not ours
 
