@@ -71,9 +71,11 @@ def timed(code: str, cache: str) -> tuple[float, float]:
     """
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
     t0 = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", code + PEAK], env=env, check=True,
-                          capture_output=True, text=True)
+    done = subprocess.run([sys.executable, "-c", code + PEAK], env=env, capture_output=True,
+                          text=True)
     wall = time.perf_counter() - t0
+    if done.returncode != 0:
+        sys.exit(f"error: the job failed (exit {done.returncode}):\n{done.stderr}")
     peak = [float(r.split()[1]) for r in done.stdout.splitlines() if r.startswith("peak_mb ")]
     return wall, peak[-1] if peak else math.nan
 

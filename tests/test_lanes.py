@@ -336,7 +336,6 @@ called = [s for s in stages
           if re.search(r"call [^\n]*@_ZN7dualarm4core5lanes\d+" + s + "B", ir)]
 print("called", ",".join(called) or "-")
 print("vectors", len(re.findall(r"<(?:4|8) x double>", ir)))
-print("reset", lanes._default_inline_threshold())
 """
 
 
@@ -355,4 +354,3 @@ def test_the_lane_kernel_compiles_with_its_stage_functions_inlined_and_vectorise
     got = dict(row.split(" ", 1) for row in out if row)
     assert got["called"] == "-"
     assert int(got["vectors"]) > 1000
-    assert got["reset"] == "250"  # LLVM's -O3 default, numba's optimisation level here

@@ -1,6 +1,7 @@
 """The paper's claims, each a test that could fail, on the regenerated experiments."""
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -193,3 +194,43 @@ def test_a_figure_worker_ends_on_sigterm_caught_in_a_weakref_callback():
     assert res.returncode == 143, (res.returncode, res.stdout, res.stderr)
     assert res.stderr == ""
     assert "after the callback" in res.stdout and "not ended" not in res.stdout
+
+
+def _children_of(pid: int) -> list[int]:
+    out = []
+    for name in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{name}/status") as f:
+                fields = dict(row.split(":", 1) for row in f if ":" in row)
+        except OSError:  # not a process, or gone
+            continue
+        if int(fields.get("PPid", "0")) == pid:
+            out.append(int(name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            return not any(row.startswith("State:") and "Z" in row.split()[1] for row in f)
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="reads /proc")
+def test_terminating_the_figure_pool_ends_the_seed_by_sigterm_and_its_workers(tmp_path, runs):
+    """The seed exits through SIGTERM (code 143, not SIGKILL's -9 after 5 s) and ends the
+    workers it forked: its handler looks at its own frames only, not multiprocessing's
+    fork frames below them, which count as unsafe code in the parent."""
+    pool = paper.figure_pool(2)
+    if pool is None:
+        pytest.skip("no fork on this platform")
+    try:
+        # served by the worker forked from the seed: both are up, matplotlib imported
+        pool.render(paper.figure_jobs(runs)[-1:], str(tmp_path), ("png",))
+        kids = _children_of(pool.procs[0].pid)
+        assert kids
+    finally:
+        pool.terminate()
+    assert pool.procs[0].exitcode == 143
+    assert not any(_alive(k) for k in kids)

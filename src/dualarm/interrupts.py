@@ -110,14 +110,17 @@ def _unsafe(frame: object) -> bool:
     return bool(_critical) or unsafe_code(frame)
 
 
-def unsafe_code(frame: object) -> bool:
+def unsafe_code(frame: object, stop: object = None) -> bool:
     """Whether ``frame`` or a caller of it is code where a raised exception is lost or garbled.
 
     A ``__del__`` or a module of :data:`_UNSAFE_MODULES` (a weakref callback, matplotlib,
-    numba, ...). For signal handlers (also those of worker processes).
+    numba, ...). For signal handlers (also those of worker processes). ``stop``: a code
+    object where the walk ends (that frame and its callers are not looked at): a forked
+    worker's entry point, below which ``multiprocessing``'s fork frames stay for the
+    worker's whole life.
     """
     f = frame
-    while f is not None:
+    while f is not None and f.f_code is not stop:  # type: ignore[attr-defined]
         code = f.f_code  # type: ignore[attr-defined]
         if code.co_name == "__del__" or f.f_globals.get(  # type: ignore[attr-defined]
                 "__name__", "").startswith(_UNSAFE_MODULES):

@@ -585,7 +585,12 @@ def lane_eligible(scs):  # type: ignore[no-untyped-def]
 
 @jit
 def run_lanes(scs, idx, x0s, dt, steps, mets, refs):  # type: ignore[no-untyped-def]
-    """:func:`run_block` over the records ``idx`` in blocks of :data:`LANES`."""
+    """:func:`run_block` over the records ``idx`` in blocks of :data:`LANES`.
+
+    Call it as ``compiled(run_lanes)(...)`` (:func:`compiled`): compiled by a first direct
+    call, it would be compiled and cached without its stage functions inlined (right, but
+    about 4x slower, until this file changes).
+    """
     for b in range(0, idx.shape[0], LANES):
         run_block(scs, idx[b:b + LANES], x0s, dt, steps, mets, refs)
 
@@ -707,15 +712,20 @@ def compiled(kernel: Any) -> Any:
 
     The first time in a process, the kernel is compiled (or loaded from numba's cache) on a
     one-record batch, with two LLVM options set for that compilation only (once per
-    install: the result is cached) and reset after it, so no other code is affected:
+    install: the result is cached) and reset after it. numba's compiler lock is held
+    meanwhile, so no other thread compiles under them; the functions the kernel calls, if
+    compiled then for the first time, are compiled (and cached) under them too, which
+    changes their code's size, not their results:
 
     * ``--inline-threshold`` raised to :data:`INLINE_THRESHOLD`: the stage functions
       (:func:`_stage1`, :func:`_eval_lane`, :func:`_axpy`, :func:`_rk4_combine`) are typed by
       numba once each and inlined whole by LLVM into the lane loops, which then vectorise;
       numba's own inlining (``inline="always"``) typed the four stage bodies of
-      :func:`run_block` again each (about 57 s of 60 s on a 2-core EPYC, against about 21 s
-      now, at the same speed; ``benchmarks/bench_compile.py``). Compiled without the option
-      (a direct call of :func:`run_lanes`), the kernel is right but about 4x slower;
+      :func:`run_block` again each (56 s of numba typing, 3.5 s of LLVM; from an empty
+      cache the kernel took 63-66 s before and 22-27 s now on a 2-core EPYC, at the same
+      speed; ``benchmarks/bench_compile.py``). Compiled without the option (a direct call
+      of :func:`run_lanes`, which numba would then cache), the kernel is right but about 4x
+      slower;
     * on a processor with AVX-512, ``--force-vector-width=8``: LLVM's cost model prefers
       256-bit vectors on these processors, while the lane loops, arithmetic only, run about
       1.4x faster at width 8 (measured: 129 -> 90 ns a step). LLVM's note about the few small
@@ -746,7 +756,7 @@ def _default_inline_threshold() -> int:
     from numba.core import config
 
     try:
-        level = int(config.OPT)
+        level = int(getattr(config, "OPT", 3))
     except (TypeError, ValueError):  # numba's opt-level object of an unusual setting
         level = 3
     return 250 if level > 2 else 225
@@ -756,13 +766,24 @@ def _compile(kernel: Any) -> None:
     """:func:`compiled`'s work: the warm-up call under the LLVM options it describes."""
     import os
     import sys
-    import tempfile
+
+    from numba.core.compiler_lock import global_compiler_lock
 
     try:
         usable = sys.stderr is not None and os.fstat(2) is not None
     except OSError:
         usable = False
     wide = _has_avx512() and usable
+    with global_compiler_lock:  # re-entrant: the warm-up's compilation takes it again
+        _compile_under_options(kernel, wide)
+
+
+def _compile_under_options(kernel: Any, wide: bool) -> None:
+    """The warm-up call with the raised inlining threshold (and, ``wide``, width 8)."""
+    import os
+    import sys
+    import tempfile
+
     llvm.set_option("dualarm", f"--inline-threshold={INLINE_THRESHOLD}")
     try:
         if not wide:

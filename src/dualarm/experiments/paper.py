@@ -134,7 +134,11 @@ def figure_jobs(runs: dict[str, Any]) -> list[FigureJob]:
 
 
 class _WorkerExit(SystemExit):
-    """A figure worker's exit on SIGTERM (code 128 + the signal)."""
+    """A figure worker's exit on a signal (code 128 + the signal's number)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(128 + signum)
+        self.signum = signum
 
 
 _WORKER_RETRY_S = 0.02
@@ -151,8 +155,10 @@ def _worker_signals() -> None:
     swallow it (a weakref callback run by the garbage collector prints "Exception ignored"
     with a traceback and goes on) or C code would garble it (matplotlib's): there the signal
     is kept and looked at again every :data:`_WORKER_RETRY_S` s (SIGALRM), as in the parent
-    (:func:`dualarm.interrupts.unsafe_code`); one swallowed all the same (a callback of other
-    code) is raised again (``sys.unraisablehook``).
+    (:func:`dualarm.interrupts.unsafe_code`, which looks at the worker's own frames only,
+    from :func:`_figure_seed` up: below it are ``multiprocessing``'s fork frames); one
+    swallowed all the same (a callback of other code) is raised again
+    (``sys.unraisablehook``).
     """
     import signal
     import sys
@@ -167,11 +173,11 @@ def _worker_signals() -> None:
         signal.setitimer(signal.ITIMER_REAL, _WORKER_RETRY_S)
 
     def _exit(signum: int, frame: object) -> None:
-        if unsafe_code(frame):
+        if unsafe_code(frame, _figure_seed.__code__):
             _defer(signum)
             return
         pending.clear()
-        raise _WorkerExit(128 + signum)
+        raise _WorkerExit(signum)
 
     def _retry(signum: int, frame: object) -> None:
         if pending:
@@ -180,7 +186,7 @@ def _worker_signals() -> None:
     def _unraisable(info: Any) -> None:
         # raised in a callback of code not known to be unsafe, and swallowed there: again
         if isinstance(info.exc_value, _WorkerExit):
-            _defer(int(info.exc_value.code) - 128)
+            _defer(info.exc_value.signum)
             return
         default_hook(info)
 
@@ -252,8 +258,9 @@ def _figure_seed(conns: list[Any], parent_ends: list[Any]) -> None:
     kids: list[int] = []
     ended = False
     try:
-        # SIGTERM waits until every forked worker is known (then it ends them all)
-        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM})
+        # SIGTERM (and SIGALRM, which raises a deferred one) waits until every forked
+        # worker is known (then it ends them all)
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGALRM})
         try:
             for conn in conns[1:]:
                 pid = os.fork()

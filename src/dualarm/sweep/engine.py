@@ -222,7 +222,7 @@ def run_sweep(
         if scheduler is None and spec.kind == "taskspace" and spec.integrator == "rk4":
             # compile the lane kernel here (or load it from numba's cache) before the local
             # workers start: they then load it from the cache instead of each compiling it
-            # (once per install, but about 100 s and 1.3 GB of LLVM each)
+            # (once per install, but about 20-30 s and 300 MB each)
             if progress:
                 progress(done, total, "compiling the lane kernel (once per install)")
             from dualarm.core import lanes
