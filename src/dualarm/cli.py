@@ -193,6 +193,15 @@ def _table(title: str, header: list[str], rows: list[list[str]], keys: int = 1) 
 PdfOption = Annotated[bool, typer.Option("--pdf", help="also write the figures as PDF")]
 
 
+def _first_use(kernel: Any) -> str:
+    """A note for a progress bar when ``kernel`` is not in numba's cache yet ("" if it is)."""
+    from dualarm.core.jit import is_cached
+
+    if is_cached(kernel) is False:
+        return " (first run since installing: compiling the kernels, once)"
+    return ""
+
+
 @contextmanager
 def _progress(enabled: bool = True) -> Iterator[Any]:
     """A ``rich`` progress display (bar, count, elapsed time) on the console, or ``None``.
@@ -225,18 +234,23 @@ def paper(
     pdf: PdfOption = False,
 ) -> None:
     """Regenerate the paper's five figures, its metrics table and metrics.json."""
+    from dualarm.core.loop import run_batch
     from dualarm.experiments.paper import TABLE_CAPTION, TABLE_HEADER, run_paper, table_rows
     from dualarm.style import formats_with
 
     t0 = time.perf_counter()
+    first = _first_use(run_batch)
     with _progress() as bar:
         tasks: dict[str, Any] = {}
 
         def progress(stage: str, done: int, total: int) -> None:
+            what = "integrating the runs" if stage == "runs" else "drawing the figures"
+            if stage == "runs" and done == 0:  # the first run compiles, if any
+                what += first
             if stage not in tasks:
-                what = "integrating the runs" if stage == "runs" else "drawing the figures"
                 tasks[stage] = bar.add_task(what, total=total)
-            bar.update(tasks[stage], completed=done, total=total, refresh=True)
+            bar.update(tasks[stage], description=what, completed=done, total=total,
+                       refresh=True)
 
         metrics = run_paper(out, figures=not no_figures, formats=formats_with(pdf),
                             progress=progress)
@@ -391,13 +405,17 @@ def robot(
         from dualarm.render.video import render_grid_video
 
         gl_backend()  # no GL: fail now, not after the runs (the folder is checked already)
+    from dualarm.control.kernel import control_kernel
+
+    first = _first_use(control_kernel)
     with _progress() as bar:
-        steps = bar.add_task("running the variants", total=len(cfg.variants) + 1)
+        steps = bar.add_task("running the variants" + first, total=len(cfg.variants) + 1)
         bar.refresh()
 
         def progress(line: str) -> None:
             bar.console.print(f"  {line}")
             bar.advance(steps)
+            bar.update(steps, description="running the variants")
             if bar.tasks[0].completed >= len(cfg.variants):
                 bar.update(steps, description="metrics, QP comparison"
                            + ("" if no_figure else ", figure"))

@@ -22,3 +22,18 @@ def jit(fn: Callable[..., Any] | None = None, **extra: Any) -> Any:
     if fn is None:
         return njit(**_OPTIONS, **extra)
     return njit(**_OPTIONS)(fn)
+
+
+def is_cached(kernel: Any) -> bool | None:
+    """Whether numba's on-disk cache holds ``kernel`` compiled from its current source.
+
+    ``False``: the next call compiles it (the first use after an install, or after its file
+    changed), which takes seconds to tens of seconds; ``True``: it is loaded in about a
+    second; ``None``: numba's cache cannot tell (not cached, or its internal layout changed).
+    Read from the kernel's cache index, which numba invalidates when the source's time stamp
+    or size changes.
+    """
+    try:
+        return bool(kernel._cache._cache_file._load_index())
+    except Exception:  # noqa: BLE001 - numba's private cache layout: no answer, no failure
+        return None

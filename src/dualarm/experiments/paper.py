@@ -32,7 +32,8 @@ def run_all(dt: float = DT, output_dt: float = OUTPUT_DT,
             progress: Progress | None = None) -> dict[str, Any]:
     """Every experiment's trajectory, keyed as ``metrics.json``.
 
-    ``progress("runs", done, total)`` is called after each of the runs.
+    ``progress("runs", done, total)`` is called before the first run (``done = 0``: the
+    first one may compile the kernels) and after each of the runs.
     """
     problems = S.all_problems()
     total = sum(len(pb) if isinstance(pb, dict) else 1
@@ -47,6 +48,8 @@ def run_all(dt: float = DT, output_dt: float = OUTPUT_DT,
             progress("runs", done, total)
         return tr
 
+    if progress is not None:
+        progress("runs", 0, total)
     out: dict[str, Any] = {}
     for group, items in problems.items():
         out[group] = {}
