@@ -25,7 +25,7 @@ from __future__ import annotations
 from numba import njit
 
 from dualarm.control.daqp_native import solve as daqp_solve
-from dualarm.control.linalg import cholesky_solve, equality_solve
+from dualarm.control.linalg import cholesky_solve, copy_into, equality_solve
 from dualarm.control.qp_kernels import (
     DAQP_FOUND,
     LOWER_LEVEL_FAILED,
@@ -38,17 +38,6 @@ from dualarm.control.qp_kernels import (
 __all__ = ["cascade"]
 
 _F1, _F2, _F3 = DAQP_FOUND
-
-
-@njit(cache=True, nogil=True)
-def _copy(dst, src):  # type: ignore[no-untyped-def]  # pragma: no cover
-    """``dst[:] = src`` for two vectors of the same length (the cascade's solutions).
-
-    Element by element: numba's slice assignment compiles its broadcasting check, whose error
-    message (string formatting) took 2.3 s of the cascade's 8 s of compilation.
-    """
-    for i in range(dst.shape[0]):
-        dst[i] = src[i]
 
 
 @njit(cache=True, nogil=True)
@@ -65,10 +54,10 @@ def _level(li, has_prev, mu, A, v, wl, br, R0, n, wmin, zero, R, r, H, c, G, h, 
     level_qp(A, v, wl, r0, br[li + 1], R0, n, mu * wmin[li], zero, R, r, H, c)
     ne = r0 if has_prev else 0
     if k == 0 and ne == 0 and cholesky_solve(H, c, lower, upper, L, xc):
-        _copy(xout, xc)
+        copy_into(xout, xc)
         return 0, 1
     if k == 0 and has_prev and equality_solve(H, c, A, ne, lower, upper, xprev, L, Y, S, xc):
-        _copy(xout, xc)
+        copy_into(xout, xc)
         return 0, 1
     m = k + ne
     stack_level(G, h, k, A, ne, xprev, lower, upper, Ain[:m], bu[:nv + m], bl[:nv + m],
@@ -76,7 +65,7 @@ def _level(li, has_prev, mu, A, v, wl, br, R0, n, wmin, zero, R, r, H, c, G, h, 
     flag = daqp_solve(fn, addr, prob_i32, prob_u64, res_i32, m, a_ptr)
     if flag != _F1 and flag != _F2 and flag != _F3:
         return -1, flag
-    _copy(xout, xd)
+    copy_into(xout, xd)
     return count_active(lam, n), flag
 
 
@@ -111,7 +100,7 @@ def cascade(n_levels, exact, r_blocked, ldamp, A, v, wl, br, R0, n, wmin, zero, 
                                 G, h, k, lower, upper, L, Y, S, xc, xp, Ain, bu, bl, sense, fn,
                                 addr, prob_i32, prob_u64, res_i32, a_ptr, xd, lam, xm)
                 if nd >= 0:
-                    _copy(xe, xm)
+                    copy_into(xe, xm)
                     na = nd
                 else:
                     failed = fd
@@ -122,7 +111,7 @@ def cascade(n_levels, exact, r_blocked, ldamp, A, v, wl, br, R0, n, wmin, zero, 
                 return -1, 0, failed
             status = LOWER_LEVEL_FAILED
             break
-        _copy(xp, xe)
+        copy_into(xp, xe)
         n_active = na
         has_prev = True
     return status, n_active, failed

@@ -15,6 +15,7 @@ import math
 
 from numba import njit
 
+from dualarm.control.linalg import copy_into
 from dualarm.control.stream import filter_target
 from dualarm.core import laws as core_laws
 from dualarm.core.control import command_channel, dot3, orientation_error, position_error
@@ -39,12 +40,6 @@ from dualarm.core.quat import from_matrix, qangle, qrotate
 from dualarm.core.relative import periodic_factor
 from dualarm.core.types import FEEDBACK, PERIODIC, ZOH
 from dualarm.robot.kinematics import cooperative_jacobians_into
-
-
-@njit(cache=True, nogil=True)
-def _put(dst, src):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    for i in range(len(src)):
-        dst[i] = src[i]
 
 
 @njit(cache=True, nogil=True)
@@ -160,17 +155,17 @@ def control_kernel(  # type: ignore[no-untyped-def]
         b[9 + i] = v_aw[i]
         out.v_ad[i] = v_dp[i]
         out.v_ad[3 + i] = v_dw[i]
-    _put(out.q_r, q_r)
-    _put(out.p1, p1)
-    _put(out.q1, q1)
-    _put(out.p2, p2)
-    _put(out.q2, q2)
-    _put(out.p_a, p_a)
-    _put(out.q_a, q_a)
-    _put(out.e_p, e_p)
-    _put(out.q_e, q_e)
-    _put(out.p_d, p_d)
-    _put(out.q_d, q_d)
+    copy_into(out.q_r, q_r)
+    copy_into(out.p1, p1)
+    copy_into(out.q1, q1)
+    copy_into(out.p2, p2)
+    copy_into(out.q2, q2)
+    copy_into(out.p_a, p_a)
+    copy_into(out.q_a, q_a)
+    copy_into(out.e_p, e_p)
+    copy_into(out.q_e, q_e)
+    copy_into(out.p_d, p_d)
+    copy_into(out.q_d, q_d)
     for i in range(3):
         out.v_d[i] = v_d[i]
         out.v_d[3 + i] = w_d[i]

@@ -13,6 +13,18 @@ from numba import njit
 
 
 @njit(cache=True, nogil=True)
+def copy_into(dst, src):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """``dst[i] = src[i]`` for every entry of ``src`` (an array or a tuple; ``dst`` as long).
+
+    Element by element: numba's slice assignment ``dst[:] = src`` compiles a broadcasting
+    check whose error message (string formatting) took 2.3 s of the cascade's 8 s of
+    compilation.
+    """
+    for i in range(len(src)):
+        dst[i] = src[i]
+
+
+@njit(cache=True, nogil=True)
 def cholesky(H, L, n, rtol):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
     """``H[:n, :n] = L L^T`` into the lower triangle of ``L[:n, :n]`` (``L is H``: in place).
 

@@ -29,7 +29,8 @@ def is_cached(kernel: Any) -> bool | None:
 
     ``False``: the next call compiles it (the first use after an install, or after its file
     changed), which takes seconds to tens of seconds; ``True``: it is loaded in about a
-    second; ``None``: numba's cache cannot tell (not cached, or its internal layout changed).
+    second; ``None``: no answer (not a numba kernel with an on-disk cache, or numba's
+    internal cache layout changed).
     Read from the kernel's cache index, which numba invalidates when the source's time stamp
     or size changes.
     """
