@@ -14,6 +14,8 @@ simulation, the tables' trip back, the atomic chunk files and results.parquet. P
 each worker's high-water resident set after the sweep (``VmHWM`` of ``/proc/self/status``, so it
 includes its start-up and the warm-up; not ``ru_maxrss``, which a spawned worker inherits from
 the driver: after the driver compiled the lane kernel, 864 MB for every worker).
+The clusters are the one ``dualarm sweep --workers N`` starts
+(:func:`dualarm.sweep.engine.local_cluster`, with its quieter Dask housekeeping).
 The 1- and 2-worker sweeps run alternately ``--repeat`` times; the fastest of each counts
 (the machine this was written on is shared, and its speed drifts by tens of percent over
 minutes), every attempt is printed. The same sweep then runs once without Dask, in this
@@ -56,6 +58,7 @@ import _machine  # benchmarks/ is on sys.path when this file is run as a script
 from dualarm.config import parse_scenario
 from dualarm.sim import simulate_batch_records
 from dualarm.sweep import compute_chunk, parse_sweep, run_sweep
+from dualarm.sweep.engine import local_cluster
 from dualarm.sweep.sample import chunk_runs
 from dualarm.validation import read_toml
 
@@ -113,11 +116,10 @@ def _peak_rss_mb() -> float:
 def on_cluster(n_workers: int, data: dict[str, Any], tiny: dict[str, Any],
                out: Path) -> dict[str, Any]:
     """Start a LocalCluster of ``n_workers``, warm it up, time the sweep on it."""
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           dashboard_address="127.0.0.1:0", silence_logs=40)
+    cluster = local_cluster(n_workers)  # the cluster `dualarm sweep --workers N` starts
     client = Client(cluster)
     client.wait_for_workers(n_workers)
     t_start = time.perf_counter() - t0

@@ -286,6 +286,30 @@ def test_dask_equals_local(small: tuple[Path, pa.Table], tmp_path: Path) -> None
     assert same(table_of(tmp_path / "dask"), ref)
 
 
+def test_local_cluster_housekeeping() -> None:
+    """The engine's workers run with its quieter housekeeping; a user's own setting wins."""
+    import dask.config
+    from distributed import Client
+
+    from dualarm.sweep.engine import HOUSEKEEPING, housekeeping, local_cluster
+
+    tick = "distributed.admin.tick.interval"
+    assert housekeeping() == HOUSEKEEPING  # nothing set by the user here
+    with dask.config.set({tick: "30ms"}):
+        assert tick not in housekeeping()
+        cluster = local_cluster(1)
+    try:
+        with Client(cluster) as client:
+            got = client.run(lambda: {k: dask.config.get(k) for k in HOUSEKEEPING})
+            callbacks = client.run(lambda dask_worker: sorted(dask_worker.periodic_callbacks))
+    finally:
+        cluster.close()
+    assert list(got.values()) == [{**HOUSEKEEPING, tick: "30ms"}]
+    (names,) = callbacks.values()
+    assert "heartbeat" in names and "profile" not in names, names
+    assert dask.config.get(tick) == "20ms"  # this process's own setting is untouched
+
+
 def test_unreachable_scheduler(small: tuple[Path, pa.Table], tmp_path: Path) -> None:
     path, _ = small
     t0 = time.perf_counter()

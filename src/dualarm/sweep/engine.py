@@ -102,9 +102,60 @@ def _runs_in(spec: SweepSpec, chunk: int) -> int:
     return len(chunk_tasks(spec, chunk)) * spec.grid_size
 
 
+HOUSEKEEPING: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.worker.memory.monitor-interval": "500ms",
+    "distributed.admin.system-monitor.interval": "2s",
+}
+"""Dask settings of the engine's own ``LocalCluster``, where a chunk is one long compiled call.
+
+Dask's defaults suit many short Python tasks: each worker samples its task's stack every 10
+ms for the dashboard's profile (a sweep's profile shows one compiled call and nothing
+inside it), measures its event loop every 20 ms, its nanny polls its memory every 100 ms and
+the system monitor runs every 500 ms. On a 2-core machine running 2 workers, over a 10 s
+sweep, these took 0.38-0.47 s of CPU in each worker's event loop and 0.43-0.59 s in this
+process's (scheduler and nannies); with these settings 0.11-0.12 s and 0.20-0.22 s (CPU time
+per thread), time given back to the chunks when the workers fill the cores. A setting the user has changed from Dask's default (a config file,
+a ``DASK_*`` variable, ``dask.config.set``) is kept (:func:`housekeeping`)."""
+
+
+def housekeeping() -> dict[str, Any]:
+    """:data:`HOUSEKEEPING`, less the settings whose current value is not Dask's default."""
+    import dask.config
+    import distributed  # noqa: F401 - adds its defaults to Dask's
+
+    defaults = dask.config.merge(*dask.config.defaults)
+    out = {}
+    for key, value in HOUSEKEEPING.items():
+        try:
+            default = dask.config.get(key, config=defaults)
+        except KeyError:  # a Dask without this setting: leave it alone
+            continue
+        if dask.config.get(key, default) == default:
+            out[key] = value
+    return out
+
+
+def local_cluster(workers: int) -> Any:
+    """A Dask ``LocalCluster`` of ``workers`` single-threaded worker processes.
+
+    Its workers ignore Ctrl-C (:mod:`dualarm.sweep.worker_init`: the signal reaches the whole
+    process group, and the driving process handles it) and run with :func:`housekeeping`'s
+    settings (a nanny hands its worker the configuration current when it starts).
+    """
+    import dask.config
+    from distributed import LocalCluster
+
+    with dask.config.set(housekeeping()):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL,
+                            preload=["dualarm.sweep.worker_init"])
+
+
 def _client(workers: int | None, scheduler: str | None, connect_timeout: float) -> Any:
     try:
-        from distributed import Client, LocalCluster
+        from distributed import Client
     except ImportError as exc:  # pragma: no cover - dask is a declared dependency
         raise SweepError(f"--workers/--scheduler need dask[distributed] ({exc})") from None
     if scheduler is not None:
@@ -115,16 +166,12 @@ def _client(workers: int | None, scheduler: str | None, connect_timeout: float) 
                              f"{connect_timeout:g} s ({type(exc).__name__}); start one with "
                              "`dask scheduler` and `dask worker ADDRESS`") from None
     assert workers is not None
-    # workers ignore Ctrl-C (it reaches the whole process group): this process handles it
-    # and closes the cluster (dualarm.sweep.worker_init); a signal while the cluster starts
-    # is acted on once it has started (critical), so that it can be closed here
+    # a signal while the cluster starts is acted on once it has started (critical), so that
+    # it can be closed here
     cluster = None
     try:
         with critical():
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address="127.0.0.1:0",
-                                   silence_logs=logging.CRITICAL,
-                                   preload=["dualarm.sweep.worker_init"])
+            cluster = local_cluster(workers)
         return Client(cluster), cluster
     except BaseException:
         if cluster is not None:
