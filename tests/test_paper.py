@@ -156,6 +156,36 @@ def test_the_figure_pool_writes_every_file_and_reports_each_figure_once(tmp_path
         assert (alone / f"{s}.png").read_bytes() == (tmp_path / f"{s}.png").read_bytes()
 
 
+def test_run_paper_hands_each_groups_figures_to_the_pool_as_the_group_is_done(
+        tmp_path, runs, monkeypatch):
+    """The figures of the first groups are handed out while the later groups integrate."""
+    events: list[tuple[str, str]] = []
+    run = paper.simulate_rk4
+    monkeypatch.setattr(paper, "simulate_rk4",
+                        lambda p, *a: (events.append(("run", "")), run(p, *a))[1])
+    add = paper.FigureBatch.add
+    monkeypatch.setattr(paper.FigureBatch, "add", lambda self, jobs: (
+        events.extend(("figure", j[0]) for j in jobs), add(self, jobs))[1])
+    import multiprocessing as mp
+
+    if (os.cpu_count() or 1) < 2 or "fork" not in mp.get_all_start_methods():
+        pytest.skip("no figure pool here (one core, or no fork)")
+    metrics = paper.run_paper(tmp_path, formats=("png",))
+    stems = [job[0] for job in paper.figure_jobs(runs)]
+    handed = [name for kind, name in events if kind == "figure"]
+    assert handed == stems  # in decreasing cost, as figure_jobs
+    first, last = events.index(("figure", stems[0])), events.index(("figure", stems[-1]))
+    assert ("run", "") in events[first:last]  # runs went on after the first figure left
+    assert list(metrics) == list(S.all_problems())  # metrics.json keeps its order
+    assert list(json.loads((tmp_path / "metrics.json").read_text())) == list(metrics)
+    assert (tmp_path / "table.md").read_text() == paper.markdown_table(paper.metrics_of(runs))
+    alone = tmp_path / "alone"  # the bytes drawn in this process from the same runs
+    alone.mkdir()
+    paper.make_figures(runs, alone, None, ("png",))
+    for s in stems:
+        assert (alone / f"{s}.png").read_bytes() == (tmp_path / f"{s}.png").read_bytes()
+
+
 _WORKER = r"""
 import os, signal, sys, time, weakref
 from dualarm.experiments import paper

@@ -28,10 +28,20 @@ Progress = Callable[[str, int, int], None]
 """``progress(stage, done, total)``: called as the work advances (for a progress bar)."""
 
 
+RUN_ORDER = ("pose", "planar", "damping", "one_d")
+"""The order :func:`run_all` integrates the groups in: that of their figures' drawing cost,
+the most expensive first (:func:`figure_jobs`), so that the figure pool starts on it while
+the other groups are integrated."""
+
+
 def run_all(dt: float = DT, output_dt: float = OUTPUT_DT,
-            progress: Progress | None = None) -> dict[str, Any]:
+            progress: Progress | None = None,
+            on_group: Callable[[str, dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Every experiment's trajectory, keyed as ``metrics.json``.
 
+    The groups are integrated in :data:`RUN_ORDER`; ``on_group(group, runs)`` is called as
+    each one is done (:func:`run_paper` hands its figures to the pool then). The result is
+    in the order of :func:`dualarm.experiments.scenarios.all_problems`, whatever that one.
     ``progress("runs", done, total)`` is called before the first run (``done = 0``: the
     first one may compile the kernels) and after each of the runs.
     """
@@ -51,14 +61,17 @@ def run_all(dt: float = DT, output_dt: float = OUTPUT_DT,
     if progress is not None:
         progress("runs", 0, total)
     out: dict[str, Any] = {}
-    for group, items in problems.items():
+    order = [g for g in RUN_ORDER if g in problems] + [g for g in problems if g not in RUN_ORDER]
+    for group in order:
         out[group] = {}
-        for name, pb in items.items():
+        for name, pb in problems[group].items():
             if isinstance(pb, dict):
                 out[group][name] = {k: run(p) for k, p in pb.items()}
             else:
                 out[group][name] = run(pb)
-    return out
+        if on_group is not None:
+            on_group(group, out[group])
+    return {g: out[g] for g in problems}
 
 
 def metrics_of(runs: dict[str, Any]) -> dict[str, Any]:
@@ -98,42 +111,55 @@ FigureJob = tuple[str, str, dict[str, Trajectory], dict[str, Any]]
 DAMPING_TITLES = {"asymmetric": "law 1 (asymmetric)", "barrier": "law 2 (barrier)"}
 
 
+FIGURES = 5
+"""The paper's figures: one of each group, two of the damping sweep."""
+
+
+def group_jobs(group: str, runs: dict[str, Any]) -> list[FigureJob]:
+    """The :func:`figure_jobs` entries of one group's runs (``runs[group]`` of :func:`run_all`)."""
+    from dualarm.style import LawStyle, law_style, shades
+
+    d: dict[str, Any] = {n: (decimated(v) if isinstance(v, Trajectory) else
+                             {k: decimated(t) for k, t in v.items()}) for n, v in runs.items()}
+    if group == "one_d":
+        return [("fig_one_d", "1-D point pair (p1=0, p2=1, p_d=3, k=0.25)", d, {})]
+    if group == "damping":
+        jobs: list[FigureJob] = []
+        for law, title in reversed(DAMPING_TITLES.items()):
+            labelled = {f"k = {k}": tr for k, tr in d[law].items()}
+            base = law_style(law)
+            styles = {n: LawStyle(c, "-", base.marker, n)
+                      for n, c in zip(labelled, shades(law, len(labelled)), strict=True)}
+            jobs.append((f"fig_damping_{law}", f"Damping k of {title}, 1-D case", labelled,
+                         {"styles": styles}))
+        return jobs
+    if group == "planar":
+        comps = {n: planar_components(tr) for n, tr in d.items()}
+        extra = {
+            "along": ("p_d − p_a along p_2 − p_1 (m)", {n: c[0] for n, c in comps.items()}),
+            "across": ("p_d − p_a across p_2 − p_1 (m)", {n: c[1] for n, c in comps.items()}),
+        }
+        p_d = np.asarray(S.planar("symmetric").p_d, dtype=float)
+        centre = {n: 0.5 * (tr.p1 + tr.p2) for n, tr in d.items()}
+        path = ("absolute point p_a, x (m)", "absolute point p_a, y (m)",
+                {n: (c[:, 0], c[:, 1]) for n, c in centre.items()},
+                (float(p_d[0]), float(p_d[1])))
+        return [("fig_planar", "Planar point pair (p_d = [-0.1, 0.1])", d,
+                 {"extra": extra, "path": path})]
+    if group == "pose":
+        return [("fig_pose", "Dual-arm pose (two rigid frames)", d, {})]
+    raise ValueError(f"no figure of the group {group!r}; groups: {', '.join(RUN_ORDER)}")
+
+
 def figure_jobs(runs: dict[str, Any]) -> list[FigureJob]:
     """``(file stem, title, labelled runs, options)`` of the five figures, decimated.
 
     The runs of a law comparison are keyed by law name (styled by
     :func:`dualarm.style.law_style`); those of a damping sweep by ``k = ...``, in shades of
-    the law's colour (dark: small k).
+    the law's colour (dark: small k). The most expensive first (:data:`RUN_ORDER`), so that
+    two workers finish together.
     """
-    from dualarm.style import LawStyle, law_style, shades
-
-    d: dict[str, Any] = {
-        g: {n: (decimated(v) if isinstance(v, Trajectory) else
-                {k: decimated(t) for k, t in v.items()}) for n, v in runs[g].items()}
-        for g in runs}
-    jobs: list[FigureJob] = [
-        ("fig_one_d", "1-D point pair (p1=0, p2=1, p_d=3, k=0.25)", d["one_d"], {})]
-    for law, title in DAMPING_TITLES.items():
-        labelled = {f"k = {k}": tr for k, tr in d["damping"][law].items()}
-        base = law_style(law)
-        styles = {n: LawStyle(c, "-", base.marker, n)
-                  for n, c in zip(labelled, shades(law, len(labelled)), strict=True)}
-        jobs.append((f"fig_damping_{law}", f"Damping k of {title}, 1-D case", labelled,
-                     {"styles": styles}))
-    comps = {n: planar_components(tr) for n, tr in d["planar"].items()}
-    extra = {
-        "along": ("p_d − p_a along p_2 − p_1 (m)", {n: c[0] for n, c in comps.items()}),
-        "across": ("p_d − p_a across p_2 − p_1 (m)", {n: c[1] for n, c in comps.items()}),
-    }
-    p_d = np.asarray(S.planar("symmetric").p_d, dtype=float)
-    centre = {n: 0.5 * (tr.p1 + tr.p2) for n, tr in d["planar"].items()}
-    path = ("absolute point p_a, x (m)", "absolute point p_a, y (m)",
-            {n: (c[:, 0], c[:, 1]) for n, c in centre.items()}, (float(p_d[0]), float(p_d[1])))
-    jobs.append(("fig_planar", "Planar point pair (p_d = [-0.1, 0.1])", d["planar"],
-                 {"extra": extra, "path": path}))
-    jobs.append(("fig_pose", "Dual-arm pose (two rigid frames)", d["pose"], {}))
-    # the most expensive first, so that two workers finish together
-    return jobs[::-1]
+    return [job for g in RUN_ORDER for job in group_jobs(g, runs[g])]
 
 
 class _WorkerExit(SystemExit):
@@ -356,47 +382,16 @@ class FigurePool:
         ``report(done)`` is called as each figure is written; each job's files come in the
         order of ``formats`` (validated and deduplicated by the caller,
         :func:`make_figures`). After an error the pool must be terminated (the workers'
-        other replies are not read). The last job (the cheapest,
-        :func:`figure_jobs` puts them in decreasing cost) is drawn once per format, on
-        whichever workers are free: otherwise one worker draws both of its files while the
-        other has nothing left to do (0.2 s of the paper command on two cores).
+        other replies are not read). See :class:`FigureBatch` for the last job.
         """
-        from multiprocessing.connection import wait
+        batch = self.batch(out, formats, report)
+        batch.add(jobs)
+        return batch.finish()
 
-        tasks = [(i, job, tuple(formats)) for i, job in enumerate(jobs[:-1])]
-        if jobs:
-            split = len(self.conns) > 1 and len(formats) > 1
-            tasks += [(len(jobs) - 1, jobs[-1], (f,)) for f in formats] if split else [
-                (len(jobs) - 1, jobs[-1], tuple(formats))]
-        left = [0] * len(jobs)  # tasks still out, per job
-        for i, _, _ in tasks:
-            left[i] += 1
-        rank = _format_rank(formats)
-        results: list[list[str]] = [[] for _ in jobs]
-        todo = list(tasks)
-        free = list(self.conns)
-        busy: dict[Any, int] = {}
-        while todo or busy:
-            while todo and free:
-                conn = free.pop()
-                i, job, fmts = todo.pop(0)
-                conn.send((job, out, fmts))
-                busy[conn] = i
-            ready: list[Any] = wait(list(busy))
-            for conn in ready:
-                try:
-                    ok, value = conn.recv()
-                except EOFError:
-                    raise RuntimeError("a figure worker died") from None
-                i = busy.pop(conn)
-                free.append(conn)
-                if not ok:
-                    raise value
-                results[i] = sorted(results[i] + value, key=rank)
-                left[i] -= 1
-                if report is not None and left[i] == 0:
-                    report(sum(1 for n in left if n == 0))
-        return results
+    def batch(self, out: str, formats: Sequence[str] = FORMATS,
+              report: Callable[[int], None] | None = None) -> FigureBatch:
+        """A :class:`FigureBatch` of this pool: jobs handed out as they are added."""
+        return FigureBatch(self.conns, out, tuple(formats), report)
 
     def close(self) -> None:
         """Let the workers finish and wait for them."""
@@ -417,6 +412,76 @@ class FigurePool:
             if proc.is_alive():
                 proc.kill()
                 proc.join()
+
+
+class FigureBatch:
+    """Figures drawn by a :class:`FigurePool` while their jobs are still being added.
+
+    :meth:`add` hands each job to a free worker at once (or queues it) and returns without
+    waiting; :meth:`finish` waits for every job and returns their files, in the order the
+    jobs were added. The last job, if no worker has taken it by then (the cheapest:
+    :func:`figure_jobs` puts them in decreasing cost), is drawn once per format, on
+    whichever workers are free: otherwise one worker draws both of its files while the
+    other has nothing left to do (0.2 s of the paper command on two cores). After an error
+    the pool must be terminated (the workers' other replies are not read).
+    """
+
+    def __init__(self, conns: list[Any], out: str, formats: tuple[str, ...],
+                 report: Callable[[int], None] | None) -> None:
+        self.out, self.formats, self.report = out, formats, report
+        self.rank = _format_rank(formats)
+        self.results: list[list[str]] = []  # per job, its files so far
+        self.left: list[int] = []  # per job, its tasks not yet drawn
+        self.todo: list[tuple[int, FigureJob, tuple[str, ...]]] = []
+        self.free = list(conns)
+        self.busy: dict[Any, int] = {}
+
+    def add(self, jobs: Sequence[FigureJob]) -> None:
+        """Queue ``jobs`` and hand out what free workers can take; does not wait."""
+        for job in jobs:
+            self.todo.append((len(self.results), job, self.formats))
+            self.results.append([])
+            self.left.append(1)
+        self._collect(0.0)
+        self._hand_out()
+
+    def finish(self) -> list[list[str]]:
+        """Wait for every job; their files, in the order the jobs were added."""
+        if self.todo and len(self.free) + len(self.busy) > 1 and len(self.formats) > 1:
+            i, job, fmts = self.todo.pop()
+            self.todo += [(i, job, (f,)) for f in fmts]
+            self.left[i] = len(fmts)
+        while self.todo or self.busy:
+            self._hand_out()
+            self._collect(None)
+        return self.results
+
+    def _hand_out(self) -> None:
+        while self.todo and self.free:
+            conn = self.free.pop()
+            i, job, fmts = self.todo.pop(0)
+            conn.send((job, self.out, fmts))
+            self.busy[conn] = i
+
+    def _collect(self, timeout: float | None) -> None:
+        """Read the replies that are in (waiting up to ``timeout`` s for one; None: for ever)."""
+        from multiprocessing.connection import wait
+
+        if not self.busy:
+            return
+        for conn in wait(list(self.busy), timeout):
+            try:
+                ok, value = conn.recv()
+            except EOFError:
+                raise RuntimeError("a figure worker died") from None
+            i = self.busy.pop(conn)
+            self.free.append(conn)
+            if not ok:
+                raise value
+            self.results[i] = sorted(self.results[i] + value, key=self.rank)
+            self.left[i] -= 1
+            if self.report is not None and self.left[i] == 0:
+                self.report(sum(1 for n in self.left if n == 0))
 
 
 def figure_pool(workers: int | None = None) -> FigurePool | None:
@@ -511,7 +576,8 @@ def run_paper(out: str | Path, figures: bool = True, formats: Sequence[str] = FO
         out: output directory (created).
         figures: also draw the five figures.
         formats: their file formats (:data:`dualarm.style.ALL_FORMATS`).
-        progress: ``progress(stage, done, total)``, stage ``"runs"`` then ``"figures"``.
+        progress: ``progress(stage, done, total)``, stage ``"runs"`` or ``"figures"`` (with
+            the pool, the first figures are drawn while the last groups are integrated).
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -521,12 +587,23 @@ def run_paper(out: str | Path, figures: bool = True, formats: Sequence[str] = FO
         formats = check_formats(formats)  # bad formats: fail before computing
     pool = figure_pool() if figures else None
     try:
-        runs = run_all(progress=progress)
+        if pool is None:
+            runs = run_all(progress=progress)
+        else:  # each group's figures are drawn while the next groups are integrated
+            def report(done: int) -> None:
+                if progress is not None:
+                    progress("figures", done, FIGURES)
+
+            batch = pool.batch(str(out), tuple(formats), report)
+            runs = run_all(progress=progress,
+                           on_group=lambda group, got: batch.add(group_jobs(group, got)))
         metrics = metrics_of(runs)
         write_json(out / "metrics.json", metrics)
         write_text(out / "table.md", markdown_table(metrics))
-        if figures:
-            make_figures(runs, out, pool, formats, progress)
+        if figures and pool is None:
+            make_figures(runs, out, None, formats, progress)
+        elif pool is not None:
+            batch.finish()
     except BaseException:  # Ctrl-C, SIGTERM, an error: stop the workers, do not wait on them
         if pool is not None:
             pool.terminate()

@@ -116,8 +116,9 @@ inside it), measures its event loop every 20 ms, its nanny polls its memory ever
 the system monitor runs every 500 ms. On a 2-core machine running 2 workers, over a 10 s
 sweep, these took 0.38-0.47 s of CPU in each worker's event loop and 0.43-0.59 s in this
 process's (scheduler and nannies); with these settings 0.11-0.12 s and 0.20-0.22 s (CPU time
-per thread), time given back to the chunks when the workers fill the cores. A setting the user has changed from Dask's default (a config file,
-a ``DASK_*`` variable, ``dask.config.set``) is kept (:func:`housekeeping`)."""
+per thread), time given back to the chunks when the workers fill the cores. A setting the
+user has changed from Dask's default (a config file, a ``DASK_*`` variable,
+``dask.config.set``) is kept (:func:`housekeeping`)."""
 
 
 def housekeeping() -> dict[str, Any]:
