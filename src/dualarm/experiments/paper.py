@@ -469,7 +469,8 @@ class FigureBatch:
 
         if not self.busy:
             return
-        for conn in wait(list(self.busy), timeout):
+        ready: list[Any] = wait(list(self.busy), timeout)
+        for conn in ready:
             try:
                 ok, value = conn.recv()
             except EOFError:
