@@ -152,7 +152,8 @@ def test_simulate_batch_uses_lanes_and_equals_trajectory_runs(monkeypatch):
         return real(*args)
 
     monkeypatch.setattr(lanes, "run_lanes", counted)
-    monkeypatch.setattr(lanes, "compiled", lambda kernel: kernel)
+    kernel = lanes._lane_kernel  # compiled above
+    monkeypatch.setattr(lanes, "compiled", lambda k=None: kernel if k is None else k)
     fast = simulate_batch(pbs, "rk4", dt=1e-3, errors="flag")
     assert calls and calls[0] > 10  # the lane kernel ran the frame records
     slow = simulate_batch(pbs, "rk4", dt=1e-3, errors="flag", trajectories=True)  # loop.run
@@ -329,7 +330,8 @@ import re
 import llvmlite.binding as llvm
 from dualarm.core import lanes
 
-kernel = lanes.compiled(lanes.run_lanes)
+lanes._warm_up(lanes.run_lanes)  # a user's first direct call of the public entry
+kernel = lanes.compiled()
 ir = kernel.inspect_llvm(kernel.signatures[0])
 stages = ["_eval_lane", "_stage1", "_axpy", "_rk4_combine"]
 called = [s for s in stages
@@ -343,7 +345,9 @@ def test_the_lane_kernel_compiles_with_its_stage_functions_inlined_and_vectorise
     """compiled() raises LLVM's inlining threshold while the lane kernel compiles: the four
     stage functions, typed by numba once each, are inlined into the lane loops (no call to
     them is left) and those loops are vectorised (packed double vectors). Compiled from an
-    empty cache in a fresh process, as on a first install (about 20 s on 2 cores)."""
+    empty cache in a fresh process, as on a first install (about 20 s on 2 cores), by a
+    first direct call of run_lanes (which, when it was the dispatcher itself, compiled and
+    cached the kernel without the option)."""
     import os
     import subprocess
     import sys

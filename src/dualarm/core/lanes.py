@@ -47,7 +47,7 @@ from dualarm.core.relative import relative_twist
 from dualarm.core.types import FEEDBACK, FRAMES, PERIODIC, STATE_SIZE
 
 LANES = 64
-"""Scenarios advanced together by one call of :func:`run_block`."""
+"""Scenarios advanced together by one call of :func:`_run_block`."""
 
 ALIGN = 64
 """Bytes: the lanes of every row start on a boundary of a 512-bit vector (and cache line)."""
@@ -307,7 +307,7 @@ def _goal_rows(scs, idx, refs, A, o, rows, dts, slot, s, stage):  # type: ignore
 
 
 @jit
-def run_block(scs, idx, x0s, dt, steps, mets, refs):  # type: ignore[no-untyped-def]
+def _run_block(scs, idx, x0s, dt, steps, mets, refs):  # type: ignore[no-untyped-def]
     """RK4 runs of the records ``scs[idx]`` in lockstep; metrics into ``mets[idx]``.
 
     The metrics are those :func:`dualarm.core.loop.run` writes with no trajectory buffer.
@@ -566,7 +566,7 @@ def run_block(scs, idx, x0s, dt, steps, mets, refs):  # type: ignore[no-untyped-
 
 @jit
 def lane_eligible(scs):  # type: ignore[no-untyped-def]
-    """``True`` for the records :func:`run_block` runs (the frame plant, the paper's split).
+    """``True`` for the records :func:`_run_block` runs (the frame plant, the paper's split).
 
     A record with ``exact_rotation`` runs in the one-scenario kernel: the exact map's
     ``J_l`` coefficients take trigonometric calls, which would stop the lane loops from
@@ -584,15 +584,29 @@ def lane_eligible(scs):  # type: ignore[no-untyped-def]
 
 
 @jit
-def run_lanes(scs, idx, x0s, dt, steps, mets, refs):  # type: ignore[no-untyped-def]
-    """:func:`run_block` over the records ``idx`` in blocks of :data:`LANES`.
+def _lane_kernel(scs, idx, x0s, dt, steps, mets, refs):  # type: ignore[no-untyped-def]
+    """:func:`_run_block` over the records ``idx`` in blocks of :data:`LANES`.
 
-    Call it as ``compiled(run_lanes)(...)`` (:func:`compiled`): compiled by a first direct
-    call, it would be compiled and cached without its stage functions inlined (right, but
-    about 4x slower, until this file changes).
+    Compiled by :func:`compiled` only: compiled by a first direct call, it would be compiled
+    and cached without its stage functions inlined (right, but about 4x slower, until this
+    file changes). Call :func:`run_lanes` or ``compiled()(...)``.
     """
     for b in range(0, idx.shape[0], LANES):
-        run_block(scs, idx[b:b + LANES], x0s, dt, steps, mets, refs)
+        _run_block(scs, idx[b:b + LANES], x0s, dt, steps, mets, refs)
+
+
+def run_lanes(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
+              refs: Any = None) -> None:
+    """RK4 runs of the records ``scs[idx]``, :data:`LANES` at a time; metrics into ``mets[idx]``.
+
+    The compiled lane kernel (:func:`compiled`, which compiles it on first use in the
+    process, or loads it from numba's cache) on one thread, in one call that cannot be
+    interrupted: :func:`run_sliced` cuts a batch into calls and runs them on threads.
+    ``x0s[i]``, ``dt[i]`` (s), ``steps[i]``: record ``i``'s initial state, step and step
+    count; ``refs``: the reference table of the records' ``reference`` rows (default: the
+    fixed goal only, :func:`fixed_table`).
+    """
+    compiled()(scs, idx, x0s, dt, steps, mets, fixed_table() if refs is None else refs)
 
 
 SLICE_WORK = 2_500_000
@@ -707,8 +721,8 @@ def _warm_up(kernel: Any) -> None:
            np.zeros(1, METRICS), fixed_table())
 
 
-def compiled(kernel: Any) -> Any:
-    """``kernel`` (:func:`run_lanes`), compiled for this process.
+def compiled(kernel: Any = None) -> Any:
+    """The lane kernel, compiled for this process (``kernel``: it, or :func:`run_lanes`).
 
     The first time in a process, the kernel is compiled (or loaded from numba's cache) on a
     one-record batch, with two LLVM options set for that compilation only (once per
@@ -721,17 +735,20 @@ def compiled(kernel: Any) -> Any:
       (:func:`_stage1`, :func:`_eval_lane`, :func:`_axpy`, :func:`_rk4_combine`) are typed by
       numba once each and inlined whole by LLVM into the lane loops, which then vectorise;
       numba's own inlining (``inline="always"``) typed the four stage bodies of
-      :func:`run_block` again each (56 s of numba typing, 3.5 s of LLVM; from an empty
+      :func:`_run_block` again each (56 s of numba typing, 3.5 s of LLVM; from an empty
       cache the kernel took 63-66 s before and 22-27 s now on a 2-core EPYC, at the same
-      speed; ``benchmarks/bench_compile.py``). Compiled without the option (a direct call
-      of :func:`run_lanes`, which numba would then cache), the kernel is right but about 4x
-      slower;
+      speed; ``benchmarks/bench_compile.py``). Compiled without the option (a direct first
+      call of the dispatcher ``_lane_kernel``, which numba would then cache), the kernel is
+      right but about 4x slower: :func:`run_lanes`, the public entry, always goes through
+      here;
     * on a processor with AVX-512, ``--force-vector-width=8``: LLVM's cost model prefers
       256-bit vectors on these processors, while the lane loops, arithmetic only, run about
       1.4x faster at width 8 (measured: 129 -> 90 ns a step). LLVM's note about the few small
       loops that cannot take the forced width (the parameter copies) is dropped from stderr,
       any other output is passed on.
     """
+    if kernel is None or kernel is run_lanes:
+        kernel = _lane_kernel
     if kernel.signatures:
         return kernel
     with _COMPILING:  # one thread compiles; the others wait and then find it compiled
