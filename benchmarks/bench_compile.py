@@ -10,7 +10,7 @@ it calls, and then once more in a fresh process on that folder (it loads):
 * ``simulate``: one task-space run (``simulate`` of the paper's pose scenario, RK4; the
   one-scenario kernel, whose ZOH branch holds the V-safe law step);
 * ``lanes``: the 64-lane batch kernel of ``simulate_batch`` and the task-space sweeps
-  (``lanes.compiled(lanes.run_lanes)``);
+  (``lanes.compiled()``);
 * ``robot``: 0.02 s of ``run_kinematic`` on the default two-Panda model with the weighted QP
   (the robot tick), then the same with strict priorities and collision avoidance (the
   cascade and the collision rows).
@@ -43,7 +43,7 @@ JOBS = {
         "simulate(scenarios.pose('asymmetric'))\n"),
     "lanes": (
         "from dualarm.core import lanes\n"
-        "lanes.compiled(lanes.run_lanes)\n"),
+        "lanes.compiled()\n"),
     "robot": (
         "import dataclasses\n"
         "from dualarm import RelativeFeedback, absolute_frame, law2, law4\n"

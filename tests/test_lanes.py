@@ -137,23 +137,20 @@ def test_lanes_agree_with_the_one_scenario_kernel(seed):
     # lanes only: the eligible records in one call give the same as the reference
     idx = np.flatnonzero(eligible)
     m = np.zeros(n, METRICS)
-    lanes.compiled(lanes.run_lanes)(recs, idx, x0, dt, steps, m, lanes.fixed_table())
+    lanes.compiled()(recs, idx, x0, dt, steps, m, lanes.fixed_table())
     assert _same(m[idx], got[idx], rtol=0.0)
 
 
 def test_simulate_batch_uses_lanes_and_equals_trajectory_runs(monkeypatch):
     pbs = [p for p in _problems(40, 7)[:40] if p.plant == "frames"]
-    lanes.compiled(lanes.run_lanes)
+    kernel = lanes.compiled()
     calls = []
-    real = lanes.run_lanes
 
     def counted(*args):  # type: ignore[no-untyped-def]
         calls.append(args[1].size)
-        return real(*args)
+        return kernel(*args)
 
-    monkeypatch.setattr(lanes, "run_lanes", counted)
-    kernel = lanes._lane_kernel  # compiled above
-    monkeypatch.setattr(lanes, "compiled", lambda k=None: kernel if k is None else k)
+    monkeypatch.setattr(lanes, "compiled", lambda k=None: counted)  # run_sliced's kernel
     fast = simulate_batch(pbs, "rk4", dt=1e-3, errors="flag")
     assert calls and calls[0] > 10  # the lane kernel ran the frame records
     slow = simulate_batch(pbs, "rk4", dt=1e-3, errors="flag", trajectories=True)  # loop.run
@@ -196,7 +193,7 @@ def test_lanes_agree_at_both_work_array_alignments():
     _loop.run_batch(recs, FIXED_TABLE, x0, dt, steps, np.ones(n, np.int64), RK4,
                     np.zeros((n, 0), SAMPLE),
                     ref)
-    kernel = lanes.compiled(lanes.run_lanes)
+    kernel = lanes.compiled()
     seen, first, fillers = set(), None, []
     for k in range(8):
         m = np.zeros(n, METRICS)
@@ -243,7 +240,7 @@ def test_sliced_calls_give_the_one_call_results(monkeypatch):
     idx = np.flatnonzero(lanes.lane_eligible(recs))
     assert idx.size > 2 * lanes.LANES
     one = np.zeros(n, METRICS)
-    lanes.compiled(lanes.run_lanes)(recs, idx, x0, dt, steps, one, lanes.fixed_table())
+    lanes.compiled()(recs, idx, x0, dt, steps, one, lanes.fixed_table())
     monkeypatch.setattr(lanes, "SLICE_WORK", 1)
     for threads in (1, 2):
         m = np.zeros(n, METRICS)
@@ -290,7 +287,7 @@ def test_moving_goals_run_in_the_lanes_as_in_the_one_scenario_kernel(seed):
                     np.zeros((n, 0), SAMPLE), ref)
     idx = np.flatnonzero(eligible)
     got = np.zeros(n, METRICS)
-    lanes.compiled(lanes.run_lanes)(recs, idx, x0, dt, steps, got, refs)
+    lanes.compiled()(recs, idx, x0, dt, steps, got, refs)
     barrier = (recs["law_p"]["kind"] == 2) | (recs["law_w"]["kind"] == 2)
     plain = idx[~barrier[idx]]
     assert plain.size > 20
@@ -311,7 +308,7 @@ def test_a_threaded_batch_is_cut_into_enough_even_calls(n_blocks, monkeypatch):
     from dualarm.core import lanes as LN
 
     calls: list[np.ndarray] = []
-    monkeypatch.setattr(LN, "compiled", lambda k: lambda scs, part, *a: calls.append(part))
+    monkeypatch.setattr(LN, "compiled", lambda k=None: lambda scs, part, *a: calls.append(part))
     n = n_blocks * LN.LANES - 5  # a short last block
     idx = np.arange(n)
     steps = np.full(n, 10_000)
@@ -358,3 +355,17 @@ def test_the_lane_kernel_compiles_with_its_stage_functions_inlined_and_vectorise
     got = dict(row.split(" ", 1) for row in out if row)
     assert got["called"] == "-"
     assert int(got["vectors"]) > 1000
+
+
+def test_run_lanes_refuses_a_reference_row_past_the_table():
+    """The public entry checks the rows the kernel would read, as run_sliced does."""
+    from dualarm.errors import InvalidInputError
+
+    pbs = [p for p in _problems(8, 3) if p.plant == "frames"][:2]
+    recs, x0 = _records(pbs)
+    recs["reference"][1] = 3  # the default table holds the fixed goal only (row 0)
+    n = len(pbs)
+    with pytest.raises(InvalidInputError, match="reference row 3 is past the reference "
+                                                "table's 1 rows"):
+        lanes.run_lanes(recs, np.arange(n), x0, np.full(n, 1e-3), np.full(n, 10),
+                        np.zeros(n, METRICS))

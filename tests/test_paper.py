@@ -158,24 +158,41 @@ def test_the_figure_pool_writes_every_file_and_reports_each_figure_once(tmp_path
 
 def test_run_paper_hands_each_groups_figures_to_the_pool_as_the_group_is_done(
         tmp_path, runs, monkeypatch):
-    """The figures of the first groups are handed out while the later groups integrate."""
-    events: list[tuple[str, str]] = []
-    run = paper.simulate_rk4
-    monkeypatch.setattr(paper, "simulate_rk4",
-                        lambda p, *a: (events.append(("run", "")), run(p, *a))[1])
-    add = paper.FigureBatch.add
-    monkeypatch.setattr(paper.FigureBatch, "add", lambda self, jobs: (
-        events.extend(("figure", j[0]) for j in jobs), add(self, jobs))[1])
+    """The figures of the first groups are sent to the workers while the later groups
+    integrate; the last (cheapest) as one task per format; the same files as drawn alone."""
     import multiprocessing as mp
 
     if (os.cpu_count() or 1) < 2 or "fork" not in mp.get_all_start_methods():
         pytest.skip("no figure pool here (one core, or no fork)")
-    metrics = paper.run_paper(tmp_path, formats=("png",))
+    events: list[tuple[str, str, tuple[str, ...]]] = []
+    run = paper.simulate_rk4
+    monkeypatch.setattr(paper, "simulate_rk4",
+                        lambda p, *a: (events.append(("run", "", ())), run(p, *a))[1])
+    make_pool = paper.figure_pool
+
+    def spied_pool(workers=None):  # every job sent to a worker is an event
+        pool = make_pool(workers)
+        for conn in pool.conns:  # wait until every worker is ready (matplotlib imported)
+            assert conn.recv() == (None, None)
+            pool.ready.add(conn)
+        for conn in pool.conns:
+            def spy(msg, _send=conn.send):
+                if msg is not None:
+                    events.append(("sent", msg[0][0], msg[2]))
+                _send(msg)
+
+            conn.send = spy
+        return pool
+
+    monkeypatch.setattr(paper, "figure_pool", spied_pool)
+    metrics = paper.run_paper(tmp_path, formats=("png", "svg"))
     stems = [job[0] for job in paper.figure_jobs(runs)]
-    handed = [name for kind, name in events if kind == "figure"]
-    assert handed == stems  # in decreasing cost, as figure_jobs
-    first, last = events.index(("figure", stems[0])), events.index(("figure", stems[-1]))
-    assert ("run", "") in events[first:last]  # runs went on after the first figure left
+    sent = [(name, fmts) for kind, name, fmts in events if kind == "sent"]
+    assert sorted(sent) == sorted([(s, ("png", "svg")) for s in stems[:-1]] + [
+        (stems[-1], ("png",)), (stems[-1], ("svg",))])
+    assert sent[0] == (stems[0], ("png", "svg"))  # the most expensive first
+    first = next(k for k, e in enumerate(events) if e[0] == "sent")
+    assert any(e[0] == "run" for e in events[first:])  # runs went on after it was sent
     assert list(metrics) == list(S.all_problems())  # metrics.json keeps its order
     assert list(json.loads((tmp_path / "metrics.json").read_text())) == list(metrics)
     assert (tmp_path / "table.md").read_text() == paper.markdown_table(paper.metrics_of(runs))

@@ -286,28 +286,44 @@ def test_dask_equals_local(small: tuple[Path, pa.Table], tmp_path: Path) -> None
     assert same(table_of(tmp_path / "dask"), ref)
 
 
-def test_local_cluster_housekeeping() -> None:
-    """The engine's workers run with its quieter housekeeping; a user's own setting wins."""
+def test_local_cluster_housekeeping(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The engine's cluster runs with its quieter housekeeping (scheduler, nanny, worker);
+    a setting the user made wins, also one at Dask's default given by a DASK_ variable."""
     import dask.config
     from distributed import Client
 
     from dualarm.sweep.engine import HOUSEKEEPING, housekeeping, local_cluster
 
     tick = "distributed.admin.tick.interval"
-    assert housekeeping() == HOUSEKEEPING  # nothing set by the user here
+    mem = "distributed.worker.memory.monitor-interval"
+    profile = "distributed.worker.profile.enabled"
+    monitor = "distributed.admin.system-monitor.interval"
+    monkeypatch.setenv("DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL", "100ms")
     with dask.config.set({tick: "30ms"}):
-        assert tick not in housekeeping()
+        ours = housekeeping()
+        assert tick not in ours and mem not in ours  # the user's (one at the default)
+        before = dask.config.get(profile)
         cluster = local_cluster(1)
     try:
+        assert dask.config.get(profile) == before  # this process's own setting is untouched
+        scheduler = {k: pc.callback_time for k, pc in cluster.scheduler.periodic_callbacks.items()}
+        (nanny,) = cluster.workers.values()
+        nanny_pcs = {k: pc.callback_time for k, pc in nanny.periodic_callbacks.items()}
         with Client(cluster) as client:
             got = client.run(lambda: {k: dask.config.get(k) for k in HOUSEKEEPING})
             callbacks = client.run(lambda dask_worker: sorted(dask_worker.periodic_callbacks))
     finally:
         cluster.close()
-    assert list(got.values()) == [{**HOUSEKEEPING, tick: "30ms"}]
+    expected = {**HOUSEKEEPING, tick: "30ms", mem: "100ms"}
+    for k in (profile, monitor):  # ours, unless this machine's Dask files set them
+        expected[k] = ours.get(k, dask.config.get(k))
+    assert list(got.values()) == [expected]
+    assert scheduler["tick"] == 30 and nanny_pcs["memory_monitor"] == 100
+    if monitor in ours:
+        assert scheduler["monitor"] == 2000
     (names,) = callbacks.values()
-    assert "heartbeat" in names and "profile" not in names, names
-    assert dask.config.get(tick) == "20ms"  # this process's own setting is untouched
+    assert "heartbeat" in names
+    assert ("profile" in names) == (profile not in ours and bool(dask.config.get(profile)))
 
 
 def test_unreachable_scheduler(small: tuple[Path, pa.Table], tmp_path: Path) -> None:

@@ -47,7 +47,7 @@ from dualarm.core.relative import relative_twist
 from dualarm.core.types import FEEDBACK, FRAMES, PERIODIC, STATE_SIZE
 
 LANES = 64
-"""Scenarios advanced together by one call of :func:`_run_block`."""
+"""Scenarios advanced together (one block of :func:`run_lanes`)."""
 
 ALIGN = 64
 """Bytes: the lanes of every row start on a boundary of a 512-bit vector (and cache line)."""
@@ -566,7 +566,7 @@ def _run_block(scs, idx, x0s, dt, steps, mets, refs):  # type: ignore[no-untyped
 
 @jit
 def lane_eligible(scs):  # type: ignore[no-untyped-def]
-    """``True`` for the records :func:`_run_block` runs (the frame plant, the paper's split).
+    """``True`` for the records :func:`run_lanes` runs (the frame plant, the paper's split).
 
     A record with ``exact_rotation`` runs in the one-scenario kernel: the exact map's
     ``J_l`` coefficients take trigonometric calls, which would stop the lane loops from
@@ -606,7 +606,23 @@ def run_lanes(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
     count; ``refs``: the reference table of the records' ``reference`` rows (default: the
     fixed goal only, :func:`fixed_table`).
     """
-    compiled()(scs, idx, x0s, dt, steps, mets, fixed_table() if refs is None else refs)
+    refs = fixed_table() if refs is None else refs
+    _check_rows(scs, idx, refs)
+    compiled()(scs, idx, x0s, dt, steps, mets, refs)
+
+
+def _check_rows(scs: Any, idx: Any, refs: Any) -> None:
+    """The records' ``reference`` rows are in ``refs`` (the kernel does not check its reads).
+
+    Raises:
+        InvalidInputError: a row past the table's end.
+    """
+    if len(idx) and int(np.max(scs["reference"][idx])) >= len(refs):
+        from dualarm.errors import InvalidInputError
+
+        raise InvalidInputError(
+            f"a record's reference row {int(np.max(scs['reference'][idx]))} is past the "
+            f"reference table's {len(refs)} rows: pass refs (dualarm.references.table)")
 
 
 SLICE_WORK = 2_500_000
@@ -662,15 +678,10 @@ def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
     """
     from concurrent.futures import ThreadPoolExecutor
 
-    kernel = compiled(run_lanes)
+    kernel = compiled()
     if refs is None:
         refs = fixed_table()
-    if len(idx) and int(np.max(scs["reference"][idx])) >= len(refs):
-        from dualarm.errors import InvalidInputError
-
-        raise InvalidInputError(
-            f"a record's reference row {int(np.max(scs['reference'][idx]))} is past the "
-            f"reference table's {len(refs)} rows: pass refs (dualarm.references.table)")
+    _check_rows(scs, idx, refs)
     parts = slices(idx, steps, SLICE_WORK)  # read at the call (tests cut finer)
     blocks = -(-len(idx) // LANES)
     want = min(blocks, CALLS_PER_THREAD * threads)

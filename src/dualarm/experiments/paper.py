@@ -41,7 +41,8 @@ def run_all(dt: float = DT, output_dt: float = OUTPUT_DT,
 
     The groups are integrated in :data:`RUN_ORDER`; ``on_group(group, runs)`` is called as
     each one is done (:func:`run_paper` hands its figures to the pool then). The result is
-    in the order of :func:`dualarm.experiments.scenarios.all_problems`, whatever that one.
+    in the order of :func:`dualarm.experiments.scenarios.all_problems` (that of
+    ``metrics.json``).
     ``progress("runs", done, total)`` is called before the first run (``done = 0``: the
     first one may compile the kernels) and after each of the runs.
     """
@@ -61,8 +62,10 @@ def run_all(dt: float = DT, output_dt: float = OUTPUT_DT,
     if progress is not None:
         progress("runs", 0, total)
     out: dict[str, Any] = {}
-    order = [g for g in RUN_ORDER if g in problems] + [g for g in problems if g not in RUN_ORDER]
-    for group in order:
+    if sorted(problems) != sorted(RUN_ORDER):  # a group without a place or without figures
+        raise RuntimeError(f"the paper's groups {sorted(problems)} are not RUN_ORDER's "
+                           f"{sorted(RUN_ORDER)}")
+    for group in RUN_ORDER:
         out[group] = {}
         for name, pb in problems[group].items():
             if isinstance(pb, dict):
@@ -251,7 +254,12 @@ def _render(job: FigureJob, out: str, formats: Sequence[str] = FORMATS) -> list[
 
 
 def _serve(conn: Any) -> None:
-    """Render each ``(job, out, formats)`` received on ``conn`` until ``None`` or EOF."""
+    """Say ready, then render each ``(job, out, formats)`` received on ``conn``.
+
+    Until ``None`` or EOF. Replies: ``(None, None)`` ready, then per job ``(True, files)`` or
+    ``(False, exception)``.
+    """
+    conn.send((None, None))
     while True:
         try:
             msg = conn.recv()
@@ -374,6 +382,7 @@ class FigurePool:
         for child in children:
             child.close()
         self.procs: list[Any] = [proc]
+        self.ready: set[Any] = set()  # the workers that have said they are ready
 
     def render(self, jobs: list[FigureJob], out: str, formats: Sequence[str] = FORMATS,
                report: Callable[[int], None] | None = None) -> list[list[str]]:
@@ -385,13 +394,13 @@ class FigurePool:
         other replies are not read). See :class:`FigureBatch` for the last job.
         """
         batch = self.batch(out, formats, report)
-        batch.add(jobs)
+        batch.add(jobs, last=True)
         return batch.finish()
 
     def batch(self, out: str, formats: Sequence[str] = FORMATS,
               report: Callable[[int], None] | None = None) -> FigureBatch:
         """A :class:`FigureBatch` of this pool: jobs handed out as they are added."""
-        return FigureBatch(self.conns, out, tuple(formats), report)
+        return FigureBatch(self, out, tuple(formats), report)
 
     def close(self) -> None:
         """Let the workers finish and wait for them."""
@@ -417,41 +426,49 @@ class FigurePool:
 class FigureBatch:
     """Figures drawn by a :class:`FigurePool` while their jobs are still being added.
 
-    :meth:`add` hands each job to a free worker at once (or queues it) and returns without
-    waiting; :meth:`finish` waits for every job and returns their files, in the order the
-    jobs were added. The last job, if no worker has taken it by then (the cheapest:
-    :func:`figure_jobs` puts them in decreasing cost), is drawn once per format, on
-    whichever workers are free: otherwise one worker draws both of its files while the
-    other has nothing left to do (0.2 s of the paper command on two cores). After an error
-    the pool must be terminated (the workers' other replies are not read).
+    :meth:`add` queues jobs and hands them to the workers that are free, without waiting: a
+    worker counts as free once it has said it is ready (matplotlib imported) and while it
+    draws nothing, so that handing out a job never waits on a worker still starting (a job
+    is more than a pipe's buffer: the parent would stall in ``send``). A worker that
+    finishes while the parent integrates takes its next job at the next :meth:`add` or in
+    :meth:`finish`, which waits for every job and returns their files, in the order the jobs
+    were added. The last job (``last=True``; the cheapest: :func:`figure_jobs` puts them in
+    decreasing cost) is drawn once per format, on whichever workers are free: otherwise one
+    worker draws both of its files while the other has nothing left to do (0.2 s of the
+    paper command on two cores). After an error the pool must be terminated (the workers'
+    other replies are not read).
     """
 
-    def __init__(self, conns: list[Any], out: str, formats: tuple[str, ...],
+    def __init__(self, pool: FigurePool, out: str, formats: tuple[str, ...],
                  report: Callable[[int], None] | None) -> None:
-        self.out, self.formats, self.report = out, formats, report
+        self.pool, self.out, self.formats, self.report = pool, out, formats, report
         self.rank = _format_rank(formats)
         self.results: list[list[str]] = []  # per job, its files so far
         self.left: list[int] = []  # per job, its tasks not yet drawn
         self.todo: list[tuple[int, FigureJob, tuple[str, ...]]] = []
-        self.free = list(conns)
-        self.busy: dict[Any, int] = {}
+        self.free = [c for c in pool.conns if c in pool.ready]
+        self.busy: dict[Any, int] = {c: -1 for c in pool.conns if c not in pool.ready}
 
-    def add(self, jobs: Sequence[FigureJob]) -> None:
-        """Queue ``jobs`` and hand out what free workers can take; does not wait."""
-        for job in jobs:
-            self.todo.append((len(self.results), job, self.formats))
+    def add(self, jobs: Sequence[FigureJob], last: bool = False) -> None:
+        """Queue ``jobs`` and hand out what free workers can take; does not wait.
+
+        ``last``: these are the batch's last jobs (the final one is split by format).
+        """
+        for k, job in enumerate(jobs):
+            i = len(self.results)
+            split = (last and k == len(jobs) - 1 and len(self.pool.conns) > 1
+                     and len(self.formats) > 1)
+            tasks = [(i, job, (f,)) for f in self.formats] if split else [
+                (i, job, self.formats)]
+            self.todo += tasks
             self.results.append([])
-            self.left.append(1)
+            self.left.append(len(tasks))
         self._collect(0.0)
         self._hand_out()
 
     def finish(self) -> list[list[str]]:
         """Wait for every job; their files, in the order the jobs were added."""
-        if self.todo and len(self.free) + len(self.busy) > 1 and len(self.formats) > 1:
-            i, job, fmts = self.todo.pop()
-            self.todo += [(i, job, (f,)) for f in fmts]
-            self.left[i] = len(fmts)
-        while self.todo or self.busy:
+        while self.todo or any(i >= 0 for i in self.busy.values()):
             self._hand_out()
             self._collect(None)
         return self.results
@@ -477,6 +494,9 @@ class FigureBatch:
                 raise RuntimeError("a figure worker died") from None
             i = self.busy.pop(conn)
             self.free.append(conn)
+            if ok is None:  # the worker's first word: ready
+                self.pool.ready.add(conn)
+                continue
             if not ok:
                 raise value
             self.results[i] = sorted(self.results[i] + value, key=self.rank)
@@ -596,8 +616,8 @@ def run_paper(out: str | Path, figures: bool = True, formats: Sequence[str] = FO
                     progress("figures", done, FIGURES)
 
             batch = pool.batch(str(out), tuple(formats), report)
-            runs = run_all(progress=progress,
-                           on_group=lambda group, got: batch.add(group_jobs(group, got)))
+            runs = run_all(progress=progress, on_group=lambda group, got: batch.add(
+                group_jobs(group, got), last=group == RUN_ORDER[-1]))
         metrics = metrics_of(runs)
         write_json(out / "metrics.json", metrics)
         write_text(out / "table.md", markdown_table(metrics))

@@ -117,21 +117,30 @@ the system monitor runs every 500 ms. On a 2-core machine running 2 workers, ove
 sweep, these took 0.38-0.47 s of CPU in each worker's event loop and 0.43-0.59 s in this
 process's (scheduler and nannies); with these settings 0.11-0.12 s and 0.20-0.22 s (CPU time
 per thread), time given back to the chunks when the workers fill the cores. A setting the
-user has changed from Dask's default (a config file, a ``DASK_*`` variable,
-``dask.config.set``) is kept (:func:`housekeeping`)."""
+user has made (a config file, a ``DASK_*`` variable, ``dask.config.set``) is kept
+(:func:`housekeeping`)."""
 
 
 def housekeeping() -> dict[str, Any]:
-    """:data:`HOUSEKEEPING`, less the settings whose current value is not Dask's default."""
+    """:data:`HOUSEKEEPING`, less the settings the user has made.
+
+    A setting counts as the user's when a Dask configuration file or a ``DASK_*``
+    environment variable names it (even at Dask's default value) or when its current value
+    is not Dask's default (``dask.config.set`` in this process). A setting this Dask does
+    not have is left out.
+    """
     import dask.config
     import distributed  # noqa: F401 - adds its defaults to Dask's
 
     defaults = dask.config.merge(*dask.config.defaults)
+    files = dask.config.collect()  # the configuration files and environment variables
+    missing = object()
     out = {}
     for key, value in HOUSEKEEPING.items():
-        try:
-            default = dask.config.get(key, config=defaults)
-        except KeyError:  # a Dask without this setting: leave it alone
+        default = dask.config.get(key, missing, config=defaults)
+        if default is missing:
+            continue
+        if dask.config.get(key, missing, config=files) is not missing:
             continue
         if dask.config.get(key, default) == default:
             out[key] = value
@@ -275,7 +284,7 @@ def run_sweep(
                 progress(done, total, "compiling the lane kernel (once per install)")
             from dualarm.core import lanes
 
-            lanes.compiled(lanes.run_lanes)
+            lanes.compiled()
         client, cluster = _client(workers, scheduler, connect_timeout)
         try:
             res.dashboard = client.dashboard_link
