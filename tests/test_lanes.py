@@ -365,7 +365,7 @@ def test_run_lanes_refuses_a_reference_row_past_the_table():
     recs, x0 = _records(pbs)
     recs["reference"][1] = 3  # the default table holds the fixed goal only (row 0)
     n = len(pbs)
-    with pytest.raises(InvalidInputError, match="reference row 3 is past the reference "
-                                                "table's 1 rows"):
+    with pytest.raises(InvalidInputError, match=r"reference row 3 is past the reference "
+                                                r"table \(rows 0 to 0\)"):
         lanes.run_lanes(recs, np.arange(n), x0, np.full(n, 1e-3), np.full(n, 10),
                         np.zeros(n, METRICS))

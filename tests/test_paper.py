@@ -203,6 +203,17 @@ def test_run_paper_hands_each_groups_figures_to_the_pool_as_the_group_is_done(
         assert (alone / f"{s}.png").read_bytes() == (tmp_path / f"{s}.png").read_bytes()
 
 
+def test_a_paper_group_without_a_place_in_the_run_order_is_refused_before_any_run(
+        monkeypatch):
+    problems = S.all_problems()
+    monkeypatch.setattr(S, "all_problems", lambda: {**problems, "extra": problems["one_d"]})
+    ran = []
+    monkeypatch.setattr(paper, "simulate_rk4", lambda *a: ran.append(a))
+    with pytest.raises(RuntimeError, match="extra"):
+        paper.run_all(progress=lambda *a: ran.append(a))
+    assert ran == []
+
+
 _WORKER = r"""
 import os, signal, sys, time, weakref
 from dualarm.experiments import paper
@@ -273,7 +284,8 @@ def test_terminating_the_figure_pool_ends_the_seed_by_sigterm_and_its_workers(tm
     if pool is None:
         pytest.skip("no fork on this platform")
     try:
-        # served by the worker forked from the seed: both are up, matplotlib imported
+        # served by a worker that said it was ready: the seed says so after forking the
+        # other, so both are up, matplotlib imported
         pool.render(paper.figure_jobs(runs)[-1:], str(tmp_path), ("png",))
         kids = _children_of(pool.procs[0].pid)
         assert kids

@@ -288,8 +288,10 @@ def test_dask_equals_local(small: tuple[Path, pa.Table], tmp_path: Path) -> None
 
 def test_local_cluster_housekeeping(monkeypatch: pytest.MonkeyPatch) -> None:
     """The engine's cluster runs with its quieter housekeeping (scheduler, nanny, worker);
-    a setting the user made wins, also one at Dask's default given by a DASK_ variable."""
+    a setting the user made wins: one changed by dask.config.set, and one a Dask file or
+    DASK_ variable names even at its current value."""
     import dask.config
+    from dask.utils import parse_timedelta
     from distributed import Client
 
     from dualarm.sweep.engine import HOUSEKEEPING, housekeeping, local_cluster
@@ -298,11 +300,16 @@ def test_local_cluster_housekeeping(monkeypatch: pytest.MonkeyPatch) -> None:
     mem = "distributed.worker.memory.monitor-interval"
     profile = "distributed.worker.profile.enabled"
     monitor = "distributed.admin.system-monitor.interval"
-    monkeypatch.setenv("DASK_DISTRIBUTED__WORKER__MEMORY__MONITOR_INTERVAL", "100ms")
-    with dask.config.set({tick: "30ms"}):
+    defaults = dask.config.merge(*dask.config.defaults)
+    mem_now = dask.config.get(mem)
+    # this machine's own Dask files are left out: the user's files name only `mem`
+    monkeypatch.setattr(dask.config, "collect", lambda *a, **k: {
+        "distributed": {"worker": {"memory": {"monitor-interval": mem_now}}}})
+    at_default = {k: dask.config.get(k, config=defaults) for k in (profile, monitor)}
+    before = dask.config.get(profile)
+    with dask.config.set({tick: "30ms", **at_default}):
         ours = housekeeping()
-        assert tick not in ours and mem not in ours  # the user's (one at the default)
-        before = dask.config.get(profile)
+        assert ours == {profile: False, monitor: "2s"}
         cluster = local_cluster(1)
     try:
         assert dask.config.get(profile) == before  # this process's own setting is untouched
@@ -314,16 +321,12 @@ def test_local_cluster_housekeeping(monkeypatch: pytest.MonkeyPatch) -> None:
             callbacks = client.run(lambda dask_worker: sorted(dask_worker.periodic_callbacks))
     finally:
         cluster.close()
-    expected = {**HOUSEKEEPING, tick: "30ms", mem: "100ms"}
-    for k in (profile, monitor):  # ours, unless this machine's Dask files set them
-        expected[k] = ours.get(k, dask.config.get(k))
-    assert list(got.values()) == [expected]
-    assert scheduler["tick"] == 30 and nanny_pcs["memory_monitor"] == 100
-    if monitor in ours:
-        assert scheduler["monitor"] == 2000
+    assert list(got.values()) == [{profile: False, monitor: "2s", tick: "30ms", mem: mem_now}]
+    assert scheduler["tick"] == 30 and scheduler["monitor"] == 2000
+    if "memory_monitor" in nanny_pcs:  # absent when the machine's config ends no worker
+        assert nanny_pcs["memory_monitor"] == parse_timedelta(mem_now) * 1000
     (names,) = callbacks.values()
-    assert "heartbeat" in names
-    assert ("profile" in names) == (profile not in ours and bool(dask.config.get(profile)))
+    assert "heartbeat" in names and "profile" not in names, names
 
 
 def test_unreachable_scheduler(small: tuple[Path, pa.Table], tmp_path: Path) -> None:

@@ -622,7 +622,8 @@ def _check_rows(scs: Any, idx: Any, refs: Any) -> None:
 
         raise InvalidInputError(
             f"a record's reference row {int(np.max(scs['reference'][idx]))} is past the "
-            f"reference table's {len(refs)} rows: pass refs (dualarm.references.table)")
+            f"reference table (rows 0 to {len(refs) - 1}): pass refs "
+            "(dualarm.references.table)")
 
 
 SLICE_WORK = 2_500_000
@@ -678,10 +679,10 @@ def run_sliced(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
     """
     from concurrent.futures import ThreadPoolExecutor
 
-    kernel = compiled()
     if refs is None:
         refs = fixed_table()
-    _check_rows(scs, idx, refs)
+    _check_rows(scs, idx, refs)  # before a first compilation, not after it
+    kernel = compiled()
     parts = slices(idx, steps, SLICE_WORK)  # read at the call (tests cut finer)
     blocks = -(-len(idx) // LANES)
     want = min(blocks, CALLS_PER_THREAD * threads)

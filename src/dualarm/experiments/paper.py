@@ -47,6 +47,9 @@ def run_all(dt: float = DT, output_dt: float = OUTPUT_DT,
     first one may compile the kernels) and after each of the runs.
     """
     problems = S.all_problems()
+    if sorted(problems) != sorted(RUN_ORDER):  # a group without a place or without figures
+        raise RuntimeError(f"the paper's groups {sorted(problems)} are not RUN_ORDER's "
+                           f"{sorted(RUN_ORDER)}")
     total = sum(len(pb) if isinstance(pb, dict) else 1
                 for items in problems.values() for pb in items.values())
     done = 0
@@ -62,9 +65,6 @@ def run_all(dt: float = DT, output_dt: float = OUTPUT_DT,
     if progress is not None:
         progress("runs", 0, total)
     out: dict[str, Any] = {}
-    if sorted(problems) != sorted(RUN_ORDER):  # a group without a place or without figures
-        raise RuntimeError(f"the paper's groups {sorted(problems)} are not RUN_ORDER's "
-                           f"{sorted(RUN_ORDER)}")
     for group in RUN_ORDER:
         out[group] = {}
         for name, pb in problems[group].items():
@@ -433,10 +433,11 @@ class FigureBatch:
     finishes while the parent integrates takes its next job at the next :meth:`add` or in
     :meth:`finish`, which waits for every job and returns their files, in the order the jobs
     were added. The last job (``last=True``; the cheapest: :func:`figure_jobs` puts them in
-    decreasing cost) is drawn once per format, on whichever workers are free: otherwise one
-    worker draws both of its files while the other has nothing left to do (0.2 s of the
-    paper command on two cores). After an error the pool must be terminated (the workers'
-    other replies are not read).
+    decreasing cost) is drawn once per format, as two tasks that go to whichever workers are
+    free first: otherwise one worker draws both of its files while the other has nothing left
+    to do (0.2 s of the paper command on two cores). If one worker is still busy, the other
+    draws both tasks, building that figure twice (about 0.03 s). After an error the pool
+    must be terminated (the workers' other replies are not read).
     """
 
     def __init__(self, pool: FigurePool, out: str, formats: tuple[str, ...],

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -133,7 +134,13 @@ def housekeeping() -> dict[str, Any]:
     import distributed  # noqa: F401 - adds its defaults to Dask's
 
     defaults = dask.config.merge(*dask.config.defaults)
-    files = dask.config.collect()  # the configuration files and environment variables
+    # the configuration files and DASK_* variables; not the configuration a process started
+    # by Dask inherits whole (DASK_INTERNAL_INHERIT_CONFIG), which would name every setting
+    env = {k: v for k, v in os.environ.items() if k != "DASK_INTERNAL_INHERIT_CONFIG"}
+    try:
+        files = dask.config.collect(env=env)
+    except (OSError, ValueError):  # a file broken since Dask read it: values only
+        files = {}
     missing = object()
     out = {}
     for key, value in HOUSEKEEPING.items():
