@@ -123,6 +123,17 @@ def test_pose_scenario_uses_the_papers_normalised_quaternions():
     np.testing.assert_allclose(pb.q1, np.array(S.POSE_Q1) / np.linalg.norm(S.POSE_Q1))
 
 
+def _record_sends(pool, record):
+    """Call ``record((figure stem, formats))`` for every job the parent sends a worker."""
+    for conn in pool.conns:
+        def spy(msg, _send=conn.send):
+            if msg is not None:
+                record((msg[0][0], msg[2]))
+            _send(msg)
+
+        conn.send = spy
+
+
 def test_the_figure_pool_writes_every_file_and_reports_each_figure_once(tmp_path, runs):
     """Two workers; the last (cheapest) figure is drawn as one task per format."""
     pool = paper.figure_pool(2)
@@ -130,13 +141,7 @@ def test_the_figure_pool_writes_every_file_and_reports_each_figure_once(tmp_path
         pytest.skip("no fork on this platform")
     done: list[int] = []
     sent: list[tuple[str, tuple[str, ...]]] = []
-    for conn in pool.conns:
-        def spy(msg, _send=conn.send):
-            if msg is not None:
-                sent.append((msg[0][0], msg[2]))
-            _send(msg)
-
-        conn.send = spy
+    _record_sends(pool, sent.append)
     try:
         files = paper.make_figures(runs, tmp_path, pool, ("png", "svg"),
                                    lambda stage, n, total: done.append((stage, n, total)))
@@ -175,13 +180,7 @@ def test_run_paper_hands_each_groups_figures_to_the_pool_as_the_group_is_done(
         for conn in pool.conns:  # wait until every worker is ready (matplotlib imported)
             assert conn.recv() == (None, None)
             pool.ready.add(conn)
-        for conn in pool.conns:
-            def spy(msg, _send=conn.send):
-                if msg is not None:
-                    events.append(("sent", msg[0][0], msg[2]))
-                _send(msg)
-
-            conn.send = spy
+        _record_sends(pool, lambda sent: events.append(("sent", *sent)))
         return pool
 
     monkeypatch.setattr(paper, "figure_pool", spied_pool)

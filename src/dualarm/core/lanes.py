@@ -617,13 +617,13 @@ def _check_rows(scs: Any, idx: Any, refs: Any) -> None:
     Raises:
         InvalidInputError: a row past the table's end.
     """
-    if len(idx) and int(np.max(scs["reference"][idx])) >= len(refs):
+    row = int(np.max(scs["reference"][idx])) if len(idx) else -1
+    if row >= len(refs):
         from dualarm.errors import InvalidInputError
 
         raise InvalidInputError(
-            f"a record's reference row {int(np.max(scs['reference'][idx]))} is past the "
-            f"reference table (rows 0 to {len(refs) - 1}): pass refs "
-            "(dualarm.references.table)")
+            f"a record's reference row {row} is past the reference table (rows 0 to "
+            f"{len(refs) - 1}): pass refs (dualarm.references.table)")
 
 
 SLICE_WORK = 2_500_000

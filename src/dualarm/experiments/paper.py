@@ -520,6 +520,16 @@ def figure_pool(workers: int | None = None) -> FigurePool | None:
     return FigurePool(n)
 
 
+def _figure_report(progress: Progress | None, total: int) -> Callable[[int], None]:
+    """``report(done)`` for a figure pool: ``progress("figures", done, total)``, if any."""
+
+    def report(done: int) -> None:
+        if progress is not None:
+            progress("figures", done, total)
+
+    return report
+
+
 def make_figures(runs: dict[str, Any], out: Path, pool: FigurePool | None = None,
                  formats: Sequence[str] = FORMATS,
                  progress: Progress | None = None) -> list[Path]:
@@ -531,11 +541,7 @@ def make_figures(runs: dict[str, Any], out: Path, pool: FigurePool | None = None
 
     formats = check_formats(formats)
     jobs = figure_jobs(runs)
-
-    def report(done: int) -> None:
-        if progress is not None:
-            progress("figures", done, len(jobs))
-
+    report = _figure_report(progress, len(jobs))
     if pool is None:
         done = []
         for j in jobs:
@@ -612,20 +618,16 @@ def run_paper(out: str | Path, figures: bool = True, formats: Sequence[str] = FO
         if pool is None:
             runs = run_all(progress=progress)
         else:  # each group's figures are drawn while the next groups are integrated
-            def report(done: int) -> None:
-                if progress is not None:
-                    progress("figures", done, FIGURES)
-
-            batch = pool.batch(str(out), tuple(formats), report)
+            batch = pool.batch(str(out), tuple(formats), _figure_report(progress, FIGURES))
             runs = run_all(progress=progress, on_group=lambda group, got: batch.add(
                 group_jobs(group, got), last=group == RUN_ORDER[-1]))
         metrics = metrics_of(runs)
         write_json(out / "metrics.json", metrics)
         write_text(out / "table.md", markdown_table(metrics))
-        if figures and pool is None:
-            make_figures(runs, out, None, formats, progress)
-        elif pool is not None:
+        if pool is not None:
             batch.finish()
+        elif figures:
+            make_figures(runs, out, None, formats, progress)
     except BaseException:  # Ctrl-C, SIGTERM, an error: stop the workers, do not wait on them
         if pool is not None:
             pool.terminate()
