@@ -123,6 +123,17 @@ def test_pose_scenario_uses_the_papers_normalised_quaternions():
     np.testing.assert_allclose(pb.q1, np.array(S.POSE_Q1) / np.linalg.norm(S.POSE_Q1))
 
 
+def test_a_figure_worker_whose_parent_is_gone_ends_quietly(capfd):
+    """An interrupted parent may end before a worker says it is ready: the worker's reply
+    then meets a broken pipe, which ends it without a traceback (as end of file does)."""
+    import multiprocessing as mp
+
+    parent, child = mp.get_context("fork").Pipe()
+    parent.close()
+    paper._serve(child)  # returns: no BrokenPipeError
+    assert "Traceback" not in capfd.readouterr().err
+
+
 def _record_sends(pool, record):
     """Call ``record((figure stem, formats))`` for every job the parent sends a worker."""
     for conn in pool.conns:

@@ -256,22 +256,25 @@ def _render(job: FigureJob, out: str, formats: Sequence[str] = FORMATS) -> list[
 def _serve(conn: Any) -> None:
     """Say ready, then render each ``(job, out, formats)`` received on ``conn``.
 
-    Until ``None`` or EOF. Replies: ``(None, None)`` ready, then per job ``(True, files)`` or
+    Until ``None``, or until the parent is gone (its end closed: end of file on a read, a
+    broken pipe on a reply, e.g. an interrupted parent that ended before this worker was
+    ready). Replies: ``(None, None)`` ready, then per job ``(True, files)`` or
     ``(False, exception)``.
     """
-    conn.send((None, None))
+    reply: tuple[Any, Any] = (None, None)
     while True:
         try:
+            conn.send(reply)
             msg = conn.recv()
-        except EOFError:  # the parent is gone
+        except (EOFError, BrokenPipeError, ConnectionResetError):  # the parent is gone
             return
         if msg is None:
             return
         job, out, formats = msg
         try:
-            conn.send((True, _render(job, out, formats)))
+            reply = (True, _render(job, out, formats))
         except Exception as exc:  # noqa: BLE001 - reported by the parent
-            conn.send((False, exc))
+            reply = (False, exc)
 
 
 def _figure_seed(conns: list[Any], parent_ends: list[Any]) -> None:
