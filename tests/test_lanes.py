@@ -369,3 +369,18 @@ def test_run_lanes_refuses_a_reference_row_past_the_table():
                                                 r"table \(rows 0 to 0\)"):
         lanes.run_lanes(recs, np.arange(n), x0, np.full(n, 1e-3), np.full(n, 10),
                         np.zeros(n, METRICS))
+
+
+def test_run_lanes_refuses_a_goal_given_per_call():
+    """A record whose goal is given per call (reference -1) is refused, not run on the
+    fixed goal (the kernel reads no row for it)."""
+    from dualarm.errors import InvalidInputError
+
+    pbs = [p for p in _problems(8, 3) if p.plant == "frames"][:2]
+    recs, x0 = _records(pbs)
+    recs["reference"][0] = -1
+    n = len(pbs)
+    with pytest.raises(InvalidInputError, match=r"reference row -1 is negative .*rows 0 "
+                                                r"\(the fixed goal\) to 0.*run_records"):
+        lanes.run_sliced(recs, np.arange(n), x0, np.full(n, 1e-3), np.full(n, 10),
+                         np.zeros(n, METRICS))

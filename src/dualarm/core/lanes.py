@@ -612,18 +612,32 @@ def run_lanes(scs: Any, idx: Any, x0s: Any, dt: Any, steps: Any, mets: Any,
 
 
 def _check_rows(scs: Any, idx: Any, refs: Any) -> None:
-    """The records' ``reference`` rows are in ``refs`` (the kernel does not check its reads).
+    """The records' ``reference`` rows are rows the lanes read (the kernel checks none).
+
+    Row 0 is the fixed goal, rows 1 and up rows of ``refs``. A negative row (``-1``, a goal
+    given per call) has no place in the lanes' parameter rows: such records run in the
+    one-scenario kernel (:func:`lane_eligible` keeps them out); the kernel itself would
+    silently hold the fixed goal instead.
 
     Raises:
-        InvalidInputError: a row past the table's end.
+        InvalidInputError: a row past the table's end, or a negative row.
     """
-    row = int(np.max(scs["reference"][idx])) if len(idx) else -1
-    if row >= len(refs):
-        from dualarm.errors import InvalidInputError
+    if not len(idx):
+        return
+    rows = scs["reference"][idx]
+    row, low = int(np.max(rows)), int(np.min(rows))
+    if row < len(refs) and low >= 0:
+        return
+    from dualarm.errors import InvalidInputError
 
+    if low < 0:
         raise InvalidInputError(
-            f"a record's reference row {row} is past the reference table (rows 0 to "
-            f"{len(refs) - 1}): pass refs (dualarm.references.table)")
+            f"a record's reference row {low} is negative (a goal given per call): the lanes "
+            f"take rows 0 (the fixed goal) to {len(refs) - 1}; run such records through "
+            f"dualarm.sim.run_records, which sends them to the one-scenario kernel")
+    raise InvalidInputError(
+        f"a record's reference row {row} is past the reference table (rows 0 to "
+        f"{len(refs) - 1}): pass refs (dualarm.references.table)")
 
 
 SLICE_WORK = 2_500_000
