@@ -11,7 +11,10 @@ Side by side in the same run:
   ``speedup_vs_scipy`` of the JSON line), and dualarm's own compiled right-hand side through
   ``simulate(pb, "adaptive")``, rtol 1e-10 (a stronger peer, ``..._compiled_rhs``);
 * the largest relative difference of the sample's metrics between the batch and each peer;
-* peak memory (resident set size of the whole process, MB).
+* peak memory (resident set size of the whole process, MB);
+* a quarter of the scenarios with a moving goal (one shared minimum-jerk ``Waypoints``)
+  against the same scenarios' fixed goals, alternately, best of ``--repeat`` each, on one
+  thread (``waypoints_over_fixed``; the moving-goals issue's target is 0.8).
 
 The machine line (CPU model, vector width, cores) is printed first; ``vector_width`` in the
 JSON is the widest SIMD extension LLVM (numba's compiler, which vectorises the lane kernel)
@@ -151,10 +154,18 @@ def main() -> None:
     nw = max(64, args.n // 4)
     moving = [pb.replace(reference=path) for pb in pbs[:nw]]
     simulate_batch(moving[:4], dt=dt, threads=1)
-    t0 = time.perf_counter()
-    simulate_batch(moving, dt=dt, threads=1)
-    t_way = time.perf_counter() - t0
+    # side by side with the same scenarios' fixed goals, alternately, best of --repeat each
+    # (one run of each moved the ratio from 0.54 to 0.84-0.90 between two runs an hour apart)
+    t_way = t_fix = math.inf
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        simulate_batch(pbs[:nw], dt=dt, threads=1)
+        t_fix = min(t_fix, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        simulate_batch(moving, dt=dt, threads=1)
+        t_way = min(t_way, time.perf_counter() - t0)
     s_way = nw * int(round(10.0 / dt)) / t_way
+    s_fix = nw * int(round(10.0 / dt)) / t_fix
 
     idx = np.linspace(0, args.n - 1, args.sample).astype(int)
     t0 = time.perf_counter()
@@ -199,7 +210,8 @@ def main() -> None:
           f"{t_plain * args.n:.0f} s -> {t_plain * args.n / t1:.0f}x slower than 1 thread; "
           f"metrics agree to {worst_plain:.1e}")
     print(f"simulate_batch on waypoint references, 1 thread: {s_way:.3g} scenario-steps/s "
-          f"({nw} scenarios) = {s_way / s1:.2f} of the fixed-goal throughput (target 0.8)")
+          f"({nw} scenarios) = {s_way / s_fix:.2f} of the same scenarios' fixed goals "
+          f"({s_fix:.3g}, alternately, best of {args.repeat} each; target 0.8)")
     print(f"peak resident memory of the process: {peak_mb:.0f} MB")
     speedup = t_plain * args.n / t1
     print(f"issue 22's targets on {_machine.vector_label(vec)}: 1 thread / plain-numpy peer "
@@ -215,7 +227,8 @@ def main() -> None:
         "speedup_vs_scipy_compiled_rhs": t_ref * args.n / t1,
         "scipy_compiled_rhs_s_per_scenario": t_ref, "peak_mem_mb": peak_mb,
         "threads_identical": same,
-        "waypoints_scenario_steps_per_s_1core": s_way, "waypoints_over_fixed": s_way / s1,
+        "waypoints_scenario_steps_per_s_1core": s_way, "waypoints_over_fixed": s_way / s_fix,
+        "waypoints_fixed_scenario_steps_per_s_1core": s_fix,
         "vector_width": vec, "threads_scaling": s2 / s1,
         "target_speedup_1000_met": speedup >= TARGET_SPEEDUP,
         "target_threads_1_9_met": s2 / s1 >= TARGET_THREADS, "machine": mach,
