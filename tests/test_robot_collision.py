@@ -303,3 +303,48 @@ def test_rows_follow_the_columns_asked_for_then_the_models_again(dm, cm):
     r2 = cm.rows(d, None, 0.01, 0.5, 0.002, G, h)
     assert r2 == r0
     np.testing.assert_array_equal(G[:r2], first)
+
+
+def _every_pair(dm: DualArmModel, qs: np.ndarray, gp: col.GeomPairs,
+                distmax: float = col.FAR_DISTANCE) -> tuple[np.ndarray, int, int]:
+    """Every pair at every tick through the bindings: (per tick minimum, tick, first pair)."""
+    d = mujoco.MjData(dm.model)
+    d.qpos[:] = dm.qpos_home
+    per_tick = np.empty(len(qs))
+    best, best_t, best_i = np.inf, 0, 0
+    for t, q in enumerate(qs):
+        d.qpos[dm.qpos_idx] = q
+        mujoco.mj_kinematics(dm.model, d)
+        dist = [mujoco.mj_geomDistance(dm.model, d, int(a), int(b), distmax, None)
+                for a, b in gp.ids]
+        i = int(np.argmin(dist))  # the first pair of the smallest
+        per_tick[t] = dist[i]
+        if dist[i] < best:
+            best, best_t, best_i = dist[i], t, i
+    return per_tick, best_t, best_i
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_trajectory_clearance_measures_only_what_can_be_closest(dm, native, monkeypatch):
+    """The bounded search gives what measuring every pair at every tick gives, to the bit:
+    apart, near and interpenetrating arms, a distance cap below some pairs, and a tie."""
+    if not native:
+        monkeypatch.setattr(col.mj_native, "GEOM_DISTANCE", 0)
+    elif not col.mj_native.GEOM_DISTANCE:
+        pytest.skip("MuJoCo's C library is not reachable here")
+    rng = np.random.default_rng(3)
+    qs = np.array([_closer(dm, s) + rng.normal(0.0, 0.15, dm.n_joints)
+                   for s in rng.uniform(0.0, 0.35, 40)])
+    gp = col.default_pairs(dm)
+    for distmax in (col.FAR_DISTANCE, 0.05):
+        c = col.trajectory_clearance(dm, qs, distmax=distmax)
+        per_tick, t, i = _every_pair(dm, qs, gp, distmax)
+        np.testing.assert_array_equal(c.per_tick, per_tick)
+        assert (c.tick, c.pair_index, c.pair) == (t, i, gp.names[i])
+    assert c.per_tick.min() < 0 < c.per_tick.max()  # both sides of contact were visited
+    # a tie: the same pair twice after a farther one, the first of the two is reported
+    j = c.pair_index
+    k = (j + 1) % len(gp)
+    tie = col.GeomPairs(gp.ids[[k, j, j]], (gp.names[k], gp.names[j], gp.names[j]))
+    c2 = col.trajectory_clearance(dm, qs[c.tick:c.tick + 1], tie)
+    assert (c2.min_distance, c2.pair_index) == (c.min_distance, 1)

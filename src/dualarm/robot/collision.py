@@ -556,6 +556,71 @@ def _native_rows(
     return r, cnt
 
 
+@njit(cache=True, nogil=True)
+def _lower_bounds(
+    xpos: Array,
+    xmat: Array,
+    aabb: Array,
+    rbound: Array,
+    g1: IntArray,
+    g2: IntArray,
+    out: Array,
+) -> None:  # pragma: no cover - compiled
+    """``out[i]``: a lower bound (m) of pair ``i``'s distance where it is positive, else ``-inf``.
+
+    The bounds of :func:`_broad_phase` (bounding spheres, then each geom's bounding box
+    against the other's sphere), the largest of them. Where it is not positive the bounding
+    volumes overlap, and the signed distance of penetrating geoms is not bounded by them:
+    ``-inf`` (no bound). A plane (``rbound == 0``) has no bound either.
+    """
+    for i in range(g1.shape[0]):
+        a = g1[i]
+        b = g2[i]
+        ra = rbound[a]
+        rb = rbound[b]
+        lb = -math.inf
+        if ra > 0.0 and rb > 0.0:
+            dx = xpos[b, 0] - xpos[a, 0]
+            dy = xpos[b, 1] - xpos[a, 1]
+            dz = xpos[b, 2] - xpos[a, 2]
+            lb = math.sqrt(dx * dx + dy * dy + dz * dz) - ra - rb
+            lb = max(lb, _box_gap(xpos, xmat, aabb, a, xpos[b, 0], xpos[b, 1], xpos[b, 2]) - rb)
+            lb = max(lb, _box_gap(xpos, xmat, aabb, b, xpos[a, 0], xpos[a, 1], xpos[a, 2]) - ra)
+            if lb <= 0.0:
+                lb = -math.inf
+        out[i] = lb
+
+
+@njit(cache=True, nogil=True)
+def _closest_native(
+    fn: int, model: int, data: int, lb: Array, g1: IntArray, g2: IntArray, distmax: float
+) -> tuple[float, int]:  # pragma: no cover - compiled
+    """``(d, i)``: the smallest of the pairs' distances (capped at ``distmax``) and its pair.
+
+    ``i`` is the first pair (in index order) with that distance, as a loop over every pair
+    would give; only pairs whose bound ``lb`` (:func:`_lower_bounds`) is not above the
+    smallest distance found so far are measured (MuJoCo's C function, as
+    :func:`dualarm.robot.mj_native._geom_distances`; nothing is checked).
+    """
+    f = np.uint64(fn)
+    m = np.uint64(model)
+    d_ = np.uint64(data)
+    null = np.uint64(0)
+    k0 = int(np.argmin(lb))
+    lo = mj_native._call_geom_distance(f, m, d_, np.int32(g1[k0]), np.int32(g2[k0]), distmax,
+                                       null)
+    lo_i = k0
+    for i in range(g1.shape[0]):
+        if i == k0 or lb[i] > lo:
+            continue
+        d = mj_native._call_geom_distance(f, m, d_, np.int32(g1[i]), np.int32(g2[i]), distmax,
+                                          null)
+        if d < lo or (d == lo and i < lo_i):
+            lo = d
+            lo_i = i
+    return lo, lo_i
+
+
 class CollisionModel:
     """Distances and velocity-damper rows for a fixed set of geom pairs.
 
@@ -899,7 +964,13 @@ def trajectory_clearance(
 
     For every row ``q`` of ``qs`` (shape ``(T, n)``; rad or m), a fresh MjData gets
     ``qpos = dm.qpos_home`` with ``qpos[qpos_idx] = q`` and ``mj_kinematics``; the distance
-    of each pair comes from ``mj_geomDistance`` (capped at ``distmax``, m).
+    of each pair comes from ``mj_geomDistance`` (capped at ``distmax``, m). The result is
+    that of measuring every pair at every tick (the same values, the same first pair on a
+    tie), but a pair is measured only if the positive lower bound of its distance (bounding
+    spheres and boxes, as in :meth:`CollisionModel.rows`) is not above the tick's smallest
+    distance found so far: about 16 of the default model's 132 pairs a tick on the robot
+    demo's runs. Pairs of primitive geoms take MuJoCo's C function in one compiled call a
+    tick (:mod:`dualarm.robot.mj_native`), others the Python bindings.
 
     Raises:
         InvalidInputError: ``qs`` is not ``(T, n)`` with ``T >= 1``, is not finite, or the
@@ -920,17 +991,33 @@ def trajectory_clearance(
     m = dm.model
     data = mujoco.MjData(m)
     data.qpos[:] = dm.qpos_home
-    g1, g2 = gp.ids[:, 0].tolist(), gp.ids[:, 1].tolist()
+    g1 = np.ascontiguousarray(gp.ids[:, 0], dtype=np.intp)
+    g2 = np.ascontiguousarray(gp.ids[:, 1], dtype=np.intp)
+    g1l, g2l = g1.tolist(), g2.tolist()
+    rbound = np.ascontiguousarray(m.geom_rbound, dtype=np.float64)
+    aabb = np.ascontiguousarray(m.geom_aabb, dtype=np.float64)
+    lb = np.empty(len(g1l))
+    fn = mj_native.GEOM_DISTANCE
+    native = bool(fn) and all(int(m.geom_type[g]) in mj_native.PRIMITIVE_GEOMS
+                              for g in (*g1l, *g2l))
+    distmax = float(distmax)
     per_tick = np.empty(q.shape[0])
     best, best_t, best_i = math.inf, 0, 0
     for t in range(q.shape[0]):
         data.qpos[dm.qpos_idx] = q[t]
         mujoco.mj_kinematics(m, data)
-        lo, lo_i = math.inf, 0
-        for i in range(len(g1)):
-            d = mujoco.mj_geomDistance(m, data, g1[i], g2[i], distmax, None)
-            if d < lo:
-                lo, lo_i = d, i
+        _lower_bounds(data.geom_xpos, data.geom_xmat, aabb, rbound, g1, g2, lb)
+        if native:
+            lo, lo_i = _closest_native(fn, m._address, data._address, lb, g1, g2, distmax)
+        else:  # the same search through the bindings
+            lo_i = int(np.argmin(lb))
+            lo = mujoco.mj_geomDistance(m, data, g1l[lo_i], g2l[lo_i], distmax, None)
+            for i in np.flatnonzero(lb <= lo).tolist():
+                if i == lo_i or lb[i] > lo:
+                    continue
+                d = mujoco.mj_geomDistance(m, data, g1l[i], g2l[i], distmax, None)
+                if d < lo or (d == lo and i < lo_i):
+                    lo, lo_i = d, i
         per_tick[t] = lo
         if lo < best:
             best, best_t, best_i = lo, t, lo_i

@@ -27,7 +27,8 @@ they overlap, so :func:`dualarm.sweep.summary.summarise` applies):
   joint at a bound), ``limit_hit`` (any bound active in any tick), ``closest_limit_rad``
   (smallest distance of a joint to a position limit over the run, rad);
 * ``clearance_min`` (m, the smallest signed distance of the model's default collision pairs
-  over the run, checked every :data:`CLEARANCE_EVERY`-th tick; negative: interpenetration),
+  over the run, checked at every tick (:data:`CLEARANCE_EVERY`); negative:
+  interpenetration),
   ``clearance_pair`` (``"geom1|geom2"``),
   ``collision_free`` (``clearance_min >= collision_margin - 1 mm``, the margin kept with
   collision avoidance; with ``ik.collision = false``: ``clearance_min > 0``);
@@ -71,9 +72,11 @@ _FLOAT_COLUMNS = (
 )
 
 
-CLEARANCE_EVERY = 5
-"""The clearance is checked on every CLEARANCE_EVERY-th tick (10 ms at 500 Hz): the distance
-calls cost more than the closed loop itself."""
+CLEARANCE_EVERY = 1
+"""The clearance is checked on every CLEARANCE_EVERY-th tick: every tick. It was every 5th
+(10 ms at 500 Hz) while measuring every pair at every tick cost more than the closed loop
+itself; :func:`~dualarm.robot.collision.trajectory_clearance` now measures only the pairs
+that can be the closest, and every tick costs less than every 5th did."""
 
 def _nan(v: Any) -> float:
     return math.nan if v is None else float(v)

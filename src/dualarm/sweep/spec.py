@@ -46,7 +46,8 @@ from dualarm.errors import ScenarioError
 from dualarm.validation import read_toml, validate
 
 _STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
-FORMAT_VERSION = "sweep-3"  # 2: V-safe robot tick, carried branch; 3: relative feed-forward
+FORMAT_VERSION = "sweep-4"  # 2: V-safe robot tick, carried branch; 3: relative feed-forward;
+# 4: a robot run's clearance at every tick (it was every 5th)
 """Bump when the meaning of a stored chunk changes (part of the sweep hash)."""
 BOTH_CHANNELS = ("law.gamma", "law.k", "law.alpha0")
 """Shorthand grid/random keys that set both channels of the task-space laws."""

@@ -79,7 +79,8 @@ def variant_metrics(dm: DualArmModel, rec: Record, limit_gain: float = 0.95,
     interpenetrate, the pair and the time, :func:`dualarm.robot.collision.trajectory_clearance`),
     ``qp`` (largest residuals of the relative and absolute tasks, largest number of
     inequality rows). ``clearance_every = k`` checks the clearance on every ``k``-th tick only
-    (the distance calls cost more than the closed loop itself; sweeps use ``k = 5``).
+    (default: every tick, as the sweeps do; the check costs about 9 us a tick on the default
+    model, a few percent of the closed loop).
     """
     from dualarm.robot.collision import trajectory_clearance
 
