@@ -591,36 +591,6 @@ def _lower_bounds(
         out[i] = lb
 
 
-@njit(cache=True, nogil=True)
-def _closest_native(
-    fn: int, model: int, data: int, lb: Array, g1: IntArray, g2: IntArray, distmax: float
-) -> tuple[float, int]:  # pragma: no cover - compiled
-    """``(d, i)``: the smallest of the pairs' distances (capped at ``distmax``) and its pair.
-
-    ``i`` is the first pair (in index order) with that distance, as a loop over every pair
-    would give; only pairs whose bound ``lb`` (:func:`_lower_bounds`) is not above the
-    smallest distance found so far are measured (MuJoCo's C function, as
-    :func:`dualarm.robot.mj_native._geom_distances`; nothing is checked).
-    """
-    f = np.uint64(fn)
-    m = np.uint64(model)
-    d_ = np.uint64(data)
-    null = np.uint64(0)
-    k0 = int(np.argmin(lb))
-    lo = mj_native._call_geom_distance(f, m, d_, np.int32(g1[k0]), np.int32(g2[k0]), distmax,
-                                       null)
-    lo_i = k0
-    for i in range(g1.shape[0]):
-        if i == k0 or lb[i] > lo:
-            continue
-        d = mj_native._call_geom_distance(f, m, d_, np.int32(g1[i]), np.int32(g2[i]), distmax,
-                                          null)
-        if d < lo or (d == lo and i < lo_i):
-            lo = d
-            lo_i = i
-    return lo, lo_i
-
-
 class CollisionModel:
     """Distances and velocity-damper rows for a fixed set of geom pairs.
 
@@ -970,7 +940,7 @@ def trajectory_clearance(
     spheres and boxes, as in :meth:`CollisionModel.rows`) is not above the tick's smallest
     distance found so far: about 16 of the default model's 132 pairs a tick on the robot
     demo's runs. Pairs of primitive geoms take MuJoCo's C function in one compiled call a
-    tick (:mod:`dualarm.robot.mj_native`), others the Python bindings.
+    tick (:func:`dualarm.robot.mj_native._closest`), others the Python bindings.
 
     Raises:
         InvalidInputError: ``qs`` is not ``(T, n)`` with ``T >= 1``, is not finite, or the
@@ -1008,7 +978,7 @@ def trajectory_clearance(
         mujoco.mj_kinematics(m, data)
         _lower_bounds(data.geom_xpos, data.geom_xmat, aabb, rbound, g1, g2, lb)
         if native:
-            lo, lo_i = _closest_native(fn, m._address, data._address, lb, g1, g2, distmax)
+            lo, lo_i = mj_native._closest(fn, m._address, data._address, lb, g1, g2, distmax)
         else:  # the same search through the bindings
             lo_i = int(np.argmin(lb))
             lo = mujoco.mj_geomDistance(m, data, g1l[lo_i], g2l[lo_i], distmax, None)

@@ -122,3 +122,30 @@ def _geom_distances(fn, model, data, near, cnt, g1, g2, distmax, dist, fromto): 
         if d < distmax:
             hits += 1
     return hits
+
+
+@njit(cache=True, nogil=True)
+def _closest(fn, model, data, lb, g1, g2, distmax):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """``(d, i)``: the smallest of the pairs' distances (capped at ``distmax``, m) and its pair.
+
+    ``i`` is the first pair (in index order) with that distance, as measuring every pair
+    would give. Only pairs whose lower bound ``lb[i]`` (m; ``-inf``: none) is not above the
+    smallest distance found so far are measured (the pair of the smallest bound first, then
+    the others in index order). ``fn``, ``model``, ``data``: as for :func:`_geom_distances`
+    (nothing is checked). The caller is :func:`dualarm.robot.collision.trajectory_clearance`.
+    """
+    f = np.uint64(fn)
+    m = np.uint64(model)
+    d_ = np.uint64(data)
+    null = np.uint64(0)  # no nearest points wanted
+    k0 = int(np.argmin(lb))
+    lo = _call_geom_distance(f, m, d_, np.int32(g1[k0]), np.int32(g2[k0]), distmax, null)
+    lo_i = k0
+    for i in range(g1.shape[0]):
+        if i == k0 or lb[i] > lo:
+            continue
+        d = _call_geom_distance(f, m, d_, np.int32(g1[i]), np.int32(g2[i]), distmax, null)
+        if d < lo or (d == lo and i < lo_i):
+            lo = d
+            lo_i = i
+    return lo, lo_i
