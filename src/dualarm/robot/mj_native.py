@@ -23,9 +23,11 @@ functions are not known to raise; ``DUALARM_NATIVE_MUJOCO=0`` turns it off every
 The C function is called with the addresses of the ``MjModel`` and ``MjData`` structures
 (``._address`` of the binding objects), which must stay alive during the call, through its
 address: a ctypes function as a numba argument costs about 3 us a call to unbox, the address
-an integer's. The compiled loop checks nothing (the geom ids, the array sizes): its one
-caller, :meth:`CollisionModel.rows <dualarm.robot.collision.CollisionModel.rows>`, passes
-its validated pair list, its own ``(pairs, 6)`` buffer and an ``MjData`` of its model.
+an integer's. The compiled loops check nothing (the geom ids, the array sizes): their
+callers, :meth:`CollisionModel.rows <dualarm.robot.collision.CollisionModel.rows>` and
+:func:`~dualarm.robot.collision.trajectory_clearance` (the smallest distance of a tick,
+:func:`_closest`), pass validated pair lists, their own buffers and an ``MjData`` of the
+model, and take this path only for pairs of primitive geoms.
 """
 
 from __future__ import annotations
