@@ -459,3 +459,30 @@ def test_numpy_arrays_are_accepted_where_lists_are():
     """The checks above reject bad values, not numpy input (a guard against over-checking)."""
     pb = points(p1=np.array([0.0, 0.0]), p2=np.array([1.0, 0.0]))
     assert pb.dim == 2
+
+
+@pytest.mark.parametrize("stored", ["sweep-0", None])
+def test_cli_sweep_of_another_version_in_an_existing_out(capsys, tmp_path, stored):
+    """A folder another version of dualarm wrote (another sweep format, or a manifest from
+    before the format was recorded) is not blamed on a changed sweep file."""
+    pytest.importorskip("pyarrow")
+    import json
+
+    random = '"initial.p1" = {uniform = [[0.7, -0.3], [1.3, 0.3]]}'
+    out = tmp_path / "o"
+    path = sweep_file(tmp_path, random, tasks=2)
+    main(["sweep", str(path), "--out", str(out), "--no-figure"])
+    manifest = json.loads((out / "sweep.json").read_text())
+    assert manifest["format"].startswith("sweep-")
+    manifest["hash"] = "0" * 64  # as the hash of another format would differ
+    if stored is None:
+        del manifest["format"]
+    else:
+        manifest["format"] = stored
+    (out / "sweep.json").write_text(json.dumps(manifest))
+    line = cli_error(capsys, ["sweep", str(path), "--out", str(out), "--no-figure"])
+    if stored is None:
+        assert "(the sweep file changed, or an earlier version of dualarm wrote it)" in line
+    else:
+        assert "(written in sweep format sweep-0; this version of dualarm writes sweep-" in line
+    assert "use a new --out or pass --fresh" in line

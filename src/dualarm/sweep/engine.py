@@ -29,7 +29,7 @@ from dualarm.errors import DualArmError
 from dualarm.interrupts import critical
 from dualarm.io import remove_temporaries, write_text
 from dualarm.sweep.sample import chunk_runs, chunk_tasks
-from dualarm.sweep.spec import SweepSpec, sweep_hash
+from dualarm.sweep.spec import FORMAT_VERSION, SweepSpec, sweep_hash
 from dualarm.sweep.store import check_manifest, chunk_path, read_chunk, write_table
 
 
@@ -248,7 +248,8 @@ def run_sweep(
     digest = sweep_hash(spec, base)
     check_runs(spec, base)
     note = check_manifest(out, digest, {"name": spec.name, "runs": spec.n_runs,
-                                        "chunks": spec.n_chunks}, fresh)
+                                        "chunks": spec.n_chunks, "format": FORMAT_VERSION},
+                          fresh)
     res = SweepResult(table=None, repaired=[note] if note else [])
     remove_temporaries(out)
     remove_temporaries(out / "chunks")

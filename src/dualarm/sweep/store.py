@@ -1,8 +1,9 @@
 """Where a sweep lives on disk: a manifest, one Parquet file per chunk, the final table.
 
-``OUT/sweep.json`` (the sweep's hash and size), ``OUT/chunks/chunk-NNNNNN.parquet`` (one per
-finished chunk, written atomically: temporary file, fsync, ``os.replace``; its schema metadata
-holds the sweep hash and the chunk index), ``OUT/results.parquet`` (all rows, by ``run_id``),
+``OUT/sweep.json`` (the sweep's hash, size and format), ``OUT/chunks/chunk-NNNNNN.parquet``
+(one per finished chunk, written atomically: temporary file, fsync, ``os.replace``; its schema
+metadata holds the sweep hash and the chunk index), ``OUT/results.parquet`` (all rows, by
+``run_id``),
 ``OUT/summary.json`` and figures. A chunk file is trusted only if it opens completely, carries
 this sweep's hash and index, and has the expected number of rows; anything else is reported
 and recomputed.
@@ -82,9 +83,13 @@ def check_manifest(out: Path, digest: str, info: dict[str, Any], fresh: bool) ->
     chunk file under ``out`` belongs to another sweep (each chunk carries its sweep's hash,
     so none is trusted blindly); the reason is returned for the caller to report.
 
+    ``info`` is stored beside the hash; its ``format`` (the sweep format,
+    :data:`~dualarm.sweep.spec.FORMAT_VERSION`) tells a sweep another version of dualarm wrote
+    from a changed sweep file in the error.
+
     Raises:
-        ScenarioError: ``out`` holds another sweep (a changed sweep file, or a damaged
-            manifest beside another sweep's chunks) and not ``fresh``.
+        ScenarioError: ``out`` holds another sweep (a changed sweep file, another sweep
+            format, or a damaged manifest beside another sweep's chunks) and not ``fresh``.
     """
     path = out / MANIFEST
     note = None
@@ -102,9 +107,16 @@ def check_manifest(out: Path, digest: str, info: dict[str, Any], fresh: bool) ->
                     "to discard them")
             note = f"{MANIFEST}: damaged ({why}); rewritten (every chunk is checked)"
         elif old["hash"] != digest:
+            fmt, now = old.get("format"), info.get("format")
+            if fmt != now and fmt is not None:
+                why = f"written in sweep format {fmt}; this version of dualarm writes {now}"
+            elif fmt != now:  # a manifest of a version before the format was recorded
+                why = "the sweep file changed, or an earlier version of dualarm wrote it"
+            else:
+                why = "the sweep file changed"
             raise ScenarioError(
-                f"{str(out)!r} holds a different sweep (the sweep file changed); use a new "
-                "--out or pass --fresh to discard its results")
+                f"{str(out)!r} holds a different sweep ({why}); use a new --out or pass "
+                "--fresh to discard its results")
         else:
             return None
     if fresh:
