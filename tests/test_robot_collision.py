@@ -348,3 +348,16 @@ def test_trajectory_clearance_measures_only_what_can_be_closest(dm, native, monk
     tie = col.GeomPairs(gp.ids[[k, j, j]], (gp.names[k], gp.names[j], gp.names[j]))
     c2 = col.trajectory_clearance(dm, qs[c.tick:c.tick + 1], tie)
     assert (c2.min_distance, c2.pair_index) == (c.min_distance, 1)
+
+
+def test_trajectory_clearance_refuses_what_its_compiled_search_cannot_read(dm):
+    """Geom ids the model does not have and a distance cap that is not a distance are
+    refused by name before any compiled read."""
+    q = dm.q_home[None, :]
+    bad = col.GeomPairs([[0, dm.model.ngeom]], (("a", "b"),))
+    with pytest.raises(InvalidInputError, match=rf"geom ids must be in \[0, {dm.model.ngeom}\)"):
+        col.trajectory_clearance(dm, q, bad)
+    for distmax in (0.0, -1.0, float("nan"), float("inf"), "1", True):
+        with pytest.raises(InvalidInputError, match="distmax must be a finite distance > 0"):
+            col.trajectory_clearance(dm, q, distmax=distmax)  # type: ignore[arg-type]
+    assert col.trajectory_clearance(dm, q, distmax=np.float32(0.5)).min_distance <= 0.5

@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import difflib
 import math
+import numbers
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -943,8 +944,9 @@ def trajectory_clearance(
     tick (:func:`dualarm.robot.mj_native._closest`), others the Python bindings.
 
     Raises:
-        InvalidInputError: ``qs`` is not ``(T, n)`` with ``T >= 1``, is not finite, or the
-            pair set is empty.
+        InvalidInputError: ``qs`` is not ``(T, n)`` with ``T >= 1``, is not finite, the
+            pair set is empty or names a geom the model does not have, or ``distmax`` is
+            not a finite distance > 0.
 
     """
     q = np.asarray(qs, dtype=np.float64)
@@ -959,6 +961,15 @@ def trajectory_clearance(
     if len(gp) == 0:
         raise InvalidInputError("trajectory_clearance needs at least one geom pair")
     m = dm.model
+    ids = gp.ids
+    if ids.min() < 0 or ids.max() >= m.ngeom:  # the compiled search reads without checks
+        raise InvalidInputError(
+            f"geom ids must be in [0, {m.ngeom}) for model {dm.name!r}, got pairs with "
+            f"{ids.min()}..{ids.max()}")
+    if isinstance(distmax, bool) or not (isinstance(distmax, numbers.Real)
+                                         and math.isfinite(distmax) and distmax > 0.0):
+        raise InvalidInputError(
+            f"distmax must be a finite distance > 0 (m), got {distmax!r}")
     data = mujoco.MjData(m)
     data.qpos[:] = dm.qpos_home
     g1 = np.ascontiguousarray(gp.ids[:, 0], dtype=np.intp)
