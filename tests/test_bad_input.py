@@ -113,7 +113,7 @@ API_CASES = [
     ("zero-quaternion", lambda: frames(q1=[0, 0, 0, 0]), InvalidInputError,
      r"q1 must be a finite, non-zero quaternion \(w, x, y, z\); got \[0, 0, 0, 0\]"),
     ("short-quaternion", lambda: frames(q2=[1.0, 0.0, 0.0]), InvalidInputError,
-     r"q2 must be a finite, non-zero quaternion \(w, x, y, z\); got \[1\.0, 0\.0, 0\.0\]"),
+     r"q2 must be a quaternion of 4 components \(w, x, y, z\); got 3: \[1\.0, 0\.0, 0\.0\]"),
     ("nan-quaternion", lambda: frames(q_d=[NAN, 0.0, 0.0, 0.0]), InvalidInputError,
      r"q_d must be finite numbers, got \[nan"),
     ("kp-zero", lambda: points(kp=0.0), InvalidInputError,
@@ -486,3 +486,13 @@ def test_cli_sweep_of_another_version_in_an_existing_out(capsys, tmp_path, store
     else:
         assert "(written in sweep format sweep-0; this version of dualarm writes sweep-" in line
     assert "use a new --out or pass --fresh" in line
+
+
+def test_huge_quaternions_are_normalised_not_zeroed():
+    """Components whose squares overflow are scaled first: the direction is kept (it was
+    stored as a zero quaternion by the API, refused with the zeroed value by a file)."""
+    pb = frames(q1=[1e300, 1e300, 0.0, 0.0])
+    np.testing.assert_allclose(pb.q1, [2 ** -0.5, 2 ** -0.5, 0.0, 0.0], rtol=0, atol=1e-15)
+    from dualarm.validation import check_quaternion
+    np.testing.assert_allclose(check_quaternion("q", [0.0, -1e200, 0.0, 1e200]),
+                               [0.0, -(2 ** -0.5), 0.0, 2 ** -0.5], rtol=0, atol=1e-15)

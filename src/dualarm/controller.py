@@ -58,8 +58,16 @@ def floats(x: Any, name: str, n: int | None = None, positive: bool = False,
 def unit_quaternion(q: Any, name: str) -> tuple[float, float, float, float]:
     """``q / |q|``; a wrong length, zero or non-finite quaternion is an error."""
     v = floats(q, name)
-    n = math.sqrt(sum(c * c for c in v))
-    if len(v) != 4 or n < 1e-12:
+    if len(v) != 4:
+        raise InvalidInputError(f"{name} must be a quaternion of 4 components (w, x, y, z); "
+                                f"got {len(v)}: {q!r}")
+    s = sum(c * c for c in v)
+    if s == math.inf:  # components beyond about 1e154: their squares overflow; scale first
+        big = max(abs(c) for c in v)
+        v = tuple(c / big for c in v)
+        s = sum(c * c for c in v)
+    n = math.sqrt(s)
+    if n < 1e-12:
         raise InvalidInputError(f"{name} must be a finite, non-zero quaternion (w, x, y, z); "
                                 f"got {q!r}")
     return (v[0] / n, v[1] / n, v[2] / n, v[3] / n)

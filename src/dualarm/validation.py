@@ -36,7 +36,12 @@ def check_quaternion(name: str, q: list[float] | None) -> list[float] | None:
         return None
     if len(q) != 4:
         raise ValueError(f"{name} must have 4 components (w, x, y, z), got {len(q)}")
-    n = math.sqrt(sum(c * c for c in q))
+    s = sum(c * c for c in q)
+    if s == math.inf:  # components beyond about 1e154: their squares overflow; scale first
+        big = max(abs(c) for c in q)
+        q = [c / big for c in q]
+        s = sum(c * c for c in q)
+    n = math.sqrt(s)
     if n < 1e-9:
         raise ValueError(f"{name} must be a non-zero quaternion (w, x, y, z), got {q}")
     return [c / n for c in q]
