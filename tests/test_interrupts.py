@@ -265,3 +265,32 @@ def test_interrupt_wrapped_by_a_library_is_one_line(
     assert info.value.code == 130
     assert capsys.readouterr().err == "dualarm: interrupted\n"
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("command", ["robot", "sweep"])
+def test_a_closed_output_pipe_loses_nothing(tmp_path: Path, robot_toml: Path, command: str) -> None:
+    """``dualarm ... | head -1``: the reader closes the pipe after a line; the command goes on
+    silently and writes every file (rich's own reaction was to exit with code 1 at the next
+    line, before the remaining runs, ``metrics.json`` or a sweep's summary)."""
+    import subprocess
+
+    from tests.interrupt_tools import env
+
+    out = tmp_path / command
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(sweep_toml(tasks=6))
+    args = {"robot": cli("robot", str(robot_toml), "--out", str(out)),
+            "sweep": cli("sweep", str(sweep), "--out", str(out))}
+    read, write = os.pipe()
+    os.close(read)  # the reader is gone before the first line
+    try:
+        proc = subprocess.run(args[command], stdout=write, stderr=subprocess.PIPE, env=env(),
+                              timeout=600)
+    finally:
+        os.close(write)
+    assert proc.returncode == 0, proc.stderr.decode()
+    assert proc.stderr == b""
+    want = (["symmetric.npz", "asymmetric.npz", "barrier.npz", "metrics.json", "robot.png"]
+            if command == "robot" else ["results.parquet", "summary.json", "sweep.png"])
+    assert all((out / name).is_file() for name in want), sorted(p.name for p in out.iterdir())
+    assert_complete(out)

@@ -335,3 +335,30 @@ def test_robot_controller_is_the_task_space_controller_with_a_3d_target():
         Controller(p_d=(0.5, 0.0))
     with pytest.raises(InvalidInputError, match="IKConfig"):
         Controller(p_d=(0.5, 0.0, 0.4), ik=None)
+
+
+def test_a_start_outside_the_joint_limits_is_refused():
+    """Every QP from there is infeasible and the arms would never move: refused by name
+    (the CLI's robot command already refused such a start)."""
+    from dualarm.control import Controller, make_limits, run_dynamic, run_kinematic
+    from dualarm.errors import InvalidInputError
+    from dualarm.robot import load_model
+
+    dm = load_model("default")
+    q0 = dm.q_home.copy()
+    q0[0] = dm.q_max[0] + 0.5
+    first = dm.joint_names[0][0]
+    ctrl = Controller(p_d=(0.4, 0.0, 0.45))
+    with pytest.raises(InvalidInputError, match=rf"q0 is outside the joint limits of 'default': "
+                                                rf"{first} = {q0[0]:.4g} not in"):
+        run_kinematic(dm, ctrl, q0=q0, duration=0.02)
+    with pytest.raises(InvalidInputError, match="q0 is outside the joint limits"):
+        run_dynamic(dm, ctrl, q0=q0, duration=0.02)
+    # narrower limits given to the loop are the ones checked
+    inside = dm.q_home.copy()
+    tight = make_limits(np.maximum(dm.q_min, inside - 0.01), np.minimum(dm.q_max, inside + 0.01),
+                        dm.v_max)
+    inside[1] += 0.05
+    with pytest.raises(InvalidInputError, match="q0 is outside the joint limits"):
+        run_kinematic(dm, ctrl, q0=inside, duration=0.02, limits=tight)
+    assert len(run_kinematic(dm, ctrl, duration=0.02).t) == 10  # home is inside

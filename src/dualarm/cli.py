@@ -15,6 +15,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import gc
+import os
 import sys
 import threading
 import time
@@ -122,8 +123,43 @@ def console_width(environ: Mapping[str, str] | None = None) -> int:
     return 80
 
 
+def _discard_stdout() -> None:
+    """Point standard output at the null device (its reader has gone: ``dualarm ... | head``)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # no file descriptor (a test's capture): nothing to redirect
+        pass
+
+
+def _stdout_reader_gone() -> bool:
+    """Whether standard output is a pipe whose reading end has been closed."""
+    try:
+        import select
+
+        poll = select.poll()
+        poll.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in poll.poll(0))
+    except (AttributeError, OSError, ValueError):  # no poll (Windows), no descriptor
+        return False
+
+
+class _Console(Console):
+    """rich's console, which keeps the command going when its reader goes away.
+
+    rich's own reaction to a broken pipe is to exit (code 1): ``dualarm robot ... | head -1``
+    then stopped after its first lines, with the remaining runs, ``metrics.json`` or a sweep's
+    summary never written. Here the console falls silent and the work goes on.
+    """
+
+    def on_broken_pipe(self) -> None:
+        self.quiet = True
+        _discard_stdout()
+
+
 # soft wrap: a message line (paths, numbers) is never broken by rich; the terminal wraps it
-console = Console(width=console_width(), soft_wrap=True)
+console = _Console(width=console_width(), soft_wrap=True)
 
 
 def _caption(text: str) -> None:
@@ -635,6 +671,12 @@ def main(argv: list[str] | None = None) -> None:
         msg = " ".join(str(e).split())
         print(f"dualarm: error: {msg}", file=sys.stderr)
         sys.exit(2)
+    except BrokenPipeError as e:
+        if not _stdout_reader_gone():  # another pipe than standard output's
+            print(f"dualarm: error: {e}", file=sys.stderr)
+            sys.exit(2)
+        _discard_stdout()  # the reader of the output stopped reading (| head): not an error
+        sys.exit(0)
     except OSError as e:  # e.g. an unwritable output directory or a full disk
         print(f"dualarm: error: {e}", file=sys.stderr)
         sys.exit(2)

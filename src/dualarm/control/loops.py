@@ -30,6 +30,25 @@ def _n_ticks(rate_hz: float, duration: float) -> int:
     return max(1, int(round(duration * rate_hz)))
 
 
+def _check_start(dm: Any, q: Any, limits: JointLimits | None) -> None:
+    """Refuse a start outside the joint position limits (``limits``, else the model's).
+
+    From there every QP of the loop is infeasible (the position bounds cannot hold within a
+    tick) and the arms never move; the message names each joint, its value and its range.
+
+    Raises:
+        InvalidInputError: a joint of ``q`` (rad or m) outside its limits.
+    """
+    lo = dm.q_min if limits is None else limits.q_min
+    hi = dm.q_max if limits is None else limits.q_max
+    out = np.flatnonzero((q < lo) | (q > hi))
+    if out.size:
+        names = [j for arm in dm.joint_names for j in arm]
+        bad = [f"{names[i]} = {q[i]:.4g} not in [{lo[i]:.4g}, {hi[i]:.4g}]" for i in out]
+        raise InvalidInputError(f"q0 is outside the joint limits of {dm.name!r}: "
+                                + "; ".join(bad))
+
+
 def run_kinematic(
     dm: Any,
     controller: TaskController,
@@ -51,10 +70,15 @@ def run_kinematic(
     Returns:
         The :class:`Record` of ``round(duration * rate_hz)`` ticks.
 
+    Raises:
+        InvalidInputError: ``q0`` outside the joint position limits (``limits``, else the
+            model's), or a bad ``rate_hz`` or ``duration``.
+
     """
     n_ticks = _n_ticks(rate_hz, duration)
     tick = ControlTick(dm, controller, 1.0 / rate_hz, limits)
     state = tick.initial_state(q0)
+    _check_start(dm, state.q, limits)
     rec = Record.allocate(n_ticks, tick.n, rate_hz, "kinematic")
     moving = tick.moving_goal
     for k in range(n_ticks):
@@ -98,7 +122,8 @@ def run_dynamic(
     Raises:
         ModelError: the model has no actuator per controlled joint, or actuators that are
             neither velocity nor position servos.
-        InvalidInputError: ``admittance`` or ``jam`` without a scene they apply to.
+        InvalidInputError: ``admittance`` or ``jam`` without a scene they apply to, or
+            ``q0`` outside the joint position limits (``limits``, else the model's).
 
     """
     _n_ticks(rate_hz, duration)  # validates both
@@ -140,6 +165,7 @@ def run_dynamic(
     n_ticks = _n_ticks(1.0 / dt, duration)  # the real control period
     tick = ControlTick(dm, controller, dt, limits)
     state = tick.initial_state(q0)
+    _check_start(dm, state.q, limits)
     model = _copy_model(dm.model)
     model.opt.timestep = physics_dt
     data = mujoco.MjData(model)
