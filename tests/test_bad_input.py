@@ -110,6 +110,12 @@ API_CASES = [
      r"p1 must be 2 finite numbers, got \[nan, 0\.0\]"),
     ("inf-vector", lambda: frames(p_d=[0.0, INF, 0.0]), InvalidInputError,
      r"p_d must be finite numbers, got \[0\.0, inf, 0\.0\]"),
+    ("rate-for-rk4", lambda: da.simulate(points(), "rk4", rate_hz=100.0), InvalidInputError,
+     r"integrator 'rk4' takes the options dt, output_dt; got rate_hz"),
+    ("rtol-above-one", lambda: da.simulate(points(), "adaptive", rtol=5.0), InvalidInputError,
+     r"rtol must be in \(0, 1\), got 5\.0"),
+    ("atol-negative", lambda: da.simulate(points(), "adaptive", atol=-1e-9), InvalidInputError,
+     r"atol must be a finite number > 0, got -1e-09"),
     ("zero-quaternion", lambda: frames(q1=[0, 0, 0, 0]), InvalidInputError,
      r"q1 must be a finite, non-zero quaternion \(w, x, y, z\); got \[0, 0, 0, 0\]"),
     ("short-quaternion", lambda: frames(q2=[1.0, 0.0, 0.0]), InvalidInputError,
@@ -222,6 +228,8 @@ TOML_CASES = [
      r"\(valid keys here: kind, gamma, k, alpha0\)"),
     ("wrong-length", scenario(POINTS, target__p=[0.0, 0.0, 0.0]),
      r"target\.p must have 2 components for plant 'points', got 3"),
+    ("rtol-above-one", scenario(POINTS, integrator__kind="adaptive", integrator__rtol=5.0),
+     r"invalid 'integrator\.rtol': Input should be less than 1 \(got 5\.0\)"),
 ]
 
 

@@ -204,8 +204,8 @@ class IntegratorConfig(BaseModel):
     kind: Literal["rk4", "adaptive", "discrete", "discrete-frozen"] = "rk4"
     dt: float = Field(5e-4, gt=0, description="RK4 step (s), > 0")
     output_dt: float = Field(1e-3, gt=0, description="sampling of the output (s), > 0")
-    rtol: float = Field(1e-10, gt=0)
-    atol: float = Field(1e-12, gt=0)
+    rtol: float = Field(1e-10, gt=0, lt=1, description="relative tolerance, in (0, 1)")
+    atol: float = Field(1e-12, gt=0, description="absolute tolerance, > 0")
     rate_hz: float = Field(1000.0, gt=0, description="control rate (Hz), > 0")
 
 

@@ -750,6 +750,11 @@ def simulate_adaptive(
 
     if not isinstance(pb, TaskSpaceProblem):
         raise InvalidInputError(f"expected a TaskSpaceProblem, got {pb!r}")
+    for name, tol in (("rtol", rtol), ("atol", atol)):
+        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (
+                0.0 < tol < (1.0 if name == "rtol" else math.inf)):
+            want = "in (0, 1)" if name == "rtol" else "a finite number > 0"
+            raise InvalidInputError(f"{name} must be {want}, got {tol!r}")
     _check_sizes(pb, output_dt, output_dt)
     rec = pb.record()
     refs = pb.controller.references()
@@ -776,12 +781,27 @@ def simulate_adaptive(
     return _trajectory(pb, smp, metrics_dict(met, pb.plant == "frames"))
 
 
+_OPTIONS = {"rk4": ("dt", "output_dt"), "adaptive": ("rtol", "atol", "output_dt"),
+            "discrete": ("rate_hz",), "discrete-frozen": ("rate_hz",)}
+"""The options :func:`simulate` passes on, by integrator."""
+
+
 def simulate(pb: TaskSpaceProblem, integrator: str = "rk4", **options: Any) -> Trajectory:
     """Run ``pb`` with the named integrator (``rk4``, ``adaptive``, ``discrete``).
 
     Options are passed on: ``dt``, ``output_dt`` (rk4); ``rtol``, ``atol``, ``output_dt``
     (adaptive); ``rate_hz`` (discrete).
+
+    Raises:
+        InvalidInputError: an unknown integrator, or an option it does not take (named,
+            with those it takes).
     """
+    takes = _OPTIONS.get(integrator)
+    unknown = sorted(set(options) - set(takes)) if takes is not None else []
+    if unknown:
+        raise InvalidInputError(
+            f"integrator {integrator!r} takes the options {', '.join(takes or ())}; got "
+            f"{', '.join(unknown)}")
     if integrator == "rk4":
         return simulate_rk4(pb, **options)
     if integrator == "adaptive":
