@@ -200,7 +200,9 @@ TOML_CASES = [
     ("kw-negative", scenario(FRAMES, gains__kw=[1.0, -1.0, 1.0]),
      r"invalid 'gains': kw must be > 0 .*got \[1\.0, -1\.0, 1\.0\]"),
     ("kr-negative", scenario(POINTS, relative__kr=-1.0),
-     r"invalid 'relative\.kr': Input should be greater than 0 \(got -1\.0\)"),
+     r"invalid 'relative': kr must be > 0 \(a scalar or one per component\), got -1\.0"),
+    ("kr-vector-zero", scenario(FRAMES, relative__kr=[1.0, 1.0, 0.0, 1.0, 1.0, 1.0]),
+     r"invalid 'relative': kr must be > 0 .*got \[1\.0, 1\.0, 0\.0, 1\.0, 1\.0, 1\.0\]"),
     ("gamma-zero", scenario(POINTS, law__translation__gamma=0.0),
      r"invalid 'law\.translation\.gamma': Input should be greater than 0 \(got 0\.0\)"),
     ("k-negative", scenario(POINTS, law__translation__k=-0.5),
@@ -504,3 +506,14 @@ def test_huge_quaternions_are_normalised_not_zeroed():
     from dualarm.validation import check_quaternion
     np.testing.assert_allclose(check_quaternion("q", [0.0, -1e200, 0.0, 1e200]),
                                [0.0, -(2 ** -0.5), 0.0, 2 ** -0.5], rtol=0, atol=1e-15)
+
+
+def test_per_component_relative_gain_from_a_scenario_file():
+    """``kr`` per component in a file, as RelativeFeedback takes it (the docs say so; the
+    file's schema took a scalar only)."""
+    pb = parse_scenario(scenario(FRAMES, relative__kr=[1.0, 2.0, 3.0, 0.5, 0.5, 0.5])).problem()
+    np.testing.assert_array_equal(pb.relative.kr, [1.0, 2.0, 3.0, 0.5, 0.5, 0.5])
+    short = parse_scenario(scenario(FRAMES, relative__kr=[1.0, 2.0])).problem()
+    with pytest.raises(InvalidInputError, match=r"kr must be a scalar or 6 numbers, got "
+                                                r"\(1\.0, 2\.0\)"):
+        da.simulate(short)

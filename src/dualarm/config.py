@@ -180,7 +180,8 @@ class RelativeConfig(BaseModel):
 
     model_config = _STRICT
     kind: Literal["feedback", "periodic"] = "feedback"
-    kr: float = Field(1.0, gt=0, description="relative feedback gain (1/s), > 0")
+    kr: float | Vector = Field(1.0, description="relative feedback gain (1/s), > 0: a "
+                               "scalar or one per component of v_rd (6 for frames)")
     offset: Vector | None = None
     q_rd: Vector | None = None
     feedforward: bool = Field(True, description="feedback on frames: feed forward frame 1's "
@@ -191,6 +192,9 @@ class RelativeConfig(BaseModel):
 
     @model_validator(mode="after")
     def _periodic(self) -> RelativeConfig:
+        vals = self.kr if isinstance(self.kr, list) else [self.kr]
+        if not vals or any(x <= 0 for x in vals):
+            raise ValueError(f"kr must be > 0 (a scalar or one per component), got {self.kr}")
         if self.kind == "periodic" and self.amplitude is None:
             raise ValueError("a periodic relative task needs 'amplitude' (one per component)")
         object.__setattr__(self, "q_rd", check_quaternion("q_rd", self.q_rd))
