@@ -266,7 +266,8 @@ class Scenario(BaseModel):
         r = self.relative
         rel: RelativeFeedback | PeriodicRelative
         if r.kind == "feedback":
-            rel = RelativeFeedback(r.kr, None if r.offset is None else tuple(r.offset),
+            kr = tuple(r.kr) if isinstance(r.kr, list) else r.kr
+            rel = RelativeFeedback(kr, None if r.offset is None else tuple(r.offset),
                                    tuple(r.q_rd) if r.q_rd else (1.0, 0.0, 0.0, 0.0),  # type: ignore[arg-type]
                                    feedforward=r.feedforward)
         else:
