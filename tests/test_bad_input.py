@@ -461,7 +461,8 @@ def test_cli_changed_sweep_in_an_existing_out(capsys, tmp_path):
           "--no-figure"])
     line = cli_error(capsys, ["sweep", str(sweep_file(tmp_path, random, tasks=3)),
                               "--out", str(out), "--no-figure"])
-    assert f"'{out}' holds a different sweep (the sweep file changed" in line
+    assert f"'{out}' holds a different sweep (the sweep file or an option such as --tasks " \
+        "changed)" in line
     assert "use a new --out or pass --fresh" in line
 
 
@@ -492,7 +493,8 @@ def test_cli_sweep_of_another_version_in_an_existing_out(capsys, tmp_path, store
     (out / "sweep.json").write_text(json.dumps(manifest))
     line = cli_error(capsys, ["sweep", str(path), "--out", str(out), "--no-figure"])
     if stored is None:
-        assert "(the sweep file changed, or an earlier version of dualarm wrote it)" in line
+        assert ("(the sweep file or an option such as --tasks changed, or an earlier version "
+                "of dualarm wrote it)") in line
     else:
         assert "(written in sweep format sweep-0; this version of dualarm writes sweep-" in line
     assert "use a new --out or pass --fresh" in line

@@ -111,9 +111,10 @@ def check_manifest(out: Path, digest: str, info: dict[str, Any], fresh: bool) ->
             if fmt != now and fmt is not None:
                 why = f"written in sweep format {fmt}; this version of dualarm writes {now}"
             elif fmt != now:  # a manifest of a version before the format was recorded
-                why = "the sweep file changed, or an earlier version of dualarm wrote it"
+                why = ("the sweep file or an option such as --tasks changed, or an earlier "
+                       "version of dualarm wrote it")
             else:
-                why = "the sweep file changed"
+                why = "the sweep file or an option such as --tasks changed"
             raise ScenarioError(
                 f"{str(out)!r} holds a different sweep ({why}); use a new --out or pass "
                 "--fresh to discard its results")
