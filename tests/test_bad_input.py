@@ -110,6 +110,17 @@ API_CASES = [
      r"p1 must be 2 finite numbers, got \[nan, 0\.0\]"),
     ("inf-vector", lambda: frames(p_d=[0.0, INF, 0.0]), InvalidInputError,
      r"p_d must be finite numbers, got \[0\.0, inf, 0\.0\]"),
+    ("kp-flag", lambda: points(kp=True), InvalidInputError, r"kp must be numbers, got True"),
+    ("p1-flags", lambda: points(p1=[True, False]), InvalidInputError,
+     r"p1 must be numbers, got \[True, False\]"),
+    ("q1-bool-array", lambda: frames(q1=np.array([True, False, False, False])),
+     InvalidInputError, r"q1 must be numbers"),
+    ("duration-flag", lambda: points(duration=True), InvalidInputError,
+     r"duration must be > 0 s, got True"),
+    ("gamma-flag", lambda: da.law1(gamma=True), InvalidInputError,
+     r"gamma must be a finite number > 0, got True"),
+    ("gamma-string", lambda: da.law1(gamma="3"), InvalidInputError,
+     r"gamma must be a finite number > 0, got '3'"),
     ("rate-for-rk4", lambda: da.simulate(points(), "rk4", rate_hz=100.0), InvalidInputError,
      r"integrator 'rk4' takes the options dt, output_dt; got rate_hz"),
     ("rtol-above-one", lambda: da.simulate(points(), "adaptive", rtol=5.0), InvalidInputError,
@@ -230,6 +241,14 @@ TOML_CASES = [
      r"\(valid keys here: kind, gamma, k, alpha0\)"),
     ("wrong-length", scenario(POINTS, target__p=[0.0, 0.0, 0.0]),
      r"target\.p must have 2 components for plant 'points', got 3"),
+    ("kp-bool", scenario(POINTS, gains__kp=True),
+     r"invalid 'gains\.kp.*': Input should be a valid (number|list) \(got True\)"),
+    ("duration-string", scenario(POINTS, duration="10"),
+     r"invalid 'duration': Input should be a valid number \(got '10'\)"),
+    ("flag-string", scenario(FRAMES, exact_rotation="no"),
+     r"invalid 'exact_rotation': Input should be a valid boolean \(got 'no'\)"),
+    ("flag-number", scenario(FRAMES, relative__feedforward=1),
+     r"invalid 'relative\.feedforward': Input should be a valid boolean \(got 1\)"),
     ("rtol-above-one", scenario(POINTS, integrator__kind="adaptive", integrator__rtol=5.0),
      r"invalid 'integrator\.rtol': Input should be less than 1 \(got 5\.0\)"),
 ]
@@ -266,6 +285,15 @@ def test_robot_experiment_bad_input():
     with pytest.raises(ScenarioError, match=r"invalid \[ik\]: unknown or unavailable QP "
                                             r"solver 'nope' \(installed: .*daqp"):
         parse_experiment({"ik": {"solver": "nope"}}).ik.build()
+    # a flag or a string where a number goes (and a number where a flag goes) is refused,
+    # not converted (the schemas are strict)
+    with pytest.raises(ScenarioError, match=r"invalid 'duration': Input should be a valid "
+                                            r"number \(got True\)"):
+        parse_experiment({"duration": True})
+    with pytest.raises(ScenarioError, match=r"invalid 'rate_hz': Input should be a valid "
+                                            r"number \(got '500'\)"):
+        parse_experiment({"rate_hz": "500"})
+    assert parse_experiment({"rate_hz": 500}).rate_hz == 500.0  # an integer is a number
 
 
 # ------------------------------------------------------------------- robot API

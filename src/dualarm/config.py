@@ -45,7 +45,7 @@ from dualarm.validation import (
     validate,
 )
 
-_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
 
 Vector = list[float]
 

@@ -26,7 +26,13 @@ from dualarm.errors import InvalidInputError
 from dualarm.laws import CooperationLaw, symmetric
 from dualarm.references import Reference
 from dualarm.references import table as reference_table
-from dualarm.relative import PeriodicRelative, RelativeFeedback, RelativeTask, plain_floats
+from dualarm.relative import (
+    PeriodicRelative,
+    RelativeFeedback,
+    RelativeTask,
+    has_flags,
+    plain_floats,
+)
 
 
 def floats(x: Any, name: str, n: int | None = None, positive: bool = False,
@@ -34,6 +40,8 @@ def floats(x: Any, name: str, n: int | None = None, positive: bool = False,
     """``x`` as a tuple of finite floats (``n`` of them; a scalar is repeated if allowed)."""
     vals = plain_floats(x)
     if vals is None:  # anything else (arrays, numpy scalars, bools, nested lists): numpy
+        if has_flags(x):
+            raise InvalidInputError(f"{name} must be numbers, got {x!r}")
         try:
             a = np.atleast_1d(np.asarray(x, dtype=np.float64))
         except (TypeError, ValueError):

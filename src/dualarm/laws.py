@@ -43,8 +43,8 @@ LAW_KINDS: tuple[str, ...] = ("symmetric", "constant", "asymmetric", "barrier")
 
 
 def _check(name: str, value: Any, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
+    try:  # a flag (True) or a string ("1") is not taken for a number
+        v = math.nan if isinstance(value, (bool, np.bool_, str, bytes)) else float(value)
     except (TypeError, ValueError):
         v = math.nan
     ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)

@@ -101,8 +101,8 @@ class TaskSpaceProblem:
             initial = PairState(a, qa, b, qb)
         else:
             initial = PairState(a, None, b, None)
-        if not (isinstance(duration, (int, float)) and math.isfinite(duration)
-                and duration > 0):
+        if isinstance(duration, bool) or not (isinstance(duration, (int, float))
+                                              and math.isfinite(duration) and duration > 0):
             raise InvalidInputError(f"duration must be > 0 s, got {duration!r}")
         object.__setattr__(self, "plant", plant)
         object.__setattr__(self, "controller", controller)

@@ -61,11 +61,27 @@ def plain_floats(x: Any) -> tuple[float, ...] | None:
 _NUMBER_TYPES = frozenset((float, int))  # (not bool: a flag is not a number here)
 
 
+def has_flags(x: Any) -> bool:
+    """Whether ``x`` is a flag or holds one (``True``, a list with ``False``, a bool array).
+
+    numpy converts flags to 0 and 1 without a word; the validators refuse them instead.
+    """
+    if isinstance(x, (bool, np.bool_)):
+        return True
+    if isinstance(x, np.ndarray):
+        return x.dtype == np.bool_
+    if isinstance(x, (list, tuple)):
+        return any(has_flags(v) for v in x)
+    return False
+
+
 def _floats(x: Any, name: str) -> tuple[float, ...]:
     # a non-finite plain value goes on to numpy and the error below (showing ``x`` as given)
     vals = plain_floats(x)
     if vals is not None and all(math.isfinite(v) for v in vals):
         return vals
+    if has_flags(x):
+        raise InvalidInputError(f"{name} must be numbers, got {x!r}")
     try:
         a = np.atleast_1d(np.asarray(x, dtype=np.float64))
     except (TypeError, ValueError):

@@ -45,7 +45,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 from dualarm.errors import ScenarioError
 from dualarm.validation import read_toml, validate
 
-_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
 FORMAT_VERSION = "sweep-4"  # 2: V-safe robot tick, carried branch; 3: relative feed-forward;
 # 4: a robot run's clearance at every tick (it was every 5th)
 """Bump when the meaning of a stored chunk changes (part of the sweep hash)."""

@@ -38,7 +38,7 @@ VARIANTS: tuple[VariantName, ...] = ("symmetric", "constant", "asymmetric", "bar
                                      "manipulability")
 """The cooperation variants, in display order: the paper's four (symmetric, master-slave, laws
 1+3, laws 2+4), alpha chosen by the QP, and the manipulability-ratio baseline."""
-_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
 Vector = list[float]
 """A vector as an experiment file gives it: a list of floats (m, rad or rad/s by field)."""
 
