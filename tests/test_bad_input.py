@@ -533,6 +533,8 @@ def test_huge_quaternions_are_normalised_not_zeroed():
     stored as a zero quaternion by the API, refused with the zeroed value by a file)."""
     pb = frames(q1=[1e300, 1e300, 0.0, 0.0])
     np.testing.assert_allclose(pb.q1, [2 ** -0.5, 2 ** -0.5, 0.0, 0.0], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(da.RelativeFeedback(q_rd=(1e300, 1e300, 0.0, 0.0)).q_rd,
+                               [2 ** -0.5, 2 ** -0.5, 0.0, 0.0], rtol=0, atol=1e-15)
     from dualarm.validation import check_quaternion
     np.testing.assert_allclose(check_quaternion("q", [0.0, -1e200, 0.0, 1e200]),
                                [0.0, -(2 ** -0.5), 0.0, 2 ** -0.5], rtol=0, atol=1e-15)
@@ -543,7 +545,19 @@ def test_per_component_relative_gain_from_a_scenario_file():
     file's schema took a scalar only)."""
     pb = parse_scenario(scenario(FRAMES, relative__kr=[1.0, 2.0, 3.0, 0.5, 0.5, 0.5])).problem()
     np.testing.assert_array_equal(pb.relative.kr, [1.0, 2.0, 3.0, 0.5, 0.5, 0.5])
-    short = parse_scenario(scenario(FRAMES, relative__kr=[1.0, 2.0])).problem()
-    with pytest.raises(InvalidInputError, match=r"kr must be a scalar or 6 numbers, got "
-                                                r"\(1\.0, 2\.0\)"):
-        da.simulate(short)
+    with pytest.raises(ScenarioError, match=r"relative\.kr must be a scalar or 6 numbers for "
+                                            r"plant 'frames', got 2"):
+        parse_scenario(scenario(FRAMES, relative__kr=[1.0, 2.0]))
+
+
+def test_python_values_in_a_scenario_dict_are_accepted():
+    """Tuples, numpy arrays and numpy flags from Python code still validate (only flags and
+    strings where numbers go, and numbers or strings where flags go, are refused)."""
+    data = scenario(FRAMES, initial__p1=(0.0, 0.0, 0.0), initial__p2=np.array([1.0, 0.0, 0.0]),
+                    exact_rotation=np.True_, gains__kp=np.float64(2.0), duration=3)
+    sc = parse_scenario(data)
+    assert sc.exact_rotation is True and sc.duration == 3.0 and sc.gains.kp == 2.0
+    from dualarm.experiments.robot import parse_experiment
+
+    exp = parse_experiment({"start": {"q0": np.zeros(14)}, "ik": {"hierarchical": np.False_}})
+    assert exp.ik.hierarchical is False and len(exp.start.q0) == 14

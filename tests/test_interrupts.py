@@ -267,7 +267,7 @@ def test_interrupt_wrapped_by_a_library_is_one_line(
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("command", ["robot", "sweep"])
+@pytest.mark.parametrize("command", ["robot", "sweep", "json", "version"])
 def test_a_closed_output_pipe_loses_nothing(tmp_path: Path, robot_toml: Path, command: str) -> None:
     """``dualarm ... | head -1``: the reader closes the pipe after a line; the command goes on
     silently and writes every file (rich's own reaction was to exit with code 1 at the next
@@ -279,8 +279,11 @@ def test_a_closed_output_pipe_loses_nothing(tmp_path: Path, robot_toml: Path, co
     out = tmp_path / command
     sweep = tmp_path / "sweep.toml"
     sweep.write_text(sweep_toml(tasks=6))
+    one_d = Path(__file__).resolve().parents[1] / "examples" / "one_d_symmetric.toml"
     args = {"robot": cli("robot", str(robot_toml), "--out", str(out)),
-            "sweep": cli("sweep", str(sweep), "--out", str(out))}
+            "sweep": cli("sweep", str(sweep), "--out", str(out)),
+            "json": cli("simulate", str(one_d), "--json", "--out", str(out)),  # plain prints
+            "version": cli("--version")}
     read, write = os.pipe()
     os.close(read)  # the reader is gone before the first line
     try:
@@ -290,7 +293,10 @@ def test_a_closed_output_pipe_loses_nothing(tmp_path: Path, robot_toml: Path, co
         os.close(write)
     assert proc.returncode == 0, proc.stderr.decode()
     assert proc.stderr == b""
-    want = (["symmetric.npz", "asymmetric.npz", "barrier.npz", "metrics.json", "robot.png"]
-            if command == "robot" else ["results.parquet", "summary.json", "sweep.png"])
-    assert all((out / name).is_file() for name in want), sorted(p.name for p in out.iterdir())
-    assert_complete(out)
+    want = {"robot": ["symmetric.npz", "asymmetric.npz", "barrier.npz", "metrics.json",
+                      "robot.png"],
+            "sweep": ["results.parquet", "summary.json", "sweep.png"],
+            "json": ["metrics.json", "trajectory.npz"], "version": []}[command]
+    if want:
+        assert all((out / n).is_file() for n in want), sorted(p.name for p in out.iterdir())
+        assert_complete(out)

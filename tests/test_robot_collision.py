@@ -342,6 +342,13 @@ def test_trajectory_clearance_measures_only_what_can_be_closest(dm, native, monk
         np.testing.assert_array_equal(c.per_tick, per_tick)
         assert (c.tick, c.pair_index, c.pair) == (t, i, gp.names[i])
     assert c.per_tick.min() < 0 < c.per_tick.max()  # both sides of contact were visited
+    # every pair beyond the cap at home: all capped, the first pair is reported, as the
+    # full loop reports it
+    home = np.array([dm.q_home])
+    for distmax in (1e-3, 0.05):
+        c0 = col.trajectory_clearance(dm, home, distmax=distmax)
+        per_tick, t, i = _every_pair(dm, home, gp, distmax)
+        assert (c0.min_distance, c0.pair_index) == (per_tick[0], i) == (distmax, 0)
     # a tie: the same pair twice after a farther one, the first of the two is reported
     j = c.pair_index
     k = (j + 1) % len(gp)

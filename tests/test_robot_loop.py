@@ -349,9 +349,16 @@ def test_a_start_outside_the_joint_limits_is_refused():
     q0[0] = dm.q_max[0] + 0.5
     first = dm.joint_names[0][0]
     ctrl = Controller(p_d=(0.4, 0.0, 0.45))
-    with pytest.raises(InvalidInputError, match=rf"q0 is outside the joint limits of 'default': "
-                                                rf"{first} = {q0[0]:.4g} not in"):
+    with pytest.raises(InvalidInputError, match=rf"q0 is outside the joint limits of 'default' "
+                                                rf"\(farther than one tick at the velocity "
+                                                rf"limit\): {first} = {q0[0]:.4g} not in"):
         run_kinematic(dm, ctrl, q0=q0, duration=0.02)
+    # within one tick at the velocity limit (a chained run's last state, MuJoCo's soft
+    # limits): the QP can still move the joint back, and does
+    near = dm.q_home.copy()
+    near[0] = dm.q_max[0] + 0.5 * dm.v_max[0] / 500.0 / ctrl.ik.limit_gain
+    rec = run_kinematic(dm, ctrl, q0=near, duration=0.02)
+    assert rec.fallbacks == 0 and rec.q_final[0] <= dm.q_max[0]
     with pytest.raises(InvalidInputError, match="q0 is outside the joint limits"):
         run_dynamic(dm, ctrl, q0=q0, duration=0.02)
     # narrower limits given to the loop are the ones checked

@@ -82,7 +82,7 @@ def _version(value: bool) -> None:
     if value:
         from dualarm import __version__
 
-        print(f"dualarm {__version__}")
+        _echo(f"dualarm {__version__}")
         raise typer.Exit()
 
 
@@ -140,9 +140,21 @@ def _stdout_reader_gone() -> bool:
 
         poll = select.poll()
         poll.register(sys.stdout.fileno(), select.POLLOUT)
-        return any(ev & select.POLLERR for _, ev in poll.poll(0))
+        # Linux reports a closed reader as POLLERR; other systems may say POLLHUP
+        return any(ev & (select.POLLERR | select.POLLHUP) for _, ev in poll.poll(0))
     except (AttributeError, OSError, ValueError):  # no poll (Windows), no descriptor
         return False
+
+
+def _echo(text: str) -> None:
+    """Print ``text`` on standard output; a reader that has gone (``| head``) is no error.
+
+    (click would turn the broken pipe into exit code 1 with no message.)
+    """
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        _discard_stdout()
 
 
 class _Console(Console):
@@ -348,7 +360,7 @@ def simulate(
         if bar:
             bar.update(step, completed=1, refresh=True)
     if as_json:
-        print(json.dumps(json_safe(tr.metrics), indent=2))
+        _echo(json.dumps(json_safe(tr.metrics), indent=2))
         return
     _table(f"{sc.name}: metrics (settling at 2 % of the initial error)", TABLE_HEADER,
            [metric_row(sc.plant, law, tr.metrics)], keys=2)
@@ -618,13 +630,12 @@ def view(
     if host not in LOCAL_HOSTS:
         print(f"dualarm: warning: listening on {host}: anyone who can reach this machine on "
               f"port {port} can view this run", file=sys.stderr, flush=True)
-    print(f"dualarm view: preparing {len(run.variants)} variants of {run.directory} ...",
-          flush=True)
+    _echo(f"dualarm view: preparing {len(run.variants)} variants of {run.directory} ...")
     viewer = Viewer(run, host=host, port=port)
     try:
         moved = f" (port {port} was taken)" if port not in (0, viewer.port) else ""
-        print(f"dualarm view: serving {run.directory} ({', '.join(run.variants)}) at "
-              f"{viewer.url}{moved}; Ctrl-C stops", flush=True)
+        _echo(f"dualarm view: serving {run.directory} ({', '.join(run.variants)}) at "
+              f"{viewer.url}{moved}; Ctrl-C stops")
         while True:
             time.sleep(0.5)
     finally:
@@ -641,6 +652,7 @@ def main(argv: list[str] | None = None) -> None:
         try:
             command = typer.main.get_command(app)
             rv = command.main(args=argv, prog_name="dualarm", standalone_mode=False)
+            sys.stdout.flush()  # here, not at exit: a closed pipe is then handled below
             _raise_pending()  # a signal deferred until the very end is not lost
         except Exception as e:  # an interrupt that a library turned into another error
             sig = _from_signal(e)  # (numba's SystemError, ctypes' ArgumentError, click's Abort)
@@ -656,10 +668,14 @@ def main(argv: list[str] | None = None) -> None:
         print("dualarm: terminated", file=sys.stderr)
         sys.exit(143)
     except tuple(_EXIT) as e:
+        try:  # (--version, --help: their text is still in the buffer)
+            sys.stdout.flush()
+        except BrokenPipeError:
+            _discard_stdout()
         sys.exit(getattr(e, "exit_code", 0))
     except tuple(_USAGE) as e:
         if type(e).__name__ == "NoArgsIsHelpError":  # bare `dualarm`: show the help
-            print(e.format_message())  # type: ignore[attr-defined]
+            _echo(e.format_message())  # type: ignore[attr-defined]
             sys.exit(0)
         msg = " ".join(e.format_message().split())  # type: ignore[attr-defined]
         print(f"dualarm: error: {msg}", file=sys.stderr)

@@ -38,6 +38,8 @@ from dualarm.problem import TaskSpaceProblem
 from dualarm.references import PeriodicPath, Reference, Waypoints
 from dualarm.relative import PeriodicRelative, RelativeFeedback
 from dualarm.validation import (
+    Flag,
+    Number,
     check_file_kind,
     check_kind_keys,
     check_quaternion,
@@ -45,9 +47,9 @@ from dualarm.validation import (
     validate,
 )
 
-_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 
-Vector = list[float]
+Vector = list[Number]
 
 
 class LawConfig(BaseModel):
@@ -55,9 +57,9 @@ class LawConfig(BaseModel):
 
     model_config = _STRICT
     kind: Literal["symmetric", "constant", "compensated", "asymmetric", "barrier"] = "symmetric"
-    gamma: float = Field(100.0, gt=0, description="adaptation gain (1/s), > 0")
-    k: float = Field(0.25, ge=0, description="damping, >= 0")
-    alpha0: float = Field(0.5, description="initial or fixed alpha")
+    gamma: Number = Field(100.0, gt=0, description="adaptation gain (1/s), > 0")
+    k: Number = Field(0.25, ge=0, description="damping, >= 0")
+    alpha0: Number = Field(0.5, description="initial or fixed alpha")
 
     @model_validator(mode="after")
     def _alpha0(self) -> LawConfig:
@@ -124,9 +126,9 @@ class TargetConfig(BaseModel):
     rotation: list[Vector] | None = None
     interpolation: Literal["minimum-jerk", "spline"] = "minimum-jerk"
     amplitude: Vector | None = None
-    frequency: float = Field(0.25, gt=0, description="periodic (Hz), > 0")
-    phase: float | Vector = 0.0
-    feedforward: bool = Field(True, description="feed the goal's twist forward")
+    frequency: Number = Field(0.25, gt=0, description="periodic (Hz), > 0")
+    phase: Number | Vector = 0.0
+    feedforward: Flag = Field(True, description="feed the goal's twist forward")
 
     @model_validator(mode="after")
     def _quat(self) -> TargetConfig:
@@ -162,8 +164,8 @@ class GainsConfig(BaseModel):
     """Absolute feedback gains (1/s): scalars or diagonals."""
 
     model_config = _STRICT
-    kp: float | Vector = 1.0
-    kw: float | Vector = 1.0
+    kp: Number | Vector = 1.0
+    kw: Number | Vector = 1.0
 
     @model_validator(mode="after")
     def _positive(self) -> GainsConfig:
@@ -180,15 +182,15 @@ class RelativeConfig(BaseModel):
 
     model_config = _STRICT
     kind: Literal["feedback", "periodic"] = "feedback"
-    kr: float | Vector = Field(1.0, description="relative feedback gain (1/s), > 0: a "
+    kr: Number | Vector = Field(1.0, description="relative feedback gain (1/s), > 0: a "
                                "scalar or one per component of v_rd (6 for frames)")
     offset: Vector | None = None
     q_rd: Vector | None = None
-    feedforward: bool = Field(True, description="feedback on frames: feed forward frame 1's "
+    feedforward: Flag = Field(True, description="feedback on frames: feed forward frame 1's "
                               "turning, p_rd += omega_1 x R1 offset (docs/math.md#feedforward)")
     amplitude: Vector | None = None
-    frequency: float = Field(0.5, gt=0, description="periodic frequency (Hz), > 0")
-    phase: float = 0.0
+    frequency: Number = Field(0.5, gt=0, description="periodic frequency (Hz), > 0")
+    phase: Number = 0.0
 
     @model_validator(mode="after")
     def _periodic(self) -> RelativeConfig:
@@ -206,11 +208,11 @@ class IntegratorConfig(BaseModel):
 
     model_config = _STRICT
     kind: Literal["rk4", "adaptive", "discrete", "discrete-frozen"] = "rk4"
-    dt: float = Field(5e-4, gt=0, description="RK4 step (s), > 0")
-    output_dt: float = Field(1e-3, gt=0, description="sampling of the output (s), > 0")
-    rtol: float = Field(1e-10, gt=0, lt=1, description="relative tolerance, in (0, 1)")
-    atol: float = Field(1e-12, gt=0, description="absolute tolerance, > 0")
-    rate_hz: float = Field(1000.0, gt=0, description="control rate (Hz), > 0")
+    dt: Number = Field(5e-4, gt=0, description="RK4 step (s), > 0")
+    output_dt: Number = Field(1e-3, gt=0, description="sampling of the output (s), > 0")
+    rtol: Number = Field(1e-10, gt=0, lt=1, description="relative tolerance, in (0, 1)")
+    atol: Number = Field(1e-12, gt=0, description="absolute tolerance, > 0")
+    rate_hz: Number = Field(1000.0, gt=0, description="control rate (Hz), > 0")
 
 
 class Scenario(BaseModel):
@@ -219,14 +221,14 @@ class Scenario(BaseModel):
     model_config = _STRICT
     name: str = "scenario"
     plant: Literal["points", "frames"]
-    duration: float = Field(10.0, gt=0, description="horizon T (s), > 0")
+    duration: Number = Field(10.0, gt=0, description="horizon T (s), > 0")
     initial: InitialConfig
     target: TargetConfig
     gains: GainsConfig = GainsConfig()
     law: LawsConfig = LawsConfig()
     relative: RelativeConfig = RelativeConfig()
     integrator: IntegratorConfig = IntegratorConfig()
-    exact_rotation: bool = Field(
+    exact_rotation: Flag = Field(
         False, description="resolve the rotation channel through the exact CTS map "
         "(docs/math.md#erratum-2): V non-increasing for any relative rotation (frames)")
 
@@ -247,8 +249,12 @@ class Scenario(BaseModel):
             if len(v) != n:
                 raise ValueError(f"{name} must have {n} components for plant "
                                  f"'{self.plant}', got {len(v)}")
+        m = 6 if self.plant == "frames" else n
+        kr = self.relative.kr
+        if isinstance(kr, list) and len(kr) not in (1, m):
+            raise ValueError(f"relative.kr must be a scalar or {m} numbers for plant "
+                             f"'{self.plant}', got {len(kr)}")
         if self.relative.amplitude is not None:
-            m = 6 if self.plant == "frames" else n
             if len(self.relative.amplitude) != m:
                 raise ValueError(f"relative.amplitude must have {m} components, got "
                                  f"{len(self.relative.amplitude)}")

@@ -32,6 +32,7 @@ from dualarm.relative import (
     RelativeTask,
     has_flags,
     plain_floats,
+    scaled_norm,
 )
 
 
@@ -69,12 +70,7 @@ def unit_quaternion(q: Any, name: str) -> tuple[float, float, float, float]:
     if len(v) != 4:
         raise InvalidInputError(f"{name} must be a quaternion of 4 components (w, x, y, z); "
                                 f"got {len(v)}: {q!r}")
-    s = sum(c * c for c in v)
-    if s == math.inf:  # components beyond about 1e154: their squares overflow; scale first
-        big = max(abs(c) for c in v)
-        v = tuple(c / big for c in v)
-        s = sum(c * c for c in v)
-    n = math.sqrt(s)
+    v, n = scaled_norm(v)  # (components beyond about 1e154 are scaled first)
     if n < 1e-12:
         raise InvalidInputError(f"{name} must be a finite, non-zero quaternion (w, x, y, z); "
                                 f"got {q!r}")

@@ -61,6 +61,20 @@ def plain_floats(x: Any) -> tuple[float, ...] | None:
 _NUMBER_TYPES = frozenset((float, int))  # (not bool: a flag is not a number here)
 
 
+def scaled_norm(v: tuple[float, ...]) -> tuple[tuple[float, ...], float]:
+    """``(v, |v|)``, ``v`` first divided by its largest magnitude if the squares overflow.
+
+    Components beyond about 1e154 have squares of ``inf``, so ``v / |v|`` came out zero;
+    scaled, the direction is kept. Below that ``v`` and ``sqrt(sum v_i^2)`` as they are.
+    """
+    s = sum(c * c for c in v)
+    if s == math.inf:
+        big = max(abs(c) for c in v)
+        v = tuple(c / big for c in v)
+        s = sum(c * c for c in v)
+    return v, math.sqrt(s)
+
+
 def has_flags(x: Any) -> bool:
     """Whether ``x`` is a flag or holds one (``True``, a list with ``False``, a bool array).
 
@@ -152,8 +166,7 @@ class RelativeFeedback:
             if len(off) > 3:
                 raise InvalidInputError(f"offset must have at most 3 numbers, got {self.offset!r}")
             object.__setattr__(self, "offset", off)
-        q = _floats(self.q_rd, "q_rd")
-        n = math.sqrt(sum(c * c for c in q))
+        q, n = scaled_norm(_floats(self.q_rd, "q_rd"))
         if len(q) != 4 or n < 1e-12:
             raise InvalidInputError(
                 f"q_rd must be a non-zero quaternion (w, x, y, z), got {self.q_rd!r}")

@@ -33,6 +33,7 @@ the same compiled functions). :func:`simulate` is :func:`simulate_batch` of one 
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -751,7 +752,7 @@ def simulate_adaptive(
     if not isinstance(pb, TaskSpaceProblem):
         raise InvalidInputError(f"expected a TaskSpaceProblem, got {pb!r}")
     for name, tol in (("rtol", rtol), ("atol", atol)):
-        if isinstance(tol, bool) or not isinstance(tol, (int, float)) or not (
+        if isinstance(tol, bool) or not isinstance(tol, numbers.Real) or not (
                 0.0 < tol < (1.0 if name == "rtol" else math.inf)):
             want = "in (0, 1)" if name == "rtol" else "a finite number > 0"
             raise InvalidInputError(f"{name} must be {want}, got {tol!r}")
@@ -782,7 +783,7 @@ def simulate_adaptive(
 
 
 _OPTIONS = {"rk4": ("dt", "output_dt"), "adaptive": ("rtol", "atol", "output_dt"),
-            "discrete": ("rate_hz",), "discrete-frozen": ("rate_hz",)}
+            "discrete": ("rate_hz", "law_step"), "discrete-frozen": ("rate_hz",)}
 """The options :func:`simulate` passes on, by integrator."""
 
 
@@ -790,7 +791,7 @@ def simulate(pb: TaskSpaceProblem, integrator: str = "rk4", **options: Any) -> T
     """Run ``pb`` with the named integrator (``rk4``, ``adaptive``, ``discrete``).
 
     Options are passed on: ``dt``, ``output_dt`` (rk4); ``rtol``, ``atol``, ``output_dt``
-    (adaptive); ``rate_hz`` (discrete).
+    (adaptive); ``rate_hz`` (discrete, and ``law_step``: :func:`simulate_discrete`).
 
     Raises:
         InvalidInputError: an unknown integrator, or an option it does not take (named,

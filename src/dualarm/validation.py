@@ -16,9 +16,11 @@ import re
 import sys
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeVar, get_args, get_origin
+from typing import Annotated, Any, TypeVar, get_args, get_origin
 
-from pydantic import BaseModel, ValidationError
+import numpy as np
+from pydantic import BaseModel, BeforeValidator, ValidationError
+from pydantic_core import PydanticCustomError
 
 from dualarm.errors import ScenarioError
 
@@ -28,6 +30,41 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 M = TypeVar("M", bound=BaseModel)
+
+
+def _number(value: Any) -> Any:
+    """A number field's input as pydantic's lax mode takes it, but not a flag or a string.
+
+    Lax mode turns ``true`` into 1.0 and ``"10"`` into 10.0; strict mode would also refuse
+    the tuples and numpy arrays a Python caller passes for lists. So only these are refused.
+    """
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise PydanticCustomError("float_type", "Input should be a valid number")
+    return value
+
+
+def _flag(value: Any) -> Any:
+    """A flag field's input: ``True``/``False`` (numpy's too), not ``1`` or ``"no"``."""
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if not isinstance(value, bool):
+        raise PydanticCustomError("bool_type", "Input should be a valid boolean")
+    return value
+
+
+def _count(value: Any) -> Any:
+    """An integer field's input, not a flag or a string (``true`` would count as 1)."""
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise PydanticCustomError("int_type", "Input should be a valid integer")
+    return value
+
+
+Number = Annotated[float, BeforeValidator(_number)]
+"""A float field of a file's schema: integers count, flags and strings do not."""
+Flag = Annotated[bool, BeforeValidator(_flag)]
+"""A bool field of a file's schema: ``true`` or ``false`` only."""
+Count = Annotated[int, BeforeValidator(_count)]
+"""An int field of a file's schema: integers (and integral floats, as pydantic takes them)."""
 
 
 def check_quaternion(name: str, q: list[float] | None) -> list[float] | None:

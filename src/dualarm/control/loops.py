@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from dualarm.control.compliance import RelativeAdmittance
-from dualarm.control.config import JointLimits
+from dualarm.control.config import IKConfig, JointLimits
 from dualarm.control.jam import JamDetector
 from dualarm.control.record import Record
 from dualarm.control.tick import ControlTick, LoopState
@@ -30,23 +30,36 @@ def _n_ticks(rate_hz: float, duration: float) -> int:
     return max(1, int(round(duration * rate_hz)))
 
 
-def _check_start(dm: Any, q: Any, limits: JointLimits | None) -> None:
-    """Refuse a start outside the joint position limits (``limits``, else the model's).
+def _check_start(dm: Any, q: Any, limits: JointLimits | None, dt: float,
+                 controller: TaskController) -> None:
+    """Refuse a start from which the QP's joint position bounds leave no velocity.
 
-    From there every QP of the loop is infeasible (the position bounds cannot hold within a
-    tick) and the arms never move; the message names each joint, its value and its range.
+    Only with the default limits (a controller without its own ``limits``), whose position
+    limit has the gain ``ik.limit_gain``.
+
+    A joint beyond a position limit (``limits``, else the model's) by ``e`` gets the
+    bounds ``gain e / dt`` back toward the range, which the velocity limit ``v_max`` allows
+    while ``e <= v_max dt / gain`` (a few mrad at 500 Hz: a run chained from another's
+    last state, or MuJoCo's soft limits, may leave such a start, and the tick pulls it back
+    in). Farther out every QP of the loop fails and the arms never move.
 
     Raises:
-        InvalidInputError: a joint of ``q`` (rad or m) outside its limits.
+        InvalidInputError: a joint of ``q`` (rad or m) farther outside; the message names
+            each such joint, its value and its range.
     """
+    if getattr(controller, "limits", None) is not None:
+        return  # the controller's own limits: whatever they bound, not checked here
+    gain = (getattr(controller, "ik", None) or IKConfig()).limit_gain
     lo = dm.q_min if limits is None else limits.q_min
     hi = dm.q_max if limits is None else limits.q_max
-    out = np.flatnonzero((q < lo) | (q > hi))
+    v = dm.v_max if limits is None else limits.v_max
+    slack = v * dt / gain
+    out = np.flatnonzero((q < lo - slack) | (q > hi + slack))
     if out.size:
         names = [j for arm in dm.joint_names for j in arm]
         bad = [f"{names[i]} = {q[i]:.4g} not in [{lo[i]:.4g}, {hi[i]:.4g}]" for i in out]
-        raise InvalidInputError(f"q0 is outside the joint limits of {dm.name!r}: "
-                                + "; ".join(bad))
+        raise InvalidInputError(f"q0 is outside the joint limits of {dm.name!r} (farther than "
+                                f"one tick at the velocity limit): " + "; ".join(bad))
 
 
 def run_kinematic(
@@ -78,7 +91,7 @@ def run_kinematic(
     n_ticks = _n_ticks(rate_hz, duration)
     tick = ControlTick(dm, controller, 1.0 / rate_hz, limits)
     state = tick.initial_state(q0)
-    _check_start(dm, state.q, limits)
+    _check_start(dm, state.q, limits, 1.0 / rate_hz, controller)
     rec = Record.allocate(n_ticks, tick.n, rate_hz, "kinematic")
     moving = tick.moving_goal
     for k in range(n_ticks):
@@ -165,7 +178,7 @@ def run_dynamic(
     n_ticks = _n_ticks(1.0 / dt, duration)  # the real control period
     tick = ControlTick(dm, controller, dt, limits)
     state = tick.initial_state(q0)
-    _check_start(dm, state.q, limits)
+    _check_start(dm, state.q, limits, 1.0 / rate_hz, controller)
     model = _copy_model(dm.model)
     model.opt.timestep = physics_dt
     data = mujoco.MjData(model)

@@ -557,6 +557,11 @@ def _native_rows(
     return r, cnt
 
 
+BOUND_SLACK = 1e-9
+"""m: how far below its computed value a pair's distance bound is used (the bound's and
+MuJoCo's rounding differ by about 1e-16 m at 1 m)."""
+
+
 @njit(cache=True, nogil=True)
 def _lower_bounds(
     xpos: Array,
@@ -568,6 +573,9 @@ def _lower_bounds(
     out: Array,
 ) -> None:  # pragma: no cover - compiled
     """``out[i]``: a lower bound (m) of pair ``i``'s distance where it is positive, else ``-inf``.
+
+    (:data:`BOUND_SLACK` below the bounds, so that rounding never puts one above the
+    distance.)
 
     The bounds of :func:`_broad_phase` (bounding spheres, then each geom's bounding box
     against the other's sphere), the largest of them. Where it is not positive the bounding
@@ -587,6 +595,10 @@ def _lower_bounds(
             lb = math.sqrt(dx * dx + dy * dy + dz * dz) - ra - rb
             lb = max(lb, _box_gap(xpos, xmat, aabb, a, xpos[b, 0], xpos[b, 1], xpos[b, 2]) - rb)
             lb = max(lb, _box_gap(xpos, xmat, aabb, b, xpos[a, 0], xpos[a, 1], xpos[a, 2]) - ra)
+            # 1 nm below: a tight bound computed in floating point can come out an ulp or
+            # so above the distance MuJoCo computes for the same pair (seen with boxes
+            # corner to corner and capsules end to end)
+            lb -= BOUND_SLACK
             if lb <= 0.0:
                 lb = -math.inf
         out[i] = lb
@@ -999,6 +1011,8 @@ def trajectory_clearance(
                 d = mujoco.mj_geomDistance(m, data, g1l[i], g2l[i], distmax, None)
                 if d < lo or (d == lo and i < lo_i):
                     lo, lo_i = d, i
+        if lo >= distmax:  # every pair is capped: all equal distmax, the first is pair 0
+            lo_i = 0
         per_tick[t] = lo
         if lo < best:
             best, best_t, best_i = lo, t, lo_i

@@ -43,9 +43,9 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dualarm.errors import ScenarioError
-from dualarm.validation import read_toml, validate
+from dualarm.validation import Count, Number, read_toml, validate
 
-_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
 FORMAT_VERSION = "sweep-4"  # 2: V-safe robot tick, carried branch; 3: relative feed-forward;
 # 4: a robot run's clearance at every tick (it was every 5th)
 """Bump when the meaning of a stored chunk changes (part of the sweep hash)."""
@@ -70,7 +70,7 @@ class Distribution(BaseModel):
     uniform: list[Any] | None = None
     normal: list[Any] | None = None
     choice: list[Any] | None = None
-    rotation: float | None = Field(None, gt=0, le=math.pi)
+    rotation: Number | None = Field(None, gt=0, le=math.pi)
 
     @model_validator(mode="after")
     def _one(self) -> Distribution:
@@ -113,16 +113,16 @@ class SweepSpec(BaseModel):
     model_config = _STRICT
     name: str = "sweep"
     kind: Literal["taskspace", "robot"] = "taskspace"
-    tasks: int = Field(1, ge=1, le=10_000_000, description="random tasks")
-    seed: int = Field(0, ge=0)
-    chunk_size: int = Field(100, ge=1, le=1_000_000, description="tasks per chunk")
+    tasks: Count = Field(1, ge=1, le=10_000_000, description="random tasks")
+    seed: Count = Field(0, ge=0)
+    chunk_size: Count = Field(100, ge=1, le=1_000_000, description="tasks per chunk")
     base: dict[str, Any] | None = None
     base_file: str | None = None
     grid: dict[str, list[Any]] = Field(default_factory=dict)
     random: dict[str, Distribution] = Field(default_factory=dict)
     integrator: Literal["rk4", "discrete", "discrete-frozen"] = "rk4"
-    dt: float = Field(5e-4, gt=0, le=0.1, description="RK4 step (s)")
-    rate_hz: float = Field(1000.0, gt=0, description="control rate of 'discrete' (Hz)")
+    dt: Number = Field(5e-4, gt=0, le=0.1, description="RK4 step (s)")
+    rate_hz: Number = Field(1000.0, gt=0, description="control rate of 'discrete' (Hz)")
 
     @model_validator(mode="after")
     def _check(self) -> SweepSpec:

@@ -22,6 +22,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from dualarm.errors import ScenarioError
 from dualarm.validation import (
+    Flag,
+    Number,
     check_file_kind,
     check_kind_keys,
     check_quaternion,
@@ -38,8 +40,8 @@ VARIANTS: tuple[VariantName, ...] = ("symmetric", "constant", "asymmetric", "bar
                                      "manipulability")
 """The cooperation variants, in display order: the paper's four (symmetric, master-slave, laws
 1+3, laws 2+4), alpha chosen by the QP, and the manipulability-ratio baseline."""
-_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True, strict=True)
-Vector = list[float]
+_STRICT = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+Vector = list[Number]
 """A vector as an experiment file gives it: a list of floats (m, rad or rad/s by field)."""
 
 
@@ -84,8 +86,8 @@ class StartSpec(BaseModel):
     model_config = _STRICT
     q0: Vector | None = Field(None, description="explicit start joints (rad); overrides the rest")
     offset: Vector | None = Field(None, description="added to the home configuration (rad)")
-    wrist_twist: float = Field(0.6, description="+w on arm 1's last joint, -w on arm 2's (rad)")
-    spread: float = Field(0.3, description="+s on arm 1's first joint, -s on arm 2's (rad)")
+    wrist_twist: Number = Field(0.6, description="+w on arm 1's last joint, -w on arm 2's (rad)")
+    spread: Number = Field(0.3, description="+s on arm 1's first joint, -s on arm 2's (rad)")
 
 
 def _check_waypoints(t: Vector | None, position: Any, rotation: Any, where: str) -> None:
@@ -125,9 +127,9 @@ class GoalSpec(BaseModel):
     t: Vector | None = Field(None, description="waypoint times (s), increasing, the first 0")
     interpolation: Literal["minimum-jerk", "spline"] = "minimum-jerk"
     amplitude: Vector | None = Field(None, description="periodic: 3 (m) or 6 (m, rad)")
-    frequency: float = Field(0.25, gt=0, description="periodic (Hz)")
-    phase: Vector | float = Field(0.0, description="periodic: rad, one or per component")
-    feedforward: bool = Field(True, description="feed the goal's twist forward")
+    frequency: Number = Field(0.25, gt=0, description="periodic (Hz)")
+    phase: Vector | Number = Field(0.0, description="periodic: rad, one or per component")
+    feedforward: Flag = Field(True, description="feed the goal's twist forward")
 
     @model_validator(mode="after")
     def _check(self) -> GoalSpec:
@@ -189,11 +191,11 @@ class ComplianceSpec(BaseModel):
     (:class:`dualarm.control.compliance.RelativeAdmittance`).
     """
 
-    gain: float = Field(0.004, gt=0, description="admittance (m/s per N)")
-    leak: float | None = Field(None, gt=0, description="return to the nominal reference (s); "
+    gain: Number = Field(0.004, gt=0, description="admittance (m/s per N)")
+    leak: Number | None = Field(None, gt=0, description="return to the nominal reference (s); "
                                "none by default")
-    max_shift: float = Field(0.01, gt=0, description="largest shift of the reference (m)")
-    bound: float = Field(5.0, gt=0, description="the squeeze it must stay under (N)")
+    max_shift: Number = Field(0.01, gt=0, description="largest shift of the reference (m)")
+    bound: Number = Field(5.0, gt=0, description="the squeeze it must stay under (N)")
     model_config = _STRICT
 
 
@@ -201,15 +203,15 @@ class MatingSpec(BaseModel):
     """Relative (mating) task: target relative pose and feedback gain."""
 
     model_config = _STRICT
-    kr: float = Field(3.0, gt=0, description="relative feedback gain Kr (1/s), > 0")
-    gap: float = Field(0.22, ge=0, description="final hand distance along the home line (m)")
+    kr: Number = Field(3.0, gt=0, description="relative feedback gain Kr (1/s), > 0")
+    gap: Number = Field(0.22, ge=0, description="final hand distance along the home line (m)")
     offset: Vector | Literal["start"] | None = Field(
         None, description="desired p2 - p1 in frame 1 (m), or 'start' (the start's); "
                           "overrides gap")
     q_rd: Vector | Literal["start"] | None = Field(
         None, description="desired Q1^-1 Q2 (w, x, y, z), or 'start' (the start's); "
                           "default: the home relative orientation")
-    feedforward: bool = Field(True, description="feed forward tool 1's turning: p_rd += "
+    feedforward: Flag = Field(True, description="feed forward tool 1's turning: p_rd += "
                               "omega_1 x R1 offset (docs/math.md#feedforward)")
     trajectory: RelativePathSpec | None = Field(None, description="a relative pose path")
     compliance: ComplianceSpec | None = Field(None, description="admittance on the reference")
@@ -227,8 +229,8 @@ class GainsSpec(BaseModel):
     """Absolute feedback gains ``Kp`` (1/s) and ``Kw`` (1/s)."""
 
     model_config = _STRICT
-    kp: float = Field(1.0, gt=0, description="absolute position gain (1/s), > 0")
-    kw: float = Field(2.0, gt=0, description="absolute orientation gain (1/s), > 0")
+    kp: Number = Field(1.0, gt=0, description="absolute position gain (1/s), > 0")
+    kw: Number = Field(2.0, gt=0, description="absolute orientation gain (1/s), > 0")
 
 
 class LawSpec(BaseModel):
@@ -239,9 +241,9 @@ class LawSpec(BaseModel):
     """
 
     model_config = _STRICT
-    gamma: float = Field(100.0, gt=0, description="adaptation gain (1/s), > 0")
-    k_p: float = Field(0.1, ge=0, description="translation damping, >= 0")
-    k_w: float = Field(0.25, ge=0, description="rotation damping, >= 0")
+    gamma: Number = Field(100.0, gt=0, description="adaptation gain (1/s), > 0")
+    k_p: Number = Field(0.1, ge=0, description="translation damping, >= 0")
+    k_w: Number = Field(0.25, ge=0, description="rotation damping, >= 0")
 
 
 class IKSpec(BaseModel):
@@ -252,24 +254,24 @@ class IKSpec(BaseModel):
     """
 
     model_config = _STRICT
-    relative_weight: float = Field(1e3, ge=0)
-    absolute_weight: float = Field(1.0, ge=0)
-    damping: float = Field(1e-6, ge=0)
-    posture_weight: float = Field(0.0, ge=0)
-    posture_gain: float = Field(1.0, ge=0)
-    null_posture_weight: float = Field(
+    relative_weight: Number = Field(1e3, ge=0)
+    absolute_weight: Number = Field(1.0, ge=0)
+    damping: Number = Field(1e-6, ge=0)
+    posture_weight: Number = Field(0.0, ge=0)
+    posture_gain: Number = Field(1.0, ge=0)
+    null_posture_weight: Number = Field(
         1e-4, ge=0, description="posture in the null space of the cooperative tasks")
-    limit_gain: float = Field(0.95, gt=0, le=1)
-    hard_relative: bool = False
-    hierarchical: bool = Field(False, description="strict priorities (else weighted)")
-    level_damping: list[float] = Field([0.1, 1e-3], min_length=1,
+    limit_gain: Number = Field(0.95, gt=0, le=1)
+    hard_relative: Flag = False
+    hierarchical: Flag = Field(False, description="strict priorities (else weighted)")
+    level_damping: list[Number] = Field([0.1, 1e-3], min_length=1,
                                        description="damping of a blocked hierarchy level")
     solver: str = Field("daqp", description="daqp, or a qpsolvers backend (weighted only)")
-    collision: bool = Field(True, description="arm-arm and arm-table collision avoidance")
-    collision_margin: float = Field(0.01, ge=0, description="distance kept (m)")
-    collision_detection: float = Field(0.10, gt=0, description="pairs closer get a row (m)")
-    collision_gain: float = Field(0.05, gt=0, le=1)
-    acceleration_limit: float | None = Field(None, gt=0, description="rad/s^2")
+    collision: Flag = Field(True, description="arm-arm and arm-table collision avoidance")
+    collision_margin: Number = Field(0.01, ge=0, description="distance kept (m)")
+    collision_detection: Number = Field(0.10, gt=0, description="pairs closer get a row (m)")
+    collision_gain: Number = Field(0.05, gt=0, le=1)
+    acceleration_limit: Number | None = Field(None, gt=0, description="rad/s^2")
 
     def build(self) -> IKConfig:
         """The :class:`IKConfig`."""
@@ -293,30 +295,30 @@ class PartsSpec(BaseModel):
 
     model_config = _STRICT
     scene: Literal["peg_in_hole", "carry_box"]
-    peg_radius: float = Field(0.010, gt=0)
-    peg_length: float = Field(0.10, gt=0, description="beyond tool 1's point")
-    clearance: float = Field(0.0008, description="radial, peg to the hole's walls")
-    chamfer: float = Field(0.003, ge=0)
-    depth: float = Field(0.04, gt=0, description="of the hole")
-    reach: float = Field(0.22, gt=0, description="tool 2's point to the hole's axis")
-    misplacement: list[float] = Field([0.0012, 0.0], min_length=2, max_length=2,
+    peg_radius: Number = Field(0.010, gt=0)
+    peg_length: Number = Field(0.10, gt=0, description="beyond tool 1's point")
+    clearance: Number = Field(0.0008, description="radial, peg to the hole's walls")
+    chamfer: Number = Field(0.003, ge=0)
+    depth: Number = Field(0.04, gt=0, description="of the hole")
+    reach: Number = Field(0.22, gt=0, description="tool 2's point to the hole's axis")
+    misplacement: list[Number] = Field([0.0012, 0.0], min_length=2, max_length=2,
                                       description="the real hole against the task's (m)")
-    peg_mass: float = Field(0.1, gt=0)
-    block_mass: float = Field(0.4, gt=0)
-    approach: float = Field(0.02, ge=0, description="the tip's stand-off above the mouth")
-    align_time: float = Field(3.0, gt=0, description="when the insertion starts (s)")
-    insert_time: float = Field(2.0, gt=0, description="how long it takes (s)")
-    jam: bool = Field(True, description="stop the run at a jam")
-    width: float = Field(0.08, gt=0, description="the box's cross-section")
-    overlap: float = Field(0.01, ge=0, description="the box's ends inside the hands")
-    misfit: float = Field(0.004, description="the relative task was taught on a box shorter "
+    peg_mass: Number = Field(0.1, gt=0)
+    block_mass: Number = Field(0.4, gt=0)
+    approach: Number = Field(0.02, ge=0, description="the tip's stand-off above the mouth")
+    align_time: Number = Field(3.0, gt=0, description="when the insertion starts (s)")
+    insert_time: Number = Field(2.0, gt=0, description="how long it takes (s)")
+    jam: Flag = Field(True, description="stop the run at a jam")
+    width: Number = Field(0.08, gt=0, description="the box's cross-section")
+    overlap: Number = Field(0.01, ge=0, description="the box's ends inside the hands")
+    misfit: Number = Field(0.004, description="the relative task was taught on a box shorter "
                           "by this (m): the hands squeeze the real one")
-    mass: float = Field(1.0, gt=0, description="the box's mass")
-    settle: float = Field(0.5, ge=0, description="when the carry starts (s): the squeeze "
+    mass: Number = Field(1.0, gt=0, description="the box's mass")
+    settle: Number = Field(0.5, ge=0, description="when the carry starts (s): the squeeze "
                           "over the carry is taken from there")
-    friction: float = Field(0.3, ge=0)
-    grasp_time_constant: float = Field(0.004, gt=0, description="the weld's solref (s)")
-    contact_time_constant: float = Field(0.004, gt=0, description="the contacts' solref (s)")
+    friction: Number = Field(0.3, ge=0)
+    grasp_time_constant: Number = Field(0.004, gt=0, description="the weld's solref (s)")
+    contact_time_constant: Number = Field(0.004, gt=0, description="the contacts' solref (s)")
 
     @model_validator(mode="after")
     def _check(self) -> PartsSpec:
@@ -334,7 +336,7 @@ class PhysicsSpec(BaseModel):
     model_config = _STRICT
     servo: Literal["velocity", "position"] = Field(
         "velocity", description="velocity servos (ctrl = qdot) or position servos")
-    gravity: bool = Field(True, description="gravity on (the arms are compensated)")
+    gravity: Flag = Field(True, description="gravity on (the arms are compensated)")
 
 
 class RobotExperiment(BaseModel):
@@ -343,10 +345,10 @@ class RobotExperiment(BaseModel):
     model_config = _STRICT
     name: str = "mating"
     model: ModelSpec = Field(default_factory=ModelSpec)  # validated (MuJoCo) on use only
-    duration: float = Field(6.0, gt=0, le=600, description="simulated time (s)")
-    rate_hz: float = Field(500.0, ge=10, le=10000, description="control rate (Hz)")
+    duration: Number = Field(6.0, gt=0, le=600, description="simulated time (s)")
+    rate_hz: Number = Field(500.0, ge=10, le=10000, description="control rate (Hz)")
     mode: Literal["kinematic", "dynamic"] = "kinematic"
-    physics_dt: float = Field(1e-3, gt=0, description="MuJoCo step in dynamic mode (s)")
+    physics_dt: Number = Field(1e-3, gt=0, description="MuJoCo step in dynamic mode (s)")
     variants: list[VariantName] = Field(default_factory=lambda: list(VARIANTS))
     start: StartSpec = StartSpec()
     goal: GoalSpec = GoalSpec()
