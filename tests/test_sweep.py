@@ -508,3 +508,15 @@ def test_drawer_draws_what_draw_draws() -> None:
     rng, ref = np.random.default_rng(11), np.random.default_rng(11)
     for m in (1e-3, 0.5, 1.0, math.pi) * 200:
         assert random_rotation(rng, m) == numpy_rotation(ref, m)
+
+
+def test_cli_says_why_there_is_no_summary_table(tmp_path, capsys):
+    """A sweep whose law grid has no 'symmetric' gets no table, and the console says why
+    (it printed nothing and wrote an empty summary)."""
+    path = tmp_path / "s.toml"
+    path.write_text(sweep_text(tasks=2, chunk_size=2, laws='["asymmetric", "barrier"]'))
+    code, out, _ = run_cli(capsys, "sweep", str(path), "--out", str(tmp_path / "o"),
+                           "--no-figure", joined=True)
+    assert code == 0
+    assert ("no summary table: it compares each law with 'symmetric' on the same tasks, and "
+            "its 'law' grid has no 'symmetric' entry") in out

@@ -595,6 +595,12 @@ def sweep(
     if summ:
         _table(f"{spec.name}: each law against symmetric on the same tasks (ratio < 1: better)",
                S.TABLE_HEADER, S.table_rows(summ, keys))
+    elif res.table.num_rows:  # say why there is no table (summary.json holds an empty list)
+        why = ("the sweep has no 'law' grid key" if "law" not in keys else
+               "its 'law' grid has no 'symmetric' entry")
+        console.print(f"no summary table: it compares each law with 'symmetric' on the same "
+                      f"tasks, and {why} (add it to [grid] law); the runs are in "
+                      f"results.parquet")
     from dualarm.style import formats_with
 
     figs = [] if no_figure else S.make_figure(res.table, keys, out / "sweep", formats_with(pdf))
