@@ -170,11 +170,15 @@ class GainsConfig(BaseModel):
     @model_validator(mode="after")
     def _positive(self) -> GainsConfig:
         for name in ("kp", "kw"):
-            v = getattr(self, name)
-            vals = v if isinstance(v, list) else [v]
-            if not vals or any(x <= 0 for x in vals):
-                raise ValueError(f"{name} must be > 0 (scalar or one per axis), got {v}")
+            _check_gains(name, getattr(self, name), "scalar or one per axis")
         return self
+
+
+def _check_gains(name: str, v: float | list[float], form: str) -> None:
+    """``ValueError`` unless the gain ``v`` (a scalar or a list, as ``form`` says) is > 0."""
+    vals = v if isinstance(v, list) else [v]
+    if not vals or any(x <= 0 for x in vals):
+        raise ValueError(f"{name} must be > 0 ({form}), got {v}")
 
 
 class RelativeConfig(BaseModel):
@@ -194,9 +198,7 @@ class RelativeConfig(BaseModel):
 
     @model_validator(mode="after")
     def _periodic(self) -> RelativeConfig:
-        vals = self.kr if isinstance(self.kr, list) else [self.kr]
-        if not vals or any(x <= 0 for x in vals):
-            raise ValueError(f"kr must be > 0 (a scalar or one per component), got {self.kr}")
+        _check_gains("kr", self.kr, "a scalar or one per component")
         if self.kind == "periodic" and self.amplitude is None:
             raise ValueError("a periodic relative task needs 'amplitude' (one per component)")
         object.__setattr__(self, "q_rd", check_quaternion("q_rd", self.q_rd))

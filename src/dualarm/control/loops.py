@@ -53,11 +53,8 @@ def _check_start(dm: Any, q: Any, limits: JointLimits | None, dt: float,
     lo = dm.q_min if limits is None else limits.q_min
     hi = dm.q_max if limits is None else limits.q_max
     v = dm.v_max if limits is None else limits.v_max
-    slack = v * dt / gain
-    out = np.flatnonzero((q < lo - slack) | (q > hi + slack))
-    if out.size:
-        names = [j for arm in dm.joint_names for j in arm]
-        bad = [f"{names[i]} = {q[i]:.4g} not in [{lo[i]:.4g}, {hi[i]:.4g}]" for i in out]
+    bad = dm.limit_violations(q, lo, hi, slack=v * dt / gain)
+    if bad:
         raise InvalidInputError(f"q0 is outside the joint limits of {dm.name!r} (farther than "
                                 f"one tick at the velocity limit): " + "; ".join(bad))
 

@@ -151,6 +151,23 @@ class DualArmModel:
         a = self.check_q(q)
         return bool(np.all(a >= self.q_min - tol) and np.all(a <= self.q_max + tol))
 
+    def limit_violations(self, q: ArrayLike, q_min: ArrayLike | None = None,
+                         q_max: ArrayLike | None = None,
+                         slack: float | Array = 0.0) -> list[str]:
+        """``"joint = value not in [lo, hi]"`` for each controlled joint of ``q`` outside its range.
+
+        The range is ``[q_min, q_max]`` (default the model's limits), widened by ``slack``
+        (rad or m, a scalar or one per joint) for the test but shown as it is; a NaN is
+        outside. No shape check (callers pass validated joints).
+        """
+        a = np.asarray(q, dtype=np.float64)
+        lo = self.q_min if q_min is None else np.asarray(q_min, dtype=np.float64)
+        hi = self.q_max if q_max is None else np.asarray(q_max, dtype=np.float64)
+        inside = (a >= lo - slack) & (a <= hi + slack)
+        names = [j for arm in self.joint_names for j in arm]
+        return [f"{names[i]} = {a[i]:.4g} not in [{lo[i]:.4g}, {hi[i]:.4g}]"
+                for i in np.flatnonzero(~inside)]
+
     def qpos(self, q: ArrayLike) -> Array:
         """Full ``nq`` qpos: :attr:`qpos_home` with the controlled coordinates set to ``q``."""
         out = self.qpos_home.copy()

@@ -172,9 +172,7 @@ def start_configuration(cfg: RobotExperiment, dm: DualArmModel) -> Array:
         q0[n - 1] -= s.wrist_twist
         q0[0] += s.spread
         q0[dm.n_arm1] -= s.spread
-    names = [j for arm in dm.joint_names for j in arm]
-    bad = [f"{names[i]} = {q0[i]:.4g} not in [{dm.q_min[i]:.4g}, {dm.q_max[i]:.4g}]"
-           for i in range(n) if not dm.q_min[i] <= q0[i] <= dm.q_max[i]]
+    bad = dm.limit_violations(q0)
     if bad:
         raise ScenarioError(f"start configuration outside the joint limits of {dm.name!r}: "
                             + "; ".join(bad))
